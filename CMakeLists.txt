@@ -1,0 +1,35 @@
+# SPDX-License-Identifier: Apache-2.0
+cmake_minimum_required(VERSION 3.22)
+project(mofeas VERSION 0.1.0 LANGUAGES C CXX)
+
+option(MOFEAS_BUILD_PYTHON "Build the pybind11 extension mofeas._core" ON)
+option(MOFEAS_BUILD_TESTS "Build the C++ unit tests (gtest, ctest)" ON)
+option(MOFEAS_BUILD_APPS "Build the command-line programs (mofeas-label)" ON)
+option(MOFEAS_WITH_TORCH "Build the TorchScript cascade (needs libtorch from the pip torch package)" ON)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(MofeasDependencies)
+
+add_subdirectory(cpp)
+if(MOFEAS_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests/cpp)
+endif()
+
+message(STATUS "")
+message(STATUS "mofeas ${PROJECT_VERSION} configuration")
+message(STATUS "  build type        : ${CMAKE_BUILD_TYPE}")
+message(STATUS "  Python extension  : ${MOFEAS_BUILD_PYTHON}")
+message(STATUS "  C++ tests         : ${MOFEAS_BUILD_TESTS}")
+message(STATUS "  apps              : ${MOFEAS_BUILD_APPS}")
+message(STATUS "  TorchScript cascade: ${MOFEAS_HAVE_TORCH}")
+message(STATUS "  OMPL ${OMPL_VERSION}, FCL ${fcl_VERSION}, OctoMap ${octomap_VERSION}, Eigen ${Eigen3_VERSION}")
+message(STATUS "")

@@ -1,0 +1,27 @@
+# mofeas: the README's commands. Each target does its own set-up through tools/setup.sh.
+PY := .venv/bin/python
+JOBS ?= 2
+
+.PHONY: setup demo test test-cpp test-python bench clean
+
+setup:
+	@bash tools/setup.sh
+
+demo: setup
+	$(PY) tools/demo.py
+
+test: setup
+	ctest --test-dir build/wheel --output-on-failure -j $(JOBS)
+	$(PY) -m pytest -q tests/python
+
+test-cpp: setup
+	ctest --test-dir build/wheel --output-on-failure -j $(JOBS)
+
+test-python: setup
+	$(PY) -m pytest -q tests/python
+
+bench: setup
+	$(PY) tools/bench_core.py
+
+clean:
+	rm -rf build .venv

@@ -1,0 +1,43 @@
+# SPDX-License-Identifier: Apache-2.0
+# Finds mofeas' system dependencies (Debian packages) and wraps those without usable targets.
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(fcl 0.7 REQUIRED)
+find_package(octomap REQUIRED)
+find_package(urdfdom REQUIRED)
+find_package(Threads REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+
+# OMPL 1.5.2 ships no imported target, and OMPL_LIBRARIES names unversioned boost libraries
+# that only the -dev packages provide; wrap libompl.so ourselves.
+find_package(ompl REQUIRED)
+if(NOT TARGET ompl::ompl)
+  find_library(MOFEAS_OMPL_LIBRARY NAMES ompl HINTS ${OMPL_LIBRARY_DIRS} REQUIRED)
+  add_library(ompl::ompl INTERFACE IMPORTED)
+  set_target_properties(ompl::ompl PROPERTIES
+    INTERFACE_INCLUDE_DIRECTORIES "${OMPL_INCLUDE_DIRS}"
+    INTERFACE_LINK_LIBRARIES "${MOFEAS_OMPL_LIBRARY}")
+endif()
+
+if(MOFEAS_BUILD_APPS)
+  find_package(CLI11 REQUIRED)
+endif()
+
+set(MOFEAS_HAVE_TORCH OFF)
+if(MOFEAS_WITH_TORCH)
+  find_package(Torch CONFIG QUIET)
+  if(NOT Torch_FOUND)
+    find_package(Python3 COMPONENTS Interpreter QUIET)
+    if(Python3_FOUND)
+      execute_process(COMMAND ${Python3_EXECUTABLE} -c "import torch.utils; print(torch.utils.cmake_prefix_path)"
+                      OUTPUT_VARIABLE _torch_prefix OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+      if(_torch_prefix)
+        find_package(Torch CONFIG QUIET PATHS "${_torch_prefix}" NO_DEFAULT_PATH)
+      endif()
+    endif()
+  endif()
+  if(Torch_FOUND)
+    set(MOFEAS_HAVE_TORCH ON)
+  else()
+    message(STATUS "mofeas: Torch not found; the cascade is not built and its tests skip")
+  endif()
+endif()

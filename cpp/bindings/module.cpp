@@ -1,0 +1,19 @@
+// SPDX-License-Identifier: Apache-2.0
+// mofeas._core: the private extension module. Users import `mofeas`.
+#include <pybind11/pybind11.h>
+
+#include "mofeas/common/error.hpp"
+
+namespace py = pybind11;
+
+namespace mofeas::bindings {
+void bind_robot(py::module_& m);
+}
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "mofeas C++ core (private; import mofeas instead)";
+  py::register_exception<mofeas::FileError>(m, "FileFormatError", PyExc_ValueError);
+  py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
+  py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
+  mofeas::bindings::bind_robot(m);
+}

@@ -1,0 +1,50 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+#include <Eigen/Dense>
+#include <memory>
+#include <optional>
+
+namespace fcl {
+template <typename S>
+class OcTree;
+}
+
+namespace mofeas::collision {
+
+using PointMatrix = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
+
+/// How a scene cloud becomes an obstacle.
+struct SceneSettings {
+  double resolution_m = 0.01;  ///< OctoMap leaf size.
+  /// Optional table half-space in the robot base frame: points x with n.x + d <= 0 are solid, where
+  /// table_plane = (n, d) and |n| = 1. Empty: no table.
+  std::optional<Eigen::Vector4d> table_plane;
+};
+
+/// An obstacle scene: an OctoMap octree built from a point cloud (robot base frame), wrapped for FCL,
+/// plus an optional table half-space. Immutable once built: share one Scene read-only between threads.
+class Scene {
+ public:
+  /// Builds the octree. Throws mofeas::InvalidInput on NaN/inf points or a non-positive resolution.
+  /// An empty cloud is allowed only when a table plane is given (otherwise InvalidInput: empty scene).
+  static std::shared_ptr<const Scene> from_points(const PointMatrix& points, const SceneSettings& settings = {});
+
+  /// The same scene with every point within `radius_m` of `center` removed (the labeller's epsilon-ball
+  /// around the grasp point). The original is unchanged.
+  std::shared_ptr<const Scene> without_ball(const Eigen::Vector3d& center, double radius_m) const;
+
+  const PointMatrix& points() const;
+  const SceneSettings& settings() const;
+  /// The FCL octree (occupied leaves only); null if the cloud is empty.
+  const std::shared_ptr<const fcl::OcTree<double>>& octree() const;
+  ~Scene();
+
+  struct Impl;
+
+ private:
+  explicit Scene(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mofeas::collision

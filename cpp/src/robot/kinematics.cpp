@@ -1,0 +1,92 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "mofeas/robot/kinematics.hpp"
+
+#include <algorithm>
+
+namespace mofeas::robot {
+namespace {
+
+inline Eigen::Isometry3d joint_motion(const Link& link, const double* q, double opening_m) {
+  Eigen::Isometry3d motion = Eigen::Isometry3d::Identity();
+  switch (link.joint_type) {
+    case JointType::kFixed:
+      break;
+    case JointType::kArm:
+      motion.linear() = Eigen::AngleAxisd(q[link.joint_index], link.axis).toRotationMatrix();
+      break;
+    case JointType::kFinger: {
+      const double travel = std::clamp(0.5 * opening_m, link.finger_lower, link.finger_upper);
+      motion.translation() = travel * link.axis;
+      break;
+    }
+  }
+  return motion;
+}
+
+}  // namespace
+
+void Kinematics::link_poses_unchecked(const double* q, double opening_m, std::vector<Eigen::Isometry3d>& out) const {
+  const auto& links = model_->links();
+  out.resize(links.size());
+  for (size_t i = 0; i < links.size(); ++i) {
+    const Link& link = links[i];
+    const Eigen::Isometry3d local = link.joint_origin * joint_motion(link, q, opening_m);
+    out[i] = link.parent < 0 ? local : out[link.parent] * local;
+  }
+}
+
+std::vector<Eigen::Isometry3d> Kinematics::link_poses(const Eigen::VectorXd& q, double opening_m) const {
+  model_->check_configuration(q);
+  std::vector<Eigen::Isometry3d> out;
+  link_poses_unchecked(q.data(), opening_m, out);
+  return out;
+}
+
+Eigen::Isometry3d Kinematics::tcp_pose_unchecked(const double* q) const {
+  const auto& links = model_->links();
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  for (int index : model_->chain()) {
+    const Link& link = links[index];
+    if (link.parent < 0) continue;
+    pose = pose * link.joint_origin * joint_motion(link, q, 0.0);
+  }
+  return pose;
+}
+
+Eigen::Isometry3d Kinematics::tcp_pose(const Eigen::VectorXd& q) const {
+  model_->check_configuration(q);
+  return tcp_pose_unchecked(q.data());
+}
+
+void Kinematics::tcp_pose_and_jacobian_unchecked(const double* q, Eigen::Isometry3d& tcp, Jacobian& jac) const {
+  const auto& links = model_->links();
+  const int dof = model_->dof();
+  jac.setZero(6, dof);
+  Eigen::Matrix<double, 3, Eigen::Dynamic> axes(3, dof), origins(3, dof);
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  for (int index : model_->chain()) {
+    const Link& link = links[index];
+    if (link.parent < 0) continue;
+    const Eigen::Isometry3d joint_frame = pose * link.joint_origin;
+    if (link.joint_type == JointType::kArm) {
+      axes.col(link.joint_index) = joint_frame.linear() * link.axis;
+      origins.col(link.joint_index) = joint_frame.translation();
+    }
+    pose = joint_frame * joint_motion(link, q, 0.0);
+  }
+  tcp = pose;
+  for (int j = 0; j < dof; ++j) {
+    jac.block<3, 1>(0, j) = axes.col(j).cross(tcp.translation() - origins.col(j));
+    jac.block<3, 1>(3, j) = axes.col(j);
+  }
+}
+
+Jacobian Kinematics::jacobian(const Eigen::VectorXd& q) const {
+  model_->check_configuration(q);
+  Eigen::Isometry3d tcp;
+  Jacobian jac;
+  tcp_pose_and_jacobian_unchecked(q.data(), tcp, jac);
+  return jac;
+}
+
+}  // namespace mofeas::robot

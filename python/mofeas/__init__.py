@@ -1,0 +1,23 @@
+# SPDX-License-Identifier: Apache-2.0
+"""mofeas: motion-feasibility prediction for a Franka Panda.
+
+The C++ core lives in the private extension ``mofeas._core``; this package re-exports its public API.
+"""
+
+from mofeas._core import FileFormatError, IkResult, IkSettings, InvalidInputError, MofeasError, RobotModel
+from mofeas.robot import HOME, asset_dir, load_panda
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "HOME",
+    "FileFormatError",
+    "IkResult",
+    "IkSettings",
+    "InvalidInputError",
+    "MofeasError",
+    "RobotModel",
+    "asset_dir",
+    "load_panda",
+    "__version__",
+]

@@ -1,0 +1,14 @@
+# SPDX-License-Identifier: Apache-2.0
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+function(mofeas_add_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE mofeas_core GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    MOFEAS_TEST_ASSET_DIR="${PROJECT_SOURCE_DIR}/python/mofeas/assets"
+    MOFEAS_TEST_TMP_DIR="${CMAKE_CURRENT_BINARY_DIR}/tmp")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+mofeas_add_test(test_robot test_robot.cpp)

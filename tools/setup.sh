@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
+# Idempotent set-up for mofeas on Debian 12: Debian packages, .venv, and the project build.
+# A second run with nothing changed installs and rebuilds nothing.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+debs=(build-essential cmake ninja-build pkg-config
+      libompl-dev libfcl-dev liboctomap-dev liburdfdom-dev libeigen3-dev libcli11-dev
+      libhdf5-dev libgtest-dev libusb-1.0-0 libgl1 libgomp1
+      libboost-serialization-dev libboost-filesystem-dev libboost-system-dev)
+missing=()
+for p in "${debs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "[setup] apt-get install ${missing[*]}"
+  sudo_cmd=""; [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+  $sudo_cmd apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+py="${MOFEAS_PYTHON:-python3}"
+if [ ! -x .venv/bin/python ]; then
+  echo "[setup] creating .venv"
+  "$py" -m venv .venv
+fi
+pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
+
+# Python dependencies: reinstalled only when pyproject.toml changes.
+dep_hash=$(sha256sum pyproject.toml | cut -c1-16)
+if [ "$(cat .venv/.mofeas-deps 2>/dev/null)" != "$dep_hash" ]; then
+  echo "[setup] installing Python dependencies (torch==2.13.0 CPU, open3d, test references)"
+  "${pip[@]}" install "torch==2.13.0" "scikit-build-core>=0.10" "pybind11>=2.12" numpy
+  "${pip[@]}" install $(.venv/bin/python tools/deps.py --extras test,ray)
+  echo "$dep_hash" > .venv/.mofeas-deps
+fi
+
+# The project: rebuilt only when a tracked build input changes (the CMake build dir is kept, so
+# a rebuild is incremental).
+src_hash=$( (git ls-files -co --exclude-standard -- CMakeLists.txt cmake cpp python pyproject.toml 2>/dev/null \
+            || find CMakeLists.txt cmake cpp python pyproject.toml -type f) | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -c1-16)
+if [ "$(cat .venv/.mofeas-build 2>/dev/null)" != "$src_hash" ] || ! .venv/bin/python -c "import mofeas._core" 2>/dev/null; then
+  echo "[setup] building and installing mofeas (incremental, build/wheel)"
+  "${pip[@]}" install --no-build-isolation --no-deps .
+  echo "$src_hash" > .venv/.mofeas-build
+fi
+echo "[setup] ready: $(.venv/bin/python -c 'import mofeas; print("mofeas", mofeas.__version__)')"
