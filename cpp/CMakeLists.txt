@@ -6,6 +6,9 @@ add_library(mofeas_core
   src/robot/kinematics.cpp
   src/robot/ik.cpp
   src/robot/assets.cpp
+  src/collision/scene.cpp
+  src/collision/robot_geometry.cpp
+  src/collision/checker.cpp
 )
 add_library(mofeas::core ALIAS mofeas_core)
 set_target_properties(mofeas_core PROPERTIES EXPORT_NAME core OUTPUT_NAME mofeas_core)
@@ -26,6 +29,7 @@ if(MOFEAS_BUILD_PYTHON)
   pybind11_add_module(_core
     bindings/module.cpp
     bindings/bind_robot.cpp
+    bindings/bind_collision.cpp
     bindings/numpy_convert.cpp
   )
   target_link_libraries(_core PRIVATE mofeas_core)

@@ -12,3 +12,6 @@ function(mofeas_add_test name)
 endfunction()
 
 mofeas_add_test(test_robot test_robot.cpp)
+mofeas_add_test(test_collision test_collision.cpp)
+# White-box tests of the early-out's building blocks (sphere covers, distance field).
+target_include_directories(test_collision PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)

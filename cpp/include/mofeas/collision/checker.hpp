@@ -3,6 +3,7 @@
 
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -12,12 +13,20 @@
 
 namespace mofeas::collision {
 
+/// How the robot's geometry is prepared.
+struct GeometrySettings {
+  /// Upper bound on the spheres of each link's conservative cover (used only by the early-out).
+  int max_spheres_per_link = 8;
+};
+
 /// FCL collision geometry of every robot link, built once from the model's meshes and primitives.
 /// Immutable: share one between all checkers and threads.
 class RobotGeometry {
  public:
-  /// Throws mofeas::FileError naming the mesh file if one cannot be read.
-  static std::shared_ptr<const RobotGeometry> build(std::shared_ptr<const robot::RobotModel> model);
+  /// Throws mofeas::FileError naming the mesh file if one cannot be read (missing, truncated,
+  /// not STL, no triangles, NaN vertices).
+  static std::shared_ptr<const RobotGeometry> build(std::shared_ptr<const robot::RobotModel> model,
+                                                    const GeometrySettings& settings = {});
   const robot::RobotModel& model() const;
   ~RobotGeometry();
 
@@ -37,6 +46,12 @@ struct Contact {
 
 struct CheckerSettings {
   bool self_collision = true;  ///< Check link pairs except the model's allowed pairs.
+  /// Certify "free" early with conservative sphere covers (against a distance field of the octree, the
+  /// table plane and each other) and run the exact FCL test only where a cover comes within
+  /// `early_out_margin_m`. The verdict is the same as with the early-out off, only faster.
+  bool early_out = true;
+  /// Clearance a cover must keep to skip the exact test; absorbs FCL's GJK tolerance and rounding.
+  double early_out_margin_m = 1e-4;
 };
 
 /// Collision queries of the robot against a Scene.
@@ -66,6 +81,7 @@ class CollisionChecker {
 
   /// Number of exact (FCL narrow-phase) tests run so far; for benchmarks.
   std::uint64_t exact_tests() const;
+  const CheckerSettings& settings() const;
   ~CollisionChecker();
 
   struct Impl;

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <cstddef>
 #include <memory>
 #include <optional>
 
@@ -20,6 +21,11 @@ struct SceneSettings {
   /// Optional table half-space in the robot base frame: points x with n.x + d <= 0 are solid, where
   /// table_plane = (n, d) and |n| = 1. Empty: no table.
   std::optional<Eigen::Vector4d> table_plane;
+  /// Padding of the conservative distance field (the checker's early-out) around the occupied leaves.
+  /// Sphere centres outside it fall back to the distance to the occupied bounding box.
+  double distance_field_margin_m = 0.15;
+  /// Cell budget of that field; beyond it the field coarsens by powers of two (still conservative).
+  std::size_t distance_field_max_cells = std::size_t{8} << 20;
 };
 
 /// An obstacle scene: an OctoMap octree built from a point cloud (robot base frame), wrapped for FCL,
@@ -38,12 +44,16 @@ class Scene {
   const SceneSettings& settings() const;
   /// The FCL octree (occupied leaves only); null if the cloud is empty.
   const std::shared_ptr<const fcl::OcTree<double>>& octree() const;
+  /// Number of occupied octree leaves (voxels).
+  std::size_t occupied_leaf_count() const;
   ~Scene();
 
   struct Impl;
+  const Impl& impl() const;
 
  private:
   explicit Scene(std::unique_ptr<Impl> impl);
+  static std::shared_ptr<const Scene> build(PointMatrix points, SceneSettings settings);
   std::unique_ptr<Impl> impl_;
 };
 

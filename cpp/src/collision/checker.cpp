@@ -1,0 +1,265 @@
+// SPDX-License-Identifier: Apache-2.0
+// Collision queries. Every verdict comes from FCL (mesh/primitive vs octree, half-space, other links);
+// the optional early-out only skips FCL tests that conservative sphere covers prove cannot touch.
+#include "mofeas/collision/checker.hpp"
+
+#include <cmath>
+#include <sstream>
+
+#include "internal.hpp"
+#include "mofeas/common/error.hpp"
+#include "mofeas/robot/kinematics.hpp"
+
+namespace mofeas::collision {
+
+struct CollisionChecker::Impl {
+  Impl(std::shared_ptr<const RobotGeometry> geometry_in, CheckerSettings settings_in)
+      : geometry(std::move(geometry_in)),
+        robot(&geometry->impl()),
+        settings(settings_in),
+        kinematics(geometry->model()) {
+    request.num_max_contacts = 1;
+    request.enable_contact = false;
+    sphere_begin.push_back(0);
+    for (const auto& link : robot->links)
+      sphere_begin.push_back(sphere_begin.back() + static_cast<int>(link.spheres.size()));
+    centres.resize(sphere_begin.back());
+    link_world.resize(robot->links.size());
+    bound_centres.resize(robot->links.size());
+    active.assign(robot->links.size(), 1);
+  }
+
+  void attach(std::shared_ptr<const Scene> scene_in) {
+    if (!scene_in) throw InvalidInput("CollisionChecker: scene is null");
+    scene = std::move(scene_in);
+    world = &scene->impl();
+    // Build (or fetch) the shared distance field now, not inside the first timed query.
+    field = (settings.early_out && world->octree) ? world->distance_field() : nullptr;
+  }
+
+  // Places every link (or only `active` ones) and their sphere centres in the world.
+  void place(const std::vector<Eigen::Isometry3d>& model_poses, const Eigen::Isometry3d* offset) {
+    for (size_t l = 0; l < robot->links.size(); ++l) {
+      if (!active[l]) continue;
+      const LinkGeometry& link = robot->links[l];
+      link_world[l] = offset ? *offset * model_poses[link.link_index] : model_poses[link.link_index];
+      const Eigen::Isometry3d& pose = link_world[l];
+      for (size_t s = 0; s < link.spheres.size(); ++s) centres[sphere_begin[l] + s] = pose * link.spheres[s].center;
+      bound_centres[l] = pose * link.bound.center;
+    }
+  }
+
+  bool collide(const fcl::CollisionGeometry<double>* a, const Eigen::Isometry3d& ta,
+               const fcl::CollisionGeometry<double>* b, const Eigen::Isometry3d& tb) {
+    ++exact;
+    result.clear();
+    return fcl::collide(a, ta, b, tb, request, result) > 0;
+  }
+
+  bool link_vs(size_t l, const fcl::CollisionGeometry<double>* obstacle) {
+    for (const LinkShape& shape : robot->links[l].shapes)
+      if (collide(shape.geometry.get(), link_world[l] * shape.origin, obstacle, Eigen::Isometry3d::Identity()))
+        return true;
+    return false;
+  }
+
+  bool pair_exact(size_t a, size_t b) {
+    for (const LinkShape& sa : robot->links[a].shapes)
+      for (const LinkShape& sb : robot->links[b].shapes)
+        if (collide(sa.geometry.get(), link_world[a] * sa.origin, sb.geometry.get(), link_world[b] * sb.origin))
+          return true;
+    return false;
+  }
+
+  // Conservative tests: true means "may touch, run FCL"; false is a proof of no contact.
+  bool may_touch_table(size_t l) const {
+    if (!settings.early_out) return true;
+    const Eigen::Vector4d& plane = *world->settings.table_plane;
+    const LinkGeometry& link = robot->links[l];
+    for (size_t s = 0; s < link.spheres.size(); ++s) {
+      const double clearance = plane.head<3>().dot(centres[sphere_begin[l] + s]) + plane[3];
+      if (clearance <= link.spheres[s].radius + settings.early_out_margin_m) return true;
+    }
+    return false;
+  }
+
+  bool may_touch_scene(size_t l) const {
+    if (!field) return true;
+    const LinkGeometry& link = robot->links[l];
+    for (size_t s = 0; s < link.spheres.size(); ++s)
+      if (field->lower_bound(centres[sphere_begin[l] + s]) <= link.spheres[s].radius + settings.early_out_margin_m)
+        return true;
+    return false;
+  }
+
+  bool may_touch_pair(size_t a, size_t b) const {
+    if (!settings.early_out) return true;
+    const LinkGeometry& la = robot->links[a];
+    const LinkGeometry& lb = robot->links[b];
+    const double margin = settings.early_out_margin_m;
+    const double reach = la.bound.radius + lb.bound.radius + margin;
+    if ((bound_centres[a] - bound_centres[b]).squaredNorm() > reach * reach) return false;
+    for (size_t i = 0; i < la.spheres.size(); ++i)
+      for (size_t j = 0; j < lb.spheres.size(); ++j) {
+        const double r = la.spheres[i].radius + lb.spheres[j].radius + margin;
+        if ((centres[sphere_begin[a] + i] - centres[sphere_begin[b] + j]).squaredNorm() <= r * r) return true;
+      }
+    return false;
+  }
+
+  // Scene and table first pass for the active links; then self pairs. Stops at the first contact
+  // unless `all` is given, in which case every contact is collected.
+  bool any_contact(bool self, std::vector<Contact>* all) {
+    const bool has_table = static_cast<bool>(world->table);
+    const bool has_octree = static_cast<bool>(world->octree);
+    bool hit = false;
+    // Cheap exact tests first: the half-space.
+    if (has_table)
+      for (size_t l = 0; l < robot->links.size(); ++l) {
+        if (!active[l] || !may_touch_table(l)) continue;
+        if (link_vs(l, world->table.get())) {
+          if (!all) return true;
+          hit = true;
+          all->push_back({robot->links[l].name, "table"});
+        }
+      }
+    if (self && settings.self_collision)
+      for (const auto& [a, b] : robot->self_pairs) {
+        if (!may_touch_pair(a, b)) continue;
+        if (pair_exact(a, b)) {
+          if (!all) return true;
+          hit = true;
+          all->push_back({robot->links[a].name, robot->links[b].name});
+        }
+      }
+    if (has_octree)
+      for (size_t l = 0; l < robot->links.size(); ++l) {
+        if (!active[l] || !may_touch_scene(l)) continue;
+        if (link_vs(l, world->octree.get())) {
+          if (!all) return true;
+          hit = true;
+          all->push_back({robot->links[l].name, "scene"});
+        }
+      }
+    return hit;
+  }
+
+  void check_opening(double opening_m) const {
+    const double max_opening = geometry->model().max_opening();
+    if (!std::isfinite(opening_m) || opening_m < -1e-12 || opening_m > max_opening + 1e-12) {
+      std::ostringstream msg;
+      msg << "opening_m: must be a finite finger opening in [0, " << max_opening << "] m, got " << opening_m;
+      throw InvalidInput(msg.str());
+    }
+  }
+
+  void check_q(const Eigen::VectorXd& q) const { geometry->model().check_configuration(q); }
+
+  void check_pose(const Eigen::Isometry3d& pose) const {
+    const Eigen::Matrix4d& m = pose.matrix();
+    if (!m.allFinite()) {
+      std::ostringstream msg;
+      msg << "tcp_pose: must be finite, got\n" << m;
+      throw InvalidInput(msg.str());
+    }
+    const Eigen::Matrix3d r = pose.linear();
+    const double orthogonality = (r.transpose() * r - Eigen::Matrix3d::Identity()).norm();
+    if (orthogonality > 1e-6 || r.determinant() < 0) {
+      std::ostringstream msg;
+      msg << "tcp_pose: rotation block is not a proper rotation (|R^T R - I| = " << orthogonality
+          << ", det = " << r.determinant() << ")";
+      throw InvalidInput(msg.str());
+    }
+  }
+
+  // Poses the gripper links so that the TCP lands on `tcp_pose`; only gripper links stay active.
+  void place_gripper(const Eigen::Isometry3d& tcp_pose, double opening_m) {
+    const robot::RobotModel& model = geometry->model();
+    kinematics.link_poses_unchecked(model.home().data(), opening_m, poses);
+    const Eigen::Isometry3d offset = tcp_pose * poses[model.tip_index()].inverse();
+    active.assign(robot->links.size(), 0);
+    for (int l : robot->gripper) active[l] = 1;
+    place(poses, &offset);
+  }
+
+  void activate_all() { active.assign(robot->links.size(), 1); }
+
+  std::shared_ptr<const RobotGeometry> geometry;
+  const RobotGeometry::Impl* robot;
+  std::shared_ptr<const Scene> scene;
+  const Scene::Impl* world = nullptr;
+  const DistanceField* field = nullptr;
+  CheckerSettings settings;
+  robot::Kinematics kinematics;
+  std::vector<Eigen::Isometry3d> poses, link_world;
+  std::vector<Eigen::Vector3d> centres, bound_centres;
+  std::vector<int> sphere_begin;
+  std::vector<char> active;
+  fcl::CollisionRequest<double> request;
+  fcl::CollisionResult<double> result;
+  std::uint64_t exact = 0;
+};
+
+CollisionChecker::CollisionChecker(std::shared_ptr<const RobotGeometry> geometry, std::shared_ptr<const Scene> scene,
+                                   CheckerSettings settings) {
+  if (!geometry) throw InvalidInput("CollisionChecker: geometry is null");
+  if (!std::isfinite(settings.early_out_margin_m) || settings.early_out_margin_m < 0)
+    throw InvalidInput("early_out_margin_m: must be finite and >= 0, got " +
+                       std::to_string(settings.early_out_margin_m));
+  impl_ = std::make_unique<Impl>(std::move(geometry), settings);
+  impl_->attach(std::move(scene));
+}
+
+CollisionChecker::~CollisionChecker() = default;
+
+void CollisionChecker::set_scene(std::shared_ptr<const Scene> scene) { impl_->attach(std::move(scene)); }
+const Scene& CollisionChecker::scene() const { return *impl_->scene; }
+const robot::RobotModel& CollisionChecker::model() const { return impl_->geometry->model(); }
+std::uint64_t CollisionChecker::exact_tests() const { return impl_->exact; }
+const CheckerSettings& CollisionChecker::settings() const { return impl_->settings; }
+
+bool CollisionChecker::is_valid_unchecked(const double* q, double opening_m) {
+  Impl& d = *impl_;
+  d.kinematics.link_poses_unchecked(q, opening_m, d.poses);
+  d.activate_all();
+  d.place(d.poses, nullptr);
+  return !d.any_contact(true, nullptr);
+}
+
+bool CollisionChecker::is_valid(const Eigen::VectorXd& q, double opening_m) {
+  impl_->check_q(q);
+  impl_->check_opening(opening_m);
+  return is_valid_unchecked(q.data(), opening_m);
+}
+
+std::vector<Contact> CollisionChecker::contacts(const Eigen::VectorXd& q, double opening_m) {
+  Impl& d = *impl_;
+  d.check_q(q);
+  d.check_opening(opening_m);
+  d.kinematics.link_poses_unchecked(q.data(), opening_m, d.poses);
+  d.activate_all();
+  d.place(d.poses, nullptr);
+  std::vector<Contact> out;
+  d.any_contact(true, &out);
+  return out;
+}
+
+bool CollisionChecker::gripper_in_collision(const Eigen::Isometry3d& tcp_pose, double opening_m) {
+  Impl& d = *impl_;
+  d.check_pose(tcp_pose);
+  d.check_opening(opening_m);
+  d.place_gripper(tcp_pose, opening_m);
+  return d.any_contact(false, nullptr);
+}
+
+std::vector<Contact> CollisionChecker::gripper_contacts(const Eigen::Isometry3d& tcp_pose, double opening_m) {
+  Impl& d = *impl_;
+  d.check_pose(tcp_pose);
+  d.check_opening(opening_m);
+  d.place_gripper(tcp_pose, opening_m);
+  std::vector<Contact> out;
+  d.any_contact(false, &out);
+  return out;
+}
+
+}  // namespace mofeas::collision

@@ -1,0 +1,243 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "mofeas/collision/scene.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "internal.hpp"
+#include "mofeas/common/error.hpp"
+
+namespace mofeas::collision {
+namespace {
+
+// Felzenszwalb-Huttenlocher 1-D squared distance transform of samples f[0..n) (unit spacing).
+void squared_distance_1d(const double* f, long n, double* out, long* hull, double* breaks) {
+  long k = 0;
+  hull[0] = 0;
+  breaks[0] = -std::numeric_limits<double>::infinity();
+  breaks[1] = std::numeric_limits<double>::infinity();
+  for (long q = 1; q < n; ++q) {
+    if (!std::isfinite(f[q])) continue;
+    if (!std::isfinite(f[hull[k]])) {  // Only infinite samples so far: restart the envelope here.
+      hull[k] = q;
+      continue;
+    }
+    double s;
+    while (true) {
+      const long v = hull[k];
+      s = ((f[q] + double(q) * q) - (f[v] + double(v) * v)) / (2.0 * (q - v));
+      if (s <= breaks[k] && k > 0) {
+        --k;
+        continue;
+      }
+      break;
+    }
+    ++k;
+    hull[k] = q;
+    breaks[k] = s;
+    breaks[k + 1] = std::numeric_limits<double>::infinity();
+  }
+  if (!std::isfinite(f[hull[0]])) {
+    for (long q = 0; q < n; ++q) out[q] = std::numeric_limits<double>::infinity();
+    return;
+  }
+  k = 0;
+  for (long q = 0; q < n; ++q) {
+    while (breaks[k + 1] < q) ++k;
+    const double delta = double(q - hull[k]);
+    out[q] = delta * delta + f[hull[k]];
+  }
+}
+
+}  // namespace
+
+DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double>>& leaves, double resolution_m,
+                             double margin_m, std::size_t max_cells) {
+  occupied_min_ = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  occupied_max_ = -occupied_min_;
+  for (const auto& [corner, size] : leaves) {
+    occupied_min_ = occupied_min_.cwiseMin(corner);
+    occupied_max_ = occupied_max_.cwiseMax(corner + Eigen::Vector3d::Constant(size));
+  }
+  // Coarsen by powers of two until the padded grid fits the cell budget.
+  cell_ = resolution_m;
+  using Index3 = Eigen::Array<long, 3, 1>;
+  Index3 lo, hi;
+  while (true) {
+    const double pad = std::ceil(margin_m / cell_);
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = static_cast<long>(std::floor(occupied_min_[a] / cell_) - pad);
+      hi[a] = static_cast<long>(std::ceil(occupied_max_[a] / cell_) + pad);
+    }
+    const Index3 n = hi - lo;
+    if (static_cast<double>(n.prod()) <= static_cast<double>(max_cells)) break;
+    cell_ *= 2.0;
+  }
+  nx_ = hi[0] - lo[0];
+  ny_ = hi[1] - lo[1];
+  nz_ = hi[2] - lo[2];
+  origin_ = lo.cast<double>().matrix() * cell_;
+  inverse_cell_ = 1.0 / cell_;
+  half_diagonal_ = 0.5 * std::sqrt(3.0) * cell_;
+
+  const std::size_t total = static_cast<std::size_t>(nx_ * ny_ * nz_);
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> grid(total, inf);
+  const long dims[3] = {nx_, ny_, nz_};
+  for (const auto& [corner, size] : leaves) {
+    // Mark every cell the leaf box overlaps; shrink by a hair so boxes on a cell boundary stay inside.
+    const double shrink = 1e-9 * cell_;
+    long from[3], to[3];
+    for (int a = 0; a < 3; ++a) {
+      from[a] = static_cast<long>(std::floor((corner[a] + shrink - origin_[a]) * inverse_cell_));
+      to[a] = static_cast<long>(std::floor((corner[a] + size - shrink - origin_[a]) * inverse_cell_));
+      from[a] = std::clamp(from[a], 0L, dims[a] - 1);
+      to[a] = std::clamp(to[a], 0L, dims[a] - 1);
+    }
+    for (long z = from[2]; z <= to[2]; ++z)
+      for (long y = from[1]; y <= to[1]; ++y)
+        for (long x = from[0]; x <= to[0]; ++x) grid[(z * ny_ + y) * nx_ + x] = 0.0;
+  }
+
+  // Separable exact squared EDT along x, y, z (in cell units).
+  const long longest = std::max({nx_, ny_, nz_});
+  std::vector<double> line(longest), result(longest), breaks(longest + 1);
+  std::vector<long> hull(longest);
+  auto pass = [&](long n, long stride, long count_a, long stride_a, long count_b, long stride_b) {
+    for (long a = 0; a < count_a; ++a)
+      for (long b = 0; b < count_b; ++b) {
+        double* base = grid.data() + a * stride_a + b * stride_b;
+        for (long i = 0; i < n; ++i) line[i] = base[i * stride];
+        squared_distance_1d(line.data(), n, result.data(), hull.data(), breaks.data());
+        for (long i = 0; i < n; ++i) base[i * stride] = result[i];
+      }
+  };
+  pass(nx_, 1, nz_, nx_ * ny_, ny_, nx_);
+  pass(ny_, nx_, nz_, nx_ * ny_, nx_, 1);
+  pass(nz_, nx_ * ny_, ny_, nx_, nx_, 1);
+
+  distance_.resize(total);
+  for (std::size_t i = 0; i < total; ++i) {
+    // Round down so the stored float never exceeds the true distance.
+    const double d = std::sqrt(grid[i]) * cell_;
+    float stored = static_cast<float>(d);
+    if (static_cast<double>(stored) > d) stored = std::nextafter(stored, 0.0f);
+    distance_[i] = stored;
+  }
+}
+
+const DistanceField* Scene::Impl::distance_field() const {
+  std::call_once(field_once_, [this] {
+    if (!leaves.empty())
+      field_ = std::make_unique<DistanceField>(leaves, settings.resolution_m, settings.distance_field_margin_m,
+                                               settings.distance_field_max_cells);
+  });
+  return field_.get();
+}
+
+Scene::Scene(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Scene::~Scene() = default;
+
+const PointMatrix& Scene::points() const { return impl_->points; }
+const SceneSettings& Scene::settings() const { return impl_->settings; }
+const std::shared_ptr<const fcl::OcTree<double>>& Scene::octree() const { return impl_->octree; }
+std::size_t Scene::occupied_leaf_count() const { return impl_->leaves.size(); }
+
+std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings settings) {
+  auto impl = std::make_unique<Impl>();
+  const double resolution = settings.resolution_m;
+  if (settings.table_plane) {
+    const Eigen::Vector4d& plane = *settings.table_plane;
+    const double norm = plane.head<3>().norm();
+    if (!plane.allFinite() || !(norm > 1e-9)) {
+      std::ostringstream msg;
+      msg << "table_plane: expected (nx, ny, nz, d) with a finite non-zero normal, got (" << plane.transpose()
+          << ")";
+      throw InvalidInput(msg.str());
+    }
+    settings.table_plane = plane / norm;  // Same half-space, unit normal.
+    const Eigen::Vector4d unit = *settings.table_plane;
+    // Solid where n.x + d <= 0, i.e. FCL's n.x <= -d.
+    impl->table = std::make_shared<fcl::Halfspace<double>>(unit.head<3>(), -unit[3]);
+  }
+  if (points.rows() > 0) {
+    auto tree = std::make_shared<octomap::OcTree>(resolution);
+    for (Eigen::Index i = 0; i < points.rows(); ++i) {
+      octomap::OcTreeKey key;
+      if (!tree->coordToKeyChecked(points(i, 0), points(i, 1), points(i, 2), key)) {
+        std::ostringstream msg;
+        msg << "points: row " << i << " (" << points.row(i) << ") is outside the octree's range at resolution "
+            << resolution << " m";
+        throw InvalidInput(msg.str());
+      }
+      // One voxel per point (no ray casting): the scene is what the cloud touches.
+      tree->updateNode(key, true, true);
+    }
+    tree->updateInnerOccupancy();
+    const unsigned depth = tree->getTreeDepth();
+    for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
+      if (!tree->isNodeOccupied(*it)) continue;
+      const double size = it.getSize();
+      const unsigned leaf_depth = it.getDepth();
+      const octomap::OcTreeKey& key = it.getKey();
+      Eigen::Vector3d centre(tree->keyToCoord(key[0], leaf_depth), tree->keyToCoord(key[1], leaf_depth),
+                             tree->keyToCoord(key[2], leaf_depth));
+      (void)depth;
+      impl->leaves.emplace_back(centre - Eigen::Vector3d::Constant(0.5 * size), size);
+    }
+    impl->octomap_tree = tree;
+    impl->octree = std::make_shared<fcl::OcTree<double>>(std::shared_ptr<const octomap::OcTree>(tree));
+  }
+  impl->points = std::move(points);
+  impl->settings = settings;
+  return std::shared_ptr<const Scene>(new Scene(std::move(impl)));
+}
+
+std::shared_ptr<const Scene> Scene::from_points(const PointMatrix& points, const SceneSettings& settings) {
+  if (!std::isfinite(settings.resolution_m) || !(settings.resolution_m > 0.0)) {
+    std::ostringstream msg;
+    msg << "resolution_m: must be a finite positive length, got " << settings.resolution_m;
+    throw InvalidInput(msg.str());
+  }
+  if (!std::isfinite(settings.distance_field_margin_m) || settings.distance_field_margin_m < 0.0)
+    throw InvalidInput("distance_field_margin_m: must be finite and >= 0, got " +
+                       std::to_string(settings.distance_field_margin_m));
+  for (Eigen::Index i = 0; i < points.rows(); ++i)
+    for (int a = 0; a < 3; ++a)
+      if (!std::isfinite(points(i, a))) {
+        std::ostringstream msg;
+        msg << "points: row " << i << " column " << a << " is " << points(i, a) << "; NaN and inf are not allowed";
+        throw InvalidInput(msg.str());
+      }
+  if (points.rows() == 0 && !settings.table_plane)
+    throw InvalidInput("points: the cloud is empty and no table_plane is given (empty scene)");
+  return build(points, settings);
+}
+
+std::shared_ptr<const Scene> Scene::without_ball(const Eigen::Vector3d& center, double radius_m) const {
+  if (!center.allFinite()) {
+    std::ostringstream msg;
+    msg << "center: must be finite, got (" << center.transpose() << ")";
+    throw InvalidInput(msg.str());
+  }
+  if (!std::isfinite(radius_m) || radius_m < 0.0) {
+    std::ostringstream msg;
+    msg << "radius_m: must be finite and >= 0, got " << radius_m;
+    throw InvalidInput(msg.str());
+  }
+  const PointMatrix& all = impl_->points;
+  const double radius_squared = radius_m * radius_m;
+  PointMatrix kept(all.rows(), 3);
+  Eigen::Index count = 0;
+  for (Eigen::Index i = 0; i < all.rows(); ++i)
+    if ((all.row(i).transpose() - center).squaredNorm() > radius_squared) kept.row(count++) = all.row(i);
+  kept.conservativeResize(count, 3);
+  // May leave an empty cloud (everything was in the ball): that is a valid, empty scene here.
+  return build(std::move(kept), impl_->settings);
+}
+
+const Scene::Impl& Scene::impl() const { return *impl_; }
+
+}  // namespace mofeas::collision
