@@ -8,6 +8,7 @@ namespace py = pybind11;
 
 namespace mofeas::bindings {
 void bind_robot(py::module_& m);
+void bind_collision(py::module_& m);
 }
 
 PYBIND11_MODULE(_core, m) {
@@ -16,4 +17,5 @@ PYBIND11_MODULE(_core, m) {
   py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
   py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
   mofeas::bindings::bind_robot(m);
+  mofeas::bindings::bind_collision(m);
 }

@@ -5,18 +5,22 @@ The C++ core lives in the private extension ``mofeas._core``; this package re-ex
 """
 
 from mofeas._core import FileFormatError, IkResult, IkSettings, InvalidInputError, MofeasError, RobotModel
+from mofeas.collision import CollisionChecker, RobotGeometry, Scene
 from mofeas.robot import HOME, asset_dir, load_panda
 
 __version__ = "0.1.0"
 
 __all__ = [
     "HOME",
+    "CollisionChecker",
     "FileFormatError",
     "IkResult",
     "IkSettings",
     "InvalidInputError",
     "MofeasError",
+    "RobotGeometry",
     "RobotModel",
+    "Scene",
     "asset_dir",
     "load_panda",
     "__version__",

@@ -35,6 +35,17 @@ struct CollisionChecker::Impl {
     world = &scene->impl();
     // Build (or fetch) the shared distance field now, not inside the first timed query.
     field = (settings.early_out && world->octree) ? world->distance_field() : nullptr;
+    // Exact verdicts of the links that never move, once per scene (FCL, the same test as below).
+    static_table.assign(robot->links.size(), 0);
+    static_scene.assign(robot->links.size(), 0);
+    std::vector<Eigen::Isometry3d> home_poses;
+    kinematics.link_poses_unchecked(geometry->model().home().data(), 0.0, home_poses);
+    for (size_t l = 0; l < robot->links.size(); ++l) {
+      if (!robot->links[l].is_static) continue;
+      link_world[l] = home_poses[robot->links[l].link_index];
+      if (world->table) static_table[l] = link_vs(l, world->table.get()) ? 1 : 0;
+      if (world->octree) static_scene[l] = link_vs(l, world->octree.get()) ? 1 : 0;
+    }
   }
 
   // Places every link (or only `active` ones) and their sphere centres in the world.
@@ -116,8 +127,10 @@ struct CollisionChecker::Impl {
     // Cheap exact tests first: the half-space.
     if (has_table)
       for (size_t l = 0; l < robot->links.size(); ++l) {
-        if (!active[l] || !may_touch_table(l)) continue;
-        if (link_vs(l, world->table.get())) {
+        if (!active[l]) continue;
+        const bool use_static = robot->links[l].is_static && !offset_mode && settings.early_out;
+        if (use_static ? !static_table[l] : (!may_touch_table(l) || !link_vs(l, world->table.get()))) continue;
+        {
           if (!all) return true;
           hit = true;
           all->push_back({robot->links[l].name, "table"});
@@ -134,8 +147,10 @@ struct CollisionChecker::Impl {
       }
     if (has_octree)
       for (size_t l = 0; l < robot->links.size(); ++l) {
-        if (!active[l] || !may_touch_scene(l)) continue;
-        if (link_vs(l, world->octree.get())) {
+        if (!active[l]) continue;
+        const bool use_static = robot->links[l].is_static && !offset_mode && settings.early_out;
+        if (use_static ? !static_scene[l] : (!may_touch_scene(l) || !link_vs(l, world->octree.get()))) continue;
+        {
           if (!all) return true;
           hit = true;
           all->push_back({robot->links[l].name, "scene"});
@@ -179,10 +194,14 @@ struct CollisionChecker::Impl {
     const Eigen::Isometry3d offset = tcp_pose * poses[model.tip_index()].inverse();
     active.assign(robot->links.size(), 0);
     for (int l : robot->gripper) active[l] = 1;
+    offset_mode = true;
     place(poses, &offset);
   }
 
-  void activate_all() { active.assign(robot->links.size(), 1); }
+  void activate_all() {
+    active.assign(robot->links.size(), 1);
+    offset_mode = false;
+  }
 
   std::shared_ptr<const RobotGeometry> geometry;
   const RobotGeometry::Impl* robot;
@@ -195,6 +214,8 @@ struct CollisionChecker::Impl {
   std::vector<Eigen::Vector3d> centres, bound_centres;
   std::vector<int> sphere_begin;
   std::vector<char> active;
+  std::vector<char> static_table, static_scene;  ///< Cached verdicts of static links, per scene.
+  bool offset_mode = false;                      ///< Gripper query: links placed relative to a TCP pose.
   fcl::CollisionRequest<double> request;
   fcl::CollisionResult<double> result;
   std::uint64_t exact = 0;
@@ -217,6 +238,13 @@ const Scene& CollisionChecker::scene() const { return *impl_->scene; }
 const robot::RobotModel& CollisionChecker::model() const { return impl_->geometry->model(); }
 std::uint64_t CollisionChecker::exact_tests() const { return impl_->exact; }
 const CheckerSettings& CollisionChecker::settings() const { return impl_->settings; }
+
+void CollisionChecker::validate(const Eigen::VectorXd& q, double opening_m) const {
+  impl_->check_q(q);
+  impl_->check_opening(opening_m);
+}
+
+void CollisionChecker::validate_opening(double opening_m) const { impl_->check_opening(opening_m); }
 
 bool CollisionChecker::is_valid_unchecked(const double* q, double opening_m) {
   Impl& d = *impl_;

@@ -100,6 +100,9 @@ struct LinkGeometry {
   std::vector<LinkShape> shapes;
   std::vector<Sphere> spheres;  ///< Cover in the link frame.
   Sphere bound;                 ///< One sphere containing all of `spheres`.
+  /// The link's pose depends on neither q nor the opening (the base and links fixed to it): its
+  /// verdicts against a scene are computed once per scene, exactly, and reused.
+  bool is_static = false;
 };
 
 struct RobotGeometry::Impl {

@@ -231,6 +231,9 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
     LinkGeometry geometry;
     geometry.link_index = static_cast<int>(li);
     geometry.name = link.name;
+    geometry.is_static = true;
+    for (int at = static_cast<int>(li); at >= 0; at = links[at].parent)
+      if (links[at].joint_type != robot::JointType::kFixed) geometry.is_static = false;
     std::vector<Triangle> cover_triangles;
     std::vector<Sphere> exact_spheres;
     for (const CollisionShape& shape : link.collisions) {

@@ -79,6 +79,11 @@ class CollisionChecker {
   bool gripper_in_collision(const Eigen::Isometry3d& tcp_pose, double opening_m);
   std::vector<Contact> gripper_contacts(const Eigen::Isometry3d& tcp_pose, double opening_m);
 
+  /// Throws mofeas::InvalidInput naming the value if q (size, finite, limits) or the opening
+  /// (finite, within [0, model().max_opening()]) is not acceptable; what is_valid checks first.
+  void validate(const Eigen::VectorXd& q, double opening_m) const;
+  void validate_opening(double opening_m) const;
+
   /// Number of exact (FCL narrow-phase) tests run so far; for benchmarks.
   std::uint64_t exact_tests() const;
   const CheckerSettings& settings() const;
