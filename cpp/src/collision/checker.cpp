@@ -74,6 +74,32 @@ struct CollisionChecker::Impl {
     return false;
   }
 
+  // Exact link vs table without FCL's BVH traversal (whose half-space bounding volume prunes nothing):
+  // meshes by the vertex predicate FCL's halfspaceTriangleIntersect applies to every triangle, boxes
+  // and other primitives by FCL's own primitive test.
+  bool link_vs_table(size_t l) {
+    const fcl::Halfspace<double>& table = *world->table;
+    for (const LinkShape& shape : robot->links[l].shapes) {
+      if (shape.kind == LinkShape::Kind::kMesh) {
+        ++exact;
+        const Eigen::Isometry3d& pose = link_world[l];
+        // n.(R v + t) - d <= 0  <=>  (R^T n).v <= d - n.t
+        const Eigen::Vector3d local_normal = pose.linear().transpose() * table.n;
+        const double limit = table.d - table.n.dot(pose.translation());
+        for (const Eigen::Vector3d& v : shape.link_vertices)
+          if (local_normal.dot(v) <= limit) return true;
+      } else if (shape.kind == LinkShape::Kind::kBox) {
+        ++exact;
+        if (fcl::detail::boxHalfspaceIntersect(static_cast<const fcl::Box<double>&>(*shape.geometry),
+                                               link_world[l] * shape.origin, table, Eigen::Isometry3d::Identity()))
+          return true;
+      } else if (collide(shape.geometry.get(), link_world[l] * shape.origin, &table, Eigen::Isometry3d::Identity())) {
+        return true;
+      }
+    }
+    return false;
+  }
+
   bool pair_exact(size_t a, size_t b) {
     for (const LinkShape& sa : robot->links[a].shapes)
       for (const LinkShape& sb : robot->links[b].shapes)
@@ -129,7 +155,10 @@ struct CollisionChecker::Impl {
       for (size_t l = 0; l < robot->links.size(); ++l) {
         if (!active[l]) continue;
         const bool use_static = robot->links[l].is_static && !offset_mode && settings.early_out;
-        if (use_static ? !static_table[l] : (!may_touch_table(l) || !link_vs(l, world->table.get()))) continue;
+        const bool touches = use_static ? static_table[l]
+                                        : settings.early_out ? (may_touch_table(l) && link_vs_table(l))
+                                                             : link_vs(l, world->table.get());
+        if (!touches) continue;
         {
           if (!all) return true;
           hit = true;

@@ -91,6 +91,11 @@ struct Scene::Impl {
 struct LinkShape {
   std::shared_ptr<fcl::CollisionGeometry<double>> geometry;
   Eigen::Isometry3d origin = Eigen::Isometry3d::Identity();
+  /// Meshes: the distinct vertices, in the link frame. FCL's mesh-vs-half-space verdict is "some
+  /// triangle has a vertex with n.x - d <= 0" (halfspaceTriangleIntersect), i.e. the same test over
+  /// these vertices, which the early-out path evaluates without FCL's BVH traversal.
+  std::vector<Eigen::Vector3d> link_vertices;
+  enum class Kind { kMesh, kBox, kOther } kind = Kind::kOther;
 };
 
 /// All collision geometry of one link.

@@ -260,11 +260,23 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
           bvh->endModel();
           bvh->computeLocalAABB();
           fcl_shape.geometry = bvh;
+          fcl_shape.kind = LinkShape::Kind::kMesh;
+          {
+            std::vector<Eigen::Vector3d> unique;
+            for (const auto& tri : triangles) unique.insert(unique.end(), tri.begin(), tri.end());
+            auto less = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+              return std::lexicographical_compare(a.data(), a.data() + 3, b.data(), b.data() + 3);
+            };
+            std::sort(unique.begin(), unique.end(), less);
+            unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
+            fcl_shape.link_vertices = std::move(unique);
+          }
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
         case CollisionShape::Type::kBox: {
           fcl_shape.geometry = std::make_shared<fcl::Box<double>>(shape.box_size);
+          fcl_shape.kind = LinkShape::Kind::kBox;
           const auto triangles = box_triangles(shape.box_size, shape.origin);
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
