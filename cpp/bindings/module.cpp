@@ -13,9 +13,11 @@ void bind_collision(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "mofeas C++ core (private; import mofeas instead)";
+  // pybind11 tries translators newest first: register the base class first so that the derived
+  // FileError / InvalidInput translators win over mofeas::Error's.
+  py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
   py::register_exception<mofeas::FileError>(m, "FileFormatError", PyExc_ValueError);
   py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
-  py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
   mofeas::bindings::bind_robot(m);
   mofeas::bindings::bind_collision(m);
 }

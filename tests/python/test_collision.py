@@ -1,0 +1,325 @@
+# SPDX-License-Identifier: Apache-2.0
+"""mofeas collision verdicts against an independent mesh checker, and bad-input handling.
+
+The reference shares nothing with mofeas' C++ core: the URDF and SRDF are parsed here with
+ElementTree, link poses come from pinocchio, meshes are read by trimesh, the cloud is voxelised with
+numpy, and collisions are decided by python-fcl (its own FCL build) between the same STL meshes, the
+finger boxes, one box per occupied voxel, and the table half-space.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+import mofeas
+from mofeas.collision import tabletop_cloud
+
+fcl = pytest.importorskip("fcl")
+pin = pytest.importorskip("pinocchio")
+trimesh = pytest.importorskip("trimesh")
+
+RESOLUTION = 0.01
+
+
+def _origin(element) -> np.ndarray:
+    pose = np.eye(4)
+    if element is None:
+        return pose
+    xyz = [float(v) for v in element.get("xyz", "0 0 0").split()]
+    roll, pitch, yaw = (float(v) for v in element.get("rpy", "0 0 0").split())
+    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    pose[:3, :3] = np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+    pose[:3, 3] = xyz
+    return pose
+
+
+def _fcl_transform(pose: np.ndarray):
+    return fcl.Transform(pose[:3, :3], pose[:3, 3])
+
+
+class ReferenceChecker:
+    """python-fcl + pinocchio + trimesh checker for the shipped Panda, built from the files alone."""
+
+    def __init__(self, description: pathlib.Path):
+        urdf_path = description / "urdf" / "panda.urdf"
+        root = ET.parse(urdf_path).getroot()
+        self.shapes = {}  # link -> list of (fcl geometry, origin 4x4, trimesh in link frame)
+        for link in root.findall("link"):
+            items = []
+            for collision in link.findall("collision"):
+                origin = _origin(collision.find("origin"))
+                geometry = collision.find("geometry")
+                mesh, box = geometry.find("mesh"), geometry.find("box")
+                if mesh is not None:
+                    relative = mesh.get("filename").split("package://panda_description/")[-1]
+                    tm = trimesh.load(description / relative, force="mesh")
+                    model = fcl.BVHModel()
+                    model.beginModel(len(tm.vertices), len(tm.faces))
+                    model.addSubModel(np.asarray(tm.vertices, float), np.asarray(tm.faces, np.int32))
+                    model.endModel()
+                    items.append((model, origin, tm))
+                elif box is not None:
+                    size = [float(v) for v in box.get("size").split()]
+                    items.append((fcl.Box(*size), origin, trimesh.creation.box(extents=size)))
+            if items:
+                self.shapes[link.get("name")] = items
+        srdf = ET.parse(description / "srdf" / "panda.srdf").getroot()
+        allowed = {frozenset((d.get("link1"), d.get("link2"))) for d in srdf.findall("disable_collisions")}
+        names = sorted(self.shapes)
+        self.pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :] if frozenset((a, b)) not in allowed]
+        self.model = pin.buildModelFromUrdf(str(urdf_path))
+        self.data = self.model.createData()
+        self.frames = {name: self.model.getFrameId(name) for name in self.shapes}
+        self.objects = {name: [fcl.CollisionObject(g, fcl.Transform()) for g, _, _ in items] for name, items in self.shapes.items()}
+        self.robot_manager = fcl.DynamicAABBTreeCollisionManager()
+        self.robot_manager.registerObjects([o for objs in self.objects.values() for o in objs])
+        self.robot_manager.setup()
+
+    def set_scene(self, points: np.ndarray, table_plane):
+        voxels = np.unique(np.floor(points * (1.0 / RESOLUTION)).astype(np.int64), axis=0)
+        self.voxel_centres = (voxels + 0.5) * RESOLUTION
+        self.points = points
+        box = fcl.Box(RESOLUTION, RESOLUTION, RESOLUTION)
+        self.scene_objects = [fcl.CollisionObject(box, fcl.Transform(c)) for c in self.voxel_centres]
+        self.scene_manager = fcl.DynamicAABBTreeCollisionManager()
+        self.scene_manager.registerObjects(self.scene_objects)
+        self.scene_manager.setup()
+        self.table = None
+        if table_plane is not None:
+            n, d = np.asarray(table_plane[:3], float), float(table_plane[3])
+            self.table = fcl.CollisionObject(fcl.Halfspace(n, -d), fcl.Transform())  # n.x + d <= 0 solid
+
+    def place(self, q: np.ndarray, opening: float):
+        config = np.concatenate([q, [opening / 2, opening / 2]])
+        pin.forwardKinematics(self.model, self.data, config)
+        pin.updateFramePlacements(self.model, self.data)
+        self.poses = {}
+        for name, items in self.shapes.items():
+            link_pose = self.data.oMf[self.frames[name]].homogeneous
+            self.poses[name] = link_pose
+            for obj, (_, origin, _) in zip(self.objects[name], items):
+                obj.setTransform(_fcl_transform(link_pose @ origin))
+        self.robot_manager.update()
+
+    def is_valid(self, q: np.ndarray, opening: float) -> bool:
+        self.place(q, opening)
+        request = fcl.CollisionRequest(num_max_contacts=1)
+        data = fcl.CollisionData(request, fcl.CollisionResult())
+        self.scene_manager.collide(self.robot_manager, data, fcl.defaultCollisionCallback)
+        if data.result.is_collision:
+            return False
+        if self.table is not None:
+            for objs in self.objects.values():
+                for obj in objs:
+                    if fcl.collide(obj, self.table, request, fcl.CollisionResult()):
+                        return False
+        for a, b in self.pairs:
+            for oa in self.objects[a]:
+                for ob in self.objects[b]:
+                    if fcl.collide(oa, ob, request, fcl.CollisionResult()):
+                        return False
+        return True
+
+    def distance_to_points(self, q: np.ndarray, opening: float) -> float:
+        """Smallest distance from the robot's surface to a cloud point (trimesh, exact for triangles)."""
+        self.place(q, opening)
+        best = np.inf
+        for name, items in self.shapes.items():
+            for _, origin, tm in items:
+                mesh = tm.copy()
+                mesh.apply_transform(self.poses[name] @ origin)
+                lo, hi = mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03
+                near = self.points[np.all((self.points >= lo) & (self.points <= hi), axis=1)]
+                if len(near):
+                    _, distance, _ = trimesh.proximity.closest_point(mesh, near)
+                    best = min(best, float(distance.min()))
+        return best
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return mofeas.load_panda()
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return ReferenceChecker(mofeas.asset_dir())
+
+
+def test_verdicts_agree_with_independent_python_fcl(panda, reference):
+    points, table_plane = tabletop_cloud(10000, seed=7)
+    scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=table_plane)
+    reference.set_scene(points, table_plane)
+    assert scene.occupied_leaf_count == len(reference.voxel_centres)
+    checker = mofeas.CollisionChecker(panda, scene)
+    rng = np.random.default_rng(2026)
+    n = 2000
+    lower, upper = np.asarray(panda.lower_limits), np.asarray(panda.upper_limits)
+    configs = rng.uniform(lower, upper, (n, 7))
+    openings = rng.uniform(0.0, panda.max_opening, n)
+    ours = np.array([checker.is_valid(q, o) for q, o in zip(configs, openings)])
+    theirs = np.array([reference.is_valid(q, o) for q, o in zip(configs, openings)])
+    disagree = np.flatnonzero(ours != theirs)
+    unexplained = []
+    for i in disagree:
+        distance = reference.distance_to_points(configs[i], openings[i])
+        # Octree quantisation: a voxel box reaches at most one voxel diagonal from its point.
+        if distance > math.sqrt(3) * RESOLUTION:
+            unexplained.append((int(i), distance))
+    agreement = 1.0 - len(disagree) / n
+    print(
+        f"\ncollision agreement with python-fcl: {n - len(disagree)}/{n} = {100 * agreement:.2f}% "
+        f"({int((~theirs).sum())} colliding in the reference, {int((~ours).sum())} in mofeas); "
+        f"{len(disagree)} disagreements, {len(unexplained)} not explained by quantisation"
+    )
+    assert 0.1 * n < (~theirs).sum() < 0.9 * n, "the mix must contain both verdicts"
+    assert agreement >= 0.995
+    assert not unexplained, unexplained
+
+
+def test_contacts_name_the_same_links_as_the_reference(panda, reference):
+    points, table_plane = tabletop_cloud(6000, seed=3)
+    scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=table_plane)
+    reference.set_scene(points, table_plane)
+    checker = mofeas.CollisionChecker(panda, scene)
+    rng = np.random.default_rng(5)
+    request = fcl.CollisionRequest(num_max_contacts=1)
+    compared = with_contacts = 0
+    for q in rng.uniform(panda.lower_limits, panda.upper_limits, (200, 7)):
+        ours = {(link, other) for link, other in checker.contacts(q, 0.04)}
+        reference.place(q, 0.04)
+        theirs = set()
+        for name, objs in reference.objects.items():
+            for obj in objs:
+                manager_data = fcl.CollisionData(request, fcl.CollisionResult())
+                reference.scene_manager.collide(obj, manager_data, fcl.defaultCollisionCallback)
+                if manager_data.result.is_collision:
+                    theirs.add((name, "scene"))
+                if fcl.collide(obj, reference.table, request, fcl.CollisionResult()):
+                    theirs.add((name, "table"))
+        for a, b in reference.pairs:
+            if any(fcl.collide(oa, ob, request, fcl.CollisionResult()) for oa in reference.objects[a] for ob in reference.objects[b]):
+                theirs.add((a, b))
+        ours = {tuple(sorted(c)) if c[1] not in ("scene", "table") else c for c in ours}
+        theirs = {tuple(sorted(c)) if c[1] not in ("scene", "table") else c for c in theirs}
+        if ours == theirs:
+            compared += 1
+        with_contacts += bool(theirs)
+    assert compared >= 198, compared
+    assert with_contacts > 20
+
+
+def test_early_out_and_batch_match_the_exact_path(panda):
+    points, table_plane = tabletop_cloud(20000, seed=11)
+    scene = mofeas.Scene.from_points(points, table_plane=table_plane)
+    fast = mofeas.CollisionChecker(panda, scene)
+    exact = mofeas.CollisionChecker(panda, scene, early_out=False)
+    configs = np.random.default_rng(1).uniform(panda.lower_limits, panda.upper_limits, (3000, 7))
+    batch = fast.is_valid_batch(configs, 0.02)
+    assert batch.dtype == np.bool_ and batch.shape == (3000,)
+    np.testing.assert_array_equal(batch, exact.is_valid_batch(configs, 0.02))
+    np.testing.assert_array_equal(batch[:50], [fast.is_valid(q, 0.02) for q in configs[:50]])
+    assert fast.exact_tests < exact.exact_tests / 4
+    assert fast.is_valid_batch(np.zeros((0, 7))).shape == (0,)
+
+
+def test_gripper_query_and_ball_removal(panda):
+    grid = np.stack(np.meshgrid(np.arange(0.3, 0.9, 0.01), np.arange(-0.3, 0.3, 0.01), [0.0]), -1).reshape(-1, 3)
+    scene = mofeas.Scene.from_points(grid)
+    checker = mofeas.CollisionChecker(panda, scene)
+    tcp = np.diag([1.0, -1.0, -1.0, 1.0])  # pointing down
+    tcp[:3, 3] = [0.6, 0.0, 0.005]
+    assert checker.gripper_in_collision(tcp, 0.08)
+    names = {link for link, _ in checker.gripper_contacts(tcp, 0.08)}
+    assert names <= {"panda_hand", "panda_leftfinger", "panda_rightfinger"} and names
+    carved = scene.without_ball([0.6, 0.0, 0.0], 0.1)
+    assert len(carved.points) == int((np.linalg.norm(grid - [0.6, 0.0, 0.0], axis=1) > 0.1).sum())
+    assert len(scene.points) == len(grid)
+    checker.set_scene(carved)
+    assert not checker.gripper_in_collision(tcp, 0.08)
+    tcp[:3, 3] = [0.6, 0.0, 0.3]
+    assert not mofeas.CollisionChecker(panda, scene).gripper_in_collision(tcp, 0.0)
+
+
+def test_bad_input_is_rejected(panda):
+    points, _ = tabletop_cloud(500, seed=1)
+    bad = points.copy()
+    bad[7, 2] = np.nan
+    with pytest.raises(ValueError, match="points"):
+        mofeas.Scene.from_points(bad)
+    bad[7, 2] = np.inf
+    with pytest.raises(ValueError, match="points"):
+        mofeas.Scene.from_points(bad)
+    with pytest.raises(ValueError, match="shape"):
+        mofeas.Scene.from_points(points[:, :2])
+    with pytest.raises(ValueError, match="shape"):
+        mofeas.Scene.from_points(points.ravel())
+    with pytest.raises(ValueError, match="dtype"):
+        mofeas.Scene.from_points(points.astype(np.complex128))
+    with pytest.raises(ValueError):
+        mofeas.Scene.from_points(points.astype(str))
+    with pytest.raises(mofeas.InvalidInputError, match="empty"):
+        mofeas.Scene.from_points(np.zeros((0, 3)))
+    assert mofeas.Scene.from_points(np.zeros((0, 3)), table_plane=[0, 0, 1, 0.01]).occupied_leaf_count == 0
+    with pytest.raises(mofeas.InvalidInputError, match="resolution"):
+        mofeas.Scene.from_points(points, resolution_m=-0.01)
+    with pytest.raises(ValueError, match="table_plane"):
+        mofeas.Scene.from_points(points, table_plane=[0, 0, 0, 1])
+    with pytest.raises(ValueError, match="table_plane"):
+        mofeas.Scene.from_points(points, table_plane=[0, 0, 1])
+
+    scene = mofeas.Scene.from_points(points)
+    with pytest.raises(ValueError, match="center"):
+        scene.without_ball([np.nan, 0, 0], 0.1)
+    with pytest.raises(mofeas.InvalidInputError, match="radius"):
+        scene.without_ball([0, 0, 0], -0.1)
+
+    checker = mofeas.CollisionChecker(panda, scene)
+    q = np.array(mofeas.HOME)
+    for broken in (np.r_[q[:3], np.nan, q[4:]], np.r_[np.inf, q[1:]]):
+        with pytest.raises(ValueError):
+            checker.is_valid(broken)
+        with pytest.raises(ValueError):
+            checker.contacts(broken)
+    with pytest.raises(ValueError, match="shape"):
+        checker.is_valid(q[:6])
+    out_of_limits = q.copy()
+    out_of_limits[3] = 0.3
+    with pytest.raises(mofeas.InvalidInputError, match="panda_joint4"):
+        checker.is_valid(out_of_limits)
+    batch = np.tile(q, (5, 1))
+    batch[3] = out_of_limits
+    with pytest.raises(mofeas.InvalidInputError, match=r"q\[3\]"):
+        checker.is_valid_batch(batch)
+    batch[3, 0] = np.nan
+    with pytest.raises(ValueError):
+        checker.is_valid_batch(batch)
+    with pytest.raises(ValueError, match="shape"):
+        checker.is_valid_batch(batch[:, :6])
+    with pytest.raises(ValueError, match="dtype"):
+        checker.is_valid_batch(batch.astype(object))
+    for opening in (-0.01, 0.2, np.nan):
+        with pytest.raises(mofeas.InvalidInputError, match="opening"):
+            checker.is_valid(q, opening)
+    pose = np.eye(4)
+    pose[0, 3] = np.nan
+    with pytest.raises(ValueError, match="tcp_pose"):
+        checker.gripper_in_collision(pose, 0.0)
+    with pytest.raises(ValueError, match="tcp_pose"):
+        checker.gripper_in_collision(np.eye(3), 0.0)
+    skewed = np.eye(4)
+    skewed[0, 0] = 2.0
+    with pytest.raises(mofeas.InvalidInputError, match="rotation"):
+        checker.gripper_in_collision(skewed, 0.0)
+    assert checker.is_valid(q)  # the checker still works after all of that
