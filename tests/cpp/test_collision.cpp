@@ -460,6 +460,35 @@ TEST(CollisionChecker, EarlyOutNeverChangesTheVerdict) {
               static_cast<unsigned long long>(exact.exact_tests()));
 }
 
+TEST(CollisionChecker, EarlyOutMatchesOnACarvedSceneSharingItsParentsField) {
+  const auto parent = Scene::from_points(tabletop_cloud(20000, 31));
+  const Eigen::Vector3d grasp_point = parent->points().row(15000).transpose();  // a point on an object
+  const auto carved = parent->without_ball(grasp_point, 0.03);
+  ASSERT_EQ(carved->impl().distance_field(), parent->impl().distance_field());
+  CheckerSettings exact_settings;
+  exact_settings.early_out = false;
+  CollisionChecker fast(geometry(), carved);
+  CollisionChecker exact(geometry(), carved, exact_settings);
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int hits = 0, n = 3000;
+  for (int i = 0; i < n; ++i) {
+    // Gripper poses around the carved point: random orientation, TCP up to ~15 cm from it.
+    Eigen::Isometry3d tcp = Eigen::Isometry3d::Identity();
+    tcp.linear() = Eigen::Quaterniond(unit(rng), unit(rng) - 0.5, unit(rng) - 0.5, unit(rng) - 0.5).normalized()
+                       .toRotationMatrix();
+    tcp.translation() = grasp_point + Eigen::Vector3d(0.2 * (unit(rng) - 0.5), 0.2 * (unit(rng) - 0.5), 0.12 * unit(rng));
+    const double opening = 0.08 * unit(rng);
+    const bool verdict = exact.gripper_in_collision(tcp, opening);
+    ASSERT_EQ(fast.gripper_in_collision(tcp, opening), verdict) << i;
+    hits += verdict;
+    const Eigen::VectorXd q = random_configuration(*panda(), rng);
+    ASSERT_EQ(fast.is_valid(q, opening), exact.is_valid(q, opening)) << i;
+  }
+  EXPECT_GT(hits, n / 10);
+  EXPECT_LT(hits, n * 9 / 10);
+}
+
 TEST(CollisionChecker, EarlyOutMatchesNearTheSurface) {
   // Configurations near contact are where a wrong early-out would show: perturb colliding/free
   // boundary configurations by small steps and compare verdicts.

@@ -80,11 +80,15 @@ struct Scene::Impl {
   std::vector<std::pair<Eigen::Vector3d, double>> leaves;
 
   /// Built on first use (thread-safe): scenes that are only ever checked exactly never pay for it.
-  const DistanceField* distance_field() const;
+  /// A scene made by without_ball() inherits its parent's field instead: removing points only makes
+  /// true distances larger, so the parent's lower bound stays a valid (slightly looser) one.
+  const DistanceField* distance_field() const { return shared_distance_field().get(); }
+  std::shared_ptr<const DistanceField> shared_distance_field() const;
+  std::shared_ptr<const DistanceField> inherited_field;
 
  private:
   mutable std::once_flag field_once_;
-  mutable std::unique_ptr<DistanceField> field_;
+  mutable std::shared_ptr<const DistanceField> field_;
 };
 
 /// One FCL primitive or mesh of a link, with its pose in the link frame.

@@ -128,13 +128,15 @@ DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double
   }
 }
 
-const DistanceField* Scene::Impl::distance_field() const {
+std::shared_ptr<const DistanceField> Scene::Impl::shared_distance_field() const {
   std::call_once(field_once_, [this] {
-    if (!leaves.empty())
-      field_ = std::make_unique<DistanceField>(leaves, settings.resolution_m, settings.distance_field_margin_m,
-                                               settings.distance_field_max_cells);
+    if (leaves.empty()) return;
+    if (inherited_field) field_ = inherited_field;
+    else
+      field_ = std::make_shared<const DistanceField>(leaves, settings.resolution_m, settings.distance_field_margin_m,
+                                                     settings.distance_field_max_cells);
   });
-  return field_.get();
+  return field_;
 }
 
 Scene::Scene(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -145,8 +147,10 @@ const SceneSettings& Scene::settings() const { return impl_->settings; }
 const std::shared_ptr<const fcl::OcTree<double>>& Scene::octree() const { return impl_->octree; }
 std::size_t Scene::occupied_leaf_count() const { return impl_->leaves.size(); }
 
-std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings settings) {
+std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings settings,
+                                          std::shared_ptr<const DistanceField> inherited_field) {
   auto impl = std::make_unique<Impl>();
+  impl->inherited_field = std::move(inherited_field);
   const double resolution = settings.resolution_m;
   if (settings.table_plane) {
     const Eigen::Vector4d& plane = *settings.table_plane;
@@ -235,7 +239,9 @@ std::shared_ptr<const Scene> Scene::without_ball(const Eigen::Vector3d& center, 
     if ((all.row(i).transpose() - center).squaredNorm() > radius_squared) kept.row(count++) = all.row(i);
   kept.conservativeResize(count, 3);
   // May leave an empty cloud (everything was in the ball): that is a valid, empty scene here.
-  return build(std::move(kept), impl_->settings);
+  // The parent's distance field is a valid lower bound for the carved scene: share it rather than
+  // rebuilding one per grasp (the labeller carves a ball per grasp).
+  return build(std::move(kept), impl_->settings, count < all.rows() ? impl_->shared_distance_field() : nullptr);
 }
 
 const Scene::Impl& Scene::impl() const { return *impl_; }

@@ -13,6 +13,8 @@ class OcTree;
 
 namespace mofeas::collision {
 
+class DistanceField;  // Private: the checker's conservative early-out structure.
+
 using PointMatrix = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 
 /// How a scene cloud becomes an obstacle.
@@ -37,7 +39,8 @@ class Scene {
   static std::shared_ptr<const Scene> from_points(const PointMatrix& points, const SceneSettings& settings = {});
 
   /// The same scene with every point within `radius_m` of `center` removed (the labeller's epsilon-ball
-  /// around the grasp point). The original is unchanged.
+  /// around the grasp point). The original is unchanged. Cheap (no distance-field rebuild: the new scene
+  /// shares this one's conservative field, still a valid bound after removing points).
   std::shared_ptr<const Scene> without_ball(const Eigen::Vector3d& center, double radius_m) const;
 
   const PointMatrix& points() const;
@@ -53,7 +56,8 @@ class Scene {
 
  private:
   explicit Scene(std::unique_ptr<Impl> impl);
-  static std::shared_ptr<const Scene> build(PointMatrix points, SceneSettings settings);
+  static std::shared_ptr<const Scene> build(PointMatrix points, SceneSettings settings,
+                                            std::shared_ptr<const DistanceField> inherited_field = nullptr);
   std::unique_ptr<Impl> impl_;
 };
 
