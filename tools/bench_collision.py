@@ -13,7 +13,7 @@ All three run on the same random in-limit configurations in the same process; th
 (fraction colliding) and the agreement with pybullet are printed too. This is a measurement, not a test.
 
 Usage: ``python tools/bench_collision.py [--configs 1000] [--repeat 40]``; ``run(report)`` appends its
-rows (dicts) to ``report`` for ``tools/bench_core.py``.
+rows (dicts) to ``report``; ``tools/bench_core.py`` calls ``main([])``.
 """
 
 from __future__ import annotations
@@ -171,12 +171,12 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
     return rows
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", type=int, default=1000, help="configurations shared by all checkers")
     parser.add_argument("--repeat", type=int, default=40, help="repetitions of them for the early-out timing")
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     run(None, args.configs, args.repeat, args.seed)
     return 0
 
