@@ -27,13 +27,15 @@ if [ ! -x .venv/bin/python ]; then
   "$py" -m venv .venv
 fi
 pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
+# This machine's pip config lists extra local indexes that do not all exist; drop those warnings only.
+quiet() { "$@" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2); }
 
 # Python dependencies: reinstalled only when pyproject.toml changes.
 dep_hash=$(sha256sum pyproject.toml | cut -c1-16)
 if [ "$(cat .venv/.mofeas-deps 2>/dev/null)" != "$dep_hash" ]; then
   echo "[setup] installing Python dependencies (torch==2.13.0 CPU, open3d, test references)"
-  "${pip[@]}" install "torch==2.13.0" "scikit-build-core>=0.10" "pybind11>=2.12" numpy
-  "${pip[@]}" install $(.venv/bin/python tools/deps.py --extras test,ray)
+  quiet "${pip[@]}" install "torch==2.13.0" "scikit-build-core>=0.10" "pybind11>=2.12" numpy
+  quiet "${pip[@]}" install $(.venv/bin/python tools/deps.py --extras test,ray)
   echo "$dep_hash" > .venv/.mofeas-deps
 fi
 
@@ -43,7 +45,7 @@ src_hash=$( (git ls-files -co --exclude-standard -- CMakeLists.txt cmake cpp pyt
             || find CMakeLists.txt cmake cpp python pyproject.toml -type f) | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -c1-16)
 if [ "$(cat .venv/.mofeas-build 2>/dev/null)" != "$src_hash" ] || ! .venv/bin/python -c "import mofeas._core" 2>/dev/null; then
   echo "[setup] building and installing mofeas (incremental, build/wheel)"
-  "${pip[@]}" install --no-build-isolation --no-deps .
+  quiet "${pip[@]}" install --no-build-isolation --no-deps .
   echo "$src_hash" > .venv/.mofeas-build
 fi
 echo "[setup] ready: $(.venv/bin/python -c 'import mofeas; print("mofeas", mofeas.__version__)')"

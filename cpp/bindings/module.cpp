@@ -12,8 +12,9 @@ void bind_robot(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "mofeas C++ core (private; import mofeas instead)";
+  // pybind11 tries the most recently registered translator first: register the base class first.
+  py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
   py::register_exception<mofeas::FileError>(m, "FileFormatError", PyExc_ValueError);
   py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
-  py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
   mofeas::bindings::bind_robot(m);
 }
