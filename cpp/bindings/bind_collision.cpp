@@ -119,7 +119,7 @@ void bind_collision(py::module_& m) {
              settings.early_out = early_out;
              return std::make_unique<PyChecker>(geometry, scene, settings);
            }),
-           py::arg("robot"), py::arg("scene"), py::arg("self_collision") = true, py::arg("early_out") = true)
+           py::arg("robot_model"), py::arg("scene"), py::arg("self_collision") = true, py::arg("early_out") = true)
       .def(
           "is_valid",
           [](PyChecker& c, const py::handle& q_in, double opening_m) {

@@ -148,11 +148,6 @@ class ReferenceChecker:
 
 
 @pytest.fixture(scope="module")
-def panda():
-    return mofeas.load_panda()
-
-
-@pytest.fixture(scope="module")
 def reference():
     return ReferenceChecker(mofeas.asset_dir())
 

@@ -3,7 +3,9 @@
 // the optional early-out only skips FCL tests that conservative sphere covers prove cannot touch.
 #include "mofeas/collision/checker.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include "internal.hpp"
@@ -120,27 +122,68 @@ struct CollisionChecker::Impl {
     return false;
   }
 
-  bool may_touch_scene(size_t l) const {
-    if (!field) return true;
+  // Largest amount by which a cover sphere reaches into the scene's conservative bound (plus margin):
+  // > 0 means "may touch, run FCL"; <= 0 is a proof of no contact. Without a field: always "may touch".
+  double scene_overlap(size_t l) const {
+    if (!field) return std::numeric_limits<double>::infinity();
     const LinkGeometry& link = robot->links[l];
+    double worst = -std::numeric_limits<double>::infinity();
     for (size_t s = 0; s < link.spheres.size(); ++s)
-      if (field->lower_bound(centres[sphere_begin[l] + s]) <= link.spheres[s].radius + settings.early_out_margin_m)
-        return true;
-    return false;
+      worst = std::max(worst, link.spheres[s].radius + settings.early_out_margin_m -
+                                  field->lower_bound(centres[sphere_begin[l] + s]));
+    return worst;
   }
+  bool may_touch_scene(size_t l) const { return scene_overlap(l) >= 0; }
 
-  bool may_touch_pair(size_t a, size_t b) const {
-    if (!settings.early_out) return true;
+  // The same for a pair of links' covers.
+  double pair_overlap(size_t a, size_t b) const {
+    if (!settings.early_out) return std::numeric_limits<double>::infinity();
     const LinkGeometry& la = robot->links[a];
     const LinkGeometry& lb = robot->links[b];
     const double margin = settings.early_out_margin_m;
     const double reach = la.bound.radius + lb.bound.radius + margin;
-    if ((bound_centres[a] - bound_centres[b]).squaredNorm() > reach * reach) return false;
+    double worst = -std::numeric_limits<double>::infinity();
+    if ((bound_centres[a] - bound_centres[b]).squaredNorm() > reach * reach) return worst;
     for (size_t i = 0; i < la.spheres.size(); ++i)
       for (size_t j = 0; j < lb.spheres.size(); ++j) {
         const double r = la.spheres[i].radius + lb.spheres[j].radius + margin;
-        if ((centres[sphere_begin[a] + i] - centres[sphere_begin[b] + j]).squaredNorm() <= r * r) return true;
+        const double d2 = (centres[sphere_begin[a] + i] - centres[sphere_begin[b] + j]).squaredNorm();
+        if (d2 <= r * r) worst = std::max(worst, r - std::sqrt(d2));
       }
+    return worst;
+  }
+  bool may_touch_pair(size_t a, size_t b) const { return pair_overlap(a, b) >= 0; }
+
+  // Early-out path, first contact only: run the FCL tests the covers could not rule out, deepest
+  // cover overlap first, so that a colliding configuration usually needs a single FCL call.
+  bool first_contact_ordered(bool self) {
+    candidates.clear();
+    if (self && settings.self_collision)
+      for (int p = 0; p < static_cast<int>(robot->self_pairs.size()); ++p) {
+        const auto [a, b] = robot->self_pairs[p];
+        const double overlap = pair_overlap(a, b);
+        if (overlap >= 0) candidates.push_back({overlap, p, true});
+      }
+    if (world->octree)
+      for (size_t l = 0; l < robot->links.size(); ++l) {
+        if (!active[l]) continue;
+        if (robot->links[l].is_static && !offset_mode) {
+          if (static_scene[l]) return true;
+          continue;
+        }
+        const double overlap = scene_overlap(l);
+        if (overlap >= 0) candidates.push_back({overlap, static_cast<int>(l), false});
+      }
+    std::sort(candidates.begin(), candidates.end(),
+              [](const Candidate& x, const Candidate& y) { return x.overlap > y.overlap; });
+    for (const Candidate& c : candidates) {
+      if (c.is_pair) {
+        const auto [a, b] = robot->self_pairs[c.index];
+        if (pair_exact(a, b)) return true;
+      } else if (link_vs(c.index, world->octree.get())) {
+        return true;
+      }
+    }
     return false;
   }
 
@@ -165,6 +208,7 @@ struct CollisionChecker::Impl {
           all->push_back({robot->links[l].name, "table"});
         }
       }
+    if (!all && settings.early_out) return first_contact_ordered(self);
     if (self && settings.self_collision)
       for (const auto& [a, b] : robot->self_pairs) {
         if (!may_touch_pair(a, b)) continue;
@@ -243,6 +287,12 @@ struct CollisionChecker::Impl {
   std::vector<Eigen::Vector3d> centres, bound_centres;
   std::vector<int> sphere_begin;
   std::vector<char> active;
+  struct Candidate {
+    double overlap;
+    int index;  ///< self_pairs index or link index
+    bool is_pair;
+  };
+  std::vector<Candidate> candidates;
   std::vector<char> static_table, static_scene;  ///< Cached verdicts of static links, per scene.
   bool offset_mode = false;                      ///< Gripper query: links placed relative to a TCP pose.
   fcl::CollisionRequest<double> request;
