@@ -47,14 +47,22 @@ struct Contact {
 struct CheckerSettings {
   bool self_collision = true;  ///< Check link pairs except the model's allowed pairs.
   /// Certify "free" early with conservative sphere covers (against a distance field of the octree, the
-  /// table plane and each other) and run the exact FCL test only where a cover comes within
-  /// `early_out_margin_m`. The verdict is the same as with the early-out off, only faster.
+  /// table plane and each other) and run the exact test only where a cover comes within
+  /// `early_out_margin_m`. The verdict is the same as with the early-out off, only faster (tests compare
+  /// them on thousands of configurations). On this path links fixed to the base are tested once per
+  /// scene, the table test evaluates FCL's own half-space predicates without its BVH traversal, and
+  /// the remaining FCL tests run deepest cover overlap first. Off: every link against FCL's octree and
+  /// half-space and every checked pair, on every query (the reference).
   bool early_out = true;
   /// Clearance a cover must keep to skip the exact test; absorbs FCL's GJK tolerance and rounding.
   double early_out_margin_m = 1e-4;
 };
 
 /// Collision queries of the robot against a Scene.
+///
+/// Contact means FCL reports an intersection: link meshes are triangle surfaces (a voxel wholly inside
+/// a link's hull, touching none of its triangles, is not a contact), primitives are solid, the scene is
+/// the set of occupied octree voxels (each a resolution-sized box) plus the table half-space.
 ///
 /// Not thread-safe (it keeps per-query FCL objects): use one checker per thread. The RobotGeometry and
 /// Scene it points to are shared read-only. Methods without `_unchecked` validate their input
@@ -63,19 +71,24 @@ class CollisionChecker {
  public:
   CollisionChecker(std::shared_ptr<const RobotGeometry> geometry, std::shared_ptr<const Scene> scene,
                    CheckerSettings settings = {});
+  /// Switches to another scene (e.g. one from Scene::without_ball); builds its distance field now if the
+  /// early-out needs it and it has none yet, so the first query is not slowed down.
   void set_scene(std::shared_ptr<const Scene> scene);
   const Scene& scene() const;
   const robot::RobotModel& model() const;
 
   /// True if configuration q with finger opening `opening_m` is free of scene, table and self contact.
   bool is_valid(const Eigen::VectorXd& q, double opening_m = 0.0);
+  /// As is_valid without validation: q points to model().dof() finite in-limit values.
   bool is_valid_unchecked(const double* q, double opening_m);
 
-  /// Every link pair in contact at q.
+  /// Every contact at q: (link, "scene"), (link, "table") and (link, other link) for checked pairs.
   std::vector<Contact> contacts(const Eigen::VectorXd& q, double opening_m = 0.0);
 
-  /// The gripper alone (hand and fingers, no arm) placed with its TCP at `tcp_pose`: true if it
-  /// touches the scene or table.
+  /// The gripper alone (hand and fingers, no arm) placed with its TCP at `tcp_pose` (base frame), each
+  /// link relative to the TCP as in the robot's FK at that opening: true if it touches the scene or table.
+  /// The gripper is the nearest TCP ancestor carrying finger joints (panda_hand) with its subtree.
+  /// Throws InvalidInput on a non-finite pose, a rotation block that is not a rotation, or a bad opening.
   bool gripper_in_collision(const Eigen::Isometry3d& tcp_pose, double opening_m);
   std::vector<Contact> gripper_contacts(const Eigen::Isometry3d& tcp_pose, double opening_m);
 

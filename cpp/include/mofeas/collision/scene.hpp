@@ -21,7 +21,8 @@ using PointMatrix = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 struct SceneSettings {
   double resolution_m = 0.01;  ///< OctoMap leaf size.
   /// Optional table half-space in the robot base frame: points x with n.x + d <= 0 are solid, where
-  /// table_plane = (n, d) and |n| = 1. Empty: no table.
+  /// table_plane = (n, d). A non-unit n is normalised (same half-space); a zero or non-finite one is
+  /// InvalidInput. Empty: no table.
   std::optional<Eigen::Vector4d> table_plane;
   /// Padding of the conservative distance field (the checker's early-out) around the occupied leaves.
   /// Sphere centres outside it fall back to the distance to the occupied bounding box.
@@ -34,12 +35,16 @@ struct SceneSettings {
 /// plus an optional table half-space. Immutable once built: share one Scene read-only between threads.
 class Scene {
  public:
-  /// Builds the octree. Throws mofeas::InvalidInput on NaN/inf points or a non-positive resolution.
-  /// An empty cloud is allowed only when a table plane is given (otherwise InvalidInput: empty scene).
+  /// Builds the octree: each point marks its own voxel occupied (updateNode on the point's key, then
+  /// updateInnerOccupancy; no ray casting, no pruning). Throws mofeas::InvalidInput naming the row on
+  /// NaN/inf points or points outside the octree's range, and on a non-positive resolution or a bad
+  /// table plane. An empty cloud is allowed only when a table plane is given (otherwise InvalidInput:
+  /// empty scene).
   static std::shared_ptr<const Scene> from_points(const PointMatrix& points, const SceneSettings& settings = {});
 
   /// The same scene with every point within `radius_m` of `center` removed (the labeller's epsilon-ball
-  /// around the grasp point). The original is unchanged. Cheap (no distance-field rebuild: the new scene
+  /// around the grasp point). The original is unchanged. The result may be empty (then octree() is null).
+  /// Throws InvalidInput on a non-finite centre or a negative/non-finite radius. Cheap (no distance-field rebuild: the new scene
   /// shares this one's conservative field, still a valid bound after removing points).
   std::shared_ptr<const Scene> without_ball(const Eigen::Vector3d& center, double radius_m) const;
 
