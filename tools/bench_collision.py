@@ -118,8 +118,14 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
     rng = np.random.default_rng(seed + 1)
     q = rng.uniform(panda.lower_limits, panda.upper_limits, (configs, 7))
     opening = 0.04
+    # A harder, labeller-like mix: configurations whose TCP is over the table and low (z < 0.25 m).
+    pool = rng.uniform(panda.lower_limits, panda.upper_limits, (40 * configs, 7))
+    tcp = panda.fk(pool)[:, :3, 3]
+    over = (tcp[:, 0] > 0.25) & (tcp[:, 0] < 0.95) & (np.abs(tcp[:, 1]) < 0.55) & (tcp[:, 2] < 0.25)
+    q_low = pool[over][:configs]
     rows = []
-    for label, plane in (("cloud + table", table_plane), ("cloud only", None)):
+    for label, plane, q in (("cloud + table", table_plane, q), ("cloud only", None, q),
+                            ("TCP low over table", table_plane, q_low)):
         start = time.perf_counter()
         scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=plane)
         build_s = time.perf_counter() - start
@@ -127,16 +133,17 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
         exact = mofeas.CollisionChecker(panda, scene, early_out=False)
         tiled = np.tile(q, (repeat, 1))
         fast_rate, verdict = _rate(lambda: fast.is_valid_batch(tiled, opening), len(tiled))
-        verdict = verdict[:configs]
-        exact_rate, exact_verdict = _rate(lambda: exact.is_valid_batch(q, opening), configs)
+        verdict = verdict[: len(q)]
+        exact_rate, exact_verdict = _rate(lambda: exact.is_valid_batch(q, opening), len(q))
         assert np.array_equal(verdict, exact_verdict), "early-out changed a verdict"
         wide = rng.uniform(panda.lower_limits, panda.upper_limits, (100000, 7))
         wide_rate, wide_verdict = _rate(lambda: fast.is_valid_batch(wide, opening), len(wide))
         bullet = PybulletChecker(points, plane)
-        bullet_rate, bullet_verdict = _rate(lambda: np.array([bullet.is_valid(x, opening) for x in q]), configs)
+        bullet_rate, bullet_verdict = _rate(lambda: np.array([bullet.is_valid(x, opening) for x in q]), len(q))
         bullet.close()
         row = {
             "scene": label,
+            "configurations": len(q),
             "points": len(points),
             "voxels": scene.occupied_leaf_count,
             "scene_build_ms": 1e3 * build_s,
@@ -150,19 +157,20 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
         }
         rows.append(row)
     print(f"\nPanda vs a {len(points)}-point tabletop cloud at {RESOLUTION * 100:.0f} cm, one core, "
-          f"{configs} random in-limit configurations (opening {opening} m), same configurations for all")
-    header = f"{'scene':<14} {'mix (coll.)':>11} {'early-out/s':>12} {'exact FCL/s':>12} {'pybullet/s':>11} " \
+          f"{configs} random in-limit configurations (opening {opening} m), the same ones for all checkers;\n"
+          f"'TCP low over table': {len(q_low)} random configurations with the TCP over the table below z = 0.25 m")
+    header = f"{'scene':<19} {'mix (coll.)':>11} {'early-out/s':>12} {'exact FCL/s':>12} {'pybullet/s':>11} " \
              f"{'early/exact':>11} {'early/pyb':>10} {'exact/pyb':>10} {'agree pyb':>9}"
     print(header)
     print("-" * len(header))
     for r in rows:
-        print(f"{r['scene']:<14} {100 * r['colliding_fraction']:>10.1f}% {r['mofeas_early_out_checks_per_s']:>12,.0f} "
+        print(f"{r['scene']:<19} {100 * r['colliding_fraction']:>10.1f}% {r['mofeas_early_out_checks_per_s']:>12,.0f} "
               f"{r['mofeas_exact_checks_per_s']:>12,.0f} {r['pybullet_checks_per_s']:>11,.0f} "
               f"{r['mofeas_early_out_checks_per_s'] / r['mofeas_exact_checks_per_s']:>10.0f}x "
               f"{r['mofeas_early_out_checks_per_s'] / r['pybullet_checks_per_s']:>9.0f}x "
               f"{r['mofeas_exact_checks_per_s'] / r['pybullet_checks_per_s']:>9.1f}x "
               f"{100 * r['agreement_with_pybullet']:>8.1f}%")
-    for r in rows:
+    for r in rows[:2]:
         print(f"{r['scene']}: {r['voxels']} voxels, scene built in {r['scene_build_ms']:.1f} ms; early-out on 100k "
               f"other configurations: {r['mofeas_early_out_100k_checks_per_s']:,.0f}/s "
               f"({100 * r['colliding_fraction_100k']:.1f}% colliding)")

@@ -183,6 +183,73 @@ std::vector<Triangle> read_stl(const std::string& path) {
   return triangles;
 }
 
+namespace {
+
+// Grid cover: cut the geometry into cells of a box grid in its principal frame (counts per axis) and
+// bound each cell's clipped polygons. Outer cells extend to infinity so nothing falls outside.
+std::vector<Sphere> grid_cover(const std::vector<Triangle>& triangles, const Eigen::Matrix3d& axes,
+                               const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, const int counts[3]) {
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<Sphere> out;
+  std::vector<Eigen::Vector3d> a, b, collected;
+  for (int i = 0; i < counts[0]; ++i)
+    for (int j = 0; j < counts[1]; ++j)
+      for (int k = 0; k < counts[2]; ++k) {
+        const int index[3] = {i, j, k};
+        double from[3], to[3];
+        for (int d = 0; d < 3; ++d) {
+          from[d] = index[d] == 0 ? -inf : lo[d] + (hi[d] - lo[d]) * index[d] / counts[d];
+          to[d] = index[d] == counts[d] - 1 ? inf : lo[d] + (hi[d] - lo[d]) * (index[d] + 1) / counts[d];
+        }
+        collected.clear();
+        for (const Triangle& tri : triangles) {
+          a.assign(tri.begin(), tri.end());
+          for (int d = 0; d < 3 && !a.empty(); ++d) {
+            const Eigen::Vector3d axis = axes.col(d);
+            if (std::isfinite(from[d])) {
+              clip(a, axis, from[d], true, b);
+              a.swap(b);
+            }
+            if (!a.empty() && std::isfinite(to[d])) {
+              clip(a, axis, to[d], false, b);
+              a.swap(b);
+            }
+          }
+          collected.insert(collected.end(), a.begin(), a.end());
+        }
+        if (!collected.empty()) out.push_back(bound_points(collected));
+      }
+  return out;
+}
+
+// Monte Carlo volume of a union of spheres (deterministic samples): what a cover adds around the link
+// is what makes the early-out fail, so the cover with the smallest union wins.
+double union_volume(const std::vector<Sphere>& spheres) {
+  Eigen::Vector3d lo = spheres[0].center, hi = lo;
+  for (const auto& s : spheres) {
+    lo = lo.cwiseMin(s.center - Eigen::Vector3d::Constant(s.radius));
+    hi = hi.cwiseMax(s.center + Eigen::Vector3d::Constant(s.radius));
+  }
+  std::uint64_t state = 0x9E3779B97F4A7C15ull;
+  auto next = [&state] {
+    state ^= state << 13, state ^= state >> 7, state ^= state << 17;
+    return (state >> 11) * (1.0 / 9007199254740992.0);
+  };
+  const int samples = 20000;
+  int inside = 0;
+  for (int n = 0; n < samples; ++n) {
+    const Eigen::Vector3d p = lo + (hi - lo).cwiseProduct(Eigen::Vector3d(next(), next(), next()));
+    for (const auto& s : spheres)
+      if ((p - s.center).squaredNorm() <= s.radius * s.radius) {
+        ++inside;
+        break;
+      }
+  }
+  return (hi - lo).prod() * inside / samples;
+}
+
+}  // namespace
+
 std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, int max_spheres) {
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (const auto& tri : triangles)
@@ -192,21 +259,32 @@ std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, i
   for (const auto& tri : triangles)
     for (const auto& v : tri) covariance += (v - mean) * (v - mean).transpose();
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(covariance);
-  const Eigen::Vector3d axis = eigen.eigenvectors().col(2).normalized();  // Largest variance.
-  double t_min = std::numeric_limits<double>::infinity(), t_max = -t_min;
+  Eigen::Matrix3d axes;  // Principal axes, largest variance first.
+  for (int d = 0; d < 3; ++d) axes.col(d) = eigen.eigenvectors().col(2 - d).normalized();
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
   for (const auto& tri : triangles)
     for (const auto& v : tri) {
-      t_min = std::min(t_min, axis.dot(v));
-      t_max = std::max(t_max, axis.dot(v));
+      const Eigen::Vector3d t = axes.transpose() * v;
+      lo = lo.cwiseMin(t);
+      hi = hi.cwiseMax(t);
     }
+  const Eigen::Vector3d extent = (hi - lo).cwiseMax(1e-9);
+  // Candidates: slabs along the main axis (1..max) and grids of near-cubic cells of several sizes.
+  std::vector<std::vector<Sphere>> candidates;
+  for (int slabs = 1; slabs <= max_spheres; ++slabs)
+    candidates.push_back(slab_cover(triangles, axes.col(0), lo[0], hi[0], slabs));
+  for (double cell : {extent[2], 0.75 * extent[2], 0.5 * extent[2], extent[1], 0.5 * extent[1]}) {
+    int counts[3];
+    for (int d = 0; d < 3; ++d) counts[d] = std::max(1, static_cast<int>(std::round(extent[d] / cell)));
+    if (counts[0] * counts[1] * counts[2] > 4 * max_spheres) continue;
+    std::vector<Sphere> cover = grid_cover(triangles, axes, lo, hi, counts);
+    if (static_cast<int>(cover.size()) <= max_spheres) candidates.push_back(std::move(cover));
+  }
   std::vector<Sphere> best;
   double best_score = std::numeric_limits<double>::infinity();
-  for (int slabs = 1; slabs <= max_spheres; ++slabs) {
-    std::vector<Sphere> cover = slab_cover(triangles, axis, t_min, t_max, slabs);
-    // Union volume proxy, with a small price per sphere (each costs a field lookup per query).
-    double score = 0;
-    for (const auto& s : cover) score += s.radius * s.radius * s.radius;
-    score *= 1.0 + 0.02 * slabs;
+  for (auto& cover : candidates) {
+    // A small price per sphere: each costs a field lookup per query.
+    const double score = union_volume(cover) * (1.0 + 0.01 * cover.size());
     if (score < best_score) best_score = score, best = std::move(cover);
   }
   return best;

@@ -16,7 +16,7 @@ namespace mofeas::collision {
 /// How the robot's geometry is prepared.
 struct GeometrySettings {
   /// Upper bound on the spheres of each link's conservative cover (used only by the early-out).
-  int max_spheres_per_link = 8;
+  int max_spheres_per_link = 16;
 };
 
 /// FCL collision geometry of every robot link, built once from the model's meshes and primitives.
