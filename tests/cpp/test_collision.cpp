@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <thread>
 
 #include "collision/internal.hpp"  // White-box checks of the early-out's building blocks.
 #include "mofeas/collision/checker.hpp"
@@ -519,6 +520,28 @@ TEST(CollisionChecker, EarlyOutMatchesNearTheSurface) {
   }
   EXPECT_GT(boundary, 100);
   EXPECT_GT(compared, 1000);
+}
+
+TEST(CollisionChecker, CheckersOnThreadsSharingSceneAndGeometryAgree) {
+  const auto scene = Scene::from_points(tabletop_cloud(20000, 41));
+  std::mt19937_64 rng(4);
+  std::vector<Eigen::VectorXd> qs;
+  for (int i = 0; i < 4000; ++i) qs.push_back(random_configuration(*panda(), rng));
+  std::vector<char> serial(qs.size());
+  {
+    CollisionChecker checker(geometry(), scene);
+    for (size_t i = 0; i < qs.size(); ++i) serial[i] = checker.is_valid(qs[i], 0.03);
+  }
+  std::vector<char> parallel(qs.size());
+  std::vector<std::thread> threads;
+  const size_t workers = 4;
+  for (size_t t = 0; t < workers; ++t)
+    threads.emplace_back([&, t] {
+      CollisionChecker checker(geometry(), scene);
+      for (size_t i = t; i < qs.size(); i += workers) parallel[i] = checker.is_valid(qs[i], 0.03);
+    });
+  for (auto& thread : threads) thread.join();
+  EXPECT_EQ(serial, parallel);
 }
 
 TEST(CollisionChecker, BadInputIsRejectedWithNamedErrors) {

@@ -42,7 +42,7 @@ struct CollisionChecker::Impl {
     static_scene.assign(robot->links.size(), 0);
     std::vector<Eigen::Isometry3d> home_poses;
     kinematics.link_poses_unchecked(geometry->model().home().data(), 0.0, home_poses);
-    for (size_t l = 0; l < robot->links.size(); ++l) {
+    for (size_t l = 0; l < robot->links.size() && settings.early_out; ++l) {
       if (!robot->links[l].is_static) continue;
       link_world[l] = home_poses[robot->links[l].link_index];
       if (world->table) static_table[l] = link_vs(l, world->table.get()) ? 1 : 0;
