@@ -131,6 +131,7 @@ TEST(Scene, DistanceFieldNeverOverestimates) {
   // Gap bound: exact - bound <= 2|p - c| + s <= 3 s, with s = cell * sqrt(3) / 2.
   const double max_gap = 1.5 * std::sqrt(3.0) * field->cell_m() + 1e-9;
   int near = 0;
+  double tight_sum = 0;
   for (int trial = 0; trial < 3000; ++trial) {
     const Eigen::Vector3d p(-0.2 + 1.4 * unit(rng), -0.8 + 1.6 * unit(rng), -0.3 + 0.8 * unit(rng));
     double exact = std::numeric_limits<double>::infinity();
@@ -140,6 +141,10 @@ TEST(Scene, DistanceFieldNeverOverestimates) {
     }
     const double bound = field->lower_bound(p);
     ASSERT_LE(bound, exact + 1e-12) << p.transpose();
+    const double tight = field->tight_lower_bound(p);
+    ASSERT_LE(tight, exact + 1e-12) << p.transpose();
+    ASSERT_GE(tight, bound - 1e-12) << p.transpose();
+    tight_sum += tight - bound;
     // Useful, not just safe: near the cloud (inside the field's margin) the gap is at most 3 s.
     if (exact < scene->settings().distance_field_margin_m) {
       ASSERT_GE(bound, exact - max_gap) << p.transpose();
@@ -147,6 +152,7 @@ TEST(Scene, DistanceFieldNeverOverestimates) {
     }
   }
   EXPECT_GT(near, 400);
+  EXPECT_GT(tight_sum / 3000, 0.0003);  // The 8-corner bound is tighter on average (under a millimetre).
 }
 
 TEST(Scene, CoarsensTheFieldWhenTheBudgetIsSmall) {
@@ -165,6 +171,7 @@ TEST(Scene, CoarsensTheFieldWhenTheBudgetIsSmall) {
     for (const auto& [corner, size] : leaves)
       exact = std::min(exact, (corner - p).cwiseMax(p - corner - Eigen::Vector3d::Constant(size)).cwiseMax(0.0).norm());
     ASSERT_LE(field->lower_bound(p), exact + 1e-12);
+    ASSERT_LE(field->tight_lower_bound(p), exact + 1e-12);
   }
 }
 

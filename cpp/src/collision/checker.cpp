@@ -128,9 +128,13 @@ struct CollisionChecker::Impl {
     if (!field) return std::numeric_limits<double>::infinity();
     const LinkGeometry& link = robot->links[l];
     double worst = -std::numeric_limits<double>::infinity();
-    for (size_t s = 0; s < link.spheres.size(); ++s)
-      worst = std::max(worst, link.spheres[s].radius + settings.early_out_margin_m -
-                                  field->lower_bound(centres[sphere_begin[l] + s]));
+    for (size_t s = 0; s < link.spheres.size(); ++s) {
+      const Eigen::Vector3d& centre = centres[sphere_begin[l] + s];
+      const double reach = link.spheres[s].radius + settings.early_out_margin_m;
+      double overlap = reach - field->lower_bound(centre);
+      if (overlap >= 0) overlap = reach - field->tight_lower_bound(centre);  // Second look, 8 lookups.
+      worst = std::max(worst, overlap);
+    }
     return worst;
   }
   bool may_touch_scene(size_t l) const { return scene_overlap(l) >= 0; }

@@ -60,6 +60,26 @@ class DistanceField {
     const double bound = stored - (p - centre).norm() - half_diagonal_;
     return bound > box_distance ? bound : box_distance;
   }
+  /// A tighter bound at the price of 8 lookups: D is 1-Lipschitz, so every one of the 8 cell centres
+  /// around p gives D(c) - |p - c| - cell*sqrt(3)/2, and the largest is used. Still never larger than
+  /// the true distance; the checker asks for it only where lower_bound() alone is not enough.
+  double tight_lower_bound(const Eigen::Vector3d& p) const {
+    const Eigen::Vector3d outside = (occupied_min_ - p).cwiseMax(p - occupied_max_).cwiseMax(0.0);
+    const double box_distance = outside.norm();
+    // Cell-centre coordinates: centres sit at integer + 0.5 in cell units.
+    const Eigen::Vector3d local = (p - origin_) * inverse_cell_ - Eigen::Vector3d::Constant(0.5);
+    const double fx = std::floor(local.x()), fy = std::floor(local.y()), fz = std::floor(local.z());
+    if (fx < 0 || fy < 0 || fz < 0 || fx + 1 >= nx_ || fy + 1 >= ny_ || fz + 1 >= nz_) return lower_bound(p);
+    const long ix = static_cast<long>(fx), iy = static_cast<long>(fy), iz = static_cast<long>(fz);
+    double best = box_distance;
+    for (int corner = 0; corner < 8; ++corner) {
+      const long cx = ix + (corner & 1), cy = iy + ((corner >> 1) & 1), cz = iz + ((corner >> 2) & 1);
+      const Eigen::Vector3d centre = origin_ + cell_ * Eigen::Vector3d(cx + 0.5, cy + 0.5, cz + 0.5);
+      const double bound = distance_[(cz * ny_ + cy) * nx_ + cx] - (p - centre).norm() - half_diagonal_;
+      if (bound > best) best = bound;
+    }
+    return best;
+  }
   double cell_m() const { return cell_; }
   std::size_t cells() const { return distance_.size(); }
 
