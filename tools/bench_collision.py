@@ -2,7 +2,7 @@
 """Collision benchmark: exact checks/s of mofeas vs pybullet on the same configurations.
 
 The Panda against a 20k-point tabletop cloud at 1 cm (``mofeas.collision.tabletop_cloud``), with the
-table half-space and without it, on one core:
+table half-space and without it, in CPU time of one thread (robust to other jobs on the machine):
 
 * mofeas with the early-out (conservative sphere covers first, FCL only where they touch),
 * mofeas with the early-out off (every link against FCL's octree, half-space and every checked pair),
@@ -106,9 +106,10 @@ class PybulletChecker:
 
 
 def _rate(function, count: int) -> tuple[float, object]:
-    start = time.perf_counter()
+    # CPU time of this (single-threaded) process: robust to other jobs sharing the machine's cores.
+    start = time.process_time()
     result = function()
-    return count / (time.perf_counter() - start), result
+    return count / max(time.process_time() - start, 1e-9), result
 
 
 def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed: int = 0) -> list[dict]:
@@ -156,7 +157,8 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
             "agreement_with_pybullet": float((verdict == bullet_verdict).mean()),
         }
         rows.append(row)
-    print(f"\nPanda vs a {len(points)}-point tabletop cloud at {RESOLUTION * 100:.0f} cm, one core, "
+    print(f"\nPanda vs a {len(points)}-point tabletop cloud at {RESOLUTION * 100:.0f} cm, checks per CPU-second "
+          f"on one thread, "
           f"{configs} random in-limit configurations (opening {opening} m), the same ones for all checkers;\n"
           f"'TCP low over table': {len(q_low)} random configurations with the TCP over the table below z = 0.25 m")
     header = f"{'scene':<19} {'mix (coll.)':>11} {'early-out/s':>12} {'exact FCL/s':>12} {'pybullet/s':>11} " \
