@@ -235,7 +235,7 @@ double union_volume(const std::vector<Sphere>& spheres) {
     state ^= state << 13, state ^= state >> 7, state ^= state << 17;
     return (state >> 11) * (1.0 / 9007199254740992.0);
   };
-  const int samples = 20000;
+  const int samples = 8000;
   int inside = 0;
   for (int n = 0; n < samples; ++n) {
     const Eigen::Vector3d p = lo + (hi - lo).cwiseProduct(Eigen::Vector3d(next(), next(), next()));
