@@ -180,7 +180,6 @@ std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings sett
       tree->updateNode(key, true, true);
     }
     tree->updateInnerOccupancy();
-    const unsigned depth = tree->getTreeDepth();
     for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
       if (!tree->isNodeOccupied(*it)) continue;
       const double size = it.getSize();
@@ -188,7 +187,6 @@ std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings sett
       const octomap::OcTreeKey& key = it.getKey();
       Eigen::Vector3d centre(tree->keyToCoord(key[0], leaf_depth), tree->keyToCoord(key[1], leaf_depth),
                              tree->keyToCoord(key[2], leaf_depth));
-      (void)depth;
       impl->leaves.emplace_back(centre - Eigen::Vector3d::Constant(0.5 * size), size);
     }
     impl->octomap_tree = tree;
