@@ -165,7 +165,7 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
              f"{'early/exact':>11} {'early/pyb':>10} {'exact/pyb':>10} {'agree pyb':>9}"
     print(header)
     print("-" * len(header))
-    for r in rows:
+    for r in rows[:3]:
         print(f"{r['scene']:<19} {100 * r['colliding_fraction']:>10.1f}% {r['mofeas_early_out_checks_per_s']:>12,.0f} "
               f"{r['mofeas_exact_checks_per_s']:>12,.0f} {r['pybullet_checks_per_s']:>11,.0f} "
               f"{r['mofeas_early_out_checks_per_s'] / r['mofeas_exact_checks_per_s']:>10.0f}x "
@@ -176,6 +176,21 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
         print(f"{r['scene']}: {r['voxels']} voxels, scene built in {r['scene_build_ms']:.1f} ms; early-out on 100k "
               f"other configurations: {r['mofeas_early_out_100k_checks_per_s']:,.0f}/s "
               f"({100 * r['colliding_fraction_100k']:.1f}% colliding)")
+    # The labeller's other query: the gripper alone at TCP poses close to the table and its objects.
+    scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=table_plane)
+    poses = np.tile(panda.fk(q_low), (repeat // 4 or 1, 1, 1))
+    fast = mofeas.CollisionChecker(panda, scene)
+    exact = mofeas.CollisionChecker(panda, scene, early_out=False)
+    gripper_fast, hits = _rate(lambda: fast.gripper_in_collision_batch(poses, opening), len(poses))
+    gripper_exact, exact_hits = _rate(lambda: exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low))
+    assert np.array_equal(hits[: len(q_low)], exact_hits)
+    gripper_row = {"scene": "gripper alone, TCP low over table", "configurations": len(q_low),
+                   "colliding_fraction": float(hits[: len(q_low)].mean()),
+                   "mofeas_early_out_checks_per_s": gripper_fast, "mofeas_exact_checks_per_s": gripper_exact}
+    rows.append(gripper_row)
+    print(f"gripper alone at those {len(q_low)} TCP poses ({100 * gripper_row['colliding_fraction']:.1f}% colliding): "
+          f"{gripper_fast:,.0f}/s with the early-out, {gripper_exact:,.0f}/s exact FCL "
+          f"({gripper_fast / gripper_exact:.0f}x)")
     if report is not None:
         report.extend(rows)
     return rows

@@ -172,6 +172,35 @@ void bind_collision(py::module_& m) {
           py::arg("tcp_pose"), py::arg("opening_m") = 0.0,
           "The hand and fingers alone with the TCP at tcp_pose (4, 4): True if they touch scene or table.")
       .def(
+          "gripper_in_collision_batch",
+          [](PyChecker& c, const py::handle& poses_in, double opening_m) {
+            auto poses = as_float64(poses_in, "tcp_poses", {-1, 4, 4});
+            const py::ssize_t n = poses.shape(0);
+            std::vector<Eigen::Isometry3d> tcp(n);
+            for (py::ssize_t i = 0; i < n; ++i) {
+              const Eigen::Matrix4d m = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(poses.data(i, 0, 0));
+              if ((m.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
+                throw InvalidInput("tcp_poses[" + std::to_string(i) + "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
+              tcp[i].matrix() = m;
+            }
+            py::array_t<bool> out(n);
+            bool* dst = out.mutable_data();
+            {
+              py::gil_scoped_release release;
+              std::lock_guard<std::mutex> lock(c.mutex);
+              for (py::ssize_t i = 0; i < n; ++i) {
+                try {
+                  dst[i] = c.checker.gripper_in_collision(tcp[i], opening_m);
+                } catch (const InvalidInput& error) {
+                  throw InvalidInput("tcp_poses[" + std::to_string(i) + "]: " + error.what());
+                }
+              }
+            }
+            return out;
+          },
+          py::arg("tcp_poses"), py::arg("opening_m") = 0.0,
+          "Batch gripper_in_collision over tcp_poses (N, 4, 4) -> bool (N,). Releases the GIL.")
+      .def(
           "gripper_contacts",
           [](PyChecker& c, const py::handle& pose_in, double opening_m) {
             const Eigen::Isometry3d pose = as_pose(pose_in, "tcp_pose");

@@ -247,6 +247,31 @@ def test_gripper_query_and_ball_removal(panda):
     assert not mofeas.CollisionChecker(panda, scene).gripper_in_collision(tcp, 0.0)
 
 
+def test_gripper_batch_matches_single_queries_and_the_arm(panda):
+    points, table_plane = tabletop_cloud(20000, seed=13)
+    scene = mofeas.Scene.from_points(points, table_plane=table_plane)
+    checker = mofeas.CollisionChecker(panda, scene)
+    exact = mofeas.CollisionChecker(panda, scene, early_out=False)
+    configs = np.random.default_rng(9).uniform(panda.lower_limits, panda.upper_limits, (1500, 7))
+    poses = panda.fk(configs)
+    batch = checker.gripper_in_collision_batch(poses, 0.05)
+    assert batch.shape == (1500,) and 20 < batch.sum() < 1480
+    np.testing.assert_array_equal(batch, exact.gripper_in_collision_batch(poses, 0.05))
+    np.testing.assert_array_equal(batch[:100], [checker.gripper_in_collision(p, 0.05) for p in poses[:100]])
+    gripper = {"panda_hand", "panda_leftfinger", "panda_rightfinger"}
+    for q, hit in zip(configs[:300], batch[:300]):
+        arm = any(link in gripper and other in ("scene", "table") for link, other in checker.contacts(q, 0.05))
+        assert arm == hit
+    bad = poses[:3].copy()
+    bad[1, 3, 3] = 2.0
+    with pytest.raises(mofeas.InvalidInputError, match=r"tcp_poses\[1\]"):
+        checker.gripper_in_collision_batch(bad, 0.05)
+    bad = poses[:3].copy()
+    bad[2, 0, 0] = 3.0
+    with pytest.raises(mofeas.InvalidInputError, match=r"tcp_poses\[2\].*rotation"):
+        checker.gripper_in_collision_batch(bad, 0.05)
+
+
 def test_bad_input_is_rejected(panda):
     points, _ = tabletop_cloud(500, seed=1)
     bad = points.copy()
