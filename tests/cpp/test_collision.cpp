@@ -132,8 +132,12 @@ TEST(Scene, DistanceFieldNeverOverestimates) {
   const double max_gap = 1.5 * std::sqrt(3.0) * field->cell_m() + 1e-9;
   int near = 0;
   double tight_sum = 0;
-  for (int trial = 0; trial < 3000; ++trial) {
-    const Eigen::Vector3d p(-0.2 + 1.4 * unit(rng), -0.8 + 1.6 * unit(rng), -0.3 + 0.8 * unit(rng));
+  for (int trial = 0; trial < 6000; ++trial) {
+    // Half anywhere, half within a few voxels of an occupied one (where the early-out decides).
+    const Eigen::Vector3d p =
+        trial % 2 ? Eigen::Vector3d(-0.2 + 1.4 * unit(rng), -0.8 + 1.6 * unit(rng), -0.3 + 0.8 * unit(rng))
+                  : Eigen::Vector3d(leaves[trial % leaves.size()].first +
+                                    0.06 * Eigen::Vector3d(unit(rng) - 0.4, unit(rng) - 0.4, unit(rng) - 0.4));
     double exact = std::numeric_limits<double>::infinity();
     for (const auto& [corner, size] : leaves) {
       const Eigen::Vector3d hi = corner + Eigen::Vector3d::Constant(size);
@@ -151,8 +155,8 @@ TEST(Scene, DistanceFieldNeverOverestimates) {
       ++near;
     }
   }
-  EXPECT_GT(near, 400);
-  EXPECT_GT(tight_sum / 3000, 0.0003);  // The 8-corner bound is tighter on average (under a millimetre).
+  EXPECT_GT(near, 3000);
+  EXPECT_GT(tight_sum / 6000, 0.0003);  // The 8-corner bound is tighter on average (under a millimetre).
 }
 
 TEST(Scene, CoarsensTheFieldWhenTheBudgetIsSmall) {

@@ -38,9 +38,10 @@ std::vector<Triangle> read_stl(const std::string& path);
 /// Conservative lower bound of the distance from a point to the union of the occupied octree leaves.
 ///
 /// A dense grid (cell = octree resolution times a power of two, aligned with the octree keys) stores,
-/// per cell centre, the exact Euclidean distance to the nearest occupied cell centre. For any point p in
-/// cell c: dist(p, occupied boxes) >= D(c) - |p - c| - cell*sqrt(3)/2. Outside the grid, the distance
-/// to the bounding box of all occupied leaves is used (the grid has a margin, so that bound is large).
+/// per cell centre c, a lower bound D(c) of the distance from c to every occupied cell box (from an exact
+/// EDT to the occupied cell centres, converted to box distances by a table over the integer squared
+/// distance). For any point p: dist(p, occupied boxes) >= D(c) - |p - c| for every centre c. Outside
+/// the grid, the distance to the bounding box of all occupied leaves is used (the grid has a margin).
 class DistanceField {
  public:
   /// Builds from the octree's occupied leaf boxes (min corner, size). `margin_m` pads the grid.
@@ -57,11 +58,11 @@ class DistanceField {
     const long ix = static_cast<long>(fx), iy = static_cast<long>(fy), iz = static_cast<long>(fz);
     const double stored = distance_[(iz * ny_ + iy) * nx_ + ix];
     const Eigen::Vector3d centre = origin_ + cell_ * Eigen::Vector3d(fx + 0.5, fy + 0.5, fz + 0.5);
-    const double bound = stored - (p - centre).norm() - half_diagonal_;
+    const double bound = stored - (p - centre).norm();
     return bound > box_distance ? bound : box_distance;
   }
-  /// A tighter bound at the price of 8 lookups: D is 1-Lipschitz, so every one of the 8 cell centres
-  /// around p gives D(c) - |p - c| - cell*sqrt(3)/2, and the largest is used. Still never larger than
+  /// A tighter bound at the price of 8 lookups: each of the 8 cell centres around p gives
+  /// D(c) - |p - c|, and the largest is used. Still never larger than
   /// the true distance; the checker asks for it only where lower_bound() alone is not enough.
   double tight_lower_bound(const Eigen::Vector3d& p) const {
     const Eigen::Vector3d outside = (occupied_min_ - p).cwiseMax(p - occupied_max_).cwiseMax(0.0);
@@ -75,7 +76,7 @@ class DistanceField {
     for (int corner = 0; corner < 8; ++corner) {
       const long cx = ix + (corner & 1), cy = iy + ((corner >> 1) & 1), cz = iz + ((corner >> 2) & 1);
       const Eigen::Vector3d centre = origin_ + cell_ * Eigen::Vector3d(cx + 0.5, cy + 0.5, cz + 0.5);
-      const double bound = distance_[(cz * ny_ + cy) * nx_ + cx] - (p - centre).norm() - half_diagonal_;
+      const double bound = distance_[(cz * ny_ + cy) * nx_ + cx] - (p - centre).norm();
       if (bound > best) best = bound;
     }
     return best;
@@ -85,7 +86,7 @@ class DistanceField {
 
  private:
   Eigen::Vector3d origin_, occupied_min_, occupied_max_;
-  double cell_ = 0.0, inverse_cell_ = 0.0, half_diagonal_ = 0.0;
+  double cell_ = 0.0, inverse_cell_ = 0.0;
   long nx_ = 0, ny_ = 0, nz_ = 0;
   std::vector<float> distance_;
 };

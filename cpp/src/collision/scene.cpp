@@ -80,7 +80,6 @@ DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double
   nz_ = hi[2] - lo[2];
   origin_ = lo.cast<double>().matrix() * cell_;
   inverse_cell_ = 1.0 / cell_;
-  half_diagonal_ = 0.5 * std::sqrt(3.0) * cell_;
 
   const std::size_t total = static_cast<std::size_t>(nx_ * ny_ * nz_);
   const double inf = std::numeric_limits<double>::infinity();
@@ -118,10 +117,40 @@ DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double
   pass(ny_, nx_, nz_, nx_ * ny_, nx_, 1);
   pass(nz_, nx_ * ny_, ny_, nx_, nx_, 1);
 
+  // The EDT gives k = squared distance (cell units, an integer) to the nearest occupied cell centre.
+  // Every occupied centre is then at an integer offset d with |d|^2 >= k, and the distance to its
+  // cell box is |max(|d| - 1/2, 0)|: so box_bound(k) = min over such d is an exact lower bound of the
+  // distance from this centre to every occupied box. Tabulated for small k (where the early-out decides);
+  // beyond, sqrt(k) - sqrt(3)/2 (the diagonal worst case) is used.
+  const int reach = 40;
+  const long table_size = static_cast<long>(reach) * reach;
+  std::vector<double> best_at(3 * table_size + 1, inf);
+  for (int x = 0; x <= reach; ++x)
+    for (int y = 0; y <= x; ++y)
+      for (int z = 0; z <= y; ++z) {
+        const long k = static_cast<long>(x) * x + static_cast<long>(y) * y + static_cast<long>(z) * z;
+        if (k > 3 * table_size) continue;
+        const double ex = std::max(x - 0.5, 0.0), ey = std::max(y - 0.5, 0.0), ez = std::max(z - 0.5, 0.0);
+        best_at[k] = std::min(best_at[k], std::sqrt(ex * ex + ey * ey + ez * ez));
+      }
+  // box_bound(k) = min over offsets with |d|^2 >= k; only valid while every such offset is enumerated,
+  // i.e. for k <= reach^2 (larger |d| lie outside the enumerated cube in some direction).
+  std::vector<double> box_bound(table_size + 1);
+  double suffix = inf;
+  for (long k = 3 * table_size; k >= 0; --k) {
+    suffix = std::min(suffix, best_at[k]);
+    if (k <= table_size) box_bound[k] = suffix;
+  }
+  for (long k = 0; k <= table_size; ++k)  // Far offsets (beyond the cube) are at least reach - 1/2 away.
+    box_bound[k] = std::min(box_bound[k], reach - 0.5);
   distance_.resize(total);
   for (std::size_t i = 0; i < total; ++i) {
-    // Round down so the stored float never exceeds the true distance.
-    const double d = std::sqrt(grid[i]) * cell_;
+    const double k = grid[i];
+    double d;
+    if (!std::isfinite(k)) d = std::numeric_limits<float>::max();
+    else if (k <= static_cast<double>(table_size)) d = box_bound[static_cast<long>(k + 0.5)] * cell_;
+    else d = std::max(0.0, std::sqrt(k) - 0.5 * std::sqrt(3.0)) * cell_;
+    // Round down so the stored float never exceeds the bound.
     float stored = static_cast<float>(d);
     if (static_cast<double>(stored) > d) stored = std::nextafter(stored, 0.0f);
     distance_[i] = stored;
