@@ -4,8 +4,10 @@
 ``Scene.from_points(points, resolution_m=0.01, table_plane=None)`` builds an OctoMap octree with one
 occupied voxel per point (no ray casting) and an optional table half-space ``(nx, ny, nz, d)``, solid where
 ``n.x + d <= 0``. ``CollisionChecker(robot_model, scene, self_collision=True, early_out=True)`` answers
-``is_valid``, ``is_valid_batch`` (GIL released), ``contacts``, ``gripper_in_collision`` and
-``gripper_contacts``. Every verdict comes from FCL; the early-out only skips FCL tests that conservative
+``is_valid``, ``is_valid_batch`` (GIL released), ``contacts`` (a list of ``(link, other)`` with other a
+link name, ``"scene"`` or ``"table"``), ``gripper_in_collision``, ``gripper_in_collision_batch`` and
+``gripper_contacts``; ``robot_model`` may also be a ``RobotGeometry`` (built once per model and shared
+anyway). ``Scene.without_ball(center, radius_m)`` returns a new scene without the points in the ball. Every verdict comes from FCL; the early-out only skips FCL tests that conservative
 sphere covers prove cannot touch, so it changes speed, never answers.
 
 Collision meshes are FCL triangle surfaces: an obstacle voxel lying wholly inside a link's hull, touching
