@@ -7,8 +7,11 @@ occupied voxel per point (no ray casting) and an optional table half-space ``(nx
 ``is_valid``, ``is_valid_batch`` (GIL released), ``contacts`` (a list of ``(link, other)`` with other a
 link name, ``"scene"`` or ``"table"``), ``gripper_in_collision``, ``gripper_in_collision_batch`` and
 ``gripper_contacts``; ``robot_model`` may also be a ``RobotGeometry`` (built once per model and shared
-anyway). ``Scene.without_ball(center, radius_m)`` returns a new scene without the points in the ball. Every verdict comes from FCL; the early-out only skips FCL tests that conservative
-sphere covers prove cannot touch, so it changes speed, never answers.
+anyway). ``Scene.without_ball(center, radius_m)`` returns a new scene without the points in the ball.
+
+Every verdict is the one FCL gives with the early-out off; the early-out only skips tests that
+conservative sphere covers prove cannot touch (tests compare both on thousands of configurations), so it
+changes speed, never answers.
 
 Collision meshes are FCL triangle surfaces: an obstacle voxel lying wholly inside a link's hull, touching
 none of its triangles, is not a contact. Boxes (the fingers) are solid.
