@@ -1,0 +1,384 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The single preprocessing path shared by training and the exported TorchScript module.
+
+Every function here is TorchScript-compatible and is compiled into the exported model, so the C++ cascade
+never re-implements preprocessing and training cannot drift from deployment.
+
+Frame convention (descriptor version ``DESCRIPTOR_VERSION``):
+    * ``points [N, 3]`` float32 and ``grasps [B, 17]`` float32 are both expressed in the **robot base frame**
+      (``panda_link0``; z up, metres). Shards store the table frame; :mod:`mofeas.models.dataset` maps them
+      with ``inv(robot_base_pose)``, which is what the cascade passes too.
+    * ``segmentation [N]`` integer: ``0`` table, ``1`` target object (the object the grasps belong to),
+      ``2`` distractor. All ``B`` grasps of one call share the same target object.
+    * ``grasps`` use the GraspNet 17-float layout of ``docs/shard-format.md``
+      ``[score, width, height, depth, R00..R22 (row-major), tx, ty, tz, object_id]`` with ``R`` mapping the
+      grasp frame (x = approach, y = jaw closing) to the base frame and ``t`` the target point.
+
+Derived representations:
+    * 17-D pose descriptor: rot6d (first two columns of R), translation, width, unit approach (R[:, 0]),
+      target-object centroid, score.
+    * FPS points (2048 or 4096), deterministic: start index 0, ties broken by the lowest index.
+    * 256-point local crop of radius 12 cm around the grasp point, in the grasp frame.
+    * 64^3 occupancy grid at 1 cm centred on the target centroid, channels (occupied, table, target,
+      distractor).
+    * 24^3 rotated crop over an 8 cm cube centred on the grasp point, axes of the grasp frame, same channels.
+    * Optional swept-volume channel: the box the hand sweeps from the pre-grasp standoff to the grasp.
+    * Optional inference-time yaw canonicalisation: rotate scene and grasps about the base z axis so that the
+      target centroid lies on the +x half-plane (azimuth 0).
+"""
+
+from __future__ import annotations
+
+from typing import Dict, List, Optional
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+DESCRIPTOR_VERSION = 1
+GRASP_WIDTH = 17
+POSE_DIM = 17
+NUM_CLASSES = 3  # table, target, distractor
+GRID_CHANNELS = 4  # occupied, table, target, distractor
+
+# TorchScript cannot read module globals, so the scripted code below uses these values as literals
+# (tests/python/test_models.py checks they agree).
+# Approximate Panda hand envelope in the grasp frame, used for the swept-volume channel. The hand moves from
+# the pre-grasp standoff (0.10 m back along -x) to the grasp; the fingertips end at x = depth.
+SWEPT_STANDOFF_M = 0.10
+SWEPT_HAND_LENGTH_M = 0.12  # fingertips to the back of the hand body
+SWEPT_HALF_WIDTH_M = 0.105  # along the jaw-closing axis (hand is ~0.21 m wide)
+SWEPT_HALF_THICKNESS_M = 0.035  # along the grasp z axis
+
+
+def validate_inputs(points: Tensor, segmentation: Tensor, grasps: Tensor) -> None:
+    """Raise a clear error for malformed raw inputs (runs inside the exported module too)."""
+    if points.dim() != 2 or points.shape[1] != 3:
+        raise ValueError("mofeas: points must have shape [N, 3], got " + str(list(points.shape)))
+    if points.shape[0] == 0:
+        raise ValueError("mofeas: points is empty (N = 0): the scene cloud must contain at least one point")
+    if not points.is_floating_point():
+        raise ValueError("mofeas: points must be a floating-point tensor, got " + str(points.dtype))
+    if not bool(torch.isfinite(points).all()):
+        raise ValueError("mofeas: points contains NaN or Inf values")
+    if segmentation.dim() != 1 or segmentation.shape[0] != points.shape[0]:
+        raise ValueError(
+            "mofeas: segmentation must have shape [N] = ["
+            + str(points.shape[0])
+            + "], got "
+            + str(list(segmentation.shape))
+        )
+    if segmentation.is_floating_point() or segmentation.dtype == torch.bool:
+        raise ValueError("mofeas: segmentation must be an integer tensor, got " + str(segmentation.dtype))
+    seg = segmentation.long()
+    if bool((seg < 0).any()) or bool((seg > 2).any()):
+        raise ValueError("mofeas: segmentation values must be 0 (table), 1 (target) or 2 (distractor)")
+    if not bool((seg == 1).any()):
+        raise ValueError("mofeas: segmentation has no target points (label 1); the target object is missing")
+    if grasps.dim() != 2 or grasps.shape[1] != 17:
+        raise ValueError(
+            "mofeas: grasps must have shape [B, 17] (GraspNet layout), got " + str(list(grasps.shape))
+        )
+    if grasps.shape[0] == 0:
+        raise ValueError("mofeas: grasps is empty (B = 0)")
+    if not grasps.is_floating_point():
+        raise ValueError("mofeas: grasps must be a floating-point tensor, got " + str(grasps.dtype))
+    if not bool(torch.isfinite(grasps).all()):
+        raise ValueError("mofeas: grasps contains NaN or Inf values")
+    rot = grasps[:, 4:13].reshape(-1, 3, 3).float()
+    eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
+    err = (rot.transpose(1, 2) @ rot - eye).abs().amax()
+    if float(err) > 1e-3:
+        raise ValueError("mofeas: grasps[:, 4:13] is not a rotation matrix (|R^T R - I| = " + str(float(err)) + ")")
+
+
+def grasp_rotation(grasps: Tensor) -> Tensor:
+    """Grasp-to-base rotation ``R [B, 3, 3]`` (columns: approach x, closing y, z)."""
+    return grasps[:, 4:13].reshape(-1, 3, 3)
+
+
+def grasp_translation(grasps: Tensor) -> Tensor:
+    """Grasp target point ``t [B, 3]``."""
+    return grasps[:, 13:16]
+
+
+def one_hot_segmentation(segmentation: Tensor) -> Tensor:
+    """``[N] int -> [N, 3] float`` one-hot (table, target, distractor)."""
+    return F.one_hot(segmentation.long(), 3).float()
+
+
+def target_centroid(points: Tensor, segmentation: Tensor) -> Tensor:
+    """Mean of the target points ``[3]`` (validate_inputs guarantees at least one)."""
+    mask = (segmentation == 1).to(points.dtype)
+    return (points * mask[:, None]).sum(0) / mask.sum().clamp(min=1.0)
+
+
+def yaw_rotation(yaw: Tensor) -> Tensor:
+    """Rotation ``[3, 3]`` about +z by a scalar tensor angle (radians)."""
+    c = torch.cos(yaw)
+    s = torch.sin(yaw)
+    z = torch.zeros_like(c)
+    o = torch.ones_like(c)
+    return torch.stack([torch.stack([c, -s, z]), torch.stack([s, c, z]), torch.stack([z, z, o])])
+
+
+def rotate_scene(points: Tensor, grasps: Tensor, rot: Tensor) -> List[Tensor]:
+    """Apply a base-frame rotation ``rot [3, 3]`` to points and grasps (pose and target point)."""
+    new_points = points @ rot.t()
+    r = grasp_rotation(grasps)
+    new_r = torch.matmul(rot.unsqueeze(0), r).reshape(-1, 9)
+    new_t = grasp_translation(grasps) @ rot.t()
+    new_grasps = torch.cat([grasps[:, 0:4], new_r, new_t, grasps[:, 16:17]], dim=1)
+    return [new_points, new_grasps]
+
+
+def canonicalize_yaw(points: Tensor, segmentation: Tensor, grasps: Tensor) -> List[Tensor]:
+    """Rotate scene and grasps about the base z axis so the target centroid has azimuth 0."""
+    c = target_centroid(points, segmentation)
+    yaw = -torch.atan2(c[1], c[0])
+    return rotate_scene(points, grasps, yaw_rotation(yaw).to(points.dtype))
+
+
+def pose_descriptor(grasps: Tensor, centroid: Tensor) -> Tensor:
+    """The 17-D pose descriptor ``[B, 17]``.
+
+    Layout: rot6d (R[:, 0], R[:, 1]) 6, translation 3, width 1, unit approach 3, target centroid 3, score 1.
+    """
+    r = grasp_rotation(grasps)
+    approach = r[:, :, 0]
+    closing = r[:, :, 1]
+    unit_approach = approach / approach.pow(2).sum(1, keepdim=True).sqrt().clamp(min=1e-9)
+    b = grasps.shape[0]
+    return torch.cat(
+        [
+            approach,
+            closing,
+            grasp_translation(grasps),
+            grasps[:, 1:2],
+            unit_approach,
+            centroid.reshape(1, 3).expand(b, 3),
+            grasps[:, 0:1],
+        ],
+        dim=1,
+    )
+
+
+def farthest_point_sample(points: Tensor, k: int) -> Tensor:
+    """Deterministic farthest-point sampling: indices ``[k]`` into ``points [N, 3]``.
+
+    Starts at index 0; each step takes the point farthest from the chosen set, lowest index on ties. Any
+    prefix of the result is itself the FPS of that size (used by the PointNeXt branch). When ``N < k`` the
+    ``N`` FPS indices are repeated cyclically.
+    """
+    n = points.shape[0]
+    m = min(n, k)
+    idx = torch.zeros(m, dtype=torch.long, device=points.device)
+    dist = torch.full((n,), float("inf"), dtype=points.dtype, device=points.device)
+    cur = 0
+    for i in range(m):
+        idx[i] = cur
+        d = (points - points[cur]).pow(2).sum(1)
+        dist = torch.minimum(dist, d)
+        cur = int(torch.argmax(dist))
+    if m < k:
+        idx = idx[torch.arange(k, device=points.device) % m]
+    return idx
+
+
+def to_grasp_frame(points: Tensor, grasps: Tensor) -> Tensor:
+    """Points ``[N, 3]`` expressed in each grasp frame: ``[B, N, 3] = R^T (p - t)``."""
+    r = grasp_rotation(grasps)
+    t = grasp_translation(grasps)
+    rel = points.unsqueeze(0) - t.unsqueeze(1)
+    return torch.bmm(rel, r)
+
+
+def local_crop(
+    points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, radius: float
+) -> List[Tensor]:
+    """The ``k`` nearest points within ``radius`` of each grasp point, in the grasp frame.
+
+    Returns ``features [B, k, 6]`` (xyz / radius, one-hot) and ``mask [B, k]`` (True where the point lies
+    inside the ball); masked slots have zero features.
+    """
+    local = to_grasp_frame(points, grasps)  # [B, N, 3]
+    dist = local.pow(2).sum(2)
+    kk = min(k, points.shape[0])
+    d, idx = torch.topk(dist, kk, dim=1, largest=False, sorted=True)
+    sel = torch.gather(local, 1, idx.unsqueeze(2).expand(-1, -1, 3))
+    oh = one_hot_segmentation(segmentation)[idx]  # [B, kk, 3]
+    mask = d <= radius * radius
+    feats = torch.cat([sel / radius, oh], dim=2) * mask.unsqueeze(2).to(sel.dtype)
+    if kk < k:
+        pad = k - kk
+        feats = F.pad(feats, [0, 0, 0, pad])
+        mask = F.pad(mask, [0, pad], value=False)
+    return [feats, mask]
+
+
+def occupancy_grid(points: Tensor, segmentation: Tensor, center: Tensor, size: int, resolution: float) -> Tensor:
+    """Binary grid ``[4, size, size, size]`` (occupied, table, target, distractor) centred on ``center``.
+
+    Axis order is ``[x, y, z]`` of the base frame; voxel ``i`` covers ``origin + [i, i + 1) * resolution``
+    with ``origin = center - size * resolution / 2``.
+    """
+    origin = center - 0.5 * size * resolution
+    ijk = torch.floor((points - origin) / resolution).long()
+    inside = ((ijk >= 0) & (ijk < size)).all(1)
+    ijk = ijk[inside]
+    seg = segmentation.long()[inside]
+    flat = (ijk[:, 0] * size + ijk[:, 1]) * size + ijk[:, 2]
+    vol = size * size * size
+    grid = torch.zeros(4 * vol, dtype=points.dtype, device=points.device)
+    ones = torch.ones(flat.shape[0], dtype=points.dtype, device=points.device)
+    grid.index_put_((flat,), ones)
+    grid.index_put_(((seg + 1) * vol + flat,), ones)
+    return grid.reshape(4, size, size, size)
+
+
+def rotated_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, size: int, extent: float) -> Tensor:
+    """Per-grasp binary grid ``[B, 4, size, size, size]`` over a cube of edge ``extent`` in the grasp frame.
+
+    The cube is centred on the grasp point; axes are the grasp frame's (x approach, y closing, z).
+    """
+    local = to_grasp_frame(points, grasps)  # [B, N, 3]
+    b = local.shape[0]
+    n = local.shape[1]
+    ijk = torch.floor((local + 0.5 * extent) / (extent / size)).long()
+    inside = ((ijk >= 0) & (ijk < size)).all(2)
+    seg = segmentation.long().unsqueeze(0).expand(b, n)
+    bidx = torch.arange(b, device=points.device).unsqueeze(1).expand(b, n)
+    ijk = ijk[inside]
+    seg = seg[inside]
+    bidx = bidx[inside]
+    vol = size * size * size
+    flat = (ijk[:, 0] * size + ijk[:, 1]) * size + ijk[:, 2]
+    base = bidx * (4 * vol)
+    grid = torch.zeros(b * 4 * vol, dtype=points.dtype, device=points.device)
+    ones = torch.ones(flat.shape[0], dtype=points.dtype, device=points.device)
+    grid.index_put_((base + flat,), ones)
+    grid.index_put_((base + (seg + 1) * vol + flat,), ones)
+    return grid.reshape(b, 4, size, size, size)
+
+
+def inside_swept_volume(local: Tensor, grasps: Tensor) -> Tensor:
+    """Which grasp-frame points ``local [B, M, 3]`` lie in the hand's swept box; ``[B, M]`` float."""
+    depth = grasps[:, 3:4]
+    x = local[:, :, 0]
+    inside = (
+        (x <= depth)
+        & (x >= depth - 0.12 - 0.10)
+        & (local[:, :, 1].abs() <= 0.105)
+        & (local[:, :, 2].abs() <= 0.035)
+    )
+    return inside.to(local.dtype)
+
+
+def swept_volume_points(points: Tensor, grasps: Tensor) -> Tensor:
+    """Per-grasp swept-volume flag for each point: ``[B, N]``."""
+    return inside_swept_volume(to_grasp_frame(points, grasps), grasps)
+
+
+def swept_volume_grid(grasps: Tensor, center: Tensor, size: int, resolution: float) -> Tensor:
+    """Per-grasp swept-volume channel ``[B, 1, size, size, size]`` on the occupancy grid's voxel centres."""
+    origin = center - 0.5 * size * resolution
+    ar = (torch.arange(size, device=grasps.device, dtype=grasps.dtype) + 0.5) * resolution
+    gx, gy, gz = torch.meshgrid(ar, ar, ar, indexing="ij")
+    centers = torch.stack([gx, gy, gz], dim=3).reshape(-1, 3) + origin
+    flags = inside_swept_volume(to_grasp_frame(centers, grasps), grasps)
+    return flags.reshape(-1, 1, size, size, size)
+
+
+class Preprocessor(torch.nn.Module):
+    """Raw inputs of one scene and ``B`` grasps -> the tensors a family needs (TorchScript module).
+
+    Scene-level outputs have a leading dimension 1; grasp-level outputs a leading dimension ``B``.
+    Keys: ``pose [B,17]`` always; ``cloud_xyz [1,M,3]``, ``cloud_feat [1,M,3]`` (one-hot) when
+    ``num_points > 0``; ``crop_feat [B,k,6]``, ``crop_mask [B,k]`` when ``crop_points > 0``; ``grid
+    [1,4,D,D,D]`` and ``grid_center [1,3]`` when ``grid_size > 0``; ``rot_crop [B,4,s,s,s]`` when
+    ``rot_crop_size > 0``; ``swept_grid [B,1,D,D,D]`` / ``swept_points [B,M]`` when ``swept``; ``centroid
+    [1,3]`` always.
+    """
+
+    def __init__(
+        self,
+        num_points: int = 0,
+        crop_points: int = 0,
+        crop_radius: float = 0.12,
+        grid_size: int = 0,
+        grid_resolution: float = 0.01,
+        rot_crop_size: int = 0,
+        rot_crop_extent: float = 0.08,
+        swept: bool = False,
+        canonicalize: bool = False,
+    ) -> None:
+        super().__init__()
+        self.num_points = num_points
+        self.crop_points = crop_points
+        self.crop_radius = crop_radius
+        self.grid_size = grid_size
+        self.grid_resolution = grid_resolution
+        self.rot_crop_size = rot_crop_size
+        self.rot_crop_extent = rot_crop_extent
+        self.swept = swept
+        self.canonicalize = canonicalize
+
+    def forward(
+        self, points: Tensor, segmentation: Tensor, grasps: Tensor, fps_index: Optional[Tensor] = None
+    ) -> Dict[str, Tensor]:
+        validate_inputs(points, segmentation, grasps)
+        points = points.float()
+        grasps = grasps.float()
+        segmentation = segmentation.long()
+        if self.canonicalize:
+            rotated = canonicalize_yaw(points, segmentation, grasps)
+            points = rotated[0]
+            grasps = rotated[1]
+        centroid = target_centroid(points, segmentation)
+        out: Dict[str, Tensor] = {}
+        out["pose"] = pose_descriptor(grasps, centroid)
+        out["centroid"] = centroid.unsqueeze(0)
+        if self.num_points > 0:
+            if fps_index is None:
+                idx = farthest_point_sample(points, self.num_points)
+            else:
+                idx = fps_index
+            cloud = points[idx]
+            out["cloud_xyz"] = cloud.unsqueeze(0)
+            out["cloud_feat"] = one_hot_segmentation(segmentation[idx]).unsqueeze(0)
+            if self.swept:
+                out["swept_points"] = swept_volume_points(cloud, grasps)
+        if self.crop_points > 0:
+            crop = local_crop(points, segmentation, grasps, self.crop_points, self.crop_radius)
+            out["crop_feat"] = crop[0]
+            out["crop_mask"] = crop[1]
+        if self.grid_size > 0:
+            out["grid"] = occupancy_grid(
+                points, segmentation, centroid, self.grid_size, self.grid_resolution
+            ).unsqueeze(0)
+            out["grid_center"] = centroid.unsqueeze(0)
+            if self.swept:
+                out["swept_grid"] = swept_volume_grid(grasps, centroid, self.grid_size, self.grid_resolution)
+        if self.rot_crop_size > 0:
+            out["rot_crop"] = rotated_crop(points, segmentation, grasps, self.rot_crop_size, self.rot_crop_extent)
+        return out
+
+
+# Keys whose leading dimension is the scene (S), not the grasp (B).
+SCENE_KEYS = ("centroid", "cloud_xyz", "cloud_feat", "grid", "grid_center")
+
+
+def collate(items: List[Dict[str, Tensor]]) -> Dict[str, Tensor]:
+    """Concatenate per-sample preprocessor outputs into a batch with a ``scene_index [B]`` entry.
+
+    Each item is the output of :class:`Preprocessor` for one scene (S = 1) and its grasps.
+    """
+    out: Dict[str, Tensor] = {}
+    keys = list(items[0].keys())
+    for key in keys:
+        out[key] = torch.cat([it[key] for it in items], dim=0)
+    scene_index: List[Tensor] = []
+    for i, it in enumerate(items):
+        scene_index.append(torch.full((it["pose"].shape[0],), i, dtype=torch.long))
+    out["scene_index"] = torch.cat(scene_index)
+    return out
