@@ -330,6 +330,14 @@ class Preprocessor(torch.nn.Module):
         points = points.float()
         grasps = grasps.float()
         segmentation = segmentation.long()
+        # FPS runs on the points as given, before canonicalisation, so a cached index (training) and the
+        # exported module pick the same points; FPS is rotation invariant up to float rounding anyway.
+        idx = torch.zeros(0, dtype=torch.long, device=points.device)
+        if self.num_points > 0:
+            if fps_index is None:
+                idx = farthest_point_sample(points, self.num_points)
+            else:
+                idx = fps_index
         if self.canonicalize:
             rotated = canonicalize_yaw(points, segmentation, grasps)
             points = rotated[0]
@@ -339,10 +347,6 @@ class Preprocessor(torch.nn.Module):
         out["pose"] = pose_descriptor(grasps, centroid)
         out["centroid"] = centroid.unsqueeze(0)
         if self.num_points > 0:
-            if fps_index is None:
-                idx = farthest_point_sample(points, self.num_points)
-            else:
-                idx = fps_index
             cloud = points[idx]
             out["cloud_xyz"] = cloud.unsqueeze(0)
             out["cloud_feat"] = one_hot_segmentation(segmentation[idx]).unsqueeze(0)

@@ -1,0 +1,117 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Tiny schema-v1 shards and label files for tests and benchmarks (no planner involved).
+
+Scenes are a table patch with a few box-shaped objects; each object gets random grasps around its centre.
+The toy label is a geometric rule, so models have something learnable: a grasp is "feasible" when its
+approach points downwards (approach z < -0.2) and its object is within 0.75 m of the robot base.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import h5py
+import numpy as np
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def toy_scene(rng: np.random.Generator, table_points: int, object_points: int, objects: int, grasps_per_object: int):
+    base = np.eye(4)
+    base[:3, 3] = [-0.45, 0.0, 0.0]  # T_table_base: robot base 45 cm behind the table centre
+    table = np.c_[rng.uniform(-0.3, 0.3, (table_points, 2)), np.zeros(table_points)]
+    pts = [table]
+    ids = [np.full(table_points, -1)]
+    grasps = []
+    gids = []
+    obj_ids = rng.choice(88, size=objects, replace=False)
+    for oid in obj_ids:
+        c = np.r_[rng.uniform(-0.2, 0.2, 2), 0.0]
+        half = rng.uniform(0.015, 0.04, 3)
+        c[2] = half[2]
+        pts.append(c + rng.uniform(-1, 1, (object_points, 3)) * half)
+        ids.append(np.full(object_points, oid))
+        for _ in range(grasps_per_object):
+            r = random_rotation(rng)
+            g = np.zeros(17)
+            g[0] = rng.uniform(0.1, 1.1)
+            g[1] = rng.uniform(0.02, 0.08)
+            g[2] = 0.02
+            g[3] = rng.uniform(0.01, 0.04)
+            g[4:13] = r.reshape(-1)
+            g[13:16] = c + rng.uniform(-1, 1, 3) * half
+            g[16] = oid
+            grasps.append(g)
+            gids.append(oid)
+    points = np.concatenate(pts).astype(np.float32)
+    object_ids = np.concatenate(ids).astype(np.int32)
+    grasps = np.asarray(grasps, np.float32).reshape(-1, 17)
+    return points, object_ids, base, grasps, np.asarray(gids, np.int32)
+
+
+def toy_label(grasps: np.ndarray, base: np.ndarray) -> np.ndarray:
+    approach_z = grasps[:, 4 + 6]  # R20: z component of the approach (first column)
+    dist = np.linalg.norm(grasps[:, 13:15] - base[:2, 3], axis=1)
+    return ((approach_z < -0.2) & (dist < 0.75)).astype(np.uint8)
+
+
+def write_toy_shard(
+    path: str | pathlib.Path,
+    scenes: int = 4,
+    seed: int = 0,
+    split: str = "train",
+    table_points: int = 300,
+    object_points: int = 120,
+    objects: int = 2,
+    grasps_per_object: int = 8,
+) -> pathlib.Path:
+    """Write ``path`` (a shard) and ``<stem>.labels.h5`` next to it; returns the shard path."""
+    path = pathlib.Path(path)
+    rng = np.random.default_rng(seed)
+    labels_file = path.parent / f"{path.stem}.labels.h5"
+    with h5py.File(path, "w", track_order=False) as fs, h5py.File(labels_file, "w") as fl:
+        fs.attrs["format"] = "mofeas-shard"
+        fs.attrs["schema_version"] = 1
+        fs.attrs["split"] = split
+        fs.attrs["source"] = "synthetic"
+        fs.attrs["generator"] = f"mofeas.models.toydata seed={seed}"
+        fl.attrs["format"] = "mofeas-labels"
+        fl.attrs["schema_version"] = 1
+        fl.attrs["shard"] = path.name
+        fl.attrs["shard_sha256"] = ""
+        fl.attrs["seed"] = seed
+        fl.attrs["max_iterations"] = 0
+        fl.attrs["settings"] = "{}"
+        fl.attrs["complete"] = 1
+        for i in range(scenes):
+            points, ids, base, grasps, gids = toy_scene(rng, table_points, object_points, objects, grasps_per_object)
+            key = f"{i:06d}"
+            g = fs.create_group(f"scenes/{key}")
+            g.attrs["scene_id"] = i
+            g.attrs["camera"] = "toy"
+            g.attrs["frame"] = 0
+            g["points"] = points
+            g["object_ids"] = ids
+            g["segmentation"] = (ids >= 0).astype(np.uint8)
+            g["robot_base_pose"] = base
+            g["table_plane"] = np.array([0.0, 0.0, 1.0, 0.0])
+            g["grasps"] = grasps
+            g["grasp_object_ids"] = gids
+            feasible = toy_label(grasps, base)
+            lg = fl.create_group(f"scenes/{key}")
+            lg["feasible"] = feasible
+            lg["failure_stage"] = np.where(feasible == 1, 0, 3).astype(np.uint8)
+            lg["iterations"] = np.zeros(len(feasible), np.int32)
+            lg["seed"] = np.arange(len(feasible), dtype=np.uint64)
+    return path
