@@ -54,6 +54,7 @@ class TrainSettings:
     resume: bool = True
     progress: bool = True
     max_steps_per_epoch: int = 0  # 0 = all
+    subset: str = ""  # description of the training subset (shown in evaluation tables)
 
 
 def resolve_device(name: str) -> torch.device:

@@ -1,0 +1,198 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Evaluation: per-split AUROC/TPR/TNR/balanced accuracy, top-k per scene, OOD mean +- std over seeds,
+the yaw-rotation ablation, jitter/dropout robustness; JSON, a Table-1 markdown table and ROC PNGs."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from mofeas.models import build_preprocessor, make_config
+from mofeas.models.augment import Dropout, FixedYaw, Jitter
+from mofeas.models.dataset import GraspDataset, Sample, load_samples, natural_subset, shard_split
+from mofeas.models.metrics import auroc, rates, roc_curve, top_k_success
+from mofeas.models.train import load_model_file, predict, resolve_device
+
+OOD_SPLITS = ("cluttered", "unseen")
+TABLE1_SPLITS = ("seen", "similar", "novel")
+ENCODERS = {"nnet": ("PointNeXt-S", "Pose + Cloud"), "conv3d": ("VGN + GIGA", "Pose + Voxel"), "ptx": ("PTv3", "Pose + Cloud")}
+DISPLAY = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
+
+
+class Permute:
+    """Shuffle the point order with the sample's generator: FPS (fixed start index) then sub-samples the cloud
+    differently per seed, which is the inference-time sampling stochasticity the OOD protocol averages over."""
+
+    def __call__(self, points, seg, grasps, gen):
+        perm = torch.randperm(points.shape[0], generator=gen)
+        return points[perm], seg[perm], grasps
+
+
+def split_metrics(labels: np.ndarray, logits: np.ndarray, threshold: float, scene_ids: np.ndarray,
+                  top_k: Sequence[int]) -> dict[str, Any]:
+    out: dict[str, Any] = {"n": int(labels.size), "positive_rate": float(labels.mean()) if labels.size else float("nan"),
+                           "auroc": auroc(labels, logits), **rates(labels, logits, threshold)}
+    for k in top_k:
+        out[f"top{k}"] = top_k_success(scene_ids, labels, logits, k)
+    return out
+
+
+def mean_std(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    keys = [k for k, v in runs[0].items() if isinstance(v, float)]
+    return {k: {"mean": float(np.nanmean([r[k] for r in runs])), "std": float(np.nanstd([r[k] for r in runs]))}
+            for k in keys}
+
+
+def evaluate_model(
+    model_file: str | pathlib.Path,
+    shards: Sequence[str | pathlib.Path],
+    labels_dir: str | pathlib.Path | None = None,
+    seeds: int = 3,
+    top_k: Sequence[int] = (1, 5),
+    max_samples: int = 0,
+    rotation: bool = True,
+    rotation_split: str | None = None,
+    yaws_deg: Sequence[float] = (0, 30, 90, 180),
+    canonicalize: bool | None = None,
+    robustness: bool = True,
+    batch_size: int = 64,
+    device: str = "auto",
+    seed: int = 0,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Evaluate one trained model file on labelled shards grouped by their ``split`` attribute."""
+    dev = resolve_device(device)
+    model, pre, meta = load_model_file(model_file, map_location=str(dev))
+    model.to(dev)
+    if canonicalize is not None:
+        cfg = make_config(meta["family"], meta["model_config"])
+        pre = build_preprocessor(meta["family"], cfg, canonicalize=canonicalize)
+    threshold = float(meta["threshold"])
+    by_split: dict[str, list[Sample]] = {}
+    for shard in shards:
+        by_split.setdefault(shard_split(shard), []).extend(load_samples([shard], labels_dir))
+    result: dict[str, Any] = {"model": str(model_file), "family": meta["family"], "threshold": threshold,
+                              "canonicalize": bool(pre.canonicalize), "train_set": meta.get("settings", {}).get("subset", ""),
+                              "splits": {}, "roc": {}}
+
+    def run(samples: list[Sample], transform=None, changes=False, tseed: int = 0):
+        ds = GraspDataset(samples, pre, transform=transform, transform_changes_points=changes, seed=tseed)
+        logits, labels = predict(model, ds, batch_size, dev, progress=progress)
+        scene_ids = np.array([f"{s.shard}/{s.scene}" for s in samples])
+        return logits, labels, scene_ids
+
+    for split, samples in sorted(by_split.items()):
+        if max_samples and len(samples) > max_samples:
+            samples = natural_subset(samples, max_samples, seed)
+            by_split[split] = samples
+        if split in OOD_SPLITS:
+            runs = []
+            for s in range(seeds):
+                logits, labels, sids = run(samples, Permute(), True, seed + s)
+                runs.append(split_metrics(labels, logits, threshold, sids, top_k))
+            result["splits"][split] = {"seeds": runs, **mean_std(runs), "ood": True}
+        else:
+            logits, labels, sids = run(samples)
+            result["splits"][split] = split_metrics(labels, logits, threshold, sids, top_k)
+            fpr, tpr = roc_curve(labels, logits)
+            result["roc"][split] = {"fpr": fpr.tolist(), "tpr": tpr.tolist()}
+
+    probe = rotation_split or next((s for s in ("novel", "similar", "seen") if s in by_split), None)
+    if probe is None and by_split:
+        probe = sorted(by_split)[0]
+    if rotation and probe is not None:
+        result["rotation"] = {"split": probe, "auroc": {}}
+        for yaw in yaws_deg:
+            logits, labels, _ = run(by_split[probe], FixedYaw(yaw))
+            result["rotation"]["auroc"][str(yaw)] = auroc(labels, logits)
+    if robustness and probe is not None:
+        result["robustness"] = {"split": probe, "auroc": {}}
+        for name, tr, changes in [("jitter_5mm", Jitter(0.005), False), ("jitter_10mm", Jitter(0.010), False),
+                                  ("dropout_20", Dropout(0.2), True), ("dropout_50", Dropout(0.5), True)]:
+            logits, labels, _ = run(by_split[probe], tr, changes, seed)
+            result["robustness"]["auroc"][name] = auroc(labels, logits)
+    return result
+
+
+def _fmt(v: Any, pct: bool = False) -> str:
+    if isinstance(v, dict):
+        m, s = v["mean"], v["std"]
+        return f"{100 * m:.1f} ± {100 * s:.1f}" if pct else f"{m:.3f} ± {s:.3f}"
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "–"
+    return f"{100 * v:.1f}" if pct else f"{v:.3f}"
+
+
+def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> str:
+    """Paper Table 1 layout: AUROC on Seen/Similar/Novel, TPR/TNR on Novel; then an OOD table if present."""
+    lines = ["| Model | Encoder (Architecture) | Input | Train. set | Seen | Similar | Novel | TPR (%) | TNR (%) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        enc, inp = ENCODERS.get(r["family"], ("", ""))
+        sp = r["splits"]
+        novel = sp.get("novel", {})
+        cells = [DISPLAY.get(r["family"], r["family"]), enc, inp, r.get("train_set") or train_set]
+        cells += [_fmt(sp.get(s, {}).get("auroc")) for s in TABLE1_SPLITS]
+        cells += [_fmt(novel.get("tpr"), True), _fmt(novel.get("tnr"), True)]
+        lines.append("| " + " | ".join(cells) + " |")
+    ood = [(r, s) for r in results for s in OOD_SPLITS if s in r["splits"]]
+    if ood:
+        lines += ["", "| Model | Setting | AUROC | TPR (%) | TNR (%) | Top-5 (%) |", "|---|---|---|---|---|---|"]
+        for r, s in ood:
+            d = r["splits"][s]
+            lines.append(f"| {DISPLAY.get(r['family'], r['family'])} | {s} | {_fmt(d.get('auroc'))} | "
+                         f"{_fmt(d.get('tpr'), True)} | {_fmt(d.get('tnr'), True)} | {_fmt(d.get('top5'), True)} |")
+    rot = [r for r in results if "rotation" in r]
+    if rot:
+        yaws = list(rot[0]["rotation"]["auroc"].keys())
+        lines += ["", "| Model | canonicalised | " + " | ".join(f"{y}°" for y in yaws) + " |",
+                  "|---|---|" + "---|" * len(yaws)]
+        for r in rot:
+            lines.append(f"| {DISPLAY.get(r['family'], r['family'])} | {'yes' if r['canonicalize'] else 'no'} | "
+                         + " | ".join(_fmt(r["rotation"]["auroc"][y]) for y in yaws) + " |")
+    rob = [r for r in results if "robustness" in r]
+    if rob:
+        names = list(rob[0]["robustness"]["auroc"].keys())
+        lines += ["", "| Model | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for r in rob:
+            lines.append(f"| {DISPLAY.get(r['family'], r['family'])} | "
+                         + " | ".join(_fmt(r["robustness"]["auroc"][n]) for n in names) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_roc(results: Sequence[dict[str, Any]], path: str | pathlib.Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    splits = sorted({s for r in results for s in r["roc"]})
+    fig, axes = plt.subplots(1, max(1, len(splits)), figsize=(4 * max(1, len(splits)), 4), squeeze=False)
+    for ax, split in zip(axes[0], splits):
+        for r in results:
+            if split in r["roc"]:
+                roc = r["roc"][split]
+                ax.plot(roc["fpr"], roc["tpr"], label=f"{DISPLAY.get(r['family'], r['family'])} "
+                        f"(AUROC {r['splits'][split]['auroc']:.3f})")
+        ax.plot([0, 1], [0, 1], "k:", lw=0.8)
+        ax.set_title(split)
+        ax.set_xlabel("false-positive rate")
+        ax.set_ylabel("true-positive rate")
+        ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_report(results: Sequence[dict[str, Any]], out_dir: str | pathlib.Path) -> dict[str, str]:
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": str(out / "results.json"), "markdown": str(out / "table1.md"), "roc": str(out / "roc.png")}
+    pathlib.Path(paths["json"]).write_text(json.dumps(list(results), indent=2))
+    pathlib.Path(paths["markdown"]).write_text(table1_markdown(results))
+    plot_roc(results, paths["roc"])
+    return paths

@@ -1,0 +1,155 @@
+# SPDX-License-Identifier: Apache-2.0
+"""TorchScript export of a trained GraspFC model, with its preprocessing and input validation inside.
+
+The exported module maps raw inputs to logits::
+
+    logits [B] = module(points [N, 3] float32, segmentation [N] int64, grasps [B, 17] float32)
+
+in the robot base frame (see :mod:`mofeas.models.preprocess`). ``module.predict(...)`` applies the frozen
+decision threshold. Metadata travels in ``_extra_files["mofeas.json"]``: family, input spec, descriptor
+version, threshold, canonicalisation, training-data hash, model config.
+
+torch 2.13 marks ``torch.jit`` deprecated; TorchScript stays because the C++ cascade loads it with
+``torch::jit::load``. Only that DeprecationWarning is silenced, and only around our own jit calls.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import pathlib
+import warnings
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor
+
+EXPORT_FORMAT = "mofeas-graspfc-torchscript"
+METADATA_FILE = "mofeas.json"
+
+# The input/output contract of every exported model. A loader refuses files with a different spec.
+INPUT_SPEC: dict[str, Any] = {
+    "frame": "robot_base",
+    "inputs": [
+        {"name": "points", "shape": ["N", 3], "dtype": "float32", "units": "m"},
+        {"name": "segmentation", "shape": ["N"], "dtype": "int64", "values": {"0": "table", "1": "target", "2": "distractor"}},
+        {"name": "grasps", "shape": ["B", 17], "dtype": "float32", "layout": "graspnet17"},
+    ],
+    "outputs": [{"name": "logits", "shape": ["B"], "dtype": "float32"}],
+}
+
+_JIT_DEPRECATION = r"`torch\.jit\.\w+` is deprecated\. Please switch to `torch\."
+
+
+@contextlib.contextmanager
+def quiet_jit():
+    """Silence exactly torch.jit's deprecation warning (torch 2.13) and nothing else."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=_JIT_DEPRECATION, category=DeprecationWarning)
+        yield
+
+
+class ExportedGraspFC(nn.Module):
+    """Preprocessing + classifier + frozen threshold as one scriptable module."""
+
+    def __init__(self, preprocessor: Preprocessor, model: nn.Module, threshold: float) -> None:
+        super().__init__()
+        self.preprocessor = preprocessor
+        self.model = model
+        self.threshold = threshold
+
+    def forward(self, points: Tensor, segmentation: Tensor, grasps: Tensor) -> Tensor:
+        batch = self.preprocessor(points, segmentation, grasps, None)
+        batch["scene_index"] = torch.zeros(grasps.shape[0], dtype=torch.long, device=grasps.device)
+        return self.model(batch).float()
+
+    @torch.jit.export
+    def predict(self, points: Tensor, segmentation: Tensor, grasps: Tensor) -> Tensor:
+        """Feasibility decisions ``[B]`` bool at the frozen threshold."""
+        return self.forward(points, segmentation, grasps) >= self.threshold
+
+
+def metadata_of(meta: dict[str, Any]) -> dict[str, Any]:
+    import mofeas
+
+    return {
+        "format": EXPORT_FORMAT,
+        "family": meta["family"],
+        "input_spec": INPUT_SPEC,
+        "descriptor_version": DESCRIPTOR_VERSION,
+        "threshold": float(meta["threshold"]),
+        "threshold_source": meta.get("threshold_source", ""),
+        "canonicalization": "target_azimuth" if meta.get("canonicalize") else "none",
+        "yaw_augment": bool(meta.get("yaw_augment", False)),
+        "training_data_hash": meta.get("data_hash", ""),
+        "model_config": meta.get("model_config", {}),
+        "parameters": int(meta.get("parameters", 0)),
+        "mofeas_version": mofeas.__version__,
+        "torch_version": torch.__version__,
+    }
+
+
+def export_model(model_file: str | pathlib.Path, out: str | pathlib.Path,
+                 check_inputs: list[tuple[Tensor, Tensor, Tensor]] | None = None, atol: float = 1e-5) -> dict[str, Any]:
+    """Script a trained model file into ``out``; verify scripted == eager on ``check_inputs`` within atol.
+
+    Returns the metadata dict (with ``max_abs_diff`` when checked).
+    """
+    from mofeas.models.train import load_model_file
+
+    model, pre, meta = load_model_file(model_file)
+    eager = ExportedGraspFC(pre, model, float(meta["threshold"])).eval()
+    with quiet_jit():
+        scripted = torch.jit.script(eager)
+    metadata = metadata_of(meta)
+    worst = 0.0
+    with torch.no_grad():
+        for points, seg, grasps in check_inputs or []:
+            a = eager(points, seg, grasps)
+            b = scripted(points, seg, grasps)
+            diff = float((a - b).abs().max())
+            worst = max(worst, diff)
+            if not diff <= atol:
+                raise RuntimeError(f"scripted model differs from eager by {diff:.3g} > {atol} "
+                                   f"(N={points.shape[0]}, B={grasps.shape[0]})")
+    if check_inputs:
+        metadata["max_abs_diff"] = worst
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with quiet_jit():
+        torch.jit.save(scripted, str(out), _extra_files={METADATA_FILE: json.dumps(metadata, sort_keys=True)})
+    return metadata
+
+
+def load_exported(path: str | pathlib.Path, expected_spec: dict[str, Any] | None = None):
+    """Load an exported model -> ``(module, metadata)``; raises ValueError for non-mofeas or mismatched files."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such exported model file")
+    extra = {METADATA_FILE: ""}
+    try:
+        with quiet_jit():
+            module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
+    except Exception as exc:  # noqa: BLE001 - torch raises RuntimeError subclasses for bad archives
+        raise ValueError(f"{path}: not a mofeas exported model (not a TorchScript archive: {str(exc).splitlines()[0]})") from exc
+    raw = extra[METADATA_FILE]
+    if not raw:
+        raise ValueError(f"{path}: not a mofeas exported model (TorchScript file without {METADATA_FILE} metadata)")
+    try:
+        meta = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: {METADATA_FILE} metadata is not valid JSON ({exc})") from exc
+    if meta.get("format") != EXPORT_FORMAT:
+        raise ValueError(f"{path}: metadata format is {meta.get('format')!r}, expected {EXPORT_FORMAT!r}")
+    if meta.get("descriptor_version") != DESCRIPTOR_VERSION:
+        raise ValueError(
+            f"{path}: descriptor version {meta.get('descriptor_version')} does not match this mofeas "
+            f"({DESCRIPTOR_VERSION}); re-export the model"
+        )
+    spec = INPUT_SPEC if expected_spec is None else expected_spec
+    if meta.get("input_spec") != json.loads(json.dumps(spec)):
+        raise ValueError(f"{path}: input spec mismatch: file has {json.dumps(meta.get('input_spec'))}, "
+                         f"expected {json.dumps(spec)}")
+    return module, meta
