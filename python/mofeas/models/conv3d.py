@@ -83,6 +83,8 @@ def trilinear_query(volume: Tensor, q: Tensor, scene_index: Tensor) -> Tensor:
 
 class GraspFCConv3D(nn.Module):
     family: str = "conv3d"
+    # TorchScript constants: switched-off branches are not compiled.
+    __constants__ = ["use_crop", "swept", "query"]
 
     def __init__(self, config: Conv3DConfig) -> None:
         super().__init__()
@@ -102,7 +104,7 @@ class GraspFCConv3D(nn.Module):
             c_in = c_out
         self.levels = nn.ModuleList(levels)
         self.pose = PoseMLP(config.pose_width)
-        self.crop = CropCNN(GRID_CHANNELS, config.crop_channels, config.crop_out)
+        self.crop = CropCNN(GRID_CHANNELS, config.crop_channels, config.crop_out) if config.use_crop else nn.Identity()
         fused = sum(config.channels) + config.pose_width + (config.crop_out if config.use_crop else 0)
         self.head = MLP([fused] + list(config.head) + [1])
 

@@ -114,6 +114,8 @@ class PointNeXtS(nn.Module):
 
 class GraspFCNNet(nn.Module):
     family: str = "nnet"
+    # TorchScript constants: switched-off branches are not compiled.
+    __constants__ = ["use_local", "use_global"]
 
     def __init__(self, config: NNetConfig) -> None:
         super().__init__()

@@ -390,6 +390,8 @@ class DecoderLayer(nn.Module):
 
 class GraspFCPTX(nn.Module):
     family: str = "ptx"
+    # TorchScript constants: switched-off branches are not compiled.
+    __constants__ = ["swept"]
 
     def __init__(self, config: PTXConfig) -> None:
         super().__init__()
