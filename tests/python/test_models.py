@@ -26,8 +26,9 @@ SMALL = {
 }
 
 
-@pytest.fixture(autouse=True)
+@pytest.fixture(autouse=True, scope="module")
 def one_thread():
+    """One torch thread (the CI machine has 2 shared cores); module scope so it also covers module fixtures."""
     old = torch.get_num_threads()
     torch.set_num_threads(1)
     yield

@@ -54,6 +54,7 @@ class TrainSettings:
     resume: bool = True
     progress: bool = True
     max_steps_per_epoch: int = 0  # 0 = all
+    stop_after_epochs: int = 0  # stop this invocation after N epochs (resume later); 0 = run to the end
     subset: str = ""  # description of the training subset (shown in evaluation tables)
 
 
@@ -188,7 +189,10 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
     if new_log:
         writer.writeheader()
     try:
-        for epoch in range(start_epoch, settings.epochs):
+        end_epoch = settings.epochs
+        if settings.stop_after_epochs:
+            end_epoch = min(end_epoch, start_epoch + settings.stop_after_epochs)
+        for epoch in range(start_epoch, end_epoch):
             t0 = time.perf_counter()
             torch.manual_seed(settings.seed * 1000003 + epoch)  # order shuffles, dropout: resumable
             ds_train.epoch = epoch

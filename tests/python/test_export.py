@@ -1,0 +1,190 @@
+# SPDX-License-Identifier: Apache-2.0
+"""TorchScript export: round trip on real inputs of varying N and B, metadata, refusal of foreign files,
+input validation inside the exported module, the narrow jit-deprecation filter, and the CLI chain."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from mofeas.models.dataset import grasp_segmentation, load_samples, load_scene  # noqa: E402
+from mofeas.models.export import INPUT_SPEC, export_model, load_exported, quiet_jit  # noqa: E402
+from mofeas.models.toydata import write_toy_shard  # noqa: E402
+from mofeas.models.train import TrainSettings, load_model_file, train  # noqa: E402
+
+from test_models import SMALL  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One torch thread (the CI machine has 2 shared cores); module scope so it also covers module fixtures."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("export")
+    shard = write_toy_shard(root / "train.h5", scenes=3, seed=11)
+    return root, shard
+
+
+@pytest.fixture(scope="module", params=["nnet", "conv3d", "ptx"])
+def exported(request, data):
+    root, shard = data
+    family = request.param
+    samples = load_samples([shard])
+    out = root / family
+    train(TrainSettings(family=family, model=SMALL[family], epochs=2, batch_size=16, val_fraction=0.34,
+                        out_dir=str(out), progress=False, canonicalize=(family == "ptx")), samples)
+    return family, out / "model.pt"
+
+
+def real_inputs(shard, key: str, b: int, keep_every: int = 1):
+    sc = load_scene(str(shard), key)
+    obj = int(sc.grasps[0, 16])
+    seg = grasp_segmentation(sc.object_ids, obj)
+    keep = (torch.arange(sc.points.shape[0]) % keep_every == 0) | (seg == 1)
+    grasps = sc.grasps[sc.grasps[:, 16] == obj][:b]
+    return sc.points[keep], seg[keep], grasps
+
+
+def test_round_trip_matches_eager_for_other_n_and_b(exported, data, tmp_path):
+    family, model_file = exported
+    _, shard = data
+    checks = [real_inputs(shard, "000000", 3)]
+    meta = export_model(model_file, tmp_path / "m.ts", check_inputs=checks)
+    module, loaded = load_exported(tmp_path / "m.ts")
+    assert loaded == json.loads(json.dumps(meta)) or loaded["family"] == family
+    for key in ("family", "input_spec", "descriptor_version", "threshold", "canonicalization", "training_data_hash"):
+        assert key in loaded
+    assert loaded["family"] == family and loaded["input_spec"] == json.loads(json.dumps(INPUT_SPEC))
+    assert loaded["canonicalization"] == ("target_azimuth" if family == "ptx" else "none")
+    model, pre, train_meta = load_model_file(model_file)
+    assert loaded["threshold"] == pytest.approx(train_meta["threshold"])
+    assert loaded["training_data_hash"] == train_meta["data_hash"]
+    from mofeas.models.export import ExportedGraspFC
+
+    eager = ExportedGraspFC(pre, model, train_meta["threshold"]).eval()
+    with torch.no_grad():
+        for key, b, every in [("000001", 1, 2), ("000002", 7, 1), ("000001", 5, 3)]:
+            p, s, g = real_inputs(shard, key, b, every)
+            out = module(p, s, g)
+            assert out.shape == (g.shape[0],) and out.dtype == torch.float32
+            torch.testing.assert_close(out, eager(p, s, g), atol=1e-5, rtol=0)
+            assert torch.equal(module.predict(p, s, g), out >= loaded["threshold"])
+
+
+@pytest.mark.parametrize(
+    "mutate,message",
+    [
+        (lambda p, s, g: (p.clone().index_fill_(0, torch.tensor([3]), float("nan")), s, g), "NaN"),
+        (lambda p, s, g: (p[:0], s[:0], g), "empty"),
+        (lambda p, s, g: (p, s, g[:, :16]), r"\[B, 17\]"),
+        (lambda p, s, g: (p, s, g[:0]), "grasps is empty"),
+        (lambda p, s, g: (p[:, :2], s, g), r"\[N, 3\]"),
+        (lambda p, s, g: (p, s[:-1], g), "segmentation must have shape"),
+        (lambda p, s, g: (p, s * 0 + 3, g), "segmentation values"),
+        (lambda p, s, g: (p, torch.where(s == 1, 2, s), g), "no target points"),
+        (lambda p, s, g: (p, s.float(), g), "integer tensor"),
+        (lambda p, s, g: (p, s, g.clone().index_fill_(1, torch.tensor([4]), 3.0)), "not a rotation"),
+    ],
+)
+def test_bad_inputs_fail_clearly_in_eager_and_exported(exported, data, tmp_path_factory, mutate, message):
+    family, model_file = exported
+    _, shard = data
+    path = tmp_path_factory.getbasetemp() / f"bad_{family}.ts"
+    if not path.exists():
+        export_model(model_file, path)
+    module, _ = load_exported(path)
+    model, pre, meta = load_model_file(model_file)
+    p, s, g = mutate(*real_inputs(shard, "000000", 2))
+    with pytest.raises(torch.jit.Error, match=message):
+        module(p, s, g)
+    with pytest.raises(ValueError, match=message):
+        pre(p, s, g)
+
+
+def test_loading_foreign_files_fails_clearly(tmp_path, exported):
+    _, model_file = exported
+    junk = tmp_path / "junk.ts"
+    junk.write_bytes(b"definitely not a zip archive")
+    with pytest.raises(ValueError, match="not a mofeas exported model"):
+        load_exported(junk)
+
+    class Plain(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return x * 2
+
+    plain = tmp_path / "plain.ts"
+    with quiet_jit():
+        torch.jit.save(torch.jit.script(Plain()), str(plain))
+    with pytest.raises(ValueError, match="without mofeas.json metadata"):
+        load_exported(plain)
+    with pytest.raises(FileNotFoundError):
+        load_exported(tmp_path / "missing.ts")
+    with pytest.raises(ValueError, match="not a (readable )?mofeas model file"):
+        load_model_file(plain)
+
+
+def test_mismatched_spec_or_version_fails_clearly(tmp_path, exported):
+    _, model_file = exported
+    path = tmp_path / "m.ts"
+    export_model(model_file, path)
+    other = json.loads(json.dumps(INPUT_SPEC))
+    other["inputs"][2]["shape"] = ["B", 16]
+    with pytest.raises(ValueError, match="input spec mismatch"):
+        load_exported(path, expected_spec=other)
+    # Rewrite the metadata with another descriptor version.
+    with quiet_jit():
+        extra = {"mofeas.json": ""}
+        module = torch.jit.load(str(path), _extra_files=extra)
+        meta = json.loads(extra["mofeas.json"])
+        meta["descriptor_version"] = 99
+        torch.jit.save(module, str(tmp_path / "v99.ts"), _extra_files={"mofeas.json": json.dumps(meta)})
+    with pytest.raises(ValueError, match="descriptor version 99"):
+        load_exported(tmp_path / "v99.ts")
+
+
+def test_jit_deprecation_filter_is_narrow():
+    class M(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return x + 1
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        with quiet_jit():
+            torch.jit.script(M())
+            warnings.warn("`torch.foo` is deprecated", DeprecationWarning)
+    assert [str(w.message) for w in seen] == ["`torch.foo` is deprecated"]
+    # The pyproject filter (pytest -W error) lets the bare jit call through, i.e. it matches torch 2.13's text.
+    torch.jit.script(M())
+
+
+def test_cli_train_export_eval_chain(tmp_path, data):
+    from mofeas.cli import main
+
+    _, shard = data
+    test_shard = write_toy_shard(tmp_path / "novel.h5", scenes=2, seed=12, split="novel")
+    ood = write_toy_shard(tmp_path / "cl.h5", scenes=2, seed=13, split="cluttered")
+    sets = [f"--set={k}={json.dumps(v)}" for k, v in SMALL["nnet"].items()]
+    assert main(["train", str(shard), "--family", "nnet", "--balanced", "24", "--epochs", "2", "--batch-size", "8",
+                 "--out", str(tmp_path / "t"), "--no-progress", *sets]) == 0
+    assert main(["export", str(tmp_path / "t" / "model.pt"), "--out", str(tmp_path / "m.ts"),
+                 "--check-shard", str(test_shard)]) == 0
+    assert main(["eval", "--models", str(tmp_path / "t" / "model.pt"), "--shards", str(test_shard), str(ood),
+                 "--seeds", "2", "--yaws", "0,90", "--out", str(tmp_path / "e")]) == 0
+    results = json.loads((tmp_path / "e" / "results.json").read_text())[0]
+    assert set(results["splits"]) == {"novel", "cluttered"}
+    assert len(results["splits"]["cluttered"]["seeds"]) == 2 and "mean" in results["splits"]["cluttered"]["auroc"]
+    assert set(results["rotation"]["auroc"]) == {"0", "90"}
+    assert set(results["robustness"]["auroc"]) == {"jitter_5mm", "jitter_10mm", "dropout_20", "dropout_50"}
+    table = (tmp_path / "e" / "table1.md").read_text()
+    assert "| GraspFC-NNet | PointNeXt-S | Pose + Cloud | 24-Bal |" in table
+    assert (tmp_path / "e" / "roc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,0 +1,203 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Training: shard reading, subsets, metrics, overfitting a tiny labelled set, determinism and resume."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+h5py = pytest.importorskip("h5py")
+
+from mofeas.models.dataset import (  # noqa: E402
+    GraspDataset,
+    balanced_subset,
+    grasp_segmentation,
+    load_samples,
+    load_scene,
+    natural_subset,
+    read_index,
+    split_by_scene,
+    table_to_base,
+    write_index,
+)
+from mofeas.models.metrics import auroc, best_threshold, rates, roc_curve, top_k_success  # noqa: E402
+from mofeas.models.toydata import random_rotation, write_toy_shard  # noqa: E402
+from mofeas.models.train import TrainSettings, load_model_file, predict, train  # noqa: E402
+
+from test_models import SMALL  # noqa: E402
+
+
+def read_log(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One torch thread (the CI machine has 2 shared cores); module scope so it also covers module fixtures."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def toy_shard(tmp_path_factory):
+    return write_toy_shard(tmp_path_factory.mktemp("shards") / "train.h5", scenes=3, seed=0)
+
+
+# ---------------------------------------------------------------------------------------------------- metrics
+
+
+def test_auroc_matches_pairwise_definition():
+    rng = np.random.default_rng(0)
+    y = rng.integers(0, 2, 200)
+    s = np.round(rng.normal(size=200) + y, 1)  # rounding creates ties
+    pos, neg = s[y == 1], s[y == 0]
+    pairs = (pos[:, None] > neg[None, :]).sum() + 0.5 * (pos[:, None] == neg[None, :]).sum()
+    assert auroc(y, s) == pytest.approx(pairs / (len(pos) * len(neg)))
+    fpr, tpr = roc_curve(y, s)
+    assert np.trapezoid(tpr, fpr) == pytest.approx(auroc(y, s))
+
+
+def test_best_threshold_maximises_balanced_accuracy_by_brute_force():
+    rng = np.random.default_rng(1)
+    y = rng.integers(0, 2, 150)
+    s = rng.normal(size=150) + 1.5 * y
+    t = best_threshold(y, s)
+    brute = max(rates(y, s, c)["balanced_accuracy"] for c in np.r_[s, s.min() - 1, s.max() + 1])
+    assert rates(y, s, t)["balanced_accuracy"] == pytest.approx(brute)
+
+
+def test_top_k_success_per_scene():
+    scenes = np.array([0, 0, 0, 1, 1, 1, 2, 2])
+    labels = np.array([0, 0, 1, 1, 0, 0, 0, 0])  # scene 2 has no feasible grasp: excluded
+    scores = np.array([0.9, 0.8, 0.1, 0.2, 0.9, 0.8, 0.5, 0.4])
+    assert top_k_success(scenes, labels, scores, 1) == 0.0
+    assert top_k_success(scenes, labels, scores, 3) == 1.0
+    assert top_k_success(scenes, labels, scores, 2) == 0.0
+
+
+# ---------------------------------------------------------------------------------------------------- data
+
+
+def test_table_to_base_inverts_the_base_pose():
+    rng = np.random.default_rng(2)
+    t_tb = np.eye(4)
+    t_tb[:3, :3] = random_rotation(rng)
+    t_tb[:3, 3] = [0.3, -0.2, 0.1]
+    pts = rng.normal(size=(10, 3)).astype(np.float32)
+    g = np.zeros((2, 17), np.float32)
+    for i in range(2):
+        g[i, 4:13] = random_rotation(rng).reshape(-1)
+        g[i, 13:16] = rng.normal(size=3)
+    p_b, g_b = table_to_base(pts, g, t_tb)
+    inv = np.linalg.inv(t_tb)
+    np.testing.assert_allclose(p_b, (inv[:3, :3] @ pts.T).T + inv[:3, 3], atol=1e-5)
+    for i in range(2):
+        pose = np.eye(4)
+        pose[:3, :3] = g[i, 4:13].reshape(3, 3)
+        pose[:3, 3] = g[i, 13:16]
+        expect = inv @ pose
+        np.testing.assert_allclose(g_b[i, 4:13].reshape(3, 3), expect[:3, :3], atol=1e-5)
+        np.testing.assert_allclose(g_b[i, 13:16], expect[:3, 3], atol=1e-5)
+
+
+def test_shard_samples_and_per_grasp_segmentation(toy_shard):
+    samples = load_samples([toy_shard])
+    with h5py.File(toy_shard) as f, h5py.File(toy_shard.parent / "train.labels.h5") as fl:
+        total = sum(f["scenes"][k]["grasps"].shape[0] for k in f["scenes"])
+        positives = sum(int(fl["scenes"][k]["feasible"][()].sum()) for k in fl["scenes"])
+        ids = f["scenes/000000/object_ids"][()]
+    assert len(samples) == total and sum(s.label for s in samples) == positives
+    sc = load_scene(str(toy_shard), "000000")
+    oid = int(sc.grasps[0, 16])
+    seg = grasp_segmentation(sc.object_ids, oid).numpy()
+    np.testing.assert_array_equal(seg == 0, ids == -1)
+    np.testing.assert_array_equal(seg == 1, ids == oid)
+    np.testing.assert_array_equal(seg == 2, (ids >= 0) & (ids != oid))
+
+
+def test_missing_labels_and_wrong_format_are_reported(tmp_path, toy_shard):
+    lonely = write_toy_shard(tmp_path / "x.h5", scenes=1)
+    (tmp_path / "x.labels.h5").unlink()
+    with pytest.raises(FileNotFoundError, match="x.labels.h5"):
+        load_samples([lonely])
+    bad = tmp_path / "bad.h5"
+    with h5py.File(bad, "w") as f:
+        f.attrs["format"] = "something-else"
+    write_toy_shard(tmp_path / "bad_src.h5", scenes=1)
+    (tmp_path / "bad_src.labels.h5").rename(tmp_path / "bad.labels.h5")
+    with pytest.raises(ValueError, match="'format' is 'something-else'"):
+        load_samples([bad])
+
+
+def test_subsets_and_index_round_trip(tmp_path, toy_shard):
+    samples = load_samples([toy_shard])
+    bal = balanced_subset(samples, 20, seed=3)
+    assert len(bal) == 20 and sum(s.label for s in bal) == 10
+    assert bal == balanced_subset(samples, 20, seed=3)
+    hi = balanced_subset(samples, 10, seed=3, min_score=0.6)
+    assert all(s.score >= 0.6 for s in hi)
+    nat = natural_subset(samples, 30, seed=4)
+    assert len(nat) == 30 and len(set(nat)) == 30
+    write_index(tmp_path / "idx.csv", bal)
+    assert read_index(tmp_path / "idx.csv") == bal
+    train_s, val_s = split_by_scene(samples, 0.34, seed=0)
+    assert {s.scene for s in train_s}.isdisjoint({s.scene for s in val_s}) and val_s
+
+
+# ---------------------------------------------------------------------------------------------------- training
+
+
+@pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx"])
+def test_each_family_overfits_a_tiny_labelled_set(tmp_path, toy_shard, family):
+    samples = load_samples([toy_shard])[:32]
+    assert 0 < sum(s.label for s in samples) < len(samples)
+    settings = TrainSettings(family=family, model=SMALL[family], epochs=25, batch_size=16, lr=3e-3,
+                             weight_decay=0.0, val_fraction=0.0, out_dir=str(tmp_path), progress=False)
+    summary = train(settings, samples)
+    model, pre, meta = load_model_file(tmp_path / "model.pt")
+    logits, labels = predict(model, GraspDataset(samples, pre), 32, torch.device("cpu"))
+    acc = float(((logits >= 0) == (labels == 1)).mean())
+    assert acc >= 0.99, (family, acc)
+    assert meta["threshold_source"].startswith("training") and summary["pos_weight"] > 0
+    rows = read_log(tmp_path / "log.csv")
+    assert len(rows) == 25 and float(rows[-1]["train_loss"]) < float(rows[0]["train_loss"])
+
+
+def test_resume_reproduces_an_uninterrupted_run(tmp_path, toy_shard):
+    samples = load_samples([toy_shard])[:24]
+    base = dict(family="nnet", model=SMALL["nnet"], batch_size=8, val_fraction=0.0, progress=False, seed=5)
+    train(TrainSettings(epochs=4, out_dir=str(tmp_path / "a"), **base), samples)
+    # Interrupted after 2 epochs (the schedule still spans 4), then resumed to 4.
+    part = TrainSettings(epochs=4, out_dir=str(tmp_path / "b"), stop_after_epochs=2, **base)
+    train(part, samples)
+    assert len(read_log(tmp_path / "b" / "log.csv")) == 2
+    part.stop_after_epochs = 0
+    train(part, samples)
+    a = torch.load(tmp_path / "a" / "model.pt", weights_only=False)["state_dict"]
+    b = torch.load(tmp_path / "b" / "model.pt", weights_only=False)["state_dict"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], atol=0, rtol=0)
+    assert len(read_log(tmp_path / "b" / "log.csv")) == 4
+
+
+def test_resume_refuses_a_checkpoint_for_other_data(tmp_path, toy_shard):
+    samples = load_samples([toy_shard])
+    s = TrainSettings(family="nnet", model=SMALL["nnet"], epochs=1, batch_size=16, val_fraction=0.0,
+                      out_dir=str(tmp_path), progress=False)
+    train(s, samples[:16])
+    s.epochs = 2
+    with pytest.raises(ValueError, match="different data"):
+        train(s, samples[16:40])
+
+
+def test_single_class_training_set_is_rejected(tmp_path, toy_shard):
+    neg = [s for s in load_samples([toy_shard]) if s.label == 0][:8]
+    with pytest.raises(ValueError, match="single class"):
+        train(TrainSettings(family="nnet", model=SMALL["nnet"], epochs=1, val_fraction=0.0,
+                            out_dir=str(tmp_path), progress=False), neg)
