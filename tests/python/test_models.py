@@ -318,3 +318,20 @@ def test_unknown_family_and_field_are_rejected():
         make_config("mlp")
     with pytest.raises(ValueError, match="no field 'width_mult'"):
         make_config("nnet", {"width_mult": 2})
+
+
+@pytest.mark.parametrize("family,overrides", [("nnet", {}), ("conv3d", {"swept": True}), ("ptx", {"swept": True})])
+def test_bf16_autocast_forward_and_backward(family, overrides):
+    # CPU autocast stands in for the CUDA bf16 training path: dtypes must stay consistent through the
+    # scatter/index_put/grid_sample/attention-mask code.
+    cfg = make_config(family, {**SMALL[family], **overrides})
+    model = build_model(family, cfg)
+    pre = build_preprocessor(family, cfg)
+    pts, seg, g = toy_inputs(11, b=3)
+    batch = collate([pre(pts, seg, g[i : i + 1]) for i in range(3)])
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = model(batch)
+    loss = torch.nn.functional.binary_cross_entropy_with_logits(out.float(), torch.tensor([1.0, 0.0, 1.0]))
+    loss.backward()
+    assert out.shape == (3,) and torch.isfinite(out.float()).all()
+    assert all(p.grad is None or torch.isfinite(p.grad).all() for p in model.parameters())
