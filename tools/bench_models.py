@@ -8,7 +8,7 @@ Reports, per family:
     and 64 grasps on one scene, plus the classifier alone on preprocessed inputs;
   * candidates/s at batch 64.
 Speed is measured here only, never asserted in tests. Usage:
-    PYTHONPATH=python .venv/bin/python tools/bench_models.py --threads 1 [--families nnet ptx] [--json out.json]
+    PYTHONPATH=python .venv/bin/python tools/bench_models.py [--threads 1] [--families nnet] [--json F]
 """
 
 from __future__ import annotations
@@ -48,7 +48,9 @@ def main() -> int:
     ap.add_argument("--families", nargs="+", default=["nnet", "conv3d", "ptx"])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--scene-points", type=int, default=12000, help="points per scene cloud (table + objects)")
+    ap.add_argument(
+        "--scene-points", type=int, default=12000, help="points per scene cloud (table + objects)"
+    )
     ap.add_argument("--train-batch", type=int, default=16)
     ap.add_argument("--train-steps", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=5)
@@ -60,8 +62,15 @@ def main() -> int:
     tmp = pathlib.Path(tempfile.mkdtemp())
     objects = 6
     obj_pts = args.scene_points // (2 * objects)
-    shard = write_toy_shard(tmp / "bench.h5", scenes=4, seed=0, table_points=args.scene_points // 2,
-                            object_points=obj_pts, objects=objects, grasps_per_object=16)
+    shard = write_toy_shard(
+        tmp / "bench.h5",
+        scenes=4,
+        seed=0,
+        table_points=args.scene_points // 2,
+        object_points=obj_pts,
+        objects=objects,
+        grasps_per_object=16,
+    )
     samples = load_samples([shard])
     sc = load_scene(str(shard), "000000")
     obj = int(sc.grasps[0, 16])
@@ -80,8 +89,10 @@ def main() -> int:
         for i in range(len(ds)):  # warm the per-scene caches the way a training epoch does
             if i % 16 == 0:
                 ds[i]
-        batches = [collate_samples([ds[(s * args.train_batch + j) % len(ds)] for j in range(args.train_batch)])
-                   for s in range(args.train_steps)]
+        batches = [
+            collate_samples([ds[(s * args.train_batch + j) % len(ds)] for j in range(args.train_batch)])
+            for s in range(args.train_steps)
+        ]
 
         def step(batch):
             inputs, y = batch
@@ -119,19 +130,37 @@ def main() -> int:
             core1 = timeit(lambda: smodel(prep1), args.repeats)
             core64 = timeit(lambda: smodel(prepped), args.repeats)
             pre64 = timeit(lambda: pre(p, s_, grasps64.to(dev)), args.repeats)
-        rows.append({
-            "family": family, "parameters": count_parameters(model), "train_batch": args.train_batch,
-            "train_samples_per_s": pipeline, "train_model_only_samples_per_s": model_only,
-            "latency_b1_ms": 1e3 * lat1, "latency_b64_ms": 1e3 * lat64, "candidates_per_s_b64": 64 / lat64,
-            "model_only_b1_ms": 1e3 * core1, "model_only_b64_ms": 1e3 * core64, "preprocess_b64_ms": 1e3 * pre64,
-        })
+        rows.append(
+            {
+                "family": family,
+                "parameters": count_parameters(model),
+                "train_batch": args.train_batch,
+                "train_samples_per_s": pipeline,
+                "train_model_only_samples_per_s": model_only,
+                "latency_b1_ms": 1e3 * lat1,
+                "latency_b64_ms": 1e3 * lat64,
+                "candidates_per_s_b64": 64 / lat64,
+                "model_only_b1_ms": 1e3 * core1,
+                "model_only_b64_ms": 1e3 * core64,
+                "preprocess_b64_ms": 1e3 * pre64,
+            }
+        )
         r = rows[-1]
-        print(f"{family}: {r['parameters'] / 1e6:.2f}M params | train {r['train_samples_per_s']:.1f} samples/s "
-              f"(model step only {r['train_model_only_samples_per_s']:.1f}) | exported latency b1 "
-              f"{r['latency_b1_ms']:.1f} ms, b64 {r['latency_b64_ms']:.1f} ms ({r['candidates_per_s_b64']:.0f} cand/s) "
-              f"| classifier alone b1 {r['model_only_b1_ms']:.1f} ms, b64 {r['model_only_b64_ms']:.1f} ms | "
-              f"preprocess b64 {r['preprocess_b64_ms']:.1f} ms", flush=True)
-    env = {"device": str(dev), "threads": args.threads, "scene_points": int(sc.points.shape[0]), "torch": torch.__version__}
+        print(
+            f"{family}: {r['parameters'] / 1e6:.2f}M params | train {r['train_samples_per_s']:.1f} samples/s "
+            f"(model step only {r['train_model_only_samples_per_s']:.1f}) | exported latency b1 "
+            f"{r['latency_b1_ms']:.1f} ms, b64 {r['latency_b64_ms']:.1f} ms "
+            f"({r['candidates_per_s_b64']:.0f} cand/s) "
+            f"| classifier alone b1 {r['model_only_b1_ms']:.1f} ms, b64 {r['model_only_b64_ms']:.1f} ms | "
+            f"preprocess b64 {r['preprocess_b64_ms']:.1f} ms",
+            flush=True,
+        )
+    env = {
+        "device": str(dev),
+        "threads": args.threads,
+        "scene_points": int(sc.points.shape[0]),
+        "torch": torch.__version__,
+    }
     print(json.dumps(env))
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps({"env": env, "results": rows}, indent=2))

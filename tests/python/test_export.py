@@ -15,13 +15,12 @@ from mofeas.models.dataset import grasp_segmentation, load_samples, load_scene  
 from mofeas.models.export import INPUT_SPEC, export_model, load_exported, quiet_jit  # noqa: E402
 from mofeas.models.toydata import write_toy_shard  # noqa: E402
 from mofeas.models.train import TrainSettings, load_model_file, train  # noqa: E402
-
 from test_models import SMALL  # noqa: E402
 
 
 @pytest.fixture(autouse=True, scope="module")
 def one_thread():
-    """One torch thread (the CI machine has 2 shared cores); module scope so it also covers module fixtures."""
+    """One torch thread (CI has 2 shared cores); module scope so it covers module fixtures too."""
     old = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
@@ -41,8 +40,19 @@ def exported(request, data):
     family = request.param
     samples = load_samples([shard])
     out = root / family
-    train(TrainSettings(family=family, model=SMALL[family], epochs=2, batch_size=16, val_fraction=0.34,
-                        out_dir=str(out), progress=False, canonicalize=(family == "ptx")), samples)
+    train(
+        TrainSettings(
+            family=family,
+            model=SMALL[family],
+            epochs=2,
+            batch_size=16,
+            val_fraction=0.34,
+            out_dir=str(out),
+            progress=False,
+            canonicalize=(family == "ptx"),
+        ),
+        samples,
+    )
     return family, out / "model.pt"
 
 
@@ -62,7 +72,14 @@ def test_round_trip_matches_eager_for_other_n_and_b(exported, data, tmp_path):
     meta = export_model(model_file, tmp_path / "m.ts", check_inputs=checks)
     module, loaded = load_exported(tmp_path / "m.ts")
     assert loaded == json.loads(json.dumps(meta)) or loaded["family"] == family
-    for key in ("family", "input_spec", "descriptor_version", "threshold", "canonicalization", "training_data_hash"):
+    for key in (
+        "family",
+        "input_spec",
+        "descriptor_version",
+        "threshold",
+        "canonicalization",
+        "training_data_hash",
+    ):
         assert key in loaded
     assert loaded["family"] == family and loaded["input_spec"] == json.loads(json.dumps(INPUT_SPEC))
     assert loaded["canonicalization"] == ("target_azimuth" if family == "ptx" else "none")
@@ -163,7 +180,7 @@ def test_jit_deprecation_filter_is_narrow():
             torch.jit.script(M())
             warnings.warn("`torch.foo` is deprecated", DeprecationWarning)
     assert [str(w.message) for w in seen] == ["`torch.foo` is deprecated"]
-    # The pyproject filter (pytest -W error) lets the bare jit call through, i.e. it matches torch 2.13's text.
+    # pyproject's filter (pytest -W error) lets the bare jit call through: it matches torch 2.13's text.
     torch.jit.script(M())
 
 
@@ -174,15 +191,65 @@ def test_cli_train_export_eval_chain(tmp_path, data):
     test_shard = write_toy_shard(tmp_path / "novel.h5", scenes=2, seed=12, split="novel")
     ood = write_toy_shard(tmp_path / "cl.h5", scenes=2, seed=13, split="cluttered")
     sets = [f"--set={k}={json.dumps(v)}" for k, v in SMALL["nnet"].items()]
-    assert main(["train", str(shard), "--family", "nnet", "--balanced", "24", "--epochs", "2", "--batch-size", "8",
-                 "--out", str(tmp_path / "t"), "--no-progress", *sets]) == 0
-    assert main(["export", str(tmp_path / "t" / "model.pt"), "--out", str(tmp_path / "m.ts"),
-                 "--check-shard", str(test_shard)]) == 0
-    assert main(["eval", "--models", str(tmp_path / "t" / "model.pt"), "--shards", str(test_shard), str(ood),
-                 "--seeds", "2", "--yaws", "0,90", "--out", str(tmp_path / "e")]) == 0
+    assert (
+        main(
+            [
+                "train",
+                str(shard),
+                "--family",
+                "nnet",
+                "--balanced",
+                "24",
+                "--epochs",
+                "2",
+                "--batch-size",
+                "8",
+                "--out",
+                str(tmp_path / "t"),
+                "--no-progress",
+                *sets,
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "export",
+                str(tmp_path / "t" / "model.pt"),
+                "--out",
+                str(tmp_path / "m.ts"),
+                "--check-shard",
+                str(test_shard),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "eval",
+                "--models",
+                str(tmp_path / "t" / "model.pt"),
+                "--shards",
+                str(test_shard),
+                str(ood),
+                "--seeds",
+                "2",
+                "--yaws",
+                "0,90",
+                "--out",
+                str(tmp_path / "e"),
+            ]
+        )
+        == 0
+    )
     results = json.loads((tmp_path / "e" / "results.json").read_text())[0]
     assert set(results["splits"]) == {"novel", "cluttered"}
-    assert len(results["splits"]["cluttered"]["seeds"]) == 2 and "mean" in results["splits"]["cluttered"]["auroc"]
+    assert (
+        len(results["splits"]["cluttered"]["seeds"]) == 2
+        and "mean" in results["splits"]["cluttered"]["auroc"]
+    )
     assert set(results["rotation"]["auroc"]) == {"0", "90"}
     assert set(results["robustness"]["auroc"]) == {"jitter_5mm", "jitter_10mm", "dropout_20", "dropout_50"}
     table = (tmp_path / "e" / "table1.md").read_text()

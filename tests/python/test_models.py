@@ -20,15 +20,25 @@ from mofeas.models.toydata import random_rotation  # noqa: E402
 # Small configurations: the same code as the paper-size models, fewer points / channels for 2-core CI.
 SMALL = {
     "nnet": dict(num_points=128, crop_points=32),
-    "conv3d": dict(grid_size=32, channels=(8, 16, 16, 32, 32), crop_channels=(8, 8, 8), head=(64,), rot_crop_size=12),
-    "ptx": dict(num_points=128, channels=(16, 16, 32, 32, 32), heads=(1, 2, 2, 4, 4), depths=(1, 1, 1, 1, 1),
-                decoder_dim=32, decoder_heads=2, patch_size=32, cpe_neighbors=8),
+    "conv3d": dict(
+        grid_size=32, channels=(8, 16, 16, 32, 32), crop_channels=(8, 8, 8), head=(64,), rot_crop_size=12
+    ),
+    "ptx": dict(
+        num_points=128,
+        channels=(16, 16, 32, 32, 32),
+        heads=(1, 2, 2, 4, 4),
+        depths=(1, 1, 1, 1, 1),
+        decoder_dim=32,
+        decoder_heads=2,
+        patch_size=32,
+        cpe_neighbors=8,
+    ),
 }
 
 
 @pytest.fixture(autouse=True, scope="module")
 def one_thread():
-    """One torch thread (the CI machine has 2 shared cores); module scope so it also covers module fixtures."""
+    """One torch thread (CI has 2 shared cores); module scope so it covers module fixtures too."""
     old = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
@@ -55,7 +65,7 @@ def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):
     return torch.from_numpy(pts), torch.from_numpy(seg), torch.from_numpy(g)
 
 
-# ---------------------------------------------------------------------------------------------------- preprocess
+# ---------------------------------------------------------------------------------------------------- preproc
 
 
 def test_scripted_literals_match_named_constants():
@@ -65,7 +75,12 @@ def test_scripted_literals_match_named_constants():
     assert "grasps.shape[1] != 17" in src and pp.GRASP_WIDTH == 17
     assert pp.GRID_CHANNELS == 4 and pp.NUM_CLASSES == 3
     box = inspect.getsource(pp.inside_swept_volume)
-    for value in (pp.SWEPT_HAND_LENGTH_M, pp.SWEPT_STANDOFF_M, pp.SWEPT_HALF_WIDTH_M, pp.SWEPT_HALF_THICKNESS_M):
+    for value in (
+        pp.SWEPT_HAND_LENGTH_M,
+        pp.SWEPT_STANDOFF_M,
+        pp.SWEPT_HALF_WIDTH_M,
+        pp.SWEPT_HALF_THICKNESS_M,
+    ):
         assert repr(value) in box
 
 
@@ -173,7 +188,9 @@ def test_swept_volume_marks_the_approach_corridor():
     flags = pp.swept_volume_points(torch.cat([back[:1], front[:1]]), g[:1])
     assert flags.tolist() == [[1.0, 0.0]]
     # Volume of the box vs number of marked voxels (only where it lies within the grid): an upper bound.
-    box = (pp.SWEPT_HAND_LENGTH_M + pp.SWEPT_STANDOFF_M) * 4 * pp.SWEPT_HALF_WIDTH_M * pp.SWEPT_HALF_THICKNESS_M
+    box = (
+        (pp.SWEPT_HAND_LENGTH_M + pp.SWEPT_STANDOFF_M) * 4 * pp.SWEPT_HALF_WIDTH_M * pp.SWEPT_HALF_THICKNESS_M
+    )
     assert 0 < float(sw[0].sum()) * 1e-6 <= box * 1.2
 
 
@@ -193,7 +210,7 @@ def test_canonicalisation_makes_yaw_irrelevant():
     assert not torch.allclose(plain(pts, seg, g)["pose"], plain(p2, seg, g2)["pose"], atol=1e-3)
 
 
-# ------------------------------------------------------------------------------------------------- serialization
+# ------------------------------------------------------------------------------------------------- serializat
 
 
 def test_zorder_matches_bit_interleaving_reference():
@@ -201,12 +218,16 @@ def test_zorder_matches_bit_interleaving_reference():
     code = zorder_encode(cells, 3)
 
     def ref(x, y, z):
-        return sum((((x >> b) & 1) << (3 * b + 2)) | (((y >> b) & 1) << (3 * b + 1)) | (((z >> b) & 1) << (3 * b))
-                   for b in range(3))
+        return sum(
+            (((x >> b) & 1) << (3 * b + 2)) | (((y >> b) & 1) << (3 * b + 1)) | (((z >> b) & 1) << (3 * b))
+            for b in range(3)
+        )
 
     assert code.tolist() == [ref(*c) for c in cells.tolist()]
     assert sorted(code.tolist()) == list(range(512))  # a bijection on the cube
-    assert torch.equal(code >> 3, zorder_encode(cells >> 1, 2))  # parent cell = code >> 3 (pooling relies on it)
+    assert torch.equal(
+        code >> 3, zorder_encode(cells >> 1, 2)
+    )  # parent cell = code >> 3 (pooling relies on it)
 
 
 @pytest.mark.parametrize("bits", [1, 2, 3])
@@ -241,7 +262,7 @@ def test_serialized_pooling_merges_parent_cells():
             np.testing.assert_allclose(new_xyz[s, row].numpy(), xyz[s][members].mean(0).numpy(), atol=1e-6)
 
 
-# --------------------------------------------------------------------------------------------------------- models
+# --------------------------------------------------------------------------------------------------------- mo
 
 
 @pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx"])
@@ -252,8 +273,12 @@ def test_parameter_count_within_15_percent_of_paper(family):
 
 @pytest.mark.parametrize(
     "family,overrides,paper",
-    [("nnet", {"use_global": False}, 0.42e6), ("nnet", {"use_local": False}, 1.41e6),
-     ("conv3d", {"use_crop": False}, 9.5e6), ("conv3d", {"pooling": "global"}, 9.7e6)],
+    [
+        ("nnet", {"use_global": False}, 0.42e6),
+        ("nnet", {"use_local": False}, 1.41e6),
+        ("conv3d", {"use_crop": False}, 9.5e6),
+        ("conv3d", {"pooling": "global"}, 9.7e6),
+    ],
 )
 def test_ablation_variant_sizes(family, overrides, paper):
     n = count_parameters(build_model(family, make_config(family, overrides)))
@@ -278,9 +303,14 @@ def test_one_scene_many_grasps_equals_per_grasp_batch(family):
 
 @pytest.mark.parametrize(
     "family,overrides",
-    [("nnet", {"use_local": False}), ("nnet", {"use_global": False}), ("conv3d", {"swept": True}),
-     ("conv3d", {"pooling": "global", "use_crop": False}), ("ptx", {"swept": True}),
-     ("ptx", {"registers": 0, "target_bias": False})],
+    [
+        ("nnet", {"use_local": False}),
+        ("nnet", {"use_global": False}),
+        ("conv3d", {"swept": True}),
+        ("conv3d", {"pooling": "global", "use_crop": False}),
+        ("ptx", {"swept": True}),
+        ("ptx", {"registers": 0, "target_bias": False}),
+    ],
 )
 def test_variants_run_and_script(family, overrides):
     from mofeas.models.export import ExportedGraspFC, quiet_jit
@@ -320,7 +350,9 @@ def test_unknown_family_and_field_are_rejected():
         make_config("nnet", {"width_mult": 2})
 
 
-@pytest.mark.parametrize("family,overrides", [("nnet", {}), ("conv3d", {"swept": True}), ("ptx", {"swept": True})])
+@pytest.mark.parametrize(
+    "family,overrides", [("nnet", {}), ("conv3d", {"swept": True}), ("ptx", {"swept": True})]
+)
 def test_bf16_autocast_forward_and_backward(family, overrides):
     # CPU autocast stands in for the CUDA bf16 training path: dtypes must stay consistent through the
     # scatter/index_put/grid_sample/attention-mask code.

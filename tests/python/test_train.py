@@ -26,7 +26,6 @@ from mofeas.models.dataset import (  # noqa: E402
 from mofeas.models.metrics import auroc, best_threshold, rates, roc_curve, top_k_success  # noqa: E402
 from mofeas.models.toydata import random_rotation, write_toy_shard  # noqa: E402
 from mofeas.models.train import TrainSettings, load_model_file, predict, train  # noqa: E402
-
 from test_models import SMALL  # noqa: E402
 
 
@@ -37,7 +36,7 @@ def read_log(path):
 
 @pytest.fixture(autouse=True, scope="module")
 def one_thread():
-    """One torch thread (the CI machine has 2 shared cores); module scope so it also covers module fixtures."""
+    """One torch thread (CI has 2 shared cores); module scope so it covers module fixtures too."""
     old = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
@@ -150,15 +149,24 @@ def test_subsets_and_index_round_trip(tmp_path, toy_shard):
     assert {s.scene for s in train_s}.isdisjoint({s.scene for s in val_s}) and val_s
 
 
-# ---------------------------------------------------------------------------------------------------- training
+# ---------------------------------------------------------------------------------------------------- trainin
 
 
 @pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx"])
 def test_each_family_overfits_a_tiny_labelled_set(tmp_path, toy_shard, family):
     samples = load_samples([toy_shard])[:32]
     assert 0 < sum(s.label for s in samples) < len(samples)
-    settings = TrainSettings(family=family, model=SMALL[family], epochs=25, batch_size=16, lr=3e-3,
-                             weight_decay=0.0, val_fraction=0.0, out_dir=str(tmp_path), progress=False)
+    settings = TrainSettings(
+        family=family,
+        model=SMALL[family],
+        epochs=25,
+        batch_size=16,
+        lr=3e-3,
+        weight_decay=0.0,
+        val_fraction=0.0,
+        out_dir=str(tmp_path),
+        progress=False,
+    )
     summary = train(settings, samples)
     model, pre, meta = load_model_file(tmp_path / "model.pt")
     logits, labels = predict(model, GraspDataset(samples, pre), 32, torch.device("cpu"))
@@ -188,8 +196,15 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path, toy_shard):
 
 def test_resume_refuses_a_checkpoint_for_other_data(tmp_path, toy_shard):
     samples = load_samples([toy_shard])
-    s = TrainSettings(family="nnet", model=SMALL["nnet"], epochs=1, batch_size=16, val_fraction=0.0,
-                      out_dir=str(tmp_path), progress=False)
+    s = TrainSettings(
+        family="nnet",
+        model=SMALL["nnet"],
+        epochs=1,
+        batch_size=16,
+        val_fraction=0.0,
+        out_dir=str(tmp_path),
+        progress=False,
+    )
     train(s, samples[:16])
     s.epochs = 2
     with pytest.raises(ValueError, match="different data"):
@@ -199,5 +214,14 @@ def test_resume_refuses_a_checkpoint_for_other_data(tmp_path, toy_shard):
 def test_single_class_training_set_is_rejected(tmp_path, toy_shard):
     neg = [s for s in load_samples([toy_shard]) if s.label == 0][:8]
     with pytest.raises(ValueError, match="single class"):
-        train(TrainSettings(family="nnet", model=SMALL["nnet"], epochs=1, val_fraction=0.0,
-                            out_dir=str(tmp_path), progress=False), neg)
+        train(
+            TrainSettings(
+                family="nnet",
+                model=SMALL["nnet"],
+                epochs=1,
+                val_fraction=0.0,
+                out_dir=str(tmp_path),
+                progress=False,
+            ),
+            neg,
+        )

@@ -14,7 +14,9 @@ import torch
 from mofeas.models.preprocess import rotate_scene, yaw_rotation
 
 
-def rotate_yaw(points: torch.Tensor, grasps: torch.Tensor, yaw_rad: float) -> tuple[torch.Tensor, torch.Tensor]:
+def rotate_yaw(
+    points: torch.Tensor, grasps: torch.Tensor, yaw_rad: float
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Rotate the scene and the grasps together about the base z axis."""
     rot = yaw_rotation(torch.tensor(yaw_rad, dtype=torch.float32))
     p, g = rotate_scene(points, grasps, rot)

@@ -17,8 +17,12 @@ class PoseMLP(nn.Module):
     def __init__(self, width: int = 128) -> None:
         super().__init__()
         self.net = nn.Sequential(
-            nn.Linear(POSE_DIM, width), nn.LayerNorm(width), nn.GELU(),
-            nn.Linear(width, width), nn.LayerNorm(width), nn.GELU(),
+            nn.Linear(POSE_DIM, width),
+            nn.LayerNorm(width),
+            nn.GELU(),
+            nn.Linear(width, width),
+            nn.LayerNorm(width),
+            nn.GELU(),
         )
         # Fixed input normalisation: the descriptor mixes metres, unit vectors and scores of order 1.
         self.register_buffer("scale", torch.ones(POSE_DIM))

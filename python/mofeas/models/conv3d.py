@@ -40,7 +40,9 @@ class Conv3DConfig:
 
 def conv_block(c_in: int, c_out: int, stride: int) -> nn.Module:
     return nn.Sequential(
-        nn.Conv3d(c_in, c_out, 3, stride=stride, padding=1), nn.GroupNorm(min(8, c_out // 4), c_out), nn.GELU()
+        nn.Conv3d(c_in, c_out, 3, stride=stride, padding=1),
+        nn.GroupNorm(min(8, c_out // 4), c_out),
+        nn.GELU(),
     )
 
 
@@ -70,8 +72,9 @@ def trilinear_query(volume: Tensor, q: Tensor, scene_index: Tensor) -> Tensor:
     s = volume.shape[0]
     b = q.shape[0]
     if s == 1:
-        out = F.grid_sample(volume, q.reshape(1, b, 1, 1, 3), mode="bilinear", padding_mode="zeros",
-                            align_corners=False)
+        out = F.grid_sample(
+            volume, q.reshape(1, b, 1, 1, 3), mode="bilinear", padding_mode="zeros", align_corners=False
+        )
         return out.reshape(volume.shape[1], b).t()
     if s == b and bool(torch.equal(scene_index, torch.arange(b, device=scene_index.device))):
         v = volume
@@ -104,7 +107,11 @@ class GraspFCConv3D(nn.Module):
             c_in = c_out
         self.levels = nn.ModuleList(levels)
         self.pose = PoseMLP(config.pose_width)
-        self.crop = CropCNN(GRID_CHANNELS, config.crop_channels, config.crop_out) if config.use_crop else nn.Identity()
+        self.crop = (
+            CropCNN(GRID_CHANNELS, config.crop_channels, config.crop_out)
+            if config.use_crop
+            else nn.Identity()
+        )
         fused = sum(config.channels) + config.pose_width + (config.crop_out if config.use_crop else 0)
         self.head = MLP([fused] + list(config.head) + [1])
 

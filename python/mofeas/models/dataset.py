@@ -53,7 +53,9 @@ def shard_split(shard: str | pathlib.Path) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
-def load_samples(shards: Iterable[str | pathlib.Path], labels_dir: str | pathlib.Path | None = None) -> list[Sample]:
+def load_samples(
+    shards: Iterable[str | pathlib.Path], labels_dir: str | pathlib.Path | None = None
+) -> list[Sample]:
     """Every labelled grasp of ``shards`` (labels from ``<labels_dir or shard dir>/<stem>.labels.h5``)."""
     samples: list[Sample] = []
     ldir = None if labels_dir is None else pathlib.Path(labels_dir)
@@ -81,18 +83,21 @@ def load_samples(shards: Iterable[str | pathlib.Path], labels_dir: str | pathlib
                 stage = fl["scenes"][key]["failure_stage"][()]
                 if feasible.shape[0] != n:
                     raise ValueError(
-                        f"{lpath}: scene {key!r} has {feasible.shape[0]} labels for {n} grasps in {shard.name}"
+                        f"{lpath}: scene {key!r} has {feasible.shape[0]} labels for {n} grasps "
+                        f"in {shard.name}"
                     )
                 scores = g[:, 0]
                 for i in range(n):
                     if int(stage[i]) == 5:  # invalid_input: not a learnable label
                         continue
-                    samples.append(Sample(str(shard), key, i, int(feasible[i]), float(scores[i]), int(stage[i])))
+                    samples.append(
+                        Sample(str(shard), key, i, int(feasible[i]), float(scores[i]), int(stage[i]))
+                    )
     return samples
 
 
 def read_index(path: str | pathlib.Path, labels_dir: str | pathlib.Path | None = None) -> list[Sample]:
-    """Samples listed by a subset index CSV with columns ``shard,scene,grasp`` (shard relative to the file)."""
+    """Samples listed by a subset index CSV with columns ``shard,scene,grasp`` (shards relative to it)."""
     path = pathlib.Path(path)
     wanted: dict[tuple[str, str, int], int] = {}
     shards: list[str] = []
@@ -100,12 +105,18 @@ def read_index(path: str | pathlib.Path, labels_dir: str | pathlib.Path | None =
         reader = csv.DictReader(f)
         missing = {"shard", "scene", "grasp"} - set(reader.fieldnames or [])
         if missing:
-            raise ValueError(f"{path}: subset index lacks columns {sorted(missing)} (needs shard,scene,grasp)")
+            raise ValueError(
+                f"{path}: subset index lacks columns {sorted(missing)} (needs shard,scene,grasp)"
+            )
         for row_no, row in enumerate(reader):
             shard = pathlib.Path(row["shard"])
             if not shard.is_absolute():
                 shard = path.parent / shard
-            key = (str(shard), row["scene"].zfill(6) if row["scene"].isdigit() else row["scene"], int(row["grasp"]))
+            key = (
+                str(shard),
+                row["scene"].zfill(6) if row["scene"].isdigit() else row["scene"],
+                int(row["grasp"]),
+            )
             wanted[key] = row_no
             if str(shard) not in shards:
                 shards.append(str(shard))
@@ -127,7 +138,7 @@ def write_index(path: str | pathlib.Path, samples: Sequence[Sample]) -> None:
 
 
 def balanced_subset(samples: Sequence[Sample], size: int, seed: int, min_score: float = 0.0) -> list[Sample]:
-    """A class-balanced subset (5K-Bal style): ``size // 2`` of each class among grasps scoring >= min_score."""
+    """A class-balanced subset (5K-Bal style): ``size // 2`` per class among grasps scoring >= min_score."""
     rng = np.random.default_rng(seed)
     pool = [s for s in samples if s.score >= min_score]
     pos = [s for s in pool if s.label == 1]
@@ -135,7 +146,9 @@ def balanced_subset(samples: Sequence[Sample], size: int, seed: int, min_score: 
     half = size // 2
     if len(pos) < half or len(neg) < half:
         half = min(len(pos), len(neg))
-    pick = [pos[i] for i in rng.permutation(len(pos))[:half]] + [neg[i] for i in rng.permutation(len(neg))[:half]]
+    pick = [pos[i] for i in rng.permutation(len(pos))[:half]] + [
+        neg[i] for i in rng.permutation(len(neg))[:half]
+    ]
     return [pick[i] for i in rng.permutation(len(pick))]
 
 
@@ -146,7 +159,9 @@ def natural_subset(samples: Sequence[Sample], size: int, seed: int) -> list[Samp
     return [samples[i] for i in sorted(idx)]
 
 
-def split_by_scene(samples: Sequence[Sample], val_fraction: float, seed: int) -> tuple[list[Sample], list[Sample]]:
+def split_by_scene(
+    samples: Sequence[Sample], val_fraction: float, seed: int
+) -> tuple[list[Sample], list[Sample]]:
     """Hold out whole scenes (not single grasps) for validation, so scene geometry does not leak."""
     scenes = sorted({(s.shard, s.scene) for s in samples})
     rng = np.random.default_rng(seed)
@@ -173,7 +188,9 @@ class Scene:
     grasps: torch.Tensor  # [G, 17] base frame
 
 
-def table_to_base(points: np.ndarray, grasps: np.ndarray, t_table_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def table_to_base(
+    points: np.ndarray, grasps: np.ndarray, t_table_base: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Map table-frame points ``[P, 3]`` and grasps ``[G, 17]`` into the robot base frame."""
     r = t_table_base[:3, :3]
     t = t_table_base[:3, 3]
@@ -251,7 +268,9 @@ class GraspDataset(Dataset):
         s = self.samples[i]
         points, seg, grasp = self.raw(i)
         fps = None
-        if self.preprocessor.num_points > 0 and not (self.transform is not None and self.transform_changes_points):
+        if self.preprocessor.num_points > 0 and not (
+            self.transform is not None and self.transform_changes_points
+        ):
             k = (s.shard, s.scene)
             if k not in self._fps:
                 self._fps[k] = farthest_point_sample(points, self.preprocessor.num_points)

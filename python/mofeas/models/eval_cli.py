@@ -8,18 +8,29 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--models", nargs="+", required=True, help="trained model files (model.pt)")
-    parser.add_argument("--shards", nargs="+", required=True, help="labelled test shards, grouped by their split")
+    parser.add_argument(
+        "--shards", nargs="+", required=True, help="labelled test shards, grouped by their split"
+    )
     parser.add_argument("--labels", default=None, help="folder of label files (default: next to each shard)")
     parser.add_argument("--out", default="out/eval")
-    parser.add_argument("--seeds", type=int, default=3, help="sampling seeds for OOD splits (cluttered, unseen)")
+    parser.add_argument(
+        "--seeds", type=int, default=3, help="sampling seeds for OOD splits (cluttered, unseen)"
+    )
     parser.add_argument("--top-k", default="1,5")
     parser.add_argument("--max-samples", type=int, default=0, help="per split, 0 = all (paper: 50000)")
     parser.add_argument("--no-rotation", action="store_true")
     parser.add_argument("--rotation-split", default=None)
-    parser.add_argument("--yaws", default="0,30,90,180", help="yaw angles (deg) of scene+pose for the ablation")
+    parser.add_argument(
+        "--yaws", default="0,30,90,180", help="yaw angles (deg) of scene+pose for the ablation"
+    )
     canon = parser.add_mutually_exclusive_group()
-    canon.add_argument("--canonicalize", dest="canonicalize", action="store_true", default=None,
-                       help="force inference-time yaw canonicalisation")
+    canon.add_argument(
+        "--canonicalize",
+        dest="canonicalize",
+        action="store_true",
+        default=None,
+        help="force inference-time yaw canonicalisation",
+    )
     canon.add_argument("--no-canonicalize", dest="canonicalize", action="store_false")
     parser.add_argument("--no-robustness", action="store_true")
     parser.add_argument("--batch-size", type=int, default=64)
@@ -32,14 +43,25 @@ def run(args: argparse.Namespace) -> int:
 
     results = []
     for model in args.models:
-        results.append(evaluate_model(
-            model, args.shards, labels_dir=args.labels, seeds=args.seeds,
-            top_k=[int(k) for k in args.top_k.split(",") if k], max_samples=args.max_samples,
-            rotation=not args.no_rotation, rotation_split=args.rotation_split,
-            yaws_deg=[int(y) if float(y).is_integer() else float(y) for y in args.yaws.split(",")], canonicalize=args.canonicalize,
-            robustness=not args.no_robustness, batch_size=args.batch_size, device=args.device, seed=args.seed,
-            progress=False,
-        ))
+        results.append(
+            evaluate_model(
+                model,
+                args.shards,
+                labels_dir=args.labels,
+                seeds=args.seeds,
+                top_k=[int(k) for k in args.top_k.split(",") if k],
+                max_samples=args.max_samples,
+                rotation=not args.no_rotation,
+                rotation_split=args.rotation_split,
+                yaws_deg=[int(y) if float(y).is_integer() else float(y) for y in args.yaws.split(",")],
+                canonicalize=args.canonicalize,
+                robustness=not args.no_robustness,
+                batch_size=args.batch_size,
+                device=args.device,
+                seed=args.seed,
+                progress=False,
+            )
+        )
     paths = write_report(results, args.out)
     print(table1_markdown(results))
     print(f"wrote {paths['json']}, {paths['markdown']}, {paths['roc']}")

@@ -19,23 +19,32 @@ from mofeas.models.train import load_model_file, predict, resolve_device
 
 OOD_SPLITS = ("cluttered", "unseen")
 TABLE1_SPLITS = ("seen", "similar", "novel")
-ENCODERS = {"nnet": ("PointNeXt-S", "Pose + Cloud"), "conv3d": ("VGN + GIGA", "Pose + Voxel"), "ptx": ("PTv3", "Pose + Cloud")}
+ENCODERS = {
+    "nnet": ("PointNeXt-S", "Pose + Cloud"),
+    "conv3d": ("VGN + GIGA", "Pose + Voxel"),
+    "ptx": ("PTv3", "Pose + Cloud"),
+}
 DISPLAY = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
 
 
 class Permute:
     """Shuffle the point order with the sample's generator: FPS (fixed start index) then sub-samples the cloud
-    differently per seed, which is the inference-time sampling stochasticity the OOD protocol averages over."""
+    differently per seed: the inference-time sampling stochasticity the OOD protocol averages over."""
 
     def __call__(self, points, seg, grasps, gen):
         perm = torch.randperm(points.shape[0], generator=gen)
         return points[perm], seg[perm], grasps
 
 
-def split_metrics(labels: np.ndarray, logits: np.ndarray, threshold: float, scene_ids: np.ndarray,
-                  top_k: Sequence[int]) -> dict[str, Any]:
-    out: dict[str, Any] = {"n": int(labels.size), "positive_rate": float(labels.mean()) if labels.size else float("nan"),
-                           "auroc": auroc(labels, logits), **rates(labels, logits, threshold)}
+def split_metrics(
+    labels: np.ndarray, logits: np.ndarray, threshold: float, scene_ids: np.ndarray, top_k: Sequence[int]
+) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "n": int(labels.size),
+        "positive_rate": float(labels.mean()) if labels.size else float("nan"),
+        "auroc": auroc(labels, logits),
+        **rates(labels, logits, threshold),
+    }
     for k in top_k:
         out[f"top{k}"] = top_k_success(scene_ids, labels, logits, k)
     return out
@@ -43,8 +52,10 @@ def split_metrics(labels: np.ndarray, logits: np.ndarray, threshold: float, scen
 
 def mean_std(runs: list[dict[str, Any]]) -> dict[str, Any]:
     keys = [k for k, v in runs[0].items() if isinstance(v, float)]
-    return {k: {"mean": float(np.nanmean([r[k] for r in runs])), "std": float(np.nanstd([r[k] for r in runs]))}
-            for k in keys}
+    return {
+        k: {"mean": float(np.nanmean([r[k] for r in runs])), "std": float(np.nanstd([r[k] for r in runs]))}
+        for k in keys
+    }
 
 
 def evaluate_model(
@@ -75,9 +86,15 @@ def evaluate_model(
     by_split: dict[str, list[Sample]] = {}
     for shard in shards:
         by_split.setdefault(shard_split(shard), []).extend(load_samples([shard], labels_dir))
-    result: dict[str, Any] = {"model": str(model_file), "family": meta["family"], "threshold": threshold,
-                              "canonicalize": bool(pre.canonicalize), "train_set": meta.get("settings", {}).get("subset", ""),
-                              "splits": {}, "roc": {}}
+    result: dict[str, Any] = {
+        "model": str(model_file),
+        "family": meta["family"],
+        "threshold": threshold,
+        "canonicalize": bool(pre.canonicalize),
+        "train_set": meta.get("settings", {}).get("subset", ""),
+        "splits": {},
+        "roc": {},
+    }
 
     def run(samples: list[Sample], transform=None, changes=False, tseed: int = 0):
         ds = GraspDataset(samples, pre, transform=transform, transform_changes_points=changes, seed=tseed)
@@ -111,8 +128,12 @@ def evaluate_model(
             result["rotation"]["auroc"][str(yaw)] = auroc(labels, logits)
     if robustness and probe is not None:
         result["robustness"] = {"split": probe, "auroc": {}}
-        for name, tr, changes in [("jitter_5mm", Jitter(0.005), False), ("jitter_10mm", Jitter(0.010), False),
-                                  ("dropout_20", Dropout(0.2), True), ("dropout_50", Dropout(0.5), True)]:
+        for name, tr, changes in [
+            ("jitter_5mm", Jitter(0.005), False),
+            ("jitter_10mm", Jitter(0.010), False),
+            ("dropout_20", Dropout(0.2), True),
+            ("dropout_50", Dropout(0.5), True),
+        ]:
             logits, labels, _ = run(by_split[probe], tr, changes, seed)
             result["robustness"]["auroc"][name] = auroc(labels, logits)
     return result
@@ -129,8 +150,11 @@ def _fmt(v: Any, pct: bool = False) -> str:
 
 def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> str:
     """Paper Table 1 layout: AUROC on Seen/Similar/Novel, TPR/TNR on Novel; then an OOD table if present."""
-    lines = ["| Model | Encoder (Architecture) | Input | Train. set | Seen | Similar | Novel | TPR (%) | TNR (%) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| Model | Encoder (Architecture) | Input | Train. set | Seen | Similar | Novel "
+        "| TPR (%) | TNR (%) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in results:
         enc, inp = ENCODERS.get(r["family"], ("", ""))
         sp = r["splits"]
@@ -141,26 +165,41 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
         lines.append("| " + " | ".join(cells) + " |")
     ood = [(r, s) for r in results for s in OOD_SPLITS if s in r["splits"]]
     if ood:
-        lines += ["", "| Model | Setting | AUROC | TPR (%) | TNR (%) | Top-5 (%) |", "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "| Model | Setting | AUROC | TPR (%) | TNR (%) | Top-5 (%) |",
+            "|---|---|---|---|---|---|",
+        ]
         for r, s in ood:
             d = r["splits"][s]
-            lines.append(f"| {DISPLAY.get(r['family'], r['family'])} | {s} | {_fmt(d.get('auroc'))} | "
-                         f"{_fmt(d.get('tpr'), True)} | {_fmt(d.get('tnr'), True)} | {_fmt(d.get('top5'), True)} |")
+            lines.append(
+                f"| {DISPLAY.get(r['family'], r['family'])} | {s} | {_fmt(d.get('auroc'))} | "
+                f"{_fmt(d.get('tpr'), True)} | {_fmt(d.get('tnr'), True)} | {_fmt(d.get('top5'), True)} |"
+            )
     rot = [r for r in results if "rotation" in r]
     if rot:
         yaws = list(rot[0]["rotation"]["auroc"].keys())
-        lines += ["", "| Model | canonicalised | " + " | ".join(f"{y}°" for y in yaws) + " |",
-                  "|---|---|" + "---|" * len(yaws)]
+        lines += [
+            "",
+            "| Model | canonicalised | " + " | ".join(f"{y}°" for y in yaws) + " |",
+            "|---|---|" + "---|" * len(yaws),
+        ]
         for r in rot:
-            lines.append(f"| {DISPLAY.get(r['family'], r['family'])} | {'yes' if r['canonicalize'] else 'no'} | "
-                         + " | ".join(_fmt(r["rotation"]["auroc"][y]) for y in yaws) + " |")
+            lines.append(
+                f"| {DISPLAY.get(r['family'], r['family'])} | {'yes' if r['canonicalize'] else 'no'} | "
+                + " | ".join(_fmt(r["rotation"]["auroc"][y]) for y in yaws)
+                + " |"
+            )
     rob = [r for r in results if "robustness" in r]
     if rob:
         names = list(rob[0]["robustness"]["auroc"].keys())
         lines += ["", "| Model | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
         for r in rob:
-            lines.append(f"| {DISPLAY.get(r['family'], r['family'])} | "
-                         + " | ".join(_fmt(r["robustness"]["auroc"][n]) for n in names) + " |")
+            lines.append(
+                f"| {DISPLAY.get(r['family'], r['family'])} | "
+                + " | ".join(_fmt(r["robustness"]["auroc"][n]) for n in names)
+                + " |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -176,8 +215,12 @@ def plot_roc(results: Sequence[dict[str, Any]], path: str | pathlib.Path) -> Non
         for r in results:
             if split in r["roc"]:
                 roc = r["roc"][split]
-                ax.plot(roc["fpr"], roc["tpr"], label=f"{DISPLAY.get(r['family'], r['family'])} "
-                        f"(AUROC {r['splits'][split]['auroc']:.3f})")
+                ax.plot(
+                    roc["fpr"],
+                    roc["tpr"],
+                    label=f"{DISPLAY.get(r['family'], r['family'])} "
+                    f"(AUROC {r['splits'][split]['auroc']:.3f})",
+                )
         ax.plot([0, 1], [0, 1], "k:", lw=0.8)
         ax.set_title(split)
         ax.set_xlabel("false-positive rate")
@@ -191,7 +234,11 @@ def plot_roc(results: Sequence[dict[str, Any]], path: str | pathlib.Path) -> Non
 def write_report(results: Sequence[dict[str, Any]], out_dir: str | pathlib.Path) -> dict[str, str]:
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": str(out / "results.json"), "markdown": str(out / "table1.md"), "roc": str(out / "roc.png")}
+    paths = {
+        "json": str(out / "results.json"),
+        "markdown": str(out / "table1.md"),
+        "roc": str(out / "roc.png"),
+    }
     pathlib.Path(paths["json"]).write_text(json.dumps(list(results), indent=2))
     pathlib.Path(paths["markdown"]).write_text(table1_markdown(results))
     plot_roc(results, paths["roc"])

@@ -34,7 +34,12 @@ INPUT_SPEC: dict[str, Any] = {
     "frame": "robot_base",
     "inputs": [
         {"name": "points", "shape": ["N", 3], "dtype": "float32", "units": "m"},
-        {"name": "segmentation", "shape": ["N"], "dtype": "int64", "values": {"0": "table", "1": "target", "2": "distractor"}},
+        {
+            "name": "segmentation",
+            "shape": ["N"],
+            "dtype": "int64",
+            "values": {"0": "table", "1": "target", "2": "distractor"},
+        },
         {"name": "grasps", "shape": ["B", 17], "dtype": "float32", "layout": "graspnet17"},
     ],
     "outputs": [{"name": "logits", "shape": ["B"], "dtype": "float32"}],
@@ -91,8 +96,12 @@ def metadata_of(meta: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def export_model(model_file: str | pathlib.Path, out: str | pathlib.Path,
-                 check_inputs: list[tuple[Tensor, Tensor, Tensor]] | None = None, atol: float = 1e-5) -> dict[str, Any]:
+def export_model(
+    model_file: str | pathlib.Path,
+    out: str | pathlib.Path,
+    check_inputs: list[tuple[Tensor, Tensor, Tensor]] | None = None,
+    atol: float = 1e-5,
+) -> dict[str, Any]:
     """Script a trained model file into ``out``; verify scripted == eager on ``check_inputs`` within atol.
 
     Returns the metadata dict (with ``max_abs_diff`` when checked).
@@ -112,8 +121,10 @@ def export_model(model_file: str | pathlib.Path, out: str | pathlib.Path,
             diff = float((a - b).abs().max())
             worst = max(worst, diff)
             if not diff <= atol:
-                raise RuntimeError(f"scripted model differs from eager by {diff:.3g} > {atol} "
-                                   f"(N={points.shape[0]}, B={grasps.shape[0]})")
+                raise RuntimeError(
+                    f"scripted model differs from eager by {diff:.3g} > {atol} "
+                    f"(N={points.shape[0]}, B={grasps.shape[0]})"
+                )
     if check_inputs:
         metadata["max_abs_diff"] = worst
     out = pathlib.Path(out)
@@ -124,7 +135,7 @@ def export_model(model_file: str | pathlib.Path, out: str | pathlib.Path,
 
 
 def load_exported(path: str | pathlib.Path, expected_spec: dict[str, Any] | None = None):
-    """Load an exported model -> ``(module, metadata)``; raises ValueError for non-mofeas or mismatched files."""
+    """Load an exported model -> ``(module, metadata)``; ValueError for non-mofeas or mismatched files."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such exported model file")
@@ -133,10 +144,14 @@ def load_exported(path: str | pathlib.Path, expected_spec: dict[str, Any] | None
         with quiet_jit():
             module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
     except Exception as exc:  # noqa: BLE001 - torch raises RuntimeError subclasses for bad archives
-        raise ValueError(f"{path}: not a mofeas exported model (not a TorchScript archive: {str(exc).splitlines()[0]})") from exc
+        raise ValueError(
+            f"{path}: not a mofeas exported model (not a TorchScript archive: {str(exc).splitlines()[0]})"
+        ) from exc
     raw = extra[METADATA_FILE]
     if not raw:
-        raise ValueError(f"{path}: not a mofeas exported model (TorchScript file without {METADATA_FILE} metadata)")
+        raise ValueError(
+            f"{path}: not a mofeas exported model (TorchScript file without {METADATA_FILE} metadata)"
+        )
     try:
         meta = json.loads(raw)
     except json.JSONDecodeError as exc:
@@ -150,6 +165,8 @@ def load_exported(path: str | pathlib.Path, expected_spec: dict[str, Any] | None
         )
     spec = INPUT_SPEC if expected_spec is None else expected_spec
     if meta.get("input_spec") != json.loads(json.dumps(spec)):
-        raise ValueError(f"{path}: input spec mismatch: file has {json.dumps(meta.get('input_spec'))}, "
-                         f"expected {json.dumps(spec)}")
+        raise ValueError(
+            f"{path}: input spec mismatch: file has {json.dumps(meta.get('input_spec'))}, "
+            f"expected {json.dumps(spec)}"
+        )
     return module, meta

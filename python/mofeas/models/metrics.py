@@ -68,7 +68,7 @@ def best_threshold(labels: np.ndarray, scores: np.ndarray) -> float:
 
 
 def top_k_success(scene_ids: np.ndarray, labels: np.ndarray, scores: np.ndarray, k: int) -> float:
-    """Fraction of scenes (with at least one feasible grasp) whose k best-scored grasps contain a feasible one."""
+    """Fraction of scenes (with a feasible grasp) whose k best-scored grasps contain a feasible one."""
     scene_ids = np.asarray(scene_ids)
     hits = []
     for sid in np.unique(scene_ids):

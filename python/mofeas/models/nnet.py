@@ -58,7 +58,9 @@ class SetAbstraction(nn.Module):
     Centres are the first ``M / stride`` points: the input is FPS-ordered, so that prefix is itself an FPS.
     """
 
-    def __init__(self, c_in: int, c_out: int, stride: int, neighbors: int, radius: float, layers: int) -> None:
+    def __init__(
+        self, c_in: int, c_out: int, stride: int, neighbors: int, radius: float, layers: int
+    ) -> None:
         super().__init__()
         self.stride = stride
         self.neighbors = neighbors
@@ -136,7 +138,9 @@ class GraspFCNNet(nn.Module):
         else:
             fused += config.global_out
         self.fusion = nn.Sequential(
-            nn.Linear(fused, config.fusion_width), nn.LayerNorm(config.fusion_width), nn.GELU(),
+            nn.Linear(fused, config.fusion_width),
+            nn.LayerNorm(config.fusion_width),
+            nn.GELU(),
             nn.Linear(config.fusion_width, 1),
         )
 

@@ -89,7 +89,9 @@ def validate_inputs(points: Tensor, segmentation: Tensor, grasps: Tensor) -> Non
     eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
     err = (rot.transpose(1, 2) @ rot - eye).abs().amax()
     if float(err) > 1e-3:
-        raise ValueError("mofeas: grasps[:, 4:13] is not a rotation matrix (|R^T R - I| = " + str(float(err)) + ")")
+        raise ValueError(
+            "mofeas: grasps[:, 4:13] is not a rotation matrix (|R^T R - I| = " + str(float(err)) + ")"
+        )
 
 
 def grasp_rotation(grasps: Tensor) -> Tensor:
@@ -197,9 +199,7 @@ def to_grasp_frame(points: Tensor, grasps: Tensor) -> Tensor:
     return torch.bmm(rel, r)
 
 
-def local_crop(
-    points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, radius: float
-) -> List[Tensor]:
+def local_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, radius: float) -> List[Tensor]:
     """The ``k`` nearest points within ``radius`` of each grasp point, in the grasp frame.
 
     Returns ``features [B, k, 6]`` (xyz / radius, one-hot) and ``mask [B, k]`` (True where the point lies
@@ -220,7 +220,9 @@ def local_crop(
     return [feats, mask]
 
 
-def occupancy_grid(points: Tensor, segmentation: Tensor, center: Tensor, size: int, resolution: float) -> Tensor:
+def occupancy_grid(
+    points: Tensor, segmentation: Tensor, center: Tensor, size: int, resolution: float
+) -> Tensor:
     """Binary grid ``[4, size, size, size]`` (occupied, table, target, distractor) centred on ``center``.
 
     Axis order is ``[x, y, z]`` of the base frame; voxel ``i`` covers ``origin + [i, i + 1) * resolution``
@@ -368,7 +370,9 @@ class Preprocessor(torch.nn.Module):
             if self.swept:
                 out["swept_grid"] = swept_volume_grid(grasps, centroid, self.grid_size, self.grid_resolution)
         if self.rot_crop_size > 0:
-            out["rot_crop"] = rotated_crop(points, segmentation, grasps, self.rot_crop_size, self.rot_crop_extent)
+            out["rot_crop"] = rotated_crop(
+                points, segmentation, grasps, self.rot_crop_size, self.rot_crop_extent
+            )
         return out
 
 

@@ -57,7 +57,7 @@ class PTXConfig:
     code_bits: int = 10
 
 
-# --------------------------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------------------------------
 # Serialization
 
 
@@ -68,7 +68,12 @@ def zorder_encode(grid: Tensor, bits: int) -> Tensor:
     z = grid[..., 2]
     code = torch.zeros_like(x)
     for b in range(bits):
-        code = code | (((x >> b) & 1) << (3 * b + 2)) | (((y >> b) & 1) << (3 * b + 1)) | (((z >> b) & 1) << (3 * b))
+        code = (
+            code
+            | (((x >> b) & 1) << (3 * b + 2))
+            | (((y >> b) & 1) << (3 * b + 1))
+            | (((z >> b) & 1) << (3 * b))
+        )
     return code
 
 
@@ -110,10 +115,15 @@ def hilbert_encode(grid: Tensor, bits: int) -> Tensor:
 
 
 def serialize(grid: Tensor, valid: Tensor, bits: int) -> Tensor:
-    """Codes of the four orders ``[4, S, M]``: z, z-trans, hilbert, hilbert-trans; padding gets a huge code."""
+    """Codes of the orders ``[4, S, M]``: z, z-trans, hilbert, hilbert-trans; padding gets a huge code."""
     trans = torch.stack([grid[..., 1], grid[..., 0], grid[..., 2]], dim=-1)
     codes = torch.stack(
-        [zorder_encode(grid, bits), zorder_encode(trans, bits), hilbert_encode(grid, bits), hilbert_encode(trans, bits)]
+        [
+            zorder_encode(grid, bits),
+            zorder_encode(trans, bits),
+            hilbert_encode(grid, bits),
+            hilbert_encode(trans, bits),
+        ]
     )
     return torch.where(valid.unsqueeze(0), codes, torch.full_like(codes, 4611686018427387904))
 
@@ -123,7 +133,7 @@ def gather_tokens(x: Tensor, index: Tensor) -> Tensor:
     return torch.gather(x, 1, index.unsqueeze(2).expand(-1, -1, x.shape[2]))
 
 
-# --------------------------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------------------------------
 # Encoder blocks
 
 
@@ -190,7 +200,14 @@ class Block(nn.Module):
         )
 
     def forward(
-        self, x: Tensor, xyz: Tensor, valid: Tensor, order: Tensor, inverse: Tensor, neighbors: Tensor, scale: float
+        self,
+        x: Tensor,
+        xyz: Tensor,
+        valid: Tensor,
+        order: Tensor,
+        inverse: Tensor,
+        neighbors: Tensor,
+        scale: float,
     ) -> Tensor:
         x = x + self.cpe(x, xyz, valid, neighbors, scale)
         x = x + self.attn(self.norm1(x), valid, order, inverse)
@@ -258,7 +275,9 @@ class Stage(nn.Module):
         self.neighbors = 16
         self.bits = 10
 
-    def forward(self, x: Tensor, xyz: Tensor, grid: Tensor, valid: Tensor, order_perm: Tensor, scale: float) -> Tensor:
+    def forward(
+        self, x: Tensor, xyz: Tensor, grid: Tensor, valid: Tensor, order_perm: Tensor, scale: float
+    ) -> Tensor:
         vb = valid > 0.5
         codes = serialize(grid, vb, self.bits)
         orders = torch.argsort(codes, dim=2, stable=True)  # [4, S, M]
@@ -331,7 +350,7 @@ class PTv3Encoder(nn.Module):
         return [x, valid > 0.5, tfrac]
 
 
-# --------------------------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------------------------------
 # Pose injection
 
 
@@ -399,13 +418,18 @@ class GraspFCPTX(nn.Module):
         in_channels = 6 + (1 if config.swept else 0)
         self.encoder = PTv3Encoder(config, in_channels)
         dim = config.decoder_dim
-        self.memory_proj = nn.Sequential(nn.LayerNorm(self.encoder.out_channels), nn.Linear(self.encoder.out_channels, dim))
+        self.memory_proj = nn.Sequential(
+            nn.LayerNorm(self.encoder.out_channels), nn.Linear(self.encoder.out_channels, dim)
+        )
         self.pose = PoseMLP(config.pose_width)
         self.cls_init = nn.Parameter(torch.zeros(1, 1, dim))
         self.cls_proj = nn.Linear(config.pose_width, dim)
         self.registers = nn.Parameter(torch.randn(1, max(config.registers, 0), dim) * 0.02)
         self.layers = nn.ModuleList(
-            [DecoderLayer(dim, config.decoder_heads, config.target_bias) for _ in range(config.decoder_layers)]
+            [
+                DecoderLayer(dim, config.decoder_heads, config.target_bias)
+                for _ in range(config.decoder_layers)
+            ]
         )
         self.out_norm = nn.LayerNorm(dim)
         self.head = MLP([dim + config.pose_width] + list(config.head) + [1])

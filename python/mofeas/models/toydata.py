@@ -27,7 +27,9 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     )
 
 
-def toy_scene(rng: np.random.Generator, table_points: int, object_points: int, objects: int, grasps_per_object: int):
+def toy_scene(
+    rng: np.random.Generator, table_points: int, object_points: int, objects: int, grasps_per_object: int
+):
     base = np.eye(4)
     base[:3, 3] = [-0.45, 0.0, 0.0]  # T_table_base: robot base 45 cm behind the table centre
     table = np.c_[rng.uniform(-0.3, 0.3, (table_points, 2)), np.zeros(table_points)]
@@ -95,7 +97,9 @@ def write_toy_shard(
         fl.attrs["settings"] = "{}"
         fl.attrs["complete"] = 1
         for i in range(scenes):
-            points, ids, base, grasps, gids = toy_scene(rng, table_points, object_points, objects, grasps_per_object)
+            points, ids, base, grasps, gids = toy_scene(
+                rng, table_points, object_points, objects, grasps_per_object
+            )
             key = f"{i:06d}"
             g = fs.create_group(f"scenes/{key}")
             g.attrs["scene_id"] = i

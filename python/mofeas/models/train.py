@@ -120,7 +120,8 @@ def load_model_file(path: str | pathlib.Path, map_location: str = "cpu"):
         raise ValueError(f"{path}: not a mofeas model file (expected format {MODEL_FORMAT!r})")
     if payload.get("descriptor_version") != DESCRIPTOR_VERSION:
         raise ValueError(
-            f"{path}: descriptor version {payload.get('descriptor_version')} != supported {DESCRIPTOR_VERSION}"
+            f"{path}: descriptor version {payload.get('descriptor_version')} != "
+            f"supported {DESCRIPTOR_VERSION}"
         )
     cfg = make_config(payload["family"], payload["model_config"])
     model = build_model(payload["family"], cfg)
@@ -148,7 +149,9 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
         raise ValueError("no training samples")
     pos_rate = float(np.mean([s.label for s in train_s]))
     if pos_rate in (0.0, 1.0):
-        raise ValueError(f"training set has a single class (positive rate {pos_rate}); cannot train a classifier")
+        raise ValueError(
+            f"training set has a single class (positive rate {pos_rate}); cannot train a classifier"
+        )
     pos_weight = (1.0 - pos_rate) / pos_rate
     transform = RandomYaw() if settings.yaw_augment else None
     ds_train = GraspDataset(train_s, pre, transform=transform, seed=settings.seed)
@@ -175,14 +178,26 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
     if settings.resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
         if ckpt.get("data_hash") != data_hash or ckpt.get("family") != settings.family:
-            raise ValueError(f"{ckpt_path}: checkpoint is for different data or family; use a new --out or --no-resume")
+            raise ValueError(
+                f"{ckpt_path}: checkpoint is for different data or family; use a new --out or --no-resume"
+            )
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         start_epoch = int(ckpt["epoch"])
     elif log_path.exists():
         log_path.unlink()
-    fields = ["epoch", "steps", "lr", "train_loss", "train_acc", "val_loss", "val_auroc", "val_bacc", "seconds"]
+    fields = [
+        "epoch",
+        "steps",
+        "lr",
+        "train_loss",
+        "train_acc",
+        "val_loss",
+        "val_auroc",
+        "val_bacc",
+        "seconds",
+    ]
     new_log = not log_path.exists()
     log_file = open(log_path, "a", newline="")
     writer = csv.DictWriter(log_file, fieldnames=fields)
@@ -198,8 +213,13 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
             ds_train.epoch = epoch
             gen = torch.Generator().manual_seed(settings.seed * 7919 + epoch)
             loader = DataLoader(
-                ds_train, batch_size=settings.batch_size, shuffle=True, generator=gen,
-                collate_fn=collate_samples, num_workers=settings.num_workers, drop_last=False,
+                ds_train,
+                batch_size=settings.batch_size,
+                shuffle=True,
+                generator=gen,
+                collate_fn=collate_samples,
+                num_workers=settings.num_workers,
+                drop_last=False,
             )
             model.train()
             it = loader
@@ -207,8 +227,12 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
             if settings.progress:
                 from tqdm import tqdm
 
-                bar = tqdm(loader, desc=f"{settings.family} epoch {epoch + 1}/{settings.epochs}", leave=False,
-                           total=steps_per_epoch)
+                bar = tqdm(
+                    loader,
+                    desc=f"{settings.family} epoch {epoch + 1}/{settings.epochs}",
+                    leave=False,
+                    total=steps_per_epoch,
+                )
                 it = bar
             tot_loss = 0.0
             tot_correct = 0
@@ -235,21 +259,33 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
                 if bar is not None:
                     bar.set_postfix(loss=f"{tot_loss / tot_n:.4f}")
             row = {
-                "epoch": epoch + 1, "steps": steps, "lr": f"{sched.get_last_lr()[0]:.6g}",
-                "train_loss": f"{tot_loss / max(1, tot_n):.6f}", "train_acc": f"{tot_correct / max(1, tot_n):.6f}",
-                "val_loss": "", "val_auroc": "", "val_bacc": "",
+                "epoch": epoch + 1,
+                "steps": steps,
+                "lr": f"{sched.get_last_lr()[0]:.6g}",
+                "train_loss": f"{tot_loss / max(1, tot_n):.6f}",
+                "train_acc": f"{tot_correct / max(1, tot_n):.6f}",
+                "val_loss": "",
+                "val_auroc": "",
+                "val_bacc": "",
             }
             if len(ds_val):
                 vl, vy = predict(model, ds_val, settings.batch_size, device)
-                row["val_loss"] = f"{float(loss_fn(torch.from_numpy(vl).to(device), torch.from_numpy(vy).float().to(device))):.6f}"
+                val_loss = loss_fn(torch.from_numpy(vl).to(device), torch.from_numpy(vy).float().to(device))
+                row["val_loss"] = f"{float(val_loss):.6f}"
                 row["val_auroc"] = f"{auroc(vy, vl):.6f}"
                 row["val_bacc"] = f"{rates(vy, vl, best_threshold(vy, vl))['balanced_accuracy']:.6f}"
             row["seconds"] = f"{time.perf_counter() - t0:.2f}"
             writer.writerow(row)
             log_file.flush()
             torch.save(
-                {"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                 "epoch": epoch + 1, "data_hash": data_hash, "family": settings.family},
+                {
+                    "model": model.state_dict(),
+                    "optimizer": opt.state_dict(),
+                    "scheduler": sched.state_dict(),
+                    "epoch": epoch + 1,
+                    "data_hash": data_hash,
+                    "family": settings.family,
+                },
                 ckpt_path,
             )
     finally:
