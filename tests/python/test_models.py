@@ -367,3 +367,76 @@ def test_bf16_autocast_forward_and_backward(family, overrides):
     loss.backward()
     assert out.shape == (3,) and torch.isfinite(out.float()).all()
     assert all(p.grad is None or torch.isfinite(p.grad).all() for p in model.parameters())
+
+
+def test_trilinear_query_hits_the_voxel_of_the_grasp_point():
+    from mofeas.models.conv3d import trilinear_query
+
+    size, res = 16, 0.01
+    center = torch.tensor([0.5, 0.0, 0.1])
+    vol = torch.zeros(2, 1, size, size, size)
+    vol[0, 0, 3, 9, 12] = 1.0  # voxel (i, j, k) = (x, y, z) cell of scene 0
+    vol[1, 0, 5, 5, 5] = 2.0
+    origin = center - 0.5 * size * res
+    points = torch.stack([origin + (torch.tensor([3, 9, 12]) + 0.5) * res, origin + (torch.tensor([5, 5, 5]) + 0.5) * res])
+    q = ((points - center) / (0.5 * size * res)).flip(1).reshape(-1, 1, 1, 1, 3)
+    out = trilinear_query(vol, q, torch.tensor([0, 1]))
+    torch.testing.assert_close(out[:, 0], torch.tensor([1.0, 2.0]))
+    # Both grasps on scene 0 (the shared-scene path used at inference): second one sees an empty voxel.
+    out1 = trilinear_query(vol[:1], q, torch.tensor([0, 0]))
+    torch.testing.assert_close(out1[:, 0], torch.tensor([1.0, 0.0]))
+    # Halfway between two voxel centres along x: trilinear interpolation gives the mean.
+    mid = ((points[:1] + torch.tensor([0.5 * res, 0, 0]) - center) / (0.5 * size * res)).flip(1).reshape(1, 1, 1, 1, 3)
+    torch.testing.assert_close(trilinear_query(vol[:1], mid, torch.tensor([0]))[0, 0], torch.tensor(0.5))
+
+
+def reference_patch_attention(attn, x, valid, order, patch):
+    """Loop-based reference: softmax attention among the valid tokens of each patch of the sorted sequence."""
+    s, m, c = x.shape
+    h = attn.heads
+    d = c // h
+    out = torch.zeros_like(x)
+    for si in range(s):
+        seq = order[si].tolist()
+        for start in range(0, m, patch):
+            members = [t for t in seq[start : start + patch] if bool(valid[si, t])]
+            if not members:
+                continue
+            qkv = attn.qkv(x[si, members]).reshape(len(members), 3, h, d)
+            q, k, v = qkv[:, 0].transpose(0, 1), qkv[:, 1].transpose(0, 1), qkv[:, 2].transpose(0, 1)
+            w = torch.softmax(q @ k.transpose(1, 2) / d**0.5, dim=-1)
+            o = (w @ v).transpose(0, 1).reshape(len(members), c)
+            out[si, members] = attn.proj(o)
+    return out
+
+
+@pytest.mark.parametrize("patch", [4, 8, 64])
+def test_patch_attention_matches_loop_reference(patch):
+    from mofeas.models.ptx import SerializedAttention
+
+    torch.manual_seed(0)
+    attn = SerializedAttention(8, 2, patch)
+    x = torch.randn(2, 21, 8)
+    valid = torch.ones(2, 21, dtype=torch.bool)
+    valid[1, 15:] = False
+    codes = torch.randint(0, 1000, (2, 21))
+    codes[~valid] = 1 << 62  # padding sorts last, as in serialize()
+    order = torch.argsort(codes, dim=1, stable=True)
+    inverse = torch.argsort(order, dim=1)
+    with torch.no_grad():
+        got = attn(x, valid, order, inverse)
+        ref = reference_patch_attention(attn, x, valid, order, min(patch, 21))
+    torch.testing.assert_close(got[valid], ref[valid], atol=1e-5, rtol=1e-5)
+
+
+def test_window_neighbors_are_consecutive_in_order():
+    from mofeas.models.ptx import window_neighbors
+
+    order = torch.tensor([[3, 0, 4, 1, 2, 5]])
+    inverse = torch.argsort(order, dim=1)
+    valid = torch.tensor([[True, True, True, True, True, False]])  # token 5 is padding (sorted last)
+    nb = window_neighbors(order, inverse, valid, 4)
+    # token 4 has rank 2: ranks 0..3 -> tokens 3, 0, 4, 1; token 3 (rank 0) clamps at the start.
+    assert nb[0, 4].tolist() == [3, 0, 4, 1]
+    assert nb[0, 3].tolist() == [3, 3, 3, 0]
+    assert nb[0, 2].tolist() == [4, 1, 2, 2]  # rank 4 is the last valid one: clamped there, never padding
