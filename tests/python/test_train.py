@@ -187,8 +187,8 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path, toy_shard):
     assert len(read_log(tmp_path / "b" / "log.csv")) == 2
     part.stop_after_epochs = 0
     train(part, samples)
-    a = torch.load(tmp_path / "a" / "model.pt", weights_only=False)["state_dict"]
-    b = torch.load(tmp_path / "b" / "model.pt", weights_only=False)["state_dict"]
+    a = torch.load(tmp_path / "a" / "model.pt", weights_only=True)["state_dict"]
+    b = torch.load(tmp_path / "b" / "model.pt", weights_only=True)["state_dict"]
     for k in a:
         torch.testing.assert_close(a[k], b[k], atol=0, rtol=0)
     assert len(read_log(tmp_path / "b" / "log.csv")) == 4

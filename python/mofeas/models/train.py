@@ -113,7 +113,7 @@ def load_model_file(path: str | pathlib.Path, map_location: str = "cpu"):
     """A trained model file -> ``(model, preprocessor, metadata)``; the model is in eval mode."""
     path = pathlib.Path(path)
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=False)
+        payload = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # noqa: BLE001 - re-raised with the file name
         raise ValueError(f"{path}: not a readable mofeas model file ({exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != MODEL_FORMAT:
@@ -176,7 +176,7 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
     log_path = out / "log.csv"
     start_epoch = 0
     if settings.resume and ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, map_location=device, weights_only=False)
+        ckpt = torch.load(ckpt_path, map_location=device, weights_only=True)
         if ckpt.get("data_hash") != data_hash or ckpt.get("family") != settings.family:
             raise ValueError(
                 f"{ckpt_path}: checkpoint is for different data or family; use a new --out or --no-resume"
