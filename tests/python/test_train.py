@@ -225,3 +225,25 @@ def test_single_class_training_set_is_rejected(tmp_path, toy_shard):
             ),
             neg,
         )
+
+
+def test_learned_rule_transfers_to_held_out_scenes(tmp_path):
+    # The toy label is a geometric rule (approach direction, distance to the base); a model trained on some
+    # scenes must rank grasps of unseen scenes far better than chance.
+    from mofeas.models.metrics import auroc
+
+    train_s = load_samples([write_toy_shard(tmp_path / "a.h5", scenes=8, seed=21, grasps_per_object=12)])
+    test_s = load_samples([write_toy_shard(tmp_path / "b.h5", scenes=3, seed=22, grasps_per_object=12)])
+    settings = TrainSettings(
+        family="conv3d",
+        model=SMALL["conv3d"],
+        epochs=10,
+        batch_size=16,
+        val_fraction=0.0,
+        out_dir=str(tmp_path / "m"),
+        progress=False,
+    )
+    train(settings, train_s)
+    model, pre, _ = load_model_file(tmp_path / "m" / "model.pt")
+    logits, labels = predict(model, GraspDataset(test_s, pre), 64, torch.device("cpu"))
+    assert auroc(labels, logits) > 0.9
