@@ -378,7 +378,9 @@ def test_trilinear_query_hits_the_voxel_of_the_grasp_point():
     vol[0, 0, 3, 9, 12] = 1.0  # voxel (i, j, k) = (x, y, z) cell of scene 0
     vol[1, 0, 5, 5, 5] = 2.0
     origin = center - 0.5 * size * res
-    points = torch.stack([origin + (torch.tensor([3, 9, 12]) + 0.5) * res, origin + (torch.tensor([5, 5, 5]) + 0.5) * res])
+    points = torch.stack(
+        [origin + (torch.tensor([3, 9, 12]) + 0.5) * res, origin + (torch.tensor([5, 5, 5]) + 0.5) * res]
+    )
     q = ((points - center) / (0.5 * size * res)).flip(1).reshape(-1, 1, 1, 1, 3)
     out = trilinear_query(vol, q, torch.tensor([0, 1]))
     torch.testing.assert_close(out[:, 0], torch.tensor([1.0, 2.0]))
@@ -386,7 +388,11 @@ def test_trilinear_query_hits_the_voxel_of_the_grasp_point():
     out1 = trilinear_query(vol[:1], q, torch.tensor([0, 0]))
     torch.testing.assert_close(out1[:, 0], torch.tensor([1.0, 0.0]))
     # Halfway between two voxel centres along x: trilinear interpolation gives the mean.
-    mid = ((points[:1] + torch.tensor([0.5 * res, 0, 0]) - center) / (0.5 * size * res)).flip(1).reshape(1, 1, 1, 1, 3)
+    mid = (
+        ((points[:1] + torch.tensor([0.5 * res, 0, 0]) - center) / (0.5 * size * res))
+        .flip(1)
+        .reshape(1, 1, 1, 1, 3)
+    )
     torch.testing.assert_close(trilinear_query(vol[:1], mid, torch.tensor([0]))[0, 0], torch.tensor(0.5))
 
 
