@@ -599,6 +599,12 @@ TEST(CollisionChecker, BadInputIsRejectedWithNamedErrors) {
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_resolution), InvalidInput);
   bad_resolution.resolution_m = std::nan("");
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_resolution), InvalidInput);
+  SceneSettings bad_field;
+  bad_field.distance_field_max_cells = 0;
+  EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_field), InvalidInput);
+  bad_field.distance_field_max_cells = 64;
+  bad_field.distance_field_margin_m = -1.0;
+  EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_field), InvalidInput);
   SceneSettings bad_table;
   bad_table.table_plane = Eigen::Vector4d(0, 0, 0, 1);
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_table), InvalidInput);

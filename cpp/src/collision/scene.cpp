@@ -235,6 +235,9 @@ std::shared_ptr<const Scene> Scene::from_points(const PointMatrix& points, const
   if (!std::isfinite(settings.distance_field_margin_m) || settings.distance_field_margin_m < 0.0)
     throw InvalidInput("distance_field_margin_m: must be finite and >= 0, got " +
                        std::to_string(settings.distance_field_margin_m));
+  if (settings.distance_field_max_cells < 64)
+    throw InvalidInput("distance_field_max_cells: must be at least 64, got " +
+                       std::to_string(settings.distance_field_max_cells));
   for (Eigen::Index i = 0; i < points.rows(); ++i)
     for (int a = 0; a < 3; ++a)
       if (!std::isfinite(points(i, a))) {
