@@ -1,9 +1,11 @@
 // SPDX-License-Identifier: Apache-2.0
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <thread>
 
@@ -31,6 +33,43 @@ std::shared_ptr<const RobotModel> panda() {
 std::shared_ptr<const RobotGeometry> geometry() {
   static const auto g = RobotGeometry::build(panda());
   return g;
+}
+
+// The old representation: link meshes as triangle surfaces (GeometrySettings::solid_links = false).
+std::shared_ptr<const RobotGeometry> surface_geometry() {
+  static const auto g = [] {
+    GeometrySettings settings;
+    settings.solid_links = false;
+    return RobotGeometry::build(panda(), settings);
+  }();
+  return g;
+}
+
+// The solid convex mesh piece of a link (as built by RobotGeometry) and its half-spaces, link frame.
+const fcl::Convex<double>& link_convex(const RobotGeometry& g, const std::string& name, Eigen::Isometry3d* origin) {
+  for (const auto& link : g.impl().links)
+    if (link.name == name)
+      for (const auto& shape : link.shapes)
+        if (shape.kind == LinkShape::Kind::kMesh) {
+          if (origin) *origin = shape.origin;
+          return dynamic_cast<const fcl::Convex<double>&>(*shape.geometry);
+        }
+  throw std::runtime_error("no mesh on " + name);
+}
+
+std::vector<Triangle> convex_triangles(const fcl::Convex<double>& convex, const Eigen::Isometry3d& origin) {
+  std::vector<Triangle> out;
+  const auto& v = convex.getVertices();
+  const auto& f = convex.getFaces();
+  for (size_t at = 0; at < f.size(); at += f[at] + 1)
+    out.push_back({origin * v[f[at + 1]], origin * v[f[at + 2]], origin * v[f[at + 3]]});
+  return out;
+}
+
+double signed_distance(const ConvexSolid& solid, const Eigen::Vector3d& p) {
+  double d = -std::numeric_limits<double>::infinity();
+  for (const auto& plane : solid) d = std::max(d, plane.head<3>().dot(p) - plane[3]);
+  return d;  // < 0 inside; for points inside, minus the distance to the boundary
 }
 
 Eigen::VectorXd random_configuration(const RobotModel& model, std::mt19937_64& rng) {
@@ -225,6 +264,223 @@ TEST(RobotGeometry, SphereCoversContainEveryLinkSurfacePoint) {
     for (const auto& sphere : link.spheres)
       EXPECT_LE((sphere.center - link.bound.center).norm() + sphere.radius, link.bound.radius + 1e-12);
   }
+}
+
+TEST(RobotGeometry, ConvexHullOfACubeCloudIsTheCube) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 500; ++i) points.emplace_back(unit(rng), unit(rng), unit(rng));
+  for (int c = 0; c < 8; ++c) points.emplace_back(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+  for (int i = 0; i < 50; ++i) points.emplace_back(unit(rng), unit(rng), 1.0);  // coplanar with a face
+  const ConvexHull hull = convex_hull(points, "cube");
+  // Every corner is a vertex; other vertices may only be points on the cube's faces (coplanar ones
+  // inserted before the corners stay, which leaves the solid unchanged).
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d corner(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+    EXPECT_TRUE(std::any_of(hull.vertices.begin(), hull.vertices.end(),
+                            [&](const Eigen::Vector3d& v) { return (v - corner).norm() == 0; }));
+  }
+  for (const auto& v : hull.vertices) EXPECT_NEAR(std::min(v.minCoeff(), 1 - v.maxCoeff()), 0.0, 1e-15);
+  EXPECT_EQ(hull.vertices.size() - hull.faces.size() / 2, 2u);  // Euler, closed triangulated surface
+  double volume = 0;  // Divergence theorem with outward faces.
+  for (const auto& f : hull.faces)
+    volume += hull.vertices[f[0]].dot(hull.vertices[f[1]].cross(hull.vertices[f[2]])) / 6.0;
+  EXPECT_NEAR(volume, 1.0, 1e-12);
+  std::vector<Eigen::Vector3d> flat = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}, {0.5, 0.5, 0}};
+  try {
+    convex_hull(flat, "flat.stl");
+    FAIL() << "coplanar points must be rejected";
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find("flat.stl"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("coplanar"), std::string::npos);
+  }
+}
+
+TEST(RobotGeometry, SolidLinkMeshesAreTheHullsOfTheirStlVertices) {
+  // Each mesh link is a closed convex polytope (FCL validated its topology) that contains every STL
+  // vertex, uses only STL vertices, and has about the STL's volume (the meshes are nearly convex).
+  const RobotModel& model = *panda();
+  int meshes = 0;
+  for (const auto& link : geometry()->impl().links) {
+    const auto& shapes = model.links()[link.link_index].collisions;
+    for (size_t s = 0; s < shapes.size(); ++s) {
+      if (shapes[s].type != robot::CollisionShape::Type::kMesh) continue;
+      ++meshes;
+      Eigen::Isometry3d origin;
+      const auto& convex = link_convex(*geometry(), link.name, &origin);
+      const auto faces = convex_triangles(convex, Eigen::Isometry3d::Identity());
+      const ConvexSolid solid = solid_of_triangles(faces);
+      double hull_volume = 0, mesh_volume = 0;
+      for (const auto& t : faces) hull_volume += t[0].dot(t[1].cross(t[2])) / 6.0;
+      const auto stl = read_stl(shapes[s].mesh_path);
+      for (auto t : stl) {
+        for (auto& v : t) {
+          v = v.cwiseProduct(shapes[s].mesh_scale);
+          EXPECT_LE(signed_distance(solid, v), 1e-9) << link.name;
+        }
+        mesh_volume += t[0].dot(t[1].cross(t[2])) / 6.0;
+      }
+      for (const auto& v : convex.getVertices()) {
+        bool found = false;
+        for (const auto& t : stl)
+          for (const auto& w : t) found |= (w.cwiseProduct(shapes[s].mesh_scale) - v).norm() < 1e-12;
+        EXPECT_TRUE(found) << link.name;
+      }
+      EXPECT_GT(hull_volume, 0.0) << link.name << ": faces must point outwards";
+      EXPECT_GE(hull_volume, std::abs(mesh_volume) * (1 - 1e-9)) << link.name;
+      EXPECT_LE(hull_volume, std::abs(mesh_volume) * 1.05) << link.name;
+    }
+  }
+  EXPECT_EQ(meshes, 9);  // link0..7 and the hand
+}
+
+TEST(RobotGeometry, SphereCoversContainTheSolidLinks) {
+  // The early-out's proof needs the union of a link's spheres to hold its whole solid: sample the
+  // interior of every convex piece (mesh hulls and boxes) uniformly, and points just inside the surface.
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int samples = 0;
+  for (const auto& link : geometry()->impl().links) {
+    for (const auto& shape : link.shapes) {
+      std::vector<Triangle> faces;
+      if (shape.kind == LinkShape::Kind::kMesh)
+        faces = convex_triangles(dynamic_cast<const fcl::Convex<double>&>(*shape.geometry), shape.origin);
+      else if (shape.kind == LinkShape::Kind::kBox) {
+        const Eigen::Vector3d h = 0.5 * static_cast<const fcl::Box<double>&>(*shape.geometry).side;
+        for (int axis = 0; axis < 3; ++axis)
+          for (double sign : {-1.0, 1.0}) {  // Two triangles per face.
+            Eigen::Vector3d c[4];
+            for (int k = 0; k < 4; ++k) {
+              Eigen::Vector3d v;
+              v[axis] = sign * h[axis];
+              v[(axis + 1) % 3] = (k == 1 || k == 2) ? h[(axis + 1) % 3] : -h[(axis + 1) % 3];
+              v[(axis + 2) % 3] = (k >= 2) ? h[(axis + 2) % 3] : -h[(axis + 2) % 3];
+              c[k] = shape.origin * v;
+            }
+            faces.push_back({c[0], c[1], c[2]});
+            faces.push_back({c[0], c[2], c[3]});
+          }
+      }
+      ASSERT_FALSE(faces.empty()) << link.name;
+      const ConvexSolid solid = solid_of_triangles(faces);
+      Eigen::Vector3d lo = faces[0][0], hi = lo;
+      for (const auto& t : faces)
+        for (const auto& v : t) lo = lo.cwiseMin(v), hi = hi.cwiseMax(v);
+      const auto covered = [&](const Eigen::Vector3d& p) {
+        for (const auto& sphere : link.spheres)
+          if ((p - sphere.center).norm() <= sphere.radius) return true;
+        return false;
+      };
+      int inside = 0;
+      for (int n = 0; n < 40000 && inside < 8000; ++n) {
+        const Eigen::Vector3d p = lo + (hi - lo).cwiseProduct(Eigen::Vector3d(unit(rng), unit(rng), unit(rng)));
+        if (signed_distance(solid, p) > 0) continue;
+        ++inside;
+        ASSERT_TRUE(covered(p)) << link.name << " interior point " << p.transpose();
+      }
+      EXPECT_GT(inside, 2000) << link.name;
+      for (const auto& t : faces)  // Points on the boundary and just inside it.
+        for (int k = 0; k < 20; ++k) {
+          double a = unit(rng), b = unit(rng);
+          if (a + b > 1) a = 1 - a, b = 1 - b;
+          const Eigen::Vector3d p = t[0] + a * (t[1] - t[0]) + b * (t[2] - t[0]);
+          ASSERT_TRUE(covered(p)) << link.name;
+        }
+      samples += inside;
+    }
+  }
+  EXPECT_GT(samples, 80000);
+}
+
+namespace {
+
+// A few voxels lying strictly inside `link`'s solid hull at q (clear of its surface by > 2 mm): the
+// cloud of points at their centres, checked against the hull's planes.
+PointMatrix cluster_inside(const std::string& link, const Eigen::VectorXd& q, double opening, double resolution) {
+  Eigen::Isometry3d origin;
+  const auto& convex = link_convex(*geometry(), link, &origin);
+  const int index = panda()->link_index(link);
+  const Eigen::Isometry3d pose = Kinematics(*panda()).link_poses(q, opening)[index] * origin;
+  const ConvexSolid solid = solid_of_triangles(convex_triangles(convex, pose));
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& v : convex.getVertices()) mean += pose * v;
+  mean /= static_cast<double>(convex.getVertices().size());
+  std::vector<Eigen::Vector3d> points;
+  const Eigen::Vector3d base = (mean / resolution).array().floor().matrix();
+  for (int dx = -1; dx <= 1; ++dx)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dz = -1; dz <= 1; ++dz) {
+        const Eigen::Vector3d lo = (base + Eigen::Vector3d(dx, dy, dz)) * resolution;
+        bool clear = true;  // Every corner of the voxel box well inside.
+        for (int c = 0; c < 8; ++c) {
+          const Eigen::Vector3d corner = lo + resolution * Eigen::Vector3d(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+          clear &= signed_distance(solid, corner) < -0.002;
+        }
+        if (clear) points.push_back(lo + Eigen::Vector3d::Constant(0.5 * resolution));
+      }
+  PointMatrix out(points.size(), 3);
+  for (size_t i = 0; i < points.size(); ++i) out.row(i) = points[i].transpose();
+  return out;
+}
+
+}  // namespace
+
+TEST(CollisionChecker, AClusterEngulfedByALinkIsAContact) {
+  // Voxels wholly inside the hand (or a link), touching none of its triangles: a contact for the solid
+  // links with and without the early-out, arm and gripper-only queries alike; the triangle-surface
+  // geometry (the old representation) misses them, which shows the cluster is really inside.
+  const Eigen::VectorXd q = panda()->home();
+  const double opening = 0.04;
+  const Eigen::Isometry3d tcp = Kinematics(*panda()).tcp_pose(q);
+  for (const std::string link : {"panda_hand", "panda_link5", "panda_link3"}) {
+    const PointMatrix points = cluster_inside(link, q, opening, 0.01);
+    ASSERT_GE(points.rows(), 1) << link;
+    const auto scene = Scene::from_points(points);
+    ASSERT_EQ(scene->impl().leaves.size(), static_cast<size_t>(points.rows()));
+    for (bool early_out : {true, false}) {
+      CheckerSettings settings;
+      settings.early_out = early_out;
+      CollisionChecker solid(geometry(), scene, settings);
+      CollisionChecker surface(surface_geometry(), scene, settings);
+      EXPECT_FALSE(solid.is_valid(q, opening)) << link;
+      const auto contacts = solid.contacts(q, opening);
+      EXPECT_TRUE(has_contact(contacts, link, "scene")) << link;
+      for (const auto& c : contacts) EXPECT_EQ(c.other, "scene") << c.link << " " << c.other;
+      EXPECT_TRUE(surface.is_valid(q, opening)) << link << ": the cluster touches the surface";
+      const bool gripper_link = link == "panda_hand";
+      EXPECT_EQ(solid.gripper_in_collision(tcp, opening), gripper_link) << link;
+      EXPECT_FALSE(surface.gripper_in_collision(tcp, opening)) << link;
+      if (gripper_link) {
+        const auto g = solid.gripper_contacts(tcp, opening);
+        ASSERT_EQ(g.size(), 1u);
+        EXPECT_EQ(g[0].link, "panda_hand");
+      }
+    }
+  }
+}
+
+TEST(CollisionChecker, SolidAndSurfaceLinksAgreeWhereNothingIsEngulfed) {
+  // Away from engulfing, solid and surface meshes give the same verdicts except where the hull adds
+  // volume (the meshes are convex to within 1 mm): every solid-only contact must lie within that.
+  SceneSettings settings;
+  settings.table_plane = Eigen::Vector4d(0, 0, 1, 0.005);
+  const auto scene = Scene::from_points(tabletop_cloud(20000, 31), settings);
+  CollisionChecker solid(geometry(), scene), surface(surface_geometry(), scene);
+  std::mt19937_64 rng(12);
+  int differ = 0, colliding = 0;
+  const int n = 3000;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::VectorXd q = random_configuration(*panda(), rng);
+    const bool vs = solid.is_valid(q, 0.03), vf = surface.is_valid(q, 0.03);
+    EXPECT_FALSE(vs && !vf) << "a surface contact must be a solid contact: " << q.transpose();
+    differ += vs != vf;
+    colliding += !vs;
+  }
+  std::printf("solid vs surface links: %d of %d verdicts differ (%d colliding with solid links)\n", differ, n,
+              colliding);
+  EXPECT_LT(differ, n / 50);
+  EXPECT_GT(colliding, n / 10);
 }
 
 TEST(RobotGeometry, ReadsAsciiAndBinaryStlAlike) {
@@ -444,32 +700,34 @@ TEST(CollisionChecker, EarlyOutNeverChangesTheVerdict) {
   const auto scene = Scene::from_points(tabletop_cloud(20000, 17), settings);
   CheckerSettings exact_settings;
   exact_settings.early_out = false;
-  CollisionChecker fast(geometry(), scene);
-  CollisionChecker exact(geometry(), scene, exact_settings);
-  std::mt19937_64 rng(99);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  const Kinematics kinematics(*panda());
-  int colliding = 0, gripper_colliding = 0;
-  const int n = 6000;
-  for (int i = 0; i < n; ++i) {
-    const Eigen::VectorXd q = random_configuration(*panda(), rng);
-    const double opening = 0.08 * unit(rng);
-    const bool verdict = exact.is_valid(q, opening);
-    ASSERT_EQ(fast.is_valid(q, opening), verdict) << "config " << i << ": " << q.transpose();
-    colliding += !verdict;
-    const Eigen::Isometry3d tcp = kinematics.tcp_pose(q);
-    const bool gripper = exact.gripper_in_collision(tcp, opening);
-    ASSERT_EQ(fast.gripper_in_collision(tcp, opening), gripper) << i;
-    gripper_colliding += gripper;
+  for (const auto& robot : {geometry(), surface_geometry()}) {  // Solid links (the default), surfaces.
+    CollisionChecker fast(robot, scene);
+    CollisionChecker exact(robot, scene, exact_settings);
+    std::mt19937_64 rng(99);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    const Kinematics kinematics(*panda());
+    int colliding = 0, gripper_colliding = 0;
+    const int n = 6000;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::VectorXd q = random_configuration(*panda(), rng);
+      const double opening = 0.08 * unit(rng);
+      const bool verdict = exact.is_valid(q, opening);
+      ASSERT_EQ(fast.is_valid(q, opening), verdict) << "config " << i << ": " << q.transpose();
+      colliding += !verdict;
+      const Eigen::Isometry3d tcp = kinematics.tcp_pose(q);
+      const bool gripper = exact.gripper_in_collision(tcp, opening);
+      ASSERT_EQ(fast.gripper_in_collision(tcp, opening), gripper) << i;
+      gripper_colliding += gripper;
+    }
+    // Both verdicts must be well represented, or the comparison proves little.
+    EXPECT_GT(colliding, n / 10);
+    EXPECT_LT(colliding, n * 9 / 10);
+    EXPECT_GT(gripper_colliding, 50);
+    EXPECT_LT(fast.exact_tests(), exact.exact_tests() / 4);
+    std::printf("early-out == exact on %d configurations (%d colliding, %d gripper hits); FCL tests %llu vs %llu\n", n,
+                colliding, gripper_colliding, static_cast<unsigned long long>(fast.exact_tests()),
+                static_cast<unsigned long long>(exact.exact_tests()));
   }
-  // Both verdicts must be well represented, or the comparison proves little.
-  EXPECT_GT(colliding, n / 10);
-  EXPECT_LT(colliding, n * 9 / 10);
-  EXPECT_GT(gripper_colliding, 50);
-  EXPECT_LT(fast.exact_tests(), exact.exact_tests() / 4);
-  std::printf("early-out == exact on %d configurations (%d colliding, %d gripper hits); FCL tests %llu vs %llu\n", n,
-              colliding, gripper_colliding, static_cast<unsigned long long>(fast.exact_tests()),
-              static_cast<unsigned long long>(exact.exact_tests()));
 }
 
 TEST(CollisionChecker, EarlyOutMatchesOnACarvedSceneSharingItsParentsField) {

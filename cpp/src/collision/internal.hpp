@@ -27,10 +27,37 @@ struct Sphere {
 
 using Triangle = std::array<Eigen::Vector3d, 3>;
 
-/// Spheres whose union contains every triangle (and, for convex geometry, the solid it bounds).
-/// Built by cutting the triangles into slabs along their principal axis and bounding each slab's
-/// clipped polygons; the radius is always the true maximum distance, so the cover is exact-conservative.
-std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, int max_spheres);
+/// A convex solid as half-spaces: x is inside iff n.x <= d for every plane (n, d) = (xyz, w).
+using ConvexSolid = std::vector<Eigen::Vector4d>;
+
+/// Spheres whose union contains every triangle and every solid in `solids`, each solid given by its
+/// half-spaces and by its boundary triangles, which must be among `triangles`.
+///
+/// Built by cutting space into cells (slabs along the principal axis, or a box grid in the principal
+/// frame; outer cells reach to infinity) and bounding, per cell, the vertices of the triangles clipped to
+/// the cell plus the cell corners lying inside some solid. Proof of containment for a solid K: K and the
+/// cell C are convex, so K n C is the convex hull of its extreme points. An extreme point x of K n C in
+/// the interior of K is extreme in C, i.e. a corner of C inside K (slabs have none). One on K's boundary
+/// lies in a boundary triangle T, and T n C (a subset of K n C) has x as an extreme point, i.e. x is a
+/// vertex of T clipped to C. The sphere's radius is the true maximum distance to all those points and a
+/// ball is convex, so it contains K n C; the cells cover space. Rounding: radii carry a 1e-9 m pad.
+std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, int max_spheres,
+                                       const std::vector<ConvexSolid>& solids = {});
+
+/// Half-spaces of a closed convex polytope given by its boundary triangles (any winding).
+ConvexSolid solid_of_triangles(const std::vector<Triangle>& triangles);
+
+/// A closed convex polytope: its vertices and outward-oriented (counter-clockwise seen from outside)
+/// triangles indexing them. Every vertex is used by some face.
+struct ConvexHull {
+  std::vector<Eigen::Vector3d> vertices;
+  std::vector<std::array<int, 3>> faces;
+};
+
+/// The convex hull of `points` (incremental, exact-arithmetic-free: a point within 1e-12 times the
+/// point set's size of the current hull counts as inside). Deterministic for a given point set.
+/// Throws mofeas::FileError prefixed with `what` if the points are (nearly) coplanar.
+ConvexHull convex_hull(const std::vector<Eigen::Vector3d>& points, const std::string& what);
 
 /// Reads a binary or ASCII STL file. Throws mofeas::FileError naming the file.
 std::vector<Triangle> read_stl(const std::string& path);
@@ -116,10 +143,12 @@ struct Scene::Impl {
 struct LinkShape {
   std::shared_ptr<fcl::CollisionGeometry<double>> geometry;
   Eigen::Isometry3d origin = Eigen::Isometry3d::Identity();
-  /// Meshes: the distinct vertices, in the link frame. FCL's mesh-vs-half-space verdict is "some
-  /// triangle has a vertex with n.x - d <= 0" (halfspaceTriangleIntersect), i.e. the same test over
-  /// these vertices, which the early-out path evaluates without FCL's BVH traversal.
+  /// Meshes: the distinct vertices (of the hull when solid), in the link frame. FCL's verdict against a
+  /// half-space is "some vertex has n.x - d <= 0", both for a solid convex mesh (convexHalfspaceIntersect)
+  /// and for a triangle surface (halfspaceTriangleIntersect on every triangle), i.e. the same test over
+  /// these vertices, which the early-out path evaluates without FCL's traversal.
   std::vector<Eigen::Vector3d> link_vertices;
+  /// kMesh: an STL mesh, as fcl::Convex (solid links) or as a BVH of triangles.
   enum class Kind { kMesh, kBox, kOther } kind = Kind::kOther;
 };
 

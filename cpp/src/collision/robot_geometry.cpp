@@ -1,12 +1,14 @@
 // SPDX-License-Identifier: Apache-2.0
-// FCL geometry of the robot's links (STL meshes as OBBRSS BVHs, URDF primitives as FCL shapes) and the
-// conservative sphere covers the checker's early-out tests first.
+// FCL geometry of the robot's links (STL meshes as solid convex hulls, fcl::Convex, or optionally as
+// OBBRSS triangle-surface BVHs; URDF primitives as FCL shapes) and the conservative sphere covers the
+// checker's early-out tests first.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <set>
 #include <sstream>
 
 #include "internal.hpp"
@@ -133,6 +135,7 @@ Sphere bound_points(const std::vector<Eigen::Vector3d>& points) {
   return {best_centre, best_radius * (1 + 1e-12) + 1e-9};
 }
 
+// Slabs have no corners: every vertex of (solid n slab) is a vertex of a clipped boundary triangle.
 std::vector<Sphere> slab_cover(const std::vector<Triangle>& triangles, const Eigen::Vector3d& axis, double t_min,
                                double t_max, int slabs) {
   std::vector<Sphere> out;
@@ -155,6 +158,95 @@ std::vector<Sphere> slab_cover(const std::vector<Triangle>& triangles, const Eig
 }
 
 }  // namespace
+
+ConvexHull convex_hull(const std::vector<Eigen::Vector3d>& input, const std::string& what) {
+  // Distinct points, in a fixed order (the result does not depend on the triangle order).
+  std::vector<Eigen::Vector3d> points = input;
+  auto less = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    return std::lexicographical_compare(a.data(), a.data() + 3, b.data(), b.data() + 3);
+  };
+  std::sort(points.begin(), points.end(), less);
+  points.erase(std::unique(points.begin(), points.end()), points.end());
+  const auto flat = [&what](const std::string& why) {
+    return FileError(what + ": cannot build a solid convex hull: " + why);
+  };
+  if (points.size() < 4) throw flat("fewer than 4 distinct vertices");
+  double scale = 0;
+  for (const auto& p : points) scale = std::max(scale, (p - points[0]).norm());
+  const double eps = 1e-12 * std::max(scale, 1e-3);
+  // Initial tetrahedron from extreme points.
+  int i0 = 0, i1 = -1, i2 = -1, i3 = -1;
+  double best = 0;
+  for (size_t i = 0; i < points.size(); ++i)
+    if (double d = (points[i] - points[i0]).norm(); d > best) best = d, i1 = static_cast<int>(i);
+  best = 0;
+  for (size_t i = 0; i < points.size() && i1 >= 0; ++i)
+    if (double d = (points[i] - points[i0]).cross(points[i1] - points[i0]).norm(); d > best)
+      best = d, i2 = static_cast<int>(i);
+  best = 0;
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+  if (i2 >= 0) normal = (points[i1] - points[i0]).cross(points[i2] - points[i0]).normalized();
+  for (size_t i = 0; i < points.size() && i2 >= 0; ++i)
+    if (double d = std::abs(normal.dot(points[i] - points[i0])); d > best) best = d, i3 = static_cast<int>(i);
+  if (i3 < 0 || best <= 1e-9 * std::max(scale, 1e-3)) throw flat("its vertices are (nearly) coplanar");
+
+  using Face = std::array<int, 3>;
+  std::vector<Face> faces;
+  std::vector<Eigen::Vector3d> normals;
+  std::vector<double> offsets;
+  const auto add_face = [&](int a, int b, int c) {
+    const Eigen::Vector3d n = (points[b] - points[a]).cross(points[c] - points[a]).normalized();
+    faces.push_back({a, b, c});
+    normals.push_back(n);
+    offsets.push_back(n.dot(points[a]));
+  };
+  if (normal.dot(points[i3] - points[i0]) > 0) std::swap(i1, i2);  // i3 behind face (i0, i1, i2)
+  add_face(i0, i1, i2);
+  add_face(i0, i3, i1);
+  add_face(i1, i3, i2);
+  add_face(i2, i3, i0);
+  std::vector<char> visible;
+  std::set<std::pair<int, int>> edges;
+  for (size_t p = 0; p < points.size(); ++p) {
+    const int pi = static_cast<int>(p);
+    if (pi == i0 || pi == i1 || pi == i2 || pi == i3) continue;
+    visible.assign(faces.size(), 0);
+    bool any = false;
+    for (size_t f = 0; f < faces.size(); ++f)
+      if (normals[f].dot(points[p]) - offsets[f] > eps) visible[f] = 1, any = true;
+    if (!any) continue;  // Inside (or on) the hull so far.
+    edges.clear();
+    for (size_t f = 0; f < faces.size(); ++f)
+      if (visible[f])
+        for (int e = 0; e < 3; ++e) edges.insert({faces[f][e], faces[f][(e + 1) % 3]});
+    std::vector<std::pair<int, int>> horizon;
+    for (const auto& edge : edges)
+      if (!edges.count({edge.second, edge.first})) horizon.push_back(edge);
+    std::vector<Face> kept_faces;
+    std::vector<Eigen::Vector3d> kept_normals;
+    std::vector<double> kept_offsets;
+    for (size_t f = 0; f < faces.size(); ++f)
+      if (!visible[f]) {
+        kept_faces.push_back(faces[f]);
+        kept_normals.push_back(normals[f]);
+        kept_offsets.push_back(offsets[f]);
+      }
+    faces.swap(kept_faces);
+    normals.swap(kept_normals);
+    offsets.swap(kept_offsets);
+    for (const auto& [a, b] : horizon) add_face(a, b, pi);
+  }
+  // Compact: only the points that are hull vertices, faces re-indexed.
+  ConvexHull hull;
+  std::vector<int> index(points.size(), -1);
+  for (auto& face : faces)
+    for (int& v : face) {
+      if (index[v] < 0) index[v] = static_cast<int>(hull.vertices.size()), hull.vertices.push_back(points[v]);
+      v = index[v];
+    }
+  hull.faces = std::move(faces);
+  return hull;
+}
 
 std::vector<Triangle> read_stl(const std::string& path) {
   std::ifstream file(path, std::ios::binary);
@@ -187,8 +279,9 @@ namespace {
 
 // Grid cover: cut the geometry into cells of a box grid in its principal frame (counts per axis) and
 // bound each cell's clipped polygons. Outer cells extend to infinity so nothing falls outside.
-std::vector<Sphere> grid_cover(const std::vector<Triangle>& triangles, const Eigen::Matrix3d& axes,
-                               const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, const int counts[3]) {
+std::vector<Sphere> grid_cover(const std::vector<Triangle>& triangles, const std::vector<ConvexSolid>& solids,
+                               const Eigen::Matrix3d& axes, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
+                               const int counts[3]) {
   const double inf = std::numeric_limits<double>::infinity();
   std::vector<Sphere> out;
   std::vector<Eigen::Vector3d> a, b, collected;
@@ -216,6 +309,26 @@ std::vector<Sphere> grid_cover(const std::vector<Triangle>& triangles, const Eig
             }
           }
           collected.insert(collected.end(), a.begin(), a.end());
+        }
+        // Finite cell corners inside a solid are vertices of (solid n cell) that no clipped triangle
+        // has; corners within 1e-9 m of a solid count as inside (more points only grow the sphere).
+        for (int corner = 0; corner < 8; ++corner) {
+          Eigen::Vector3d t;
+          for (int d = 0; d < 3; ++d) t[d] = (corner >> d) & 1 ? to[d] : from[d];
+          if (!t.allFinite()) continue;
+          const Eigen::Vector3d p = axes * t;
+          for (const ConvexSolid& solid : solids) {
+            bool inside = true;
+            for (const Eigen::Vector4d& plane : solid)
+              if (plane.head<3>().dot(p) - plane[3] > 1e-9) {
+                inside = false;
+                break;
+              }
+            if (inside) {
+              collected.push_back(p);
+              break;
+            }
+          }
         }
         if (!collected.empty()) out.push_back(bound_points(collected));
       }
@@ -250,7 +363,25 @@ double union_volume(const std::vector<Sphere>& spheres) {
 
 }  // namespace
 
-std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, int max_spheres) {
+ConvexSolid solid_of_triangles(const std::vector<Triangle>& triangles) {
+  // The vertex mean lies inside a convex solid: each plane is oriented to keep it inside, whatever
+  // the triangles' winding. Degenerate (zero-area) triangles give no plane.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Triangle& tri : triangles) mean += tri[0] + tri[1] + tri[2];
+  mean /= 3.0 * static_cast<double>(triangles.size());
+  ConvexSolid solid;
+  for (const Triangle& tri : triangles) {
+    Eigen::Vector3d n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+    if (!(n.norm() > 1e-15)) continue;
+    n.normalize();
+    if (n.dot(mean - tri[0]) > 0) n = -n;
+    solid.emplace_back(n.x(), n.y(), n.z(), n.dot(tri[0]));
+  }
+  return solid;
+}
+
+std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, int max_spheres,
+                                       const std::vector<ConvexSolid>& solids) {
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (const auto& tri : triangles)
     for (const auto& v : tri) mean += v;
@@ -277,7 +408,7 @@ std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, i
     int counts[3];
     for (int d = 0; d < 3; ++d) counts[d] = std::max(1, static_cast<int>(std::round(extent[d] / cell)));
     if (counts[0] * counts[1] * counts[2] > 4 * max_spheres) continue;
-    std::vector<Sphere> cover = grid_cover(triangles, axes, lo, hi, counts);
+    std::vector<Sphere> cover = grid_cover(triangles, solids, axes, lo, hi, counts);
     if (static_cast<int>(cover.size()) <= max_spheres) candidates.push_back(std::move(cover));
   }
   std::vector<Sphere> best;
@@ -313,6 +444,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
     for (int at = static_cast<int>(li); at >= 0; at = links[at].parent)
       if (links[at].joint_type != robot::JointType::kFixed) geometry.is_static = false;
     std::vector<Triangle> cover_triangles;
+    std::vector<ConvexSolid> cover_solids;  // Solid pieces, so that the cover holds their insides too.
     std::vector<Sphere> exact_spheres;
     for (const CollisionShape& shape : link.collisions) {
       LinkShape fcl_shape;
@@ -320,35 +452,47 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
       switch (shape.type) {
         case CollisionShape::Type::kMesh: {
           std::vector<Triangle> triangles = read_stl(shape.mesh_path);
-          auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSS<double>>>();
+          // Link-frame vertices; `triangles` itself goes to the link frame below.
           std::vector<Eigen::Vector3d> vertices;
-          std::vector<fcl::Triangle> indices;
           vertices.reserve(3 * triangles.size());
-          for (auto& tri : triangles) {
+          for (auto& tri : triangles)
             for (auto& v : tri) {
               v = v.cwiseProduct(shape.mesh_scale);
               vertices.push_back(v);
             }
-            const size_t base = vertices.size() - 3;
-            indices.emplace_back(base, base + 1, base + 2);
-            for (auto& v : tri) v = shape.origin * v;
-          }
-          bvh->beginModel(static_cast<int>(indices.size()), static_cast<int>(vertices.size()));
-          bvh->addSubModel(vertices, indices);
-          bvh->endModel();
-          bvh->computeLocalAABB();
-          fcl_shape.geometry = bvh;
           fcl_shape.kind = LinkShape::Kind::kMesh;
-          {
-            std::vector<Eigen::Vector3d> unique;
-            for (const auto& tri : triangles) unique.insert(unique.end(), tri.begin(), tri.end());
-            auto less = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+          if (settings.solid_links) {
+            // The solid convex hull of the mesh's vertices. The cover is built from the hull's own
+            // triangles, so it contains the hull (see cover_with_spheres), not only the STL surface.
+            ConvexHull hull = convex_hull(vertices, shape.mesh_path);
+            auto hull_vertices = std::make_shared<std::vector<Eigen::Vector3d>>(hull.vertices);
+            auto encoded = std::make_shared<std::vector<int>>();
+            for (const auto& f : hull.faces) encoded->insert(encoded->end(), {3, f[0], f[1], f[2]});
+            const int face_count = static_cast<int>(hull.faces.size());
+            // throw_if_invalid: FCL checks that the faces form a closed manifold (its edge walking needs it).
+            fcl_shape.geometry = std::make_shared<fcl::Convex<double>>(hull_vertices, face_count, encoded, true);
+            triangles.clear();
+            for (const auto& f : hull.faces)
+              triangles.push_back({hull.vertices[f[0]], hull.vertices[f[1]], hull.vertices[f[2]]});
+            fcl_shape.link_vertices = std::move(hull.vertices);
+          } else {
+            auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSS<double>>>();
+            std::vector<fcl::Triangle> indices;
+            for (size_t t = 0; t < triangles.size(); ++t) indices.emplace_back(3 * t, 3 * t + 1, 3 * t + 2);
+            bvh->beginModel(static_cast<int>(indices.size()), static_cast<int>(vertices.size()));
+            bvh->addSubModel(vertices, indices);
+            bvh->endModel();
+            fcl_shape.geometry = bvh;
+            std::sort(vertices.begin(), vertices.end(), [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
               return std::lexicographical_compare(a.data(), a.data() + 3, b.data(), b.data() + 3);
-            };
-            std::sort(unique.begin(), unique.end(), less);
-            unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
-            fcl_shape.link_vertices = std::move(unique);
+            });
+            vertices.erase(std::unique(vertices.begin(), vertices.end()), vertices.end());
+            fcl_shape.link_vertices = std::move(vertices);
           }
+          for (auto& tri : triangles)
+            for (auto& v : tri) v = shape.origin * v;
+          for (auto& v : fcl_shape.link_vertices) v = shape.origin * v;
+          if (settings.solid_links) cover_solids.push_back(solid_of_triangles(triangles));
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
@@ -356,6 +500,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
           fcl_shape.geometry = std::make_shared<fcl::Box<double>>(shape.box_size);
           fcl_shape.kind = LinkShape::Kind::kBox;
           const auto triangles = box_triangles(shape.box_size, shape.origin);
+          cover_solids.push_back(solid_of_triangles(triangles));
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
@@ -366,6 +511,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
         case CollisionShape::Type::kCylinder: {
           fcl_shape.geometry = std::make_shared<fcl::Cylinder<double>>(shape.radius, shape.length);
           const auto triangles = cylinder_triangles(shape.radius, shape.length, shape.origin);
+          cover_solids.push_back(solid_of_triangles(triangles));
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
@@ -373,7 +519,8 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
       fcl_shape.geometry->computeLocalAABB();
       geometry.shapes.push_back(std::move(fcl_shape));
     }
-    if (!cover_triangles.empty()) geometry.spheres = cover_with_spheres(cover_triangles, settings.max_spheres_per_link);
+    if (!cover_triangles.empty())
+      geometry.spheres = cover_with_spheres(cover_triangles, settings.max_spheres_per_link, cover_solids);
     geometry.spheres.insert(geometry.spheres.end(), exact_spheres.begin(), exact_spheres.end());
     // One bounding sphere around the cover, for quick self-collision pair rejection.
     Eigen::Vector3d lo = geometry.spheres[0].center, hi = lo;

@@ -17,6 +17,11 @@ namespace mofeas::collision {
 struct GeometrySettings {
   /// Upper bound on the spheres of each link's conservative cover (used only by the early-out).
   int max_spheres_per_link = 16;
+  /// Each STL link mesh becomes the solid convex hull of its vertices (fcl::Convex; the shipped Panda
+  /// meshes are convex to within 1 mm), so an obstacle wholly inside a link is a contact. False: the
+  /// mesh's triangle surface (fcl::BVHModel), which misses obstacles that touch no triangle; kept for
+  /// comparison only.
+  bool solid_links = true;
 };
 
 /// FCL collision geometry of every robot link, built once from the model's meshes and primitives.
@@ -60,9 +65,9 @@ struct CheckerSettings {
 
 /// Collision queries of the robot against a Scene.
 ///
-/// Contact means FCL reports an intersection: link meshes are triangle surfaces (a voxel wholly inside
-/// a link's hull, touching none of its triangles, is not a contact), primitives are solid, the scene is
-/// the set of occupied octree voxels (each a resolution-sized box) plus the table half-space.
+/// Contact means FCL reports an intersection: link meshes are solid convex hulls of their STL vertices
+/// (with GeometrySettings::solid_links, the default; otherwise triangle surfaces), primitives are solid,
+/// the scene is the set of occupied octree voxels (each a resolution-sized box) plus the table half-space.
 ///
 /// Not thread-safe (it keeps per-query FCL objects): use one checker per thread. The RobotGeometry and
 /// Scene it points to are shared read-only. Methods without `_unchecked` validate their input
