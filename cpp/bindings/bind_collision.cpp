@@ -31,15 +31,18 @@ using GeometryPtr = std::shared_ptr<RobotGeometry>;
 
 ScenePtr to_python(std::shared_ptr<const Scene> scene) { return std::const_pointer_cast<Scene>(std::move(scene)); }
 
-// One RobotGeometry per live RobotModel, so checkers built from the same model share the meshes.
-GeometryPtr geometry_for(const std::shared_ptr<RobotModel>& model) {
+// One RobotGeometry per live RobotModel (and solid_links setting), so checkers built from the same
+// model share the meshes.
+GeometryPtr geometry_for(const std::shared_ptr<RobotModel>& model, bool solid_links = true) {
   static std::mutex mutex;
-  static std::map<const RobotModel*, std::weak_ptr<const RobotGeometry>> cache;
+  static std::map<std::pair<const RobotModel*, bool>, std::weak_ptr<const RobotGeometry>> cache;
   std::lock_guard<std::mutex> lock(mutex);
-  auto& slot = cache[model.get()];
+  auto& slot = cache[{model.get(), solid_links}];
   std::shared_ptr<const RobotGeometry> geometry = slot.lock();
   if (!geometry) {
-    geometry = RobotGeometry::build(model);
+    collision::GeometrySettings settings;
+    settings.solid_links = solid_links;
+    geometry = RobotGeometry::build(model, settings);
     slot = geometry;
   }
   return std::const_pointer_cast<RobotGeometry>(geometry);
@@ -105,7 +108,13 @@ void bind_collision(py::module_& m) {
       });
 
   py::class_<RobotGeometry, GeometryPtr>(m, "RobotGeometry", "FCL geometry of a robot's links; immutable, shared.")
-      .def(py::init([](const std::shared_ptr<RobotModel>& model) { return geometry_for(model); }), py::arg("model"));
+      .def(py::init([](const std::shared_ptr<RobotModel>& model, bool solid_links) {
+             return geometry_for(model, solid_links);
+           }),
+           py::arg("model"), py::arg("solid_links") = true,
+           "solid_links: link meshes as solid convex hulls (default); False: triangle surfaces, which miss "
+           "obstacles wholly inside a link (for comparison only).")
+      .def_property_readonly("solid_links", [](const RobotGeometry& g) { return g.settings().solid_links; });
 
   py::class_<PyChecker>(m, "CollisionChecker",
                         "Collision queries of a robot against a Scene (FCL exact verdicts; the early-out only "

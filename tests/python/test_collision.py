@@ -2,9 +2,10 @@
 """mofeas collision verdicts against an independent mesh checker, and bad-input handling.
 
 The reference shares nothing with mofeas' C++ core: the URDF and SRDF are parsed here with
-ElementTree, link poses come from pinocchio, meshes are read by trimesh, the cloud is voxelised with
-numpy, and collisions are decided by python-fcl (its own FCL build) between the same STL meshes, the
-finger boxes, one box per occupied voxel, and the table half-space.
+ElementTree, link poses come from pinocchio, meshes are read by trimesh and made solid by trimesh's
+convex hull (qhull), the cloud is voxelised with numpy, and collisions are decided by python-fcl (its own
+FCL build) between the solid convex link hulls (``fcl.Convex``), the finger boxes, one box per occupied
+voxel, and the table half-space.
 """
 
 from __future__ import annotations
@@ -44,6 +45,35 @@ def _origin(element) -> np.ndarray:
     return pose
 
 
+def _plane_distance(mesh, points: np.ndarray) -> np.ndarray:
+    """max over a convex mesh's face planes of n.x - d: < 0 inside, where it is minus the distance to the surface."""
+    normals = mesh.face_normals
+    offsets = np.einsum("ij,ij->i", normals, mesh.vertices[mesh.faces[:, 0]])
+    return (points @ normals.T - offsets).max(axis=1)
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = np.clip(np.einsum("ptk,tk->pt", p[:, None] - a, ab) / np.einsum("tk,tk->t", ab, ab), 0.0, 1.0)
+    return np.linalg.norm(p[:, None] - (a + t[..., None] * ab), axis=-1)
+
+
+def _distance_to_convex(mesh, points: np.ndarray) -> np.ndarray:
+    """Exact distance from points to a closed convex triangle mesh's solid (0 inside), in numpy."""
+    a, b, c = (mesh.vertices[mesh.faces[:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    height = np.einsum("ptk,tk->pt", points[:, None] - a, n)
+    foot = points[:, None] - height[..., None] * n
+    inside = np.ones(height.shape, bool)
+    for u, v in ((a, b), (b, c), (c, a)):  # the foot is on the inner side of every edge
+        inside &= np.einsum("ptk,tk->pt", np.cross(v - u, foot - u), n) >= 0
+    to_face = np.where(inside, np.abs(height), np.inf)
+    edges = np.minimum.reduce([_segment_distance(points, u, v) for u, v in ((a, b), (b, c), (c, a))])
+    surface = np.minimum(to_face, edges).min(axis=1)
+    return np.where(_plane_distance(mesh, points) <= 0, 0.0, surface)
+
+
 def _fcl_transform(pose: np.ndarray):
     return fcl.Transform(pose[:3, :3], pose[:3, 3])
 
@@ -63,12 +93,11 @@ class ReferenceChecker:
                 mesh, box = geometry.find("mesh"), geometry.find("box")
                 if mesh is not None:
                     relative = mesh.get("filename").split("package://panda_description/")[-1]
-                    tm = trimesh.load(description / relative, force="mesh")
-                    model = fcl.BVHModel()
-                    model.beginModel(len(tm.vertices), len(tm.faces))
-                    model.addSubModel(np.asarray(tm.vertices, float), np.asarray(tm.faces, np.int32))
-                    model.endModel()
-                    items.append((model, origin, tm))
+                    # Solid links: the convex hull of the STL's vertices (the meshes are convex to 1 mm);
+                    # the fingers' boxes are convex too, so every reference shape is a convex solid.
+                    tm = trimesh.load(description / relative, force="mesh").convex_hull
+                    faces = np.hstack([np.full((len(tm.faces), 1), 3), tm.faces]).ravel().astype(np.int32)
+                    items.append((fcl.Convex(np.asarray(tm.vertices, float), len(tm.faces), faces), origin, tm))
                 elif box is not None:
                     size = [float(v) for v in box.get("size").split()]
                     items.append((fcl.Box(*size), origin, trimesh.creation.box(extents=size)))
@@ -132,7 +161,7 @@ class ReferenceChecker:
         return True
 
     def distance_to_points(self, q: np.ndarray, opening: float) -> float:
-        """Smallest distance from the robot's surface to a cloud point (trimesh, exact for triangles)."""
+        """Smallest distance from the robot's solids to a cloud point (0 inside; trimesh, exact)."""
         self.place(q, opening)
         best = np.inf
         for name, items in self.shapes.items():
@@ -142,8 +171,7 @@ class ReferenceChecker:
                 lo, hi = mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03
                 near = self.points[np.all((self.points >= lo) & (self.points <= hi), axis=1)]
                 if len(near):
-                    _, distance, _ = trimesh.proximity.closest_point(mesh, near)
-                    best = min(best, float(distance.min()))
+                    best = min(best, float(_distance_to_convex(mesh, near).min()))
         return best
 
 
@@ -213,6 +241,60 @@ def test_contacts_name_the_same_links_as_the_reference(panda, reference):
         with_contacts += bool(theirs)
     assert compared >= 198, compared
     assert with_contacts > 20
+
+
+def _inside_voxels(reference, link: str, q: np.ndarray, opening: float, clearance: float = 0.002) -> np.ndarray:
+    """Centres of the voxels around ``link``'s hull centre whose boxes lie inside it, > clearance from its surface."""
+    reference.place(q, opening)
+    (_, origin, tm), = reference.shapes[link]
+    mesh = tm.copy()
+    mesh.apply_transform(reference.poses[link] @ origin)
+    base = np.floor(mesh.vertices.mean(axis=0) / RESOLUTION)
+    offsets = np.array([[x, y, z] for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)], float)
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    keep = []
+    for offset in offsets:
+        lo = (base + offset) * RESOLUTION
+        if _plane_distance(mesh, lo + RESOLUTION * corners).max() < -clearance:
+            keep.append(lo + 0.5 * RESOLUTION)
+    return np.array(keep)
+
+
+def test_a_cluster_engulfed_by_the_hand_collides(panda, reference):
+    """Voxels wholly inside the hand (touching no triangle): a contact for the arm and the gripper query."""
+    q, opening = np.asarray(mofeas.HOME), 0.04
+    points = _inside_voxels(reference, "panda_hand", q, opening)
+    assert len(points) >= 4
+    scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION)
+    assert scene.occupied_leaf_count == len(points)
+    reference.set_scene(points, None)
+    assert not reference.is_valid(q, opening)  # python-fcl's solid hull agrees
+    tcp = panda.tcp_pose(q)
+    for early_out in (True, False):
+        checker = mofeas.CollisionChecker(panda, scene, early_out=early_out)
+        assert not checker.is_valid(q, opening)
+        assert checker.contacts(q, opening) == [("panda_hand", "scene")]
+        assert not checker.is_valid_batch(q[None], opening)[0]
+        assert checker.gripper_in_collision(tcp, opening)
+        assert checker.gripper_in_collision_batch(tcp[None], opening)[0]
+        assert checker.gripper_contacts(tcp, opening) == [("panda_hand", "scene")]
+        # The triangle-surface representation misses it: the cluster touches no triangle.
+        surface = mofeas.CollisionChecker(mofeas.RobotGeometry(panda, solid_links=False), scene, early_out=early_out)
+        assert surface.is_valid(q, opening)
+        assert not surface.gripper_in_collision(tcp, opening)
+    assert mofeas.RobotGeometry(panda).solid_links and not mofeas.RobotGeometry(panda, solid_links=False).solid_links
+
+
+def test_a_cluster_engulfed_by_an_arm_link_collides(panda, reference):
+    q = np.asarray(mofeas.HOME)
+    for link in ("panda_link4", "panda_link6"):
+        points = _inside_voxels(reference, link, q, 0.0)
+        assert len(points) >= 1, link
+        scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION)
+        checker = mofeas.CollisionChecker(panda, scene)
+        assert (link, "scene") in checker.contacts(q), link
+        assert not checker.gripper_in_collision(panda.tcp_pose(q), 0.0)
+        assert mofeas.CollisionChecker(mofeas.RobotGeometry(panda, solid_links=False), scene).is_valid(q)
 
 
 def test_early_out_and_batch_match_the_exact_path(panda):
@@ -343,3 +425,12 @@ def test_bad_input_is_rejected(panda):
     with pytest.raises(mofeas.InvalidInputError, match="rotation"):
         checker.gripper_in_collision(skewed, 0.0)
     assert checker.is_valid(q)  # the checker still works after all of that
+
+
+def test_reference_distance_helper_is_exact_on_a_box():
+    """The reference's point-to-solid distance (used to explain disagreements) on a case known by hand."""
+    box = trimesh.creation.box(extents=[1.0, 2.0, 3.0])
+    points = np.array([[2.0, 0, 0], [1.5, 2.0, 0], [1.0, 1.5, 2.0], [0.1, 0.2, 0.3], [0.5, 0, 0]])
+    expected = [1.5, math.hypot(1.0, 1.0), math.sqrt(0.25 + 0.25 + 0.25), 0.0, 0.0]
+    np.testing.assert_allclose(_distance_to_convex(box, points), expected, atol=1e-12)
+    np.testing.assert_allclose(_plane_distance(box, points[3:4]), [max(0.1 - 0.5, 0.2 - 1.0, 0.3 - 1.5)])

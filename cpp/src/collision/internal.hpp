@@ -166,6 +166,7 @@ struct LinkGeometry {
 
 struct RobotGeometry::Impl {
   std::shared_ptr<const robot::RobotModel> model;
+  GeometrySettings settings;
   std::vector<LinkGeometry> links;              ///< Links that have collision geometry, model order.
   std::vector<std::pair<int, int>> self_pairs;  ///< Indices into `links` checked for self-collision.
   std::vector<int> gripper;                     ///< Indices into `links`: the hand and its fingers.

@@ -424,6 +424,7 @@ std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, i
 RobotGeometry::RobotGeometry(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 RobotGeometry::~RobotGeometry() = default;
 const robot::RobotModel& RobotGeometry::model() const { return *impl_->model; }
+const GeometrySettings& RobotGeometry::settings() const { return impl_->settings; }
 
 std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const robot::RobotModel> model,
                                                           const GeometrySettings& settings) {
@@ -432,6 +433,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
     throw InvalidInput("max_spheres_per_link: must be >= 1, got " + std::to_string(settings.max_spheres_per_link));
   auto impl = std::make_unique<Impl>();
   impl->model = model;
+  impl->settings = settings;
   const auto& links = model->links();
   std::vector<int> geometry_of_link(links.size(), -1);
   for (size_t li = 0; li < links.size(); ++li) {

@@ -33,6 +33,7 @@ class RobotGeometry {
   static std::shared_ptr<const RobotGeometry> build(std::shared_ptr<const robot::RobotModel> model,
                                                     const GeometrySettings& settings = {});
   const robot::RobotModel& model() const;
+  const GeometrySettings& settings() const;
   ~RobotGeometry();
 
   struct Impl;
