@@ -6,6 +6,8 @@ table half-space and without it, in CPU time of one thread (robust to other jobs
 
 * mofeas with the early-out (conservative sphere covers first, FCL only where they touch),
 * mofeas with the early-out off (every link against FCL's octree, half-space and every checked pair),
+* both again with ``RobotGeometry(panda, solid_links=False)``: link meshes as triangle surfaces (the
+  representation before solid convex links; it misses obstacles wholly inside a link), for comparison,
 * pybullet 3.2.7 with the same URDF/STL meshes, the occupied voxels as one static box mesh and the
   table as a plane; ``getClosestPoints(distance=0)`` against the scene and for each SRDF-checked pair.
 
@@ -124,6 +126,7 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
     tcp = panda.fk(pool)[:, :3, 3]
     over = (tcp[:, 0] > 0.25) & (tcp[:, 0] < 0.95) & (np.abs(tcp[:, 1]) < 0.55) & (tcp[:, 2] < 0.25)
     q_low = pool[over][:configs]
+    surface = mofeas.RobotGeometry(panda, solid_links=False)
     rows = []
     for label, plane, q in (("cloud + table", table_plane, q), ("cloud only", None, q),
                             ("TCP low over table", table_plane, q_low)):
@@ -137,6 +140,11 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
         verdict = verdict[: len(q)]
         exact_rate, exact_verdict = _rate(lambda: exact.is_valid_batch(q, opening), len(q))
         assert np.array_equal(verdict, exact_verdict), "early-out changed a verdict"
+        surface_fast = mofeas.CollisionChecker(surface, scene)
+        surface_exact = mofeas.CollisionChecker(surface, scene, early_out=False)
+        surface_rate, surface_verdict = _rate(lambda: surface_fast.is_valid_batch(tiled, opening), len(tiled))
+        surface_verdict = surface_verdict[: len(q)]
+        surface_exact_rate, _ = _rate(lambda: surface_exact.is_valid_batch(q, opening), len(q))
         wide = rng.uniform(panda.lower_limits, panda.upper_limits, (100000, 7))
         wide_rate, wide_verdict = _rate(lambda: fast.is_valid_batch(wide, opening), len(wide))
         bullet = PybulletChecker(points, plane)
@@ -153,6 +161,9 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
             "mofeas_early_out_checks_per_s": fast_rate,
             "mofeas_early_out_100k_checks_per_s": wide_rate,
             "mofeas_exact_checks_per_s": exact_rate,
+            "surface_early_out_checks_per_s": surface_rate,
+            "surface_exact_checks_per_s": surface_exact_rate,
+            "solid_vs_surface_disagreements": int((verdict != surface_verdict).sum()),
             "pybullet_checks_per_s": bullet_rate,
             "agreement_with_pybullet": float((verdict == bullet_verdict).mean()),
         }
@@ -172,6 +183,12 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
               f"{r['mofeas_early_out_checks_per_s'] / r['pybullet_checks_per_s']:>9.0f}x "
               f"{r['mofeas_exact_checks_per_s'] / r['pybullet_checks_per_s']:>9.1f}x "
               f"{100 * r['agreement_with_pybullet']:>8.1f}%")
+    print("solid convex links (the default) vs triangle-surface links (solid_links=False), same run:")
+    for r in rows[:3]:
+        print(f"  {r['scene']:<19} early-out {r['mofeas_early_out_checks_per_s']:>10,.0f}/s solid, "
+              f"{r['surface_early_out_checks_per_s']:>10,.0f}/s surface; exact {r['mofeas_exact_checks_per_s']:>8,.0f}/s "
+              f"solid, {r['surface_exact_checks_per_s']:>8,.0f}/s surface; verdicts differ on "
+              f"{r['solid_vs_surface_disagreements']}/{r['configurations']}")
     for r in rows[:2]:
         print(f"{r['scene']}: {r['voxels']} voxels, scene built in {r['scene_build_ms']:.1f} ms; early-out on 100k "
               f"other configurations: {r['mofeas_early_out_100k_checks_per_s']:,.0f}/s "
@@ -184,13 +201,21 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
     gripper_fast, hits = _rate(lambda: fast.gripper_in_collision_batch(poses, opening), len(poses))
     gripper_exact, exact_hits = _rate(lambda: exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low))
     assert np.array_equal(hits[: len(q_low)], exact_hits)
+    surface_fast = mofeas.CollisionChecker(surface, scene)
+    surface_exact = mofeas.CollisionChecker(surface, scene, early_out=False)
+    surface_gripper_fast, _ = _rate(lambda: surface_fast.gripper_in_collision_batch(poses, opening), len(poses))
+    surface_gripper_exact, _ = _rate(
+        lambda: surface_exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low))
     gripper_row = {"scene": "gripper alone, TCP low over table", "configurations": len(q_low),
                    "colliding_fraction": float(hits[: len(q_low)].mean()),
-                   "mofeas_early_out_checks_per_s": gripper_fast, "mofeas_exact_checks_per_s": gripper_exact}
+                   "mofeas_early_out_checks_per_s": gripper_fast, "mofeas_exact_checks_per_s": gripper_exact,
+                   "surface_early_out_checks_per_s": surface_gripper_fast,
+                   "surface_exact_checks_per_s": surface_gripper_exact}
     rows.append(gripper_row)
     print(f"gripper alone at those {len(q_low)} TCP poses ({100 * gripper_row['colliding_fraction']:.1f}% colliding): "
           f"{gripper_fast:,.0f}/s with the early-out, {gripper_exact:,.0f}/s exact FCL "
-          f"({gripper_fast / gripper_exact:.0f}x)")
+          f"({gripper_fast / gripper_exact:.0f}x); surface links: {surface_gripper_fast:,.0f}/s early-out, "
+          f"{surface_gripper_exact:,.0f}/s exact")
     if report is not None:
         report.extend(rows)
     return rows

@@ -13,8 +13,10 @@ Every verdict is the one FCL gives with the early-out off; the early-out only sk
 conservative sphere covers prove cannot touch (tests compare both on thousands of configurations), so it
 changes speed, never answers.
 
-Collision meshes are FCL triangle surfaces: an obstacle voxel lying wholly inside a link's hull, touching
-none of its triangles, is not a contact. Boxes (the fingers) are solid.
+Link meshes are solid: each STL becomes the convex hull of its vertices (``fcl.Convex``; the shipped Panda
+meshes are convex to within 1 mm), so an obstacle voxel lying wholly inside a link is a contact. Boxes (the
+fingers) are solid too. ``RobotGeometry(model, solid_links=False)`` builds the old triangle-surface meshes,
+which miss such voxels, for comparison only.
 """
 
 from __future__ import annotations
