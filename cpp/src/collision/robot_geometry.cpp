@@ -472,7 +472,11 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
             for (const auto& f : hull.faces) encoded->insert(encoded->end(), {3, f[0], f[1], f[2]});
             const int face_count = static_cast<int>(hull.faces.size());
             // throw_if_invalid: FCL checks that the faces form a closed manifold (its edge walking needs it).
-            fcl_shape.geometry = std::make_shared<fcl::Convex<double>>(hull_vertices, face_count, encoded, true);
+            try {
+              fcl_shape.geometry = std::make_shared<fcl::Convex<double>>(hull_vertices, face_count, encoded, true);
+            } catch (const std::exception& e) {
+              throw FileError(shape.mesh_path + ": its convex hull is not a closed polytope for FCL: " + e.what());
+            }
             triangles.clear();
             for (const auto& f : hull.faces)
               triangles.push_back({hull.vertices[f[0]], hull.vertices[f[1]], hull.vertices[f[2]]});
