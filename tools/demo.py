@@ -13,17 +13,7 @@ import time
 import numpy as np
 
 import mofeas
-
-
-def tabletop_cloud(rng: np.random.Generator) -> np.ndarray:
-    """A 0.8 x 1.0 m table top 0.05 m below the base, 0.25-1.05 m in front, with three box-shaped objects."""
-    table = np.column_stack([rng.uniform(0.25, 1.05, 12000), rng.uniform(-0.5, 0.5, 12000), np.full(12000, -0.05)])
-    objects = []
-    for (x, y), size in [((0.55, -0.15), (0.06, 0.06, 0.10)), ((0.6, 0.2), (0.08, 0.05, 0.16)), ((0.8, 0.0), (0.05, 0.05, 0.05))]:
-        # Box-shaped object standing on the table: uniform points in its volume.
-        low = np.array([x - size[0] / 2, y - size[1] / 2, -0.05])
-        objects.append(low + rng.random((2500, 3)) * np.array(size))
-    return np.vstack([table, *objects])
+import mofeas.collision
 
 
 def main() -> int:
@@ -41,17 +31,22 @@ def main() -> int:
           f"{ik.attempts} attempt(s), error {ik.position_error_m * 1e3:.3f} mm / {ik.orientation_error_rad:.4f} rad, "
           f"{(time.perf_counter() - start) * 1e3:.2f} ms")
 
-    cloud = tabletop_cloud(rng)
-    print(f"scene: tabletop cloud with {len(cloud)} points")
-    if hasattr(mofeas, "Scene"):
-        scene = mofeas.Scene.from_points(cloud, resolution_m=0.01)
-        checker = mofeas.CollisionChecker(panda, scene)
-        print(f"collision  home valid: {checker.is_valid(mofeas.HOME)}; at IK solution valid: {checker.is_valid(ik.q)}")
-        low = mofeas.HOME.copy()
-        low[1], low[3] = 0.9, -1.0  # reach down into the table
-        print(f"collision  arm lowered into the table valid: {checker.is_valid(low)}; contacts: {checker.contacts(low)[:4]}")
-    else:
-        print("collision module not built yet")
+    cloud, table_plane = mofeas.collision.tabletop_cloud(num_points=20000, seed=0)
+    start = time.perf_counter()
+    scene = mofeas.Scene.from_points(cloud, resolution_m=0.01, table_plane=table_plane)
+    print(f"scene: tabletop cloud, {len(cloud)} points -> octree at 1 cm in {(time.perf_counter() - start) * 1e3:.1f} ms")
+    checker = mofeas.CollisionChecker(panda, scene)
+    print(f"collision  home valid: {checker.is_valid(mofeas.HOME)}; IK solution valid: {checker.is_valid(ik.q)}")
+    low = mofeas.HOME.copy()
+    low[1], low[3] = 1.3, -1.2  # shoulder forward, elbow open: the hand goes below the table top
+    print(f"collision  arm lowered into the table valid: {checker.is_valid(low)}; contacts: {checker.contacts(low)[:4]}")
+    rng_q = np.random.default_rng(1)
+    lower, upper = np.asarray(panda.lower_limits), np.asarray(panda.upper_limits)
+    batch = lower + rng_q.random((20000, 7)) * (upper - lower)
+    start = time.perf_counter()
+    valid = checker.is_valid_batch(batch)
+    seconds = time.perf_counter() - start
+    print(f"collision  {len(batch)} random configurations: {valid.mean():.1%} valid, {len(batch) / seconds:,.0f} checks/s")
     return 0
 
 
