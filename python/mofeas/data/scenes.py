@@ -1,0 +1,195 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Tabletop scenes: objects in stable resting poses on a table in front of the Panda, without
+interpenetration (trimesh stable poses + rejection sampling checked with FCL through trimesh), and the two
+out-of-distribution layouts (Cluttered: one scene tiled 3x; Unseen: the objects of 3 Novel scenes fused)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import trimesh
+
+from mofeas.data import objects
+
+#: Scene ids per split, as in GraspNet-1Billion. OOD scenes get ids from 1000 on.
+SPLIT_SCENE_IDS = {
+    "train": range(0, 100),
+    "seen": range(100, 130),
+    "similar": range(130, 160),
+    "novel": range(160, 190),
+    "cluttered": range(1000, 1100),
+    "unseen": range(2000, 2100),
+}
+SPLITS = tuple(SPLIT_SCENE_IDS)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneSettings:
+    """Layout knobs (metres)."""
+
+    objects_per_scene: int = 9
+    #: half extents of the region object footprints must stay inside, around the scene centre
+    region_half_x_m: float = 0.17
+    region_half_y_m: float = 0.21
+    #: table top half extents (the table surface is z = 0 of the table frame)
+    table_half_x_m: float = 0.35
+    table_half_y_m: float = 0.45
+    table_thickness_m: float = 0.03
+    min_clearance_m: float = 0.004
+    max_placement_tries: int = 300
+    #: T_table_base: the robot base sits this far behind the table centre (-x), facing +x, on the table plane.
+    base_offset_x_m: float = 0.5
+    tile_spacing_y_m: float = 0.45
+
+
+@dataclasses.dataclass
+class PlacedObject:
+    object_id: int
+    pose: np.ndarray  # [4, 4] object frame -> table frame
+    mesh: trimesh.Trimesh  # in the table frame
+
+
+@dataclasses.dataclass
+class Scene:
+    scene_id: int
+    split: str
+    objects: list[PlacedObject]
+    table_half_x_m: float
+    table_half_y_m: float
+    table_thickness_m: float
+    robot_base_pose: np.ndarray  # T_table_base
+    #: centres of the object regions (one, or three when tiled), table frame
+    region_centres: np.ndarray
+
+    @property
+    def object_ids(self) -> list[int]:
+        return [o.object_id for o in self.objects]
+
+    def table_mesh(self) -> trimesh.Trimesh:
+        box = trimesh.creation.box(extents=(2 * self.table_half_x_m, 2 * self.table_half_y_m,
+                                            self.table_thickness_m))
+        box.apply_translation((0.0, 0.0, -self.table_thickness_m / 2))
+        return box
+
+
+def robot_base_pose(settings: SceneSettings) -> np.ndarray:
+    """T_table_base: base behind the table centre by ``base_offset_x_m``, same orientation as the table."""
+    pose = np.eye(4)
+    pose[0, 3] = -settings.base_offset_x_m
+    return pose
+
+
+def scene_seed(seed: int, split: str, scene_id: int, stream: str) -> np.random.Generator:
+    """An independent RNG for one (run seed, split, scene, purpose) so scenes can be built in any order."""
+    words = [seed & 0xFFFFFFFF, scene_id, SPLITS.index(split) if split in SPLITS else 99]
+    words += [ord(c) for c in stream]
+    return np.random.default_rng(np.random.SeedSequence(words))
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def place_objects(object_ids: list[int], rng: np.random.Generator, settings: SceneSettings,
+                  centre_xy=(0.0, 0.0), half_xy=None) -> list[PlacedObject]:
+    """Places objects one by one in random stable poses; each must keep ``min_clearance_m`` to the others.
+
+    Raises:
+        ValueError: an object could not be placed after ``max_placement_tries`` tries.
+    """
+    hx, hy = half_xy if half_xy is not None else (settings.region_half_x_m, settings.region_half_y_m)
+    manager = trimesh.collision.CollisionManager()
+    placed: list[PlacedObject] = []
+    for oid in object_ids:
+        mesh0 = objects.object_mesh(oid)
+        transforms, probs = objects.stable_poses(oid)
+        for _ in range(settings.max_placement_tries):
+            T_rest = transforms[rng.choice(len(probs), p=probs)]
+            T = _rot_z(rng.uniform(-np.pi, np.pi)) @ T_rest
+            v = trimesh.transform_points(mesh0.vertices, T)
+            lo, hi = v[:, :2].min(axis=0), v[:, :2].max(axis=0)
+            half = (hi - lo) / 2
+            if half[0] > hx or half[1] > hy:
+                break
+            cx = rng.uniform(-hx + half[0], hx - half[0]) + centre_xy[0] - (lo[0] + hi[0]) / 2
+            cy = rng.uniform(-hy + half[1], hy - half[1]) + centre_xy[1] - (lo[1] + hi[1]) / 2
+            T = T.copy()
+            T[0, 3] += cx
+            T[1, 3] += cy
+            T[2, 3] -= v[:, 2].min()  # rest exactly on z = 0
+            mesh = mesh0.copy()
+            mesh.apply_transform(T)
+            if placed and manager.min_distance_single(mesh) < settings.min_clearance_m:
+                continue
+            manager.add_object(f"o{len(placed)}", mesh)
+            placed.append(PlacedObject(oid, T, mesh))
+            break
+        else:
+            raise ValueError(f"could not place object {oid} after {settings.max_placement_tries} tries")
+        if placed[-1].object_id != oid:
+            raise ValueError(f"object {oid} does not fit the placement region")
+    return placed
+
+
+def choose_objects(split: str, rng: np.random.Generator, count: int, exclude=()) -> list[int]:
+    pool = [i for i in objects.object_ids_for_split(split) if i not in set(exclude)]
+    if count > len(pool):
+        raise ValueError(f"{count} objects requested but split {split!r} offers {len(pool)}")
+    return sorted(int(i) for i in rng.choice(pool, size=count, replace=False))
+
+
+def _num_objects(rng, settings: SceneSettings) -> int:
+    n = settings.objects_per_scene
+    return int(max(1, n + rng.integers(-1, 2))) if n >= 4 else n
+
+
+def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = SceneSettings()) -> Scene:
+    """Builds one scene of ``split`` (train, seen, similar, novel, cluttered, unseen).
+
+    Raises:
+        ValueError: unknown split, or a layout that cannot be placed.
+    """
+    if split not in SPLIT_SCENE_IDS:
+        raise ValueError(f"unknown split {split!r}; expected one of {', '.join(SPLITS)}")
+    if settings.objects_per_scene < 1:
+        raise ValueError(f"objects_per_scene must be >= 1 (an empty scene has nothing to grasp), got "
+                         f"{settings.objects_per_scene}")
+    rng = scene_seed(seed, split, scene_id, "layout")
+    base = robot_base_pose(settings)
+    if split == "cluttered":
+        # One held-out Seen scene, tiled three times along the workspace (y): ~27 objects.
+        ids = choose_objects("seen", rng, _num_objects(rng, settings))
+        tile = place_objects(ids, rng, settings)
+        placed = []
+        offsets = (-settings.tile_spacing_y_m, 0.0, settings.tile_spacing_y_m)
+        for dy in offsets:
+            for o in tile:
+                T = o.pose.copy()
+                T[1, 3] += dy
+                mesh = o.mesh.copy()
+                mesh.apply_translation((0.0, dy, 0.0))
+                placed.append(PlacedObject(o.object_id, T, mesh))
+        half_y = settings.tile_spacing_y_m + settings.region_half_y_m + 0.08
+        centres = np.array([[0.0, dy] for dy in offsets])
+        return Scene(scene_id, split, placed, settings.table_half_x_m, max(settings.table_half_y_m, half_y),
+                     settings.table_thickness_m, base, centres)
+    if split == "unseen":
+        # The objects of three Novel scenes (disjoint object sets), fused onto one wider table.
+        # Paper: 19-20 objects. Scaled down proportionally for small presets.
+        total = 19 + int(rng.integers(0, 2)) if settings.objects_per_scene >= 9 else 2 * settings.objects_per_scene
+        counts = [total // 3 + (1 if k < total % 3 else 0) for k in range(3)]
+        ids: list[int] = []
+        for count in counts:  # three Novel scenes with disjoint object sets
+            ids += choose_objects("novel", rng, count, exclude=ids)
+        hy = settings.region_half_y_m * 1.9
+        placed = place_objects(sorted(ids), rng, settings, half_xy=(settings.region_half_x_m, hy))
+        return Scene(scene_id, split, placed, settings.table_half_x_m, max(settings.table_half_y_m, hy + 0.1),
+                     settings.table_thickness_m, base, np.zeros((1, 2)))
+    ids = choose_objects(split, rng, _num_objects(rng, settings))
+    placed = place_objects(ids, rng, settings)
+    return Scene(scene_id, split, placed, settings.table_half_x_m, settings.table_half_y_m,
+                 settings.table_thickness_m, base, np.zeros((1, 2)))

@@ -1,0 +1,419 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Simulated RGB-D sensing of a scene: depth rendered with open3d raycasting, sensor noise and dropout,
+back-projection, multi-frame registration (FPFH features + RANSAC, then point-to-plane ICP), merging,
+voxel downsampling and segmentation.
+
+Registration follows the paper's recipe. Features (FPFH) and ICP come from open3d; the RANSAC stage is a
+small vectorised numpy implementation driven by the scene's seeded RNG, because open3d's multithreaded
+RANSAC is not reproducible. ICP results are snapped to 1e-9 so floating-point reduction order cannot leak
+into the output.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from mofeas.data.scenes import Scene
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraModel:
+    """A pinhole depth camera with a simple noise model (sigma_z = a + b z^2, depth quantised to mm)."""
+
+    name: str
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    noise_a_m: float
+    noise_b_per_m: float
+    dropout: float  # random pixel dropout rate
+    grazing_cos: float  # rays hitting a surface flatter than this are dropped
+    distance_m: float  # distance of the viewpoints from the scene centre
+
+    def intrinsics(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+def realsense(width: int = 320) -> CameraModel:
+    """RealSense D435-like intrinsics (GraspNet's 1280x720 values, scaled to ``width``)."""
+    s = width / 1280.0
+    return CameraModel("realsense", width, int(round(720 * s)), 927.17 * s, 927.37 * s, 651.32 * s, 349.62 * s,
+                       0.0006, 0.0012, 0.02, 0.12, 0.62)
+
+
+def kinect(width: int = 320) -> CameraModel:
+    """Azure Kinect-like intrinsics (GraspNet's 1280x720 values, scaled to ``width``)."""
+    s = width / 1280.0
+    return CameraModel("kinect", width, int(round(720 * s)), 631.55 * s, 631.21 * s, 638.43 * s, 366.50 * s,
+                       0.0005, 0.0010, 0.03, 0.15, 0.72)
+
+
+@dataclasses.dataclass(frozen=True)
+class SensingSettings:
+    frames: int = 40  # K frames per camera
+    image_width: int = 320
+    frames_per_cloud: int = 3  # each (camera, frame) cloud fuses this many consecutive aligned frames
+    voxel_m: float = 0.005
+    table_voxel_m: float = 0.015  # the table is kept coarser: it is a plane, and it dominates the point count
+    pose_noise_translation_m: float = 0.012
+    pose_noise_rotation_rad: float = 0.03
+    feature_voxel_m: float = 0.012
+    fpfh_radius_m: float = 0.06
+    ransac_iterations: int = 1500
+    ransac_inlier_m: float = 0.02
+    icp_max_correspondence_m: tuple[float, ...] = (0.02, 0.008)
+    icp_max_iterations: int = 40
+    azimuth_span_rad: float = np.deg2rad(120.0)
+    elevation_rad: tuple[float, float] = (np.deg2rad(45.0), np.deg2rad(70.0))
+
+
+@dataclasses.dataclass
+class SensedFrame:
+    camera: str
+    frame: int
+    true_pose: np.ndarray  # T_table_cam (ground truth)
+    initial_pose: np.ndarray  # perturbed estimate before registration
+    aligned_pose: np.ndarray  # after registration
+    points: np.ndarray  # [N, 3] float64, table frame, after registration
+    object_ids: np.ndarray  # [N] int32, -1 table
+    depth_mm: np.ndarray  # [H, W] uint16 (as GraspNet stores depth)
+    label: np.ndarray  # [H, W] uint8, 0 background/table, object id + 1 (as GraspNet's label PNGs)
+
+
+@dataclasses.dataclass
+class Timings:
+    rendering_s: float = 0.0
+    registration_s: float = 0.0
+    merging_s: float = 0.0
+    grasps_s: float = 0.0
+    layout_s: float = 0.0
+    writing_s: float = 0.0
+
+    def add(self, other: "Timings") -> None:
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# geometry helpers
+
+
+def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """T_table_cam for an OpenCV camera (z forward, y down) at ``eye`` looking at ``target``."""
+    z = target - eye
+    z = z / np.linalg.norm(z)
+    up = np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.array([0.0, -1.0, 0.0])
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    return T
+
+
+def rotation_from_axis_angle(axis_angle: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(axis_angle))
+    if angle < 1e-15:
+        return np.eye(3)
+    k = axis_angle / angle
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def transform(points: np.ndarray, T: np.ndarray) -> np.ndarray:
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def snap_transform(T: np.ndarray, decimals: int = 9) -> np.ndarray:
+    """Re-orthonormalises and rounds a rigid transform so tiny float differences cannot propagate."""
+    u, _, vt = np.linalg.svd(T[:3, :3])
+    R = u @ vt
+    if np.linalg.det(R) < 0:
+        u[:, -1] *= -1
+        R = u @ vt
+    out = np.eye(4)
+    out[:3, :3] = np.round(R, decimals)
+    out[:3, 3] = np.round(T[:3, 3], decimals)
+    u, _, vt = np.linalg.svd(out[:3, :3])
+    out[:3, :3] = u @ vt
+    return out
+
+
+def camera_trajectory(scene: Scene, camera: CameraModel, settings: SensingSettings, camera_index: int) -> list:
+    """True camera poses of the K frames: an arc on the robot's side of the table, looking at the scene."""
+    centre = np.array([0.0, 0.0, 0.04])
+    span_y = float(np.ptp(scene.region_centres[:, 1])) + 2 * 0.21
+    span_y = max(span_y, 2 * max((abs(o.mesh.bounds[:, 1]).max() for o in scene.objects), default=0.2))
+    distance = camera.distance_m * max(1.0, span_y / 0.5)
+    k = settings.frames
+    poses = []
+    for j in range(k):
+        u = 0.5 if k == 1 else j / (k - 1)
+        azimuth = np.pi + (u - 0.5) * settings.azimuth_span_rad + camera_index * 0.15
+        lo, hi = settings.elevation_rad
+        elevation = lo + (hi - lo) * (0.5 + 0.5 * np.sin(2 * np.pi * u + camera_index))
+        eye = centre + distance * np.array([np.cos(elevation) * np.cos(azimuth),
+                                            np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+        poses.append(look_at(eye, centre))
+    return poses
+
+
+# ---------------------------------------------------------------------------------------------------------
+# rendering
+
+
+class SceneRenderer:
+    """open3d RaycastingScene of the table and the objects; geometry 0 is the table."""
+
+    def __init__(self, scene: Scene):
+        import open3d as o3d
+
+        self._o3d = o3d
+        self.scene = scene
+        self.raycaster = o3d.t.geometry.RaycastingScene()
+        meshes = [scene.table_mesh()] + [o.mesh for o in scene.objects]
+        for m in meshes:
+            self.raycaster.add_triangles(o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
+                                         o3d.core.Tensor(np.asarray(m.faces, np.uint32)))
+        self.geometry_labels = np.array([-1] + [o.object_id for o in scene.objects], dtype=np.int32)
+
+    def render(self, camera: CameraModel, T_table_cam: np.ndarray):
+        """Noise-free z-depth [H, W] (0 where nothing is hit), object ids (-2 none, -1 table), cos of incidence."""
+        o3d = self._o3d
+        u, v = np.meshgrid(np.arange(camera.width), np.arange(camera.height))
+        dirs_cam = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u, float)], -1)
+        dirs = dirs_cam.reshape(-1, 3) @ T_table_cam[:3, :3].T
+        rays = np.concatenate([np.broadcast_to(T_table_cam[:3, 3], dirs.shape), dirs], axis=1).astype(np.float32)
+        hit = self.raycaster.cast_rays(o3d.core.Tensor(rays))
+        t = hit["t_hit"].numpy().astype(np.float64)  # z-depth, since dirs have unit z in the camera frame
+        gid = hit["geometry_ids"].numpy().astype(np.int64)
+        normals = hit["primitive_normals"].numpy().astype(np.float64)
+        valid = np.isfinite(t)
+        ids = np.full(t.shape, -2, dtype=np.int32)
+        ids[valid] = self.geometry_labels[gid[valid]]
+        unit = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+        cos = np.abs(np.einsum("ij,ij->i", unit, normals))
+        depth = np.where(valid, t, 0.0)
+        shape = (camera.height, camera.width)
+        return depth.reshape(shape), ids.reshape(shape), cos.reshape(shape)
+
+
+def add_sensor_noise(depth: np.ndarray, cos: np.ndarray, camera: CameraModel, rng: np.random.Generator) -> np.ndarray:
+    """Noisy depth in mm (uint16, 0 = no return): Gaussian z noise, random and grazing-angle dropout."""
+    sigma = camera.noise_a_m + camera.noise_b_per_m * depth**2
+    noisy = depth + rng.standard_normal(depth.shape) * sigma
+    drop = (rng.random(depth.shape) < camera.dropout) | (cos < camera.grazing_cos) | (depth <= 0)
+    mm = np.clip(np.rint(noisy * 1000.0), 0, 65535).astype(np.uint16)
+    mm[drop] = 0
+    return mm
+
+
+def backproject(depth_mm: np.ndarray, K: np.ndarray, factor_depth: float = 1000.0):
+    """Camera-frame points of valid pixels and the flat pixel indices they came from."""
+    h, w = depth_mm.shape
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    z = depth_mm.astype(np.float64) / factor_depth
+    mask = z > 0
+    x = (u - K[0, 2]) / K[0, 0] * z
+    y = (v - K[1, 2]) / K[1, 1] * z
+    pts = np.stack([x[mask], y[mask], z[mask]], axis=1)
+    return pts, np.flatnonzero(mask.reshape(-1))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# voxel downsampling with labels
+
+
+def voxel_downsample(points: np.ndarray, labels: np.ndarray, voxel_m: float):
+    """Centroid per voxel and the most frequent label in it (ties: the smallest label). Sorted by voxel."""
+    if len(points) == 0:
+        return np.zeros((0, 3)), np.zeros(0, np.int32)
+    idx = np.floor(points / voxel_m).astype(np.int64) + (1 << 20)
+    key = (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
+    order = np.lexsort((labels, key))
+    key_s, lab_s, pts_s = key[order], labels[order], points[order]
+    starts = np.flatnonzero(np.r_[True, key_s[1:] != key_s[:-1]])
+    counts = np.diff(np.r_[starts, len(key_s)])
+    centroids = np.add.reduceat(pts_s, starts, axis=0) / counts[:, None]
+    # label mode: runs of equal (key, label)
+    run_starts = np.flatnonzero(np.r_[True, (key_s[1:] != key_s[:-1]) | (lab_s[1:] != lab_s[:-1])])
+    run_len = np.diff(np.r_[run_starts, len(key_s)])
+    run_voxel = np.searchsorted(starts, run_starts, side="right") - 1
+    # longest run per voxel; ties go to the earliest run, i.e. the smallest label
+    order_runs = np.lexsort((run_starts, -run_len))
+    _, first_idx = np.unique(run_voxel[order_runs], return_index=True)
+    first = order_runs[first_idx]
+    mode = lab_s[run_starts[first]].astype(np.int32)
+    return centroids, mode
+
+
+# ---------------------------------------------------------------------------------------------------------
+# registration
+
+
+def _kabsch(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Batched least-squares rigid transforms mapping P onto Q: P, Q [B, N, 3] -> [B, 4, 4]."""
+    pc, qc = P.mean(axis=1, keepdims=True), Q.mean(axis=1, keepdims=True)
+    H = np.einsum("bni,bnj->bij", P - pc, Q - qc)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("bij,bjk->bik", Vt.transpose(0, 2, 1), U.transpose(0, 2, 1))))
+    D = np.tile(np.eye(3), (len(P), 1, 1))
+    D[:, 2, 2] = d
+    R = np.einsum("bij,bjk,bkl->bil", Vt.transpose(0, 2, 1), D, U.transpose(0, 2, 1))
+    T = np.tile(np.eye(4), (len(P), 1, 1))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = qc[:, 0] - np.einsum("bij,bj->bi", R, pc[:, 0])
+    return T
+
+
+def _features(points: np.ndarray, settings: SensingSettings, viewpoint: np.ndarray):
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd = pcd.voxel_down_sample(settings.feature_voxel_m)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * settings.feature_voxel_m, max_nn=30))
+    pcd.orient_normals_towards_camera_location(viewpoint)
+    fpfh = o3d.pipelines.registration.compute_fpfh_feature(
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=settings.fpfh_radius_m, max_nn=100))
+    return np.asarray(pcd.points), np.asarray(fpfh.data).T.copy()
+
+
+def ransac_fpfh(src_pts, src_f, tgt_pts, tgt_f, rng: np.random.Generator, iterations: int, inlier_m: float):
+    """Seeded RANSAC over mutual-nearest FPFH correspondences. Returns (T [4,4] or None, inlier count)."""
+    from scipy.spatial import cKDTree
+
+    if len(src_pts) < 3 or len(tgt_pts) < 3:
+        return None, 0
+    _, j = cKDTree(tgt_f).query(src_f, k=1)
+    _, i_back = cKDTree(src_f).query(tgt_f, k=1)
+    mutual = i_back[j] == np.arange(len(src_f))
+    cs, ct = src_pts[mutual], tgt_pts[j[mutual]]
+    n = len(cs)
+    if n < 3:
+        return None, 0
+    samples = rng.integers(0, n, size=(iterations, 3))
+    P, Q = cs[samples], ct[samples]
+    dp = np.linalg.norm(P[:, [0, 1, 2]] - P[:, [1, 2, 0]], axis=2)
+    dq = np.linalg.norm(Q[:, [0, 1, 2]] - Q[:, [1, 2, 0]], axis=2)
+    ok = (np.minimum(dp, dq) > 0.9 * np.maximum(dp, dq)).all(axis=1) & (dp.min(axis=1) > 2 * inlier_m)
+    if not ok.any():
+        return None, 0
+    T = _kabsch(P[ok], Q[ok])
+    best_count, best_T = -1, None
+    for start in range(0, len(T), 200):
+        Tc = T[start:start + 200]
+        moved = np.einsum("bij,nj->bni", Tc[:, :3, :3], cs) + Tc[:, None, :3, 3]
+        counts = (np.linalg.norm(moved - ct[None], axis=2) < inlier_m).sum(axis=1)
+        k = int(np.argmax(counts))
+        if counts[k] > best_count:
+            best_count, best_T = int(counts[k]), Tc[k]
+    inl = np.linalg.norm(transform(cs, best_T) - ct, axis=1) < inlier_m
+    if inl.sum() >= 3:
+        best_T = _kabsch(cs[inl][None], ct[inl][None])[0]
+    return best_T, best_count
+
+
+def register_frame(source: np.ndarray, target: np.ndarray, source_view: np.ndarray, target_view: np.ndarray,
+                   settings: SensingSettings, rng: np.random.Generator) -> np.ndarray:
+    """Correction T (table frame) aligning ``source`` onto ``target``: FPFH + RANSAC, then point-to-plane ICP.
+
+    RANSAC's answer is kept only if it explains more correspondences than the initial pose estimate does.
+    """
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    sp, sf = _features(source, settings, source_view)
+    tp, tf = _features(target, settings, target_view)
+    T_ransac, _ = ransac_fpfh(sp, sf, tp, tf, rng, settings.ransac_iterations, settings.ransac_inlier_m)
+    tree = cKDTree(tp)
+
+    def fitness(T):
+        d, _ = tree.query(transform(sp, T), k=1, distance_upper_bound=settings.ransac_inlier_m)
+        return int(np.isfinite(d).sum())
+
+    init = np.eye(4)
+    if T_ransac is not None and fitness(T_ransac) > fitness(init):
+        init = T_ransac
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(source)).voxel_down_sample(settings.voxel_m)
+    tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(target)).voxel_down_sample(settings.voxel_m)
+    tgt.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * settings.voxel_m, max_nn=30))
+    tgt.orient_normals_towards_camera_location(target_view)
+    T = init
+    for dist in settings.icp_max_correspondence_m:
+        result = o3d.pipelines.registration.registration_icp(
+            src, tgt, dist, T, o3d.pipelines.registration.TransformationEstimationPointToPlane(),
+            o3d.pipelines.registration.ICPConvergenceCriteria(1e-10, 1e-10, settings.icp_max_iterations))
+        T = snap_transform(np.asarray(result.transformation))
+    return T
+
+
+def random_pose_perturbation(rng: np.random.Generator, settings: SensingSettings) -> np.ndarray:
+    T = np.eye(4)
+    axis = rng.standard_normal(3)
+    axis /= np.linalg.norm(axis)
+    T[:3, :3] = rotation_from_axis_angle(axis * rng.normal(0.0, settings.pose_noise_rotation_rad))
+    T[:3, 3] = rng.normal(0.0, settings.pose_noise_translation_m / np.sqrt(3), 3)
+    return T
+
+
+def sense_camera(renderer: SceneRenderer, camera: CameraModel, camera_index: int, settings: SensingSettings,
+                 rng: np.random.Generator, timings: Timings) -> list[SensedFrame]:
+    """Renders the K frames of one camera and aligns frames 1.. onto the growing model (frame 0 calibrated)."""
+    poses = camera_trajectory(renderer.scene, camera, settings, camera_index)
+    K = camera.intrinsics()
+    frames: list[SensedFrame] = []
+    model_points: list[np.ndarray] = []
+    for j, T_true in enumerate(poses):
+        t0 = time.perf_counter()
+        depth, ids, cos = renderer.render(camera, T_true)
+        depth_mm = add_sensor_noise(depth, cos, camera, rng)
+        pts_cam, pix = backproject(depth_mm, K)
+        labels = ids.reshape(-1)[pix]
+        keep = labels >= -1
+        pts_cam, labels = pts_cam[keep], labels[keep]
+        label_png = np.where(ids >= 0, ids + 1, 0).astype(np.uint8)
+        timings.rendering_s += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        T_init = T_true if j == 0 else T_true @ random_pose_perturbation(rng, settings)
+        pts = transform(pts_cam, T_init)
+        if j == 0:
+            T_aligned = T_true
+        else:
+            model = np.concatenate(model_points)
+            correction = register_frame(pts, model, T_init[:3, 3], poses[0][:3, 3], settings, rng)
+            T_aligned = snap_transform(correction @ T_init)
+            pts = transform(pts_cam, T_aligned)
+        model_points.append(pts)
+        if len(model_points) > 1:  # keep the model small
+            merged = np.concatenate(model_points)
+            merged, _ = voxel_downsample(merged, np.zeros(len(merged), np.int32), settings.voxel_m)
+            model_points = [merged]
+        timings.registration_s += time.perf_counter() - t0
+        frames.append(SensedFrame(camera.name, j, T_true, T_init, T_aligned, pts, labels.astype(np.int32),
+                                  depth_mm, label_png))
+    return frames
+
+
+def fuse_window(frames: list[SensedFrame], start: int, count: int, voxel_m: float, scene: Scene,
+                table_voxel_m: float | None = None):
+    """The cloud of (camera, frame ``start``): frames start..start+count-1 (cyclic), merged, voxel-downsampled,
+    cropped to the table top and above. Returns (points float32 [P,3], object_ids int32 [P])."""
+    k = len(frames)
+    sel = [frames[(start + i) % k] for i in range(min(count, k))]
+    pts = np.concatenate([f.points for f in sel])
+    ids = np.concatenate([f.object_ids for f in sel])
+    crop = ((pts[:, 2] > -0.01) & (pts[:, 2] < 0.5) & (np.abs(pts[:, 0]) <= scene.table_half_x_m + 0.01)
+            & (np.abs(pts[:, 1]) <= scene.table_half_y_m + 0.01))
+    pts, ids = pts[crop], ids[crop]
+    table = ids == -1
+    tp, ti = voxel_downsample(pts[table], ids[table], table_voxel_m or voxel_m)
+    op, oi = voxel_downsample(pts[~table], ids[~table], voxel_m)
+    return np.concatenate([tp, op]).astype(np.float32), np.concatenate([ti, oi]).astype(np.int32)

@@ -1,0 +1,559 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Writer and validating reader for mofeas shard files (``docs/shard-format.md``, schema v1).
+
+A shard holds scenes (one per (scene, camera, frame) cloud) with their candidate grasps in the table frame.
+Files are written to a temporary name and renamed when complete, with HDF5 time tracking off, so the same
+content always gives the same bytes. Every problem found on read raises :class:`ShardError`, which names the
+file, the dataset or attribute and the offending value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+from collections.abc import Iterable, Iterator
+
+import h5py
+import numpy as np
+
+from mofeas._core import FileFormatError
+
+SHARD_FORMAT = "mofeas-shard"
+LABELS_FORMAT = "mofeas-labels"
+SCHEMA_VERSION = 1
+GRASP_ARRAY_LEN = 17
+#: Jaw opening limit of the Panda hand (m).
+PANDA_MAX_OPENING_M = 0.08
+#: Distance from ``panda_hand_tcp`` to the end of the finger pads along the approach axis (m).
+TCP_TO_PAD_END_M = 0.0095
+#: Pre-grasp standoff along the approach axis (m).
+PREGRASP_STANDOFF_M = 0.10
+#: Columns of ``R_gt``: TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x.
+R_GRASP_TO_TCP = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+FAILURE_STAGES = ("none", "ik", "pregrasp_ik", "path", "approach_collision", "invalid_input")
+
+
+class ShardError(FileFormatError):
+    """A shard or label file that does not follow the schema. A ``ValueError`` (via ``FileFormatError``)."""
+
+
+# --------------------------------------------------------------------------------------------------------
+# grasps
+
+
+@dataclasses.dataclass
+class Grasps:
+    """Decoded 17-float grasps (graspnetAPI layout): arrays with a leading grasp axis of length G."""
+
+    score: np.ndarray  # [G]
+    width: np.ndarray  # [G] jaw opening (m)
+    height: np.ndarray  # [G] finger height (m)
+    depth: np.ndarray  # [G] fingertip travel beyond t along the approach (m)
+    rotation: np.ndarray  # [G, 3, 3] grasp frame -> table frame, columns: approach x, closing y, z
+    translation: np.ndarray  # [G, 3] target point t
+    object_id: np.ndarray  # [G] int
+
+    def __len__(self) -> int:
+        return int(self.score.shape[0])
+
+
+def pack_grasps(
+    rotation: np.ndarray,
+    translation: np.ndarray,
+    width: np.ndarray,
+    depth: np.ndarray,
+    score: np.ndarray,
+    object_id: np.ndarray,
+    height: np.ndarray | float = 0.02,
+) -> np.ndarray:
+    """Builds the ``[G, 17]`` float32 grasp array from its parts (all broadcast along G)."""
+    rotation = np.asarray(rotation, dtype=np.float64).reshape(-1, 3, 3)
+    g = rotation.shape[0]
+    out = np.empty((g, GRASP_ARRAY_LEN), dtype=np.float64)
+    out[:, 0] = np.broadcast_to(score, (g,))
+    out[:, 1] = np.broadcast_to(width, (g,))
+    out[:, 2] = np.broadcast_to(height, (g,))
+    out[:, 3] = np.broadcast_to(depth, (g,))
+    out[:, 4:13] = rotation.reshape(g, 9)
+    out[:, 13:16] = np.asarray(translation, dtype=np.float64).reshape(g, 3)
+    out[:, 16] = np.broadcast_to(object_id, (g,))
+    return out.astype(np.float32)
+
+
+def unpack_grasps(array: np.ndarray) -> Grasps:
+    """Splits a ``[G, 17]`` grasp array into its named parts (float64, object ids int32)."""
+    a = np.asarray(array, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != GRASP_ARRAY_LEN:
+        raise ValueError(f"grasp array must have shape [G, 17], got {a.shape}")
+    return Grasps(
+        score=a[:, 0].copy(),
+        width=a[:, 1].copy(),
+        height=a[:, 2].copy(),
+        depth=a[:, 3].copy(),
+        rotation=a[:, 4:13].reshape(-1, 3, 3).copy(),
+        translation=a[:, 13:16].copy(),
+        object_id=np.rint(a[:, 16]).astype(np.int32),
+    )
+
+
+def grasp_to_tcp(array: np.ndarray) -> np.ndarray:
+    """Panda TCP poses ``[G, 4, 4]`` (table frame) for grasps: ``[R R_gt, t + (depth - 0.0095) x]``."""
+    g = unpack_grasps(array)
+    approach = g.rotation[:, :, 0]
+    tcp = np.zeros((len(g), 4, 4))
+    tcp[:, :3, :3] = g.rotation @ R_GRASP_TO_TCP
+    tcp[:, :3, 3] = g.translation + (g.depth - TCP_TO_PAD_END_M)[:, None] * approach
+    tcp[:, 3, 3] = 1.0
+    return tcp
+
+
+def grasp_to_pregrasp(array: np.ndarray, standoff_m: float = PREGRASP_STANDOFF_M) -> np.ndarray:
+    """Pre-grasp TCP poses ``[G, 4, 4]``: the grasp TCP moved back by ``standoff_m`` along ``-x``."""
+    tcp = grasp_to_tcp(array)
+    tcp[:, :3, 3] -= standoff_m * tcp[:, :3, 2]  # TCP z is the grasp approach x
+    return tcp
+
+
+def tcp_to_grasp(
+    tcp: np.ndarray, width: np.ndarray, depth: np.ndarray, score: np.ndarray, object_id: np.ndarray,
+    height: np.ndarray | float = 0.02,
+) -> np.ndarray:
+    """Inverse of :func:`grasp_to_tcp`: 17-float grasps from TCP poses ``[G, 4, 4]``."""
+    tcp = np.asarray(tcp, dtype=np.float64).reshape(-1, 4, 4)
+    rotation = tcp[:, :3, :3] @ R_GRASP_TO_TCP.T
+    depth = np.broadcast_to(np.asarray(depth, dtype=np.float64), (tcp.shape[0],))
+    translation = tcp[:, :3, 3] - (depth - TCP_TO_PAD_END_M)[:, None] * rotation[:, :, 0]
+    return pack_grasps(rotation, translation, width, depth, score, object_id, height)
+
+
+# --------------------------------------------------------------------------------------------------------
+# scenes
+
+
+@dataclasses.dataclass
+class ShardScene:
+    """One cloud with its candidate grasps, all in the table frame."""
+
+    scene_id: int
+    camera: str
+    frame: int
+    points: np.ndarray  # float32 [P, 3]
+    object_ids: np.ndarray  # int32 [P]
+    segmentation: np.ndarray  # uint8 [P]
+    robot_base_pose: np.ndarray  # float64 [4, 4], T_table_base
+    table_plane: np.ndarray  # float64 [4]
+    grasps: np.ndarray  # float32 [G, 17]
+    grasp_object_ids: np.ndarray | None = None  # int32 [G]; defaults to column 16
+
+    def __post_init__(self) -> None:
+        self.points = np.ascontiguousarray(self.points, dtype=np.float32).reshape(-1, 3)
+        self.object_ids = np.ascontiguousarray(self.object_ids, dtype=np.int32).reshape(-1)
+        self.segmentation = np.ascontiguousarray(self.segmentation, dtype=np.uint8).reshape(-1)
+        self.robot_base_pose = np.ascontiguousarray(self.robot_base_pose, dtype=np.float64)
+        self.table_plane = np.ascontiguousarray(self.table_plane, dtype=np.float64).reshape(-1)
+        self.grasps = np.ascontiguousarray(self.grasps, dtype=np.float32).reshape(-1, GRASP_ARRAY_LEN)
+        if self.grasp_object_ids is None:
+            self.grasp_object_ids = np.rint(self.grasps[:, 16]).astype(np.int32)
+        self.grasp_object_ids = np.ascontiguousarray(self.grasp_object_ids, dtype=np.int32).reshape(-1)
+
+
+@dataclasses.dataclass
+class Shard:
+    """A whole shard: root attributes plus scenes keyed by their zero-padded key."""
+
+    split: str
+    source: str
+    generator: str
+    scenes: dict[str, ShardScene]
+    path: pathlib.Path | None = None
+
+
+def scene_key(index: int) -> str:
+    """The group name of the ``index``-th scene of a shard (zero-padded, sorts in scene order)."""
+    if index < 0:
+        raise ValueError(f"scene index must be >= 0, got {index}")
+    return f"{index:06d}"
+
+
+def _fail(path: os.PathLike | str, where: str, message: str) -> ShardError:
+    return ShardError(f"{path}: {where}: {message}")
+
+
+def validate_scene(scene: ShardScene, where: str = "scene") -> None:
+    """Checks one scene against schema v1; raises ``ValueError`` naming the field and value."""
+    p = scene.points.shape[0]
+    checks = [
+        (scene.points.ndim == 2 and scene.points.shape[1] == 3, "points", f"shape {scene.points.shape}"),
+        (scene.object_ids.shape == (p,), "object_ids", f"shape {scene.object_ids.shape}, expected ({p},)"),
+        (scene.segmentation.shape == (p,), "segmentation", f"shape {scene.segmentation.shape}"),
+        (scene.robot_base_pose.shape == (4, 4), "robot_base_pose", f"shape {scene.robot_base_pose.shape}"),
+        (scene.table_plane.shape == (4,), "table_plane", f"shape {scene.table_plane.shape}"),
+        (scene.grasps.ndim == 2 and scene.grasps.shape[1] == GRASP_ARRAY_LEN, "grasps",
+         f"shape {scene.grasps.shape}"),
+    ]
+    for ok, name, detail in checks:
+        if not ok:
+            raise ValueError(f"{where}/{name}: bad {detail}")
+    g = scene.grasps.shape[0]
+    if scene.grasp_object_ids.shape != (g,):
+        raise ValueError(f"{where}/grasp_object_ids: shape {scene.grasp_object_ids.shape}, expected ({g},)")
+    for name in ("points", "robot_base_pose", "table_plane", "grasps"):
+        arr = getattr(scene, name)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(f"{where}/{name}: non-finite value {arr[idx]} at index {idx}")
+    if p and ((scene.object_ids < -1).any() or (scene.object_ids > 87).any()):
+        bad = scene.object_ids[(scene.object_ids < -1) | (scene.object_ids > 87)][0]
+        raise ValueError(f"{where}/object_ids: value {bad} outside [-1, 87]")
+    if p and (scene.segmentation > 1).any():
+        raise ValueError(f"{where}/segmentation: value {scene.segmentation.max()} outside {{0, 1}}")
+    if p and not np.array_equal(scene.segmentation == 1, scene.object_ids >= 0):
+        i = int(np.argmax((scene.segmentation == 1) != (scene.object_ids >= 0)))
+        raise ValueError(
+            f"{where}/segmentation: point {i} has segmentation {scene.segmentation[i]} but object id "
+            f"{scene.object_ids[i]}")
+    pose = scene.robot_base_pose
+    if not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3),
+                                                                  atol=1e-5):
+        raise ValueError(f"{where}/robot_base_pose: not a rigid transform: {pose.tolist()}")
+    n = scene.table_plane[:3]
+    if abs(np.linalg.norm(n) - 1.0) > 1e-5:
+        raise ValueError(f"{where}/table_plane: normal {n.tolist()} is not unit length")
+    if g:
+        cols16 = np.rint(scene.grasps[:, 16]).astype(np.int64)
+        if not np.array_equal(cols16, scene.grasp_object_ids):
+            i = int(np.argmax(cols16 != scene.grasp_object_ids))
+            raise ValueError(f"{where}/grasp_object_ids: row {i} is {scene.grasp_object_ids[i]} but grasps[{i},16] "
+                             f"is {scene.grasps[i, 16]}")
+        if (scene.grasp_object_ids < 0).any() or (scene.grasp_object_ids > 87).any():
+            raise ValueError(f"{where}/grasp_object_ids: value outside [0, 87]")
+        score, width = scene.grasps[:, 0], scene.grasps[:, 1]
+        if (score <= 0).any() or (score > 1.1 + 1e-5).any():
+            i = int(np.argmax((score <= 0) | (score > 1.1 + 1e-5)))
+            raise ValueError(f"{where}/grasps: score {score[i]} of row {i} outside (0, 1.1]")
+        if (width < 0).any() or (width > PANDA_MAX_OPENING_M + 1e-5).any():
+            i = int(np.argmax((width < 0) | (width > PANDA_MAX_OPENING_M + 1e-5)))
+            raise ValueError(f"{where}/grasps: width {width[i]} of row {i} outside [0, 0.08]")
+        rot = scene.grasps[:, 4:13].astype(np.float64).reshape(-1, 3, 3)
+        err = np.abs(rot @ np.transpose(rot, (0, 2, 1)) - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(rot)
+        if (err > 1e-3).any() or (det < 0).any():
+            i = int(np.argmax((err > 1e-3) | (det < 0)))
+            raise ValueError(f"{where}/grasps: row {i} rotation is not a rotation (orthogonality error {err[i]:.2g},"
+                             f" det {det[i]:.3g})")
+
+
+def _create(group: h5py.Group, name: str, data: np.ndarray) -> None:
+    kwargs = {"track_times": False}
+    if data.size >= 4096:
+        kwargs.update(compression="gzip", compression_opts=4, shuffle=True)
+    group.create_dataset(name, data=data, **kwargs)
+
+
+def write_shard(
+    path: os.PathLike | str,
+    scenes: Iterable[ShardScene],
+    split: str,
+    source: str = "synthetic",
+    generator: str = "mofeas",
+) -> pathlib.Path:
+    """Writes scenes to ``path`` (temp file + rename). Scenes get keys 000000, 000001, ... in order.
+
+    Raises:
+        ValueError: a scene that breaks the schema (nothing is written then).
+    """
+    path = pathlib.Path(path)
+    scenes = list(scenes)
+    for i, scene in enumerate(scenes):
+        validate_scene(scene, where=f"scene {i}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with h5py.File(tmp, "w", track_order=False) as f:
+            f.attrs["format"] = SHARD_FORMAT
+            f.attrs["schema_version"] = np.int64(SCHEMA_VERSION)
+            f.attrs["split"] = split
+            f.attrs["source"] = source
+            f.attrs["generator"] = generator
+            root = f.create_group("scenes", track_order=False)
+            for i, s in enumerate(scenes):
+                grp = root.create_group(scene_key(i))
+                grp.attrs["scene_id"] = np.int64(s.scene_id)
+                grp.attrs["camera"] = s.camera
+                grp.attrs["frame"] = np.int64(s.frame)
+                for name in ("points", "object_ids", "segmentation", "robot_base_pose", "table_plane", "grasps",
+                             "grasp_object_ids"):
+                    _create(grp, name, getattr(s, name))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+# --------------------------------------------------------------------------------------------------------
+# reading
+
+_SCENE_DATASETS = {
+    "points": (np.float32, 2),
+    "object_ids": (np.int32, 1),
+    "segmentation": (np.uint8, 1),
+    "robot_base_pose": (np.float64, 2),
+    "table_plane": (np.float64, 1),
+    "grasps": (np.float32, 2),
+    "grasp_object_ids": (np.int32, 1),
+}
+
+
+def _attr_str(path, obj, name: str) -> str:
+    if name not in obj.attrs:
+        raise _fail(path, f"{obj.name} attribute '{name}'", "missing")
+    value = obj.attrs[name]
+    if isinstance(value, bytes):
+        try:
+            value = value.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise _fail(path, f"{obj.name} attribute '{name}'", f"not UTF-8: {value!r}") from e
+    if not isinstance(value, str):
+        raise _fail(path, f"{obj.name} attribute '{name}'", f"expected a string, got {value!r}")
+    return value
+
+
+def _attr_int(path, obj, name: str) -> int:
+    if name not in obj.attrs:
+        raise _fail(path, f"{obj.name} attribute '{name}'", "missing")
+    value = obj.attrs[name]
+    arr = np.asarray(value)
+    if arr.shape not in ((), (1,)) or arr.dtype.kind not in "iu":
+        raise _fail(path, f"{obj.name} attribute '{name}'", f"expected an integer, got {value!r}")
+    return int(arr.reshape(-1)[0])
+
+
+def _read_dataset(path, grp: h5py.Group, name: str) -> np.ndarray:
+    dtype, ndim = _SCENE_DATASETS[name]
+    where = f"{grp.name}/{name}"
+    if name not in grp:
+        raise _fail(path, where, "missing dataset")
+    ds = grp[name]
+    if not isinstance(ds, h5py.Dataset):
+        raise _fail(path, where, "not a dataset")
+    if ds.dtype != np.dtype(dtype):
+        raise _fail(path, where, f"dtype {ds.dtype}, expected {np.dtype(dtype)}")
+    if len(ds.shape) != ndim:
+        raise _fail(path, where, f"shape {ds.shape}, expected {ndim} dimensions")
+    if ds.size > 50_000_000:
+        raise _fail(path, where, f"implausibly large ({ds.shape})")
+    return ds[()]
+
+
+def check_root(path, f: h5py.File, expected_format: str = SHARD_FORMAT) -> None:
+    """Checks the root ``format`` and ``schema_version`` attributes."""
+    fmt = _attr_str(path, f, "format")
+    if fmt != expected_format:
+        raise _fail(path, "attribute 'format'", f"{fmt!r}, expected {expected_format!r}")
+    version = _attr_int(path, f, "schema_version")
+    if version != SCHEMA_VERSION:
+        raise _fail(path, "attribute 'schema_version'", f"{version}, this reader supports {SCHEMA_VERSION}")
+
+
+def _open(path: os.PathLike | str) -> h5py.File:
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ShardError(f"{path}: no such file")
+    try:
+        return h5py.File(path, "r")
+    except Exception as e:  # noqa: BLE001 - h5py raises OSError and others for corrupt files
+        raise ShardError(f"{path}: not a readable HDF5 file ({type(e).__name__}: {e})") from e
+
+
+def _scenes_group(path, f: h5py.File) -> h5py.Group:
+    if "scenes" not in f or not isinstance(f["scenes"], h5py.Group):
+        raise _fail(path, "/scenes", "missing group")
+    return f["scenes"]
+
+
+def read_scene(path: os.PathLike | str, key: str | int) -> ShardScene:
+    """Reads and validates one scene of a shard (by key string or index in sorted key order)."""
+    with _guard(path):
+        with _open(path) as f:
+            check_root(path, f)
+            grp_root = _scenes_group(path, f)
+            keys = sorted(grp_root.keys())
+            if isinstance(key, (int, np.integer)):
+                if not 0 <= key < len(keys):
+                    raise ShardError(f"{path}: scene index {key} out of range [0, {len(keys)})")
+                key = keys[key]
+            if key not in grp_root:
+                raise ShardError(f"{path}: no scene '{key}' (has {len(keys)} scenes)")
+            return _read_scene_group(path, grp_root[key])
+
+
+def _read_scene_group(path, grp) -> ShardScene:
+    if not isinstance(grp, h5py.Group):
+        raise _fail(path, grp.name, "not a group")
+    data = {name: _read_dataset(path, grp, name) for name in _SCENE_DATASETS}
+    scene = ShardScene(
+        scene_id=_attr_int(path, grp, "scene_id"),
+        camera=_attr_str(path, grp, "camera"),
+        frame=_attr_int(path, grp, "frame"),
+        **data,
+    )
+    try:
+        validate_scene(scene, where=grp.name)
+    except ValueError as e:
+        raise ShardError(f"{path}: {e}") from e
+    return scene
+
+
+class _guard:
+    """Turns any unexpected low-level error while reading into a ShardError naming the file."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc is None or isinstance(exc, ShardError):
+            return False
+        if isinstance(exc, (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError, AttributeError,
+                            UnicodeDecodeError, OverflowError, MemoryError)):
+            raise ShardError(f"{self.path}: corrupt or unreadable ({type(exc).__name__}: {exc})") from exc
+        return False
+
+
+def iter_scenes(path: os.PathLike | str) -> Iterator[tuple[str, ShardScene]]:
+    """Yields ``(key, scene)`` in key order, validating each."""
+    with _guard(path):
+        with _open(path) as f:
+            check_root(path, f)
+            root = _scenes_group(path, f)
+            for key in sorted(root.keys()):
+                yield key, _read_scene_group(path, root[key])
+
+
+def read_shard(path: os.PathLike | str) -> Shard:
+    """Reads and validates a whole shard.
+
+    Raises:
+        ShardError: missing file, not HDF5, wrong format/schema, missing or mistyped datasets, bad shapes,
+            NaN/inf values, inconsistent ids.
+    """
+    with _guard(path):
+        with _open(path) as f:
+            check_root(path, f)
+            split = _attr_str(path, f, "split")
+            source = _attr_str(path, f, "source")
+            generator = _attr_str(path, f, "generator")
+            root = _scenes_group(path, f)
+            scenes = {key: _read_scene_group(path, root[key]) for key in sorted(root.keys())}
+    return Shard(split=split, source=source, generator=generator, scenes=scenes, path=pathlib.Path(path))
+
+
+def shard_keys(path: os.PathLike | str) -> list[str]:
+    """The scene keys of a shard in order, checking only the root attributes."""
+    with _guard(path):
+        with _open(path) as f:
+            check_root(path, f)
+            return sorted(_scenes_group(path, f).keys())
+
+
+# --------------------------------------------------------------------------------------------------------
+# labels (written by the labeller; read here for subsets and statistics)
+
+
+@dataclasses.dataclass
+class SceneLabels:
+    feasible: np.ndarray  # uint8 [G]
+    failure_stage: np.ndarray  # uint8 [G]
+    iterations: np.ndarray  # int32 [G]
+    seed: np.ndarray  # uint64 [G]
+
+
+def labels_path_for(shard_path: os.PathLike | str, out_dir: os.PathLike | str | None = None) -> pathlib.Path:
+    """``<out>/<shard stem>.labels.h5`` (``out`` defaults to the shard's folder)."""
+    shard_path = pathlib.Path(shard_path)
+    out = pathlib.Path(out_dir) if out_dir is not None else shard_path.parent
+    return out / f"{shard_path.stem}.labels.h5"
+
+
+def read_labels(path: os.PathLike | str, shard_path: os.PathLike | str | None = None) -> dict[str, SceneLabels]:
+    """Reads a label file; with ``shard_path`` also checks that its scenes and grasp counts match the shard."""
+    spec = {"feasible": (np.uint8,), "failure_stage": (np.uint8,), "iterations": (np.int32,), "seed": (np.uint64,)}
+    with _guard(path):
+        with _open(path) as f:
+            check_root(path, f, LABELS_FORMAT)
+            if _attr_int(path, f, "complete") != 1:
+                raise _fail(path, "attribute 'complete'", "label file is incomplete")
+            root = _scenes_group(path, f)
+            out = {}
+            for key in sorted(root.keys()):
+                grp = root[key]
+                arrays = {}
+                for name, (dtype,) in spec.items():
+                    where = f"{grp.name}/{name}"
+                    if name not in grp or not isinstance(grp[name], h5py.Dataset):
+                        raise _fail(path, where, "missing dataset")
+                    ds = grp[name]
+                    if ds.dtype != np.dtype(dtype) or len(ds.shape) != 1:
+                        raise _fail(path, where, f"dtype {ds.dtype} shape {ds.shape}, expected {np.dtype(dtype)} [G]")
+                    arrays[name] = ds[()]
+                g = arrays["feasible"].shape[0]
+                for name, arr in arrays.items():
+                    if arr.shape != (g,):
+                        raise _fail(path, f"{grp.name}/{name}", f"length {arr.shape[0]}, expected {g}")
+                if (arrays["feasible"] > 1).any():
+                    raise _fail(path, f"{grp.name}/feasible", f"value {arrays['feasible'].max()} not 0/1")
+                if (arrays["failure_stage"] >= len(FAILURE_STAGES)).any():
+                    raise _fail(path, f"{grp.name}/failure_stage", f"value {arrays['failure_stage'].max()} > 5")
+                out[key] = SceneLabels(**arrays)
+    if shard_path is not None:
+        with _guard(shard_path):
+            with _open(shard_path) as f:
+                check_root(shard_path, f)
+                root = _scenes_group(shard_path, f)
+                if sorted(root.keys()) != list(out):
+                    raise ShardError(f"{path}: scenes {list(out)[:5]}... do not match shard {shard_path}")
+                for key, lab in out.items():
+                    g = root[key]["grasps"].shape[0]
+                    if lab.feasible.shape[0] != g:
+                        raise ShardError(f"{path}: /scenes/{key}/feasible has {lab.feasible.shape[0]} rows, shard "
+                                         f"{shard_path} has {g} grasps")
+    return out
+
+
+def write_labels(
+    path: os.PathLike | str, shard_path: os.PathLike | str, labels: dict[str, SceneLabels], seed: int = 0,
+    max_iterations: int = 10000, settings_json: str = "{}",
+) -> pathlib.Path:
+    """Writes a label file (used by tests and tools; the C++ labeller writes the real ones)."""
+    import hashlib
+
+    path = pathlib.Path(path)
+    digest = hashlib.sha256(pathlib.Path(shard_path).read_bytes()).hexdigest()
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = LABELS_FORMAT
+            f.attrs["schema_version"] = np.int64(SCHEMA_VERSION)
+            f.attrs["shard"] = pathlib.Path(shard_path).name
+            f.attrs["shard_sha256"] = digest
+            f.attrs["seed"] = np.int64(seed)
+            f.attrs["max_iterations"] = np.int64(max_iterations)
+            f.attrs["settings"] = settings_json
+            f.attrs["complete"] = np.int64(1)
+            root = f.create_group("scenes")
+            for key, lab in labels.items():
+                grp = root.create_group(key)
+                grp.create_dataset("feasible", data=np.asarray(lab.feasible, np.uint8), track_times=False)
+                grp.create_dataset("failure_stage", data=np.asarray(lab.failure_stage, np.uint8), track_times=False)
+                grp.create_dataset("iterations", data=np.asarray(lab.iterations, np.int32), track_times=False)
+                grp.create_dataset("seed", data=np.asarray(lab.seed, np.uint64), track_times=False)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
