@@ -35,7 +35,7 @@ class GraspSettings:
     max_contact_width_m: float = PANDA_MAX_OPENING_M - 0.004
     width_margin_m: float = 0.01
     depths_m: tuple[float, ...] = (0.01, 0.02, 0.03, 0.04)
-    max_upward_approach: float = 0.2  # reject approaches whose x has a z component above this (from below)
+    max_upward_approach: float = 0.0  # reject approaches whose x has a z component above this (from below)
     collision_margin_m: float = 0.0015
     finger_point_spacing_m: float = 0.0025
     hand_point_spacing_m: float = 0.004
@@ -65,6 +65,11 @@ class GraspCandidates:
     def subset(self, idx) -> "GraspCandidates":
         return GraspCandidates(self.object_id, self.rotation[idx], self.translation[idx], self.width[idx],
                                self.depth[idx], self.score[idx], self.mu_min[idx], self.contacts[idx])
+
+    @staticmethod
+    def concatenate(parts: list["GraspCandidates"]) -> "GraspCandidates":
+        return GraspCandidates(parts[0].object_id, *(np.concatenate([getattr(p, f) for p in parts]) for f in (
+            "rotation", "translation", "width", "depth", "score", "mu_min", "contacts")))
 
     def to_array(self) -> np.ndarray:
         return pack_grasps(self.rotation, self.translation, self.width, self.depth, self.score,
@@ -325,13 +330,17 @@ def sample_antipodal(mesh: trimesh.Trimesh, object_id: int, rng: np.random.Gener
 
 def collision_free(cands: GraspCandidates, collider: SceneCollider, settings: GraspSettings,
                    rng: np.random.Generator) -> GraspCandidates:
-    """Drops candidates whose hand or fingers hit any object or the table (at most
-    ``max_candidates_per_object`` are checked, chosen at random)."""
-    if len(cands) > settings.max_candidates_per_object:
-        cands = cands.subset(np.sort(rng.choice(len(cands), settings.max_candidates_per_object, replace=False)))
+    """Drops candidates whose hand or fingers hit the table or any object. The cheap table test runs on all
+    candidates; at most ``max_candidates_per_object`` of the rest (chosen at random) get the object test."""
     if len(cands) == 0:
         return cands
     tcp = tcp_poses(cands.rotation, cands.translation, cands.depth)
+    clear = np.flatnonzero(~SceneCollider([]).in_collision(tcp, cands.width, settings))
+    if len(clear) > settings.max_candidates_per_object:
+        clear = np.sort(rng.choice(clear, settings.max_candidates_per_object, replace=False))
+    cands, tcp = cands.subset(clear), tcp[clear]
+    if len(cands) == 0:
+        return cands
     return cands.subset(np.flatnonzero(~collider.in_collision(tcp, cands.width, settings)))
 
 

@@ -69,6 +69,8 @@ class SensingSettings:
     ransac_inlier_m: float = 0.02
     icp_max_correspondence_m: tuple[float, ...] = (0.02, 0.008)
     icp_max_iterations: int = 40
+    table_band_m: float = 0.008  # points this close to z = 0 (estimated frame) count as table for registration
+    registration_table_voxel_m: float = 0.03
     azimuth_span_rad: float = np.deg2rad(120.0)
     elevation_rad: tuple[float, float] = (np.deg2rad(45.0), np.deg2rad(70.0))
 
@@ -321,6 +323,12 @@ def ransac_fpfh(src_pts, src_f, tgt_pts, tgt_f, rng: np.random.Generator, iterat
     return best_T, best_count
 
 
+def _thin_table(points: np.ndarray, settings: SensingSettings) -> np.ndarray:
+    low = points[:, 2] < settings.table_band_m
+    table, _ = voxel_downsample(points[low], np.zeros(int(low.sum()), np.int32), settings.registration_table_voxel_m)
+    return np.concatenate([table, points[~low]])
+
+
 def register_frame(source: np.ndarray, target: np.ndarray, source_view: np.ndarray, target_view: np.ndarray,
                    settings: SensingSettings, rng: np.random.Generator) -> np.ndarray:
     """Correction T (table frame) aligning ``source`` onto ``target``: FPFH + RANSAC, then point-to-plane ICP.
@@ -330,6 +338,9 @@ def register_frame(source: np.ndarray, target: np.ndarray, source_view: np.ndarr
     import open3d as o3d
     from scipy.spatial import cKDTree
 
+    # The table plane dominates the points but pins only 3 of the 6 degrees of freedom; thin it out so the
+    # objects' geometry decides the in-plane alignment.
+    source, target = _thin_table(source, settings), _thin_table(target, settings)
     sp, sf = _features(source, settings, source_view)
     tp, tf = _features(target, settings, target_view)
     T_ransac, _ = ransac_fpfh(sp, sf, tp, tf, rng, settings.ransac_iterations, settings.ransac_inlier_m)

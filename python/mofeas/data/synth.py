@@ -36,6 +36,7 @@ class SynthSettings:
     grasps: grasp_mod.GraspSettings = grasp_mod.GraspSettings()
     cameras: tuple[str, ...] = ("realsense", "kinect")
     visibility_radius_m: float = 0.01  # a grasp belongs to a cloud when its point t is this close to the object's points
+    grasp_rounds: int = 3
 
     @staticmethod
     def preset(name: str, **overrides) -> "SynthSettings":
@@ -49,8 +50,8 @@ class SynthSettings:
         elif name == "small":
             s = SynthSettings(
                 scene_mod.SceneSettings(objects_per_scene=5),
-                sensing.SensingSettings(frames=2, image_width=200, frames_per_cloud=2, ransac_iterations=400,
-                                        voxel_m=0.006),
+                sensing.SensingSettings(frames=2, image_width=256, frames_per_cloud=2, ransac_iterations=400,
+                                        voxel_m=0.005),
                 grasp_mod.GraspSettings(surface_samples=150, approach_angles=8, max_candidates_per_object=400),
             )
         else:
@@ -62,7 +63,8 @@ class SynthSettings:
         if unknown:
             raise ValueError(f"unknown settings {sorted(unknown)}")
         return SynthSettings(dataclasses.replace(s.scene, **scene_over), dataclasses.replace(s.sensing, **sens_over),
-                             dataclasses.replace(s.grasps, **grasp_over), s.cameras, s.visibility_radius_m)
+                             dataclasses.replace(s.grasps, **grasp_over), s.cameras, s.visibility_radius_m,
+                             s.grasp_rounds)
 
 
 @dataclasses.dataclass
@@ -115,8 +117,13 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
     candidates = {}
     for k, obj in enumerate(scene.objects):
         rng = scene_mod.scene_seed(seed, split, scene_id, f"grasps-{k}")
-        cands = grasp_mod.sample_antipodal(obj.mesh, obj.object_id, rng, settings.grasps)
-        candidates[k] = grasp_mod.collision_free(cands, collider, settings.grasps, rng)
+        found = []
+        for _ in range(settings.grasp_rounds):  # sample more while an object has few collision-free grasps
+            cands = grasp_mod.sample_antipodal(obj.mesh, obj.object_id, rng, settings.grasps)
+            found.append(grasp_mod.collision_free(cands, collider, settings.grasps, rng))
+            if sum(len(c) for c in found) >= 3 * settings.grasps.per_object:
+                break
+        candidates[k] = grasp_mod.GraspCandidates.concatenate(found)
     timings.grasps_s += time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -1,0 +1,29 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Finding shard and label files on disk (shared by the stats, show and subset commands)."""
+
+from __future__ import annotations
+
+import pathlib
+
+from mofeas.io import shards
+
+
+def find_shards(paths) -> list[pathlib.Path]:
+    """Shard files among ``paths`` (files, or folders searched recursively), label/timing files excluded."""
+    out: list[pathlib.Path] = []
+    for p in map(pathlib.Path, paths):
+        if p.is_dir():
+            out += sorted(q for q in p.rglob("*.h5") if not q.name.endswith((".labels.h5", ".timings.h5"))
+                          and not q.name.startswith("."))
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise FileNotFoundError(f"{p}: no such file or folder")
+    return out
+
+
+def labels_for(shard: pathlib.Path, labels_dir=None) -> pathlib.Path | None:
+    """The label file of ``shard`` if it exists (in ``labels_dir`` or next to the shard)."""
+    candidates = [shards.labels_path_for(shard, labels_dir)] if labels_dir else []
+    candidates.append(shards.labels_path_for(shard))
+    return next((c for c in candidates if c.is_file()), None)

@@ -1,0 +1,131 @@
+# SPDX-License-Identifier: Apache-2.0
+"""``mofeas show SHARD --scene I --out scene.png``: the paper's four panels, rendered offscreen.
+
+Panels: the cloud with the table; the foreground; a close-up of one grasp with its approach arrow; a top
+view with all grasps. Colours: target teal, distractors orange, table grey, feasible grasps green,
+infeasible red (grasps without labels are drawn purple).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+TEAL, ORANGE, GREY, GREEN, RED, PURPLE = "#159a9c", "#f28e2b", "#b0b0b0", "#2ca02c", "#d62728", "#7b4fa0"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("shard", help="shard file")
+    parser.add_argument("--scene", default="0", help="scene key (e.g. 000003) or index (default 0)")
+    parser.add_argument("--grasp", type=int, default=None, help="grasp for the close-up (default: best score)")
+    parser.add_argument("--labels", default=None, help="label file (default: <shard stem>.labels.h5 if present)")
+    parser.add_argument("--out", default="scene.png")
+    parser.add_argument("--max-points", type=int, default=20000)
+
+
+def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
+    """Polyline segments of a parallel-jaw gripper (graspnetAPI proportions) in the table frame."""
+    from mofeas.io import shards
+
+    g = shards.unpack_grasps(grasp_row[None])
+    R, t, w, d = g.rotation[0], g.translation[0], g.width[0], g.depth[0]
+    x, y = R[:, 0], R[:, 1]
+    base = t - 0.02 * x
+    lines = []
+    for s in (-1, 1):
+        lines.append(np.stack([base + s * w / 2 * y, t + d * x + s * w / 2 * y]))
+    lines.append(np.stack([base - w / 2 * y, base + w / 2 * y]))
+    lines.append(np.stack([base, base - 0.04 * x]))
+    return lines
+
+
+def render(scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "") -> int:
+    """Draws the four panels for one ``ShardScene``; returns the grasp index shown in the close-up."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts, ids = scene.points, scene.object_ids
+    g = scene.grasps
+    if grasp_index is None:
+        grasp_index = int(np.argmax(g[:, 0])) if len(g) else -1
+    target = int(scene.grasp_object_ids[grasp_index]) if grasp_index >= 0 else None
+    rng = np.random.default_rng(0)
+    sub = rng.choice(len(pts), min(len(pts), max_points), replace=False) if len(pts) else np.zeros(0, int)
+    p, i = pts[sub], ids[sub]
+    colours = np.where(i < 0, GREY, np.where(i == target, TEAL, ORANGE))
+
+    def grasp_colour(k):
+        if feasible is None:
+            return PURPLE
+        return GREEN if feasible[k] else RED
+
+    fig = plt.figure(figsize=(16, 4.4))
+    ax1 = fig.add_subplot(1, 4, 1, projection="3d")
+    ax1.scatter(p[:, 0], p[:, 1], p[:, 2], c=colours, s=0.5, depthshade=False)
+    ax1.set_title("cloud with table")
+    fg = i >= 0
+    ax2 = fig.add_subplot(1, 4, 2, projection="3d")
+    ax2.scatter(p[fg, 0], p[fg, 1], p[fg, 2], c=colours[fg], s=1.0, depthshade=False)
+    ax2.set_title("foreground")
+    ax3 = fig.add_subplot(1, 4, 3, projection="3d")
+    if grasp_index >= 0:
+        t = g[grasp_index, 13:16]
+        near = np.linalg.norm(p - t, axis=1) < 0.09
+        ax3.scatter(p[near, 0], p[near, 1], p[near, 2], c=colours[near], s=3, depthshade=False)
+        for seg in _gripper_lines(g[grasp_index]):
+            ax3.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=grasp_colour(grasp_index), lw=2.5)
+        x = g[grasp_index, 4:13].reshape(3, 3)[:, 0]
+        start = t - 0.10 * x
+        ax3.quiver(*start, *(0.08 * x), color="k", lw=1.5, arrow_length_ratio=0.25)
+        for ax_set, c in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), t):
+            ax_set(c - 0.09, c + 0.09)
+        ax3.set_title(f"grasp {grasp_index} (score {g[grasp_index, 0]:.2f})")
+    else:
+        ax3.set_title("no grasps")
+    ax4 = fig.add_subplot(1, 4, 4)
+    ax4.scatter(p[:, 0], p[:, 1], c=colours, s=0.3)
+    if len(g):
+        cols = [grasp_colour(k) for k in range(len(g))]
+        ax4.scatter(g[:, 13], g[:, 14], c=cols, s=8, marker="x", linewidths=0.8)
+    ax4.set_aspect("equal")
+    ax4.set_title("top view")
+    for ax in (ax1, ax2, ax3):
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+    return grasp_index
+
+
+def run(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from mofeas.io import shards
+
+    try:
+        keys = shards.shard_keys(args.shard)
+        key = args.scene if args.scene in keys else keys[int(args.scene)] if args.scene.isdigit() and int(
+            args.scene) < len(keys) else None
+        if key is None:
+            raise ValueError(f"{args.shard}: no scene {args.scene!r} ({len(keys)} scenes)")
+        scene = shards.read_scene(args.shard, key)
+        feasible = None
+        lab_path = pathlib.Path(args.labels) if args.labels else shards.labels_path_for(args.shard)
+        if lab_path.is_file():
+            feasible = shards.read_labels(lab_path, args.shard)[key].feasible
+        if args.grasp is not None and not 0 <= args.grasp < len(scene.grasps):
+            raise ValueError(f"--grasp {args.grasp} out of range: scene has {len(scene.grasps)} grasps")
+    except ValueError as e:
+        print(f"mofeas show: {e}", file=sys.stderr)
+        return 2
+    shown = render(scene, args.out, args.grasp, feasible, args.max_points,
+                   f"{pathlib.Path(args.shard).name} scene {key}: id {scene.scene_id}, {scene.camera} frame "
+                   f"{scene.frame}, {len(scene.points)} points, {len(scene.grasps)} grasps")
+    print(f"wrote {args.out} (grasp {shown})")
+    return 0

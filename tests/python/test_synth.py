@@ -1,0 +1,305 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Synthetic benchmark generator: determinism, physical layout, registration accuracy, grasp validity
+(checked against trimesh and python-fcl, independent of the generator's own open3d-based tests), bad input."""
+
+from __future__ import annotations
+
+import pathlib
+import xml.etree.ElementTree as ET
+
+import fcl
+import numpy as np
+import pytest
+import trimesh
+
+from mofeas.data import grasps as grasp_mod
+from mofeas.data import objects, scenes, synth
+from mofeas.io import shards
+
+SMALL = synth.SynthSettings.preset("small")
+
+
+@pytest.fixture(scope="module")
+def small_scene():
+    return synth.generate_scene("train", 0, 7, SMALL)
+
+
+# ------------------------------------------------------------------------------------------------ determinism
+
+
+def test_same_seed_same_bytes_and_resume(tmp_path):
+    a = synth.generate_split("novel", [160], 3, tmp_path / "a", preset="small", workers=1, progress=False)
+    b = synth.generate_split("novel", [160], 3, tmp_path / "b", preset="small", workers=1, progress=False)
+    pa, pb = pathlib.Path(a[0]["path"]), pathlib.Path(b[0]["path"])
+    assert pa.read_bytes() == pb.read_bytes()
+    assert a[0]["grasps"] > 0
+    again = synth.generate_split("novel", [160], 3, tmp_path / "a", preset="small", workers=1, progress=False)
+    assert again[0]["skipped"]
+    other = synth.write_scene("novel", 160, 4, tmp_path / "c", "small")
+    assert pathlib.Path(other["path"]).read_bytes() != pa.read_bytes()
+
+
+def test_layout_independent_of_order():
+    s1 = scenes.build_scene("train", 5, 11)
+    scenes.build_scene("train", 4, 11)
+    s2 = scenes.build_scene("train", 5, 11)
+    assert s1.object_ids == s2.object_ids
+    for a, b in zip(s1.objects, s2.objects):
+        np.testing.assert_array_equal(a.pose, b.pose)
+
+
+# ------------------------------------------------------------------------------------------------ layout
+
+
+def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
+    bvh = fcl.BVHModel()
+    bvh.beginModel(len(mesh.vertices), len(mesh.faces))
+    bvh.addSubModel(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32))
+    bvh.endModel()
+    return bvh
+
+
+def _fcl_mesh(mesh: trimesh.Trimesh) -> fcl.CollisionObject:
+    return fcl.CollisionObject(_bvh(mesh), fcl.Transform())
+
+
+@pytest.mark.parametrize("split,scene_id", [("train", 3), ("similar", 131), ("novel", 161), ("unseen", 2000)])
+def test_objects_rest_on_table_without_interpenetration(split, scene_id):
+    scene = scenes.build_scene(split, scene_id, 0)
+    allowed = set(objects.object_ids_for_split(split))
+    assert all(o.object_id in allowed for o in scene.objects)
+    for o in scene.objects:
+        v = o.mesh.vertices
+        assert abs(v[:, 2].min()) < 1e-6, "object must touch the table plane"
+        # statically stable: the centre of mass projects inside the support polygon
+        support = v[v[:, 2] < 1e-4][:, :2]
+        com = o.mesh.center_mass[:2]
+        if len(support) >= 3:
+            from scipy.spatial import Delaunay
+
+            assert Delaunay(support).find_simplex(com) >= 0, "centre of mass outside the support polygon"
+        assert abs(v[:, 0]).max() <= scene.table_half_x_m and abs(v[:, 1]).max() <= scene.table_half_y_m
+    fobjs = [_fcl_mesh(o.mesh) for o in scene.objects]
+    for i in range(len(fobjs)):
+        for j in range(i + 1, len(fobjs)):
+            req = fcl.DistanceRequest()
+            res = fcl.DistanceResult()
+            d = fcl.distance(fobjs[i], fobjs[j], req, res)
+            assert d > 0.002, f"objects {i} and {j} of scene {scene_id} are {d} m apart"
+
+
+def test_ood_sets():
+    clutter = scenes.build_scene("cluttered", 1000, 0)
+    ids = clutter.object_ids
+    n = len(ids) // 3
+    assert len(ids) == 3 * n and 24 <= len(ids) <= 30
+    assert ids[:n] == ids[n:2 * n] == ids[2 * n:]
+    assert np.ptp([o.pose[1, 3] for o in clutter.objects]) > 0.6  # spread along the workspace
+    unseen = scenes.build_scene("unseen", 2000, 0)
+    assert 19 <= len(unseen.objects) <= 20
+    assert len(set(unseen.object_ids)) == len(unseen.object_ids)
+    assert all(i in objects.SPLIT_RANGES["novel"] for i in unseen.object_ids)
+
+
+def test_library_splits():
+    assert len(objects.LIBRARY) == 88
+    assert [s.split for s in objects.LIBRARY].count("seen") == 40
+    novel = {s.family for s in objects.LIBRARY if s.split == "novel"}
+    seen = {s.family for s in objects.LIBRARY if s.split == "seen"}
+    assert not novel & seen
+    for s in objects.LIBRARY:
+        if s.split == "similar":
+            base = next(b for b in objects.LIBRARY if b.name == s.name.removesuffix("_var"))
+            assert base.split == "seen" and s.scale != (1.0, 1.0, 1.0)
+
+
+# ------------------------------------------------------------------------------------------------ sensing
+
+
+def _closest(mesh: trimesh.Trimesh, points: np.ndarray):
+    """Closest surface points and face ids (a fresh open3d scene of the true mesh; trimesh's needs rtree)."""
+    import open3d as o3d
+
+    rs = o3d.t.geometry.RaycastingScene()
+    rs.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    ans = rs.compute_closest_points(o3d.core.Tensor(np.asarray(points, np.float32)))
+    closest = ans["points"].numpy().astype(np.float64)
+    return closest, np.linalg.norm(closest - points, axis=1), ans["primitive_ids"].numpy().astype(np.int64)
+
+
+def _surface_distance(scene, points):
+    """Distance to the true surfaces: the table top plane and the object meshes."""
+    d = np.abs(points[:, 2]).astype(np.float64)
+    for o in scene.objects:
+        _, dist, _ = _closest(o.mesh, points)
+        d = np.minimum(d, dist)
+    return d
+
+
+def test_aligned_cloud_within_5mm_rms(small_scene):
+    res = small_scene
+    for cloud in res.clouds:
+        pts = cloud.points.astype(np.float64)
+        idx = np.random.default_rng(0).choice(len(pts), min(3000, len(pts)), replace=False)
+        rms = np.sqrt(np.mean(_surface_distance(res.scene, pts[idx]) ** 2))
+        assert rms < 0.005, f"{cloud.camera} frame {cloud.frame}: RMS {rms:.4f} m"
+        # segmentation agrees with geometry: object points are near their own object
+        obj = cloud.object_ids >= 0
+        assert obj.any() and (cloud.segmentation == obj).all()
+    # registration corrected the perturbed poses
+    for frames in res.frames.values():
+        for f in frames[1:]:
+            def displacement(T, f=f):  # mean motion of the frame's object points caused by a pose error
+                E = T @ np.linalg.inv(f.true_pose)
+                p = f.points[f.object_ids >= 0]
+                return np.linalg.norm(p @ E[:3, :3].T + E[:3, 3] - p, axis=1).mean()
+
+            err_init, err_aligned = displacement(f.initial_pose), displacement(f.aligned_pose)
+            assert err_aligned < 0.004 and err_aligned < 0.5 * err_init, (err_aligned, err_init)
+
+
+# ------------------------------------------------------------------------------------------------ grasps
+
+
+def _urdf_boxes():
+    """Finger boxes straight from the URDF, in the TCP frame at opening 0 (independent of grasps.py)."""
+    from mofeas.robot import asset_dir
+
+    root = ET.parse(asset_dir() / "urdf" / "panda.urdf").getroot()
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    tcp_z = float(joints["panda_hand_tcp_joint"].find("origin").get("xyz").split()[2])
+    finger_z = float(joints["panda_finger_joint1"].find("origin").get("xyz").split()[2])
+    out = []
+    for link in root.iter("link"):
+        side = {"panda_leftfinger": 1, "panda_rightfinger": -1}.get(link.get("name"))
+        if side is None:
+            continue
+        for col in link.findall("collision"):
+            xyz = np.array([float(v) for v in col.find("origin").get("xyz").split()])
+            roll = float(col.find("origin").get("rpy").split()[0])
+            size = [float(v) for v in col.find("geometry/box").get("size").split()]
+            xyz[2] += finger_z - tcp_z
+            out.append((side, xyz, roll, size))
+    return out, tcp_z
+
+
+def _gripper_fcl(tcp: np.ndarray, width: float, boxes, tcp_z, hand_mesh):
+    objs = []
+    for side, xyz, roll, size in boxes:
+        c, s = np.cos(roll), np.sin(roll)
+        R_local = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        p = xyz + np.array([0, side * width / 2, 0])
+        T = tcp @ np.block([[R_local, p[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+        objs.append(fcl.CollisionObject(fcl.Box(*size), fcl.Transform(T[:3, :3], T[:3, 3])))
+    hand_T = tcp.copy()
+    hand_T[:3, 3] -= tcp_z * tcp[:3, 2]
+    bvh = _bvh(hand_mesh)
+    objs.append(fcl.CollisionObject(bvh, fcl.Transform(hand_T[:3, :3], hand_T[:3, 3])))
+    return objs
+
+
+def test_grasps_antipodal_in_friction_cone_and_collision_free(small_scene):
+    from mofeas.robot import asset_dir
+
+    res = small_scene
+    boxes, tcp_z = _urdf_boxes()
+    hand_mesh = trimesh.load(asset_dir() / "meshes" / "collision" / "hand.stl", force="mesh")
+    obstacles = [_fcl_mesh(o.mesh) for o in res.scene.objects]
+    table = res.scene.table_mesh()
+    obstacles.append(fcl.CollisionObject(fcl.Box(*table.extents), fcl.Transform(table.bounds.mean(axis=0))))
+    checked = 0
+    all_grasps = np.concatenate([c.grasps for c in res.clouds])
+    assert len(all_grasps) > 10
+    for k, obj in enumerate(res.scene.objects):
+        cands = res.candidates[k]
+        if len(cands) == 0:
+            continue
+        arr = cands.to_array()
+        # every shard grasp of this object is one of its checked candidates
+        mine = all_grasps[all_grasps[:, 16] == obj.object_id]
+        for g in mine[:5]:
+            assert np.isclose(arr, g, atol=1e-6).all(axis=1).any()
+        for i in np.linspace(0, len(cands) - 1, min(8, len(cands))).astype(int):
+            p = cands.contacts[i]
+            closest, dist, face = _closest(obj.mesh, p)
+            assert dist.max() < 1e-4, "contacts lie on the surface"
+            n = obj.mesh.face_normals[face]
+            axis = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+            half_angle = max(np.arccos(np.clip(axis @ -n[0], -1, 1)), np.arccos(np.clip(-axis @ -n[1], -1, 1)))
+            mu = np.tan(half_angle)
+            assert mu <= 0.4 + 1e-6 and np.isclose(cands.score[i], 1.1 - cands.mu_min[i])
+            assert abs(mu - cands.mu_min[i]) < 0.05  # independent normals (trimesh) agree with the sampler
+            # closing axis = grasp y; contacts between the finger pads
+            R, t, w, d = cands.rotation[i], cands.translation[i], cands.width[i], cands.depth[i]
+            assert abs(abs(axis @ R[:, 1]) - 1) < 1e-6
+            assert np.linalg.norm(p[1] - p[0]) <= w <= 0.08 + 1e-9
+            tcp = shards.grasp_to_tcp(arr[i:i + 1])[0]
+            local = (p - tcp[:3, 3]) @ tcp[:3, :3]
+            assert (np.abs(local[:, 0]) <= 0.00875 + 1e-6).all()  # within the pad's 17.5 mm
+            assert (local[:, 2] <= 0.0095 + 1e-6).all() and (local[:, 2] >= 0.0095 - 0.0185 - 1e-6).all()
+            # python-fcl: the real hand mesh and the URDF finger boxes touch nothing
+            for part in _gripper_fcl(tcp, w, boxes, tcp_z, hand_mesh):
+                for obs in obstacles:
+                    assert not fcl.collide(part, obs, fcl.CollisionRequest(), fcl.CollisionResult())
+            checked += 1
+    assert checked >= 5
+
+
+def test_per_object_limit_and_diversity(small_scene):
+    for cloud in small_scene.clouds:
+        ids, counts = np.unique(cloud.grasp_object_ids, return_counts=True)
+        assert (counts <= 20).all()
+        assert set(ids) <= set(np.unique(cloud.object_ids[cloud.object_ids >= 0]))
+    # selection spreads grasps out: mean pairwise distance beats a pure top-score pick
+    cands = max(small_scene.candidates.values(), key=len)
+    if len(cands) > 40:
+        st = grasp_mod.GraspSettings()
+        sel = grasp_mod.select_diverse(cands, st)
+        top = np.argsort(-cands.score, kind="stable")[: len(sel)]
+
+        def spread(idx):
+            t = cands.translation[idx]
+            return np.mean(np.linalg.norm(t[:, None] - t[None], axis=2))
+
+        assert len(sel) == 20 and spread(sel) > spread(top)
+        assert cands.score[sel[0]] == cands.score.max()
+
+
+# ------------------------------------------------------------------------------------------------ bad input
+
+
+def test_bad_inputs(tmp_path):
+    garbage = tmp_path / "broken.obj"
+    garbage.write_bytes(b"\x00\x01 this is not a mesh \xff")
+    with pytest.raises(objects.MeshError, match="broken.obj"):
+        objects.load_mesh_file(garbage)
+    with pytest.raises(objects.MeshError, match="not found"):
+        objects.load_mesh_file(tmp_path / "missing.obj")
+    with pytest.raises(objects.MeshError, match=r"168\.obj.*not finite"):
+        objects.load_mesh_file(objects.random_urdf_path(168), objects.RANDOM_URDF_SCALE)
+    with pytest.raises(ValueError, match="empty scene"):
+        scenes.build_scene("train", 0, 0, scenes.SceneSettings(objects_per_scene=0))
+    with pytest.raises(ValueError, match="unknown split 'bogus'"):
+        scenes.build_scene("bogus", 0, 0)
+    with pytest.raises(ValueError, match="unknown split"):
+        synth.scene_ids_for("test_seen")
+    with pytest.raises(ValueError, match="unknown preset"):
+        synth.SynthSettings.preset("huge")
+
+
+def test_cli_synth_and_stats(tmp_path, capsys):
+    from mofeas import cli
+
+    rc = cli.main(["synth", "--split", "seen", "--scenes", "1", "--seed", "1", "--preset", "small", "--workers",
+                   "1", "--out", str(tmp_path), "--no-progress"])
+    assert rc == 0
+    shard = tmp_path / "seen" / "scene_0100.h5"
+    s = shards.read_shard(shard)
+    assert s.split == "seen" and len(s.scenes) == 4
+    assert cli.main(["synth", "--split", "nope", "--out", str(tmp_path)]) == 2
+    assert "unknown split" in capsys.readouterr().err
+    assert cli.main(["stats", str(tmp_path / "seen")]) == 0
+    assert "seen" in capsys.readouterr().out
+    png = tmp_path / "scene.png"
+    assert cli.main(["show", str(shard), "--scene", "0", "--out", str(png)]) == 0
+    assert png.stat().st_size > 10_000
