@@ -1,0 +1,44 @@
+# SPDX-License-Identifier: Apache-2.0
+"""``mofeas graspnet``: build shards from a GraspNet-1Billion dataset folder (one shard per scene and camera).
+
+Example: ``mofeas graspnet --root /data/graspnet --split seen --camera realsense --frames 40 --out data/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--root", required=True, help="GraspNet-1Billion root (holds scenes/, grasp_label/, ...)")
+    parser.add_argument("--split", default="train", help="train (0-99), seen, similar, novel")
+    parser.add_argument("--camera", default="realsense", choices=["realsense", "kinect", "both"])
+    parser.add_argument("--scenes", type=int, default=None, help="only the first N scenes of the split")
+    parser.add_argument("--frames", type=int, default=40, help="annotations sampled per (scene, camera)")
+    parser.add_argument("--frames-per-cloud", type=int, default=3)
+    parser.add_argument("--no-register", action="store_true", help="trust the calibrated poses (no RANSAC/ICP)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="data")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from mofeas.data import graspnet
+
+    try:
+        ids = graspnet.split_scene_ids(args.split)
+        if args.scenes is not None:
+            ids = ids[: args.scenes]
+        settings = graspnet.GraspNetShardSettings(frames=args.frames, frames_per_cloud=args.frames_per_cloud,
+                                                  register=not args.no_register)
+        cameras = list(graspnet.CAMERAS) if args.camera == "both" else [args.camera]
+        for sid in tqdm(ids, desc=f"graspnet {args.split}", unit="scene"):
+            for cam in cameras:
+                graspnet.write_scene_shard(args.root, sid, cam, args.out, args.split, settings, args.seed)
+    except ValueError as e:
+        print(f"mofeas graspnet: {e}", file=sys.stderr)
+        return 2
+    print(f"{args.split}: {len(ids)} scenes -> {args.out}/{args.split}/")
+    return 0
