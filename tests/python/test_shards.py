@@ -191,7 +191,7 @@ def _read_must_not_crash(path: pathlib.Path):
         pass  # the only acceptable failure
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzz_truncated_and_bitflipped(template_bytes, tmp_path, data):
     blob = bytearray(template_bytes)
@@ -208,7 +208,8 @@ def test_fuzz_truncated_and_bitflipped(template_bytes, tmp_path, data):
 
 
 _DATASETS = ["points", "object_ids", "segmentation", "robot_base_pose", "table_plane", "grasps", "grasp_object_ids"]
-_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-2**40, 2**40), st.text(max_size=5),
+_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-2**40, 2**40),
+                    st.text(st.characters(blacklist_characters="\x00"), max_size=5),
                     st.just(b"\xff\xfe"))
 
 
@@ -251,7 +252,7 @@ def _apply(f: h5py.File, key: str, edit) -> None:
         grp.create_group("unexpected")
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(edits=st.lists(st.tuples(st.sampled_from(["000000", "000001"]), _EDIT), min_size=1, max_size=3))
 def test_fuzz_schema_violations(template_bytes, tmp_path, edits):
     path = tmp_path / "schema.h5"

@@ -222,7 +222,11 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
     if abs(np.linalg.norm(n) - 1.0) > 1e-5:
         raise ValueError(f"{where}/table_plane: normal {n.tolist()} is not unit length")
     if g:
-        cols16 = np.rint(scene.grasps[:, 16]).astype(np.int64)
+        col = scene.grasps[:, 16].astype(np.float64)
+        if ((col < -0.5) | (col > 87.5)).any():
+            i = int(np.argmax((col < -0.5) | (col > 87.5)))
+            raise ValueError(f"{where}/grasps: object id {col[i]} of row {i} outside [0, 87]")
+        cols16 = np.rint(col).astype(np.int64)
         if not np.array_equal(cols16, scene.grasp_object_ids):
             i = int(np.argmax(cols16 != scene.grasp_object_ids))
             raise ValueError(f"{where}/grasp_object_ids: row {i} is {scene.grasp_object_ids[i]} but grasps[{i},16] "
@@ -245,11 +249,26 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
                              f" det {det[i]:.3g})")
 
 
+#: HDF5 1.10 file format (superblock v3, object header v2): all file metadata carries checksums, so a
+#: corrupted file fails cleanly instead of sending the HDF5 library into undefined behaviour. Readable by
+#: HDF5 >= 1.10 (Debian 12 ships 1.10.8).
+LIBVER = ("v110", "v110")
+
+
 def _create(group: h5py.Group, name: str, data: np.ndarray) -> None:
     kwargs = {"track_times": False}
-    if data.size >= 4096:
-        kwargs.update(compression="gzip", compression_opts=4, shuffle=True)
+    if data.size:
+        # chunked with a Fletcher-32 checksum per chunk; large ones also gzip-compressed
+        kwargs.update(chunks=data.shape if data.size < 4096 else True, fletcher32=True)
+        if data.size >= 4096:
+            kwargs.update(compression="gzip", compression_opts=4, shuffle=True)
     group.create_dataset(name, data=data, **kwargs)
+
+
+def _str_attr(obj, name: str, value: str) -> None:
+    """Fixed-length UTF-8 string attribute: stored inside the (checksummed) object header."""
+    raw = value.encode("utf-8")
+    obj.attrs.create(name, np.bytes_(raw), dtype=h5py.string_dtype("utf-8", max(1, len(raw))))
 
 
 def write_shard(
@@ -271,17 +290,17 @@ def write_shard(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with h5py.File(tmp, "w", track_order=False) as f:
-            f.attrs["format"] = SHARD_FORMAT
+        with h5py.File(tmp, "w", libver=LIBVER) as f:
+            _str_attr(f, "format", SHARD_FORMAT)
             f.attrs["schema_version"] = np.int64(SCHEMA_VERSION)
-            f.attrs["split"] = split
-            f.attrs["source"] = source
-            f.attrs["generator"] = generator
-            root = f.create_group("scenes", track_order=False)
+            _str_attr(f, "split", split)
+            _str_attr(f, "source", source)
+            _str_attr(f, "generator", generator)
+            root = f.create_group("scenes")
             for i, s in enumerate(scenes):
                 grp = root.create_group(scene_key(i))
                 grp.attrs["scene_id"] = np.int64(s.scene_id)
-                grp.attrs["camera"] = s.camera
+                _str_attr(grp, "camera", s.camera)
                 grp.attrs["frame"] = np.int64(s.frame)
                 for name in ("points", "object_ids", "segmentation", "robot_base_pose", "table_plane", "grasps",
                              "grasp_object_ids"):
