@@ -22,6 +22,7 @@ test-python: setup
 
 bench: setup
 	$(PY) tools/bench_core.py
+	$(PY) tools/bench_synth.py --preset full --scenes 4 --workers $(JOBS) --accuracy
 
 clean:
 	rm -rf build .venv

@@ -303,3 +303,19 @@ def test_cli_synth_and_stats(tmp_path, capsys):
     png = tmp_path / "scene.png"
     assert cli.main(["show", str(shard), "--scene", "0", "--out", str(png)]) == 0
     assert png.stat().st_size > 10_000
+
+
+def test_same_bytes_whatever_the_worker_count(tmp_path):
+    one = synth.generate_split("similar", [130, 131], 5, tmp_path / "one", preset="small", workers=1, progress=False)
+    two = synth.generate_split("similar", [130, 131], 5, tmp_path / "two", preset="small", workers=2, progress=False)
+    for a, b in zip(one, two):
+        assert pathlib.Path(a["path"]).read_bytes() == pathlib.Path(b["path"]).read_bytes()
+
+
+def test_data_modules_do_not_import_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys, mofeas.io, mofeas.data.synth, mofeas.data.graspnet, mofeas.data.subsets, "
+            "mofeas.data.show_cli, mofeas.data.stats_cli; assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, env={**__import__("os").environ})

@@ -96,6 +96,10 @@ def render(scene, out_path: str, grasp_index=None, feasible=None, max_points: in
     for ax in (ax1, ax2, ax3):
         ax.set_xlabel("x")
         ax.set_ylabel("y")
+        lo, hi = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()]).T
+        span = np.maximum(hi - lo, 1e-3)
+        span[2] = max(span[2], 0.25 * span[:2].max())  # true proportions, but keep height readable
+        ax.set_box_aspect(span)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out_path, dpi=110)
