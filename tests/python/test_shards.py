@@ -5,7 +5,6 @@ errors, and a bounded Hypothesis fuzz of the reader (truncated, bit-flipped and 
 from __future__ import annotations
 
 import pathlib
-import shutil
 import xml.etree.ElementTree as ET
 
 import h5py

@@ -148,7 +148,6 @@ def _grasps_for_cloud(pts, ids, scene, candidates, settings: SynthSettings) -> n
     from scipy.spatial import cKDTree
 
     out = []
-    done_ids = set()
     for k, obj in enumerate(scene.objects):
         cands = candidates[k]
         if len(cands) == 0:
@@ -166,7 +165,6 @@ def _grasps_for_cloud(pts, ids, scene, candidates, settings: SynthSettings) -> n
         limit = int(np.ceil(settings.grasps.per_object / copies)) if copies > 1 else settings.grasps.per_object
         sel = grasp_mod.select_diverse(visible, settings.grasps, limit=limit)
         out.append(visible.subset(sel).to_array())
-        done_ids.add(obj.object_id)
     if not out:
         return np.zeros((0, shards.GRASP_ARRAY_LEN), np.float32)
     return np.concatenate(out)
