@@ -555,14 +555,14 @@ def write_labels(
     digest = hashlib.sha256(pathlib.Path(shard_path).read_bytes()).hexdigest()
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = LABELS_FORMAT
+        with h5py.File(tmp, "w", libver=LIBVER) as f:
+            _str_attr(f, "format", LABELS_FORMAT)
             f.attrs["schema_version"] = np.int64(SCHEMA_VERSION)
-            f.attrs["shard"] = pathlib.Path(shard_path).name
-            f.attrs["shard_sha256"] = digest
+            _str_attr(f, "shard", pathlib.Path(shard_path).name)
+            _str_attr(f, "shard_sha256", digest)
             f.attrs["seed"] = np.int64(seed)
             f.attrs["max_iterations"] = np.int64(max_iterations)
-            f.attrs["settings"] = settings_json
+            _str_attr(f, "settings", settings_json)
             f.attrs["complete"] = np.int64(1)
             root = f.create_group("scenes")
             for key, lab in labels.items():
