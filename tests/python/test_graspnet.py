@@ -9,10 +9,9 @@ import pathlib
 import numpy as np
 import pytest
 import scipy.io
-from PIL import Image
-
 from mofeas.data import graspnet, objects, scenes, sensing
 from mofeas.io import shards
+from PIL import Image
 
 SCENE = 100  # a "seen" scene
 OBJECTS = [5, 12]
@@ -24,8 +23,13 @@ def _views(n):  # Fibonacci lattice, written out again here as the reference
     out = []
     for i in range(n):
         z = (2 * i + 1) / n - 1
-        out.append([np.sqrt(1 - z * z) * np.cos(2 * i * np.pi * 0.6180339887498949),
-                    np.sqrt(1 - z * z) * np.sin(2 * i * np.pi * 0.6180339887498949), z])
+        out.append(
+            [
+                np.sqrt(1 - z * z) * np.cos(2 * i * np.pi * 0.6180339887498949),
+                np.sqrt(1 - z * z) * np.sin(2 * i * np.pi * 0.6180339887498949),
+                z,
+            ]
+        )
     return np.array(out)
 
 
@@ -46,15 +50,25 @@ def write_fixture(root: pathlib.Path):
     np.save(cam_dir / "camK.npy", K)
     np.save(cam_dir / "cam0_wrt_table.npy", cam0)
     np.save(cam_dir / "camera_poses.npy", np.stack([np.linalg.inv(cam0) @ T for T in poses]))
-    (root / "scenes" / f"scene_{SCENE:04d}" / "object_id_list.txt").write_text("".join(f"{i}\n" for i in OBJECTS))
+    (root / "scenes" / f"scene_{SCENE:04d}" / "object_id_list.txt").write_text(
+        "".join(f"{i}\n" for i in OBJECTS)
+    )
     for ann, T in enumerate(poses):
         depth, ids, _ = renderer.render(cam, T)
         Image.fromarray(np.rint(depth * 1000).astype(np.uint16)).save(cam_dir / "depth" / f"{ann:04d}.png")
-        Image.fromarray(np.where(ids >= 0, ids + 1, 0).astype(np.uint8)).save(cam_dir / "label" / f"{ann:04d}.png")
+        Image.fromarray(np.where(ids >= 0, ids + 1, 0).astype(np.uint8)).save(
+            cam_dir / "label" / f"{ann:04d}.png"
+        )
         obj_in_cam = np.stack([(np.linalg.inv(T) @ o.pose)[:3] for o in placed], axis=2)  # [3, 4, n]
-        scipy.io.savemat(cam_dir / "meta" / f"{ann:04d}.mat", {
-            "poses": obj_in_cam, "cls_indexes": np.array([[i + 1 for i in OBJECTS]]), "intrinsic_matrix": K,
-            "factor_depth": np.array([[1000.0]])})
+        scipy.io.savemat(
+            cam_dir / "meta" / f"{ann:04d}.mat",
+            {
+                "poses": obj_in_cam,
+                "cls_indexes": np.array([[i + 1 for i in OBJECTS]]),
+                "intrinsic_matrix": K,
+                "factor_depth": np.array([[1000.0]]),
+            },
+        )
     labels = {}
     (root / "grasp_label").mkdir()
     for oid in OBJECTS:
@@ -94,13 +108,15 @@ def test_frame_cloud_in_table_frame(fixture):
         import open3d as o3d
 
         rs = o3d.t.geometry.RaycastingScene()
-        rs.add_triangles(o3d.core.Tensor(o.mesh.vertices.astype(np.float32)),
-                         o3d.core.Tensor(o.mesh.faces.astype(np.uint32)))
+        rs.add_triangles(
+            o3d.core.Tensor(o.mesh.vertices.astype(np.float32)),
+            o3d.core.Tensor(o.mesh.faces.astype(np.uint32)),
+        )
         assert rs.compute_distance(o3d.core.Tensor(mine.astype(np.float32))).numpy().max() < 0.003
 
 
 def test_grasps_follow_loadgrasp(fixture):
-    root, scene, poses, labels, coll = fixture
+    root, scene, _, labels, coll = fixture
     ds = graspnet.GraspNetDataset(root)
     grasps = ds.object_grasps(SCENE, "realsense", 0)
     views = _views(V)
@@ -119,7 +135,9 @@ def test_grasps_follow_loadgrasp(fixture):
         np.testing.assert_allclose(g.width, np.minimum(offsets[ip, iv, ia, idp, 2], 0.08), atol=1e-6)
         # approach = -view (object frame); angle 0 puts the jaw axis horizontal in the object frame
         x_obj = g.rotation[:, :, 0] @ T[:3, :3]
-        np.testing.assert_allclose(x_obj, -views[iv] / np.linalg.norm(views[iv], axis=1, keepdims=True), atol=1e-5)
+        np.testing.assert_allclose(
+            x_obj, -views[iv] / np.linalg.norm(views[iv], axis=1, keepdims=True), atol=1e-5
+        )
         y_obj = g.rotation[:, :, 1] @ T[:3, :3]
         y0 = np.stack([views[iv, 1], -views[iv, 0], np.zeros(len(iv))], 1)
         y0 /= np.linalg.norm(y0, axis=1, keepdims=True)

@@ -8,12 +8,11 @@ import pathlib
 import xml.etree.ElementTree as ET
 
 import h5py
+import mofeas
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import mofeas
 from mofeas.io import shards
 
 
@@ -28,13 +27,27 @@ def _random_rotation(rng) -> np.ndarray:
 def make_scene(rng, n_points=50, n_grasps=6, scene_id=3) -> shards.ShardScene:
     ids = rng.integers(-1, 5, n_points).astype(np.int32)
     R = np.stack([_random_rotation(rng) for _ in range(n_grasps)]) if n_grasps else np.zeros((0, 3, 3))
-    grasps = shards.pack_grasps(R, rng.uniform(-0.2, 0.2, (n_grasps, 3)), rng.uniform(0.01, 0.08, n_grasps),
-                                rng.choice([0.01, 0.02, 0.03, 0.04], n_grasps), rng.uniform(0.7, 1.1, n_grasps),
-                                rng.integers(0, 5, n_grasps))
+    grasps = shards.pack_grasps(
+        R,
+        rng.uniform(-0.2, 0.2, (n_grasps, 3)),
+        rng.uniform(0.01, 0.08, n_grasps),
+        rng.choice([0.01, 0.02, 0.03, 0.04], n_grasps),
+        rng.uniform(0.7, 1.1, n_grasps),
+        rng.integers(0, 5, n_grasps),
+    )
     base = np.eye(4)
     base[0, 3] = -0.5
-    return shards.ShardScene(scene_id, "realsense", 2, rng.uniform(-0.3, 0.3, (n_points, 3)), ids,
-                             (ids >= 0).astype(np.uint8), base, [0, 0, 1, 0], grasps)
+    return shards.ShardScene(
+        scene_id,
+        "realsense",
+        2,
+        rng.uniform(-0.3, 0.3, (n_points, 3)),
+        ids,
+        (ids >= 0).astype(np.uint8),
+        base,
+        [0, 0, 1, 0],
+        grasps,
+    )
 
 
 @pytest.fixture()
@@ -50,8 +63,15 @@ def test_round_trip_and_deterministic_bytes(shard_file, tmp_path):
     assert (shard.split, shard.source, shard.generator) == ("train", "synthetic", "test")
     assert list(shard.scenes) == ["000000", "000001", "000002"]
     for a, b in zip(scenes, shard.scenes.values()):
-        for name in ("points", "object_ids", "segmentation", "robot_base_pose", "table_plane", "grasps",
-                     "grasp_object_ids"):
+        for name in (
+            "points",
+            "object_ids",
+            "segmentation",
+            "robot_base_pose",
+            "table_plane",
+            "grasps",
+            "grasp_object_ids",
+        ):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
             assert getattr(a, name).dtype == getattr(b, name).dtype
         assert (a.scene_id, a.camera, a.frame) == (b.scene_id, b.camera, b.frame)
@@ -83,9 +103,17 @@ def test_grasp_layout_and_tcp_against_urdf():
     joints = {j.get("name"): j for j in root.iter("joint")}
     tcp_z = float(joints["panda_hand_tcp_joint"].find("origin").get("xyz").split()[2])
     finger_z = float(joints["panda_finger_joint1"].find("origin").get("xyz").split()[2])
-    tip = [c for c in next(lk for lk in root.iter("link") if lk.get("name") == "panda_leftfinger").findall("collision")
-           if c.find("geometry/box") is not None][-1]
-    tip_top = float(tip.find("origin").get("xyz").split()[2]) + float(tip.find("geometry/box").get("size").split()[2]) / 2
+    tip = [
+        c
+        for c in next(lk for lk in root.iter("link") if lk.get("name") == "panda_leftfinger").findall(
+            "collision"
+        )
+        if c.find("geometry/box") is not None
+    ][-1]
+    tip_top = (
+        float(tip.find("origin").get("xyz").split()[2])
+        + float(tip.find("geometry/box").get("size").split()[2]) / 2
+    )
     pad_end_from_tcp = finger_z + tip_top - tcp_z
     assert pad_end_from_tcp == pytest.approx(shards.TCP_TO_PAD_END_M, abs=1e-9)
     pad_end = tcp[:, :3, 3] + pad_end_from_tcp * tcp[:, :3, 2]
@@ -105,25 +133,38 @@ def _edit(path: pathlib.Path, fn) -> pathlib.Path:
     return path
 
 
-@pytest.mark.parametrize("edit,match", [
-    (lambda f: f.attrs.__setitem__("schema_version", 2), "schema_version"),
-    (lambda f: f.attrs.__setitem__("format", "other"), "format"),
-    (lambda f: f.attrs.__delitem__("split"), "split"),
-    (lambda f: f["scenes/000000"].__delitem__("points"), "points"),
-    (lambda f: (f["scenes/000000"].__delitem__("grasps"),
-                f["scenes/000000"].create_dataset("grasps", data=np.zeros((6, 17)))), "grasps.*dtype"),
-    (lambda f: (f["scenes/000000"].__delitem__("object_ids"),
-                f["scenes/000000"].create_dataset("object_ids", data=np.zeros(3, np.int32))), "object_ids"),
-    (lambda f: f["scenes/000000/points"].__setitem__((0, 1), np.nan), "points.*non-finite"),
-    (lambda f: f["scenes/000000/grasps"].__setitem__((0, 0), 5.0), "score"),
-    (lambda f: f["scenes/000000/grasps"].__setitem__((0, 1), 0.2), "width"),
-    (lambda f: f["scenes/000000/grasps"].__setitem__((0, 4), 3.0), "rotation"),
-    (lambda f: f["scenes/000000/robot_base_pose"].__setitem__((3, 0), 1.0), "rigid"),
-    (lambda f: f["scenes/000000/grasp_object_ids"].__setitem__(0, 60), "grasp_object_ids"),
-    (lambda f: f["scenes/000000/segmentation"].__setitem__(0, 7), "segmentation"),
-    (lambda f: f["scenes/000000"].attrs.__delitem__("camera"), "camera"),
-    (lambda f: f.__delitem__("scenes"), "/scenes"),
-])
+@pytest.mark.parametrize(
+    "edit,match",
+    [
+        (lambda f: f.attrs.__setitem__("schema_version", 2), "schema_version"),
+        (lambda f: f.attrs.__setitem__("format", "other"), "format"),
+        (lambda f: f.attrs.__delitem__("split"), "split"),
+        (lambda f: f["scenes/000000"].__delitem__("points"), "points"),
+        (
+            lambda f: (
+                f["scenes/000000"].__delitem__("grasps"),
+                f["scenes/000000"].create_dataset("grasps", data=np.zeros((6, 17))),
+            ),
+            "grasps.*dtype",
+        ),
+        (
+            lambda f: (
+                f["scenes/000000"].__delitem__("object_ids"),
+                f["scenes/000000"].create_dataset("object_ids", data=np.zeros(3, np.int32)),
+            ),
+            "object_ids",
+        ),
+        (lambda f: f["scenes/000000/points"].__setitem__((0, 1), np.nan), "points.*non-finite"),
+        (lambda f: f["scenes/000000/grasps"].__setitem__((0, 0), 5.0), "score"),
+        (lambda f: f["scenes/000000/grasps"].__setitem__((0, 1), 0.2), "width"),
+        (lambda f: f["scenes/000000/grasps"].__setitem__((0, 4), 3.0), "rotation"),
+        (lambda f: f["scenes/000000/robot_base_pose"].__setitem__((3, 0), 1.0), "rigid"),
+        (lambda f: f["scenes/000000/grasp_object_ids"].__setitem__(0, 60), "grasp_object_ids"),
+        (lambda f: f["scenes/000000/segmentation"].__setitem__(0, 7), "segmentation"),
+        (lambda f: f["scenes/000000"].attrs.__delitem__("camera"), "camera"),
+        (lambda f: f.__delitem__("scenes"), "/scenes"),
+    ],
+)
 def test_schema_violations_name_file_and_field(shard_file, edit, match):
     path, _ = shard_file
     _edit(path, edit)
@@ -149,9 +190,15 @@ def test_writer_rejects_bad_scenes(tmp_path):
 
 def test_labels_round_trip(shard_file, tmp_path):
     path, scenes = shard_file
-    labels = {k: shards.SceneLabels(np.arange(len(s.grasps)) % 2, np.zeros(len(s.grasps)), np.zeros(len(s.grasps)),
-                                    np.arange(len(s.grasps)))
-              for k, s in zip(["000000", "000001", "000002"], scenes)}
+    labels = {
+        k: shards.SceneLabels(
+            np.arange(len(s.grasps)) % 2,
+            np.zeros(len(s.grasps)),
+            np.zeros(len(s.grasps)),
+            np.arange(len(s.grasps)),
+        )
+        for k, s in zip(["000000", "000001", "000002"], scenes)
+    }
     lp = shards.write_labels(shards.labels_path_for(path), path, labels)
     back = shards.read_labels(lp, path)
     assert back["000000"].feasible.tolist() == [0, 1, 0, 1, 0, 1]
@@ -190,7 +237,12 @@ def _read_must_not_crash(path: pathlib.Path):
         pass  # the only acceptable failure
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 @given(data=st.data())
 def test_fuzz_truncated_and_bitflipped(template_bytes, tmp_path, data):
     blob = bytearray(template_bytes)
@@ -206,20 +258,41 @@ def test_fuzz_truncated_and_bitflipped(template_bytes, tmp_path, data):
     _read_must_not_crash(path)
 
 
-_DATASETS = ["points", "object_ids", "segmentation", "robot_base_pose", "table_plane", "grasps", "grasp_object_ids"]
-_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-2**40, 2**40),
-                    st.text(st.characters(blacklist_characters="\x00"), max_size=5),
-                    st.just(b"\xff\xfe"))
+_DATASETS = [
+    "points",
+    "object_ids",
+    "segmentation",
+    "robot_base_pose",
+    "table_plane",
+    "grasps",
+    "grasp_object_ids",
+]
+_VALUES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-(2**40), 2**40),
+    st.text(st.characters(blacklist_characters="\x00"), max_size=5),
+    st.just(b"\xff\xfe"),
+)
 
 
 _EDIT = st.one_of(
-    st.tuples(st.just("root_attr"), st.sampled_from(["format", "schema_version", "split", "source"]), _VALUES),
+    st.tuples(
+        st.just("root_attr"), st.sampled_from(["format", "schema_version", "split", "source"]), _VALUES
+    ),
     st.tuples(st.just("scene_attr"), st.sampled_from(["scene_id", "camera", "frame"]), _VALUES),
     st.tuples(st.just("delete"), st.sampled_from(_DATASETS)),
-    st.tuples(st.just("replace"), st.sampled_from(_DATASETS), st.lists(st.integers(0, 20), max_size=3),
-              st.sampled_from(["f4", "f8", "i4", "u1", "i8", "u8"])),
-    st.tuples(st.just("value"), st.sampled_from(_DATASETS), st.integers(0, 10**6),
-              st.floats(allow_nan=True, allow_infinity=True, width=32)),
+    st.tuples(
+        st.just("replace"),
+        st.sampled_from(_DATASETS),
+        st.lists(st.integers(0, 20), max_size=3),
+        st.sampled_from(["f4", "f8", "i4", "u1", "i8", "u8"]),
+    ),
+    st.tuples(
+        st.just("value"),
+        st.sampled_from(_DATASETS),
+        st.integers(0, 10**6),
+        st.floats(allow_nan=True, allow_infinity=True, width=32),
+    ),
     st.tuples(st.just("extra")),
 )
 
@@ -251,7 +324,12 @@ def _apply(f: h5py.File, key: str, edit) -> None:
         grp.create_group("unexpected")
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 @given(edits=st.lists(st.tuples(st.sampled_from(["000000", "000001"]), _EDIT), min_size=1, max_size=3))
 def test_fuzz_schema_violations(template_bytes, tmp_path, edits):
     path = tmp_path / "schema.h5"

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from mofeas import cli
 from mofeas.data import subsets
 from mofeas.io import shards
@@ -24,7 +23,9 @@ def labelled(tmp_path):
             g = len(s.grasps)
             feas = (rng.random(g) < 0.25).astype(np.uint8)
             stage = np.where(feas == 1, 0, rng.integers(1, 5, g)).astype(np.uint8)
-            labels[shards.scene_key(i)] = shards.SceneLabels(feas, stage, np.zeros(g, np.int32), np.zeros(g, np.uint64))
+            labels[shards.scene_key(i)] = shards.SceneLabels(
+                feas, stage, np.zeros(g, np.int32), np.zeros(g, np.uint64)
+            )
         shards.write_labels(shards.labels_path_for(p), p, labels)
         paths.append(p)
     return tmp_path, paths
@@ -39,7 +40,9 @@ def test_balanced_and_natural(labelled):
     again = subsets.make_subset(pool, "balanced", 40, seed=1, min_score=0.8)
     np.testing.assert_array_equal(bal.grasp_index, again.grasp_index)
     other = subsets.make_subset(pool, "balanced", 40, seed=2, min_score=0.8)
-    assert not np.array_equal(np.c_[bal.shard_index, bal.grasp_index], np.c_[other.shard_index, other.grasp_index])
+    assert not np.array_equal(
+        np.c_[bal.shard_index, bal.grasp_index], np.c_[other.shard_index, other.grasp_index]
+    )
     nat = subsets.make_subset(pool, "natural", 120, seed=0)
     assert len(nat) == 120 and len(set(zip(nat.shard_index, nat.scene_key, nat.grasp_index))) == 120
     assert abs(nat.feasible.mean() - pool.feasible.mean()) < 0.12
@@ -57,7 +60,9 @@ def test_subset_cli_round_trip(labelled, capsys):
     attrs, rows = subsets.read_subset(out)
     assert attrs["kind"] == "balanced" and len(rows) == 30 and rows.feasible.sum() == 15
     # every row points at a real grasp with the recorded score
-    for si, key, gi, score in zip(rows.shard_index[:5], rows.scene_key[:5], rows.grasp_index[:5], rows.score[:5]):
+    for si, key, gi, score in zip(
+        rows.shard_index[:5], rows.scene_key[:5], rows.grasp_index[:5], rows.score[:5]
+    ):
         scene = shards.read_scene(folder / rows.shard_names[si], key.decode())
         assert scene.grasps[gi, 0] == score
     assert cli.main(["stats", str(folder)]) == 0

@@ -11,7 +11,6 @@ import fcl
 import numpy as np
 import pytest
 import trimesh
-
 from mofeas.data import grasps as grasp_mod
 from mofeas.data import objects, scenes, synth
 from mofeas.io import shards
@@ -93,7 +92,7 @@ def test_ood_sets():
     ids = clutter.object_ids
     n = len(ids) // 3
     assert len(ids) == 3 * n and 24 <= len(ids) <= 30
-    assert ids[:n] == ids[n:2 * n] == ids[2 * n:]
+    assert ids[:n] == ids[n : 2 * n] == ids[2 * n :]
     assert np.ptp([o.pose[1, 3] for o in clutter.objects]) > 0.6  # spread along the workspace
     unseen = scenes.build_scene("unseen", 2000, 0)
     assert 19 <= len(unseen.objects) <= 20
@@ -121,7 +120,9 @@ def _closest(mesh: trimesh.Trimesh, points: np.ndarray):
     import open3d as o3d
 
     rs = o3d.t.geometry.RaycastingScene()
-    rs.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    rs.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
+    )
     ans = rs.compute_closest_points(o3d.core.Tensor(np.asarray(points, np.float32)))
     closest = ans["points"].numpy().astype(np.float64)
     return closest, np.linalg.norm(closest - points, axis=1), ans["primitive_ids"].numpy().astype(np.int64)
@@ -149,6 +150,7 @@ def test_aligned_cloud_within_5mm_rms(small_scene):
     # registration corrected the perturbed poses
     for frames in res.frames.values():
         for f in frames[1:]:
+
             def displacement(T, f=f):  # mean motion of the frame's object points caused by a pose error
                 E = T @ np.linalg.inv(f.true_pose)
                 p = f.points[f.object_ids >= 0]
@@ -221,19 +223,21 @@ def test_grasps_antipodal_in_friction_cone_and_collision_free(small_scene):
             assert np.isclose(arr, g, atol=1e-6).all(axis=1).any()
         for i in np.linspace(0, len(cands) - 1, min(8, len(cands))).astype(int):
             p = cands.contacts[i]
-            closest, dist, face = _closest(obj.mesh, p)
+            _, dist, face = _closest(obj.mesh, p)
             assert dist.max() < 1e-4, "contacts lie on the surface"
             n = obj.mesh.face_normals[face]
             axis = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
-            half_angle = max(np.arccos(np.clip(axis @ -n[0], -1, 1)), np.arccos(np.clip(-axis @ -n[1], -1, 1)))
+            half_angle = max(
+                np.arccos(np.clip(axis @ -n[0], -1, 1)), np.arccos(np.clip(-axis @ -n[1], -1, 1))
+            )
             mu = np.tan(half_angle)
             assert mu <= 0.4 + 1e-6 and np.isclose(cands.score[i], 1.1 - cands.mu_min[i])
             assert abs(mu - cands.mu_min[i]) < 0.05  # independent normals (trimesh) agree with the sampler
             # closing axis = grasp y; contacts between the finger pads
-            R, t, w, d = cands.rotation[i], cands.translation[i], cands.width[i], cands.depth[i]
+            R, w = cands.rotation[i], cands.width[i]
             assert abs(abs(axis @ R[:, 1]) - 1) < 1e-6
             assert np.linalg.norm(p[1] - p[0]) <= w <= 0.08 + 1e-9
-            tcp = shards.grasp_to_tcp(arr[i:i + 1])[0]
+            tcp = shards.grasp_to_tcp(arr[i : i + 1])[0]
             local = (p - tcp[:3, 3]) @ tcp[:3, :3]
             assert (np.abs(local[:, 0]) <= 0.00875 + 1e-6).all()  # within the pad's 17.5 mm
             assert (local[:, 2] <= 0.0095 + 1e-6).all() and (local[:, 2] >= 0.0095 - 0.0185 - 1e-6).all()
@@ -290,8 +294,24 @@ def test_bad_inputs(tmp_path):
 def test_cli_synth_and_stats(tmp_path, capsys):
     from mofeas import cli
 
-    rc = cli.main(["synth", "--split", "seen", "--scenes", "1", "--seed", "1", "--preset", "small", "--workers",
-                   "1", "--out", str(tmp_path), "--no-progress"])
+    rc = cli.main(
+        [
+            "synth",
+            "--split",
+            "seen",
+            "--scenes",
+            "1",
+            "--seed",
+            "1",
+            "--preset",
+            "small",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     shard = tmp_path / "seen" / "scene_0100.h5"
     s = shards.read_shard(shard)
@@ -306,8 +326,12 @@ def test_cli_synth_and_stats(tmp_path, capsys):
 
 
 def test_same_bytes_whatever_the_worker_count(tmp_path):
-    one = synth.generate_split("similar", [130, 131], 5, tmp_path / "one", preset="small", workers=1, progress=False)
-    two = synth.generate_split("similar", [130, 131], 5, tmp_path / "two", preset="small", workers=2, progress=False)
+    one = synth.generate_split(
+        "similar", [130, 131], 5, tmp_path / "one", preset="small", workers=1, progress=False
+    )
+    two = synth.generate_split(
+        "similar", [130, 131], 5, tmp_path / "two", preset="small", workers=2, progress=False
+    )
     for a, b in zip(one, two):
         assert pathlib.Path(a["path"]).read_bytes() == pathlib.Path(b["path"]).read_bytes()
 
@@ -316,6 +340,8 @@ def test_data_modules_do_not_import_torch():
     import subprocess
     import sys
 
-    code = ("import sys, mofeas.io, mofeas.data.synth, mofeas.data.graspnet, mofeas.data.subsets, "
-            "mofeas.data.show_cli, mofeas.data.stats_cli; assert 'torch' not in sys.modules, 'torch imported'")
+    code = (
+        "import sys, mofeas.io, mofeas.data.synth, mofeas.data.graspnet, mofeas.data.subsets, "
+        "mofeas.data.show_cli, mofeas.data.stats_cli; assert 'torch' not in sys.modules, 'torch imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, env={**__import__("os").environ})

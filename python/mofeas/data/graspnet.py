@@ -24,7 +24,6 @@ Every missing or malformed file raises :class:`GraspNetError` naming its path.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import pathlib
 
 import numpy as np
@@ -32,7 +31,12 @@ import numpy as np
 from mofeas.data import grasps as grasp_mod
 from mofeas.io import shards
 
-SPLITS = {"train": range(0, 100), "seen": range(100, 130), "similar": range(130, 160), "novel": range(160, 190)}
+SPLITS = {
+    "train": range(100),
+    "seen": range(100, 130),
+    "similar": range(130, 160),
+    "novel": range(160, 190),
+}
 _ALIASES = {"test_seen": "seen", "test_similar": "similar", "test_novel": "novel"}
 CAMERAS = ("realsense", "kinect")
 GRASP_HEIGHT_M = 0.02
@@ -94,6 +98,8 @@ class GraspNetDataset:
 
     def __init__(self, root: str | pathlib.Path):
         self.root = pathlib.Path(root)
+        self._grasp_cache: dict[int, tuple] = {}
+        self._collision_cache: tuple = (None, ())
         if not self.root.is_dir():
             raise GraspNetError(f"{self.root}: GraspNet root folder not found")
 
@@ -117,10 +123,12 @@ class GraspNetDataset:
             arr = np.load(self._need(path), allow_pickle=False)
         except GraspNetError:
             raise
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise GraspNetError(f"{path}: unreadable .npy ({type(e).__name__}: {e})") from e
-        if arr.shape[arr.ndim - len(shape_tail):] != shape_tail or not np.isfinite(arr).all():
-            raise GraspNetError(f"{path}: expected finite array of shape [..., {shape_tail}], got {arr.shape}")
+        if arr.shape[arr.ndim - len(shape_tail) :] != shape_tail or not np.isfinite(arr).all():
+            raise GraspNetError(
+                f"{path}: expected finite array of shape [..., {shape_tail}], got {arr.shape}"
+            )
         return arr.astype(np.float64)
 
     def object_id_list(self, scene_id: int) -> list[int]:
@@ -146,8 +154,10 @@ class GraspNetDataset:
         """T_table_cam = cam0_wrt_table @ camera_poses[ann]."""
         poses = self.camera_poses(scene_id, camera)
         if not 0 <= ann_id < len(poses):
-            raise GraspNetError(f"{self.camera_dir(scene_id, camera) / 'camera_poses.npy'}: no pose for annotation "
-                                f"{ann_id} (has {len(poses)})")
+            raise GraspNetError(
+                f"{self.camera_dir(scene_id, camera) / 'camera_poses.npy'}: no pose for annotation "
+                f"{ann_id} (has {len(poses)})"
+            )
         return self.cam0_wrt_table(scene_id, camera) @ poses[ann_id]
 
     def _png(self, path: pathlib.Path) -> np.ndarray:
@@ -158,7 +168,7 @@ class GraspNetDataset:
                 return np.array(im)
         except GraspNetError:
             raise
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise GraspNetError(f"{path}: unreadable PNG ({type(e).__name__}: {e})") from e
 
     def depth(self, scene_id: int, camera: str, ann_id: int) -> np.ndarray:
@@ -166,7 +176,9 @@ class GraspNetDataset:
         path = self.camera_dir(scene_id, camera) / "depth" / f"{ann_id:04d}.png"
         d = self._png(path)
         if d.ndim != 2 or d.dtype.kind not in "iu":
-            raise GraspNetError(f"{path}: expected a single-channel 16-bit depth PNG, got {d.dtype} {d.shape}")
+            raise GraspNetError(
+                f"{path}: expected a single-channel 16-bit depth PNG, got {d.dtype} {d.shape}"
+            )
         return d.astype(np.uint16)
 
     def label(self, scene_id: int, camera: str, ann_id: int) -> np.ndarray:
@@ -183,7 +195,7 @@ class GraspNetDataset:
         path = self._need(self.camera_dir(scene_id, camera) / "meta" / f"{ann_id:04d}.mat")
         try:
             m = scipy.io.loadmat(path)
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise GraspNetError(f"{path}: unreadable .mat ({type(e).__name__}: {e})") from e
         for key in ("poses", "cls_indexes", "intrinsic_matrix", "factor_depth"):
             if key not in m:
@@ -195,18 +207,30 @@ class GraspNetDataset:
         if poses.shape[:2] != (3, 4) or poses.shape[2] != len(cls) or not np.isfinite(poses).all():
             raise GraspNetError(f"{path}: field 'poses' must be finite [3, 4, {len(cls)}], got {poses.shape}")
         if (cls < 1).any() or (cls > 88).any():
-            raise GraspNetError(f"{path}: field 'cls_indexes' must be object id + 1 in [1, 88], got {cls.tolist()}")
+            raise GraspNetError(
+                f"{path}: field 'cls_indexes' must be object id + 1 in [1, 88], got {cls.tolist()}"
+            )
         factor = float(np.asarray(m["factor_depth"]).reshape(-1)[0])
         if not factor > 0:
             raise GraspNetError(f"{path}: field 'factor_depth' must be > 0, got {factor}")
         T = np.tile(np.eye(4), (len(cls), 1, 1))
         T[:, :3, :] = np.transpose(poses, (2, 0, 1))
-        return {"poses": T, "object_ids": cls - 1, "intrinsic_matrix": np.asarray(m["intrinsic_matrix"], float),
-                "factor_depth": factor}
+        return {
+            "poses": T,
+            "object_ids": cls - 1,
+            "intrinsic_matrix": np.asarray(m["intrinsic_matrix"], float),
+            "factor_depth": factor,
+        }
 
-    @functools.lru_cache(maxsize=16)
     def grasp_labels(self, object_id: int):
-        """(points [Np,3], offsets [Np,V,A,D,3], friction [Np,V,A,D]) of one object (object frame)."""
+        """(points [Np,3], offsets [Np,V,A,D,3], friction [Np,V,A,D]) of one object (object frame). Cached."""
+        if object_id not in self._grasp_cache:
+            if len(self._grasp_cache) >= 16:
+                self._grasp_cache.pop(next(iter(self._grasp_cache)))
+            self._grasp_cache[object_id] = self._load_grasp_labels(object_id)
+        return self._grasp_cache[object_id]
+
+    def _load_grasp_labels(self, object_id: int):
         path = self._need(self.root / "grasp_label" / f"{object_id:03d}_labels.npz")
         try:
             with np.load(path, allow_pickle=False) as f:
@@ -216,7 +240,7 @@ class GraspNetDataset:
                 points, offsets, scores = (f[k].astype(np.float32) for k in ("points", "offsets", "scores"))
         except GraspNetError:
             raise
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise GraspNetError(f"{path}: unreadable .npz ({type(e).__name__}: {e})") from e
         if points.ndim != 2 or points.shape[1] != 3:
             raise GraspNetError(f"{path}: field 'points' must be [Np, 3], got {points.shape}")
@@ -226,8 +250,13 @@ class GraspNetDataset:
             raise GraspNetError(f"{path}: field 'scores' must be {offsets.shape[:4]}, got {scores.shape}")
         return points, offsets, scores
 
-    @functools.lru_cache(maxsize=4)
     def collision_labels(self, scene_id: int) -> tuple[np.ndarray, ...]:
+        """The collision masks of a scene, one per object in ``object_id_list`` order. Cached (last scene)."""
+        if self._collision_cache[0] != scene_id:
+            self._collision_cache = (scene_id, self._load_collision_labels(scene_id))
+        return self._collision_cache[1]
+
+    def _load_collision_labels(self, scene_id: int) -> tuple[np.ndarray, ...]:
         path = self._need(self.root / "collision_label" / f"scene_{scene_id:04d}" / "collision_labels.npz")
         try:
             with np.load(path, allow_pickle=False) as f:
@@ -238,7 +267,7 @@ class GraspNetDataset:
                 return tuple(f[k].astype(bool) for k in names)
         except GraspNetError:
             raise
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise GraspNetError(f"{path}: unreadable .npz ({type(e).__name__}: {e})") from e
 
     # ---- decoded data
@@ -249,8 +278,10 @@ class GraspNetDataset:
         meta = self.meta(scene_id, camera, ann_id)
         K = self.camK(scene_id, camera)
         if label.shape != depth.shape:
-            raise GraspNetError(f"{self.camera_dir(scene_id, camera) / 'label' / f'{ann_id:04d}.png'}: shape "
-                                f"{label.shape} differs from the depth image {depth.shape}")
+            raise GraspNetError(
+                f"{self.camera_dir(scene_id, camera) / 'label' / f'{ann_id:04d}.png'}: shape "
+                f"{label.shape} differs from the depth image {depth.shape}"
+            )
         from mofeas.data.sensing import backproject, transform
 
         pts_cam, pix = backproject(depth, K, meta["factor_depth"])
@@ -260,7 +291,9 @@ class GraspNetDataset:
         poses = {int(o): T @ P for o, P in zip(meta["object_ids"], meta["poses"])}
         return GraspNetFrame(scene_id, camera, ann_id, T, transform(pts_cam, T), ids, poses)
 
-    def object_grasps(self, scene_id: int, camera: str, ann_id: int, friction_max: float = 0.4) -> dict[int, np.ndarray]:
+    def object_grasps(
+        self, scene_id: int, camera: str, ann_id: int, friction_max: float = 0.4
+    ) -> dict[int, np.ndarray]:
         """Per object id, its grasps as [G, 17] float32 in the table frame (``loadGrasp`` semantics)."""
         meta = self.meta(scene_id, camera, ann_id)
         T_table_cam = self.table_from_camera(scene_id, camera, ann_id)
@@ -268,18 +301,24 @@ class GraspNetDataset:
         collisions = self.collision_labels(scene_id)
         coll_path = self.root / "collision_label" / f"scene_{scene_id:04d}" / "collision_labels.npz"
         if len(collisions) != len(listed):
-            raise GraspNetError(f"{coll_path}: {len(collisions)} arrays for {len(listed)} objects in object_id_list")
+            raise GraspNetError(
+                f"{coll_path}: {len(collisions)} arrays for {len(listed)} objects in object_id_list"
+            )
         out = {}
         for oid, P_cam in zip(meta["object_ids"], meta["poses"]):
             oid = int(oid)
             if oid not in listed:
-                raise GraspNetError(f"{self.camera_dir(scene_id, camera) / 'meta' / f'{ann_id:04d}.mat'}: object {oid} "
-                                    f"is not in object_id_list.txt {listed}")
+                raise GraspNetError(
+                    f"{self.camera_dir(scene_id, camera) / 'meta' / f'{ann_id:04d}.mat'}: object {oid} "
+                    f"is not in object_id_list.txt {listed}"
+                )
             points, offsets, friction = self.grasp_labels(oid)
             collision = collisions[listed.index(oid)]
             if collision.shape != friction.shape:
-                raise GraspNetError(f"{coll_path}: arr_{listed.index(oid)} has shape {collision.shape}, grasp labels "
-                                    f"of object {oid} have {friction.shape}")
+                raise GraspNetError(
+                    f"{coll_path}: arr_{listed.index(oid)} has shape {collision.shape}, grasp labels "
+                    f"of object {oid} have {friction.shape}"
+                )
             keep = (friction > 0) & (friction <= friction_max) & ~collision
             ip, iv, ia, idp = np.nonzero(keep)
             views = generate_views(offsets.shape[1])
@@ -291,8 +330,15 @@ class GraspNetDataset:
             R = T_table_obj[:3, :3] @ R_obj
             t = points[ip].astype(np.float64) @ T_table_obj[:3, :3].T + T_table_obj[:3, 3]
             score = 1.1 - friction[ip, iv, ia, idp].astype(np.float64)
-            out[oid] = shards.pack_grasps(R, t, np.minimum(width, shards.PANDA_MAX_OPENING_M), depth, score,
-                                          np.full(len(score), oid), GRASP_HEIGHT_M)
+            out[oid] = shards.pack_grasps(
+                R,
+                t,
+                np.minimum(width, shards.PANDA_MAX_OPENING_M),
+                depth,
+                score,
+                np.full(len(score), oid),
+                GRASP_HEIGHT_M,
+            )
         return out
 
 
@@ -315,9 +361,15 @@ def sample_annotations(count: int, total: int = NUM_ANNOTATIONS) -> list[int]:
     return sorted(set(np.linspace(0, total - 1, count).round().astype(int).tolist()))
 
 
-def build_scene_clouds(ds: GraspNetDataset, scene_id: int, camera: str, ann_ids: list[int],
-                       settings: GraspNetShardSettings = GraspNetShardSettings(), seed: int = 0,
-                       grasp_settings: grasp_mod.GraspSettings = grasp_mod.GraspSettings()) -> list[shards.ShardScene]:
+def build_scene_clouds(
+    ds: GraspNetDataset,
+    scene_id: int,
+    camera: str,
+    ann_ids: list[int],
+    settings: GraspNetShardSettings = GraspNetShardSettings(),
+    seed: int = 0,
+    grasp_settings: grasp_mod.GraspSettings | None = None,
+) -> list[shards.ShardScene]:
     """One ShardScene per annotation: frames registered (FPFH + RANSAC, point-to-plane ICP) from the calibrated
     poses onto the growing model, fused over ``frames_per_cloud`` consecutive annotations, cropped and
     voxel-downsampled; grasps visible in the cloud, up to 20 per object by voxel-FPS selection."""
@@ -325,6 +377,7 @@ def build_scene_clouds(ds: GraspNetDataset, scene_id: int, camera: str, ann_ids:
 
     from mofeas.data import sensing
 
+    grasp_settings = grasp_settings or grasp_mod.GraspSettings()
     rng = np.random.default_rng(np.random.SeedSequence([seed, scene_id, CAMERAS.index(camera)]))
     reg = sensing.SensingSettings(voxel_m=settings.voxel_m)
     frames = [ds.frame(scene_id, camera, a) for a in ann_ids]
@@ -332,7 +385,9 @@ def build_scene_clouds(ds: GraspNetDataset, scene_id: int, camera: str, ann_ids:
     for k, f in enumerate(frames):
         pts = f.points
         if settings.register and k > 0:
-            correction = sensing.register_frame(pts, model, f.T_table_cam[:3, 3], frames[0].T_table_cam[:3, 3], reg, rng)
+            correction = sensing.register_frame(
+                pts, model, f.T_table_cam[:3, 3], frames[0].T_table_cam[:3, 3], reg, rng
+            )
             pts = sensing.transform(pts, correction)
         aligned.append(pts)
         merged = pts if model is None else np.concatenate([model, pts])
@@ -363,26 +418,58 @@ def build_scene_clouds(ds: GraspNetDataset, scene_id: int, camera: str, ann_ids:
             vis = np.flatnonzero(np.isfinite(d))
             if not len(vis):
                 continue
-            cands = grasp_mod.GraspCandidates(oid, g.rotation[vis], g.translation[vis], g.width[vis], g.depth[vis],
-                                              g.score[vis], 1.1 - g.score[vis], np.zeros((len(vis), 2, 3)))
+            cands = grasp_mod.GraspCandidates(
+                oid,
+                g.rotation[vis],
+                g.translation[vis],
+                g.width[vis],
+                g.depth[vis],
+                g.score[vis],
+                1.1 - g.score[vis],
+                np.zeros((len(vis), 2, 3)),
+            )
             chosen.append(arr[vis][grasp_mod.select_diverse(cands, grasp_settings)])
         grasps = np.concatenate(chosen) if chosen else np.zeros((0, 17), np.float32)
-        out.append(shards.ShardScene(scene_id, camera, f.ann_id, cloud, cids, (cids >= 0).astype(np.uint8), base,
-                                     [0.0, 0.0, 1.0, 0.0], grasps))
+        out.append(
+            shards.ShardScene(
+                scene_id,
+                camera,
+                f.ann_id,
+                cloud,
+                cids,
+                (cids >= 0).astype(np.uint8),
+                base,
+                [0.0, 0.0, 1.0, 0.0],
+                grasps,
+            )
+        )
     return out
 
 
-def write_scene_shard(root, scene_id: int, camera: str, out_dir, split: str,
-                      settings: GraspNetShardSettings = GraspNetShardSettings(), seed: int = 0) -> pathlib.Path:
+def write_scene_shard(
+    root,
+    scene_id: int,
+    camera: str,
+    out_dir,
+    split: str,
+    settings: GraspNetShardSettings = GraspNetShardSettings(),
+    seed: int = 0,
+) -> pathlib.Path:
     """Writes ``<out>/<split>/graspnet_scene_NNNN_<camera>.h5`` unless it exists; returns its path."""
     path = pathlib.Path(out_dir) / split / f"graspnet_scene_{scene_id:04d}_{camera}.h5"
     if path.exists():
         return path
     ds = GraspNetDataset(root)
     total = len(ds.camera_poses(scene_id, camera))
-    clouds = build_scene_clouds(ds, scene_id, camera, sample_annotations(min(settings.frames, total), total), settings,
-                                seed)
+    clouds = build_scene_clouds(
+        ds, scene_id, camera, sample_annotations(min(settings.frames, total), total), settings, seed
+    )
     from mofeas import __version__
 
-    return shards.write_shard(path, clouds, split=split, source="graspnet",
-                              generator=f"mofeas {__version__} graspnet frames={settings.frames} seed={seed}")
+    return shards.write_shard(
+        path,
+        clouds,
+        split=split,
+        source="graspnet",
+        generator=f"mofeas {__version__} graspnet frames={settings.frames} seed={seed}",
+    )

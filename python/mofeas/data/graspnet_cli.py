@@ -11,13 +11,17 @@ import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--root", required=True, help="GraspNet-1Billion root (holds scenes/, grasp_label/, ...)")
+    parser.add_argument(
+        "--root", required=True, help="GraspNet-1Billion root (holds scenes/, grasp_label/, ...)"
+    )
     parser.add_argument("--split", default="train", help="train (0-99), seen, similar, novel")
     parser.add_argument("--camera", default="realsense", choices=["realsense", "kinect", "both"])
     parser.add_argument("--scenes", type=int, default=None, help="only the first N scenes of the split")
     parser.add_argument("--frames", type=int, default=40, help="annotations sampled per (scene, camera)")
     parser.add_argument("--frames-per-cloud", type=int, default=3)
-    parser.add_argument("--no-register", action="store_true", help="trust the calibrated poses (no RANSAC/ICP)")
+    parser.add_argument(
+        "--no-register", action="store_true", help="trust the calibrated poses (no RANSAC/ICP)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="data")
 
@@ -31,8 +35,9 @@ def run(args: argparse.Namespace) -> int:
         ids = graspnet.split_scene_ids(args.split)
         if args.scenes is not None:
             ids = ids[: args.scenes]
-        settings = graspnet.GraspNetShardSettings(frames=args.frames, frames_per_cloud=args.frames_per_cloud,
-                                                  register=not args.no_register)
+        settings = graspnet.GraspNetShardSettings(
+            frames=args.frames, frames_per_cloud=args.frames_per_cloud, register=not args.no_register
+        )
         cameras = list(graspnet.CAMERAS) if args.camera == "both" else [args.camera]
         for sid in tqdm(ids, desc=f"graspnet {args.split}", unit="scene"):
             for cam in cameras:

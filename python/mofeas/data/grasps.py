@@ -22,7 +22,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import trimesh
 
-from mofeas.io.shards import PANDA_MAX_OPENING_M, TCP_TO_PAD_END_M, R_GRASP_TO_TCP, pack_grasps
+from mofeas.io.shards import PANDA_MAX_OPENING_M, R_GRASP_TO_TCP, TCP_TO_PAD_END_M, pack_grasps
 
 GRASP_HEIGHT_M = 0.02
 
@@ -62,18 +62,38 @@ class GraspCandidates:
     def __len__(self) -> int:
         return len(self.score)
 
-    def subset(self, idx) -> "GraspCandidates":
-        return GraspCandidates(self.object_id, self.rotation[idx], self.translation[idx], self.width[idx],
-                               self.depth[idx], self.score[idx], self.mu_min[idx], self.contacts[idx])
+    def subset(self, idx) -> GraspCandidates:
+        return GraspCandidates(
+            self.object_id,
+            self.rotation[idx],
+            self.translation[idx],
+            self.width[idx],
+            self.depth[idx],
+            self.score[idx],
+            self.mu_min[idx],
+            self.contacts[idx],
+        )
 
     @staticmethod
-    def concatenate(parts: list["GraspCandidates"]) -> "GraspCandidates":
-        return GraspCandidates(parts[0].object_id, *(np.concatenate([getattr(p, f) for p in parts]) for f in (
-            "rotation", "translation", "width", "depth", "score", "mu_min", "contacts")))
+    def concatenate(parts: list[GraspCandidates]) -> GraspCandidates:
+        return GraspCandidates(
+            parts[0].object_id,
+            *(
+                np.concatenate([getattr(p, f) for p in parts])
+                for f in ("rotation", "translation", "width", "depth", "score", "mu_min", "contacts")
+            ),
+        )
 
     def to_array(self) -> np.ndarray:
-        return pack_grasps(self.rotation, self.translation, self.width, self.depth, self.score,
-                           np.full(len(self), self.object_id), GRASP_HEIGHT_M)
+        return pack_grasps(
+            self.rotation,
+            self.translation,
+            self.width,
+            self.depth,
+            self.score,
+            np.full(len(self), self.object_id),
+            GRASP_HEIGHT_M,
+        )
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -92,12 +112,16 @@ class HandBox:
 
 def _rpy(r, p, y) -> np.ndarray:
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def panda_hand_boxes() -> tuple[HandBox, ...]:
     """Hand (bounding box of ``hand.stl``) and the 4+4 finger boxes of the shipped URDF, in the TCP frame."""
     from mofeas.robot import asset_dir
@@ -137,8 +161,10 @@ def panda_hand_boxes() -> tuple[HandBox, ...]:
 
 
 def _box_points(size, spacing, margin, surface_only) -> np.ndarray:
-    axes = [np.linspace(-(s / 2 + margin), s / 2 + margin, max(2, int(np.ceil((s + 2 * margin) / spacing)) + 1))
-            for s in size]
+    axes = [
+        np.linspace(-(s / 2 + margin), s / 2 + margin, max(2, int(np.ceil((s + 2 * margin) / spacing)) + 1))
+        for s in size
+    ]
     g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     if surface_only:
         on = np.zeros(len(g), bool)
@@ -148,7 +174,7 @@ def _box_points(size, spacing, margin, surface_only) -> np.ndarray:
     return g
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _gripper_templates(finger_spacing, hand_spacing, margin):
     finger_pts, finger_side, hand_pts = [], [], []
     for box in panda_hand_boxes():
@@ -165,8 +191,9 @@ def _gripper_templates(finger_spacing, hand_spacing, margin):
 
 def gripper_points(width: float, settings: GraspSettings = GraspSettings()) -> np.ndarray:
     """Points filling the (slightly inflated) hand and finger boxes in the TCP frame at jaw opening ``width``."""
-    fp, side, hp = _gripper_templates(settings.finger_point_spacing_m, settings.hand_point_spacing_m,
-                                      settings.collision_margin_m)
+    fp, side, hp = _gripper_templates(
+        settings.finger_point_spacing_m, settings.hand_point_spacing_m, settings.collision_margin_m
+    )
     fp = fp.copy()
     fp[:, 1] += side * width / 2
     return np.concatenate([fp, hp])
@@ -179,7 +206,7 @@ def tcp_poses(rotation: np.ndarray, translation: np.ndarray, depth: np.ndarray) 
     return T
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _box_templates(finger_spacing, hand_spacing, margin):
     """Per box: (local points [n,3], local corners [8,3], finger side); fingers at opening 0."""
     out = []
@@ -188,7 +215,9 @@ def _box_templates(finger_spacing, hand_spacing, margin):
         spacing = hand_spacing if box.finger == 0 else finger_spacing
         pts = _box_points(box.size, spacing, margin, surface_only=box.finger == 0) @ R.T + box.centre
         half = np.asarray(box.size) / 2 + margin
-        corners = (np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half) @ R.T
+        corners = (
+            np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        ) @ R.T
         out.append((pts, corners + box.centre, box.finger))
     return tuple(out)
 
@@ -203,8 +232,10 @@ class SceneCollider:
         self._o3d = o3d
         self.raycaster = o3d.t.geometry.RaycastingScene()
         for m in meshes:
-            self.raycaster.add_triangles(o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
-                                         o3d.core.Tensor(np.asarray(m.faces, np.uint32)))
+            self.raycaster.add_triangles(
+                o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
+                o3d.core.Tensor(np.asarray(m.faces, np.uint32)),
+            )
         self.bounds = np.array([m.bounds for m in meshes]).reshape(-1, 2, 3)
 
     def in_collision(self, tcp: np.ndarray, widths: np.ndarray, settings: GraspSettings) -> np.ndarray:
@@ -213,8 +244,9 @@ class SceneCollider:
         hits = np.zeros(n, dtype=bool)
         R, t = tcp[:, :3, :3], tcp[:, :3, 3]
         Rt = np.transpose(R, (0, 2, 1))
-        for pts, corners, side in _box_templates(settings.finger_point_spacing_m, settings.hand_point_spacing_m,
-                                                 settings.collision_margin_m):
+        for pts, corners, side in _box_templates(
+            settings.finger_point_spacing_m, settings.hand_point_spacing_m, settings.collision_margin_m
+        ):
             shift = np.zeros((n, 1, 3))
             shift[:, 0, 1] = side * widths / 2
             wc = np.matmul(corners[None] + shift, Rt) + t[:, None]  # [n, 8, 3]
@@ -222,10 +254,12 @@ class SceneCollider:
             lo, hi = wc.min(axis=1), wc.max(axis=1)
             if len(self.bounds) == 0:
                 continue
-            overlap = ((lo[:, None] <= self.bounds[None, :, 1]) & (hi[:, None] >= self.bounds[None, :, 0])).all(2)
+            overlap = (
+                (lo[:, None] <= self.bounds[None, :, 1]) & (hi[:, None] >= self.bounds[None, :, 0])
+            ).all(2)
             todo = np.flatnonzero(overlap.any(axis=1) & ~hits)
             for start in range(0, len(todo), 512):
-                sel = todo[start:start + 512]
+                sel = todo[start : start + 512]
                 world = np.matmul(pts[None] + shift[sel], Rt[sel]) + t[sel, None]
                 q = self._o3d.core.Tensor(world.reshape(-1, 3).astype(np.float32))
                 occ = self.raycaster.compute_occupancy(q).numpy().reshape(len(sel), -1) > 0.5
@@ -260,14 +294,17 @@ def friction_coefficient(contacts: np.ndarray, normals: np.ndarray) -> np.ndarra
     return np.where(angle < np.pi / 2, np.tan(np.minimum(angle, np.pi / 2 - 1e-9)), np.inf)
 
 
-def sample_antipodal(mesh: trimesh.Trimesh, object_id: int, rng: np.random.Generator,
-                     settings: GraspSettings = GraspSettings()) -> GraspCandidates:
+def sample_antipodal(
+    mesh: trimesh.Trimesh, object_id: int, rng: np.random.Generator, settings: GraspSettings = GraspSettings()
+) -> GraspCandidates:
     """Antipodal grasp candidates (before collision checking) on one mesh in the table frame."""
     import open3d as o3d
 
     caster = o3d.t.geometry.RaycastingScene()
-    caster.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-                         o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    caster.add_triangles(
+        o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+        o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
+    )
     n = settings.surface_samples
     p1, face = trimesh.sample.sample_surface(mesh, n, seed=int(rng.integers(0, 2**31 - 1)))
     n1 = mesh.face_normals[face]
@@ -275,7 +312,9 @@ def sample_antipodal(mesh: trimesh.Trimesh, object_id: int, rng: np.random.Gener
     tilt = np.arctan(settings.friction_max) * 0.8 * np.sqrt(rng.random(n))
     u, v = _perp_basis(-n1)
     phi = rng.uniform(0, 2 * np.pi, n)
-    d = (-n1) * np.cos(tilt)[:, None] + (u * np.cos(phi)[:, None] + v * np.sin(phi)[:, None]) * np.sin(tilt)[:, None]
+    d = (-n1) * np.cos(tilt)[:, None] + (u * np.cos(phi)[:, None] + v * np.sin(phi)[:, None]) * np.sin(tilt)[
+        :, None
+    ]
     rays = np.concatenate([p1 + 2e-4 * d, d], axis=1).astype(np.float32)
     hit = caster.cast_rays(o3d.core.Tensor(rays))
     t_hit = hit["t_hit"].numpy().astype(np.float64)
@@ -291,8 +330,16 @@ def sample_antipodal(mesh: trimesh.Trimesh, object_id: int, rng: np.random.Gener
     ok &= mu <= settings.friction_max
     contacts, mu, width_c = contacts[ok], mu[ok], width_c[ok]
     m = len(mu)
-    empty = GraspCandidates(object_id, np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0),
-                            np.zeros(0), np.zeros(0), np.zeros((0, 2, 3)))
+    empty = GraspCandidates(
+        object_id,
+        np.zeros((0, 3, 3)),
+        np.zeros((0, 3)),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros((0, 2, 3)),
+    )
     if m == 0:
         return empty
     y = contacts[:, 1] - contacts[:, 0]
@@ -328,8 +375,9 @@ def sample_antipodal(mesh: trimesh.Trimesh, object_id: int, rng: np.random.Gener
     return GraspCandidates(object_id, R, t, width, depth[idx], 1.1 - mu[src], mu[src], contacts[src])
 
 
-def collision_free(cands: GraspCandidates, collider: SceneCollider, settings: GraspSettings,
-                   rng: np.random.Generator) -> GraspCandidates:
+def collision_free(
+    cands: GraspCandidates, collider: SceneCollider, settings: GraspSettings, rng: np.random.Generator
+) -> GraspCandidates:
     """Drops candidates whose hand or fingers hit the table or any object. The cheap table test runs on all
     candidates; at most ``max_candidates_per_object`` of the rest (chosen at random) get the object test."""
     if len(cands) == 0:
@@ -361,8 +409,9 @@ def grasp_distance(Ra, ta, Rb, tb, rotation_weight: float) -> np.ndarray:
     return np.linalg.norm(tb - ta, axis=1) + rotation_weight * ang
 
 
-def select_diverse(cands: GraspCandidates, settings: GraspSettings = GraspSettings(),
-                   limit: int | None = None) -> np.ndarray:
+def select_diverse(
+    cands: GraspCandidates, settings: GraspSettings = GraspSettings(), limit: int | None = None
+) -> np.ndarray:
     """Joint voxel-FPS selection: best score per (1 cm voxel, approach bin), then farthest-point sampling
     whose objective mixes the SE(3) spread with the quality rank. Returns indices, at most ``limit``."""
     limit = settings.per_object if limit is None else limit
@@ -371,7 +420,9 @@ def select_diverse(cands: GraspCandidates, settings: GraspSettings = GraspSettin
         return np.zeros(0, dtype=np.int64)
     vox = np.floor(cands.translation / settings.voxel_m).astype(np.int64)
     approach = cands.rotation[:, :, 0]
-    abin = np.argmax(np.abs(approach), axis=1) * 2 + (approach[np.arange(n), np.argmax(np.abs(approach), 1)] > 0)
+    abin = np.argmax(np.abs(approach), axis=1) * 2 + (
+        approach[np.arange(n), np.argmax(np.abs(approach), 1)] > 0
+    )
     keys = np.concatenate([vox, abin[:, None]], axis=1)
     order = np.lexsort((np.arange(n), -cands.score))  # best first, ties by index
     _, first = np.unique(keys[order], axis=0, return_index=True)

@@ -19,7 +19,7 @@ import numpy as np
 import trimesh
 
 NUM_OBJECTS = 88
-SPLIT_RANGES = {"seen": range(0, 40), "similar": range(40, 64), "novel": range(64, 88)}
+SPLIT_RANGES = {"seen": range(40), "similar": range(40, 64), "novel": range(64, 88)}
 #: random_urdfs meshes are unit-sized; the URDFs scale them by 0.015 (largest dimension 9-15 cm).
 RANDOM_URDF_SCALE = 0.015
 #: random_urdfs shapes used for Seen objects 0-27 (all finite and watertight; 37 is not watertight, 168 has NaN).
@@ -49,7 +49,9 @@ def pybullet_data_dir() -> pathlib.Path:
     try:
         import pybullet_data
     except ImportError as e:  # pragma: no cover - pybullet is a test dependency
-        raise MeshError("pybullet_data is not installed: the Seen objects need pybullet's random_urdfs") from e
+        raise MeshError(
+            "pybullet_data is not installed: the Seen objects need pybullet's random_urdfs"
+        ) from e
     return pathlib.Path(pybullet_data.getDataPath())
 
 
@@ -58,7 +60,9 @@ def random_urdf_path(index: int) -> pathlib.Path:
     return pybullet_data_dir() / "random_urdfs" / f"{index:03d}" / f"{index:03d}.obj"
 
 
-def load_mesh_file(path: str | pathlib.Path, scale: float = 1.0, require_watertight: bool = True) -> trimesh.Trimesh:
+def load_mesh_file(
+    path: str | pathlib.Path, scale: float = 1.0, require_watertight: bool = True
+) -> trimesh.Trimesh:
     """Loads a mesh file and checks it is usable.
 
     Raises:
@@ -70,7 +74,7 @@ def load_mesh_file(path: str | pathlib.Path, scale: float = 1.0, require_waterti
         raise MeshError(f"{path}: mesh file not found")
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as e:  # noqa: BLE001 - trimesh raises many types for broken files
+    except Exception as e:
         raise MeshError(f"{path}: unreadable mesh ({type(e).__name__}: {e})") from e
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or len(mesh.vertices) == 0:
         raise MeshError(f"{path}: mesh has no triangles")
@@ -88,7 +92,9 @@ def check_mesh(mesh: trimesh.Trimesh, name: str, require_watertight: bool = True
     if not np.isfinite(mesh.vertices).all():
         raise MeshError(f"{name}: mesh has non-finite vertices")
     if require_watertight and not mesh.is_watertight:
-        raise MeshError(f"{name}: mesh is not watertight (grasp contacts and collision need a closed surface)")
+        raise MeshError(
+            f"{name}: mesh is not watertight (grasp contacts and collision need a closed surface)"
+        )
     if mesh.volume < 0:
         mesh.invert()
     return mesh
@@ -99,16 +105,27 @@ def _library_specs() -> tuple[ObjectSpec, ...]:
     specs: list[ObjectSpec] = []
     oid = 0
     for idx in RANDOM_URDF_IDS:
-        specs.append(ObjectSpec(oid, f"random_urdf_{idx:03d}", "seen", "random_urdf",
-                                f"random_urdfs/{idx:03d}/{idx:03d}.obj"))
+        specs.append(
+            ObjectSpec(
+                oid, f"random_urdf_{idx:03d}", "seen", "random_urdf", f"random_urdfs/{idx:03d}/{idx:03d}.obj"
+            )
+        )
         oid += 1
     for _ in range(6):
         size = (rng.uniform(0.03, 0.065), rng.uniform(0.05, 0.11), rng.uniform(0.04, 0.12))
         specs.append(ObjectSpec(oid, f"box_{oid:02d}", "seen", "box", "procedural", tuple(size)))
         oid += 1
     for _ in range(6):
-        specs.append(ObjectSpec(oid, f"cylinder_{oid:02d}", "seen", "cylinder", "procedural",
-                                (rng.uniform(0.018, 0.033), rng.uniform(0.05, 0.13))))
+        specs.append(
+            ObjectSpec(
+                oid,
+                f"cylinder_{oid:02d}",
+                "seen",
+                "cylinder",
+                "procedural",
+                (rng.uniform(0.018, 0.033), rng.uniform(0.05, 0.13)),
+            )
+        )
         oid += 1
     assert oid == 40
     for base in range(24):
@@ -138,10 +155,18 @@ LIBRARY: tuple[ObjectSpec, ...] = _library_specs()
 
 def object_ids_for_split(split: str) -> list[int]:
     """Object ids a scene of ``split`` draws from (train and seen scenes use Seen objects)."""
-    key = {"train": "seen", "seen": "seen", "cluttered": "seen", "similar": "similar", "novel": "novel",
-           "unseen": "novel"}.get(split)
+    key = {
+        "train": "seen",
+        "seen": "seen",
+        "cluttered": "seen",
+        "similar": "similar",
+        "novel": "novel",
+        "unseen": "novel",
+    }.get(split)
     if key is None:
-        raise ValueError(f"unknown split {split!r}; expected one of train, seen, similar, novel, cluttered, unseen")
+        raise ValueError(
+            f"unknown split {split!r}; expected one of train, seen, similar, novel, cluttered, unseen"
+        )
     return list(SPLIT_RANGES[key])
 
 
@@ -161,17 +186,21 @@ def _build(spec: ObjectSpec) -> trimesh.Trimesh:
     elif spec.family == "cone":
         mesh = trimesh.creation.cone(radius=p[0], height=p[1], sections=32)
     elif spec.family == "torus":
-        mesh = trimesh.creation.torus(major_radius=p[0], minor_radius=p[1], major_sections=32, minor_sections=16)
+        mesh = trimesh.creation.torus(
+            major_radius=p[0], minor_radius=p[1], major_sections=32, minor_sections=16
+        )
     else:
         raise MeshError(f"object {spec.object_id}: unknown family {spec.family!r}")
     if spec.scale != (1.0, 1.0, 1.0):
         mesh = mesh.copy()
         mesh.apply_scale(spec.scale)
-    mesh = trimesh.Trimesh(vertices=mesh.vertices - mesh.bounding_box.centroid, faces=mesh.faces, process=True)
+    mesh = trimesh.Trimesh(
+        vertices=mesh.vertices - mesh.bounding_box.centroid, faces=mesh.faces, process=True
+    )
     return check_mesh(mesh, f"object {spec.object_id} ({spec.name})")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def object_mesh(object_id: int) -> trimesh.Trimesh:
     """The mesh of library object ``object_id`` in its own frame (metres, bounding box centred). Cached."""
     if not 0 <= object_id < NUM_OBJECTS:
@@ -179,7 +208,7 @@ def object_mesh(object_id: int) -> trimesh.Trimesh:
     return _build(LIBRARY[object_id])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def stable_poses(object_id: int, min_probability: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
     """Stable resting poses of an object on a plane (trimesh quasi-static analysis; deterministic).
 

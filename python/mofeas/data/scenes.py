@@ -14,7 +14,7 @@ from mofeas.data import objects
 
 #: Scene ids per split, as in GraspNet-1Billion. OOD scenes get ids from 1000 on.
 SPLIT_SCENE_IDS = {
-    "train": range(0, 100),
+    "train": range(100),
     "seen": range(100, 130),
     "similar": range(130, 160),
     "novel": range(160, 190),
@@ -67,8 +67,9 @@ class Scene:
         return [o.object_id for o in self.objects]
 
     def table_mesh(self) -> trimesh.Trimesh:
-        box = trimesh.creation.box(extents=(2 * self.table_half_x_m, 2 * self.table_half_y_m,
-                                            self.table_thickness_m))
+        box = trimesh.creation.box(
+            extents=(2 * self.table_half_x_m, 2 * self.table_half_y_m, self.table_thickness_m)
+        )
         box.apply_translation((0.0, 0.0, -self.table_thickness_m / 2))
         return box
 
@@ -94,8 +95,13 @@ def _rot_z(yaw: float) -> np.ndarray:
     return T
 
 
-def place_objects(object_ids: list[int], rng: np.random.Generator, settings: SceneSettings,
-                  centre_xy=(0.0, 0.0), half_xy=None) -> list[PlacedObject]:
+def place_objects(
+    object_ids: list[int],
+    rng: np.random.Generator,
+    settings: SceneSettings,
+    centre_xy=(0.0, 0.0),
+    half_xy=None,
+) -> list[PlacedObject]:
     """Places objects one by one in random stable poses; each must keep ``min_clearance_m`` to the others.
 
     Raises:
@@ -156,8 +162,10 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
     if split not in SPLIT_SCENE_IDS:
         raise ValueError(f"unknown split {split!r}; expected one of {', '.join(SPLITS)}")
     if settings.objects_per_scene < 1:
-        raise ValueError(f"objects_per_scene must be >= 1 (an empty scene has nothing to grasp), got "
-                         f"{settings.objects_per_scene}")
+        raise ValueError(
+            f"objects_per_scene must be >= 1 (an empty scene has nothing to grasp), got "
+            f"{settings.objects_per_scene}"
+        )
     rng = scene_seed(seed, split, scene_id, "layout")
     base = robot_base_pose(settings)
     if split == "cluttered":
@@ -175,21 +183,49 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
                 placed.append(PlacedObject(o.object_id, T, mesh))
         half_y = settings.tile_spacing_y_m + settings.region_half_y_m + 0.08
         centres = np.array([[0.0, dy] for dy in offsets])
-        return Scene(scene_id, split, placed, settings.table_half_x_m, max(settings.table_half_y_m, half_y),
-                     settings.table_thickness_m, base, centres)
+        return Scene(
+            scene_id,
+            split,
+            placed,
+            settings.table_half_x_m,
+            max(settings.table_half_y_m, half_y),
+            settings.table_thickness_m,
+            base,
+            centres,
+        )
     if split == "unseen":
         # The objects of three Novel scenes (disjoint object sets), fused onto one wider table.
         # Paper: 19-20 objects. Scaled down proportionally for small presets.
-        total = 19 + int(rng.integers(0, 2)) if settings.objects_per_scene >= 9 else 2 * settings.objects_per_scene
+        total = (
+            19 + int(rng.integers(0, 2))
+            if settings.objects_per_scene >= 9
+            else 2 * settings.objects_per_scene
+        )
         counts = [total // 3 + (1 if k < total % 3 else 0) for k in range(3)]
         ids: list[int] = []
         for count in counts:  # three Novel scenes with disjoint object sets
             ids += choose_objects("novel", rng, count, exclude=ids)
         hy = settings.region_half_y_m * 1.9
         placed = place_objects(sorted(ids), rng, settings, half_xy=(settings.region_half_x_m, hy))
-        return Scene(scene_id, split, placed, settings.table_half_x_m, max(settings.table_half_y_m, hy + 0.1),
-                     settings.table_thickness_m, base, np.zeros((1, 2)))
+        return Scene(
+            scene_id,
+            split,
+            placed,
+            settings.table_half_x_m,
+            max(settings.table_half_y_m, hy + 0.1),
+            settings.table_thickness_m,
+            base,
+            np.zeros((1, 2)),
+        )
     ids = choose_objects(split, rng, _num_objects(rng, settings))
     placed = place_objects(ids, rng, settings)
-    return Scene(scene_id, split, placed, settings.table_half_x_m, settings.table_half_y_m,
-                 settings.table_thickness_m, base, np.zeros((1, 2)))
+    return Scene(
+        scene_id,
+        split,
+        placed,
+        settings.table_half_x_m,
+        settings.table_half_y_m,
+        settings.table_thickness_m,
+        base,
+        np.zeros((1, 2)),
+    )

@@ -43,15 +43,39 @@ class CameraModel:
 def realsense(width: int = 320) -> CameraModel:
     """RealSense D435-like intrinsics (GraspNet's 1280x720 values, scaled to ``width``)."""
     s = width / 1280.0
-    return CameraModel("realsense", width, int(round(720 * s)), 927.17 * s, 927.37 * s, 651.32 * s, 349.62 * s,
-                       0.0006, 0.0012, 0.02, 0.12, 0.62)
+    return CameraModel(
+        "realsense",
+        width,
+        round(720 * s),
+        927.17 * s,
+        927.37 * s,
+        651.32 * s,
+        349.62 * s,
+        0.0006,
+        0.0012,
+        0.02,
+        0.12,
+        0.62,
+    )
 
 
 def kinect(width: int = 320) -> CameraModel:
     """Azure Kinect-like intrinsics (GraspNet's 1280x720 values, scaled to ``width``)."""
     s = width / 1280.0
-    return CameraModel("kinect", width, int(round(720 * s)), 631.55 * s, 631.21 * s, 638.43 * s, 366.50 * s,
-                       0.0005, 0.0010, 0.03, 0.15, 0.72)
+    return CameraModel(
+        "kinect",
+        width,
+        round(720 * s),
+        631.55 * s,
+        631.21 * s,
+        638.43 * s,
+        366.50 * s,
+        0.0005,
+        0.0010,
+        0.03,
+        0.15,
+        0.72,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,7 +93,9 @@ class SensingSettings:
     ransac_inlier_m: float = 0.02
     icp_max_correspondence_m: tuple[float, ...] = (0.02, 0.008)
     icp_max_iterations: int = 40
-    table_band_m: float = 0.008  # points this close to z = 0 (estimated frame) count as table for registration
+    table_band_m: float = (
+        0.008  # points this close to z = 0 (estimated frame) count as table for registration
+    )
     registration_table_voxel_m: float = 0.03
     azimuth_span_rad: float = np.deg2rad(120.0)
     elevation_rad: tuple[float, float] = (np.deg2rad(45.0), np.deg2rad(70.0))
@@ -97,7 +123,7 @@ class Timings:
     layout_s: float = 0.0
     writing_s: float = 0.0
 
-    def add(self, other: "Timings") -> None:
+    def add(self, other: Timings) -> None:
         for f in dataclasses.fields(self):
             setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
 
@@ -149,7 +175,9 @@ def snap_transform(T: np.ndarray, decimals: int = 9) -> np.ndarray:
     return out
 
 
-def camera_trajectory(scene: Scene, camera: CameraModel, settings: SensingSettings, camera_index: int) -> list:
+def camera_trajectory(
+    scene: Scene, camera: CameraModel, settings: SensingSettings, camera_index: int
+) -> list:
     """True camera poses of the K frames: an arc on the robot's side of the table, looking at the scene."""
     centre = np.array([0.0, 0.0, 0.04])
     span_y = float(np.ptp(scene.region_centres[:, 1])) + 2 * 0.21
@@ -162,8 +190,9 @@ def camera_trajectory(scene: Scene, camera: CameraModel, settings: SensingSettin
         azimuth = np.pi + (u - 0.5) * settings.azimuth_span_rad + camera_index * 0.15
         lo, hi = settings.elevation_rad
         elevation = lo + (hi - lo) * (0.5 + 0.5 * np.sin(2 * np.pi * u + camera_index))
-        eye = centre + distance * np.array([np.cos(elevation) * np.cos(azimuth),
-                                            np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+        eye = centre + distance * np.array(
+            [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+        )
         poses.append(look_at(eye, centre))
     return poses
 
@@ -183,17 +212,23 @@ class SceneRenderer:
         self.raycaster = o3d.t.geometry.RaycastingScene()
         meshes = [scene.table_mesh()] + [o.mesh for o in scene.objects]
         for m in meshes:
-            self.raycaster.add_triangles(o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
-                                         o3d.core.Tensor(np.asarray(m.faces, np.uint32)))
+            self.raycaster.add_triangles(
+                o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
+                o3d.core.Tensor(np.asarray(m.faces, np.uint32)),
+            )
         self.geometry_labels = np.array([-1] + [o.object_id for o in scene.objects], dtype=np.int32)
 
     def render(self, camera: CameraModel, T_table_cam: np.ndarray):
         """Noise-free z-depth [H, W] (0 where nothing is hit), object ids (-2 none, -1 table), cos of incidence."""
         o3d = self._o3d
         u, v = np.meshgrid(np.arange(camera.width), np.arange(camera.height))
-        dirs_cam = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u, float)], -1)
+        dirs_cam = np.stack(
+            [(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u, float)], -1
+        )
         dirs = dirs_cam.reshape(-1, 3) @ T_table_cam[:3, :3].T
-        rays = np.concatenate([np.broadcast_to(T_table_cam[:3, 3], dirs.shape), dirs], axis=1).astype(np.float32)
+        rays = np.concatenate([np.broadcast_to(T_table_cam[:3, 3], dirs.shape), dirs], axis=1).astype(
+            np.float32
+        )
         hit = self.raycaster.cast_rays(o3d.core.Tensor(rays))
         t = hit["t_hit"].numpy().astype(np.float64)  # z-depth, since dirs have unit z in the camera frame
         gid = hit["geometry_ids"].numpy().astype(np.int64)
@@ -208,7 +243,9 @@ class SceneRenderer:
         return depth.reshape(shape), ids.reshape(shape), cos.reshape(shape)
 
 
-def add_sensor_noise(depth: np.ndarray, cos: np.ndarray, camera: CameraModel, rng: np.random.Generator) -> np.ndarray:
+def add_sensor_noise(
+    depth: np.ndarray, cos: np.ndarray, camera: CameraModel, rng: np.random.Generator
+) -> np.ndarray:
     """Noisy depth in mm (uint16, 0 = no return): Gaussian z noise, random and grazing-angle dropout."""
     sigma = camera.noise_a_m + camera.noise_b_per_m * depth**2
     noisy = depth + rng.standard_normal(depth.shape) * sigma
@@ -281,10 +318,13 @@ def _features(points: np.ndarray, settings: SensingSettings, viewpoint: np.ndarr
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     pcd = pcd.voxel_down_sample(settings.feature_voxel_m)
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * settings.feature_voxel_m, max_nn=30))
+    pcd.estimate_normals(
+        o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * settings.feature_voxel_m, max_nn=30)
+    )
     pcd.orient_normals_towards_camera_location(viewpoint)
     fpfh = o3d.pipelines.registration.compute_fpfh_feature(
-        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=settings.fpfh_radius_m, max_nn=100))
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=settings.fpfh_radius_m, max_nn=100)
+    )
     return np.asarray(pcd.points), np.asarray(fpfh.data).T.copy()
 
 
@@ -311,7 +351,7 @@ def ransac_fpfh(src_pts, src_f, tgt_pts, tgt_f, rng: np.random.Generator, iterat
     T = _kabsch(P[ok], Q[ok])
     best_count, best_T = -1, None
     for start in range(0, len(T), 200):
-        Tc = T[start:start + 200]
+        Tc = T[start : start + 200]
         moved = np.einsum("bij,nj->bni", Tc[:, :3, :3], cs) + Tc[:, None, :3, 3]
         counts = (np.linalg.norm(moved - ct[None], axis=2) < inlier_m).sum(axis=1)
         k = int(np.argmax(counts))
@@ -325,12 +365,20 @@ def ransac_fpfh(src_pts, src_f, tgt_pts, tgt_f, rng: np.random.Generator, iterat
 
 def _thin_table(points: np.ndarray, settings: SensingSettings) -> np.ndarray:
     low = points[:, 2] < settings.table_band_m
-    table, _ = voxel_downsample(points[low], np.zeros(int(low.sum()), np.int32), settings.registration_table_voxel_m)
+    table, _ = voxel_downsample(
+        points[low], np.zeros(int(low.sum()), np.int32), settings.registration_table_voxel_m
+    )
     return np.concatenate([table, points[~low]])
 
 
-def register_frame(source: np.ndarray, target: np.ndarray, source_view: np.ndarray, target_view: np.ndarray,
-                   settings: SensingSettings, rng: np.random.Generator) -> np.ndarray:
+def register_frame(
+    source: np.ndarray,
+    target: np.ndarray,
+    source_view: np.ndarray,
+    target_view: np.ndarray,
+    settings: SensingSettings,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Correction T (table frame) aligning ``source`` onto ``target``: FPFH + RANSAC, then point-to-plane ICP.
 
     RANSAC's answer is kept only if it explains more correspondences than the initial pose estimate does.
@@ -360,8 +408,13 @@ def register_frame(source: np.ndarray, target: np.ndarray, source_view: np.ndarr
     T = init
     for dist in settings.icp_max_correspondence_m:
         result = o3d.pipelines.registration.registration_icp(
-            src, tgt, dist, T, o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-            o3d.pipelines.registration.ICPConvergenceCriteria(1e-10, 1e-10, settings.icp_max_iterations))
+            src,
+            tgt,
+            dist,
+            T,
+            o3d.pipelines.registration.TransformationEstimationPointToPlane(),
+            o3d.pipelines.registration.ICPConvergenceCriteria(1e-10, 1e-10, settings.icp_max_iterations),
+        )
         T = snap_transform(np.asarray(result.transformation))
     return T
 
@@ -375,8 +428,14 @@ def random_pose_perturbation(rng: np.random.Generator, settings: SensingSettings
     return T
 
 
-def sense_camera(renderer: SceneRenderer, camera: CameraModel, camera_index: int, settings: SensingSettings,
-                 rng: np.random.Generator, timings: Timings) -> list[SensedFrame]:
+def sense_camera(
+    renderer: SceneRenderer,
+    camera: CameraModel,
+    camera_index: int,
+    settings: SensingSettings,
+    rng: np.random.Generator,
+    timings: Timings,
+) -> list[SensedFrame]:
     """Renders the K frames of one camera and aligns frames 1.. onto the growing model (frame 0 calibrated)."""
     poses = camera_trajectory(renderer.scene, camera, settings, camera_index)
     K = camera.intrinsics()
@@ -408,21 +467,34 @@ def sense_camera(renderer: SceneRenderer, camera: CameraModel, camera_index: int
             merged, _ = voxel_downsample(merged, np.zeros(len(merged), np.int32), settings.voxel_m)
             model_points = [merged]
         timings.registration_s += time.perf_counter() - t0
-        frames.append(SensedFrame(camera.name, j, T_true, T_init, T_aligned, pts, labels.astype(np.int32),
-                                  depth_mm, label_png))
+        frames.append(
+            SensedFrame(
+                camera.name, j, T_true, T_init, T_aligned, pts, labels.astype(np.int32), depth_mm, label_png
+            )
+        )
     return frames
 
 
-def fuse_window(frames: list[SensedFrame], start: int, count: int, voxel_m: float, scene: Scene,
-                table_voxel_m: float | None = None):
+def fuse_window(
+    frames: list[SensedFrame],
+    start: int,
+    count: int,
+    voxel_m: float,
+    scene: Scene,
+    table_voxel_m: float | None = None,
+):
     """The cloud of (camera, frame ``start``): frames start..start+count-1 (cyclic), merged, voxel-downsampled,
     cropped to the table top and above. Returns (points float32 [P,3], object_ids int32 [P])."""
     k = len(frames)
     sel = [frames[(start + i) % k] for i in range(min(count, k))]
     pts = np.concatenate([f.points for f in sel])
     ids = np.concatenate([f.object_ids for f in sel])
-    crop = ((pts[:, 2] > -0.01) & (pts[:, 2] < 0.5) & (np.abs(pts[:, 0]) <= scene.table_half_x_m + 0.01)
-            & (np.abs(pts[:, 1]) <= scene.table_half_y_m + 0.01))
+    crop = (
+        (pts[:, 2] > -0.01)
+        & (pts[:, 2] < 0.5)
+        & (np.abs(pts[:, 0]) <= scene.table_half_x_m + 0.01)
+        & (np.abs(pts[:, 1]) <= scene.table_half_y_m + 0.01)
+    )
     pts, ids = pts[crop], ids[crop]
     table = ids == -1
     tp, ti = voxel_downsample(pts[table], ids[table], table_voxel_m or voxel_m)

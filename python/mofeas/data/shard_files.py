@@ -13,8 +13,13 @@ def find_shards(paths) -> list[pathlib.Path]:
     out: list[pathlib.Path] = []
     for p in map(pathlib.Path, paths):
         if p.is_dir():
-            out += sorted(q for q in p.rglob("*.h5") if not q.name.endswith((".labels.h5", ".timings.h5"))
-                          and not q.name.startswith(".") and _is_shard(q))
+            out += sorted(
+                q
+                for q in p.rglob("*.h5")
+                if not q.name.endswith((".labels.h5", ".timings.h5"))
+                and not q.name.startswith(".")
+                and _is_shard(q)
+            )
         elif p.is_file():
             out.append(p)
         else:

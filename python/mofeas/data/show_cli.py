@@ -19,8 +19,12 @@ TEAL, ORANGE, GREY, GREEN, RED, PURPLE = "#159a9c", "#f28e2b", "#b0b0b0", "#2ca0
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("shard", help="shard file")
     parser.add_argument("--scene", default="0", help="scene key (e.g. 000003) or index (default 0)")
-    parser.add_argument("--grasp", type=int, default=None, help="grasp for the close-up (default: best score)")
-    parser.add_argument("--labels", default=None, help="label file (default: <shard stem>.labels.h5 if present)")
+    parser.add_argument(
+        "--grasp", type=int, default=None, help="grasp for the close-up (default: best score)"
+    )
+    parser.add_argument(
+        "--labels", default=None, help="label file (default: <shard stem>.labels.h5 if present)"
+    )
     parser.add_argument("--out", default="scene.png")
     parser.add_argument("--max-points", type=int, default=20000)
 
@@ -41,7 +45,9 @@ def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
     return lines
 
 
-def render(scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "") -> int:
+def render(
+    scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = ""
+) -> int:
     """Draws the four panels for one ``ShardScene``; returns the grasp index shown in the close-up."""
     import matplotlib
 
@@ -114,8 +120,13 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         keys = shards.shard_keys(args.shard)
-        key = args.scene if args.scene in keys else keys[int(args.scene)] if args.scene.isdigit() and int(
-            args.scene) < len(keys) else None
+        key = (
+            args.scene
+            if args.scene in keys
+            else keys[int(args.scene)]
+            if args.scene.isdigit() and int(args.scene) < len(keys)
+            else None
+        )
         if key is None:
             raise ValueError(f"{args.shard}: no scene {args.scene!r} ({len(keys)} scenes)")
         scene = shards.read_scene(args.shard, key)
@@ -128,8 +139,14 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"mofeas show: {e}", file=sys.stderr)
         return 2
-    shown = render(scene, args.out, args.grasp, feasible, args.max_points,
-                   f"{pathlib.Path(args.shard).name} scene {key}: id {scene.scene_id}, {scene.camera} frame "
-                   f"{scene.frame}, {len(scene.points)} points, {len(scene.grasps)} grasps")
+    shown = render(
+        scene,
+        args.out,
+        args.grasp,
+        feasible,
+        args.max_points,
+        f"{pathlib.Path(args.shard).name} scene {key}: id {scene.scene_id}, {scene.camera} frame "
+        f"{scene.frame}, {len(scene.points)} points, {len(scene.grasps)} grasps",
+    )
     print(f"wrote {args.out} (grasp {shown})")
     return 0

@@ -20,9 +20,18 @@ def collect(paths, labels_dir=None) -> dict[str, dict]:
     from mofeas.data.shard_files import find_shards, labels_for
     from mofeas.io import shards
 
-    rows: dict[str, dict] = collections.defaultdict(lambda: {
-        "shards": 0, "clouds": 0, "objects": set(), "points": 0, "grasps": 0, "labelled": 0, "feasible": 0,
-        "stages": np.zeros(len(shards.FAILURE_STAGES), np.int64)})
+    rows: dict[str, dict] = collections.defaultdict(
+        lambda: {
+            "shards": 0,
+            "clouds": 0,
+            "objects": set(),
+            "points": 0,
+            "grasps": 0,
+            "labelled": 0,
+            "feasible": 0,
+            "stages": np.zeros(len(shards.FAILURE_STAGES), np.int64),
+        }
+    )
     for path in find_shards(paths):
         shard = shards.read_shard(path)
         row = rows[shard.split]
@@ -53,15 +62,34 @@ def run(args: argparse.Namespace) -> int:
         print(f"mofeas stats: {e}", file=sys.stderr)
         return 2
     table = Table(title="mofeas benchmark statistics")
-    for col in ("split", "shards", "clouds", "objects", "points/cloud", "grasps", "grasps/cloud", "labelled",
-                "positive %", *(f"fail:{s}" for s in shards.FAILURE_STAGES[1:])):
+    for col in (
+        "split",
+        "shards",
+        "clouds",
+        "objects",
+        "points/cloud",
+        "grasps",
+        "grasps/cloud",
+        "labelled",
+        "positive %",
+        *(f"fail:{s}" for s in shards.FAILURE_STAGES[1:]),
+    ):
         table.add_column(col, justify="right")
     for split in sorted(rows):
         r = rows[split]
         pos = f"{100 * r['feasible'] / r['labelled']:.1f}" if r["labelled"] else "-"
         stages = [str(int(v)) if r["labelled"] else "-" for v in r["stages"][1:]]
-        table.add_row(split, str(r["shards"]), str(r["clouds"]), str(len(r["objects"])),
-                      f"{r['points'] / max(1, r['clouds']):.0f}", str(r["grasps"]),
-                      f"{r['grasps'] / max(1, r['clouds']):.1f}", str(r["labelled"]), pos, *stages)
+        table.add_row(
+            split,
+            str(r["shards"]),
+            str(r["clouds"]),
+            str(len(r["objects"])),
+            f"{r['points'] / max(1, r['clouds']):.0f}",
+            str(r["grasps"]),
+            f"{r['grasps'] / max(1, r['clouds']):.1f}",
+            str(r["labelled"]),
+            pos,
+            *stages,
+        )
     Console(width=200).print(table)
     return 0

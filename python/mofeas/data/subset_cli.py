@@ -13,7 +13,9 @@ import sys
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("paths", nargs="+", help="labelled shard files or folders")
     parser.add_argument("--kind", default="balanced", choices=["balanced", "natural"])
-    parser.add_argument("--size", type=int, default=None, help="rows (default: balanced 5000, natural 200000)")
+    parser.add_argument(
+        "--size", type=int, default=None, help="rows (default: balanced 5000, natural 200000)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--min-score", type=float, default=0.8, help="quality filter for balanced subsets")
     parser.add_argument("--labels", default=None, help="folder of label files (default: next to the shards)")

@@ -38,10 +38,17 @@ class GraspPool:
     def __len__(self) -> int:
         return len(self.feasible)
 
-    def take(self, rows: np.ndarray) -> "GraspPool":
+    def take(self, rows: np.ndarray) -> GraspPool:
         rows = np.sort(rows)
-        return GraspPool(self.shard_names, self.shard_index[rows], self.scene_key[rows], self.grasp_index[rows],
-                         self.feasible[rows], self.score[rows], self.failure_stage[rows])
+        return GraspPool(
+            self.shard_names,
+            self.shard_index[rows],
+            self.scene_key[rows],
+            self.grasp_index[rows],
+            self.feasible[rows],
+            self.score[rows],
+            self.failure_stage[rows],
+        )
 
 
 def collect_pool(shard_paths, labels_dir=None) -> GraspPool:
@@ -62,16 +69,27 @@ def collect_pool(shard_paths, labels_dir=None) -> GraspPool:
         for key, scene in shards.iter_scenes(path):
             lab = labels[key]
             g = len(scene.grasps)
-            parts.append((np.full(g, si, np.int32), np.full(g, key.encode(), "S6"), np.arange(g, dtype=np.int32),
-                          lab.feasible, scene.grasps[:, 0].astype(np.float32), lab.failure_stage))
+            parts.append(
+                (
+                    np.full(g, si, np.int32),
+                    np.full(g, key.encode(), "S6"),
+                    np.arange(g, dtype=np.int32),
+                    lab.feasible,
+                    scene.grasps[:, 0].astype(np.float32),
+                    lab.failure_stage,
+                )
+            )
     if not parts:
-        return GraspPool(names, *(np.zeros(0, d) for d in (np.int32, "S6", np.int32, np.uint8, np.float32, np.uint8)))
+        return GraspPool(
+            names, *(np.zeros(0, d) for d in (np.int32, "S6", np.int32, np.uint8, np.float32, np.uint8))
+        )
     cols = [np.concatenate([p[i] for p in parts]) for i in range(6)]
     return GraspPool(names, *cols)
 
 
-def make_subset(pool: GraspPool, kind: str, size: int, seed: int, min_score: float = 0.8,
-                allow_smaller: bool = False) -> GraspPool:
+def make_subset(
+    pool: GraspPool, kind: str, size: int, seed: int, min_score: float = 0.8, allow_smaller: bool = False
+) -> GraspPool:
     """Draws a ``balanced`` or ``natural`` subset of ``size`` rows.
 
     Raises:
@@ -91,14 +109,20 @@ def make_subset(pool: GraspPool, kind: str, size: int, seed: int, min_score: flo
     neg = np.flatnonzero(good & (pool.feasible == 0))
     half = size // 2
     if (len(pos) < size - half or len(neg) < half) and not allow_smaller:
-        raise ValueError(f"balanced subset of {size} needs {size - half} feasible and {half} infeasible grasps with "
-                         f"score >= {min_score}; found {len(pos)} and {len(neg)}")
+        raise ValueError(
+            f"balanced subset of {size} needs {size - half} feasible and {half} infeasible grasps with "
+            f"score >= {min_score}; found {len(pos)} and {len(neg)}"
+        )
     n_pos = min(size - half, len(pos), len(neg) if allow_smaller else len(pos))
     n_neg = min(half, len(neg), n_pos if allow_smaller else len(neg))
-    return pool.take(np.concatenate([rng.choice(pos, n_pos, replace=False), rng.choice(neg, n_neg, replace=False)]))
+    return pool.take(
+        np.concatenate([rng.choice(pos, n_pos, replace=False), rng.choice(neg, n_neg, replace=False)])
+    )
 
 
-def write_subset(path: os.PathLike | str, subset: GraspPool, kind: str, seed: int, min_score: float) -> pathlib.Path:
+def write_subset(
+    path: os.PathLike | str, subset: GraspPool, kind: str, seed: int, min_score: float
+) -> pathlib.Path:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -111,7 +135,9 @@ def write_subset(path: os.PathLike | str, subset: GraspPool, kind: str, seed: in
             f.attrs["min_score"] = float(min_score)
             f.attrs["size"] = np.int64(len(subset))
             f.attrs["positive_rate"] = float(subset.feasible.mean()) if len(subset) else 0.0
-            f.create_dataset("shards", data=np.array(subset.shard_names, dtype=h5py.string_dtype()), track_times=False)
+            f.create_dataset(
+                "shards", data=np.array(subset.shard_names, dtype=h5py.string_dtype()), track_times=False
+            )
             for name in ("shard_index", "scene_key", "grasp_index", "feasible", "score", "failure_stage"):
                 f.create_dataset(name, data=getattr(subset, name), track_times=False)
         os.replace(tmp, path)
@@ -128,7 +154,10 @@ def read_subset(path: os.PathLike | str) -> tuple[dict, GraspPool]:
             shards.check_root(path, f, SUBSET_FORMAT)
             attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
             names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["shards"][()]]
-            cols = [f[n][()] for n in ("shard_index", "scene_key", "grasp_index", "feasible", "score", "failure_stage")]
+            cols = [
+                f[n][()]
+                for n in ("shard_index", "scene_key", "grasp_index", "feasible", "score", "failure_stage")
+            ]
     except shards.ShardError:
         raise
     except (OSError, KeyError, ValueError) as e:

@@ -31,40 +31,57 @@ SMALL_SCENES = {"train": 2, "seen": 1, "similar": 1, "novel": 1, "cluttered": 1,
 
 @dataclasses.dataclass(frozen=True)
 class SynthSettings:
-    scene: scene_mod.SceneSettings = scene_mod.SceneSettings()
-    sensing: sensing.SensingSettings = sensing.SensingSettings()
-    grasps: grasp_mod.GraspSettings = grasp_mod.GraspSettings()
+    scene: scene_mod.SceneSettings = dataclasses.field(default_factory=scene_mod.SceneSettings)
+    sensing: sensing.SensingSettings = dataclasses.field(default_factory=sensing.SensingSettings)
+    grasps: grasp_mod.GraspSettings = dataclasses.field(default_factory=grasp_mod.GraspSettings)
     cameras: tuple[str, ...] = ("realsense", "kinect")
-    visibility_radius_m: float = 0.01  # a grasp belongs to a cloud when its point t is this close to the object's points
+    #: a grasp belongs to a cloud when its point t is this close to the object's points
+    visibility_radius_m: float = 0.01
     grasp_rounds: int = 3
 
     @staticmethod
-    def preset(name: str, **overrides) -> "SynthSettings":
+    def preset(name: str, **overrides) -> SynthSettings:
         """``full`` (paper sizes: K = 40, 9 objects) or ``small`` (demo/tests: K = 2, 5 objects, small images)."""
         if name == "full":
             s = SynthSettings(
                 scene_mod.SceneSettings(),
                 sensing.SensingSettings(),
-                grasp_mod.GraspSettings(surface_samples=400, approach_angles=12, max_candidates_per_object=1500),
+                grasp_mod.GraspSettings(
+                    surface_samples=400, approach_angles=12, max_candidates_per_object=1500
+                ),
             )
         elif name == "small":
             s = SynthSettings(
                 scene_mod.SceneSettings(objects_per_scene=5),
-                sensing.SensingSettings(frames=2, image_width=256, frames_per_cloud=2, ransac_iterations=400,
-                                        voxel_m=0.005),
-                grasp_mod.GraspSettings(surface_samples=150, approach_angles=8, max_candidates_per_object=400),
+                sensing.SensingSettings(
+                    frames=2, image_width=256, frames_per_cloud=2, ransac_iterations=400, voxel_m=0.005
+                ),
+                grasp_mod.GraspSettings(
+                    surface_samples=150, approach_angles=8, max_candidates_per_object=400
+                ),
             )
         else:
             raise ValueError(f"unknown preset {name!r}; expected one of {', '.join(PRESETS)}")
-        scene_over = {k: v for k, v in overrides.items() if k in {f.name for f in dataclasses.fields(s.scene)}}
-        sens_over = {k: v for k, v in overrides.items() if k in {f.name for f in dataclasses.fields(s.sensing)}}
-        grasp_over = {k: v for k, v in overrides.items() if k in {f.name for f in dataclasses.fields(s.grasps)}}
+        scene_over = {
+            k: v for k, v in overrides.items() if k in {f.name for f in dataclasses.fields(s.scene)}
+        }
+        sens_over = {
+            k: v for k, v in overrides.items() if k in {f.name for f in dataclasses.fields(s.sensing)}
+        }
+        grasp_over = {
+            k: v for k, v in overrides.items() if k in {f.name for f in dataclasses.fields(s.grasps)}
+        }
         unknown = set(overrides) - set(scene_over) - set(sens_over) - set(grasp_over)
         if unknown:
             raise ValueError(f"unknown settings {sorted(unknown)}")
-        return SynthSettings(dataclasses.replace(s.scene, **scene_over), dataclasses.replace(s.sensing, **sens_over),
-                             dataclasses.replace(s.grasps, **grasp_over), s.cameras, s.visibility_radius_m,
-                             s.grasp_rounds)
+        return SynthSettings(
+            dataclasses.replace(s.scene, **scene_over),
+            dataclasses.replace(s.sensing, **sens_over),
+            dataclasses.replace(s.grasps, **grasp_over),
+            s.cameras,
+            s.visibility_radius_m,
+            s.grasp_rounds,
+        )
 
 
 @dataclasses.dataclass
@@ -132,13 +149,28 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
     for cam_name in settings.cameras:
         cam_frames = frames[cam_name]
         for f in range(len(cam_frames)):
-            pts, ids = sensing.fuse_window(cam_frames, f, settings.sensing.frames_per_cloud, settings.sensing.voxel_m,
-                                           scene, settings.sensing.table_voxel_m)
+            pts, ids = sensing.fuse_window(
+                cam_frames,
+                f,
+                settings.sensing.frames_per_cloud,
+                settings.sensing.voxel_m,
+                scene,
+                settings.sensing.table_voxel_m,
+            )
             grasp_arrays = _grasps_for_cloud(pts, ids, scene, candidates, settings)
-            clouds.append(shards.ShardScene(
-                scene_id=scene_id, camera=cam_name, frame=f, points=pts, object_ids=ids,
-                segmentation=(ids >= 0).astype(np.uint8), robot_base_pose=scene.robot_base_pose, table_plane=plane,
-                grasps=grasp_arrays))
+            clouds.append(
+                shards.ShardScene(
+                    scene_id=scene_id,
+                    camera=cam_name,
+                    frame=f,
+                    points=pts,
+                    object_ids=ids,
+                    segmentation=(ids >= 0).astype(np.uint8),
+                    robot_base_pose=scene.robot_base_pose,
+                    table_plane=plane,
+                    grasps=grasp_arrays,
+                )
+            )
     timings.merging_s += time.perf_counter() - t0
     return SceneResult(scene, clouds, frames, candidates, timings)
 
@@ -162,7 +194,9 @@ def _grasps_for_cloud(pts, ids, scene, candidates, settings: SynthSettings) -> n
             continue
         # Tiled copies share an object id; they split the per-object budget.
         copies = sum(1 for o in scene.objects if o.object_id == obj.object_id)
-        limit = int(np.ceil(settings.grasps.per_object / copies)) if copies > 1 else settings.grasps.per_object
+        limit = (
+            int(np.ceil(settings.grasps.per_object / copies)) if copies > 1 else settings.grasps.per_object
+        )
         sel = grasp_mod.select_diverse(visible, settings.grasps, limit=limit)
         out.append(visible.subset(sel).to_array())
     if not out:
@@ -180,8 +214,14 @@ def generator_string(seed: int, preset: str) -> str:
     return f"mofeas {__version__} synth preset={preset} seed={seed}"
 
 
-def write_scene(split: str, scene_id: int, seed: int, out_dir: os.PathLike | str, preset: str = "full",
-                overrides: dict | None = None) -> dict:
+def write_scene(
+    split: str,
+    scene_id: int,
+    seed: int,
+    out_dir: os.PathLike | str,
+    preset: str = "full",
+    overrides: dict | None = None,
+) -> dict:
     """Generates and writes one scene shard unless it already exists. Returns a summary dict."""
     path = shard_path(out_dir, split, scene_id)
     if path.exists():
@@ -189,7 +229,9 @@ def write_scene(split: str, scene_id: int, seed: int, out_dir: os.PathLike | str
     settings = SynthSettings.preset(preset, **(overrides or {}))
     result = generate_scene(split, scene_id, seed, settings)
     t0 = time.perf_counter()
-    shards.write_shard(path, result.clouds, split=split, source="synthetic", generator=generator_string(seed, preset))
+    shards.write_shard(
+        path, result.clouds, split=split, source="synthetic", generator=generator_string(seed, preset)
+    )
     result.timings.writing_s += time.perf_counter() - t0
     return {
         "scene_id": scene_id,
@@ -212,8 +254,16 @@ def _worker(job):
     return write_scene(*job)
 
 
-def generate_split(split: str, scene_ids: list[int], seed: int, out_dir: os.PathLike | str, preset: str = "full",
-                   workers: int = 2, overrides: dict | None = None, progress: bool = True) -> list[dict]:
+def generate_split(
+    split: str,
+    scene_ids: list[int],
+    seed: int,
+    out_dir: os.PathLike | str,
+    preset: str = "full",
+    workers: int = 2,
+    overrides: dict | None = None,
+    progress: bool = True,
+) -> list[dict]:
     """Writes one shard per scene, in parallel over scenes, skipping scenes whose shard already exists."""
     from tqdm import tqdm
 

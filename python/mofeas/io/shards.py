@@ -116,7 +116,11 @@ def grasp_to_pregrasp(array: np.ndarray, standoff_m: float = PREGRASP_STANDOFF_M
 
 
 def tcp_to_grasp(
-    tcp: np.ndarray, width: np.ndarray, depth: np.ndarray, score: np.ndarray, object_id: np.ndarray,
+    tcp: np.ndarray,
+    width: np.ndarray,
+    depth: np.ndarray,
+    score: np.ndarray,
+    object_id: np.ndarray,
     height: np.ndarray | float = 0.02,
 ) -> np.ndarray:
     """Inverse of :func:`grasp_to_tcp`: 17-float grasps from TCP poses ``[G, 4, 4]``."""
@@ -189,8 +193,11 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
         (scene.segmentation.shape == (p,), "segmentation", f"shape {scene.segmentation.shape}"),
         (scene.robot_base_pose.shape == (4, 4), "robot_base_pose", f"shape {scene.robot_base_pose.shape}"),
         (scene.table_plane.shape == (4,), "table_plane", f"shape {scene.table_plane.shape}"),
-        (scene.grasps.ndim == 2 and scene.grasps.shape[1] == GRASP_ARRAY_LEN, "grasps",
-         f"shape {scene.grasps.shape}"),
+        (
+            scene.grasps.ndim == 2 and scene.grasps.shape[1] == GRASP_ARRAY_LEN,
+            "grasps",
+            f"shape {scene.grasps.shape}",
+        ),
     ]
     for ok, name, detail in checks:
         if not ok:
@@ -213,10 +220,12 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
         i = int(np.argmax((scene.segmentation == 1) != (scene.object_ids >= 0)))
         raise ValueError(
             f"{where}/segmentation: point {i} has segmentation {scene.segmentation[i]} but object id "
-            f"{scene.object_ids[i]}")
+            f"{scene.object_ids[i]}"
+        )
     pose = scene.robot_base_pose
-    if not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3),
-                                                                  atol=1e-5):
+    if not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(
+        pose[:3, :3] @ pose[:3, :3].T, np.eye(3), atol=1e-5
+    ):
         raise ValueError(f"{where}/robot_base_pose: not a rigid transform: {pose.tolist()}")
     n = scene.table_plane[:3]
     if abs(np.linalg.norm(n) - 1.0) > 1e-5:
@@ -229,8 +238,10 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
         cols16 = np.rint(col).astype(np.int64)
         if not np.array_equal(cols16, scene.grasp_object_ids):
             i = int(np.argmax(cols16 != scene.grasp_object_ids))
-            raise ValueError(f"{where}/grasp_object_ids: row {i} is {scene.grasp_object_ids[i]} but grasps[{i},16] "
-                             f"is {scene.grasps[i, 16]}")
+            raise ValueError(
+                f"{where}/grasp_object_ids: row {i} is {scene.grasp_object_ids[i]} but grasps[{i},16] "
+                f"is {scene.grasps[i, 16]}"
+            )
         if (scene.grasp_object_ids < 0).any() or (scene.grasp_object_ids > 87).any():
             raise ValueError(f"{where}/grasp_object_ids: value outside [0, 87]")
         score, width = scene.grasps[:, 0], scene.grasps[:, 1]
@@ -245,8 +256,10 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
         det = np.linalg.det(rot)
         if (err > 1e-3).any() or (det < 0).any():
             i = int(np.argmax((err > 1e-3) | (det < 0)))
-            raise ValueError(f"{where}/grasps: row {i} rotation is not a rotation (orthogonality error {err[i]:.2g},"
-                             f" det {det[i]:.3g})")
+            raise ValueError(
+                f"{where}/grasps: row {i} rotation is not a rotation (orthogonality error {err[i]:.2g},"
+                f" det {det[i]:.3g})"
+            )
 
 
 #: HDF5 1.10 file format (superblock v3, object header v2): all file metadata carries checksums, so a
@@ -302,8 +315,15 @@ def write_shard(
                 grp.attrs["scene_id"] = np.int64(s.scene_id)
                 _str_attr(grp, "camera", s.camera)
                 grp.attrs["frame"] = np.int64(s.frame)
-                for name in ("points", "object_ids", "segmentation", "robot_base_pose", "table_plane", "grasps",
-                             "grasp_object_ids"):
+                for name in (
+                    "points",
+                    "object_ids",
+                    "segmentation",
+                    "robot_base_pose",
+                    "table_plane",
+                    "grasps",
+                    "grasp_object_ids",
+                ):
                     _create(grp, name, getattr(s, name))
         os.replace(tmp, path)
     finally:
@@ -383,7 +403,7 @@ def _open(path: os.PathLike | str) -> h5py.File:
         raise ShardError(f"{path}: no such file")
     try:
         return h5py.File(path, "r")
-    except Exception as e:  # noqa: BLE001 - h5py raises OSError and others for corrupt files
+    except Exception as e:
         raise ShardError(f"{path}: not a readable HDF5 file ({type(e).__name__}: {e})") from e
 
 
@@ -395,18 +415,17 @@ def _scenes_group(path, f: h5py.File) -> h5py.Group:
 
 def read_scene(path: os.PathLike | str, key: str | int) -> ShardScene:
     """Reads and validates one scene of a shard (by key string or index in sorted key order)."""
-    with _guard(path):
-        with _open(path) as f:
-            check_root(path, f)
-            grp_root = _scenes_group(path, f)
-            keys = sorted(grp_root.keys())
-            if isinstance(key, (int, np.integer)):
-                if not 0 <= key < len(keys):
-                    raise ShardError(f"{path}: scene index {key} out of range [0, {len(keys)})")
-                key = keys[key]
-            if key not in grp_root:
-                raise ShardError(f"{path}: no scene '{key}' (has {len(keys)} scenes)")
-            return _read_scene_group(path, grp_root[key])
+    with _guard(path), _open(path) as f:
+        check_root(path, f)
+        grp_root = _scenes_group(path, f)
+        keys = sorted(grp_root.keys())
+        if isinstance(key, (int, np.integer)):
+            if not 0 <= key < len(keys):
+                raise ShardError(f"{path}: scene index {key} out of range [0, {len(keys)})")
+            key = keys[key]
+        if key not in grp_root:
+            raise ShardError(f"{path}: no scene '{key}' (has {len(keys)} scenes)")
+        return _read_scene_group(path, grp_root[key])
 
 
 def _read_scene_group(path, grp) -> ShardScene:
@@ -438,20 +457,32 @@ class _guard:
     def __exit__(self, exc_type, exc, tb):
         if exc is None or isinstance(exc, ShardError):
             return False
-        if isinstance(exc, (OSError, KeyError, ValueError, TypeError, RuntimeError, IndexError, AttributeError,
-                            UnicodeDecodeError, OverflowError, MemoryError)):
+        if isinstance(
+            exc,
+            (
+                OSError,
+                KeyError,
+                ValueError,
+                TypeError,
+                RuntimeError,
+                IndexError,
+                AttributeError,
+                UnicodeDecodeError,
+                OverflowError,
+                MemoryError,
+            ),
+        ):
             raise ShardError(f"{self.path}: corrupt or unreadable ({type(exc).__name__}: {exc})") from exc
         return False
 
 
 def iter_scenes(path: os.PathLike | str) -> Iterator[tuple[str, ShardScene]]:
     """Yields ``(key, scene)`` in key order, validating each."""
-    with _guard(path):
-        with _open(path) as f:
-            check_root(path, f)
-            root = _scenes_group(path, f)
-            for key in sorted(root.keys()):
-                yield key, _read_scene_group(path, root[key])
+    with _guard(path), _open(path) as f:
+        check_root(path, f)
+        root = _scenes_group(path, f)
+        for key in sorted(root.keys()):
+            yield key, _read_scene_group(path, root[key])
 
 
 def read_shard(path: os.PathLike | str) -> Shard:
@@ -461,23 +492,21 @@ def read_shard(path: os.PathLike | str) -> Shard:
         ShardError: missing file, not HDF5, wrong format/schema, missing or mistyped datasets, bad shapes,
             NaN/inf values, inconsistent ids.
     """
-    with _guard(path):
-        with _open(path) as f:
-            check_root(path, f)
-            split = _attr_str(path, f, "split")
-            source = _attr_str(path, f, "source")
-            generator = _attr_str(path, f, "generator")
-            root = _scenes_group(path, f)
-            scenes = {key: _read_scene_group(path, root[key]) for key in sorted(root.keys())}
+    with _guard(path), _open(path) as f:
+        check_root(path, f)
+        split = _attr_str(path, f, "split")
+        source = _attr_str(path, f, "source")
+        generator = _attr_str(path, f, "generator")
+        root = _scenes_group(path, f)
+        scenes = {key: _read_scene_group(path, root[key]) for key in sorted(root.keys())}
     return Shard(split=split, source=source, generator=generator, scenes=scenes, path=pathlib.Path(path))
 
 
 def shard_keys(path: os.PathLike | str) -> list[str]:
     """The scene keys of a shard in order, checking only the root attributes."""
-    with _guard(path):
-        with _open(path) as f:
-            check_root(path, f)
-            return sorted(_scenes_group(path, f).keys())
+    with _guard(path), _open(path) as f:
+        check_root(path, f)
+        return sorted(_scenes_group(path, f).keys())
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -499,54 +528,67 @@ def labels_path_for(shard_path: os.PathLike | str, out_dir: os.PathLike | str | 
     return out / f"{shard_path.stem}.labels.h5"
 
 
-def read_labels(path: os.PathLike | str, shard_path: os.PathLike | str | None = None) -> dict[str, SceneLabels]:
+def read_labels(
+    path: os.PathLike | str, shard_path: os.PathLike | str | None = None
+) -> dict[str, SceneLabels]:
     """Reads a label file; with ``shard_path`` also checks that its scenes and grasp counts match the shard."""
-    spec = {"feasible": (np.uint8,), "failure_stage": (np.uint8,), "iterations": (np.int32,), "seed": (np.uint64,)}
-    with _guard(path):
-        with _open(path) as f:
-            check_root(path, f, LABELS_FORMAT)
-            if _attr_int(path, f, "complete") != 1:
-                raise _fail(path, "attribute 'complete'", "label file is incomplete")
-            root = _scenes_group(path, f)
-            out = {}
-            for key in sorted(root.keys()):
-                grp = root[key]
-                arrays = {}
-                for name, (dtype,) in spec.items():
-                    where = f"{grp.name}/{name}"
-                    if name not in grp or not isinstance(grp[name], h5py.Dataset):
-                        raise _fail(path, where, "missing dataset")
-                    ds = grp[name]
-                    if ds.dtype != np.dtype(dtype) or len(ds.shape) != 1:
-                        raise _fail(path, where, f"dtype {ds.dtype} shape {ds.shape}, expected {np.dtype(dtype)} [G]")
-                    arrays[name] = ds[()]
-                g = arrays["feasible"].shape[0]
-                for name, arr in arrays.items():
-                    if arr.shape != (g,):
-                        raise _fail(path, f"{grp.name}/{name}", f"length {arr.shape[0]}, expected {g}")
-                if (arrays["feasible"] > 1).any():
-                    raise _fail(path, f"{grp.name}/feasible", f"value {arrays['feasible'].max()} not 0/1")
-                if (arrays["failure_stage"] >= len(FAILURE_STAGES)).any():
-                    raise _fail(path, f"{grp.name}/failure_stage", f"value {arrays['failure_stage'].max()} > 5")
-                out[key] = SceneLabels(**arrays)
+    spec = {
+        "feasible": (np.uint8,),
+        "failure_stage": (np.uint8,),
+        "iterations": (np.int32,),
+        "seed": (np.uint64,),
+    }
+    with _guard(path), _open(path) as f:
+        check_root(path, f, LABELS_FORMAT)
+        if _attr_int(path, f, "complete") != 1:
+            raise _fail(path, "attribute 'complete'", "label file is incomplete")
+        root = _scenes_group(path, f)
+        out = {}
+        for key in sorted(root.keys()):
+            grp = root[key]
+            arrays = {}
+            for name, (dtype,) in spec.items():
+                where = f"{grp.name}/{name}"
+                if name not in grp or not isinstance(grp[name], h5py.Dataset):
+                    raise _fail(path, where, "missing dataset")
+                ds = grp[name]
+                if ds.dtype != np.dtype(dtype) or len(ds.shape) != 1:
+                    raise _fail(
+                        path, where, f"dtype {ds.dtype} shape {ds.shape}, expected {np.dtype(dtype)} [G]"
+                    )
+                arrays[name] = ds[()]
+            g = arrays["feasible"].shape[0]
+            for name, arr in arrays.items():
+                if arr.shape != (g,):
+                    raise _fail(path, f"{grp.name}/{name}", f"length {arr.shape[0]}, expected {g}")
+            if (arrays["feasible"] > 1).any():
+                raise _fail(path, f"{grp.name}/feasible", f"value {arrays['feasible'].max()} not 0/1")
+            if (arrays["failure_stage"] >= len(FAILURE_STAGES)).any():
+                raise _fail(path, f"{grp.name}/failure_stage", f"value {arrays['failure_stage'].max()} > 5")
+            out[key] = SceneLabels(**arrays)
     if shard_path is not None:
-        with _guard(shard_path):
-            with _open(shard_path) as f:
-                check_root(shard_path, f)
-                root = _scenes_group(shard_path, f)
-                if sorted(root.keys()) != list(out):
-                    raise ShardError(f"{path}: scenes {list(out)[:5]}... do not match shard {shard_path}")
-                for key, lab in out.items():
-                    g = root[key]["grasps"].shape[0]
-                    if lab.feasible.shape[0] != g:
-                        raise ShardError(f"{path}: /scenes/{key}/feasible has {lab.feasible.shape[0]} rows, shard "
-                                         f"{shard_path} has {g} grasps")
+        with _guard(shard_path), _open(shard_path) as f:
+            check_root(shard_path, f)
+            root = _scenes_group(shard_path, f)
+            if sorted(root.keys()) != list(out):
+                raise ShardError(f"{path}: scenes {list(out)[:5]}... do not match shard {shard_path}")
+            for key, lab in out.items():
+                g = root[key]["grasps"].shape[0]
+                if lab.feasible.shape[0] != g:
+                    raise ShardError(
+                        f"{path}: /scenes/{key}/feasible has {lab.feasible.shape[0]} rows, shard "
+                        f"{shard_path} has {g} grasps"
+                    )
     return out
 
 
 def write_labels(
-    path: os.PathLike | str, shard_path: os.PathLike | str, labels: dict[str, SceneLabels], seed: int = 0,
-    max_iterations: int = 10000, settings_json: str = "{}",
+    path: os.PathLike | str,
+    shard_path: os.PathLike | str,
+    labels: dict[str, SceneLabels],
+    seed: int = 0,
+    max_iterations: int = 10000,
+    settings_json: str = "{}",
 ) -> pathlib.Path:
     """Writes a label file (used by tests and tools; the C++ labeller writes the real ones)."""
     import hashlib
@@ -568,7 +610,9 @@ def write_labels(
             for key, lab in labels.items():
                 grp = root.create_group(key)
                 grp.create_dataset("feasible", data=np.asarray(lab.feasible, np.uint8), track_times=False)
-                grp.create_dataset("failure_stage", data=np.asarray(lab.failure_stage, np.uint8), track_times=False)
+                grp.create_dataset(
+                    "failure_stage", data=np.asarray(lab.failure_stage, np.uint8), track_times=False
+                )
                 grp.create_dataset("iterations", data=np.asarray(lab.iterations, np.int32), track_times=False)
                 grp.create_dataset("seed", data=np.asarray(lab.seed, np.uint64), track_times=False)
         os.replace(tmp, path)
