@@ -89,6 +89,7 @@ class SensingSettings:
     pose_noise_rotation_rad: float = 0.03
     feature_voxel_m: float = 0.012
     fpfh_radius_m: float = 0.06
+    fpfh_max_nn: int = 50
     ransac_iterations: int = 1500
     ransac_inlier_m: float = 0.02
     icp_max_correspondence_m: tuple[float, ...] = (0.02, 0.008)
@@ -323,7 +324,7 @@ def _features(points: np.ndarray, settings: SensingSettings, viewpoint: np.ndarr
     )
     pcd.orient_normals_towards_camera_location(viewpoint)
     fpfh = o3d.pipelines.registration.compute_fpfh_feature(
-        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=settings.fpfh_radius_m, max_nn=100)
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=settings.fpfh_radius_m, max_nn=settings.fpfh_max_nn)
     )
     return np.asarray(pcd.points), np.asarray(fpfh.data).T.copy()
 
