@@ -123,6 +123,7 @@ def test_grasps_follow_loadgrasp(fixture):
     for i, oid in enumerate(OBJECTS):
         pts, offsets, fric = labels[oid]
         keep = (fric > 0) & (fric <= 0.4) & ~coll[f"arr_{i}"]
+        keep &= offsets[..., 2] <= 0.08  # wider than the Panda opens: dropped
         arr = grasps[oid]
         assert len(arr) == keep.sum() > 0
         g = shards.unpack_grasps(arr)
@@ -132,7 +133,7 @@ def test_grasps_follow_loadgrasp(fixture):
         ip, iv, ia, idp = np.nonzero(keep)
         np.testing.assert_allclose(g.translation, pts[ip] @ T[:3, :3].T + T[:3, 3], atol=1e-5)
         np.testing.assert_allclose(g.depth, 0.01 * (idp + 1), atol=1e-6)
-        np.testing.assert_allclose(g.width, np.minimum(offsets[ip, iv, ia, idp, 2], 0.08), atol=1e-6)
+        np.testing.assert_allclose(g.width, offsets[ip, iv, ia, idp, 2], atol=1e-6)
         # approach = -view (object frame); angle 0 puts the jaw axis horizontal in the object frame
         x_obj = g.rotation[:, :, 0] @ T[:3, :3]
         np.testing.assert_allclose(

@@ -18,6 +18,7 @@ Layout read (as distributed by graspnet.net and read by graspnetAPI)::
 The table frame of annotation ``ann`` is ``cam0_wrt_table @ camera_poses[ann]`` (camera -> table). Grasps follow
 graspnetAPI's ``loadGrasp``: keep ``0 < friction <= 0.4`` and not colliding, ``score = 1.1 - friction``, the
 approach is the negated template view (a Fibonacci sphere of V views), rotated in-plane by the angle.
+Grasps wider than the Panda's 8 cm opening are dropped (GraspNet's own gripper opens 10 cm).
 Every missing or malformed file raises :class:`GraspNetError` naming its path.
 """
 
@@ -82,6 +83,19 @@ def approach_angle_to_rotation(approach: np.ndarray, angle: np.ndarray) -> np.nd
     return base @ spin
 
 
+def _decode_object_grasps(points, offsets, friction, collision, friction_max: float):
+    """Object-frame grasps kept by ``loadGrasp``'s rule (0 < friction <= max, not colliding), minus those wider
+    than the Panda's 8 cm opening: (R [G,3,3], t [G,3], width, depth, score)."""
+    keep = (friction > 0) & (friction <= friction_max) & ~collision
+    keep &= offsets[..., 2] <= shards.PANDA_MAX_OPENING_M
+    ip, iv, ia, idp = np.nonzero(keep)
+    views = generate_views(offsets.shape[1])
+    sel = offsets[ip, iv, ia, idp].astype(np.float64)
+    R_obj = approach_angle_to_rotation(-views[iv], sel[:, 0])
+    score = 1.1 - friction[ip, iv, ia, idp].astype(np.float64)
+    return R_obj, points[ip].astype(np.float64), sel[:, 2], sel[:, 1], score
+
+
 @dataclasses.dataclass
 class GraspNetFrame:
     scene_id: int
@@ -100,6 +114,7 @@ class GraspNetDataset:
         self.root = pathlib.Path(root)
         self._grasp_cache: dict[int, tuple] = {}
         self._collision_cache: tuple = (None, ())
+        self._decoded: dict[tuple, tuple] = {}
         if not self.root.is_dir():
             raise GraspNetError(f"{self.root}: GraspNet root folder not found")
 
@@ -319,26 +334,16 @@ class GraspNetDataset:
                     f"{coll_path}: arr_{listed.index(oid)} has shape {collision.shape}, grasp labels "
                     f"of object {oid} have {friction.shape}"
                 )
-            keep = (friction > 0) & (friction <= friction_max) & ~collision
-            ip, iv, ia, idp = np.nonzero(keep)
-            views = generate_views(offsets.shape[1])
-            angle = offsets[ip, iv, ia, idp, 0].astype(np.float64)
-            depth = offsets[ip, iv, ia, idp, 1].astype(np.float64)
-            width = offsets[ip, iv, ia, idp, 2].astype(np.float64)
-            R_obj = approach_angle_to_rotation(-views[iv], angle)
+            key = (scene_id, oid, friction_max)
+            if key not in self._decoded:  # the same for every annotation of the scene: decode once
+                if len(self._decoded) >= 32:
+                    self._decoded.pop(next(iter(self._decoded)))
+                self._decoded[key] = _decode_object_grasps(points, offsets, friction, collision, friction_max)
+            R_obj, t_obj, width, depth, score = self._decoded[key]
             T_table_obj = T_table_cam @ P_cam
             R = T_table_obj[:3, :3] @ R_obj
-            t = points[ip].astype(np.float64) @ T_table_obj[:3, :3].T + T_table_obj[:3, 3]
-            score = 1.1 - friction[ip, iv, ia, idp].astype(np.float64)
-            out[oid] = shards.pack_grasps(
-                R,
-                t,
-                np.minimum(width, shards.PANDA_MAX_OPENING_M),
-                depth,
-                score,
-                np.full(len(score), oid),
-                GRASP_HEIGHT_M,
-            )
+            t = t_obj @ T_table_obj[:3, :3].T + T_table_obj[:3, 3]
+            out[oid] = shards.pack_grasps(R, t, width, depth, score, np.full(len(score), oid), GRASP_HEIGHT_M)
         return out
 
 
