@@ -6,6 +6,11 @@ add_library(mofeas_core
   src/robot/kinematics.cpp
   src/robot/ik.cpp
   src/robot/assets.cpp
+  src/planning/rrt_connect.cpp
+  src/labelling/labeller.cpp
+  src/labelling/checker_validity.cpp
+  src/io/shard_io.cpp
+  src/io/sha256.cpp
 )
 add_library(mofeas::core ALIAS mofeas_core)
 set_target_properties(mofeas_core PROPERTIES EXPORT_NAME core OUTPUT_NAME mofeas_core)

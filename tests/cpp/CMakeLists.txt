@@ -12,3 +12,4 @@ function(mofeas_add_test name)
 endfunction()
 
 mofeas_add_test(test_robot test_robot.cpp)
+mofeas_add_test(test_planning test_planning.cpp)

@@ -1,0 +1,94 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace mofeas::io {
+
+using FloatPoints = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
+using GraspRows = Eigen::Matrix<float, Eigen::Dynamic, 17, Eigen::RowMajor>;
+
+/// One `/scenes/<key>` group of a shard (docs/shard-format.md, schema v1). Table frame.
+struct ShardScene {
+  std::string key;
+  std::int64_t scene_id = 0;
+  std::string camera;
+  std::int64_t frame = 0;
+  FloatPoints points;                     ///< [P, 3]
+  std::vector<std::int32_t> object_ids;   ///< [P]
+  std::vector<std::uint8_t> segmentation; ///< [P]
+  Eigen::Matrix4d robot_base_pose = Eigen::Matrix4d::Identity();  ///< T_table_base
+  Eigen::Vector4d table_plane = Eigen::Vector4d(0, 0, 1, 0);
+  GraspRows grasps;                          ///< [G, 17]
+  std::vector<std::int32_t> grasp_object_ids;  ///< [G]
+};
+
+struct Shard {
+  std::string path;
+  std::string name;  ///< File name (no directory): the key of the shard in label files and seeds.
+  std::int64_t schema_version = 1;
+  std::string split, source, generator;
+  std::vector<ShardScene> scenes;  ///< Sorted by key.
+  std::size_t grasp_count() const;
+};
+
+/// Reads and validates a whole shard. Throws mofeas::FileError naming the file and the object or
+/// attribute on a missing/unreadable file, truncation, a wrong `format`/`schema_version`, a missing
+/// dataset, a wrong shape or dtype class, inconsistent sizes, or non-finite points / base pose.
+/// Not thread-safe (HDF5): call from one thread.
+Shard read_shard(const std::string& path);
+
+/// Lower-case hex SHA-256 of a file's bytes. Throws mofeas::FileError if unreadable.
+std::string sha256_file(const std::string& path);
+
+/// The labels of one scene, one row per grasp in shard order.
+struct SceneLabels {
+  std::string key;
+  std::vector<std::uint8_t> feasible;
+  std::vector<std::uint8_t> failure_stage;
+  std::vector<std::int32_t> iterations;
+  std::vector<std::uint64_t> seed;
+  std::vector<std::int64_t> trajectory_offsets;  ///< [G + 1] when trajectories are kept, else empty.
+  std::vector<float> trajectory;                 ///< [T * 7] row-major.
+  std::vector<double> stage_seconds;             ///< [G * 4] (timings file only).
+  std::size_t size() const { return feasible.size(); }
+};
+
+/// Root attributes of a label file.
+struct LabelHeader {
+  std::string shard;         ///< Shard file name.
+  std::string shard_sha256;
+  std::uint64_t seed = 0;
+  std::int64_t max_iterations = 0;
+  std::string settings;      ///< JSON of every labeller setting.
+};
+
+struct LabelFile {
+  LabelHeader header;
+  bool complete = false;
+  std::vector<SceneLabels> scenes;
+};
+
+/// `<out_dir>/<shard stem>.labels.h5` and `.timings.h5`.
+std::string label_path(const std::string& out_dir, const std::string& shard_name);
+std::string timings_path(const std::string& out_dir, const std::string& shard_name);
+
+/// Writes a label file: to `<path>.tmp-<pid>` first, `complete = 1` last, flushed, fsynced and renamed
+/// onto `path`. Object time tracking is off, so equal content gives equal bytes. Throws FileError.
+void write_label_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes);
+/// The wall-clock timings (`/scenes/<key>/stage_seconds`, float64 [G, 4]), written the same way.
+void write_timings_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes);
+
+/// Reads a label file. Throws FileError naming the file and field on a malformed one.
+LabelFile read_label_file(const std::string& path);
+
+/// True if `path` holds a complete label file for exactly this shard (name, SHA-256, scene keys and
+/// grasp counts) and header (seed, max_iterations, settings). Never throws: anything else is false,
+/// with the reason in `*why` if given.
+bool label_file_matches(const std::string& path, const Shard& shard, const LabelHeader& expected,
+                        std::string* why = nullptr);
+
+}  // namespace mofeas::io

@@ -1,0 +1,164 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mofeas/collision/checker.hpp"
+#include "mofeas/collision/scene.hpp"
+#include "mofeas/planning/rrt_connect.hpp"
+#include "mofeas/robot/ik.hpp"
+#include "mofeas/robot/kinematics.hpp"
+#include "mofeas/robot/robot_model.hpp"
+
+namespace mofeas::labelling {
+
+/// One grasp in GraspNet-1Billion's 17-float layout (docs/shard-format.md), in the table frame.
+struct Grasp {
+  double score = 0.0, width = 0.0, height = 0.0, depth = 0.0;
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  ///< Grasp frame -> table; x = approach.
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();   ///< Target point on the object surface.
+  int object_id = -1;
+
+  /// Parses a 17-float row. Does not validate (label() reports invalid grasps as kInvalidInput).
+  static Grasp from_row(const float* row17);
+  /// Checks finiteness, an orthonormal right-handed R, and 0 <= width <= max_opening_m. Returns an
+  /// empty string if valid, else a message naming the field and value.
+  std::string validation_error(double max_opening_m) const;
+};
+
+/// The Panda TCP pose (panda_hand_tcp) of a grasp, in the grasp's frame (table):
+/// T_tcp = [R * R_gt, t + (depth - 0.0095) * x]; see docs/shard-format.md.
+Eigen::Isometry3d grasp_tcp_pose(const Grasp& grasp);
+/// The TCP moved back by `standoff_m` along the approach (-x of the grasp frame).
+Eigen::Isometry3d pregrasp_tcp_pose(const Grasp& grasp, double standoff_m);
+
+/// Why a grasp is infeasible. Values are the label file's `failure_stage` codes.
+enum class FailureStage : std::uint8_t {
+  kNone = 0,               ///< Feasible.
+  kIk = 1,                 ///< No IK solution (within the joint limits) at the grasp TCP pose.
+  kPregraspIk = 2,         ///< No collision-free IK solution at the pre-grasp standoff.
+  kPath = 3,               ///< RRT-Connect found no path home -> pre-grasp within the budget.
+  kApproachCollision = 4,  ///< The linear approach collides or loses IK continuity (grasp pose included).
+  kInvalidInput = 5,       ///< Malformed grasp (non-finite, non-rotation R, width beyond the gripper).
+};
+std::string to_string(FailureStage stage);
+constexpr int kStageCount = 4;  ///< Timed stages: ik, pregrasp_ik, path, approach.
+
+/// Every labeller knob. Serialised into the label file's `settings` attribute (settings_json()).
+struct LabelSettings {
+  planning::RrtConnectSettings planner;  ///< Includes max_iterations (default 10,000).
+  robot::IkSettings ik;                  ///< Grasp IK (with restarts).
+  double pregrasp_standoff_m = 0.10;
+  int approach_steps = 21;  ///< Poses pre-grasp .. grasp inclusive.
+  /// Largest change of any joint between consecutive approach steps; a larger jump counts as a loss of
+  /// IK continuity (a branch switch), so the approach fails.
+  double max_approach_joint_step_rad = 0.25;
+  /// Radius of the ball around the grasp point (t) whose cloud points are removed from the obstacles.
+  double epsilon_m = 0.03;
+  /// Grasp IK solutions tried (first from home, then from seeded random starts) to find one with a
+  /// collision-free pre-grasp continuation and, preferably, a collision-free grasp configuration.
+  int ik_candidates = 3;
+  double scene_resolution_m = 0.01;  ///< OctoMap leaf size.
+  bool use_table_plane = true;       ///< Treat the shard's table plane as a solid half-space.
+  bool self_collision = true;
+  bool keep_trajectory = false;  ///< Store home -> pre-grasp -> grasp joint paths.
+
+  /// Throws mofeas::InvalidInput naming the first bad field.
+  void validate() const;
+  /// Deterministic JSON of every field (sorted keys, fixed number format).
+  std::string to_json() const;
+};
+
+/// The label of one grasp.
+struct GraspLabel {
+  bool feasible = false;
+  FailureStage failure_stage = FailureStage::kInvalidInput;
+  int iterations = 0;  ///< RRT-Connect iterations (0 if the path stage was not reached).
+  std::uint64_t seed = 0;
+  std::array<double, kStageCount> stage_seconds{};  ///< ik, pregrasp_ik, path, approach (0 if not reached).
+  std::vector<Eigen::VectorXd> trajectory;           ///< If keep_trajectory and feasible.
+  std::string message;                               ///< Why invalid input (empty otherwise).
+  double total_seconds() const { return stage_seconds[0] + stage_seconds[1] + stage_seconds[2] + stage_seconds[3]; }
+};
+
+/// What the labeller asks of collision checking. The production implementation is CheckerValidity
+/// (mofeas::collision); tests can plug in analytic obstacles.
+class ValidityModel {
+ public:
+  virtual ~ValidityModel() = default;
+  /// Called once per grasp before any query: obstacles within `radius_m` of `center` (robot base frame)
+  /// are ignored for this grasp.
+  virtual void exclude_ball(const Eigen::Vector3d& center, double radius_m) = 0;
+  /// True if configuration q (dof doubles, within limits) with finger opening `opening_m` is free.
+  virtual bool is_valid(const double* q, double opening_m) = 0;
+};
+
+/// ValidityModel over a mofeas::collision scene: one CollisionChecker (per thread), the scene shared.
+class CheckerValidity : public ValidityModel {
+ public:
+  CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
+                  std::shared_ptr<const collision::Scene> scene, collision::CheckerSettings settings = {});
+  /// Switches to another scene (the full scene of the next grasp batch).
+  void set_scene(std::shared_ptr<const collision::Scene> scene);
+  void exclude_ball(const Eigen::Vector3d& center, double radius_m) override;
+  bool is_valid(const double* q, double opening_m) override;
+
+ private:
+  std::shared_ptr<const collision::Scene> full_scene_;
+  std::unique_ptr<collision::CollisionChecker> checker_;
+};
+
+/// Stable per-grasp seed from (run seed, shard name, scene key, grasp index): FNV-1a 64 over the
+/// fields, then a splitmix64 finaliser. Independent of thread count and order of work.
+std::uint64_t grasp_seed(std::uint64_t run_seed, const std::string& shard_name, const std::string& scene_key,
+                         std::uint64_t grasp_index);
+
+/// The four-stage oracle for one robot: IK at the grasp TCP pose; IK at the pre-grasp standoff by
+/// continuation from the grasp solution (so the approach stays on one IK branch); RRT-Connect from
+/// home to the pre-grasp configuration; a linear approach of `approach_steps` poses, each solved from
+/// the previous step's solution (no restarts), bounded joint jumps, collision-checked with the finger
+/// opening equal to the grasp width.
+///
+/// Holds a planner, so it is not thread-safe: one Labeller (and one ValidityModel) per thread.
+class Labeller {
+ public:
+  Labeller(std::shared_ptr<const robot::RobotModel> model, LabelSettings settings = {});
+  ~Labeller();
+
+  /// Labels one grasp given in the table frame, with the robot base at `base_pose` (T_table_base).
+  /// Never throws on a bad grasp: it is labelled kInvalidInput with a message.
+  GraspLabel label(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
+                   std::uint64_t seed);
+
+  const LabelSettings& settings() const { return settings_; }
+  const robot::RobotModel& model() const { return *model_; }
+
+ private:
+  std::shared_ptr<const robot::RobotModel> model_;
+  LabelSettings settings_;
+  robot::Kinematics kinematics_;
+  ValidityModel* validity_ = nullptr;  // the current grasp's, used by the planner's callback
+  double opening_m_ = 0.0;
+  std::unique_ptr<planning::RrtConnectPlanner> planner_;
+};
+
+/// One scene's inputs, as read from a shard (table frame).
+struct SceneInput {
+  collision::PointMatrix points;                   ///< [P, 3], table frame.
+  Eigen::Isometry3d base_pose = Eigen::Isometry3d::Identity();  ///< T_table_base.
+  std::optional<Eigen::Vector4d> table_plane;      ///< (n, d) in the table frame.
+  std::vector<Grasp> grasps;
+};
+
+/// Builds the obstacle scene of a SceneInput in the robot base frame (points and plane mapped by
+/// inv(base_pose)). Throws mofeas::InvalidInput on NaN points.
+std::shared_ptr<const collision::Scene> build_scene(const SceneInput& input, const LabelSettings& settings);
+
+}  // namespace mofeas::labelling

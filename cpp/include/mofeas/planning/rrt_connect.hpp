@@ -1,0 +1,84 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace mofeas::planning {
+
+/// Validity of one joint configuration (pointer to `dof` doubles). Called from the planner's thread only.
+using StateValidityFn = std::function<bool(const double* q)>;
+
+/// RRT-Connect settings. One knob, one name across C++, Python and the CLI.
+struct RrtConnectSettings {
+  /// Iteration budget: the number of random samples RRT-Connect may draw (one per iteration), counted
+  /// exactly by the planner's own state sampler.
+  int max_iterations = 10000;
+  /// Wall-clock safety cap, OR'd with the iteration budget. Set it well above the time a full budget
+  /// takes: a query stopped by the cap reports kTimeout, which depends on the machine's speed.
+  double time_limit_s = 30.0;
+  /// Largest tree extension step (L2 in joint space, radians). 0: OMPL's default, 0.2 x the space's extent.
+  double range_rad = 0.0;
+  /// Edge collision-check spacing during planning (L2 in joint space, radians).
+  double motion_check_resolution_rad = 0.05;
+  /// Spacing at which a returned path is re-validated before it is accepted (radians).
+  double path_check_resolution_rad = 0.01;
+  /// Greedily shortcut the validated path (deterministic; every kept segment is valid at
+  /// path_check_resolution_rad). Off by default: labels need the verdict, and shortcutting costs time.
+  bool simplify = false;
+};
+
+enum class PlanStatus {
+  kSolved,           ///< An exact path that passed the fine re-validation.
+  kInvalidStart,     ///< The start is outside the limits or invalid.
+  kInvalidGoal,      ///< The goal is outside the limits or invalid.
+  kBudgetExhausted,  ///< max_iterations samples drawn without connecting the trees.
+  kTimeout,          ///< The wall-clock cap stopped the search first.
+  kInvalidPath,      ///< OMPL found a path, but it failed the fine re-validation.
+};
+std::string to_string(PlanStatus status);
+
+struct PlanResult {
+  PlanStatus status = PlanStatus::kBudgetExhausted;
+  int iterations = 0;                 ///< Samples drawn (RRT-Connect iterations).
+  std::vector<Eigen::VectorXd> path;  ///< start ... goal, only when solved.
+  double time_s = 0.0;                ///< Wall-clock time of plan().
+  bool success() const { return status == PlanStatus::kSolved; }
+};
+
+/// OMPL RRT-Connect in a box-bounded joint space (RealVectorStateSpace with the given limits).
+///
+/// Each plan() is seeded on its own: the planner's state sampler uses a local seed, so the result
+/// depends only on (start, goal, validity, settings, seed) and never on OMPL's process-global RNG,
+/// other planners or the order of queries. Not thread-safe: use one planner per thread (each with its
+/// own validity function / collision checker). OMPL's log is set to warnings on construction.
+class RrtConnectPlanner {
+ public:
+  RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const Eigen::VectorXd& upper_limits,
+                    StateValidityFn validity, RrtConnectSettings settings = {});
+  ~RrtConnectPlanner();
+  RrtConnectPlanner(const RrtConnectPlanner&) = delete;
+  RrtConnectPlanner& operator=(const RrtConnectPlanner&) = delete;
+
+  /// Plans from start to goal. Checks both (limits, then validity) before searching; accepts only
+  /// exact solutions, re-validated at settings().path_check_resolution_rad. Throws mofeas::InvalidInput
+  /// on a wrong size or non-finite entry.
+  PlanResult plan(const Eigen::VectorXd& start, const Eigen::VectorXd& goal, std::uint64_t seed);
+
+  /// True if the straight segment a -> b is valid at `resolution_rad` spacing (endpoints included).
+  bool segment_valid(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double resolution_rad);
+
+  const RrtConnectSettings& settings() const;
+  int dof() const;
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mofeas::planning

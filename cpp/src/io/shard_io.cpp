@@ -1,0 +1,453 @@
+// SPDX-License-Identifier: Apache-2.0
+// Shards and label files over the HDF5 C API (docs/shard-format.md, schema v1).
+#include "mofeas/io/shard_io.hpp"
+
+#include <fcntl.h>
+#include <hdf5.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <mutex>
+
+#include "mofeas/common/error.hpp"
+
+namespace mofeas::io {
+namespace {
+
+namespace fs = std::filesystem;
+
+void silence_hdf5() {
+  static std::once_flag once;
+  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
+}
+
+// Owns an hid_t and closes it with the right H5*close.
+class Handle {
+ public:
+  using Closer = herr_t (*)(hid_t);
+  Handle() = default;
+  Handle(hid_t id, Closer close) : id_(id), close_(close) {}
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  Handle(Handle&& other) noexcept : id_(other.id_), close_(other.close_) { other.id_ = -1; }
+  Handle& operator=(Handle&& other) noexcept {
+    reset();
+    id_ = other.id_, close_ = other.close_, other.id_ = -1;
+    return *this;
+  }
+  ~Handle() { reset(); }
+  void reset() {
+    if (id_ >= 0 && close_) close_(id_);
+    id_ = -1;
+  }
+  hid_t get() const { return id_; }
+  bool valid() const { return id_ >= 0; }
+
+ private:
+  hid_t id_ = -1;
+  Closer close_ = nullptr;
+};
+
+struct Context {
+  std::string file;
+  [[noreturn]] void fail(const std::string& where, const std::string& what) const {
+    throw FileError(file + ": " + where + ": " + what);
+  }
+};
+
+bool has_attribute(hid_t object, const char* name) { return H5Aexists(object, name) > 0; }
+
+std::string read_string_attribute(const Context& ctx, hid_t object, const std::string& where, const char* name) {
+  if (!has_attribute(object, name)) ctx.fail(where, std::string("missing attribute '") + name + "'");
+  Handle attr(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
+  if (!attr.valid()) ctx.fail(where, std::string("cannot open attribute '") + name + "'");
+  Handle type(H5Aget_type(attr.get()), H5Tclose);
+  if (!type.valid() || H5Tget_class(type.get()) != H5T_STRING)
+    ctx.fail(where, std::string("attribute '") + name + "' is not a string");
+  Handle space(H5Aget_space(attr.get()), H5Sclose);
+  if (!space.valid() || H5Sget_simple_extent_npoints(space.get()) != 1)
+    ctx.fail(where, std::string("attribute '") + name + "' is not a scalar");
+  const htri_t variable = H5Tis_variable_str(type.get());
+  if (variable < 0) ctx.fail(where, std::string("attribute '") + name + "' has an unreadable string type");
+  if (variable > 0) {
+    Handle memtype(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(memtype.get(), H5T_VARIABLE);
+    H5Tset_cset(memtype.get(), H5Tget_cset(type.get()));
+    char* value = nullptr;
+    if (H5Aread(attr.get(), memtype.get(), &value) < 0 || value == nullptr)
+      ctx.fail(where, std::string("cannot read attribute '") + name + "'");
+    std::string out(value);
+    H5free_memory(value);
+    return out;
+  }
+  const std::size_t size = H5Tget_size(type.get());
+  if (size == 0 || size > (1u << 24)) ctx.fail(where, std::string("attribute '") + name + "' has a bad size");
+  std::string buffer(size, '\0');
+  if (H5Aread(attr.get(), type.get(), buffer.data()) < 0)
+    ctx.fail(where, std::string("cannot read attribute '") + name + "'");
+  const auto end = buffer.find('\0');
+  if (end != std::string::npos) buffer.resize(end);
+  while (!buffer.empty() && buffer.back() == ' ') buffer.pop_back();  // space-padded strings
+  return buffer;
+}
+
+template <typename T = std::int64_t>
+T read_int_attribute(const Context& ctx, hid_t object, const std::string& where, const char* name,
+                     hid_t memtype = H5T_NATIVE_INT64) {
+  if (!has_attribute(object, name)) ctx.fail(where, std::string("missing attribute '") + name + "'");
+  Handle attr(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
+  Handle type(attr.valid() ? H5Aget_type(attr.get()) : -1, H5Tclose);
+  if (!type.valid() || H5Tget_class(type.get()) != H5T_INTEGER)
+    ctx.fail(where, std::string("attribute '") + name + "' is not an integer");
+  Handle space(H5Aget_space(attr.get()), H5Sclose);
+  if (!space.valid() || H5Sget_simple_extent_npoints(space.get()) != 1)
+    ctx.fail(where, std::string("attribute '") + name + "' is not a scalar");
+  T value = 0;
+  if (H5Aread(attr.get(), memtype, &value) < 0)
+    ctx.fail(where, std::string("cannot read attribute '") + name + "'");
+  return value;
+}
+
+// Reads a whole dataset converted to `memtype`, checking its type class and shape (-1 = any size).
+template <typename T>
+std::vector<T> read_dataset(const Context& ctx, hid_t group, const std::string& where, const char* name,
+                            H5T_class_t want_class, hid_t memtype, const std::vector<long long>& shape,
+                            std::vector<hsize_t>* dims_out = nullptr) {
+  const std::string object = where + "/" + name;
+  if (H5Lexists(group, name, H5P_DEFAULT) <= 0) ctx.fail(object, "missing dataset");
+  Handle dataset(H5Dopen2(group, name, H5P_DEFAULT), H5Dclose);
+  if (!dataset.valid()) ctx.fail(object, "cannot open dataset");
+  Handle type(H5Dget_type(dataset.get()), H5Tclose);
+  if (!type.valid() || H5Tget_class(type.get()) != want_class)
+    ctx.fail(object, want_class == H5T_FLOAT ? "dtype is not floating point" : "dtype is not an integer");
+  Handle space(H5Dget_space(dataset.get()), H5Sclose);
+  const int rank = space.valid() ? H5Sget_simple_extent_ndims(space.get()) : -1;
+  if (rank != static_cast<int>(shape.size()))
+    ctx.fail(object, "rank " + std::to_string(rank) + ", expected " + std::to_string(shape.size()));
+  std::vector<hsize_t> dims(rank);
+  H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
+  std::size_t count = 1;
+  std::string shape_text = "[";
+  for (int i = 0; i < rank; ++i) {
+    shape_text += (i ? ", " : "") + std::to_string(dims[i]);
+    count *= dims[i];
+  }
+  shape_text += "]";
+  for (int i = 0; i < rank; ++i)
+    if (shape[i] >= 0 && dims[i] != static_cast<hsize_t>(shape[i]))
+      ctx.fail(object, "shape " + shape_text + " does not match the schema");
+  if (count > (std::size_t(1) << 31)) ctx.fail(object, "implausibly large shape " + shape_text);
+  std::vector<T> data(count);
+  if (count > 0 && H5Dread(dataset.get(), memtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) < 0)
+    ctx.fail(object, "read failed (truncated or corrupt file?)");
+  if (dims_out) *dims_out = dims;
+  return data;
+}
+
+std::vector<std::string> list_groups(const Context& ctx, hid_t group, const std::string& where) {
+  H5G_info_t info;
+  if (H5Gget_info(group, &info) < 0) ctx.fail(where, "cannot list group");
+  std::vector<std::string> names;
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    const ssize_t length = H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+    if (length < 0) ctx.fail(where, "cannot read link name " + std::to_string(i));
+    std::string name(static_cast<std::size_t>(length) + 1, '\0');
+    H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), H5P_DEFAULT);
+    name.resize(static_cast<std::size_t>(length));
+    names.push_back(name);
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+Handle open_file_readonly(const Context& ctx) {
+  silence_hdf5();
+  std::error_code ec;
+  if (!fs::is_regular_file(ctx.file, ec)) throw FileError(ctx.file + ": no such file");
+  if (H5Fis_hdf5(ctx.file.c_str()) <= 0) throw FileError(ctx.file + ": not an HDF5 file (truncated or corrupt?)");
+  Handle file(H5Fopen(ctx.file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!file.valid()) throw FileError(ctx.file + ": cannot open as HDF5 (truncated or corrupt?)");
+  return file;
+}
+
+// ---- writing ------------------------------------------------------------------------------------
+struct Writer {
+  Context ctx;
+  Handle file, dcpl, gcpl;
+
+  explicit Writer(const std::string& path) {
+    silence_hdf5();
+    ctx.file = path;
+    Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    file = Handle(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
+    if (!file.valid()) throw FileError(path + ": cannot create");
+    dcpl = Handle(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+    gcpl = Handle(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
+    // No timestamps: equal content, equal bytes.
+    H5Pset_obj_track_times(dcpl.get(), 0);
+    H5Pset_obj_track_times(gcpl.get(), 0);
+  }
+  Handle group(hid_t parent, const std::string& name) {
+    Handle g(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose);
+    if (!g.valid()) ctx.fail(name, "cannot create group");
+    return g;
+  }
+  void string_attribute(hid_t object, const char* name, const std::string& value) {
+    Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(type.get(), value.size() + 1);
+    H5Tset_strpad(type.get(), H5T_STR_NULLTERM);
+    H5Tset_cset(type.get(), H5T_CSET_UTF8);
+    Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+    Handle attr(H5Acreate2(object, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    if (!attr.valid() || H5Awrite(attr.get(), type.get(), value.c_str()) < 0)
+      ctx.fail(name, "cannot write attribute");
+  }
+  template <typename T>
+  void scalar_attribute(hid_t object, const char* name, hid_t file_type, hid_t mem_type, T value) {
+    Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+    Handle attr(H5Acreate2(object, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    if (!attr.valid() || H5Awrite(attr.get(), mem_type, &value) < 0) ctx.fail(name, "cannot write attribute");
+  }
+  void dataset(hid_t group, const char* name, hid_t file_type, hid_t mem_type, const std::vector<hsize_t>& dims,
+               const void* data) {
+    Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
+    Handle ds(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), H5Dclose);
+    if (!ds.valid()) ctx.fail(name, "cannot create dataset");
+    std::size_t count = 1;
+    for (hsize_t d : dims) count *= d;
+    if (count > 0 && H5Dwrite(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
+      ctx.fail(name, "cannot write dataset");
+  }
+  void header(const LabelHeader& h, const char* format) {
+    string_attribute(file.get(), "format", format);
+    scalar_attribute<std::int64_t>(file.get(), "schema_version", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
+    string_attribute(file.get(), "shard", h.shard);
+    string_attribute(file.get(), "shard_sha256", h.shard_sha256);
+    scalar_attribute<std::uint64_t>(file.get(), "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, h.seed);
+    scalar_attribute<std::int64_t>(file.get(), "max_iterations", H5T_STD_I64LE, H5T_NATIVE_INT64,
+                                   h.max_iterations);
+    string_attribute(file.get(), "settings", h.settings);
+  }
+};
+
+void fsync_path(const std::string& path, bool directory) {
+  const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
+  if (fd >= 0) {
+    ::fsync(fd);
+    ::close(fd);
+  }
+}
+
+template <typename Fill>
+void write_atomically(const std::string& path, Fill fill) {
+  const std::string temp = path + ".tmp-" + std::to_string(::getpid());
+  try {
+    {
+      Writer writer(temp);
+      fill(writer);
+      // `complete` last: a file without it was cut short.
+      writer.scalar_attribute<std::int64_t>(writer.file.get(), "complete", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
+      if (H5Fflush(writer.file.get(), H5F_SCOPE_GLOBAL) < 0) throw FileError(temp + ": flush failed");
+    }
+    fsync_path(temp, false);
+    std::error_code ec;
+    fs::rename(temp, path, ec);
+    if (ec) throw FileError(path + ": cannot rename " + temp + " onto it: " + ec.message());
+    const fs::path parent = fs::path(path).parent_path();
+    fsync_path(parent.empty() ? "." : parent.string(), true);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(temp, ec);
+    throw;
+  }
+}
+
+void check_scene_sizes(const std::string& path, const SceneLabels& s) {
+  const std::size_t g = s.feasible.size();
+  if (s.failure_stage.size() != g || s.iterations.size() != g || s.seed.size() != g)
+    throw FileError(path + ": scene " + s.key + ": label columns differ in length");
+  if (!s.trajectory_offsets.empty() && s.trajectory_offsets.size() != g + 1)
+    throw FileError(path + ": scene " + s.key + ": trajectory_offsets must have G+1 entries");
+}
+
+}  // namespace
+
+std::size_t Shard::grasp_count() const {
+  std::size_t n = 0;
+  for (const ShardScene& s : scenes) n += static_cast<std::size_t>(s.grasps.rows());
+  return n;
+}
+
+std::string label_path(const std::string& out_dir, const std::string& shard_name) {
+  return (fs::path(out_dir) / (fs::path(shard_name).stem().string() + ".labels.h5")).string();
+}
+std::string timings_path(const std::string& out_dir, const std::string& shard_name) {
+  return (fs::path(out_dir) / (fs::path(shard_name).stem().string() + ".timings.h5")).string();
+}
+
+Shard read_shard(const std::string& path) {
+  Context ctx{path};
+  Handle file = open_file_readonly(ctx);
+  Shard shard;
+  shard.path = path;
+  shard.name = fs::path(path).filename().string();
+  const std::string format = read_string_attribute(ctx, file.get(), "/", "format");
+  if (format != "mofeas-shard") ctx.fail("/", "attribute 'format' is '" + format + "', expected 'mofeas-shard'");
+  shard.schema_version = read_int_attribute(ctx, file.get(), "/", "schema_version");
+  if (shard.schema_version != 1)
+    ctx.fail("/", "schema_version " + std::to_string(shard.schema_version) + " is not supported (expected 1)");
+  if (has_attribute(file.get(), "split")) shard.split = read_string_attribute(ctx, file.get(), "/", "split");
+  if (has_attribute(file.get(), "source")) shard.source = read_string_attribute(ctx, file.get(), "/", "source");
+  if (has_attribute(file.get(), "generator"))
+    shard.generator = read_string_attribute(ctx, file.get(), "/", "generator");
+  if (H5Lexists(file.get(), "scenes", H5P_DEFAULT) <= 0) ctx.fail("/", "missing group 'scenes'");
+  Handle scenes(H5Gopen2(file.get(), "scenes", H5P_DEFAULT), H5Gclose);
+  if (!scenes.valid()) ctx.fail("/scenes", "not a group");
+  for (const std::string& key : list_groups(ctx, scenes.get(), "/scenes")) {
+    const std::string where = "/scenes/" + key;
+    H5O_info_t info;
+    if (H5Oget_info_by_name(scenes.get(), key.c_str(), &info, H5P_DEFAULT) < 0 || info.type != H5O_TYPE_GROUP)
+      ctx.fail(where, "not a group");
+    Handle group(H5Gopen2(scenes.get(), key.c_str(), H5P_DEFAULT), H5Gclose);
+    if (!group.valid()) ctx.fail(where, "cannot open group");
+    ShardScene scene;
+    scene.key = key;
+    if (has_attribute(group.get(), "scene_id")) scene.scene_id = read_int_attribute(ctx, group.get(), where, "scene_id");
+    if (has_attribute(group.get(), "camera")) scene.camera = read_string_attribute(ctx, group.get(), where, "camera");
+    if (has_attribute(group.get(), "frame")) scene.frame = read_int_attribute(ctx, group.get(), where, "frame");
+
+    std::vector<hsize_t> dims;
+    const auto points = read_dataset<float>(ctx, group.get(), where, "points", H5T_FLOAT, H5T_NATIVE_FLOAT, {-1, 3}, &dims);
+    const long long p = static_cast<long long>(dims[0]);
+    scene.points = Eigen::Map<const FloatPoints>(points.data(), p, 3);
+    if (!scene.points.allFinite()) ctx.fail(where + "/points", "non-finite coordinate");
+    scene.object_ids = read_dataset<std::int32_t>(ctx, group.get(), where, "object_ids", H5T_INTEGER, H5T_NATIVE_INT32, {p});
+    scene.segmentation = read_dataset<std::uint8_t>(ctx, group.get(), where, "segmentation", H5T_INTEGER, H5T_NATIVE_UINT8, {p});
+    const auto pose = read_dataset<double>(ctx, group.get(), where, "robot_base_pose", H5T_FLOAT, H5T_NATIVE_DOUBLE, {4, 4});
+    scene.robot_base_pose = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(pose.data());
+    const Eigen::Matrix3d r = scene.robot_base_pose.topLeftCorner<3, 3>();
+    if (!scene.robot_base_pose.allFinite() || (r.transpose() * r - Eigen::Matrix3d::Identity()).norm() > 1e-4 ||
+        r.determinant() < 0 || (scene.robot_base_pose.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
+      ctx.fail(where + "/robot_base_pose", "not a finite rigid transform");
+    const auto plane = read_dataset<double>(ctx, group.get(), where, "table_plane", H5T_FLOAT, H5T_NATIVE_DOUBLE, {4});
+    scene.table_plane = Eigen::Map<const Eigen::Vector4d>(plane.data());
+    if (!scene.table_plane.allFinite() || scene.table_plane.head<3>().norm() < 1e-9)
+      ctx.fail(where + "/table_plane", "not a finite plane with a non-zero normal");
+    const auto grasps = read_dataset<float>(ctx, group.get(), where, "grasps", H5T_FLOAT, H5T_NATIVE_FLOAT, {-1, 17}, &dims);
+    const long long g = static_cast<long long>(dims[0]);
+    scene.grasps = Eigen::Map<const GraspRows>(grasps.data(), g, 17);
+    scene.grasp_object_ids = read_dataset<std::int32_t>(ctx, group.get(), where, "grasp_object_ids", H5T_INTEGER, H5T_NATIVE_INT32, {g});
+    if (p == 0 && g > 0) {
+      // Allowed only for object-free scenes, which have no grasps.
+      ctx.fail(where + "/points", "empty cloud in a scene with grasps");
+    }
+    shard.scenes.push_back(std::move(scene));
+  }
+  return shard;
+}
+
+void write_label_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes) {
+  for (const SceneLabels& s : scenes) check_scene_sizes(path, s);
+  write_atomically(path, [&](Writer& w) {
+    w.header(header, "mofeas-labels");
+    Handle root = w.group(w.file.get(), "scenes");
+    for (const SceneLabels& s : scenes) {
+      Handle g = w.group(root.get(), s.key);
+      const hsize_t n = s.size();
+      w.dataset(g.get(), "feasible", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.feasible.data());
+      w.dataset(g.get(), "failure_stage", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.failure_stage.data());
+      w.dataset(g.get(), "iterations", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.iterations.data());
+      w.dataset(g.get(), "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {n}, s.seed.data());
+      if (!s.trajectory_offsets.empty()) {
+        w.dataset(g.get(), "trajectory_offsets", H5T_STD_I64LE, H5T_NATIVE_INT64, {n + 1}, s.trajectory_offsets.data());
+        w.dataset(g.get(), "trajectory", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {s.trajectory.size() / 7, 7},
+                  s.trajectory.data());
+      }
+    }
+  });
+}
+
+void write_timings_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes) {
+  write_atomically(path, [&](Writer& w) {
+    w.header(header, "mofeas-timings");
+    Handle root = w.group(w.file.get(), "scenes");
+    for (const SceneLabels& s : scenes) {
+      if (s.stage_seconds.size() != s.size() * 4) throw FileError(path + ": scene " + s.key + ": stage_seconds size");
+      Handle g = w.group(root.get(), s.key);
+      w.dataset(g.get(), "stage_seconds", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {s.size(), 4}, s.stage_seconds.data());
+    }
+  });
+}
+
+LabelFile read_label_file(const std::string& path) {
+  Context ctx{path};
+  Handle file = open_file_readonly(ctx);
+  LabelFile out;
+  const std::string format = read_string_attribute(ctx, file.get(), "/", "format");
+  if (format != "mofeas-labels") ctx.fail("/", "attribute 'format' is '" + format + "', expected 'mofeas-labels'");
+  const std::int64_t version = read_int_attribute(ctx, file.get(), "/", "schema_version");
+  if (version != 1) ctx.fail("/", "schema_version " + std::to_string(version) + " is not supported (expected 1)");
+  out.complete = has_attribute(file.get(), "complete") && read_int_attribute(ctx, file.get(), "/", "complete") == 1;
+  out.header.shard = read_string_attribute(ctx, file.get(), "/", "shard");
+  out.header.shard_sha256 = read_string_attribute(ctx, file.get(), "/", "shard_sha256");
+  out.header.seed = read_int_attribute<std::uint64_t>(ctx, file.get(), "/", "seed", H5T_NATIVE_UINT64);
+  out.header.max_iterations = read_int_attribute(ctx, file.get(), "/", "max_iterations");
+  out.header.settings = read_string_attribute(ctx, file.get(), "/", "settings");
+  if (H5Lexists(file.get(), "scenes", H5P_DEFAULT) <= 0) ctx.fail("/", "missing group 'scenes'");
+  Handle scenes(H5Gopen2(file.get(), "scenes", H5P_DEFAULT), H5Gclose);
+  for (const std::string& key : list_groups(ctx, scenes.get(), "/scenes")) {
+    const std::string where = "/scenes/" + key;
+    Handle group(H5Gopen2(scenes.get(), key.c_str(), H5P_DEFAULT), H5Gclose);
+    if (!group.valid()) ctx.fail(where, "cannot open group");
+    SceneLabels s;
+    s.key = key;
+    std::vector<hsize_t> dims;
+    s.feasible = read_dataset<std::uint8_t>(ctx, group.get(), where, "feasible", H5T_INTEGER, H5T_NATIVE_UINT8, {-1}, &dims);
+    const long long g = static_cast<long long>(dims[0]);
+    s.failure_stage = read_dataset<std::uint8_t>(ctx, group.get(), where, "failure_stage", H5T_INTEGER, H5T_NATIVE_UINT8, {g});
+    s.iterations = read_dataset<std::int32_t>(ctx, group.get(), where, "iterations", H5T_INTEGER, H5T_NATIVE_INT32, {g});
+    s.seed = read_dataset<std::uint64_t>(ctx, group.get(), where, "seed", H5T_INTEGER, H5T_NATIVE_UINT64, {g});
+    if (H5Lexists(group.get(), "trajectory_offsets", H5P_DEFAULT) > 0) {
+      s.trajectory_offsets = read_dataset<std::int64_t>(ctx, group.get(), where, "trajectory_offsets", H5T_INTEGER, H5T_NATIVE_INT64, {g + 1});
+      s.trajectory = read_dataset<float>(ctx, group.get(), where, "trajectory", H5T_FLOAT, H5T_NATIVE_FLOAT, {-1, 7});
+    }
+    for (std::uint8_t stage : s.failure_stage)
+      if (stage > 5) ctx.fail(where + "/failure_stage", "value " + std::to_string(stage) + " is not a stage code");
+    out.scenes.push_back(std::move(s));
+  }
+  return out;
+}
+
+bool label_file_matches(const std::string& path, const Shard& shard, const LabelHeader& expected, std::string* why) {
+  auto reject = [why](const std::string& reason) {
+    if (why) *why = reason;
+    return false;
+  };
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return reject("no label file");
+  LabelFile file;
+  try {
+    file = read_label_file(path);
+  } catch (const std::exception& e) {
+    return reject(e.what());
+  }
+  if (!file.complete) return reject("not marked complete");
+  if (file.header.shard != expected.shard) return reject("written for shard '" + file.header.shard + "'");
+  if (file.header.shard_sha256 != expected.shard_sha256) return reject("the shard's SHA-256 changed");
+  if (file.header.seed != expected.seed) return reject("different seed");
+  if (file.header.max_iterations != expected.max_iterations) return reject("different max_iterations");
+  if (file.header.settings != expected.settings) return reject("different settings");
+  if (file.scenes.size() != shard.scenes.size()) return reject("different scene count");
+  for (std::size_t i = 0; i < shard.scenes.size(); ++i) {
+    if (file.scenes[i].key != shard.scenes[i].key) return reject("scene keys differ");
+    if (file.scenes[i].size() != static_cast<std::size_t>(shard.scenes[i].grasps.rows()))
+      return reject("scene " + shard.scenes[i].key + ": grasp count differs");
+  }
+  return true;
+}
+
+}  // namespace mofeas::io

@@ -1,0 +1,62 @@
+// SPDX-License-Identifier: Apache-2.0
+// The labeller's link to mofeas::collision: the production ValidityModel and the scene builder.
+#include <cmath>
+#include <cstdio>
+
+#include "mofeas/common/error.hpp"
+#include "mofeas/labelling/labeller.hpp"
+
+namespace mofeas::labelling {
+namespace {
+std::string fmt(double value) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.17g", value);
+  return buffer;
+}
+}  // namespace
+
+CheckerValidity::CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
+                                 std::shared_ptr<const collision::Scene> scene, collision::CheckerSettings settings)
+    : full_scene_(scene), checker_(std::make_unique<collision::CollisionChecker>(geometry, scene, settings)) {}
+
+void CheckerValidity::set_scene(std::shared_ptr<const collision::Scene> scene) {
+  full_scene_ = scene;
+  checker_->set_scene(std::move(scene));
+}
+
+void CheckerValidity::exclude_ball(const Eigen::Vector3d& center, double radius_m) {
+  // Rebuilding the octree is the expensive part; skip it when the ball holds no point.
+  const collision::PointMatrix& points = full_scene_->points();
+  bool any_inside = false;
+  const double r2 = radius_m * radius_m;
+  for (Eigen::Index i = 0; i < points.rows() && !any_inside; ++i)
+    any_inside = (points.row(i).transpose() - center).squaredNorm() <= r2;
+  checker_->set_scene(any_inside ? full_scene_->without_ball(center, radius_m) : full_scene_);
+}
+
+bool CheckerValidity::is_valid(const double* q, double opening_m) { return checker_->is_valid_unchecked(q, opening_m); }
+
+std::shared_ptr<const collision::Scene> build_scene(const SceneInput& input, const LabelSettings& settings) {
+  const Eigen::Isometry3d base_from_table = input.base_pose.inverse();
+  collision::PointMatrix points(input.points.rows(), 3);
+  for (Eigen::Index i = 0; i < input.points.rows(); ++i)
+    points.row(i) = (base_from_table * input.points.row(i).transpose()).transpose();
+  collision::SceneSettings scene_settings;
+  scene_settings.resolution_m = settings.scene_resolution_m;
+  if (settings.use_table_plane && input.table_plane) {
+    // n.x_t + d <= 0 with x_t = R x_b + p  =>  (R^T n).x_b + (n.p + d) <= 0.
+    const Eigen::Vector3d n = input.table_plane->head<3>();
+    const double norm = n.norm();
+    if (!(norm > 0) || !input.table_plane->allFinite())
+      throw InvalidInput("table_plane " + fmt((*input.table_plane)[0]) + "," + fmt((*input.table_plane)[1]) + "," +
+                         fmt((*input.table_plane)[2]) + "," + fmt((*input.table_plane)[3]) +
+                         " has a zero or non-finite normal");
+    Eigen::Vector4d plane;
+    plane.head<3>() = input.base_pose.linear().transpose() * n / norm;
+    plane[3] = (n.dot(input.base_pose.translation()) + (*input.table_plane)[3]) / norm;
+    scene_settings.table_plane = plane;
+  }
+  return collision::Scene::from_points(points, scene_settings);
+}
+
+}  // namespace mofeas::labelling

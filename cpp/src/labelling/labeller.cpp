@@ -1,0 +1,297 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "mofeas/labelling/labeller.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <sstream>
+
+#include "mofeas/common/error.hpp"
+
+namespace mofeas::labelling {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+std::uint64_t splitmix64(std::uint64_t z) {
+  z += 0x9E3779B97F4A7C15ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+// Sub-seeds of one grasp seed for its independent random streams (IK attempts, planner).
+std::uint64_t sub_seed(std::uint64_t seed, std::uint64_t stream) { return splitmix64(seed ^ splitmix64(stream)); }
+
+std::string fmt(double value) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.17g", value);
+  return buffer;
+}
+
+// R_gt: TCP axes in the grasp frame (TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x).
+Eigen::Matrix3d grasp_to_tcp_rotation() {
+  Eigen::Matrix3d r;
+  r.col(0) << 0, 0, -1;
+  r.col(1) << 0, 1, 0;
+  r.col(2) << 1, 0, 0;
+  return r;
+}
+
+constexpr double kPadEndOffsetM = 0.0095;  // TCP -> end of the finger pads in the Panda URDF
+
+}  // namespace
+
+Grasp Grasp::from_row(const float* row) {
+  Grasp g;
+  g.score = row[0];
+  g.width = row[1];
+  g.height = row[2];
+  g.depth = row[3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) g.rotation(r, c) = row[4 + 3 * r + c];
+  g.translation << row[13], row[14], row[15];
+  const float id = row[16];
+  g.object_id = std::isfinite(id) ? static_cast<int>(std::lround(id)) : -1;
+  return g;
+}
+
+std::string Grasp::validation_error(double max_opening_m) const {
+  const double fields[4] = {score, width, height, depth};
+  const char* names[4] = {"score", "width", "height", "depth"};
+  for (int i = 0; i < 4; ++i)
+    if (!std::isfinite(fields[i])) return std::string("grasp ") + names[i] + " is not finite";
+  if (!rotation.allFinite()) return "grasp rotation has a non-finite entry";
+  if (!translation.allFinite()) return "grasp translation has a non-finite entry";
+  // float32 storage: allow a loose orthonormality tolerance, then re-orthonormalise in label().
+  const double orthogonality = (rotation.transpose() * rotation - Eigen::Matrix3d::Identity()).norm();
+  if (orthogonality > 1e-3) return "grasp rotation is not orthonormal (|R^T R - I| = " + fmt(orthogonality) + ")";
+  if (rotation.determinant() < 0) return "grasp rotation has determinant " + fmt(rotation.determinant());
+  if (width < 0 || width > max_opening_m + 1e-6)
+    return "grasp width " + fmt(width) + " m is outside [0, " + fmt(max_opening_m) + "]";
+  if (depth < -0.1 || depth > 0.1) return "grasp depth " + fmt(depth) + " m is outside [-0.1, 0.1]";
+  return "";
+}
+
+Eigen::Isometry3d grasp_tcp_pose(const Grasp& grasp) {
+  // Re-orthonormalise (float32 rows are orthonormal only to ~1e-7).
+  const Eigen::Quaterniond q(grasp.rotation);
+  const Eigen::Matrix3d rotation = q.normalized().toRotationMatrix();
+  Eigen::Isometry3d tcp = Eigen::Isometry3d::Identity();
+  tcp.linear() = rotation * grasp_to_tcp_rotation();
+  tcp.translation() = grasp.translation + (grasp.depth - kPadEndOffsetM) * rotation.col(0);
+  return tcp;
+}
+
+Eigen::Isometry3d pregrasp_tcp_pose(const Grasp& grasp, double standoff_m) {
+  Eigen::Isometry3d tcp = grasp_tcp_pose(grasp);
+  tcp.translation() -= standoff_m * tcp.linear().col(2);  // TCP z = approach
+  return tcp;
+}
+
+std::string to_string(FailureStage stage) {
+  switch (stage) {
+    case FailureStage::kNone:
+      return "none";
+    case FailureStage::kIk:
+      return "ik";
+    case FailureStage::kPregraspIk:
+      return "pregrasp_ik";
+    case FailureStage::kPath:
+      return "path";
+    case FailureStage::kApproachCollision:
+      return "approach_collision";
+    case FailureStage::kInvalidInput:
+      return "invalid_input";
+  }
+  return "unknown";
+}
+
+void LabelSettings::validate() const {
+  auto bad = [](const std::string& field, double value, const std::string& want) {
+    throw InvalidInput("LabelSettings." + field + " = " + fmt(value) + ": must be " + want);
+  };
+  if (!(pregrasp_standoff_m >= 0) || !std::isfinite(pregrasp_standoff_m))
+    bad("pregrasp_standoff_m", pregrasp_standoff_m, ">= 0");
+  if (approach_steps < 2) bad("approach_steps", approach_steps, ">= 2");
+  if (!(max_approach_joint_step_rad > 0)) bad("max_approach_joint_step_rad", max_approach_joint_step_rad, "> 0");
+  if (!(epsilon_m >= 0) || !std::isfinite(epsilon_m)) bad("epsilon_m", epsilon_m, ">= 0");
+  if (ik_candidates < 1) bad("ik_candidates", ik_candidates, ">= 1");
+  if (!(scene_resolution_m > 0)) bad("scene_resolution_m", scene_resolution_m, "> 0");
+  if (planner.max_iterations < 1) bad("planner.max_iterations", planner.max_iterations, ">= 1");
+  if (!(planner.time_limit_s > 0)) bad("planner.time_limit_s", planner.time_limit_s, "> 0");
+  if (!(planner.motion_check_resolution_rad > 0))
+    bad("planner.motion_check_resolution_rad", planner.motion_check_resolution_rad, "> 0");
+  if (!(planner.path_check_resolution_rad > 0))
+    bad("planner.path_check_resolution_rad", planner.path_check_resolution_rad, "> 0");
+  if (!(planner.range_rad >= 0)) bad("planner.range_rad", planner.range_rad, ">= 0");
+  if (ik.max_iterations < 1) bad("ik.max_iterations", ik.max_iterations, ">= 1");
+  if (ik.max_restarts < 0) bad("ik.max_restarts", ik.max_restarts, ">= 0");
+}
+
+std::string LabelSettings::to_json() const {
+  // Keys in sorted order, numbers with 17 significant digits: equal settings give equal bytes.
+  std::ostringstream s;
+  s << "{\"approach_steps\": " << approach_steps << ", \"epsilon_m\": " << fmt(epsilon_m)
+    << ", \"ik\": {\"damping\": " << fmt(ik.damping) << ", \"max_iterations\": " << ik.max_iterations
+    << ", \"max_restarts\": " << ik.max_restarts << ", \"max_step_rad\": " << fmt(ik.max_step_rad)
+    << ", \"orientation_tolerance_rad\": " << fmt(ik.orientation_tolerance_rad)
+    << ", \"position_tolerance_m\": " << fmt(ik.position_tolerance_m) << "}"
+    << ", \"ik_candidates\": " << ik_candidates << ", \"keep_trajectory\": " << (keep_trajectory ? "true" : "false")
+    << ", \"max_approach_joint_step_rad\": " << fmt(max_approach_joint_step_rad)
+    << ", \"planner\": {\"max_iterations\": " << planner.max_iterations
+    << ", \"motion_check_resolution_rad\": " << fmt(planner.motion_check_resolution_rad)
+    << ", \"path_check_resolution_rad\": " << fmt(planner.path_check_resolution_rad)
+    << ", \"range_rad\": " << fmt(planner.range_rad) << ", \"simplify\": " << (planner.simplify ? "true" : "false")
+    << ", \"time_limit_s\": " << fmt(planner.time_limit_s) << "}"
+    << ", \"pregrasp_standoff_m\": " << fmt(pregrasp_standoff_m)
+    << ", \"scene_resolution_m\": " << fmt(scene_resolution_m)
+    << ", \"self_collision\": " << (self_collision ? "true" : "false")
+    << ", \"use_table_plane\": " << (use_table_plane ? "true" : "false") << "}";
+  return s.str();
+}
+
+// ---------------------------------------------------------------------------------------------
+std::uint64_t grasp_seed(std::uint64_t run_seed, const std::string& shard_name, const std::string& scene_key,
+                         std::uint64_t grasp_index) {
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  auto mix_byte = [&h](unsigned char b) {
+    h ^= b;
+    h *= 0x100000001b3ull;
+  };
+  auto mix_u64 = [&](std::uint64_t v) {
+    for (int i = 0; i < 8; ++i) mix_byte(static_cast<unsigned char>(v >> (8 * i)));
+  };
+  auto mix_string = [&](const std::string& s) {
+    mix_u64(s.size());
+    for (unsigned char c : s) mix_byte(c);
+  };
+  mix_u64(run_seed);
+  mix_string(shard_name);
+  mix_string(scene_key);
+  mix_u64(grasp_index);
+  return splitmix64(h);
+}
+
+// ---------------------------------------------------------------------------------------------
+Labeller::Labeller(std::shared_ptr<const robot::RobotModel> model, LabelSettings settings)
+    : model_(std::move(model)), settings_(settings), kinematics_(*model_) {
+  settings_.validate();
+  planner_ = std::make_unique<planning::RrtConnectPlanner>(
+      model_->lower_limits(), model_->upper_limits(),
+      [this](const double* q) { return validity_->is_valid(q, opening_m_); }, settings_.planner);
+}
+
+Labeller::~Labeller() = default;
+
+GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
+                           std::uint64_t seed) {
+  GraspLabel label;
+  label.seed = seed;
+  label.failure_stage = FailureStage::kInvalidInput;
+  label.message = grasp.validation_error(model_->max_opening());
+  if (label.message.empty() && !base_pose.matrix().allFinite()) label.message = "robot_base_pose is not finite";
+  if (!label.message.empty()) return label;
+
+  validity_ = &validity;
+  opening_m_ = std::min(grasp.width, model_->max_opening());
+  const Eigen::Isometry3d base_from_table = base_pose.inverse();
+  const Eigen::Isometry3d grasp_tcp = base_from_table * grasp_tcp_pose(grasp);
+  const Eigen::Isometry3d pregrasp_tcp = base_from_table * pregrasp_tcp_pose(grasp, settings_.pregrasp_standoff_m);
+  validity.exclude_ball(base_from_table * grasp.translation, settings_.epsilon_m);
+
+  const int dof = model_->dof();
+  robot::IkSettings local = settings_.ik;
+  local.max_restarts = 0;  // continuation: stay on the branch of the initial guess
+
+  // Stages 1 and 2: grasp IK candidates, each continued to the pre-grasp. The first candidate starts
+  // from home (closest to the planner's start); later ones from seeded random configurations.
+  auto t_stage = Clock::now();
+  std::mt19937_64 rng(sub_seed(seed, 1));
+  bool any_grasp_ik = false;
+  bool have_choice = false, choice_grasp_free = false;
+  Eigen::VectorXd q_pregrasp;
+  double ik_seconds = 0.0, pregrasp_seconds = 0.0;
+  for (int candidate = 0; candidate < settings_.ik_candidates; ++candidate) {
+    Eigen::VectorXd initial = model_->home();
+    if (candidate > 0)
+      for (int j = 0; j < dof; ++j) {
+        const double u = static_cast<double>(rng() >> 11) * 0x1.0p-53;
+        initial[j] = model_->lower_limits()[j] + u * (model_->upper_limits()[j] - model_->lower_limits()[j]);
+      }
+    const robot::IkResult ik =
+        robot::solve_ik(kinematics_, grasp_tcp, settings_.ik, sub_seed(seed, 100 + candidate), &initial);
+    const auto t_pre = Clock::now();
+    ik_seconds += std::chrono::duration<double>(t_pre - t_stage).count();
+    if (!ik.success()) {
+      t_stage = Clock::now();
+      if (candidate == 0) break;  // restarts already exhausted: the pose is out of reach
+      continue;
+    }
+    any_grasp_ik = true;
+    const bool grasp_free = validity.is_valid(ik.q.data(), opening_m_);
+    const robot::IkResult pre = robot::solve_ik(kinematics_, pregrasp_tcp, local, 0, &ik.q);
+    const bool pre_ok = pre.success() && validity.is_valid(pre.q.data(), opening_m_);
+    t_stage = Clock::now();
+    pregrasp_seconds += std::chrono::duration<double>(t_stage - t_pre).count();
+    if (pre_ok && (!have_choice || (grasp_free && !choice_grasp_free))) {
+      have_choice = true;
+      choice_grasp_free = grasp_free;
+      q_pregrasp = pre.q;
+    }
+    if (have_choice && choice_grasp_free) break;
+  }
+  label.stage_seconds[0] = ik_seconds;
+  label.stage_seconds[1] = pregrasp_seconds;
+  if (!any_grasp_ik) {
+    label.failure_stage = FailureStage::kIk;
+    return label;
+  }
+  if (!have_choice) {
+    label.failure_stage = FailureStage::kPregraspIk;
+    return label;
+  }
+
+  // Stage 3: RRT-Connect home -> pre-grasp (fingers at the grasp width throughout).
+  const planning::PlanResult plan = planner_->plan(model_->home(), q_pregrasp, sub_seed(seed, 2));
+  label.iterations = plan.iterations;
+  label.stage_seconds[2] = plan.time_s;
+  if (!plan.success()) {
+    label.failure_stage = FailureStage::kPath;
+    return label;
+  }
+
+  // Stage 4: linear approach, each step solved from the previous one (no restarts).
+  const auto t_approach = Clock::now();
+  std::vector<Eigen::VectorXd> approach;
+  approach.reserve(settings_.approach_steps);
+  approach.push_back(q_pregrasp);
+  bool approach_ok = true;
+  const int steps = settings_.approach_steps;
+  for (int k = 1; k < steps && approach_ok; ++k) {
+    const double s = static_cast<double>(k) / (steps - 1);
+    Eigen::Isometry3d target = grasp_tcp;
+    target.translation() = (1.0 - s) * pregrasp_tcp.translation() + s * grasp_tcp.translation();
+    const robot::IkResult step = robot::solve_ik(kinematics_, target, local, 0, &approach.back());
+    approach_ok = step.success() &&
+                  (step.q - approach.back()).cwiseAbs().maxCoeff() <= settings_.max_approach_joint_step_rad &&
+                  validity.is_valid(step.q.data(), opening_m_);
+    if (approach_ok) approach.push_back(step.q);
+  }
+  label.stage_seconds[3] = seconds_since(t_approach);
+  if (!approach_ok) {
+    label.failure_stage = FailureStage::kApproachCollision;
+    return label;
+  }
+  label.feasible = true;
+  label.failure_stage = FailureStage::kNone;
+  if (settings_.keep_trajectory) {
+    label.trajectory = plan.path;
+    label.trajectory.insert(label.trajectory.end(), approach.begin() + 1, approach.end());
+  }
+  return label;
+}
+
+}  // namespace mofeas::labelling

@@ -1,0 +1,261 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "mofeas/planning/rrt_connect.hpp"
+
+#include <ompl/base/PlannerTerminationCondition.h>
+#include <ompl/base/ProblemDefinition.h>
+#include <ompl/base/SpaceInformation.h>
+#include <ompl/base/spaces/RealVectorStateSpace.h>
+#include <ompl/geometric/PathGeometric.h>
+#include <ompl/geometric/planners/rrt/RRTConnect.h>
+#include <ompl/util/Console.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <mutex>
+
+#include "mofeas/common/error.hpp"
+
+namespace ob = ompl::base;
+namespace og = ompl::geometric;
+
+namespace mofeas::planning {
+namespace {
+
+void quiet_ompl_log() {
+  static std::once_flag once;
+  std::call_once(once, [] { ompl::msg::setLogLevel(ompl::msg::LOG_WARN); });
+}
+
+// A uniform sampler that (1) draws from its own locally seeded generator, so a query's samples never
+// depend on OMPL's process-global seed, and (2) counts its draws: RRT-Connect draws exactly one
+// uniform sample per iteration, so the count is the iteration count.
+class CountingSampler : public ob::RealVectorStateSampler {
+ public:
+  CountingSampler(const ob::StateSpace* space, std::uint_fast32_t seed, std::atomic<long>* counter)
+      : ob::RealVectorStateSampler(space), counter_(counter) {
+    rng_.setLocalSeed(seed);
+  }
+  void sampleUniform(ob::State* state) override {
+    counter_->fetch_add(1, std::memory_order_relaxed);
+    ob::RealVectorStateSampler::sampleUniform(state);
+  }
+
+ private:
+  std::atomic<long>* counter_;
+};
+
+class CallbackValidityChecker : public ob::StateValidityChecker {
+ public:
+  CallbackValidityChecker(const ob::SpaceInformationPtr& si, const StateValidityFn* fn)
+      : ob::StateValidityChecker(si), fn_(fn) {}
+  bool isValid(const ob::State* state) const override {
+    return (*fn_)(state->as<ob::RealVectorStateSpace::StateType>()->values);
+  }
+
+ private:
+  const StateValidityFn* fn_;
+};
+
+// 64 -> 32 bit fold, so seeds differing only in high bits still give different sampler streams.
+std::uint_fast32_t fold_seed(std::uint64_t seed) {
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  z ^= z >> 31;
+  return static_cast<std::uint_fast32_t>((z ^ (z >> 32)) & 0xFFFFFFFFull);
+}
+
+}  // namespace
+
+std::string to_string(PlanStatus status) {
+  switch (status) {
+    case PlanStatus::kSolved:
+      return "solved";
+    case PlanStatus::kInvalidStart:
+      return "invalid_start";
+    case PlanStatus::kInvalidGoal:
+      return "invalid_goal";
+    case PlanStatus::kBudgetExhausted:
+      return "budget_exhausted";
+    case PlanStatus::kTimeout:
+      return "timeout";
+    case PlanStatus::kInvalidPath:
+      return "invalid_path";
+  }
+  return "unknown";
+}
+
+struct RrtConnectPlanner::Impl {
+  RrtConnectSettings settings;
+  StateValidityFn validity;
+  Eigen::VectorXd lower, upper;
+  std::shared_ptr<ob::RealVectorStateSpace> space;
+  ob::SpaceInformationPtr si;
+  std::shared_ptr<og::RRTConnect> planner;
+  std::atomic<long> samples{0};
+  std::uint_fast32_t current_seed = 0;
+  Eigen::VectorXd scratch;
+
+  bool in_limits(const Eigen::VectorXd& q) const {
+    return (q.array() >= lower.array()).all() && (q.array() <= upper.array()).all();
+  }
+};
+
+RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const Eigen::VectorXd& upper_limits,
+                                     StateValidityFn validity, RrtConnectSettings settings)
+    : impl_(std::make_unique<Impl>()) {
+  quiet_ompl_log();
+  const int dof = static_cast<int>(lower_limits.size());
+  if (dof <= 0 || upper_limits.size() != dof)
+    throw InvalidInput("RrtConnectPlanner: limits must be non-empty and of equal size (lower " +
+                       std::to_string(lower_limits.size()) + ", upper " + std::to_string(upper_limits.size()) +
+                       ")");
+  for (int j = 0; j < dof; ++j)
+    if (!std::isfinite(lower_limits[j]) || !std::isfinite(upper_limits[j]) || !(lower_limits[j] < upper_limits[j]))
+      throw InvalidInput("RrtConnectPlanner: joint " + std::to_string(j) + " limits [" +
+                         std::to_string(lower_limits[j]) + ", " + std::to_string(upper_limits[j]) +
+                         "] are not a finite, non-empty interval");
+  if (!validity) throw InvalidInput("RrtConnectPlanner: the validity function is empty");
+  if (settings.max_iterations < 1)
+    throw InvalidInput("RrtConnectSettings.max_iterations must be >= 1, got " +
+                       std::to_string(settings.max_iterations));
+  if (!(settings.time_limit_s > 0.0))
+    throw InvalidInput("RrtConnectSettings.time_limit_s must be > 0, got " + std::to_string(settings.time_limit_s));
+  if (!(settings.range_rad >= 0.0) || !std::isfinite(settings.range_rad))
+    throw InvalidInput("RrtConnectSettings.range_rad must be >= 0, got " + std::to_string(settings.range_rad));
+  if (!(settings.motion_check_resolution_rad > 0.0) || !(settings.path_check_resolution_rad > 0.0))
+    throw InvalidInput("RrtConnectSettings: motion_check_resolution_rad and path_check_resolution_rad must be > 0");
+
+  Impl& p = *impl_;
+  p.settings = settings;
+  p.validity = std::move(validity);
+  p.lower = lower_limits;
+  p.upper = upper_limits;
+  p.scratch.resize(dof);
+  p.space = std::make_shared<ob::RealVectorStateSpace>(dof);
+  ob::RealVectorBounds bounds(dof);
+  for (int j = 0; j < dof; ++j) {
+    bounds.setLow(j, lower_limits[j]);
+    bounds.setHigh(j, upper_limits[j]);
+  }
+  p.space->setBounds(bounds);
+  Impl* raw = impl_.get();
+  p.space->setStateSamplerAllocator([raw](const ob::StateSpace* space) -> ob::StateSamplerPtr {
+    return std::make_shared<CountingSampler>(space, raw->current_seed, &raw->samples);
+  });
+  p.si = std::make_shared<ob::SpaceInformation>(p.space);
+  p.si->setStateValidityChecker(std::make_shared<CallbackValidityChecker>(p.si, &p.validity));
+  // OMPL's resolution is a fraction of the space's extent; ours is in radians.
+  p.si->setStateValidityCheckingResolution(
+      std::min(1.0, settings.motion_check_resolution_rad / p.space->getMaximumExtent()));
+  p.si->setup();
+  p.planner = std::make_shared<og::RRTConnect>(p.si);
+  if (settings.range_rad > 0.0) p.planner->setRange(settings.range_rad);
+}
+
+RrtConnectPlanner::~RrtConnectPlanner() = default;
+
+const RrtConnectSettings& RrtConnectPlanner::settings() const { return impl_->settings; }
+int RrtConnectPlanner::dof() const { return static_cast<int>(impl_->lower.size()); }
+
+bool RrtConnectPlanner::segment_valid(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double resolution_rad) {
+  Impl& p = *impl_;
+  const double length = (b - a).norm();
+  const int segments = std::max(1, static_cast<int>(std::ceil(length / resolution_rad)));
+  for (int k = 0; k <= segments; ++k) {
+    const double s = static_cast<double>(k) / segments;
+    p.scratch = a + s * (b - a);
+    if (!p.validity(p.scratch.data())) return false;
+  }
+  return true;
+}
+
+PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::VectorXd& goal, std::uint64_t seed) {
+  Impl& p = *impl_;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  const int n = dof();
+  if (start.size() != n || goal.size() != n)
+    throw InvalidInput("RrtConnectPlanner::plan: start/goal must have " + std::to_string(n) + " entries, got " +
+                       std::to_string(start.size()) + "/" + std::to_string(goal.size()));
+  if (!start.allFinite() || !goal.allFinite())
+    throw InvalidInput("RrtConnectPlanner::plan: start/goal has a non-finite entry");
+
+  PlanResult result;
+  // Start and goal first: OMPL's goal sampling loops on an invalid goal for as long as the budget
+  // lasts (with sleeps), and a budget cut-off is not a clear failure.
+  if (!p.in_limits(start) || !p.validity(start.data())) {
+    result.status = PlanStatus::kInvalidStart;
+    result.time_s = elapsed();
+    return result;
+  }
+  if (!p.in_limits(goal) || !p.validity(goal.data())) {
+    result.status = PlanStatus::kInvalidGoal;
+    result.time_s = elapsed();
+    return result;
+  }
+
+  p.planner->clear();  // drops the trees and the sampler; solve() allocates a fresh, reseeded one
+  p.current_seed = fold_seed(seed);
+  p.samples.store(0);
+  auto pdef = std::make_shared<ob::ProblemDefinition>(p.si);
+  ob::ScopedState<ob::RealVectorStateSpace> s(p.space), g(p.space);
+  for (int j = 0; j < n; ++j) {
+    s[j] = start[j];
+    g[j] = goal[j];
+  }
+  pdef->setStartAndGoalStates(s, g);
+  p.planner->setProblemDefinition(pdef);
+  if (!p.planner->isSetup()) p.planner->setup();
+
+  const long budget = p.settings.max_iterations;
+  std::atomic<long>* samples = &p.samples;
+  const ob::PlannerTerminationCondition by_iterations([samples, budget] { return samples->load() >= budget; });
+  const ob::PlannerTerminationCondition ptc =
+      ob::plannerOrTerminationCondition(by_iterations, ob::timedPlannerTerminationCondition(p.settings.time_limit_s));
+  const ob::PlannerStatus status = p.planner->solve(ptc);
+  result.iterations = static_cast<int>(p.samples.load());
+
+  if (status != ob::PlannerStatus::EXACT_SOLUTION || !pdef->hasExactSolution()) {
+    result.status = result.iterations >= budget ? PlanStatus::kBudgetExhausted : PlanStatus::kTimeout;
+    p.planner->clear();
+    result.time_s = elapsed();
+    return result;
+  }
+  auto path = std::static_pointer_cast<og::PathGeometric>(pdef->getSolutionPath());
+  result.path.reserve(path->getStateCount());
+  for (std::size_t i = 0; i < path->getStateCount(); ++i) {
+    const double* values = path->getState(i)->as<ob::RealVectorStateSpace::StateType>()->values;
+    result.path.emplace_back(Eigen::Map<const Eigen::VectorXd>(values, n));
+  }
+  p.planner->clear();
+  // The planner checked edges at motion_check_resolution_rad; accept the path only if it also holds
+  // at the finer spacing.
+  bool valid = (result.path.front() - start).norm() < 1e-9 && (result.path.back() - goal).norm() < 1e-9;
+  for (std::size_t i = 0; valid && i + 1 < result.path.size(); ++i)
+    valid = segment_valid(result.path[i], result.path[i + 1], p.settings.path_check_resolution_rad);
+  if (!valid) {
+    result.status = PlanStatus::kInvalidPath;
+    result.path.clear();
+  } else {
+    result.status = PlanStatus::kSolved;
+    if (p.settings.simplify) {
+      // Greedy, deterministic shortcutting (OMPL's PathSimplifier draws from the global RNG): from each
+      // kept waypoint jump to the farthest later one reachable by a straight, finely valid segment.
+      std::vector<Eigen::VectorXd> shortcut{result.path.front()};
+      std::size_t i = 0;
+      while (i + 1 < result.path.size()) {
+        std::size_t j = result.path.size() - 1;
+        while (j > i + 1 && !segment_valid(result.path[i], result.path[j], p.settings.path_check_resolution_rad)) --j;
+        shortcut.push_back(result.path[j]);
+        i = j;
+      }
+      result.path = std::move(shortcut);
+    }
+  }
+  result.time_s = elapsed();
+  return result;
+}
+
+}  // namespace mofeas::planning

@@ -1,0 +1,159 @@
+// SPDX-License-Identifier: Apache-2.0
+// RRT-Connect over hand-written joint-space validity functions (independent of the collision module).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "mofeas/common/error.hpp"
+#include "mofeas/planning/rrt_connect.hpp"
+#include "mofeas/robot/assets.hpp"
+
+namespace {
+
+using mofeas::planning::PlanResult;
+using mofeas::planning::PlanStatus;
+using mofeas::planning::RrtConnectPlanner;
+using mofeas::planning::RrtConnectSettings;
+
+const mofeas::robot::RobotModel& panda() {
+  static const mofeas::robot::RobotModel model = mofeas::robot::load_panda(MOFEAS_TEST_ASSET_DIR "/panda_description");
+  return model;
+}
+
+Eigen::VectorXd goal_config() {
+  Eigen::VectorXd q = panda().home();
+  q[0] += 1.2;
+  q[1] += 0.4;
+  q[3] += 0.5;
+  return q;
+}
+
+// A joint-space ball obstacle: invalid within `radius` of `center` (L2).
+struct BallObstacle {
+  Eigen::VectorXd center;
+  double radius;
+  bool operator()(const double* q) const {
+    return (Eigen::Map<const Eigen::VectorXd>(q, center.size()) - center).norm() > radius;
+  }
+};
+
+bool path_valid_at(const std::vector<Eigen::VectorXd>& path, const std::function<bool(const double*)>& valid,
+                   double resolution) {
+  for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+    const int n = std::max(1, static_cast<int>(std::ceil((path[i + 1] - path[i]).norm() / resolution)));
+    for (int k = 0; k <= n; ++k) {
+      Eigen::VectorXd q = path[i] + (static_cast<double>(k) / n) * (path[i + 1] - path[i]);
+      if (!valid(q.data())) return false;
+    }
+  }
+  return true;
+}
+
+TEST(Planning, FreeSpaceSolvesWithExactEndpoints) {
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), [](const double*) { return true; });
+  const PlanResult result = planner.plan(panda().home(), goal_config(), 1);
+  ASSERT_EQ(result.status, PlanStatus::kSolved) << to_string(result.status);
+  ASSERT_GE(result.path.size(), 2u);
+  EXPECT_LT((result.path.front() - panda().home()).norm(), 1e-12);
+  EXPECT_LT((result.path.back() - goal_config()).norm(), 1e-12);
+  EXPECT_GE(result.iterations, 1);
+  EXPECT_LE(result.iterations, 10000);
+}
+
+TEST(Planning, InvalidStartAndGoalAreReportedBeforeSearching) {
+  const BallObstacle obstacle{goal_config(), 0.1};
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), obstacle);
+  PlanResult result = planner.plan(panda().home(), goal_config(), 1);
+  EXPECT_EQ(result.status, PlanStatus::kInvalidGoal);
+  EXPECT_EQ(result.iterations, 0);
+  result = planner.plan(goal_config(), panda().home(), 1);
+  EXPECT_EQ(result.status, PlanStatus::kInvalidStart);
+  Eigen::VectorXd outside = panda().home();
+  outside[3] = 0.5;  // joint 4 must be negative
+  result = planner.plan(panda().home(), outside, 1);
+  EXPECT_EQ(result.status, PlanStatus::kInvalidGoal);
+  EXPECT_THROW(planner.plan(Eigen::VectorXd::Zero(6), goal_config(), 1), mofeas::InvalidInput);
+}
+
+TEST(Planning, IterationBudgetIsCountedExactly) {
+  // A wall across joint 1 separates start and goal: no path exists, so the whole budget is used.
+  const auto wall = [](const double* q) { return !(q[0] > 0.4 && q[0] < 0.6); };
+  for (int budget : {1, 37, 2000}) {
+    RrtConnectSettings settings;
+    settings.max_iterations = budget;
+    RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), wall, settings);
+    const PlanResult result = planner.plan(panda().home(), goal_config(), 3);
+    EXPECT_EQ(result.status, PlanStatus::kBudgetExhausted) << budget;
+    EXPECT_EQ(result.iterations, budget);
+    EXPECT_TRUE(result.path.empty());
+  }
+}
+
+TEST(Planning, PerQuerySeedIsIndependentOfOrderAndPlanner) {
+  const BallObstacle obstacle{0.5 * (panda().home() + goal_config()), 0.35};
+  RrtConnectPlanner a(panda().lower_limits(), panda().upper_limits(), obstacle);
+  RrtConnectPlanner b(panda().lower_limits(), panda().upper_limits(), obstacle);
+  const PlanResult first = a.plan(panda().home(), goal_config(), 5);
+  const PlanResult other = a.plan(panda().home(), goal_config(), 6);
+  const PlanResult again = a.plan(panda().home(), goal_config(), 5);
+  const PlanResult fresh = b.plan(panda().home(), goal_config(), 5);
+  ASSERT_TRUE(first.success() && other.success() && again.success() && fresh.success());
+  auto same = [](const PlanResult& x, const PlanResult& y) {
+    if (x.path.size() != y.path.size() || x.iterations != y.iterations) return false;
+    for (std::size_t i = 0; i < x.path.size(); ++i)
+      if (x.path[i] != y.path[i]) return false;
+    return true;
+  };
+  EXPECT_TRUE(same(first, again));
+  EXPECT_TRUE(same(first, fresh));
+  EXPECT_FALSE(same(first, other));
+}
+
+TEST(Planning, GoesAroundAnObstacleAndPathHoldsAtFineResolution) {
+  const BallObstacle obstacle{0.5 * (panda().home() + goal_config()), 0.4};
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), obstacle);
+  ASSERT_FALSE(planner.segment_valid(panda().home(), goal_config(), 0.01));  // the straight line is blocked
+  const PlanResult result = planner.plan(panda().home(), goal_config(), 11);
+  ASSERT_TRUE(result.success()) << to_string(result.status);
+  EXPECT_GT(result.path.size(), 2u);
+  EXPECT_TRUE(path_valid_at(result.path, obstacle, 0.005));
+}
+
+TEST(Planning, CoarseEdgeChecksAreCaughtByTheFineRevalidation) {
+  // A 0.02 rad slab across joint 1, checked by the planner only every 0.5 rad: OMPL can hop over it,
+  // but the fine re-validation must never let such a path through.
+  const auto slab = [](const double* q) { return !(q[0] > 0.60 && q[0] < 0.62); };
+  RrtConnectSettings settings;
+  settings.motion_check_resolution_rad = 0.5;
+  settings.max_iterations = 3000;
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), slab, settings);
+  int invalid_paths = 0;
+  for (std::uint64_t seed = 0; seed < 10; ++seed) {
+    const PlanResult result = planner.plan(panda().home(), goal_config(), seed);
+    EXPECT_FALSE(result.success()) << seed;
+    invalid_paths += result.status == PlanStatus::kInvalidPath;
+  }
+  EXPECT_GT(invalid_paths, 0);  // the hop did happen, and was rejected
+}
+
+TEST(Planning, SimplifiedPathStaysValid) {
+  const BallObstacle obstacle{0.5 * (panda().home() + goal_config()), 0.4};
+  RrtConnectSettings settings;
+  settings.simplify = true;
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), obstacle, settings);
+  const PlanResult result = planner.plan(panda().home(), goal_config(), 11);
+  ASSERT_TRUE(result.success());
+  EXPECT_LT((result.path.back() - goal_config()).norm(), 1e-12);
+  EXPECT_TRUE(path_valid_at(result.path, obstacle, 0.005));
+}
+
+TEST(Planning, RejectsBadSettings) {
+  RrtConnectSettings settings;
+  settings.max_iterations = 0;
+  EXPECT_THROW(RrtConnectPlanner(panda().lower_limits(), panda().upper_limits(), [](const double*) { return true; },
+                                 settings),
+               mofeas::InvalidInput);
+  EXPECT_THROW(RrtConnectPlanner(panda().lower_limits(), panda().upper_limits(), nullptr), mofeas::InvalidInput);
+}
+
+}  // namespace
