@@ -13,3 +13,6 @@ endfunction()
 
 mofeas_add_test(test_robot test_robot.cpp)
 mofeas_add_test(test_planning test_planning.cpp)
+mofeas_add_test(test_io test_io.cpp)
+target_include_directories(test_io SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
+target_link_libraries(test_io PRIVATE ${HDF5_C_LIBRARIES})

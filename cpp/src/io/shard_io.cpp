@@ -243,14 +243,15 @@ void fsync_path(const std::string& path, bool directory) {
 }
 
 template <typename Fill>
-void write_atomically(const std::string& path, Fill fill) {
+void write_atomically(const std::string& path, Fill fill, bool mark_complete = true) {
   const std::string temp = path + ".tmp-" + std::to_string(::getpid());
   try {
     {
       Writer writer(temp);
       fill(writer);
       // `complete` last: a file without it was cut short.
-      writer.scalar_attribute<std::int64_t>(writer.file.get(), "complete", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
+      if (mark_complete)
+        writer.scalar_attribute<std::int64_t>(writer.file.get(), "complete", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
       if (H5Fflush(writer.file.get(), H5F_SCOPE_GLOBAL) < 0) throw FileError(temp + ": flush failed");
     }
     fsync_path(temp, false);
@@ -348,6 +349,34 @@ Shard read_shard(const std::string& path) {
     shard.scenes.push_back(std::move(scene));
   }
   return shard;
+}
+
+void write_shard(const std::string& path, const Shard& shard) {
+  write_atomically(path, [&](Writer& w) {
+    w.string_attribute(w.file.get(), "format", "mofeas-shard");
+    w.scalar_attribute<std::int64_t>(w.file.get(), "schema_version", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
+    w.string_attribute(w.file.get(), "split", shard.split);
+    w.string_attribute(w.file.get(), "source", shard.source);
+    w.string_attribute(w.file.get(), "generator", shard.generator);
+    Handle root = w.group(w.file.get(), "scenes");
+    for (const ShardScene& s : shard.scenes) {
+      Handle g = w.group(root.get(), s.key);
+      w.scalar_attribute<std::int64_t>(g.get(), "scene_id", H5T_STD_I64LE, H5T_NATIVE_INT64, s.scene_id);
+      w.string_attribute(g.get(), "camera", s.camera);
+      w.scalar_attribute<std::int64_t>(g.get(), "frame", H5T_STD_I64LE, H5T_NATIVE_INT64, s.frame);
+      const hsize_t p = static_cast<hsize_t>(s.points.rows()), n = static_cast<hsize_t>(s.grasps.rows());
+      if (s.object_ids.size() != p || s.segmentation.size() != p || s.grasp_object_ids.size() != n)
+        throw FileError(path + ": scene " + s.key + ": per-point / per-grasp arrays differ in length");
+      w.dataset(g.get(), "points", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {p, 3}, s.points.data());
+      w.dataset(g.get(), "object_ids", H5T_STD_I32LE, H5T_NATIVE_INT32, {p}, s.object_ids.data());
+      w.dataset(g.get(), "segmentation", H5T_STD_U8LE, H5T_NATIVE_UINT8, {p}, s.segmentation.data());
+      const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> pose = s.robot_base_pose;
+      w.dataset(g.get(), "robot_base_pose", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {4, 4}, pose.data());
+      w.dataset(g.get(), "table_plane", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {4}, s.table_plane.data());
+      w.dataset(g.get(), "grasps", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n, 17}, s.grasps.data());
+      w.dataset(g.get(), "grasp_object_ids", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.grasp_object_ids.data());
+    }
+  }, /*mark_complete=*/false);
 }
 
 void write_label_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes) {

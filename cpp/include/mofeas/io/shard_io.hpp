@@ -41,6 +41,10 @@ struct Shard {
 /// Not thread-safe (HDF5): call from one thread.
 Shard read_shard(const std::string& path);
 
+/// Writes a shard (atomically, time tracking off). The Python writer (h5py) is the main producer; this
+/// one serves tests and tools. Throws FileError.
+void write_shard(const std::string& path, const Shard& shard);
+
 /// Lower-case hex SHA-256 of a file's bytes. Throws mofeas::FileError if unreadable.
 std::string sha256_file(const std::string& path);
 
