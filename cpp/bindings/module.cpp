@@ -8,6 +8,10 @@ namespace py = pybind11;
 
 namespace mofeas::bindings {
 void bind_robot(py::module_& m);
+#ifdef MOFEAS_HAVE_COLLISION
+void bind_planning(py::module_& m);
+void bind_labelling(py::module_& m);
+#endif
 }
 
 PYBIND11_MODULE(_core, m) {
@@ -17,4 +21,8 @@ PYBIND11_MODULE(_core, m) {
   py::register_exception<mofeas::FileError>(m, "FileFormatError", PyExc_ValueError);
   py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
   mofeas::bindings::bind_robot(m);
+#ifdef MOFEAS_HAVE_COLLISION
+  mofeas::bindings::bind_planning(m);
+  mofeas::bindings::bind_labelling(m);
+#endif
 }

@@ -1,0 +1,285 @@
+// SPDX-License-Identifier: Apache-2.0
+// mofeas-label: labels HDF5 shards with the four-stage RRT-Connect oracle.
+//
+//   mofeas-label shards/*.h5 --out labels/ --threads N --seed S --max-iterations 10000
+//
+// Exit codes: 0 all shards labelled (or already done); 1 error (robot assets, output directory);
+// 3 at least one shard was corrupt, truncated or schema-mismatched (reported by name, skipped);
+// 128 + signal number after SIGINT/SIGTERM (grasps in flight finished, finished shards kept).
+#include <CLI/CLI.hpp>
+#include <signal.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <thread>
+
+#include "mofeas/collision/checker.hpp"
+#include "mofeas/common/error.hpp"
+#include "mofeas/io/shard_io.hpp"
+#include "mofeas/labelling/batch.hpp"
+#include "mofeas/labelling/labeller.hpp"
+#include "mofeas/robot/assets.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace mofeas;
+using Clock = std::chrono::steady_clock;
+
+constexpr int kExitError = 1;
+constexpr int kExitCorruptShard = 3;
+
+std::atomic<int> g_signal{0};
+std::atomic<bool> g_stop{false};
+
+extern "C" void on_signal(int signo) {
+  if (g_signal.exchange(signo) != 0) _exit(128 + signo);  // second signal: leave now
+  g_stop.store(true);
+}
+
+void install_signal_handlers() {
+  struct sigaction action {};
+  action.sa_handler = on_signal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
+std::string format_duration(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0) return "--";
+  char buffer[32];
+  const long s = std::lround(seconds);
+  if (s >= 3600)
+    std::snprintf(buffer, sizeof buffer, "%ldh%02ldm", s / 3600, (s / 60) % 60);
+  else
+    std::snprintf(buffer, sizeof buffer, "%ldm%02lds", s / 60, s % 60);
+  return buffer;
+}
+
+double percentile(std::vector<double> values, double p) {
+  if (values.empty()) return NAN;
+  std::sort(values.begin(), values.end());
+  const double rank = p / 100.0 * (values.size() - 1);
+  const std::size_t lo = static_cast<std::size_t>(std::floor(rank)), hi = static_cast<std::size_t>(std::ceil(rank));
+  return values[lo] + (rank - lo) * (values[hi] - values[lo]);
+}
+
+struct Summary {
+  std::size_t labels = 0, feasible = 0, shards_done = 0, shards_skipped = 0, shards_corrupt = 0;
+  std::map<int, std::size_t> stages;
+  std::vector<double> feasible_s, infeasible_s;
+  double labelling_wall_s = 0.0;
+
+  void add(const std::vector<std::vector<labelling::GraspLabel>>& labels) {
+    for (const auto& scene : labels)
+      for (const auto& label : scene) {
+        ++labels_count();
+        feasible += label.feasible;
+        ++stages[static_cast<int>(label.failure_stage)];
+        (label.feasible ? feasible_s : infeasible_s).push_back(label.total_seconds());
+      }
+  }
+  std::size_t& labels_count() { return labels; }
+
+  void print(int threads) const {
+    std::fprintf(stderr, "\nmofeas-label summary\n");
+    std::fprintf(stderr, "  shards: %zu labelled, %zu already done (verified), %zu corrupt (skipped)\n", shards_done,
+                 shards_skipped, shards_corrupt);
+    std::fprintf(stderr, "  labels: %zu, feasible %zu (%.1f%%)\n", labels, feasible,
+                 labels ? 100.0 * feasible / labels : 0.0);
+    for (const auto& [stage, count] : stages)
+      std::fprintf(stderr, "    %-20s %8zu (%.1f%%)\n", labelling::to_string(static_cast<labelling::FailureStage>(stage)).c_str(),
+                   count, 100.0 * count / std::max<std::size_t>(1, labels));
+    auto times = [](const char* name, const std::vector<double>& v) {
+      if (v.empty()) return;
+      double mean = 0;
+      for (double x : v) mean += x;
+      mean /= v.size();
+      std::fprintf(stderr, "  %-10s time per grasp: median %.1f ms, p95 %.1f ms, mean %.1f ms, max %.1f ms\n", name,
+                   1e3 * percentile(v, 50), 1e3 * percentile(v, 95), 1e3 * mean, 1e3 * percentile(v, 100));
+    };
+    times("feasible", feasible_s);
+    times("infeasible", infeasible_s);
+    if (labelling_wall_s > 0 && labels > 0)
+      std::fprintf(stderr, "  throughput: %.1f labels/s on %d threads (%.1f labels/s/thread)\n",
+                   labels / labelling_wall_s, threads, labels / labelling_wall_s / threads);
+  }
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"mofeas-label: label grasp shards with RRT-Connect (IK, pre-grasp IK, path, approach)"};
+  std::vector<std::string> shard_paths;
+  std::string out_dir, asset_dir;
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::uint64_t seed = 0;
+  bool trajectories = false, quiet = false, no_table = false;
+  labelling::LabelSettings settings;
+  app.add_option("shards", shard_paths, "input shard files (.h5)")->required();
+  app.add_option("--out", out_dir, "output directory for <stem>.labels.h5 and <stem>.timings.h5")->required();
+  app.add_option("--threads", threads, "worker threads (one planner + collision checker each)")->check(CLI::PositiveNumber);
+  app.add_option("--seed", seed, "run seed; per-grasp seeds derive from (seed, shard, scene, grasp index)");
+  app.add_option("--max-iterations", settings.planner.max_iterations, "RRT-Connect iteration budget")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--time-limit", settings.planner.time_limit_s, "wall-clock safety cap per plan (s)");
+  app.add_option("--range", settings.planner.range_rad, "RRT-Connect range (rad, 0: OMPL default)");
+  app.add_option("--motion-resolution", settings.planner.motion_check_resolution_rad,
+                 "edge collision-check spacing while planning (rad)");
+  app.add_option("--path-resolution", settings.planner.path_check_resolution_rad,
+                 "spacing of the final path re-validation (rad)");
+  app.add_option("--epsilon", settings.epsilon_m, "radius of the ball around the grasp point removed from the obstacles (m)");
+  app.add_option("--resolution", settings.scene_resolution_m, "OctoMap voxel size (m)");
+  app.add_option("--standoff", settings.pregrasp_standoff_m, "pre-grasp standoff (m)");
+  app.add_option("--approach-steps", settings.approach_steps, "approach poses, pre-grasp to grasp inclusive");
+  app.add_option("--ik-candidates", settings.ik_candidates, "grasp IK solutions tried");
+  app.add_flag("--trajectories", trajectories, "store home -> pre-grasp -> grasp joint trajectories");
+  app.add_flag("--no-table", no_table, "ignore the shards' table planes");
+  app.add_option("--asset-dir", asset_dir, "panda_description directory (default: MOFEAS_ASSET_DIR or the shipped one)");
+  app.add_flag("--quiet", quiet, "no progress line");
+  CLI11_PARSE(app, argc, argv);
+  settings.keep_trajectory = trajectories;
+  settings.use_table_plane = !no_table;
+
+  std::shared_ptr<const collision::RobotGeometry> geometry;
+  try {
+    settings.validate();
+    const std::string dir = asset_dir.empty() ? robot::panda_description_dir() : asset_dir;
+    auto model = std::make_shared<const robot::RobotModel>(robot::load_panda(dir));
+    geometry = collision::RobotGeometry::build(model);
+    fs::create_directories(out_dir);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "mofeas-label: %s\n", e.what());
+    return kExitError;
+  }
+  install_signal_handlers();
+
+  const std::string settings_json = settings.to_json();
+  Summary summary;
+  const bool tty = isatty(STDERR_FILENO);
+  for (std::size_t index = 0; index < shard_paths.size() && !g_stop.load(); ++index) {
+    const std::string& path = shard_paths[index];
+    io::Shard shard;
+    io::LabelHeader header;
+    std::vector<labelling::SceneInput> scenes;
+    std::vector<std::vector<std::uint64_t>> seeds;
+    try {
+      shard = io::read_shard(path);
+      header = {shard.name, io::sha256_file(path), seed, settings.planner.max_iterations, settings_json};
+      for (const io::ShardScene& s : shard.scenes) {
+        labelling::SceneInput input;
+        input.points = s.points.cast<double>();
+        input.base_pose.matrix() = s.robot_base_pose;
+        input.table_plane = s.table_plane;
+        std::vector<std::uint64_t> scene_seeds;
+        for (Eigen::Index g = 0; g < s.grasps.rows(); ++g) {
+          input.grasps.push_back(labelling::Grasp::from_row(s.grasps.row(g).data()));
+          scene_seeds.push_back(labelling::grasp_seed(seed, shard.name, s.key, static_cast<std::uint64_t>(g)));
+        }
+        scenes.push_back(std::move(input));
+        seeds.push_back(std::move(scene_seeds));
+      }
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "mofeas-label: corrupt shard %s, skipped: %s\n", path.c_str(), e.what());
+      ++summary.shards_corrupt;
+      continue;
+    }
+    const std::string labels_file = io::label_path(out_dir, shard.name);
+    std::string why;
+    if (io::label_file_matches(labels_file, shard, header, &why)) {
+      if (!quiet) std::fprintf(stderr, "mofeas-label: [%zu/%zu] %s: done already, skipped\n", index + 1,
+                               shard_paths.size(), shard.name.c_str());
+      ++summary.shards_skipped;
+      continue;
+    }
+
+    // Label, with a progress line on stderr.
+    const std::size_t total = shard.grasp_count();
+    std::atomic<std::size_t> done{0};
+    std::atomic<bool> finished{false};
+    std::mutex mutex;
+    std::condition_variable wake;
+    const auto t0 = Clock::now();
+    std::thread progress([&] {
+      if (quiet) return;
+      std::unique_lock<std::mutex> lock(mutex);
+      while (!finished.load()) {
+        wake.wait_for(lock, std::chrono::milliseconds(tty ? 500 : 10000));
+        const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+        const std::size_t n = done.load();
+        const double rate = elapsed > 0 ? n / elapsed : 0.0;
+        std::fprintf(stderr, "%s[%zu/%zu] %s: %zu/%zu labels, %.1f labels/s, ETA %s%s", tty ? "\r" : "", index + 1,
+                     shard_paths.size(), shard.name.c_str(), n, total, rate,
+                     format_duration(rate > 0 ? (total - n) / rate : NAN).c_str(), tty ? "   " : "\n");
+      }
+      if (tty) std::fprintf(stderr, "\n");
+    });
+    std::vector<std::vector<labelling::GraspLabel>> labels;
+    std::size_t unfinished = 0;
+    std::string error;
+    try {
+      labels = labelling::label_batch(geometry, scenes, seeds, settings, threads, {&g_stop, &done}, &unfinished);
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      finished.store(true);
+    }
+    wake.notify_all();
+    progress.join();
+    summary.labelling_wall_s += std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!error.empty()) {
+      std::fprintf(stderr, "mofeas-label: shard %s could not be labelled, skipped: %s\n", path.c_str(), error.c_str());
+      ++summary.shards_corrupt;
+      continue;
+    }
+    if (g_stop.load() && unfinished > 0) {
+      std::fprintf(stderr, "mofeas-label: stopped; %s is unfinished and will be redone on resume\n", shard.name.c_str());
+      break;
+    }
+
+    std::vector<io::SceneLabels> out(shard.scenes.size());
+    for (std::size_t s = 0; s < shard.scenes.size(); ++s) {
+      io::SceneLabels& o = out[s];
+      o.key = shard.scenes[s].key;
+      if (settings.keep_trajectory) o.trajectory_offsets.push_back(0);
+      for (const labelling::GraspLabel& l : labels[s]) {
+        o.feasible.push_back(l.feasible ? 1 : 0);
+        o.failure_stage.push_back(static_cast<std::uint8_t>(l.failure_stage));
+        o.iterations.push_back(l.iterations);
+        o.seed.push_back(l.seed);
+        o.stage_seconds.insert(o.stage_seconds.end(), l.stage_seconds.begin(), l.stage_seconds.end());
+        if (settings.keep_trajectory) {
+          for (const Eigen::VectorXd& q : l.trajectory)
+            for (int j = 0; j < q.size(); ++j) o.trajectory.push_back(static_cast<float>(q[j]));
+          o.trajectory_offsets.push_back(o.trajectory_offsets.back() + static_cast<std::int64_t>(l.trajectory.size()));
+        }
+      }
+    }
+    try {
+      io::write_timings_file(io::timings_path(out_dir, shard.name), header, out);
+      io::write_label_file(labels_file, header, out);  // last: its presence marks the shard done
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "mofeas-label: %s\n", e.what());
+      return kExitError;
+    }
+    ++summary.shards_done;
+    summary.add(labels);
+  }
+  summary.print(threads);
+  std::fflush(stderr);
+  if (g_signal.load() != 0) {
+    std::fprintf(stderr, "mofeas-label: interrupted by signal %d\n", g_signal.load());
+    return 128 + g_signal.load();
+  }
+  return summary.shards_corrupt > 0 ? kExitCorruptShard : 0;
+}

@@ -1,0 +1,111 @@
+// SPDX-License-Identifier: Apache-2.0
+// Bindings for mofeas::labelling: settings and the batch labeller over one scene.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "mofeas/common/error.hpp"
+#include "mofeas/labelling/batch.hpp"
+#include "mofeas/labelling/labeller.hpp"
+#include "numpy_convert.hpp"
+
+namespace mofeas::bindings {
+
+std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_ptr<robot::RobotModel>& model);
+
+using labelling::LabelSettings;
+
+void bind_labelling(py::module_& m) {
+  py::class_<LabelSettings>(m, "LabelSettings", "Every labeller knob (see docs/labeller.md).")
+      .def(py::init<>())
+      .def_readwrite("planner", &LabelSettings::planner)
+      .def_readwrite("ik", &LabelSettings::ik)
+      .def_readwrite("pregrasp_standoff_m", &LabelSettings::pregrasp_standoff_m)
+      .def_readwrite("approach_steps", &LabelSettings::approach_steps)
+      .def_readwrite("max_approach_joint_step_rad", &LabelSettings::max_approach_joint_step_rad)
+      .def_readwrite("epsilon_m", &LabelSettings::epsilon_m)
+      .def_readwrite("ik_candidates", &LabelSettings::ik_candidates)
+      .def_readwrite("scene_resolution_m", &LabelSettings::scene_resolution_m)
+      .def_readwrite("use_table_plane", &LabelSettings::use_table_plane)
+      .def_readwrite("self_collision", &LabelSettings::self_collision)
+      .def_readwrite("keep_trajectory", &LabelSettings::keep_trajectory)
+      .def("validate", &LabelSettings::validate)
+      .def("to_json", &LabelSettings::to_json);
+
+  m.def("grasp_seed", &labelling::grasp_seed, py::arg("run_seed"), py::arg("shard_name"), py::arg("scene_key"),
+        py::arg("grasp_index"), "The labeller's stable per-grasp seed.");
+
+  m.def(
+      "label",
+      [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& cloud_points, const py::handle& object_ids,
+         const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane, std::uint64_t seed,
+         const std::string& shard_name, const std::string& scene_key, const LabelSettings& settings, int threads) {
+        auto points = as_float64(cloud_points, "cloud_points", {-1, 3});
+        const py::ssize_t p = points.shape(0);
+        auto ids = as_float64(object_ids, "object_ids", {p});
+        auto rows = as_float64(grasps, "grasps", {-1, 17}, /*require_finite=*/false);
+        const py::ssize_t g = rows.shape(0);
+        labelling::SceneInput input;
+        input.points = Eigen::Map<const collision::PointMatrix>(points.data(), p, 3);
+        input.base_pose = as_pose(base_pose, "base_pose");
+        if (!table_plane.is_none()) input.table_plane = as_vector(table_plane, "table_plane", 4);
+        std::vector<std::vector<std::uint64_t>> seeds(1);
+        for (py::ssize_t i = 0; i < g; ++i) {
+          float row[17];
+          for (int c = 0; c < 17; ++c) row[c] = static_cast<float>(rows.at(i, c));
+          input.grasps.push_back(labelling::Grasp::from_row(row));
+          seeds[0].push_back(labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
+        }
+        (void)ids;  // validated only: the target stays in the cloud; the epsilon-ball is geometric
+        std::vector<std::vector<labelling::GraspLabel>> labels;
+        {
+          py::gil_scoped_release release;
+          auto geometry = geometry_for(model);
+          labels = labelling::label_batch(geometry, {input}, seeds, settings, threads);
+        }
+        const auto& l = labels[0];
+        py::array_t<bool> feasible(g);
+        py::array_t<std::uint8_t> stage(g);
+        py::array_t<std::int32_t> iterations(g);
+        py::array_t<std::uint64_t> seed_out(g);
+        py::array_t<double> seconds({g, static_cast<py::ssize_t>(labelling::kStageCount)});
+        py::array_t<std::int64_t> offsets(g + 1);
+        std::size_t total = 0;
+        offsets.mutable_at(0) = 0;
+        for (py::ssize_t i = 0; i < g; ++i) {
+          feasible.mutable_at(i) = l[i].feasible;
+          stage.mutable_at(i) = static_cast<std::uint8_t>(l[i].failure_stage);
+          iterations.mutable_at(i) = l[i].iterations;
+          seed_out.mutable_at(i) = l[i].seed;
+          for (int k = 0; k < labelling::kStageCount; ++k) seconds.mutable_at(i, k) = l[i].stage_seconds[k];
+          total += l[i].trajectory.size();
+          offsets.mutable_at(i + 1) = static_cast<std::int64_t>(total);
+        }
+        py::array_t<double> trajectory({static_cast<py::ssize_t>(total), static_cast<py::ssize_t>(model->dof())});
+        std::size_t row_index = 0;
+        for (const auto& label : l)
+          for (const Eigen::VectorXd& q : label.trajectory) {
+            for (int j = 0; j < model->dof(); ++j) trajectory.mutable_at(row_index, j) = q[j];
+            ++row_index;
+          }
+        py::list messages;
+        for (const auto& label : l) messages.append(label.message);
+        py::dict out;
+        out["feasible"] = feasible;
+        out["failure_stage"] = stage;
+        out["iterations"] = iterations;
+        out["seed"] = seed_out;
+        out["stage_seconds"] = seconds;
+        out["trajectory_offsets"] = offsets;
+        out["trajectory"] = trajectory;
+        out["messages"] = messages;
+        return out;
+      },
+      py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
+      py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "",
+      py::arg("scene_key") = "", py::arg("settings") = LabelSettings{}, py::arg("threads") = 1,
+      "Labels grasps [G, 17] (table frame) in one scene. Returns a dict of arrays. The GIL is released.");
+}
+
+}  // namespace mofeas::bindings

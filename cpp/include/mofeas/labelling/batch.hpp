@@ -1,0 +1,32 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "mofeas/collision/checker.hpp"
+#include "mofeas/labelling/labeller.hpp"
+
+namespace mofeas::labelling {
+
+/// Controls for a long batch: a stop flag (checked between grasps: grasps in flight finish) and a
+/// progress counter of grasps done. Both optional.
+struct BatchControl {
+  const std::atomic<bool>* stop = nullptr;
+  std::atomic<std::size_t>* done = nullptr;
+};
+
+/// Labels every grasp of `scenes` on `threads` worker threads (0: hardware concurrency), each with its
+/// own Labeller and collision checker; each scene's obstacle Scene is built once and shared read-only.
+/// `seeds[s][g]` is grasp g of scene s's seed. The result is independent of the thread count.
+/// Grasps not labelled because of a stop keep the default label (kInvalidInput, empty message) and are
+/// counted in `*unfinished` if given.
+std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision::RobotGeometry> geometry,
+                                                 const std::vector<SceneInput>& scenes,
+                                                 const std::vector<std::vector<std::uint64_t>>& seeds,
+                                                 const LabelSettings& settings, int threads,
+                                                 const BatchControl& control = {}, std::size_t* unfinished = nullptr);
+
+}  // namespace mofeas::labelling

@@ -1,0 +1,85 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "mofeas/labelling/batch.hpp"
+
+#include <exception>
+#include <mutex>
+#include <thread>
+
+#include "mofeas/common/error.hpp"
+
+namespace mofeas::labelling {
+
+std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision::RobotGeometry> geometry,
+                                                 const std::vector<SceneInput>& scenes,
+                                                 const std::vector<std::vector<std::uint64_t>>& seeds,
+                                                 const LabelSettings& settings, int threads,
+                                                 const BatchControl& control, std::size_t* unfinished) {
+  settings.validate();
+  if (!geometry) throw InvalidInput("label_batch: robot geometry is null");
+  if (seeds.size() != scenes.size()) throw InvalidInput("label_batch: one seed list per scene is required");
+  std::vector<std::pair<std::size_t, std::size_t>> tasks;
+  std::vector<std::vector<GraspLabel>> labels(scenes.size());
+  for (std::size_t s = 0; s < scenes.size(); ++s) {
+    if (seeds[s].size() != scenes[s].grasps.size())
+      throw InvalidInput("label_batch: scene " + std::to_string(s) + " has " +
+                         std::to_string(scenes[s].grasps.size()) + " grasps but " + std::to_string(seeds[s].size()) +
+                         " seeds");
+    labels[s].resize(scenes[s].grasps.size());
+    for (std::size_t g = 0; g < scenes[s].grasps.size(); ++g) tasks.emplace_back(s, g);
+  }
+  // Obstacle scenes are built up front (single-threaded octree builds are cheap next to labelling).
+  std::vector<std::shared_ptr<const collision::Scene>> obstacle(scenes.size());
+  for (std::size_t s = 0; s < scenes.size(); ++s)
+    if (!scenes[s].grasps.empty()) obstacle[s] = build_scene(scenes[s], settings);
+
+  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  threads = static_cast<int>(std::min<std::size_t>(threads, std::max<std::size_t>(1, tasks.size())));
+  std::atomic<std::size_t> next{0};
+  std::atomic<std::size_t> skipped{0};
+  std::exception_ptr failure;
+  std::mutex failure_mutex;
+  collision::CheckerSettings checker_settings;
+  checker_settings.self_collision = settings.self_collision;
+
+  auto worker = [&] {
+    try {
+      // Aliasing pointer: the model lives as long as the geometry that holds it.
+      Labeller labeller(std::shared_ptr<const robot::RobotModel>(geometry, &geometry->model()), settings);
+      std::unique_ptr<CheckerValidity> validity;
+      std::size_t current_scene = static_cast<std::size_t>(-1);
+      for (;;) {
+        const std::size_t i = next.fetch_add(1);
+        if (i >= tasks.size()) break;
+        if (control.stop && control.stop->load()) {
+          skipped.fetch_add(1);
+          continue;
+        }
+        const auto [s, g] = tasks[i];
+        if (!validity) {
+          validity = std::make_unique<CheckerValidity>(geometry, obstacle[s], checker_settings);
+        } else if (s != current_scene) {
+          validity->set_scene(obstacle[s]);
+        }
+        current_scene = s;
+        labels[s][g] = labeller.label(scenes[s].grasps[g], scenes[s].base_pose, *validity, seeds[s][g]);
+        if (control.done) control.done->fetch_add(1);
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(failure_mutex);
+      if (!failure) failure = std::current_exception();
+      next.store(tasks.size());
+    }
+  };
+  if (threads == 1) {
+    worker();
+  } else {
+    std::vector<std::thread> pool;
+    for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+    for (std::thread& t : pool) t.join();
+  }
+  if (failure) std::rethrow_exception(failure);
+  if (unfinished) *unfinished = skipped.load();
+  return labels;
+}
+
+}  // namespace mofeas::labelling
