@@ -1,0 +1,138 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The labelling oracle from Python: ``label()`` over the C++ core, and a runner for the
+``mofeas-label`` binary (used by ``mofeas label``, locally or as Ray tasks)."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from mofeas import _core
+
+#: Exit codes of ``mofeas-label``.
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_CORRUPT_SHARD = 3
+
+
+def default_settings() -> "_core.LabelSettings":
+    """The labeller's default settings (10,000 RRT-Connect iterations, 10 cm standoff, 21 steps)."""
+    return _core.LabelSettings()
+
+
+def label(
+    cloud_points,
+    object_ids,
+    grasps,
+    base_pose,
+    *,
+    table_plane=(0.0, 0.0, 1.0, 0.0),
+    seed: int = 0,
+    shard_name: str = "",
+    scene_key: str = "",
+    settings=None,
+    threads: int = 1,
+    robot=None,
+) -> dict[str, np.ndarray]:
+    """Labels the grasps of one scene with the four-stage RRT-Connect oracle.
+
+    Args:
+        cloud_points: [P, 3] scene cloud in the table frame.
+        object_ids: [P] per-point object id (-1 table). The target stays in the obstacle cloud except
+            within ``settings.epsilon_m`` of each grasp point.
+        grasps: [G, 17] GraspNet-1Billion rows in the table frame.
+        base_pose: [4, 4] ``T_table_base``.
+        table_plane: ``(n, d)`` in the table frame, or None for no table half-space.
+        seed, shard_name, scene_key: the per-grasp seeds derive from these and the grasp index,
+            exactly as in ``mofeas-label``, so a scene labelled here matches its label file.
+        settings: a ``LabelSettings``; None for the defaults.
+        threads: worker threads (the GIL is released).
+        robot: a ``RobotModel``; None for the shipped Panda.
+
+    Returns:
+        dict with ``feasible`` bool [G], ``failure_stage`` uint8 [G] (see labels_io.FAILURE_STAGES),
+        ``iterations`` int32 [G], ``seed`` uint64 [G], ``stage_seconds`` float64 [G, 4],
+        ``trajectory_offsets`` int64 [G+1], ``trajectory`` [T, 7] and ``messages`` (list of str).
+    """
+    from mofeas.robot import load_panda
+
+    robot = load_panda() if robot is None else robot
+    settings = default_settings() if settings is None else settings
+    return _core.label(
+        robot,
+        np.asarray(cloud_points, dtype=np.float64),
+        np.asarray(object_ids),
+        np.asarray(grasps, dtype=np.float64),
+        np.asarray(base_pose, dtype=np.float64),
+        None if table_plane is None else np.asarray(table_plane, dtype=np.float64),
+        int(seed),
+        shard_name,
+        scene_key,
+        settings,
+        int(threads),
+    )
+
+
+def label_binary() -> pathlib.Path:
+    """Finds the ``mofeas-label`` executable.
+
+    Looks at ``$MOFEAS_LABEL_BINARY``, then next to the running interpreter (a ``pip install .``
+    venv's bin), then ``PATH``, then the source tree's CMake build folders.
+
+    Raises:
+        FileNotFoundError: if none exists.
+    """
+    candidates: list[pathlib.Path] = []
+    if os.environ.get("MOFEAS_LABEL_BINARY"):
+        candidates.append(pathlib.Path(os.environ["MOFEAS_LABEL_BINARY"]))
+    candidates.append(pathlib.Path(sys.executable).parent / "mofeas-label")
+    found = shutil.which("mofeas-label")
+    if found:
+        candidates.append(pathlib.Path(found))
+    repo = pathlib.Path(__file__).resolve().parents[2]
+    for build in ("build/wheel", "build/dev", "build"):
+        candidates.append(repo / build / "cpp" / "mofeas-label")
+    for candidate in candidates:
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return candidate
+    raise FileNotFoundError(
+        "mofeas-label not found (set MOFEAS_LABEL_BINARY, `pip install .`, or build with CMake); looked at "
+        + ", ".join(str(c) for c in candidates)
+    )
+
+
+def label_command(
+    shards: Sequence[str | os.PathLike],
+    out_dir: str | os.PathLike,
+    *,
+    threads: int = 1,
+    seed: int = 0,
+    max_iterations: int = 10000,
+    extra_args: Sequence[str] = (),
+    binary: str | os.PathLike | None = None,
+) -> list[str]:
+    """The ``mofeas-label`` command line for these shards."""
+    return [
+        str(binary or label_binary()),
+        *[str(s) for s in shards],
+        "--out",
+        str(out_dir),
+        "--threads",
+        str(threads),
+        "--seed",
+        str(seed),
+        "--max-iterations",
+        str(max_iterations),
+        *extra_args,
+    ]
+
+
+def run_label_binary(shards, out_dir, **kwargs) -> subprocess.CompletedProcess:
+    """Runs ``mofeas-label`` to completion; stderr (progress, summary) passes through."""
+    return subprocess.run(label_command(shards, out_dir, **kwargs), check=False)

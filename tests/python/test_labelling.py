@@ -1,0 +1,236 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The labelling oracle: known-answer scenes through the bindings, and mofeas-label end to end
+(determinism across threads, kill -9 + resume, SIGTERM, corrupt shards, Ray)."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import subprocess
+import time
+import types
+
+import h5py
+import numpy as np
+import pytest
+
+import mofeas
+from mofeas import labelling, labels_io
+from labelling_scenes import blob, box_shell, plate, tabletop_scene, top_grasp, write_shard
+
+STAGE = {name: code for code, name in labels_io.FAILURE_STAGES.items()}
+
+
+def _label_one(points, grasp, **kwargs):
+    settings = labelling.default_settings()
+    settings.keep_trajectory = True
+    out = labelling.label(
+        np.asarray(points, dtype=float).reshape(-1, 3),
+        np.full(len(points), 3),
+        grasp[None],
+        np.eye(4),
+        table_plane=kwargs.pop("table_plane", None),
+        settings=settings,
+        **kwargs,
+    )
+    return out
+
+
+# ---- known answers (bindings) -------------------------------------------------------------------
+def test_unobstructed_top_grasp_is_feasible_and_ends_at_the_grasp(panda):
+    grasp = top_grasp([0.5, 0.0, 0.1])
+    out = _label_one(np.zeros((0, 3)), grasp, seed=1, table_plane=(0.0, 0.0, 1.0, 0.0))
+    assert out["feasible"][0], labels_io.FAILURE_STAGES[int(out["failure_stage"][0])]
+    assert out["failure_stage"][0] == STAGE["none"]
+    trajectory = out["trajectory"]
+    np.testing.assert_allclose(trajectory[0], mofeas.HOME, atol=1e-6)
+    # Independent FK check: the last waypoint puts the TCP at t + (depth - 0.0095) * x.
+    tcp = panda.fk(trajectory[-1:])[0]
+    expected = np.array([0.5, 0.0, 0.1]) + (0.02 - 0.0095) * np.array([0.0, 0.0, -1.0])
+    np.testing.assert_allclose(tcp[:3, 3], expected, atol=2e-3)
+    assert tcp[:3, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999  # TCP z = approach
+
+
+def test_beyond_reach_fails_ik():
+    out = _label_one(np.zeros((0, 3)), top_grasp([1.4, 0.0, 0.1]), table_plane=(0.0, 0.0, 1.0, 0.0))
+    assert not out["feasible"][0]
+    assert out["failure_stage"][0] == STAGE["ik"]
+    assert out["iterations"][0] == 0
+
+
+def test_grasp_inside_closed_box_fails_at_pregrasp_ik():
+    # The 30 cm box also encloses the 10 cm pre-grasp: any arm configuration reaching it crosses the lid.
+    box = box_shell([0.35, -0.15, 0.0], [0.65, 0.15, 0.30], 0.01)
+    out = _label_one(box, top_grasp([0.5, 0.0, 0.08]))
+    assert not out["feasible"][0]
+    assert out["failure_stage"][0] == STAGE["pregrasp_ik"]
+
+
+def test_blocked_approach_corridor_fails_at_approach():
+    lid = plate((0.42, 0.58), (-0.12, 0.12), 0.145)  # 4.5 cm above the grasp point, below the pre-grasp
+    out = _label_one(lid, top_grasp([0.5, 0.0, 0.1]))
+    assert not out["feasible"][0]
+    assert out["failure_stage"][0] == STAGE["approach_collision"]
+    assert out["iterations"][0] >= 1  # the path stage ran (and succeeded) first
+
+
+def test_invalid_grasp_rows_are_labelled_not_raised():
+    wide = top_grasp([0.5, 0.0, 0.1], width=0.12)
+    nan = top_grasp([0.5, 0.0, 0.1])
+    nan[14] = np.nan
+    out = labelling.label(np.zeros((0, 3)), np.zeros(0), np.stack([wide, nan]), np.eye(4))
+    assert list(out["failure_stage"]) == [STAGE["invalid_input"]] * 2
+    assert "width" in out["messages"][0]
+
+
+def test_bad_arrays_raise_named_errors():
+    with pytest.raises(ValueError, match="grasps"):
+        labelling.label(np.zeros((0, 3)), np.zeros(0), np.zeros((2, 16)), np.eye(4))
+    with pytest.raises(ValueError, match="cloud_points"):
+        labelling.label(np.full((1, 3), np.nan), np.zeros(1), np.zeros((0, 17)), np.eye(4))
+
+
+# ---- mofeas-label end to end -------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def binary():
+    return labelling.label_binary()
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    """Three small tabletop shards (2 scenes x 12 grasps each)."""
+    root = tmp_path_factory.mktemp("shards")
+    rng = np.random.default_rng(3)
+    return [write_shard(root / f"shard{i}.h5", [tabletop_scene(rng), tabletop_scene(rng)]) for i in range(3)]
+
+
+def _run(binary, shards, out, *extra, threads=1, check=True):
+    command = labelling.label_command(shards, out, threads=threads, seed=7, max_iterations=2000,
+                                      extra_args=["--quiet", *extra], binary=binary)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    if check:
+        assert result.returncode == 0, result.stderr
+    return result
+
+
+def _bytes(directory: pathlib.Path, pattern: str = "*.labels.h5") -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(directory.glob(pattern))}
+
+
+@pytest.fixture(scope="module")
+def reference(binary, shards, tmp_path_factory):
+    out = tmp_path_factory.mktemp("reference")
+    result = _run(binary, shards, out, "--trajectories", threads=1)
+    assert "positive rate" in result.stderr or "feasible" in result.stderr
+    return out
+
+
+def test_threads_1_and_2_give_identical_label_files(binary, shards, reference, tmp_path):
+    _run(binary, shards, tmp_path, "--trajectories", threads=2)
+    assert _bytes(tmp_path) == _bytes(reference)
+    assert len(_bytes(reference)) == 3
+    assert len(list(tmp_path.glob("*.timings.h5"))) == 3
+
+
+def test_label_files_read_back_and_match_the_bindings(shards, reference):
+    labels = labels_io.read_labels(labels_io.label_file_path(reference, shards[0]))
+    assert labels.shard == "shard0.h5"
+    assert labels.seed == 7 and labels.max_iterations == 2000
+    assert labels.settings["planner"]["max_iterations"] == 2000
+    settings = labelling.default_settings()
+    settings.planner.max_iterations = 2000
+    settings.keep_trajectory = True
+    with h5py.File(shards[0], "r") as f:
+        for key in sorted(f["scenes"]):
+            g = f["scenes"][key]
+            out = labelling.label(g["points"][()], g["object_ids"][()], g["grasps"][()], g["robot_base_pose"][()],
+                                  table_plane=g["table_plane"][()], seed=7, shard_name="shard0.h5", scene_key=key,
+                                  settings=settings)
+            scene = labels.scenes[key]
+            np.testing.assert_array_equal(out["feasible"].astype(np.uint8), scene.feasible)
+            np.testing.assert_array_equal(out["failure_stage"], scene.failure_stage)
+            np.testing.assert_array_equal(out["iterations"], scene.iterations)
+            np.testing.assert_array_equal(out["seed"], scene.seed)
+            assert scene.stage_seconds.shape == (len(scene.feasible), 4)
+            for i in np.flatnonzero(scene.feasible):
+                np.testing.assert_allclose(scene.trajectory(i), out["trajectory"][out["trajectory_offsets"][i]:
+                                                                                    out["trajectory_offsets"][i + 1]],
+                                           atol=1e-6)
+
+
+def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp_path):
+    command = labelling.label_command(shards, tmp_path, threads=1, seed=7, max_iterations=2000,
+                                      extra_args=["--quiet", "--trajectories"], binary=binary)
+    process = subprocess.Popen(command, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob("*.labels.h5")) and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.01)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    # Whatever is there now is complete: every label file reads back.
+    for path in tmp_path.glob("*.labels.h5"):
+        labels_io.read_labels(path)
+    result = _run(binary, shards, tmp_path, "--trajectories")
+    assert _bytes(tmp_path) == _bytes(reference)
+    # A third run verifies and skips every shard; a damaged output is redone.
+    result = subprocess.run(labelling.label_command(shards, tmp_path, threads=1, seed=7, max_iterations=2000,
+                                                    extra_args=["--trajectories"], binary=binary),
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0 and result.stderr.count("done already") == 3
+    damaged = tmp_path / "shard1.labels.h5"
+    damaged.write_bytes(damaged.read_bytes()[:200])
+    _run(binary, shards, tmp_path, "--trajectories")
+    assert _bytes(tmp_path) == _bytes(reference)
+
+
+def test_sigterm_finishes_in_flight_and_exits_nonzero(binary, tmp_path):
+    rng = np.random.default_rng(11)
+    big = write_shard(tmp_path / "big.h5", [tabletop_scene(rng, n_objects=4, grasps_per_object=25) for _ in range(3)])
+    small = write_shard(tmp_path / "small.h5", [tabletop_scene(rng, n_objects=1, grasps_per_object=2)])
+    out = tmp_path / "out"
+    command = labelling.label_command([small, big], out, threads=1, seed=1, max_iterations=10000, binary=binary)
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "small.labels.h5").exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.2)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    if process.returncode == 0:
+        pytest.skip("the big shard finished before SIGTERM arrived")
+    assert process.returncode == 128 + signal.SIGTERM, stderr
+    assert "interrupted" in stderr
+    labels_io.read_labels(out / "small.labels.h5")  # the finished shard was kept
+    assert not (out / "big.labels.h5").exists()  # the unfinished one was not marked done
+    assert not list(out.glob("*.tmp-*"))
+
+
+def test_corrupt_shard_is_reported_by_name_and_skipped(binary, shards, reference, tmp_path):
+    truncated = tmp_path / "truncated.h5"
+    truncated.write_bytes(shards[0].read_bytes()[:1000])
+    wrong = tmp_path / "wrong_schema.h5"
+    wrong.write_bytes(shards[0].read_bytes())
+    with h5py.File(wrong, "r+") as f:
+        f.attrs["schema_version"] = 2
+    out = tmp_path / "out"
+    result = _run(binary, [truncated, shards[1], wrong], out, "--trajectories", check=False)
+    assert result.returncode == labelling.EXIT_CORRUPT_SHARD
+    assert str(truncated) in result.stderr and str(wrong) in result.stderr
+    assert "schema_version 2" in result.stderr
+    assert _bytes(out) == {"shard1.labels.h5": _bytes(reference)["shard1.labels.h5"]}
+
+
+def test_ray_tasks_match_the_local_run(shards, reference, tmp_path):
+    ray = pytest.importorskip("ray")
+    from mofeas import labelling_cli
+
+    args = types.SimpleNamespace(shards=[str(s) for s in shards], out=str(tmp_path), threads=1, seed=7,
+                                 max_iterations=2000, trajectories=True, ray=True, address=None, max_retries=2,
+                                 num_cpus=2, labeller_arg=[])
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        assert labelling_cli.run(args) == 0
+    finally:
+        ray.shutdown()
+    assert _bytes(tmp_path) == _bytes(reference)
