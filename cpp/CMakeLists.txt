@@ -6,9 +6,13 @@ add_library(mofeas_core
   src/robot/kinematics.cpp
   src/robot/ik.cpp
   src/robot/assets.cpp
+  src/collision/scene.cpp
+  src/collision/robot_geometry.cpp
+  src/collision/checker.cpp
   src/planning/rrt_connect.cpp
   src/labelling/labeller.cpp
   src/labelling/checker_validity.cpp
+  src/labelling/batch.cpp
   src/io/shard_io.cpp
   src/io/sha256.cpp
 )
@@ -31,30 +35,16 @@ if(MOFEAS_BUILD_PYTHON)
   pybind11_add_module(_core
     bindings/module.cpp
     bindings/bind_robot.cpp
+    bindings/bind_collision.cpp
+    bindings/bind_planning.cpp
+    bindings/bind_labelling.cpp
     bindings/numpy_convert.cpp
   )
   target_link_libraries(_core PRIVATE mofeas_core)
   install(TARGETS _core LIBRARY DESTINATION mofeas COMPONENT python)
 endif()
 
-# The collision module (branch `collision`) provides the checker the labeller's app, batch runner and
-# bindings link against; until it is merged they are not built.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/collision)
-  set(MOFEAS_HAVE_COLLISION ON)
-else()
-  set(MOFEAS_HAVE_COLLISION OFF)
-  message(STATUS "mofeas: collision sources not present yet; mofeas-label and the labelling bindings are skipped")
-endif()
-set(MOFEAS_HAVE_COLLISION ${MOFEAS_HAVE_COLLISION} PARENT_SCOPE)
-if(MOFEAS_HAVE_COLLISION)
-  target_sources(mofeas_core PRIVATE src/labelling/batch.cpp)
-  if(MOFEAS_BUILD_PYTHON)
-    target_sources(_core PRIVATE bindings/bind_planning.cpp bindings/bind_labelling.cpp)
-    target_compile_definitions(_core PRIVATE MOFEAS_HAVE_COLLISION)
-  endif()
-endif()
-
-if(MOFEAS_BUILD_APPS AND MOFEAS_HAVE_COLLISION)
+if(MOFEAS_BUILD_APPS)
   add_executable(mofeas-label apps/mofeas_label.cpp)
   target_link_libraries(mofeas-label PRIVATE mofeas_core CLI11::CLI11)
   target_compile_options(mofeas-label PRIVATE -Wall -Wextra -Wno-unused-parameter)

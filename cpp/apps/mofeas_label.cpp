@@ -179,6 +179,7 @@ int main(int argc, char** argv) {
         input.points = s.points.cast<double>();
         input.base_pose.matrix() = s.robot_base_pose;
         input.table_plane = s.table_plane;
+        input.object_ids.assign(s.object_ids.begin(), s.object_ids.end());
         std::vector<std::uint64_t> scene_seeds;
         for (Eigen::Index g = 0; g < s.grasps.rows(); ++g) {
           input.grasps.push_back(labelling::Grasp::from_row(s.grasps.row(g).data()));

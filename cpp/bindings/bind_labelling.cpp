@@ -8,6 +8,8 @@
 #include "mofeas/common/error.hpp"
 #include "mofeas/labelling/batch.hpp"
 #include "mofeas/labelling/labeller.hpp"
+#include <cmath>
+
 #include "numpy_convert.hpp"
 
 namespace mofeas::bindings {
@@ -28,6 +30,8 @@ void bind_labelling(py::module_& m) {
       .def_readwrite("ik_candidates", &LabelSettings::ik_candidates)
       .def_readwrite("scene_resolution_m", &LabelSettings::scene_resolution_m)
       .def_readwrite("use_table_plane", &LabelSettings::use_table_plane)
+      .def_readwrite("table_clearance_m", &LabelSettings::table_clearance_m)
+      .def_readwrite("drop_table_points", &LabelSettings::drop_table_points)
       .def_readwrite("self_collision", &LabelSettings::self_collision)
       .def_readwrite("keep_trajectory", &LabelSettings::keep_trajectory)
       .def("validate", &LabelSettings::validate)
@@ -50,6 +54,8 @@ void bind_labelling(py::module_& m) {
         input.points = Eigen::Map<const collision::PointMatrix>(points.data(), p, 3);
         input.base_pose = as_pose(base_pose, "base_pose");
         if (!table_plane.is_none()) input.table_plane = as_vector(table_plane, "table_plane", 4);
+        input.object_ids.resize(p);
+        for (py::ssize_t i = 0; i < p; ++i) input.object_ids[i] = static_cast<int>(std::lround(ids.at(i)));
         std::vector<std::vector<std::uint64_t>> seeds(1);
         for (py::ssize_t i = 0; i < g; ++i) {
           float row[17];
@@ -57,7 +63,6 @@ void bind_labelling(py::module_& m) {
           input.grasps.push_back(labelling::Grasp::from_row(row));
           seeds[0].push_back(labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
         }
-        (void)ids;  // validated only: the target stays in the cloud; the epsilon-ball is geometric
         std::vector<std::vector<labelling::GraspLabel>> labels;
         {
           py::gil_scoped_release release;

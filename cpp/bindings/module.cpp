@@ -8,21 +8,20 @@ namespace py = pybind11;
 
 namespace mofeas::bindings {
 void bind_robot(py::module_& m);
-#ifdef MOFEAS_HAVE_COLLISION
+void bind_collision(py::module_& m);
 void bind_planning(py::module_& m);
 void bind_labelling(py::module_& m);
-#endif
 }
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "mofeas C++ core (private; import mofeas instead)";
-  // pybind11 tries the most recently registered translator first: register the base class first.
+  // pybind11 tries translators newest first: register the base class first so that the derived
+  // FileError / InvalidInput translators win over mofeas::Error's.
   py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
   py::register_exception<mofeas::FileError>(m, "FileFormatError", PyExc_ValueError);
   py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
   mofeas::bindings::bind_robot(m);
-#ifdef MOFEAS_HAVE_COLLISION
+  mofeas::bindings::bind_collision(m);
   mofeas::bindings::bind_planning(m);
   mofeas::bindings::bind_labelling(m);
-#endif
 }

@@ -17,3 +17,6 @@ mofeas_add_test(test_io test_io.cpp)
 target_include_directories(test_io SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(test_io PRIVATE ${HDF5_C_LIBRARIES})
 mofeas_add_test(test_labelling test_labelling.cpp)
+mofeas_add_test(test_collision test_collision.cpp)
+# White-box tests of the early-out's building blocks (sphere covers, distance field).
+target_include_directories(test_collision PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)

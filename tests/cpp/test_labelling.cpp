@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // The four-stage labeller on hand-built scenes with known answers. The obstacle model here is an
 // analytic stand-in (robot as spheres along the chain and gripper vs obstacle points), independent
-// of mofeas::collision, so these tests pin the stage logic; test_labelling_collision.cpp repeats the
-// known-answer scenes with the real checker.
+// of mofeas::collision, so these tests pin the stage logic; the RealChecker tests at the end repeat
+// the known-answer scenes with the FCL + OctoMap checker (CheckerValidity).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -284,6 +284,56 @@ TEST(Labelling, SettingsJsonIsDeterministicAndValidated) {
   EXPECT_NE(s.to_json().find("\"epsilon_m\": 0.029999999999999999"), std::string::npos) << s.to_json();
   s.approach_steps = 1;
   EXPECT_THROW(s.validate(), mofeas::InvalidInput);
+}
+
+// ---- the same known answers with the real collision checker ----------------------------------
+struct RealScene {
+  std::shared_ptr<const mofeas::collision::RobotGeometry> geometry =
+      mofeas::collision::RobotGeometry::build(panda());
+  GraspLabel label(const std::vector<Eigen::Vector3d>& points, const Grasp& grasp, std::uint64_t seed,
+                   bool table = true) {
+    SceneInput input;
+    input.points.resize(points.size(), 3);
+    for (std::size_t i = 0; i < points.size(); ++i) input.points.row(i) = points[i].transpose();
+    if (table) input.table_plane = Eigen::Vector4d(0, 0, 1, 0);
+    const LabelSettings settings = test_settings();
+    CheckerValidity validity(geometry, build_scene(input, settings));
+    Labeller labeller(panda(), settings);
+    return labeller.label(grasp, Eigen::Isometry3d::Identity(), validity, seed);
+  }
+};
+
+TEST(LabellingRealChecker, KnownAnswers) {
+  RealScene scene;
+  GraspLabel label = scene.label({}, top_grasp({0.5, 0.0, 0.1}), 1);
+  EXPECT_TRUE(label.feasible) << to_string(label.failure_stage);
+  label = scene.label({}, top_grasp({1.4, 0.0, 0.1}), 1);
+  EXPECT_EQ(label.failure_stage, FailureStage::kIk);
+  label = scene.label(box_shell({0.35, -0.15, 0.0}, {0.65, 0.15, 0.30}, 0.01), top_grasp({0.5, 0.0, 0.08}), 1);
+  EXPECT_EQ(label.failure_stage, FailureStage::kPregraspIk);
+  std::vector<Eigen::Vector3d> plate;
+  for (double x = 0.42; x <= 0.58; x += 0.01)
+    for (double y = -0.12; y <= 0.12; y += 0.01) plate.emplace_back(x, y, 0.145);
+  label = scene.label(plate, top_grasp({0.5, 0.0, 0.1}), 1);
+  EXPECT_EQ(label.failure_stage, FailureStage::kApproachCollision);
+}
+
+TEST(LabellingRealChecker, TheTargetOutsideTheEpsilonBallStillCounts) {
+  // A cube object (points +-2 cm, 1 cm voxels on the grid: +-3 cm solid) under a top grasp at its
+  // centre: inside the epsilon ball it is ignored, but a grasp too narrow for it hits its sides
+  // (outside the ball) on the way down.
+  std::vector<Eigen::Vector3d> cube;
+  for (double x = -0.02; x <= 0.02 + 1e-9; x += 0.01)
+    for (double y = -0.02; y <= 0.02 + 1e-9; y += 0.01)
+      for (double z = 0.0; z <= 0.06 + 1e-9; z += 0.01) cube.emplace_back(0.5 + x, y, z);
+  RealScene scene;
+  const GraspLabel wide = scene.label(cube, top_grasp({0.5, 0.0, 0.06}, 0.08), 2);
+  EXPECT_TRUE(wide.feasible) << to_string(wide.failure_stage);
+  Grasp narrow = top_grasp({0.5, 0.0, 0.06}, 0.02);
+  narrow.depth = 0.05;  // fingertips 5 cm down the sides of the cube, with a 2 cm opening
+  const GraspLabel blocked = scene.label(cube, narrow, 2);
+  EXPECT_FALSE(blocked.feasible);
+  EXPECT_EQ(blocked.failure_stage, FailureStage::kApproachCollision);
 }
 
 }  // namespace

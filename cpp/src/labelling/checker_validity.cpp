@@ -38,12 +38,20 @@ bool CheckerValidity::is_valid(const double* q, double opening_m) { return check
 
 std::shared_ptr<const collision::Scene> build_scene(const SceneInput& input, const LabelSettings& settings) {
   const Eigen::Isometry3d base_from_table = input.base_pose.inverse();
-  collision::PointMatrix points(input.points.rows(), 3);
-  for (Eigen::Index i = 0; i < input.points.rows(); ++i)
-    points.row(i) = (base_from_table * input.points.row(i).transpose()).transpose();
+  const bool plane_on = settings.use_table_plane && input.table_plane.has_value();
+  const bool drop = plane_on && settings.drop_table_points;
+  if (!input.object_ids.empty() && input.object_ids.size() != static_cast<std::size_t>(input.points.rows()))
+    throw InvalidInput("object_ids has " + std::to_string(input.object_ids.size()) + " entries for " +
+                       std::to_string(input.points.rows()) + " points");
+  Eigen::Index kept = 0;
+  for (Eigen::Index i = 0; i < input.points.rows(); ++i) kept += !(drop && !input.object_ids.empty() && input.object_ids[i] < 0);
+  collision::PointMatrix points(kept, 3);
+  for (Eigen::Index i = 0, k = 0; i < input.points.rows(); ++i)
+    if (!(drop && !input.object_ids.empty() && input.object_ids[i] < 0))
+      points.row(k++) = (base_from_table * input.points.row(i).transpose()).transpose();
   collision::SceneSettings scene_settings;
   scene_settings.resolution_m = settings.scene_resolution_m;
-  if (settings.use_table_plane && input.table_plane) {
+  if (plane_on) {
     // n.x_t + d <= 0 with x_t = R x_b + p  =>  (R^T n).x_b + (n.p + d) <= 0.
     const Eigen::Vector3d n = input.table_plane->head<3>();
     const double norm = n.norm();
@@ -53,8 +61,13 @@ std::shared_ptr<const collision::Scene> build_scene(const SceneInput& input, con
                          " has a zero or non-finite normal");
     Eigen::Vector4d plane;
     plane.head<3>() = input.base_pose.linear().transpose() * n / norm;
-    plane[3] = (n.dot(input.base_pose.translation()) + (*input.table_plane)[3]) / norm;
+    plane[3] = (n.dot(input.base_pose.translation()) + (*input.table_plane)[3]) / norm + settings.table_clearance_m;
     scene_settings.table_plane = plane;
+  }
+  if (points.rows() == 0 && !scene_settings.table_plane) {
+    // Nothing at all to collide with: a half-space 1 km below the base stands for "no obstacles"
+    // (a Scene needs either points or a plane).
+    scene_settings.table_plane = Eigen::Vector4d(0, 0, 1, 1000.0);
   }
   return collision::Scene::from_points(points, scene_settings);
 }

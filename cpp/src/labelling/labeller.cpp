@@ -120,6 +120,8 @@ void LabelSettings::validate() const {
   if (!(epsilon_m >= 0) || !std::isfinite(epsilon_m)) bad("epsilon_m", epsilon_m, ">= 0");
   if (ik_candidates < 1) bad("ik_candidates", ik_candidates, ">= 1");
   if (!(scene_resolution_m > 0)) bad("scene_resolution_m", scene_resolution_m, "> 0");
+  if (!(table_clearance_m >= 0) || !std::isfinite(table_clearance_m))
+    bad("table_clearance_m", table_clearance_m, ">= 0");
   if (planner.max_iterations < 1) bad("planner.max_iterations", planner.max_iterations, ">= 1");
   if (!(planner.time_limit_s > 0)) bad("planner.time_limit_s", planner.time_limit_s, "> 0");
   if (!(planner.motion_check_resolution_rad > 0))
@@ -149,6 +151,8 @@ std::string LabelSettings::to_json() const {
     << ", \"pregrasp_standoff_m\": " << fmt(pregrasp_standoff_m)
     << ", \"scene_resolution_m\": " << fmt(scene_resolution_m)
     << ", \"self_collision\": " << (self_collision ? "true" : "false")
+    << ", \"drop_table_points\": " << (drop_table_points ? "true" : "false")
+    << ", \"table_clearance_m\": " << fmt(table_clearance_m)
     << ", \"use_table_plane\": " << (use_table_plane ? "true" : "false") << "}";
   return s.str();
 }

@@ -67,6 +67,12 @@ struct LabelSettings {
   int ik_candidates = 3;
   double scene_resolution_m = 0.01;  ///< OctoMap leaf size.
   bool use_table_plane = true;       ///< Treat the shard's table plane as a solid half-space.
+  /// The solid table starts this far below the table plane, so a robot base standing on the table
+  /// surface (the usual T_table_base) does not touch it.
+  double table_clearance_m = 0.002;
+  /// With the table half-space on, drop the cloud's table points (object id -1): the plane models
+  /// the table exactly, while 1 cm voxels would thicken it and put voxels under the robot base.
+  bool drop_table_points = true;
   bool self_collision = true;
   bool keep_trajectory = false;  ///< Store home -> pre-grasp -> grasp joint paths.
 
@@ -154,6 +160,7 @@ struct SceneInput {
   collision::PointMatrix points;                   ///< [P, 3], table frame.
   Eigen::Isometry3d base_pose = Eigen::Isometry3d::Identity();  ///< T_table_base.
   std::optional<Eigen::Vector4d> table_plane;      ///< (n, d) in the table frame.
+  std::vector<int> object_ids;  ///< [P] per point (-1 table), or empty (then no point is a table point).
   std::vector<Grasp> grasps;
 };
 
