@@ -138,6 +138,8 @@ int main(int argc, char** argv) {
                  "spacing of the final path re-validation (rad)");
   app.add_option("--epsilon", settings.epsilon_m, "radius of the ball around the grasp point removed from the obstacles (m)");
   app.add_option("--resolution", settings.scene_resolution_m, "OctoMap voxel size (m)");
+  app.add_option("--distance-field-margin", settings.scene_distance_field_margin_m,
+                 "padding of the checker's distance field (m; speed only, not verdicts)");
   app.add_option("--standoff", settings.pregrasp_standoff_m, "pre-grasp standoff (m)");
   app.add_option("--approach-steps", settings.approach_steps, "approach poses, pre-grasp to grasp inclusive");
   app.add_option("--ik-candidates", settings.ik_candidates, "grasp IK solutions tried");

@@ -51,6 +51,7 @@ std::shared_ptr<const collision::Scene> build_scene(const SceneInput& input, con
       points.row(k++) = (base_from_table * input.points.row(i).transpose()).transpose();
   collision::SceneSettings scene_settings;
   scene_settings.resolution_m = settings.scene_resolution_m;
+  scene_settings.distance_field_margin_m = settings.scene_distance_field_margin_m;
   if (plane_on) {
     // n.x_t + d <= 0 with x_t = R x_b + p  =>  (R^T n).x_b + (n.p + d) <= 0.
     const Eigen::Vector3d n = input.table_plane->head<3>();

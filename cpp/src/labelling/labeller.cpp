@@ -120,6 +120,7 @@ void LabelSettings::validate() const {
   if (!(epsilon_m >= 0) || !std::isfinite(epsilon_m)) bad("epsilon_m", epsilon_m, ">= 0");
   if (ik_candidates < 1) bad("ik_candidates", ik_candidates, ">= 1");
   if (!(scene_resolution_m > 0)) bad("scene_resolution_m", scene_resolution_m, "> 0");
+  if (!(scene_distance_field_margin_m >= 0)) bad("scene_distance_field_margin_m", scene_distance_field_margin_m, ">= 0");
   if (!(table_clearance_m >= 0) || !std::isfinite(table_clearance_m))
     bad("table_clearance_m", table_clearance_m, ">= 0");
   if (planner.max_iterations < 1) bad("planner.max_iterations", planner.max_iterations, ">= 1");
@@ -149,6 +150,7 @@ std::string LabelSettings::to_json() const {
     << ", \"range_rad\": " << fmt(planner.range_rad) << ", \"simplify\": " << (planner.simplify ? "true" : "false")
     << ", \"time_limit_s\": " << fmt(planner.time_limit_s) << "}"
     << ", \"pregrasp_standoff_m\": " << fmt(pregrasp_standoff_m)
+    << ", \"scene_distance_field_margin_m\": " << fmt(scene_distance_field_margin_m)
     << ", \"scene_resolution_m\": " << fmt(scene_resolution_m)
     << ", \"self_collision\": " << (self_collision ? "true" : "false")
     << ", \"drop_table_points\": " << (drop_table_points ? "true" : "false")
@@ -204,6 +206,8 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   const Eigen::Isometry3d base_from_table = base_pose.inverse();
   const Eigen::Isometry3d grasp_tcp = base_from_table * grasp_tcp_pose(grasp);
   const Eigen::Isometry3d pregrasp_tcp = base_from_table * pregrasp_tcp_pose(grasp, settings_.pregrasp_standoff_m);
+  // The grasp's obstacle scene (epsilon-ball removed) is timed as part of the first stage.
+  auto t_stage = Clock::now();
   validity.exclude_ball(base_from_table * grasp.translation, settings_.epsilon_m);
 
   const int dof = model_->dof();
@@ -212,7 +216,6 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
 
   // Stages 1 and 2: grasp IK candidates, each continued to the pre-grasp. The first candidate starts
   // from home (closest to the planner's start); later ones from seeded random configurations.
-  auto t_stage = Clock::now();
   std::mt19937_64 rng(sub_seed(seed, 1));
   bool any_grasp_ik = false;
   bool have_choice = false, choice_grasp_free = false;

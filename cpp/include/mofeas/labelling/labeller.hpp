@@ -66,6 +66,9 @@ struct LabelSettings {
   /// collision-free pre-grasp continuation and, preferably, a collision-free grasp configuration.
   int ik_candidates = 3;
   double scene_resolution_m = 0.01;  ///< OctoMap leaf size.
+  /// Padding of the collision checker's distance field (its early-out; verdicts do not depend on it).
+  /// Each grasp rebuilds its scene without the epsilon ball, so a small field is faster overall.
+  double scene_distance_field_margin_m = 0.05;
   bool use_table_plane = true;       ///< Treat the shard's table plane as a solid half-space.
   /// The solid table starts this far below the table plane, so a robot base standing on the table
   /// surface (the usual T_table_base) does not touch it.
@@ -88,7 +91,8 @@ struct GraspLabel {
   FailureStage failure_stage = FailureStage::kInvalidInput;
   int iterations = 0;  ///< RRT-Connect iterations (0 if the path stage was not reached).
   std::uint64_t seed = 0;
-  std::array<double, kStageCount> stage_seconds{};  ///< ik, pregrasp_ik, path, approach (0 if not reached).
+  /// ik (including the grasp's epsilon-ball scene), pregrasp_ik, path, approach; 0 if not reached.
+  std::array<double, kStageCount> stage_seconds{};
   std::vector<Eigen::VectorXd> trajectory;           ///< If keep_trajectory and feasible.
   std::string message;                               ///< Why invalid input (empty otherwise).
   double total_seconds() const { return stage_seconds[0] + stage_seconds[1] + stage_seconds[2] + stage_seconds[3]; }

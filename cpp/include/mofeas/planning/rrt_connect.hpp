@@ -24,9 +24,9 @@ struct RrtConnectSettings {
   /// Largest tree extension step (L2 in joint space, radians). 0: OMPL's default, 0.2 x the space's extent.
   double range_rad = 0.0;
   /// Edge collision-check spacing during planning (L2 in joint space, radians).
-  double motion_check_resolution_rad = 0.05;
+  double motion_check_resolution_rad = 0.02;
   /// Spacing at which a returned path is re-validated before it is accepted (radians).
-  double path_check_resolution_rad = 0.01;
+  double path_check_resolution_rad = 0.005;
   /// Greedily shortcut the validated path (deterministic; every kept segment is valid at
   /// path_check_resolution_rad). Off by default: labels need the verdict, and shortcutting costs time.
   bool simplify = false;
