@@ -7,6 +7,7 @@
 
 #include <map>
 #include <mutex>
+#include <tuple>
 
 #include "mofeas/collision/checker.hpp"
 #include "mofeas/collision/scene.hpp"
@@ -50,13 +51,25 @@ void bind_planning(py::module_& m) {
       "plan_rrt_connect",
       [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& points, const py::handle& start,
          const py::handle& goal, std::uint64_t seed, const RrtConnectSettings& settings, double opening_m,
-         const py::handle& table_plane, double resolution_m) {
+         const py::handle& table_plane, double resolution_m, const py::handle& blocked_joint) {
         const collision::PointMatrix cloud = as_points(points, "points");
         const Eigen::VectorXd q0 = as_vector(start, "start", model->dof());
         const Eigen::VectorXd q1 = as_vector(goal, "goal", model->dof());
         collision::SceneSettings scene_settings;
         scene_settings.resolution_m = resolution_m;
         if (!table_plane.is_none()) scene_settings.table_plane = as_vector(table_plane, "table_plane", 4);
+        // Benchmark aid: configurations with q[joint] strictly inside (lo, hi) also count as invalid, which
+        // makes a query with no solution (a wall across joint space) that spends the whole budget.
+        int blocked = -1;
+        double blocked_lo = 0.0, blocked_hi = 0.0;
+        if (!blocked_joint.is_none()) {
+          auto spec = blocked_joint.cast<std::tuple<int, double, double>>();
+          blocked = std::get<0>(spec);
+          blocked_lo = std::get<1>(spec);
+          blocked_hi = std::get<2>(spec);
+          if (blocked < 0 || blocked >= model->dof())
+            throw py::value_error("blocked_joint: joint index " + std::to_string(blocked) + " is out of range");
+        }
         planning::PlanResult result;
         {
           py::gil_scoped_release release;
@@ -65,7 +78,11 @@ void bind_planning(py::module_& m) {
           collision::CollisionChecker checker(geometry, scene);
           planning::RrtConnectPlanner planner(
               model->lower_limits(), model->upper_limits(),
-              [&](const double* q) { return checker.is_valid_unchecked(q, opening_m); }, settings);
+              [&](const double* q) {
+                if (blocked >= 0 && q[blocked] > blocked_lo && q[blocked] < blocked_hi) return false;
+                return checker.is_valid_unchecked(q, opening_m);
+              },
+              settings);
           result = planner.plan(q0, q1, seed);
         }
         py::array_t<double> path({static_cast<py::ssize_t>(result.path.size()), static_cast<py::ssize_t>(model->dof())});
@@ -81,7 +98,7 @@ void bind_planning(py::module_& m) {
       },
       py::arg("robot"), py::arg("points"), py::arg("start"), py::arg("goal"), py::arg("seed") = 0,
       py::arg("settings") = RrtConnectSettings{}, py::arg("opening_m") = 0.0, py::arg("table_plane") = py::none(),
-      py::arg("resolution_m") = 0.01,
+      py::arg("resolution_m") = 0.01, py::arg("blocked_joint") = py::none(),
       "RRT-Connect from start to goal among the points (robot base frame). Returns a dict: status, success, "
       "iterations, path [N, dof], time_s. The GIL is released while planning.");
 }

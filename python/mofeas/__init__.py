@@ -5,7 +5,9 @@ The C++ core lives in the private extension ``mofeas._core``; this package re-ex
 """
 
 from mofeas._core import FileFormatError, IkResult, IkSettings, InvalidInputError, MofeasError, RobotModel
+from mofeas._core import LabelSettings, RrtConnectSettings
 from mofeas.collision import CollisionChecker, RobotGeometry, Scene
+from mofeas.labelling import label
 from mofeas.robot import HOME, asset_dir, load_panda
 
 __version__ = "0.1.0"
@@ -17,11 +19,14 @@ __all__ = [
     "IkResult",
     "IkSettings",
     "InvalidInputError",
+    "LabelSettings",
     "MofeasError",
     "RobotGeometry",
     "RobotModel",
+    "RrtConnectSettings",
     "Scene",
     "asset_dir",
+    "label",
     "load_panda",
     "__version__",
 ]

@@ -1,0 +1,179 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Labeller benchmark: labels/s per core, time per grasp (feasible vs infeasible) and the time of a
+10k-iteration RRT-Connect exhaustion, on synthetic tabletop scenes.
+
+* ``mofeas-label --threads 1`` on one shard of tabletop scenes (objects as dense surface point sets,
+  random grasps around them, table half-space), with the default settings;
+* the same run with the collision module's default distance-field margin (0.15 m) as a baseline
+  measured in the same process run: the labels are identical, only the speed differs;
+* 10,000-iteration exhaustions: RRT-Connect among the first scene's points with a joint-space wall
+  (``blocked_joint``) that makes the query unsolvable, so every query spends the whole budget with real
+  collision checks.
+
+Targets (issue 3): >= 100 labels/s per core, <= 50 ms median per 10k-iteration exhaustion. This is a
+measurement, not a test. Usage: ``python tools/bench_labeller.py [--scenes 8] [--grasps-per-object 6]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import h5py
+import numpy as np
+
+import mofeas
+from mofeas import _core, labelling, labels_io
+
+
+def surface_box(center, size, step=0.005) -> np.ndarray:
+    """Points on the surface of an axis-aligned box (a scanned object's visible and hidden faces)."""
+    lo, hi = np.asarray(center) - np.asarray(size) / 2, np.asarray(center) + np.asarray(size) / 2
+    axes = [np.arange(lo[i], hi[i] + 1e-9, step) for i in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    face = np.zeros(len(grid), dtype=bool)
+    for i in range(3):
+        face |= np.isclose(grid[:, i], lo[i]) | np.isclose(grid[:, i], hi[i])
+    return grid[face]
+
+
+def grasp_rows(rng, center, size, count: int, object_id: int, checker) -> np.ndarray:
+    """Random grasps on an object whose gripper alone is collision-free at the grasp (as GraspNet's
+    annotations are): approach within 70 degrees of straight down, random roll, width and depth."""
+    rows = []
+    for _ in range(400):
+        if len(rows) == count:
+            break
+        tilt, azimuth, roll = rng.uniform(0, np.radians(70)), rng.uniform(0, 2 * np.pi), rng.uniform(0, np.pi)
+        x = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), -np.cos(tilt)])
+        helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        y0 = np.cross(x, helper)
+        y0 /= np.linalg.norm(y0)
+        z0 = np.cross(x, y0)
+        y = np.cos(roll) * y0 + np.sin(roll) * z0
+        rotation = np.stack([x, y, np.cross(x, y)], axis=1)
+        row = np.zeros(17, dtype=np.float32)
+        row[:4] = [rng.uniform(0.1, 1.1), rng.uniform(0.03, 0.08), 0.02, rng.uniform(0.01, 0.03)]
+        row[4:13] = rotation.reshape(-1)
+        row[13:16] = np.asarray(center) - 0.5 * np.min(size) * x
+        row[16] = object_id
+        if not checker.gripper_in_collision(labelling.grasp_tcp_pose(row), float(row[1])):
+            rows.append(row)
+    return np.stack(rows) if rows else np.zeros((0, 17), dtype=np.float32)
+
+
+def tabletop(rng, n_objects: int, grasps_per_object: int) -> dict:
+    points, ids, grasps, boxes = [], [], [], []
+    for obj in range(n_objects):
+        size = rng.uniform([0.03, 0.03, 0.04], [0.07, 0.07, 0.15])
+        center = np.array([rng.uniform(0.3, 0.7), rng.uniform(-0.35, 0.35), size[2] / 2])
+        pts = surface_box(center, size)
+        points.append(pts)
+        ids.append(np.full(len(pts), obj, dtype=np.int32))
+        boxes.append((center, size))
+    robot = mofeas.load_panda()
+    scene = mofeas.Scene.from_points(np.concatenate(points), table_plane=(0.0, 0.0, 1.0, 0.0))
+    checker = mofeas.CollisionChecker(robot, scene)
+    for obj, (center, size) in enumerate(boxes):
+        grasps.append(grasp_rows(rng, center, size, grasps_per_object, obj, checker))
+    xs, ys = np.meshgrid(np.arange(0.2, 0.85, 0.01), np.arange(-0.5, 0.5, 0.01), indexing="ij")
+    table = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
+    points.append(table)
+    ids.append(np.full(len(table), -1, dtype=np.int32))
+    return {"points": np.concatenate(points), "object_ids": np.concatenate(ids), "grasps": np.concatenate(grasps)}
+
+
+def write_shard(path: pathlib.Path, scenes: list[dict]) -> None:
+    with h5py.File(path, "w") as f:
+        f.attrs.update(format="mofeas-shard", schema_version=1, split="bench", source="synthetic",
+                       generator="tools/bench_labeller.py")
+        for i, s in enumerate(scenes):
+            g = f.create_group(f"scenes/{i:06d}")
+            g.attrs.update(scene_id=i, camera="synthetic", frame=0)
+            g["points"] = s["points"].astype(np.float32)
+            g["object_ids"] = s["object_ids"]
+            g["segmentation"] = (s["object_ids"] >= 0).astype(np.uint8)
+            g["robot_base_pose"] = np.eye(4)
+            g["table_plane"] = np.array([0.0, 0.0, 1.0, 0.0])
+            g["grasps"] = s["grasps"]
+            g["grasp_object_ids"] = s["grasps"][:, 16].astype(np.int32)
+
+
+def run_labeller(shard: pathlib.Path, out: pathlib.Path, extra: list[str]) -> dict:
+    command = labelling.label_command([shard], out, threads=1, seed=0, max_iterations=10000,
+                                      extra_args=["--quiet", *extra])
+    start = time.perf_counter()
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - start
+    if result.returncode != 0:
+        raise RuntimeError(result.stderr)
+    labels = labels_io.read_labels(labels_io.label_file_path(out, shard))
+    feasible = labels.concatenated("feasible").astype(bool)
+    seconds = np.concatenate([labels.scenes[k].stage_seconds.sum(axis=1) for k in sorted(labels.scenes)])
+    stages = labels.concatenated("failure_stage")
+    return {"n": labels.num_labels, "wall_s": wall, "feasible": feasible, "seconds": seconds, "stages": stages,
+            "iterations": labels.concatenated("iterations")}
+
+
+def describe(name: str, r: dict) -> None:
+    n, f = r["n"], r["feasible"]
+    print(f"{name}: {n} labels in {r['wall_s']:.2f} s wall (process start, shard read, writes included) "
+          f"= {n / r['wall_s']:.1f} labels/s/core; {100 * f.mean():.1f}% feasible")
+    for label, mask in (("feasible", f), ("infeasible", ~f)):
+        if mask.any():
+            t = 1e3 * r["seconds"][mask]
+            print(f"    {label:10s} median {np.median(t):6.1f} ms  p95 {np.percentile(t, 95):6.1f} ms  "
+                  f"mean {t.mean():6.1f} ms  (n={mask.sum()})")
+    counts = {labels_io.FAILURE_STAGES[s]: int((r["stages"] == s).sum()) for s in np.unique(r["stages"])}
+    print(f"    stages: {counts}")
+
+
+def exhaustion(scene: dict, queries: int) -> np.ndarray:
+    """Times of 10k-iteration RRT-Connect failures among the scene's object points (table as a plane)."""
+    robot = mofeas.load_panda()
+    points = scene["points"][scene["object_ids"] >= 0]
+    goal = np.array(mofeas.HOME)
+    goal[0] += 1.0  # beyond the wall at q0 in (0.4, 0.6)
+    times = []
+    for seed in range(queries):
+        out = _core.plan_rrt_connect(robot, points, mofeas.HOME, goal, seed, _core.RrtConnectSettings(), 0.04,
+                                     np.array([0.0, 0.0, 1.0, 0.002]), 0.01, (0, 0.4, 0.6))
+        assert out["status"] == "budget_exhausted" and out["iterations"] == 10000, out["status"]
+        times.append(out["time_s"])
+    return np.array(times)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=8)
+    parser.add_argument("--objects", type=int, default=5)
+    parser.add_argument("--grasps-per-object", type=int, default=8)
+    parser.add_argument("--exhaustions", type=int, default=10)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(0)
+    scenes = [tabletop(rng, args.objects, args.grasps_per_object) for _ in range(args.scenes)]
+    print(f"mofeas-label: {labelling.label_binary()}")
+    print(f"{args.scenes} tabletop scenes, {sum(len(s['grasps']) for s in scenes)} grasps, "
+          f"{np.mean([len(s['points']) for s in scenes]):.0f} points per scene (table points replaced by the plane)")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        shard = tmp / "bench.h5"
+        write_shard(shard, scenes)
+        ours = run_labeller(shard, tmp / "ours", [])
+        base = run_labeller(shard, tmp / "baseline", ["--distance-field-margin", "0.15"])
+    describe("mofeas-label (defaults)", ours)
+    describe("baseline: distance-field margin 0.15 m", base)
+    same = all(np.array_equal(ours[k], base[k]) for k in ("feasible", "stages", "iterations"))
+    print(f"    labels identical to the defaults: {same}")
+    times = 1e3 * exhaustion(scenes[0], args.exhaustions)
+    print(f"10k-iteration exhaustion ({args.exhaustions} queries, all iterations used): median {np.median(times):.1f} ms, "
+          f"p95 {np.percentile(times, 95):.1f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
