@@ -22,6 +22,7 @@ test-python: setup
 
 bench: setup
 	$(PY) tools/bench_core.py
+	$(PY) tools/bench_labeller.py
 
 clean:
 	rm -rf build .venv
