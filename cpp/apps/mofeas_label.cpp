@@ -93,7 +93,7 @@ struct Summary {
     std::fprintf(stderr, "\nmofeas-label summary\n");
     std::fprintf(stderr, "  shards: %zu labelled, %zu already done (verified), %zu corrupt (skipped)\n", shards_done,
                  shards_skipped, shards_corrupt);
-    std::fprintf(stderr, "  labels: %zu, feasible %zu (%.1f%%)\n", labels, feasible,
+    std::fprintf(stderr, "  labels: %zu, feasible %zu (positive rate %.1f%%)\n", labels, feasible,
                  labels ? 100.0 * feasible / labels : 0.0);
     for (const auto& [stage, count] : stages)
       std::fprintf(stderr, "    %-20s %8zu (%.1f%%)\n", labelling::to_string(static_cast<labelling::FailureStage>(stage)).c_str(),

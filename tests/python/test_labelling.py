@@ -122,7 +122,7 @@ def _bytes(directory: pathlib.Path, pattern: str = "*.labels.h5") -> dict[str, b
 def reference(binary, shards, tmp_path_factory):
     out = tmp_path_factory.mktemp("reference")
     result = _run(binary, shards, out, "--trajectories", threads=1)
-    assert "positive rate" in result.stderr or "feasible" in result.stderr
+    assert "positive rate" in result.stderr
     return out
 
 
@@ -234,3 +234,33 @@ def test_ray_tasks_match_the_local_run(shards, reference, tmp_path):
     finally:
         ray.shutdown()
     assert _bytes(tmp_path) == _bytes(reference)
+
+
+# ---- fuzzed shards through the C++ reader ---------------------------------------------------------
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
+
+
+@hsettings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path_factory, data):
+    original = shards[2].read_bytes()
+    mode = data.draw(st.sampled_from(["truncate", "flip"]))
+    if mode == "truncate":
+        mutated = original[: data.draw(st.integers(0, len(original) - 1))]
+    else:
+        buffer = bytearray(original)
+        for offset, bit in data.draw(st.lists(st.tuples(st.integers(0, len(buffer) - 1), st.integers(0, 7)),
+                                              min_size=1, max_size=8)):
+            buffer[offset] ^= 1 << bit
+        mutated = bytes(buffer)
+    root = tmp_path_factory.mktemp("fuzz")
+    path = root / "fuzzed.h5"
+    path.write_bytes(mutated)
+    result = _run(binary, [path], root / "out", check=False)
+    assert result.returncode in (0, labelling.EXIT_CORRUPT_SHARD), result.stderr  # never a crash (< 0)
+    if result.returncode == labelling.EXIT_CORRUPT_SHARD:
+        assert f"corrupt shard {path}" in result.stderr or f"shard {path} could not be labelled" in result.stderr
+        assert not (root / "out" / "fuzzed.labels.h5").exists()
+    else:
+        labels_io.read_labels(root / "out" / "fuzzed.labels.h5")
