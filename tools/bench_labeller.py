@@ -6,6 +6,8 @@
   random grasps around them, table half-space), with the default settings;
 * the same run with the collision module's default distance-field margin (0.15 m) as a baseline
   measured in the same process run: the labels are identical, only the speed differs;
+* label agreement with tools/reference_labeller.py (frankik IK + pybullet collision + numpy RRT-Connect,
+  the same 10,000-iteration budget) on the first ``--reference-queries`` grasps, and its time per query;
 * 10,000-iteration exhaustions: RRT-Connect among the first scene's points with a joint-space wall
   (``blocked_joint``) that makes the query unsolvable, so every query spends the whole budget with real
   collision checks.
@@ -132,6 +134,41 @@ def describe(name: str, r: dict) -> None:
     print(f"    stages: {counts}")
 
 
+def agreement(scenes: list[dict], ours: dict, queries: int) -> None:
+    """Verdict and stage agreement with the independent reference labeller (same budget)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reference_labeller", pathlib.Path(__file__).with_name("reference_labeller.py"))
+    reference = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(reference)
+    same_verdict = same_stage = done = 0
+    pairs: dict[tuple[str, str], int] = {}
+    seconds = []
+    offset = 0
+    for scene in scenes:
+        ref = reference.ReferenceLabeller(scene["points"], scene["object_ids"])
+        for g, grasp in enumerate(scene["grasps"]):
+            if done == queries:
+                break
+            start = time.perf_counter()
+            theirs = ref.label(grasp, max_iterations=10000, seed=g)
+            seconds.append(time.perf_counter() - start)
+            our_stage = labels_io.FAILURE_STAGES[int(ours["stages"][offset + g])]
+            same_verdict += (theirs["stage"] == "none") == (our_stage == "none")
+            same_stage += theirs["stage"] == our_stage
+            if theirs["stage"] != our_stage:
+                pairs[(our_stage, theirs["stage"])] = pairs.get((our_stage, theirs["stage"]), 0) + 1
+            done += 1
+        offset += len(scene["grasps"])
+        if done == queries:
+            break
+    print(f"reference (frankik + pybullet + numpy RRT-Connect, 10k budget) on {done} grasps: verdicts agree "
+          f"{100 * same_verdict / done:.1f}%, stages agree {100 * same_stage / done:.1f}%; reference median "
+          f"{1e3 * np.median(seconds):.0f} ms per grasp ({done / sum(seconds):.2f} labels/s)")
+    for (mine, theirs), count in sorted(pairs.items()):
+        print(f"    mofeas {mine:18s} reference {theirs:18s} x{count}")
+
+
 def exhaustion(scene: dict, queries: int) -> np.ndarray:
     """Times of 10k-iteration RRT-Connect failures among the scene's object points (table as a plane)."""
     robot = mofeas.load_panda()
@@ -153,6 +190,7 @@ def main(argv=None) -> int:
     parser.add_argument("--objects", type=int, default=5)
     parser.add_argument("--grasps-per-object", type=int, default=8)
     parser.add_argument("--exhaustions", type=int, default=10)
+    parser.add_argument("--reference-queries", type=int, default=40)
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
     scenes = [tabletop(rng, args.objects, args.grasps_per_object) for _ in range(args.scenes)]
@@ -169,6 +207,7 @@ def main(argv=None) -> int:
     describe("baseline: distance-field margin 0.15 m", base)
     same = all(np.array_equal(ours[k], base[k]) for k in ("feasible", "stages", "iterations"))
     print(f"    labels identical to the defaults: {same}")
+    agreement(scenes, ours, args.reference_queries)
     times = 1e3 * exhaustion(scenes[0], args.exhaustions)
     print(f"10k-iteration exhaustion ({args.exhaustions} queries, all iterations used): median {np.median(times):.1f} ms, "
           f"p95 {np.percentile(times, 95):.1f} ms")

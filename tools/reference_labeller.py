@@ -1,0 +1,174 @@
+# SPDX-License-Identifier: Apache-2.0
+"""An independent reference labeller: frankik analytic IK + pybullet collision + a small numpy
+RRT-Connect, for label agreement in tests and benchmarks. It shares no code with mofeas' C++
+labeller (only the grasp -> TCP formula of docs/shard-format.md and the shipped URDF).
+
+Stages in the paper's order, like mofeas (docs/labeller.md), with its own choices:
+* ik: every analytic solution within the Panda limits (q7 sampled over its range);
+* pregrasp_ik: for each grasp solution (nearest to home first), the analytic solution at the standoff
+  closest to it, collision-free in pybullet;
+* path: RRT-Connect home -> pre-grasp (uniform samples from a seeded numpy generator, range 0.2 x the
+  joint-space extent, edges checked every ``edge_resolution_rad``), ``max_iterations`` samples;
+* approach: 21 poses, each the analytic solution closest to the previous one, joint jump <= 0.25 rad,
+  collision-free. The pybullet scene is rebuilt per grasp without the points within ``epsilon_m`` of t.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import pathlib
+
+import numpy as np
+
+import mofeas
+from mofeas import labelling
+
+_TOOLS = pathlib.Path(__file__).resolve().parent
+
+
+def _pybullet_checker_class():
+    spec = importlib.util.spec_from_file_location("bench_collision", _TOOLS / "bench_collision.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.PybulletChecker
+
+
+class AnalyticIk:
+    """frankik's analytic IK for the Panda at the hand TCP, over all branches and sampled q7."""
+
+    def __init__(self, robot):
+        import frankik
+
+        self.frankik = frankik
+        self.tcp_offset_inv = np.linalg.inv(frankik.FrankaKinematics.FrankaHandTCPOffset)
+        self.lower, self.upper = np.asarray(robot.lower_limits), np.asarray(robot.upper_limits)
+
+    def _within(self, q) -> bool:
+        return bool(np.all(np.isfinite(q)) and np.all(q >= self.lower) and np.all(q <= self.upper))
+
+    def all_solutions(self, tcp_pose: np.ndarray, samples: int = 90) -> np.ndarray:
+        flange = tcp_pose @ self.tcp_offset_inv
+        found = [q for q7 in np.linspace(self.lower[6] + 1e-3, self.upper[6] - 1e-3, samples)
+                 for q in self.frankik.ik_full(flange, None, q7, False) if self._within(q)]
+        return np.array(found).reshape(-1, 7)
+
+    def closest(self, tcp_pose: np.ndarray, q_previous: np.ndarray) -> np.ndarray | None:
+        flange = tcp_pose @ self.tcp_offset_inv
+        best = None
+        for q7 in np.clip(q_previous[6] + np.linspace(-0.3, 0.3, 31), self.lower[6], self.upper[6]):
+            for q in self.frankik.ik_full(flange, q_previous, q7, False):
+                if self._within(q) and (best is None or np.abs(q - q_previous).max() < np.abs(best - q_previous).max()):
+                    best = q
+        return best
+
+
+def rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int, edge_resolution_rad: float = 0.05):
+    """Plain RRT-Connect (linear nearest-neighbour scan). Returns (path or None, iterations used)."""
+    step = 0.2 * float(np.linalg.norm(upper - lower))
+    trees = [([np.asarray(start, float)], [-1]), ([np.asarray(goal, float)], [-1])]
+
+    def edge_free(a, b):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / edge_resolution_rad)))
+        return all(valid(a + (k / n) * (b - a)) for k in range(1, n + 1))
+
+    def extend(tree, target):
+        nodes, parents = tree
+        index = int(np.argmin([np.linalg.norm(n - target) for n in nodes]))
+        near = nodes[index]
+        d = np.linalg.norm(target - near)
+        new = target if d <= step else near + (step / d) * (target - near)
+        if not edge_free(near, new):
+            return "trapped", None
+        nodes.append(new)
+        parents.append(index)
+        return ("reached" if d <= step else "advanced"), len(nodes) - 1
+
+    def branch(tree, index):
+        nodes, parents = tree
+        out = []
+        while index >= 0:
+            out.append(nodes[index])
+            index = parents[index]
+        return out
+
+    for iteration in range(1, max_iterations + 1):
+        a, b = (trees[0], trees[1]) if iteration % 2 else (trees[1], trees[0])
+        status, new = extend(a, rng.uniform(lower, upper))
+        if status == "trapped":
+            continue
+        target = a[0][new]
+        connect = "advanced"
+        while connect == "advanced":
+            connect, other = extend(b, target)
+        if connect == "reached":
+            from_a, from_b = branch(a, new), branch(b, other)
+            path = from_a[::-1] + from_b[1:]
+            if a is trees[1]:
+                path = path[::-1]
+            return np.array(path), iteration
+    return None, max_iterations
+
+
+class ReferenceLabeller:
+    """Independent labels for the grasps of one scene (table frame = robot base frame here)."""
+
+    def __init__(self, points, object_ids, *, epsilon_m=0.03, table_z=-0.002, edge_resolution_rad=0.05):
+        self.robot = mofeas.load_panda()
+        self.ik = AnalyticIk(self.robot)
+        self.objects = np.asarray(points)[np.asarray(object_ids) >= 0]
+        self.epsilon_m, self.table_z, self.edge_resolution_rad = epsilon_m, table_z, edge_resolution_rad
+        self.checker_class = _pybullet_checker_class()
+        self.home = np.asarray(mofeas.HOME)
+
+    def label(self, grasp, *, max_iterations=10000, seed=0) -> dict:
+        width = float(grasp[1])
+        kept = self.objects[np.linalg.norm(self.objects - grasp[13:16], axis=1) > self.epsilon_m]
+        checker = self.checker_class(kept, np.array([0.0, 0.0, 1.0, -self.table_z]))
+        try:
+            return self._label(checker, grasp, width, max_iterations, seed)
+        finally:
+            checker.close()
+
+    def _label(self, checker, grasp, width, max_iterations, seed) -> dict:
+        def valid(q):
+            return checker.is_valid(q, width)
+
+        tcp = labelling.grasp_tcp_pose(grasp)
+        pre = labelling.grasp_tcp_pose(grasp, standoff_m=0.10)
+        solutions = self.ik.all_solutions(tcp)
+        result = {"stage": "ik", "iterations": 0, "solutions": len(solutions), "trajectory": None}
+        if len(solutions) == 0:
+            return result
+        order = np.argsort(np.abs(solutions - self.home).max(axis=1))
+        q_pre = None
+        for q_grasp in solutions[order]:
+            candidate = self.ik.closest(pre, q_grasp)
+            if candidate is not None and valid(candidate):
+                q_pre = candidate
+                break
+        if q_pre is None:
+            result["stage"] = "pregrasp_ik"
+            return result
+        if not valid(self.home):
+            result["stage"] = "path"
+            return result
+        rng = np.random.default_rng(seed)
+        path, iterations = rrt_connect(valid, self.home, q_pre, self.ik.lower, self.ik.upper, rng, max_iterations,
+                                       self.edge_resolution_rad)
+        result["iterations"] = iterations
+        if path is None:
+            result["stage"] = "path"
+            return result
+        q, approach = q_pre, []
+        for s in np.linspace(0.0, 1.0, 21)[1:]:
+            step = pre.copy()
+            step[:3, 3] = (1 - s) * pre[:3, 3] + s * tcp[:3, 3]
+            q_next = self.ik.closest(step, q)
+            if q_next is None or np.abs(q_next - q).max() > 0.25 or not valid(q_next):
+                result["stage"] = "approach_collision"
+                return result
+            approach.append(q_next)
+            q = q_next
+        result["stage"] = "none"
+        result["trajectory"] = np.concatenate([path, np.array(approach)])
+        return result
