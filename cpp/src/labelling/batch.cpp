@@ -27,10 +27,26 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
     labels[s].resize(scenes[s].grasps.size());
     for (std::size_t g = 0; g < scenes[s].grasps.size(); ++g) tasks.emplace_back(s, g);
   }
-  // Obstacle scenes are built up front (single-threaded octree builds are cheap next to labelling).
-  std::vector<std::shared_ptr<const collision::Scene>> obstacle(scenes.size());
-  for (std::size_t s = 0; s < scenes.size(); ++s)
-    if (!scenes[s].grasps.empty()) obstacle[s] = build_scene(scenes[s], settings);
+  // Obstacle scenes are built on first use and dropped once their last grasp is labelled: tasks run
+  // in scene order, so only about `threads` scenes (octree + distance field) are alive at a time.
+  struct LazyScene {
+    std::mutex mutex;
+    std::shared_ptr<const collision::Scene> scene;
+    std::atomic<std::size_t> remaining{0};
+  };
+  std::vector<LazyScene> obstacle(scenes.size());
+  for (std::size_t s = 0; s < scenes.size(); ++s) obstacle[s].remaining = scenes[s].grasps.size();
+  auto acquire = [&](std::size_t s) {
+    std::lock_guard<std::mutex> lock(obstacle[s].mutex);
+    if (!obstacle[s].scene) obstacle[s].scene = build_scene(scenes[s], settings);
+    return obstacle[s].scene;
+  };
+  auto release_one = [&](std::size_t s) {
+    if (obstacle[s].remaining.fetch_sub(1) == 1) {
+      std::lock_guard<std::mutex> lock(obstacle[s].mutex);
+      obstacle[s].scene.reset();
+    }
+  };
 
   if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   threads = static_cast<int>(std::min<std::size_t>(threads, std::max<std::size_t>(1, tasks.size())));
@@ -50,18 +66,20 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
       for (;;) {
         const std::size_t i = next.fetch_add(1);
         if (i >= tasks.size()) break;
+        const auto [s, g] = tasks[i];
         if (control.stop && control.stop->load()) {
           skipped.fetch_add(1);
+          release_one(s);
           continue;
         }
-        const auto [s, g] = tasks[i];
         if (!validity) {
-          validity = std::make_unique<CheckerValidity>(geometry, obstacle[s], checker_settings);
+          validity = std::make_unique<CheckerValidity>(geometry, acquire(s), checker_settings);
         } else if (s != current_scene) {
-          validity->set_scene(obstacle[s]);
+          validity->set_scene(acquire(s));
         }
         current_scene = s;
         labels[s][g] = labeller.label(scenes[s].grasps[g], scenes[s].base_pose, *validity, seeds[s][g]);
+        release_one(s);
         if (control.done) control.done->fetch_add(1);
       }
     } catch (...) {
