@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -114,6 +115,21 @@ struct Summary {
   }
 };
 
+// Removes temporary files a killed run left for this shard (`<file>.tmp-<pid>` of a dead pid).
+void remove_stale_temporaries(const std::string& final_path) {
+  const fs::path target(final_path);
+  std::error_code ec;
+  const std::string prefix = target.filename().string() + ".tmp-";
+  for (const auto& entry : fs::directory_iterator(target.parent_path().empty() ? "." : target.parent_path(), ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(prefix, 0) != 0) continue;
+    const std::string pid_text = name.substr(prefix.size());
+    if (pid_text.empty() || pid_text.find_first_not_of("0123456789") != std::string::npos) continue;
+    const long pid = std::stol(pid_text);
+    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) fs::remove(entry.path(), ec);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -203,6 +219,9 @@ int main(int argc, char** argv) {
       ++summary.shards_skipped;
       continue;
     }
+
+    remove_stale_temporaries(labels_file);
+    remove_stale_temporaries(io::timings_path(out_dir, shard.name));
 
     // Label, with a progress line on stderr.
     const std::size_t total = shard.grasp_count();

@@ -75,6 +75,21 @@ def test_blocked_approach_corridor_fails_at_approach():
     assert out["iterations"][0] >= 1  # the path stage ran (and succeeded) first
 
 
+def test_empty_scenes_and_zero_grasps(binary, tmp_path):
+    path = write_shard(tmp_path / "empty.h5", [{"grasps": np.zeros((0, 17))},
+                                               {"points": blob([0.5, 0.2, 0.03], 0.03), "grasps": np.zeros((0, 17))},
+                                               {"points": blob([0.5, 0.3, 0.03], 0.02),
+                                                "grasps": top_grasp([0.5, 0.0, 0.1])[None]}])
+    _run(binary, [path], tmp_path / "out")
+    labels = labels_io.read_labels(tmp_path / "out" / "empty.labels.h5")
+    assert [len(labels.scenes[k].feasible) for k in sorted(labels.scenes)] == [0, 0, 1]
+    assert labels.scenes["000002"].feasible[0] == 1
+    # Grasps with an empty cloud break the schema ("P may be 0 only if the scene has no objects").
+    bad = write_shard(tmp_path / "bad.h5", [{"grasps": top_grasp([0.5, 0.0, 0.1])[None]}])
+    result = _run(binary, [bad], tmp_path / "out", check=False)
+    assert result.returncode == labelling.EXIT_CORRUPT_SHARD and "empty cloud in a scene with grasps" in result.stderr
+
+
 def test_invalid_grasp_rows_are_labelled_not_raised():
     wide = top_grasp([0.5, 0.0, 0.1], width=0.12)
     nan = top_grasp([0.5, 0.0, 0.1])
@@ -171,8 +186,11 @@ def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp
     # Whatever is there now is complete: every label file reads back.
     for path in tmp_path.glob("*.labels.h5"):
         labels_io.read_labels(path)
+    stale = tmp_path / "shard2.labels.h5.tmp-999999999"  # as a kill -9 mid-write leaves it
+    stale.write_bytes(b"partial")
     result = _run(binary, shards, tmp_path, "--trajectories")
     assert _bytes(tmp_path) == _bytes(reference)
+    assert not stale.exists()  # a dead writer's temporary file is cleaned up
     # A third run verifies and skips every shard; a damaged output is redone.
     result = subprocess.run(labelling.label_command(shards, tmp_path, threads=1, seed=7, max_iterations=2000,
                                                     extra_args=["--trajectories"], binary=binary),
