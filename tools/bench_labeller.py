@@ -207,7 +207,8 @@ def main(argv=None) -> int:
     describe("baseline: distance-field margin 0.15 m", base)
     same = all(np.array_equal(ours[k], base[k]) for k in ("feasible", "stages", "iterations"))
     print(f"    labels identical to the defaults: {same}")
-    agreement(scenes, ours, args.reference_queries)
+    if args.reference_queries > 0:
+        agreement(scenes, ours, args.reference_queries)
     times = 1e3 * exhaustion(scenes[0], args.exhaustions)
     print(f"10k-iteration exhaustion ({args.exhaustions} queries, all iterations used): median {np.median(times):.1f} ms, "
           f"p95 {np.percentile(times, 95):.1f} ms")

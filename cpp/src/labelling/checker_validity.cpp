@@ -17,24 +17,42 @@ std::string fmt(double value) {
 
 CheckerValidity::CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
                                  std::shared_ptr<const collision::Scene> scene, collision::CheckerSettings settings)
-    : full_scene_(scene), checker_(std::make_unique<collision::CollisionChecker>(geometry, scene, settings)) {}
+    : geometry_(std::move(geometry)),
+      settings_(settings),
+      full_scene_(scene),
+      full_checker_(std::make_unique<collision::CollisionChecker>(geometry_, scene, settings)) {}
 
 void CheckerValidity::set_scene(std::shared_ptr<const collision::Scene> scene) {
   full_scene_ = scene;
-  checker_->set_scene(std::move(scene));
+  full_checker_->set_scene(std::move(scene));
+  reduced_ = Reduced::kSameAsFull;
 }
 
 void CheckerValidity::exclude_ball(const Eigen::Vector3d& center, double radius_m) {
-  // Rebuilding the octree is the expensive part; skip it when the ball holds no point.
   const collision::PointMatrix& points = full_scene_->points();
   bool any_inside = false;
   const double r2 = radius_m * radius_m;
   for (Eigen::Index i = 0; i < points.rows() && !any_inside; ++i)
     any_inside = (points.row(i).transpose() - center).squaredNorm() <= r2;
-  checker_->set_scene(any_inside ? full_scene_->without_ball(center, radius_m) : full_scene_);
+  ball_center_ = center;
+  ball_radius_m_ = radius_m;
+  reduced_ = any_inside ? Reduced::kPending : Reduced::kSameAsFull;
 }
 
-bool CheckerValidity::is_valid(const double* q, double opening_m) { return checker_->is_valid_unchecked(q, opening_m); }
+bool CheckerValidity::is_valid(const double* q, double opening_m) {
+  if (full_checker_->is_valid_unchecked(q, opening_m)) return true;  // free with more obstacles: free
+  if (reduced_ == Reduced::kSameAsFull) return false;
+  if (reduced_ == Reduced::kPending) {
+    auto reduced = full_scene_->without_ball(ball_center_, ball_radius_m_);
+    if (reduced_checker_)
+      reduced_checker_->set_scene(std::move(reduced));
+    else
+      reduced_checker_ = std::make_unique<collision::CollisionChecker>(geometry_, std::move(reduced), settings_);
+    reduced_ = Reduced::kReady;
+    ++reduced_built_;
+  }
+  return reduced_checker_->is_valid_unchecked(q, opening_m);
+}
 
 std::shared_ptr<const collision::Scene> build_scene(const SceneInput& input, const LabelSettings& settings) {
   const Eigen::Isometry3d base_from_table = input.base_pose.inverse();

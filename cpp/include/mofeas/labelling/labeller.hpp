@@ -110,7 +110,13 @@ class ValidityModel {
   virtual bool is_valid(const double* q, double opening_m) = 0;
 };
 
-/// ValidityModel over a mofeas::collision scene: one CollisionChecker (per thread), the scene shared.
+/// ValidityModel over a mofeas::collision scene (one per thread; the scene is shared read-only).
+///
+/// Removing obstacles can only turn "in collision" into "free", so a configuration free in the full
+/// scene is free in the scene without the epsilon ball. is_valid therefore asks the full scene first
+/// and builds the reduced scene (an octree rebuild) only when a query collides there: the verdicts
+/// are exactly those of the reduced scene, and grasps whose queries never touch the target's
+/// surroundings never pay for the rebuild.
 class CheckerValidity : public ValidityModel {
  public:
   CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
@@ -119,10 +125,19 @@ class CheckerValidity : public ValidityModel {
   void set_scene(std::shared_ptr<const collision::Scene> scene);
   void exclude_ball(const Eigen::Vector3d& center, double radius_m) override;
   bool is_valid(const double* q, double opening_m) override;
+  /// Reduced scenes built so far (for tests and benchmarks).
+  std::size_t reduced_scenes_built() const { return reduced_built_; }
 
  private:
+  std::shared_ptr<const collision::RobotGeometry> geometry_;
+  collision::CheckerSettings settings_;
   std::shared_ptr<const collision::Scene> full_scene_;
-  std::unique_ptr<collision::CollisionChecker> checker_;
+  std::unique_ptr<collision::CollisionChecker> full_checker_;
+  std::unique_ptr<collision::CollisionChecker> reduced_checker_;  // null until needed
+  Eigen::Vector3d ball_center_ = Eigen::Vector3d::Zero();
+  double ball_radius_m_ = 0.0;
+  enum class Reduced { kSameAsFull, kPending, kReady } reduced_ = Reduced::kSameAsFull;
+  std::size_t reduced_built_ = 0;
 };
 
 /// Stable per-grasp seed from (run seed, shard name, scene key, grasp index): FNV-1a 64 over the
