@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 #include <set>
 
 #include "mofeas/common/error.hpp"
@@ -334,6 +335,42 @@ TEST(LabellingRealChecker, TheTargetOutsideTheEpsilonBallStillCounts) {
   const GraspLabel blocked = scene.label(cube, narrow, 2);
   EXPECT_FALSE(blocked.feasible);
   EXPECT_EQ(blocked.failure_stage, FailureStage::kApproachCollision);
+}
+
+TEST(LabellingRealChecker, LazyEpsilonBallSceneGivesTheReducedScenesVerdicts) {
+  // Points around a grasp point; random configurations, many of them touching the cloud.
+  std::vector<Eigen::Vector3d> cloud;
+  for (double x = 0.3; x <= 0.7; x += 0.02)
+    for (double y = -0.3; y <= 0.3; y += 0.02) cloud.emplace_back(x, y, 0.3 + 0.2 * std::sin(8 * x) * std::cos(6 * y));
+  SceneInput input;
+  input.points.resize(cloud.size(), 3);
+  for (std::size_t i = 0; i < cloud.size(); ++i) input.points.row(i) = cloud[i].transpose();
+  const LabelSettings settings;
+  auto geometry = mofeas::collision::RobotGeometry::build(panda());
+  auto full = build_scene(input, settings);
+  const Eigen::Vector3d center(0.5, 0.0, 0.3);
+  mofeas::collision::CollisionChecker reduced(geometry, full->without_ball(center, 0.1));
+  CheckerValidity lazy(geometry, full);
+  lazy.exclude_ball(center, 0.1);
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int collide = 0;
+  for (int k = 0; k < 400; ++k) {
+    Eigen::VectorXd q(7);
+    for (int j = 0; j < 7; ++j)
+      q[j] = panda()->lower_limits()[j] + unit(rng) * (panda()->upper_limits()[j] - panda()->lower_limits()[j]);
+    const bool expected = reduced.is_valid(q, 0.04);
+    collide += !expected;
+    ASSERT_EQ(lazy.is_valid(q.data(), 0.04), expected) << k;
+  }
+  EXPECT_GT(collide, 20);
+  EXPECT_EQ(lazy.reduced_scenes_built(), 1u);
+  // A ball holding no point never triggers a rebuild.
+  CheckerValidity untouched(geometry, full);
+  untouched.exclude_ball(Eigen::Vector3d(2.0, 2.0, 2.0), 0.05);
+  Eigen::VectorXd q = panda()->home();
+  untouched.is_valid(q.data(), 0.0);
+  EXPECT_EQ(untouched.reduced_scenes_built(), 0u);
 }
 
 }  // namespace
