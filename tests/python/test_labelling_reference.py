@@ -38,17 +38,46 @@ def _dense(path: np.ndarray, step: float = 0.02) -> np.ndarray:
                            for a, b in zip(path[:-1], path[1:])])
 
 
-def _pybullet_penetration_mm(checker, q, width) -> float:
+def _pybullet_contacts(checker, q, width) -> list[tuple[str, float]]:
+    """(link name, penetration mm) of every robot contact with the scene voxels or the table in pybullet."""
     p, c = checker.p, checker.client
+    names = {index: name for name, index in checker.link.items()}
     for j, value in zip(checker.arm, q):
         p.resetJointState(checker.robot, j, value, physicsClientId=c)
     for j in checker.fingers:
         p.resetJointState(checker.robot, j, width / 2, physicsClientId=c)
-    deepest = 0.0
+    out = []
     for body in [checker.scene] + ([checker.table] if checker.table is not None else []):
-        for contact in p.getClosestPoints(checker.robot, body, 0.0, physicsClientId=c):
-            deepest = max(deepest, -1e3 * contact[8])
-    return deepest
+        out += [(names.get(x[3], "?"), -1e3 * x[8]) for x in p.getClosestPoints(checker.robot, body, 0.0, physicsClientId=c)]
+    return out
+
+
+def _exact_clearance_mm(robot, q, width, link: str, voxels: np.ndarray) -> float | None:
+    """Exact distance (python-fcl, the link's URDF collision mesh) from a link to the 1 cm voxel boxes
+    within 20 cm; None if the link has no mesh (the fingers are boxes) or python-fcl is missing."""
+    try:
+        import fcl
+        import trimesh
+    except ImportError:
+        return None
+    mesh_path = mofeas.asset_dir() / "meshes" / "collision" / f"{link.removeprefix('panda_')}.stl"
+    if not mesh_path.exists():
+        return None
+    pose = np.asarray(robot.link_poses(q, width)[list(robot.link_names).index(link)])
+    mesh = trimesh.load(mesh_path)
+    vertices = trimesh.transform_points(mesh.vertices, pose)
+    model = fcl.BVHModel()
+    model.beginModel(len(vertices), len(mesh.faces))
+    model.addSubModel(vertices, mesh.faces)
+    model.endModel()
+    body = fcl.CollisionObject(model, fcl.Transform())
+    best = np.inf
+    for voxel in voxels:
+        center = (voxel + 0.5) * 0.01
+        if np.linalg.norm(center - pose[:3, 3]) < 0.2:
+            box = fcl.CollisionObject(fcl.Box(0.01, 0.01, 0.01), fcl.Transform(center))
+            best = min(best, fcl.distance(body, box, fcl.DistanceRequest(), fcl.DistanceResult()))
+    return 1e3 * best
 
 
 def test_labeller_agrees_with_an_independent_reference(capsys):
@@ -56,7 +85,7 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
     reference = _load_tool("reference_labeller")
     robot = mofeas.load_panda()
     rng = np.random.default_rng(5)
-    scene = bench.tabletop(rng, 4, 6)
+    scene = bench.tabletop(rng, 5, 8)
     points, ids, grasps = scene["points"], scene["object_ids"], scene["grasps"]
     settings = labelling.default_settings()
     settings.keep_trajectory = True
@@ -82,14 +111,24 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
             lo, hi = ours["trajectory_offsets"][i], ours["trajectory_offsets"][i + 1]
             checker = ref.checker_class(kept, np.array([0.0, 0.0, 1.0, settings.table_clearance_m]))
             try:
-                deepest = max(_pybullet_penetration_mm(checker, q, width) for q in _dense(ours["trajectory"][lo:hi]))
+                touching = [(q, contacts) for q in _dense(ours["trajectory"][lo:hi])
+                            if (contacts := _pybullet_contacts(checker, q, width))]
             finally:
                 checker.close()
-            if deepest == 0.0:
+            if not touching:
                 explanation = (f"mofeas' trajectory is free in pybullet too; the reference's {theirs['stage']} "
                                "stage missed it (sampled-q7 IK branch / 300-iteration numpy RRT-Connect)")
-            elif deepest < 1.0:
-                explanation = f"a {deepest:.2f} mm contact in pybullet only: a boundary case of the two checkers"
+            else:
+                deepest = max(depth for _, contacts in touching for _, depth in contacts)
+                voxels = np.unique(np.floor(kept / 0.01).astype(np.int64), axis=0)
+                clearances = [_exact_clearance_mm(robot, q, width, link, voxels)
+                              for q, contacts in touching for link in {l for l, _ in contacts}]
+                if clearances and all(c is not None and c >= 0.0 for c in clearances):
+                    explanation = (f"pybullet reports up to {deepest:.2f} mm penetration, but the exact mesh distance "
+                                   f"(python-fcl, URDF mesh vs voxel boxes) is {min(clearances):.2f} mm clear: "
+                                   "pybullet's convex hull and contact margin")
+                elif deepest < 1.0:
+                    explanation = f"a {deepest:.2f} mm contact in pybullet only: a boundary case of the two checkers"
         elif theirs["stage"] == "none":
             # Check the reference's trajectory with mofeas' checker.
             scene_m = mofeas.Scene.from_points(kept, table_plane=(0.0, 0.0, 1.0, settings.table_clearance_m))
