@@ -90,6 +90,35 @@ def test_empty_scenes_and_zero_grasps(binary, tmp_path):
     assert result.returncode == labelling.EXIT_CORRUPT_SHARD and "empty cloud in a scene with grasps" in result.stderr
 
 
+def _transform_grasp(T, row):
+    out = row.copy()
+    rotation = T[:3, :3] @ row[4:13].reshape(3, 3)
+    out[4:13] = rotation.reshape(-1)
+    out[13:16] = T[:3, :3] @ row[13:16] + T[:3, 3]
+    return out
+
+
+@pytest.mark.parametrize("yaw, shift", [(0.0, (0.0, 0.0, 0.0)), (np.pi / 2, (0.3, -0.2, 0.0)), (-2.0, (-0.4, 0.1, 0.0))])
+def test_known_answers_hold_in_any_table_frame(yaw, shift):
+    # The same scenes with the robot base placed anywhere on the table (T_table_base): points, grasps
+    # and the table plane must all be mapped by inv(base_pose).
+    T = np.eye(4)
+    T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
+    T[:3, 3] = shift
+    lid = plate((0.42, 0.58), (-0.12, 0.12), 0.145)
+    table = plate((0.2, 0.8), (-0.4, 0.4), 0.0, 0.02)  # table points: replaced by the plane
+    cases = [(np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.1]), "none"),
+             (np.zeros((0, 3)), top_grasp([1.4, 0.0, 0.1]), "ik"),
+             (lid, top_grasp([0.5, 0.0, 0.1]), "approach_collision"),
+             (np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.005]), "approach_collision")]  # fingertips in the table
+    for points, grasp, expected in cases:
+        cloud = np.concatenate([points, table])
+        ids = np.concatenate([np.full(len(points), 3), np.full(len(table), -1)])
+        cloud_t = cloud @ T[:3, :3].T + T[:3, 3]
+        out = labelling.label(cloud_t, ids, _transform_grasp(T, grasp)[None], T, table_plane=(0.0, 0.0, 1.0, 0.0))
+        assert labels_io.FAILURE_STAGES[int(out["failure_stage"][0])] == expected, (yaw, expected)
+
+
 def test_invalid_grasp_rows_are_labelled_not_raised():
     wide = top_grasp([0.5, 0.0, 0.1], width=0.12)
     nan = top_grasp([0.5, 0.0, 0.1])
