@@ -79,17 +79,15 @@ struct Summary {
   std::vector<double> feasible_s, infeasible_s;
   double labelling_wall_s = 0.0;
 
-  void add(const std::vector<std::vector<labelling::GraspLabel>>& labels) {
-    for (const auto& scene : labels)
+  void add(const std::vector<std::vector<labelling::GraspLabel>>& batch) {
+    for (const auto& scene : batch)
       for (const auto& label : scene) {
-        ++labels_count();
+        ++labels;
         feasible += label.feasible;
         ++stages[static_cast<int>(label.failure_stage)];
         (label.feasible ? feasible_s : infeasible_s).push_back(label.total_seconds());
       }
   }
-  std::size_t& labels_count() { return labels; }
-
   void print(int threads) const {
     std::fprintf(stderr, "\nmofeas-label summary\n");
     std::fprintf(stderr, "  shards: %zu labelled, %zu already done (verified), %zu corrupt (skipped)\n", shards_done,

@@ -206,7 +206,6 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   const Eigen::Isometry3d base_from_table = base_pose.inverse();
   const Eigen::Isometry3d grasp_tcp = base_from_table * grasp_tcp_pose(grasp);
   const Eigen::Isometry3d pregrasp_tcp = base_from_table * pregrasp_tcp_pose(grasp, settings_.pregrasp_standoff_m);
-  // The grasp's obstacle scene (epsilon-ball removed) is timed as part of the first stage.
   auto t_stage = Clock::now();
   validity.exclude_ball(base_from_table * grasp.translation, settings_.epsilon_m);
 

@@ -91,7 +91,8 @@ struct GraspLabel {
   FailureStage failure_stage = FailureStage::kInvalidInput;
   int iterations = 0;  ///< RRT-Connect iterations (0 if the path stage was not reached).
   std::uint64_t seed = 0;
-  /// ik (including the grasp's epsilon-ball scene), pregrasp_ik, path, approach; 0 if not reached.
+  /// ik, pregrasp_ik, path, approach; 0 if not reached. Building the grasp's epsilon-ball scene counts
+  /// towards the stage whose collision query first needs it.
   std::array<double, kStageCount> stage_seconds{};
   std::vector<Eigen::VectorXd> trajectory;           ///< If keep_trajectory and feasible.
   std::string message;                               ///< Why invalid input (empty otherwise).
