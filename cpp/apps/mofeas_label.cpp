@@ -8,6 +8,7 @@
 // 128 + signal number after SIGINT/SIGTERM (grasps in flight finished, finished shards kept).
 #include <CLI/CLI.hpp>
 #include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -113,6 +114,50 @@ struct Summary {
   }
 };
 
+// libhdf5 can crash (not just fail) on some corrupt files, e.g. a damaged global heap under a
+// variable-length string. The shard is therefore validated in a forked child first; a child killed
+// by a signal marks the shard corrupt instead of taking the whole run down. Returns an empty string
+// if the shard reads cleanly, else the reason. Called with no other threads running.
+std::string validate_shard_isolated(const std::string& path) {
+  int pipe_fds[2];
+  if (::pipe(pipe_fds) != 0) return "";  // cannot isolate: fall back to reading in-process
+  const pid_t child = ::fork();
+  if (child < 0) {
+    ::close(pipe_fds[0]);
+    ::close(pipe_fds[1]);
+    return "";
+  }
+  if (child == 0) {
+    ::close(pipe_fds[0]);
+    std::string message;
+    try {
+      io::read_shard(path);
+    } catch (const std::exception& e) {
+      message = e.what();
+    }
+    if (!message.empty()) {
+      const ssize_t written = ::write(pipe_fds[1], message.data(), message.size());
+      (void)written;
+    }
+    ::close(pipe_fds[1]);
+    _exit(message.empty() ? 0 : 1);
+  }
+  ::close(pipe_fds[1]);
+  std::string message;
+  char buffer[4096];
+  ssize_t n;
+  while ((n = ::read(pipe_fds[0], buffer, sizeof buffer)) > 0) message.append(buffer, static_cast<std::size_t>(n));
+  ::close(pipe_fds[0]);
+  int status = 0;
+  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFSIGNALED(status))
+    return path + ": the HDF5 library crashed reading it (signal " + std::to_string(WTERMSIG(status)) +
+           "): corrupt file";
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return "";
+  return message.empty() ? path + ": unreadable" : message;
+}
+
 // Removes temporary files a killed run left for this shard (`<file>.tmp-<pid>` of a dead pid).
 void remove_stale_temporaries(const std::string& final_path) {
   const fs::path target(final_path);
@@ -188,6 +233,8 @@ int main(int argc, char** argv) {
     std::vector<labelling::SceneInput> scenes;
     std::vector<std::vector<std::uint64_t>> seeds;
     try {
+      const std::string invalid = validate_shard_isolated(path);
+      if (!invalid.empty()) throw FileError(invalid);
       shard = io::read_shard(path);
       header = {shard.name, io::sha256_file(path), seed, settings.planner.max_iterations, settings_json};
       for (const io::ShardScene& s : shard.scenes) {

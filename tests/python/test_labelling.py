@@ -283,6 +283,25 @@ def test_ray_tasks_match_the_local_run(shards, reference, tmp_path):
     assert _bytes(tmp_path) == _bytes(reference)
 
 
+def test_a_shard_that_crashes_libhdf5_is_reported_not_fatal(binary, shards, tmp_path):
+    # A variable-length string attribute (h5py's default) points into the global heap by (length,
+    # collection address, object index). An out-of-range index makes libhdf5 1.10 read out of bounds
+    # (a segfault found by the fuzz test below); mofeas-label validates each shard in a child process.
+    import struct
+
+    data = bytearray(shards[1].read_bytes())
+    heap = data.find(b"GCOL")
+    reference = next(i for i in range(len(data) - 16)
+                     if struct.unpack_from("<Q", data, i + 4)[0] == heap and 0 < struct.unpack_from("<I", data, i)[0] < 64)
+    struct.pack_into("<I", data, reference + 12, struct.unpack_from("<I", data, reference + 12)[0] + 0x10000)
+    broken = tmp_path / "heap.h5"
+    broken.write_bytes(bytes(data))
+    result = _run(binary, [broken, shards[0]], tmp_path / "out", check=False)
+    assert result.returncode == labelling.EXIT_CORRUPT_SHARD, result.stderr
+    assert f"corrupt shard {broken}" in result.stderr
+    assert (tmp_path / "out" / "shard0.labels.h5").exists()  # the run went on
+
+
 # ---- fuzzed shards through the C++ reader ---------------------------------------------------------
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
