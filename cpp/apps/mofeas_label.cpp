@@ -114,48 +114,66 @@ struct Summary {
   }
 };
 
-// libhdf5 can crash (not just fail) on some corrupt files, e.g. a damaged global heap under a
-// variable-length string. The shard is therefore validated in a forked child first; a child killed
-// by a signal marks the shard corrupt instead of taking the whole run down. Returns an empty string
-// if the shard reads cleanly, else the reason. Called with no other threads running.
-std::string validate_shard_isolated(const std::string& path) {
+// libhdf5 can crash (not just fail) on some corrupt files, e.g. a damaged global-heap reference under
+// a variable-length string. Each shard, and its existing label file, is therefore probed in a forked
+// child first: a child killed by a signal marks the shard corrupt (or, if it died on the label file,
+// that label file as not done) instead of taking the whole run down. Called with no other threads.
+struct Probe {
+  enum Kind { kTodo, kDone, kCorrupt } kind = kTodo;
+  std::string message;
+};
+
+std::string header_settings_json;  // set in main before probing
+
+Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint64_t seed,
+                  std::int64_t max_iterations) {
   int pipe_fds[2];
-  if (::pipe(pipe_fds) != 0) return "";  // cannot isolate: fall back to reading in-process
+  if (::pipe(pipe_fds) != 0) return {};  // cannot isolate: the parent reads in-process
   const pid_t child = ::fork();
   if (child < 0) {
     ::close(pipe_fds[0]);
     ::close(pipe_fds[1]);
-    return "";
+    return {};
   }
   if (child == 0) {
     ::close(pipe_fds[0]);
-    std::string message;
-    try {
-      io::read_shard(path);
-    } catch (const std::exception& e) {
-      message = e.what();
-    }
-    if (!message.empty()) {
-      const ssize_t written = ::write(pipe_fds[1], message.data(), message.size());
+    auto say = [&](const std::string& text) {
+      const ssize_t written = ::write(pipe_fds[1], text.data(), text.size());
       (void)written;
+    };
+    int code = 0;
+    try {
+      const io::Shard shard = io::read_shard(path);
+      say("\n");  // the shard itself is fine; what follows concerns the label file
+      const io::LabelHeader header{shard.name, io::sha256_file(path), seed, max_iterations, header_settings_json};
+      code = io::label_file_matches(io::label_path(out_dir, shard.name), shard, header) ? 0 : 10;
+    } catch (const std::exception& e) {
+      say(e.what());
+      code = 1;
     }
     ::close(pipe_fds[1]);
-    _exit(message.empty() ? 0 : 1);
+    _exit(code);
   }
   ::close(pipe_fds[1]);
   std::string message;
   char buffer[4096];
   ssize_t n;
-  while ((n = ::read(pipe_fds[0], buffer, sizeof buffer)) > 0) message.append(buffer, static_cast<std::size_t>(n));
+  while ((n = ::read(pipe_fds[0], buffer, sizeof buffer)) > 0 || (n < 0 && errno == EINTR))
+    if (n > 0) message.append(buffer, static_cast<std::size_t>(n));
   ::close(pipe_fds[0]);
   int status = 0;
   while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
   }
-  if (WIFSIGNALED(status))
-    return path + ": the HDF5 library crashed reading it (signal " + std::to_string(WTERMSIG(status)) +
-           "): corrupt file";
-  if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return "";
-  return message.empty() ? path + ": unreadable" : message;
+  const bool shard_ok = !message.empty() && message[0] == '\n';
+  if (WIFSIGNALED(status)) {
+    if (shard_ok) return {Probe::kTodo, ""};  // died on the old label file: relabel
+    return {Probe::kCorrupt, path + ": the HDF5 library crashed reading it (signal " +
+                                 std::to_string(WTERMSIG(status)) + "): corrupt file"};
+  }
+  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 1;
+  if (code == 0) return {Probe::kDone, ""};
+  if (code == 10) return {Probe::kTodo, ""};
+  return {Probe::kCorrupt, message.empty() ? path + ": unreadable" : message};
 }
 
 // Removes temporary files a killed run left for this shard (`<file>.tmp-<pid>` of a dead pid).
@@ -224,6 +242,7 @@ int main(int argc, char** argv) {
   install_signal_handlers();
 
   const std::string settings_json = settings.to_json();
+  header_settings_json = settings_json;
   Summary summary;
   const bool tty = isatty(STDERR_FILENO);
   for (std::size_t index = 0; index < shard_paths.size() && !g_stop.load(); ++index) {
@@ -232,9 +251,19 @@ int main(int argc, char** argv) {
     io::LabelHeader header;
     std::vector<labelling::SceneInput> scenes;
     std::vector<std::vector<std::uint64_t>> seeds;
+    const Probe probe = probe_shard(path, out_dir, seed, settings.planner.max_iterations);
+    if (probe.kind == Probe::kCorrupt) {
+      std::fprintf(stderr, "mofeas-label: corrupt shard %s, skipped: %s\n", path.c_str(), probe.message.c_str());
+      ++summary.shards_corrupt;
+      continue;
+    }
+    if (probe.kind == Probe::kDone) {
+      if (!quiet) std::fprintf(stderr, "mofeas-label: [%zu/%zu] %s: done already, skipped\n", index + 1,
+                               shard_paths.size(), fs::path(path).filename().c_str());
+      ++summary.shards_skipped;
+      continue;
+    }
     try {
-      const std::string invalid = validate_shard_isolated(path);
-      if (!invalid.empty()) throw FileError(invalid);
       shard = io::read_shard(path);
       header = {shard.name, io::sha256_file(path), seed, settings.planner.max_iterations, settings_json};
       for (const io::ShardScene& s : shard.scenes) {
@@ -257,13 +286,6 @@ int main(int argc, char** argv) {
       continue;
     }
     const std::string labels_file = io::label_path(out_dir, shard.name);
-    std::string why;
-    if (io::label_file_matches(labels_file, shard, header, &why)) {
-      if (!quiet) std::fprintf(stderr, "mofeas-label: [%zu/%zu] %s: done already, skipped\n", index + 1,
-                               shard_paths.size(), shard.name.c_str());
-      ++summary.shards_skipped;
-      continue;
-    }
 
     remove_stale_temporaries(labels_file);
     remove_stale_temporaries(io::timings_path(out_dir, shard.name));
