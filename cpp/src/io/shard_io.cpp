@@ -58,6 +58,22 @@ struct Context {
   }
 };
 
+// File-derived text quoted in an error message, with anything but printable ASCII escaped (\xNN), so
+// messages from a corrupt file stay valid UTF-8.
+std::string printable(const std::string& text) {
+  std::string out;
+  for (unsigned char c : text) {
+    if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+    } else {
+      char buffer[8];
+      std::snprintf(buffer, sizeof buffer, "\\x%02x", c);
+      out += buffer;
+    }
+  }
+  return out;
+}
+
 bool has_attribute(hid_t object, const char* name) { return H5Aexists(object, name) > 0; }
 
 std::string read_string_attribute(const Context& ctx, hid_t object, const std::string& where, const char* name) {
@@ -157,9 +173,14 @@ std::vector<std::string> list_groups(const Context& ctx, hid_t group, const std:
     std::string name(static_cast<std::size_t>(length) + 1, '\0');
     H5Lget_name_by_idx(group, ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), H5P_DEFAULT);
     name.resize(static_cast<std::size_t>(length));
+    if (printable(name) != name)
+      ctx.fail(where, "link name '" + printable(name) + "' has non-printable bytes (corrupt link table)");
     names.push_back(name);
   }
   std::sort(names.begin(), names.end());
+  // A damaged link table can list a name twice; HDF5 itself never allows that.
+  const auto duplicate = std::adjacent_find(names.begin(), names.end());
+  if (duplicate != names.end()) ctx.fail(where, "group '" + *duplicate + "' is listed twice (corrupt link table)");
   return names;
 }
 
@@ -297,7 +318,8 @@ Shard read_shard(const std::string& path) {
   shard.path = path;
   shard.name = fs::path(path).filename().string();
   const std::string format = read_string_attribute(ctx, file.get(), "/", "format");
-  if (format != "mofeas-shard") ctx.fail("/", "attribute 'format' is '" + format + "', expected 'mofeas-shard'");
+  if (format != "mofeas-shard")
+    ctx.fail("/", "attribute 'format' is '" + printable(format) + "', expected 'mofeas-shard'");
   shard.schema_version = read_int_attribute(ctx, file.get(), "/", "schema_version");
   if (shard.schema_version != 1)
     ctx.fail("/", "schema_version " + std::to_string(shard.schema_version) + " is not supported (expected 1)");
@@ -417,7 +439,8 @@ LabelFile read_label_file(const std::string& path) {
   Handle file = open_file_readonly(ctx);
   LabelFile out;
   const std::string format = read_string_attribute(ctx, file.get(), "/", "format");
-  if (format != "mofeas-labels") ctx.fail("/", "attribute 'format' is '" + format + "', expected 'mofeas-labels'");
+  if (format != "mofeas-labels")
+    ctx.fail("/", "attribute 'format' is '" + printable(format) + "', expected 'mofeas-labels'");
   const std::int64_t version = read_int_attribute(ctx, file.get(), "/", "schema_version");
   if (version != 1) ctx.fail("/", "schema_version " + std::to_string(version) + " is not supported (expected 1)");
   out.complete = has_attribute(file.get(), "complete") && read_int_attribute(ctx, file.get(), "/", "complete") == 1;
