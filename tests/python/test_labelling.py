@@ -307,7 +307,8 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
 
 
-@hsettings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@hsettings(max_examples=25, deadline=None, derandomize=True,
+           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path_factory, data):
     original = shards[2].read_bytes()
