@@ -2,7 +2,7 @@
 """Collision benchmark: exact checks/s of mofeas vs pybullet on the same configurations.
 
 The Panda against a 20k-point tabletop cloud at 1 cm (``mofeas.collision.tabletop_cloud``), with the
-table half-space and without it, on one core:
+table half-space and without it, in CPU time of one thread (robust to other jobs on the machine):
 
 * mofeas with the early-out (conservative sphere covers first, FCL only where they touch),
 * mofeas with the early-out off (every link against FCL's octree, half-space and every checked pair),
@@ -13,7 +13,7 @@ All three run on the same random in-limit configurations in the same process; th
 (fraction colliding) and the agreement with pybullet are printed too. This is a measurement, not a test.
 
 Usage: ``python tools/bench_collision.py [--configs 1000] [--repeat 40]``; ``run(report)`` appends its
-rows (dicts) to ``report`` for ``tools/bench_core.py``.
+rows (dicts) to ``report``; ``tools/bench_core.py`` calls ``main([])``.
 """
 
 from __future__ import annotations
@@ -106,9 +106,10 @@ class PybulletChecker:
 
 
 def _rate(function, count: int) -> tuple[float, object]:
-    start = time.perf_counter()
+    # CPU time of this (single-threaded) process: robust to other jobs sharing the machine's cores.
+    start = time.process_time()
     result = function()
-    return count / (time.perf_counter() - start), result
+    return count / max(time.process_time() - start, 1e-9), result
 
 
 def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed: int = 0) -> list[dict]:
@@ -118,8 +119,14 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
     rng = np.random.default_rng(seed + 1)
     q = rng.uniform(panda.lower_limits, panda.upper_limits, (configs, 7))
     opening = 0.04
+    # A harder, labeller-like mix: configurations whose TCP is over the table and low (z < 0.25 m).
+    pool = rng.uniform(panda.lower_limits, panda.upper_limits, (40 * configs, 7))
+    tcp = panda.fk(pool)[:, :3, 3]
+    over = (tcp[:, 0] > 0.25) & (tcp[:, 0] < 0.95) & (np.abs(tcp[:, 1]) < 0.55) & (tcp[:, 2] < 0.25)
+    q_low = pool[over][:configs]
     rows = []
-    for label, plane in (("cloud + table", table_plane), ("cloud only", None)):
+    for label, plane, q in (("cloud + table", table_plane, q), ("cloud only", None, q),
+                            ("TCP low over table", table_plane, q_low)):
         start = time.perf_counter()
         scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=plane)
         build_s = time.perf_counter() - start
@@ -127,16 +134,17 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
         exact = mofeas.CollisionChecker(panda, scene, early_out=False)
         tiled = np.tile(q, (repeat, 1))
         fast_rate, verdict = _rate(lambda: fast.is_valid_batch(tiled, opening), len(tiled))
-        verdict = verdict[:configs]
-        exact_rate, exact_verdict = _rate(lambda: exact.is_valid_batch(q, opening), configs)
+        verdict = verdict[: len(q)]
+        exact_rate, exact_verdict = _rate(lambda: exact.is_valid_batch(q, opening), len(q))
         assert np.array_equal(verdict, exact_verdict), "early-out changed a verdict"
         wide = rng.uniform(panda.lower_limits, panda.upper_limits, (100000, 7))
         wide_rate, wide_verdict = _rate(lambda: fast.is_valid_batch(wide, opening), len(wide))
         bullet = PybulletChecker(points, plane)
-        bullet_rate, bullet_verdict = _rate(lambda: np.array([bullet.is_valid(x, opening) for x in q]), configs)
+        bullet_rate, bullet_verdict = _rate(lambda: np.array([bullet.is_valid(x, opening) for x in q]), len(q))
         bullet.close()
         row = {
             "scene": label,
+            "configurations": len(q),
             "points": len(points),
             "voxels": scene.occupied_leaf_count,
             "scene_build_ms": 1e3 * build_s,
@@ -149,34 +157,51 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
             "agreement_with_pybullet": float((verdict == bullet_verdict).mean()),
         }
         rows.append(row)
-    print(f"\nPanda vs a {len(points)}-point tabletop cloud at {RESOLUTION * 100:.0f} cm, one core, "
-          f"{configs} random in-limit configurations (opening {opening} m), same configurations for all")
-    header = f"{'scene':<14} {'mix (coll.)':>11} {'early-out/s':>12} {'exact FCL/s':>12} {'pybullet/s':>11} " \
+    print(f"\nPanda vs a {len(points)}-point tabletop cloud at {RESOLUTION * 100:.0f} cm, checks per CPU-second "
+          f"on one thread, "
+          f"{configs} random in-limit configurations (opening {opening} m), the same ones for all checkers;\n"
+          f"'TCP low over table': {len(q_low)} random configurations with the TCP over the table below z = 0.25 m")
+    header = f"{'scene':<19} {'mix (coll.)':>11} {'early-out/s':>12} {'exact FCL/s':>12} {'pybullet/s':>11} " \
              f"{'early/exact':>11} {'early/pyb':>10} {'exact/pyb':>10} {'agree pyb':>9}"
     print(header)
     print("-" * len(header))
-    for r in rows:
-        print(f"{r['scene']:<14} {100 * r['colliding_fraction']:>10.1f}% {r['mofeas_early_out_checks_per_s']:>12,.0f} "
+    for r in rows[:3]:
+        print(f"{r['scene']:<19} {100 * r['colliding_fraction']:>10.1f}% {r['mofeas_early_out_checks_per_s']:>12,.0f} "
               f"{r['mofeas_exact_checks_per_s']:>12,.0f} {r['pybullet_checks_per_s']:>11,.0f} "
               f"{r['mofeas_early_out_checks_per_s'] / r['mofeas_exact_checks_per_s']:>10.0f}x "
               f"{r['mofeas_early_out_checks_per_s'] / r['pybullet_checks_per_s']:>9.0f}x "
               f"{r['mofeas_exact_checks_per_s'] / r['pybullet_checks_per_s']:>9.1f}x "
               f"{100 * r['agreement_with_pybullet']:>8.1f}%")
-    for r in rows:
+    for r in rows[:2]:
         print(f"{r['scene']}: {r['voxels']} voxels, scene built in {r['scene_build_ms']:.1f} ms; early-out on 100k "
               f"other configurations: {r['mofeas_early_out_100k_checks_per_s']:,.0f}/s "
               f"({100 * r['colliding_fraction_100k']:.1f}% colliding)")
+    # The labeller's other query: the gripper alone at TCP poses close to the table and its objects.
+    scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=table_plane)
+    poses = np.tile(panda.fk(q_low), (repeat // 4 or 1, 1, 1))
+    fast = mofeas.CollisionChecker(panda, scene)
+    exact = mofeas.CollisionChecker(panda, scene, early_out=False)
+    gripper_fast, hits = _rate(lambda: fast.gripper_in_collision_batch(poses, opening), len(poses))
+    gripper_exact, exact_hits = _rate(lambda: exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low))
+    assert np.array_equal(hits[: len(q_low)], exact_hits)
+    gripper_row = {"scene": "gripper alone, TCP low over table", "configurations": len(q_low),
+                   "colliding_fraction": float(hits[: len(q_low)].mean()),
+                   "mofeas_early_out_checks_per_s": gripper_fast, "mofeas_exact_checks_per_s": gripper_exact}
+    rows.append(gripper_row)
+    print(f"gripper alone at those {len(q_low)} TCP poses ({100 * gripper_row['colliding_fraction']:.1f}% colliding): "
+          f"{gripper_fast:,.0f}/s with the early-out, {gripper_exact:,.0f}/s exact FCL "
+          f"({gripper_fast / gripper_exact:.0f}x)")
     if report is not None:
         report.extend(rows)
     return rows
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", type=int, default=1000, help="configurations shared by all checkers")
     parser.add_argument("--repeat", type=int, default=40, help="repetitions of them for the early-out timing")
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     run(None, args.configs, args.repeat, args.seed)
     return 0
 

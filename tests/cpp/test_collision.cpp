@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <thread>
 
 #include "collision/internal.hpp"  // White-box checks of the early-out's building blocks.
 #include "mofeas/collision/checker.hpp"
@@ -130,8 +131,13 @@ TEST(Scene, DistanceFieldNeverOverestimates) {
   // Gap bound: exact - bound <= 2|p - c| + s <= 3 s, with s = cell * sqrt(3) / 2.
   const double max_gap = 1.5 * std::sqrt(3.0) * field->cell_m() + 1e-9;
   int near = 0;
-  for (int trial = 0; trial < 3000; ++trial) {
-    const Eigen::Vector3d p(-0.2 + 1.4 * unit(rng), -0.8 + 1.6 * unit(rng), -0.3 + 0.8 * unit(rng));
+  double tight_sum = 0;
+  for (int trial = 0; trial < 6000; ++trial) {
+    // Half anywhere, half within a few voxels of an occupied one (where the early-out decides).
+    const Eigen::Vector3d p =
+        trial % 2 ? Eigen::Vector3d(-0.2 + 1.4 * unit(rng), -0.8 + 1.6 * unit(rng), -0.3 + 0.8 * unit(rng))
+                  : Eigen::Vector3d(leaves[trial % leaves.size()].first +
+                                    0.06 * Eigen::Vector3d(unit(rng) - 0.4, unit(rng) - 0.4, unit(rng) - 0.4));
     double exact = std::numeric_limits<double>::infinity();
     for (const auto& [corner, size] : leaves) {
       const Eigen::Vector3d hi = corner + Eigen::Vector3d::Constant(size);
@@ -139,13 +145,18 @@ TEST(Scene, DistanceFieldNeverOverestimates) {
     }
     const double bound = field->lower_bound(p);
     ASSERT_LE(bound, exact + 1e-12) << p.transpose();
+    const double tight = field->tight_lower_bound(p);
+    ASSERT_LE(tight, exact + 1e-12) << p.transpose();
+    ASSERT_GE(tight, bound - 1e-12) << p.transpose();
+    tight_sum += tight - bound;
     // Useful, not just safe: near the cloud (inside the field's margin) the gap is at most 3 s.
     if (exact < scene->settings().distance_field_margin_m) {
       ASSERT_GE(bound, exact - max_gap) << p.transpose();
       ++near;
     }
   }
-  EXPECT_GT(near, 400);
+  EXPECT_GT(near, 3000);
+  EXPECT_GT(tight_sum / 6000, 0.0003);  // The 8-corner bound is tighter on average (under a millimetre).
 }
 
 TEST(Scene, CoarsensTheFieldWhenTheBudgetIsSmall) {
@@ -164,6 +175,7 @@ TEST(Scene, CoarsensTheFieldWhenTheBudgetIsSmall) {
     for (const auto& [corner, size] : leaves)
       exact = std::min(exact, (corner - p).cwiseMax(p - corner - Eigen::Vector3d::Constant(size)).cwiseMax(0.0).norm());
     ASSERT_LE(field->lower_bound(p), exact + 1e-12);
+    ASSERT_LE(field->tight_lower_bound(p), exact + 1e-12);
   }
 }
 
@@ -460,6 +472,35 @@ TEST(CollisionChecker, EarlyOutNeverChangesTheVerdict) {
               static_cast<unsigned long long>(exact.exact_tests()));
 }
 
+TEST(CollisionChecker, EarlyOutMatchesOnACarvedSceneSharingItsParentsField) {
+  const auto parent = Scene::from_points(tabletop_cloud(20000, 31));
+  const Eigen::Vector3d grasp_point = parent->points().row(15000).transpose();  // a point on an object
+  const auto carved = parent->without_ball(grasp_point, 0.03);
+  ASSERT_EQ(carved->impl().distance_field(), parent->impl().distance_field());
+  CheckerSettings exact_settings;
+  exact_settings.early_out = false;
+  CollisionChecker fast(geometry(), carved);
+  CollisionChecker exact(geometry(), carved, exact_settings);
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int hits = 0, n = 3000;
+  for (int i = 0; i < n; ++i) {
+    // Gripper poses around the carved point: random orientation, TCP up to ~15 cm from it.
+    Eigen::Isometry3d tcp = Eigen::Isometry3d::Identity();
+    tcp.linear() = Eigen::Quaterniond(unit(rng), unit(rng) - 0.5, unit(rng) - 0.5, unit(rng) - 0.5).normalized()
+                       .toRotationMatrix();
+    tcp.translation() = grasp_point + Eigen::Vector3d(0.2 * (unit(rng) - 0.5), 0.2 * (unit(rng) - 0.5), 0.12 * unit(rng));
+    const double opening = 0.08 * unit(rng);
+    const bool verdict = exact.gripper_in_collision(tcp, opening);
+    ASSERT_EQ(fast.gripper_in_collision(tcp, opening), verdict) << i;
+    hits += verdict;
+    const Eigen::VectorXd q = random_configuration(*panda(), rng);
+    ASSERT_EQ(fast.is_valid(q, opening), exact.is_valid(q, opening)) << i;
+  }
+  EXPECT_GT(hits, n / 10);
+  EXPECT_LT(hits, n * 9 / 10);
+}
+
 TEST(CollisionChecker, EarlyOutMatchesNearTheSurface) {
   // Configurations near contact are where a wrong early-out would show: perturb colliding/free
   // boundary configurations by small steps and compare verdicts.
@@ -490,6 +531,28 @@ TEST(CollisionChecker, EarlyOutMatchesNearTheSurface) {
   }
   EXPECT_GT(boundary, 100);
   EXPECT_GT(compared, 1000);
+}
+
+TEST(CollisionChecker, CheckersOnThreadsSharingSceneAndGeometryAgree) {
+  const auto scene = Scene::from_points(tabletop_cloud(20000, 41));
+  std::mt19937_64 rng(4);
+  std::vector<Eigen::VectorXd> qs;
+  for (int i = 0; i < 4000; ++i) qs.push_back(random_configuration(*panda(), rng));
+  std::vector<char> serial(qs.size());
+  {
+    CollisionChecker checker(geometry(), scene);
+    for (size_t i = 0; i < qs.size(); ++i) serial[i] = checker.is_valid(qs[i], 0.03);
+  }
+  std::vector<char> parallel(qs.size());
+  std::vector<std::thread> threads;
+  const size_t workers = 4;
+  for (size_t t = 0; t < workers; ++t)
+    threads.emplace_back([&, t] {
+      CollisionChecker checker(geometry(), scene);
+      for (size_t i = t; i < qs.size(); i += workers) parallel[i] = checker.is_valid(qs[i], 0.03);
+    });
+  for (auto& thread : threads) thread.join();
+  EXPECT_EQ(serial, parallel);
 }
 
 TEST(CollisionChecker, BadInputIsRejectedWithNamedErrors) {
@@ -536,6 +599,12 @@ TEST(CollisionChecker, BadInputIsRejectedWithNamedErrors) {
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_resolution), InvalidInput);
   bad_resolution.resolution_m = std::nan("");
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_resolution), InvalidInput);
+  SceneSettings bad_field;
+  bad_field.distance_field_max_cells = 0;
+  EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_field), InvalidInput);
+  bad_field.distance_field_max_cells = 64;
+  bad_field.distance_field_margin_m = -1.0;
+  EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_field), InvalidInput);
   SceneSettings bad_table;
   bad_table.table_plane = Eigen::Vector4d(0, 0, 0, 1);
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_table), InvalidInput);

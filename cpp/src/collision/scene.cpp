@@ -80,7 +80,6 @@ DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double
   nz_ = hi[2] - lo[2];
   origin_ = lo.cast<double>().matrix() * cell_;
   inverse_cell_ = 1.0 / cell_;
-  half_diagonal_ = 0.5 * std::sqrt(3.0) * cell_;
 
   const std::size_t total = static_cast<std::size_t>(nx_ * ny_ * nz_);
   const double inf = std::numeric_limits<double>::infinity();
@@ -118,23 +117,55 @@ DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double
   pass(ny_, nx_, nz_, nx_ * ny_, nx_, 1);
   pass(nz_, nx_ * ny_, ny_, nx_, nx_, 1);
 
+  // The EDT gives k = squared distance (cell units, an integer) to the nearest occupied cell centre.
+  // Every occupied centre is then at an integer offset d with |d|^2 >= k, and the distance to its
+  // cell box is |max(|d| - 1/2, 0)|: so box_bound(k) = min over such d is an exact lower bound of the
+  // distance from this centre to every occupied box. Tabulated for small k (where the early-out decides);
+  // beyond, sqrt(k) - sqrt(3)/2 (the diagonal worst case) is used.
+  const int reach = 40;
+  const long table_size = static_cast<long>(reach) * reach;
+  std::vector<double> best_at(3 * table_size + 1, inf);
+  for (int x = 0; x <= reach; ++x)
+    for (int y = 0; y <= x; ++y)
+      for (int z = 0; z <= y; ++z) {
+        const long k = static_cast<long>(x) * x + static_cast<long>(y) * y + static_cast<long>(z) * z;
+        if (k > 3 * table_size) continue;
+        const double ex = std::max(x - 0.5, 0.0), ey = std::max(y - 0.5, 0.0), ez = std::max(z - 0.5, 0.0);
+        best_at[k] = std::min(best_at[k], std::sqrt(ex * ex + ey * ey + ez * ez));
+      }
+  // box_bound(k) = min over offsets with |d|^2 >= k; only valid while every such offset is enumerated,
+  // i.e. for k <= reach^2 (larger |d| lie outside the enumerated cube in some direction).
+  std::vector<double> box_bound(table_size + 1);
+  double suffix = inf;
+  for (long k = 3 * table_size; k >= 0; --k) {
+    suffix = std::min(suffix, best_at[k]);
+    if (k <= table_size) box_bound[k] = suffix;
+  }
+  for (long k = 0; k <= table_size; ++k)  // Far offsets (beyond the cube) are at least reach - 1/2 away.
+    box_bound[k] = std::min(box_bound[k], reach - 0.5);
   distance_.resize(total);
   for (std::size_t i = 0; i < total; ++i) {
-    // Round down so the stored float never exceeds the true distance.
-    const double d = std::sqrt(grid[i]) * cell_;
+    const double k = grid[i];
+    double d;
+    if (!std::isfinite(k)) d = std::numeric_limits<float>::max();
+    else if (k <= static_cast<double>(table_size)) d = box_bound[static_cast<long>(k + 0.5)] * cell_;
+    else d = std::max(0.0, std::sqrt(k) - 0.5 * std::sqrt(3.0)) * cell_;
+    // Round down so the stored float never exceeds the bound.
     float stored = static_cast<float>(d);
     if (static_cast<double>(stored) > d) stored = std::nextafter(stored, 0.0f);
     distance_[i] = stored;
   }
 }
 
-const DistanceField* Scene::Impl::distance_field() const {
+std::shared_ptr<const DistanceField> Scene::Impl::shared_distance_field() const {
   std::call_once(field_once_, [this] {
-    if (!leaves.empty())
-      field_ = std::make_unique<DistanceField>(leaves, settings.resolution_m, settings.distance_field_margin_m,
-                                               settings.distance_field_max_cells);
+    if (leaves.empty()) return;
+    if (inherited_field) field_ = inherited_field;
+    else
+      field_ = std::make_shared<const DistanceField>(leaves, settings.resolution_m, settings.distance_field_margin_m,
+                                                     settings.distance_field_max_cells);
   });
-  return field_.get();
+  return field_;
 }
 
 Scene::Scene(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -145,8 +176,10 @@ const SceneSettings& Scene::settings() const { return impl_->settings; }
 const std::shared_ptr<const fcl::OcTree<double>>& Scene::octree() const { return impl_->octree; }
 std::size_t Scene::occupied_leaf_count() const { return impl_->leaves.size(); }
 
-std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings settings) {
+std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings settings,
+                                          std::shared_ptr<const DistanceField> inherited_field) {
   auto impl = std::make_unique<Impl>();
+  impl->inherited_field = std::move(inherited_field);
   const double resolution = settings.resolution_m;
   if (settings.table_plane) {
     const Eigen::Vector4d& plane = *settings.table_plane;
@@ -176,7 +209,6 @@ std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings sett
       tree->updateNode(key, true, true);
     }
     tree->updateInnerOccupancy();
-    const unsigned depth = tree->getTreeDepth();
     for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
       if (!tree->isNodeOccupied(*it)) continue;
       const double size = it.getSize();
@@ -184,7 +216,6 @@ std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings sett
       const octomap::OcTreeKey& key = it.getKey();
       Eigen::Vector3d centre(tree->keyToCoord(key[0], leaf_depth), tree->keyToCoord(key[1], leaf_depth),
                              tree->keyToCoord(key[2], leaf_depth));
-      (void)depth;
       impl->leaves.emplace_back(centre - Eigen::Vector3d::Constant(0.5 * size), size);
     }
     impl->octomap_tree = tree;
@@ -204,6 +235,9 @@ std::shared_ptr<const Scene> Scene::from_points(const PointMatrix& points, const
   if (!std::isfinite(settings.distance_field_margin_m) || settings.distance_field_margin_m < 0.0)
     throw InvalidInput("distance_field_margin_m: must be finite and >= 0, got " +
                        std::to_string(settings.distance_field_margin_m));
+  if (settings.distance_field_max_cells < 64)
+    throw InvalidInput("distance_field_max_cells: must be at least 64, got " +
+                       std::to_string(settings.distance_field_max_cells));
   for (Eigen::Index i = 0; i < points.rows(); ++i)
     for (int a = 0; a < 3; ++a)
       if (!std::isfinite(points(i, a))) {
@@ -235,7 +269,9 @@ std::shared_ptr<const Scene> Scene::without_ball(const Eigen::Vector3d& center, 
     if ((all.row(i).transpose() - center).squaredNorm() > radius_squared) kept.row(count++) = all.row(i);
   kept.conservativeResize(count, 3);
   // May leave an empty cloud (everything was in the ball): that is a valid, empty scene here.
-  return build(std::move(kept), impl_->settings);
+  // The parent's distance field is a valid lower bound for the carved scene: share it rather than
+  // rebuilding one per grasp (the labeller carves a ball per grasp).
+  return build(std::move(kept), impl_->settings, count < all.rows() ? impl_->shared_distance_field() : nullptr);
 }
 
 const Scene::Impl& Scene::impl() const { return *impl_; }
