@@ -203,7 +203,11 @@ struct Writer {
     silence_hdf5();
     ctx.file = path;
     Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+    H5Pset_obj_track_times(fcpl.get(), 0);  // the root group's object header (v2) would carry times
     Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    // The HDF5 1.10 format checksums all file metadata, so a damaged file fails to open instead of
+    // misbehaving (docs/shard-format.md); Fletcher-32 below does the same for the data.
+    H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110);
     file = Handle(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
     if (!file.valid()) throw FileError(path + ": cannot create");
     dcpl = Handle(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
@@ -236,10 +240,18 @@ struct Writer {
   void dataset(hid_t group, const char* name, hid_t file_type, hid_t mem_type, const std::vector<hsize_t>& dims,
                const void* data) {
     Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
-    Handle ds(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), H5Dclose);
-    if (!ds.valid()) ctx.fail(name, "cannot create dataset");
     std::size_t count = 1;
     for (hsize_t d : dims) count *= d;
+    Handle layout(H5Pcopy(dcpl.get()), H5Pclose);
+    if (count > 0) {
+      // Chunked (at most 64k rows per chunk) with a Fletcher-32 checksum per chunk.
+      std::vector<hsize_t> chunk = dims;
+      chunk[0] = std::min<hsize_t>(chunk[0], hsize_t{1} << 16);
+      H5Pset_chunk(layout.get(), static_cast<int>(chunk.size()), chunk.data());
+      H5Pset_fletcher32(layout.get());
+    }
+    Handle ds(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, layout.get(), H5P_DEFAULT), H5Dclose);
+    if (!ds.valid()) ctx.fail(name, "cannot create dataset");
     if (count > 0 && H5Dwrite(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
       ctx.fail(name, "cannot write dataset");
   }
