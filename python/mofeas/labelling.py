@@ -150,6 +150,12 @@ def label_command(
     ]
 
 
-def run_label_binary(shards, out_dir, **kwargs) -> subprocess.CompletedProcess:
-    """Runs ``mofeas-label`` to completion; stderr (progress, summary) passes through."""
-    return subprocess.run(label_command(shards, out_dir, **kwargs), check=False)
+def run_label_binary(shards, out_dir, **kwargs) -> int:
+    """Runs ``mofeas-label`` to completion and returns its exit code; stderr (progress, summary) passes
+    through. On Ctrl-C the labeller receives the same SIGINT: it finishes the grasps in flight, keeps
+    the finished shards and exits non-zero, so this waits for it instead of killing it."""
+    process = subprocess.Popen(label_command(shards, out_dir, **kwargs))
+    try:
+        return process.wait()
+    except KeyboardInterrupt:
+        return process.wait()

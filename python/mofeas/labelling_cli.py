@@ -87,8 +87,7 @@ def run_ray(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.ray:
         return run_ray(args)
-    result = labelling.run_label_binary(
+    return labelling.run_label_binary(
         args.shards, args.out, threads=args.threads, seed=args.seed, max_iterations=args.max_iterations,
         extra_args=_extra(args),
     )
-    return result.returncode

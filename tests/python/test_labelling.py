@@ -268,6 +268,15 @@ def test_corrupt_shard_is_reported_by_name_and_skipped(binary, shards, reference
     assert _bytes(out) == {"shard1.labels.h5": _bytes(reference)["shard1.labels.h5"]}
 
 
+def test_python_cli_local_mode_matches(shards, reference, tmp_path):
+    from mofeas import cli
+
+    code = cli.main(["label", *[str(s) for s in shards], "--out", str(tmp_path), "--threads", "2", "--seed", "7",
+                     "--max-iterations", "2000", "--trajectories"])
+    assert code == 0
+    assert _bytes(tmp_path) == _bytes(reference)
+
+
 def test_ray_tasks_match_the_local_run(shards, reference, tmp_path):
     ray = pytest.importorskip("ray")
     from mofeas import labelling_cli
