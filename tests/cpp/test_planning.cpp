@@ -120,20 +120,40 @@ TEST(Planning, GoesAroundAnObstacleAndPathHoldsAtFineResolution) {
 }
 
 TEST(Planning, CoarseEdgeChecksAreCaughtByTheFineRevalidation) {
-  // A 0.02 rad slab across joint 1, checked by the planner only every 0.5 rad: OMPL can hop over it,
-  // but the fine re-validation must never let such a path through.
+  // A 0.02 rad slab across joint 1, checked by the coarse search only every 0.5 rad: OMPL can hop over
+  // it, but the fine re-validation must never let such a path through, and the fine fallback search
+  // (edges every 0.01 rad) cannot cross it either.
   const auto slab = [](const double* q) { return !(q[0] > 0.60 && q[0] < 0.62); };
   RrtConnectSettings settings;
   settings.motion_check_resolution_rad = 0.5;
   settings.max_iterations = 3000;
   RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), slab, settings);
-  int invalid_paths = 0;
+  int rejected = 0;
   for (std::uint64_t seed = 0; seed < 10; ++seed) {
     const PlanResult result = planner.plan(panda().home(), goal_config(), seed);
     EXPECT_FALSE(result.success()) << seed;
-    invalid_paths += result.status == PlanStatus::kInvalidPath;
+    EXPECT_EQ(result.iterations, 3000);
+    rejected += result.rejected_paths;
   }
-  EXPECT_GT(invalid_paths, 0);  // the hop did happen, and was rejected
+  EXPECT_GT(rejected, 0);  // the hop did happen, and was rejected
+}
+
+TEST(Planning, FineFallbackFindsThePathTheCoarseSearchGotWrong) {
+  // The same thin slab with a gap (joint 2 above 0.3): coarse paths hop the slab anywhere and are
+  // rejected; the fine search must thread the gap, and its path holds at 0.005 rad.
+  const auto slab = [](const double* q) { return !(q[0] > 0.60 && q[0] < 0.62 && q[1] < 0.3); };
+  RrtConnectSettings settings;
+  settings.motion_check_resolution_rad = 0.5;
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), slab, settings);
+  int rescued = 0;
+  for (std::uint64_t seed = 0; seed < 10; ++seed) {
+    const PlanResult result = planner.plan(panda().home(), goal_config(), seed);
+    if (result.success()) {
+      EXPECT_TRUE(path_valid_at(result.path, slab, 0.005)) << seed;
+      rescued += result.rejected_paths > 0;
+    }
+  }
+  EXPECT_GT(rescued, 0);
 }
 
 TEST(Planning, SimplifiedPathStaysValid) {

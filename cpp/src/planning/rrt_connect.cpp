@@ -86,13 +86,20 @@ std::string to_string(PlanStatus status) {
   return "unknown";
 }
 
+// One OMPL set-up (space, space information, planner) at one edge-checking resolution. OMPL keeps the
+// resolution on the state space, so each tier has its own space.
+struct Tier {
+  std::shared_ptr<ob::RealVectorStateSpace> space;
+  ob::SpaceInformationPtr si;
+  std::shared_ptr<og::RRTConnect> planner;
+};
+
 struct RrtConnectPlanner::Impl {
   RrtConnectSettings settings;
   StateValidityFn validity;
   Eigen::VectorXd lower, upper;
-  std::shared_ptr<ob::RealVectorStateSpace> space;
-  ob::SpaceInformationPtr si;
-  std::shared_ptr<og::RRTConnect> planner;
+  Tier coarse;  // edges checked at motion_check_resolution_rad
+  Tier fine;    // fallback, edges checked at path_check_resolution_rad
   std::atomic<long> samples{0};
   std::uint_fast32_t current_seed = 0;
   Eigen::VectorXd scratch;
@@ -133,25 +140,30 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
   p.lower = lower_limits;
   p.upper = upper_limits;
   p.scratch.resize(dof);
-  p.space = std::make_shared<ob::RealVectorStateSpace>(dof);
-  ob::RealVectorBounds bounds(dof);
-  for (int j = 0; j < dof; ++j) {
-    bounds.setLow(j, lower_limits[j]);
-    bounds.setHigh(j, upper_limits[j]);
-  }
-  p.space->setBounds(bounds);
   Impl* raw = impl_.get();
-  p.space->setStateSamplerAllocator([raw](const ob::StateSpace* space) -> ob::StateSamplerPtr {
-    return std::make_shared<CountingSampler>(space, raw->current_seed, &raw->samples);
-  });
-  p.si = std::make_shared<ob::SpaceInformation>(p.space);
-  p.si->setStateValidityChecker(std::make_shared<CallbackValidityChecker>(p.si, &p.validity));
-  // OMPL's resolution is a fraction of the space's extent; ours is in radians.
-  p.si->setStateValidityCheckingResolution(
-      std::min(1.0, settings.motion_check_resolution_rad / p.space->getMaximumExtent()));
-  p.si->setup();
-  p.planner = std::make_shared<og::RRTConnect>(p.si);
-  if (settings.range_rad > 0.0) p.planner->setRange(settings.range_rad);
+  auto make_tier = [&](double resolution_rad) {
+    Tier tier;
+    tier.space = std::make_shared<ob::RealVectorStateSpace>(dof);
+    ob::RealVectorBounds bounds(dof);
+    for (int j = 0; j < dof; ++j) {
+      bounds.setLow(j, lower_limits[j]);
+      bounds.setHigh(j, upper_limits[j]);
+    }
+    tier.space->setBounds(bounds);
+    tier.space->setStateSamplerAllocator([raw](const ob::StateSpace* space) -> ob::StateSamplerPtr {
+      return std::make_shared<CountingSampler>(space, raw->current_seed, &raw->samples);
+    });
+    tier.si = std::make_shared<ob::SpaceInformation>(tier.space);
+    tier.si->setStateValidityChecker(std::make_shared<CallbackValidityChecker>(tier.si, &raw->validity));
+    // OMPL's resolution is a fraction of the space's extent; ours is in radians.
+    tier.si->setStateValidityCheckingResolution(std::min(0.5, resolution_rad / tier.space->getMaximumExtent()));
+    tier.si->setup();
+    tier.planner = std::make_shared<og::RRTConnect>(tier.si);
+    if (settings.range_rad > 0.0) tier.planner->setRange(settings.range_rad);
+    return tier;
+  };
+  p.coarse = make_tier(settings.motion_check_resolution_rad);
+  p.fine = make_tier(std::min(settings.motion_check_resolution_rad, settings.path_check_resolution_rad));
 }
 
 RrtConnectPlanner::~RrtConnectPlanner() = default;
@@ -196,49 +208,54 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
     return result;
   }
 
-  p.planner->clear();  // drops the trees and the sampler; solve() allocates a fresh, reseeded one
-  p.current_seed = fold_seed(seed);
-  p.samples.store(0);
-  auto pdef = std::make_shared<ob::ProblemDefinition>(p.si);
-  ob::ScopedState<ob::RealVectorStateSpace> s(p.space), g(p.space);
-  for (int j = 0; j < n; ++j) {
-    s[j] = start[j];
-    g[j] = goal[j];
-  }
-  pdef->setStartAndGoalStates(s, g);
-  p.planner->setProblemDefinition(pdef);
-  if (!p.planner->isSetup()) p.planner->setup();
-
   const long budget = p.settings.max_iterations;
   std::atomic<long>* samples = &p.samples;
+  p.samples.store(0);
   const ob::PlannerTerminationCondition by_iterations([samples, budget] { return samples->load() >= budget; });
   const ob::PlannerTerminationCondition ptc =
       ob::plannerOrTerminationCondition(by_iterations, ob::timedPlannerTerminationCondition(p.settings.time_limit_s));
-  const ob::PlannerStatus status = p.planner->solve(ptc);
-  result.iterations = static_cast<int>(p.samples.load());
 
-  if (status != ob::PlannerStatus::EXACT_SOLUTION || !pdef->hasExactSolution()) {
-    result.status = result.iterations >= budget ? PlanStatus::kBudgetExhausted : PlanStatus::kTimeout;
-    p.planner->clear();
-    result.time_s = elapsed();
-    return result;
-  }
-  auto path = std::static_pointer_cast<og::PathGeometric>(pdef->getSolutionPath());
-  result.path.reserve(path->getStateCount());
-  for (std::size_t i = 0; i < path->getStateCount(); ++i) {
-    const double* values = path->getState(i)->as<ob::RealVectorStateSpace::StateType>()->values;
-    result.path.emplace_back(Eigen::Map<const Eigen::VectorXd>(values, n));
-  }
-  p.planner->clear();
-  // The planner checked edges at motion_check_resolution_rad; accept the path only if it also holds
-  // at the finer spacing.
-  bool valid = (result.path.front() - start).norm() < 1e-9 && (result.path.back() - goal).norm() < 1e-9;
-  for (std::size_t i = 0; valid && i + 1 < result.path.size(); ++i)
-    valid = segment_valid(result.path[i], result.path[i + 1], p.settings.path_check_resolution_rad);
-  if (!valid) {
-    result.status = PlanStatus::kInvalidPath;
-    result.path.clear();
-  } else {
+  // Plan with coarse edge checks; a path that then fails the fine re-validation is not a failure yet:
+  // the rest of the budget goes to a planner whose edges are checked at the fine resolution.
+  bool last_path_rejected = false;  // the last solve found a path that failed the fine re-validation
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    Tier& tier = attempt == 0 ? p.coarse : p.fine;
+    if (samples->load() >= budget) break;
+    tier.planner->clear();  // drops trees and sampler; solve() allocates a fresh sampler, seeded below
+    p.current_seed = fold_seed(seed + static_cast<std::uint64_t>(attempt) * 0x632BE59BD9B4E019ull);
+    auto pdef = std::make_shared<ob::ProblemDefinition>(tier.si);
+    ob::ScopedState<ob::RealVectorStateSpace> s(tier.space), g(tier.space);
+    for (int j = 0; j < n; ++j) {
+      s[j] = start[j];
+      g[j] = goal[j];
+    }
+    pdef->setStartAndGoalStates(s, g);
+    tier.planner->setProblemDefinition(pdef);
+    if (!tier.planner->isSetup()) tier.planner->setup();
+    const ob::PlannerStatus status = tier.planner->solve(ptc);
+    result.iterations = static_cast<int>(samples->load());
+    if (status != ob::PlannerStatus::EXACT_SOLUTION || !pdef->hasExactSolution()) {
+      tier.planner->clear();
+      last_path_rejected = false;
+      break;
+    }
+    auto path = std::static_pointer_cast<og::PathGeometric>(pdef->getSolutionPath());
+    std::vector<Eigen::VectorXd> waypoints;
+    waypoints.reserve(path->getStateCount());
+    for (std::size_t i = 0; i < path->getStateCount(); ++i) {
+      const double* values = path->getState(i)->as<ob::RealVectorStateSpace::StateType>()->values;
+      waypoints.emplace_back(Eigen::Map<const Eigen::VectorXd>(values, n));
+    }
+    tier.planner->clear();
+    bool valid = (waypoints.front() - start).norm() < 1e-9 && (waypoints.back() - goal).norm() < 1e-9;
+    for (std::size_t i = 0; valid && i + 1 < waypoints.size(); ++i)
+      valid = segment_valid(waypoints[i], waypoints[i + 1], p.settings.path_check_resolution_rad);
+    if (!valid) {
+      last_path_rejected = true;
+      ++result.rejected_paths;
+      continue;
+    }
+    result.path = std::move(waypoints);
     result.status = PlanStatus::kSolved;
     if (p.settings.simplify) {
       // Greedy, deterministic shortcutting (OMPL's PathSimplifier draws from the global RNG): from each
@@ -253,7 +270,13 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
       }
       result.path = std::move(shortcut);
     }
+    result.time_s = elapsed();
+    return result;
   }
+  if (last_path_rejected)
+    result.status = PlanStatus::kInvalidPath;
+  else
+    result.status = result.iterations >= budget ? PlanStatus::kBudgetExhausted : PlanStatus::kTimeout;
   result.time_s = elapsed();
   return result;
 }

@@ -24,9 +24,10 @@ struct RrtConnectSettings {
   /// Largest tree extension step (L2 in joint space, radians). 0: OMPL's default, 0.2 x the space's extent.
   double range_rad = 0.0;
   /// Edge collision-check spacing during planning (L2 in joint space, radians).
-  double motion_check_resolution_rad = 0.02;
-  /// Spacing at which a returned path is re-validated before it is accepted (radians).
-  double path_check_resolution_rad = 0.005;
+  double motion_check_resolution_rad = 0.05;
+  /// Spacing at which a found path is re-validated before it is accepted (radians). If the re-validation
+  /// fails, the rest of the budget goes to a second search whose edges are checked at this spacing.
+  double path_check_resolution_rad = 0.01;
   /// Greedily shortcut the validated path (deterministic; every kept segment is valid at
   /// path_check_resolution_rad). Off by default: labels need the verdict, and shortcutting costs time.
   bool simplify = false;
@@ -38,13 +39,14 @@ enum class PlanStatus {
   kInvalidGoal,      ///< The goal is outside the limits or invalid.
   kBudgetExhausted,  ///< max_iterations samples drawn without connecting the trees.
   kTimeout,          ///< The wall-clock cap stopped the search first.
-  kInvalidPath,      ///< OMPL found a path, but it failed the fine re-validation.
+  kInvalidPath,      ///< The last path found failed the fine re-validation and no budget was left.
 };
 std::string to_string(PlanStatus status);
 
 struct PlanResult {
   PlanStatus status = PlanStatus::kBudgetExhausted;
-  int iterations = 0;                 ///< Samples drawn (RRT-Connect iterations).
+  int iterations = 0;                 ///< Samples drawn (RRT-Connect iterations), both searches together.
+  int rejected_paths = 0;             ///< Paths found with coarse edge checks that failed the re-validation.
   std::vector<Eigen::VectorXd> path;  ///< start ... goal, only when solved.
   double time_s = 0.0;                ///< Wall-clock time of plan().
   bool success() const { return status == PlanStatus::kSolved; }
