@@ -8,7 +8,7 @@
   measured in the same process run: the labels are identical, only the speed differs;
 * label agreement with tools/reference_labeller.py (frankik IK + pybullet collision + numpy RRT-Connect,
   the same 10,000-iteration budget) on the first ``--reference-queries`` grasps, and its time per query;
-* 10,000-iteration exhaustions: RRT-Connect among the first scene's points with a joint-space wall
+* 10,000-iteration exhaustions (defaults, and the finer 0.02 rad edge checks as a baseline): RRT-Connect among the first scene's points with a joint-space wall
   (``blocked_joint``) that makes the query unsolvable, so every query spends the whole budget with real
   collision checks.
 
@@ -169,15 +169,18 @@ def agreement(scenes: list[dict], ours: dict, queries: int) -> None:
         print(f"    mofeas {mine:18s} reference {theirs:18s} x{count}")
 
 
-def exhaustion(scene: dict, queries: int) -> np.ndarray:
+def exhaustion(scene: dict, queries: int, motion_resolution_rad: float | None = None) -> np.ndarray:
     """Times of 10k-iteration RRT-Connect failures among the scene's object points (table as a plane)."""
+    settings = _core.RrtConnectSettings()
+    if motion_resolution_rad is not None:
+        settings.motion_check_resolution_rad = motion_resolution_rad
     robot = mofeas.load_panda()
     points = scene["points"][scene["object_ids"] >= 0]
     goal = np.array(mofeas.HOME)
     goal[0] += 1.0  # beyond the wall at q0 in (0.4, 0.6)
     times = []
     for seed in range(queries):
-        out = _core.plan_rrt_connect(robot, points, mofeas.HOME, goal, seed, _core.RrtConnectSettings(), 0.04,
+        out = _core.plan_rrt_connect(robot, points, mofeas.HOME, goal, seed, settings, 0.04,
                                      np.array([0.0, 0.0, 1.0, 0.002]), 0.01, (0, 0.4, 0.6))
         assert out["status"] == "budget_exhausted" and out["iterations"] == 10000, out["status"]
         times.append(out["time_s"])
@@ -209,9 +212,10 @@ def main(argv=None) -> int:
     print(f"    labels identical to the defaults: {same}")
     if args.reference_queries > 0:
         agreement(scenes, ours, args.reference_queries)
-    times = 1e3 * exhaustion(scenes[0], args.exhaustions)
-    print(f"10k-iteration exhaustion ({args.exhaustions} queries, all iterations used): median {np.median(times):.1f} ms, "
-          f"p95 {np.percentile(times, 95):.1f} ms")
+    for name, resolution in (("defaults (edges every 0.05 rad)", None), ("baseline: edges every 0.02 rad", 0.02)):
+        times = 1e3 * exhaustion(scenes[0], args.exhaustions, resolution)
+        print(f"10k-iteration exhaustion, {name} ({args.exhaustions} queries, all iterations used): "
+              f"median {np.median(times):.1f} ms, p95 {np.percentile(times, 95):.1f} ms")
     return 0
 
 
