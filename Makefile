@@ -22,7 +22,9 @@ test-python: setup
 
 bench: setup
 	$(PY) tools/bench_core.py
+	$(PY) tools/bench_labeller.py
 	$(PY) tools/bench_synth.py --preset full --scenes 4 --workers $(JOBS) --accuracy
+	$(PY) tools/bench_models.py
 
 clean:
 	rm -rf build .venv

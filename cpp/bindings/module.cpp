@@ -9,6 +9,8 @@ namespace py = pybind11;
 namespace mofeas::bindings {
 void bind_robot(py::module_& m);
 void bind_collision(py::module_& m);
+void bind_planning(py::module_& m);
+void bind_labelling(py::module_& m);
 }
 
 PYBIND11_MODULE(_core, m) {
@@ -19,4 +21,6 @@ PYBIND11_MODULE(_core, m) {
   py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
   mofeas::bindings::bind_robot(m);
   mofeas::bindings::bind_collision(m);
+  mofeas::bindings::bind_planning(m);
+  mofeas::bindings::bind_labelling(m);
 }
