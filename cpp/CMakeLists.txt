@@ -9,6 +9,7 @@ add_library(mofeas_core
   src/collision/scene.cpp
   src/collision/robot_geometry.cpp
   src/collision/checker.cpp
+  src/collision/convex_hull.cpp
   src/planning/rrt_connect.cpp
   src/labelling/labeller.cpp
   src/labelling/checker_validity.cpp
@@ -23,7 +24,7 @@ target_include_directories(mofeas_core PUBLIC
   $<INSTALL_INTERFACE:include>)
 target_link_libraries(mofeas_core
   PUBLIC Eigen3::Eigen fcl octomap octomath ompl::ompl Threads::Threads
-  PRIVATE urdfdom::urdfdom_model tinyxml console_bridge ${HDF5_C_LIBRARIES})
+  PRIVATE urdfdom::urdfdom_model tinyxml console_bridge Qhull::qhull_r ${HDF5_C_LIBRARIES})
 target_include_directories(mofeas_core SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_compile_options(mofeas_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 target_compile_definitions(mofeas_core PRIVATE

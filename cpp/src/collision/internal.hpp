@@ -54,9 +54,8 @@ struct ConvexHull {
   std::vector<std::array<int, 3>> faces;
 };
 
-/// The convex hull of `points` (incremental, exact-arithmetic-free: a point within 1e-12 times the
-/// point set's size of the current hull counts as inside). Deterministic for a given point set.
-/// Throws mofeas::FileError prefixed with `what` if the points are (nearly) coplanar.
+/// The convex hull of `points`, computed with Qhull (triangulated facets, outward counter-clockwise
+/// winding). Throws mofeas::FileError naming `what` if the points are degenerate (coplanar, < 4).
 ConvexHull convex_hull(const std::vector<Eigen::Vector3d>& points, const std::string& what);
 
 /// Reads a binary or ASCII STL file. Throws mofeas::FileError naming the file.
