@@ -7,7 +7,9 @@
 // 3 at least one shard was corrupt, truncated or schema-mismatched (reported by name, skipped);
 // 128 + signal number after SIGINT/SIGTERM (grasps in flight finished, finished shards kept).
 #include <CLI/CLI.hpp>
+#include <poll.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -126,7 +128,7 @@ struct Probe {
 std::string header_settings_json;  // set in main before probing
 
 Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint64_t seed,
-                  std::int64_t max_iterations) {
+                  std::int64_t max_iterations, double timeout_s) {
   int pipe_fds[2];
   if (::pipe(pipe_fds) != 0) return {};  // cannot isolate: the parent reads in-process
   const pid_t child = ::fork();
@@ -136,6 +138,7 @@ Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint
     return {};
   }
   if (child == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // never outlive the run (e.g. a parent killed by a timeout)
     ::close(pipe_fds[0]);
     auto say = [&](const std::string& text) {
       const ssize_t written = ::write(pipe_fds[1], text.data(), text.size());
@@ -155,16 +158,39 @@ Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint
     _exit(code);
   }
   ::close(pipe_fds[1]);
+  // libhdf5 can also loop forever on a corrupt file: the probe gets `timeout_s`, then it is killed.
   std::string message;
   char buffer[4096];
-  ssize_t n;
-  while ((n = ::read(pipe_fds[0], buffer, sizeof buffer)) > 0 || (n < 0 && errno == EINTR))
-    if (n > 0) message.append(buffer, static_cast<std::size_t>(n));
+  bool timed_out = false;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  for (;;) {
+    const auto left_ms = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+    if (left_ms <= 0) {
+      timed_out = true;
+      break;
+    }
+    pollfd watch{pipe_fds[0], POLLIN, 0};
+    const int ready = ::poll(&watch, 1, static_cast<int>(std::min<long long>(left_ms, 1000)));
+    if (ready < 0 && errno != EINTR) break;
+    if (ready <= 0) continue;
+    const ssize_t n = ::read(pipe_fds[0], buffer, sizeof buffer);
+    if (n > 0) {
+      message.append(buffer, static_cast<std::size_t>(n));
+    } else if (n == 0 || errno != EINTR) {
+      break;  // end of file: the child is done
+    }
+  }
   ::close(pipe_fds[0]);
+  if (timed_out) ::kill(child, SIGKILL);
   int status = 0;
   while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
   }
   const bool shard_ok = !message.empty() && message[0] == '\n';
+  if (timed_out) {
+    if (shard_ok) return {Probe::kTodo, ""};  // hung on the old label file: relabel
+    return {Probe::kCorrupt, path + ": the HDF5 library did not finish reading it within " +
+                                 std::to_string(static_cast<int>(timeout_s)) + " s: corrupt file"};
+  }
   if (WIFSIGNALED(status)) {
     if (shard_ok) return {Probe::kTodo, ""};  // died on the old label file: relabel
     return {Probe::kCorrupt, path + ": the HDF5 library crashed reading it (signal " +
@@ -200,6 +226,7 @@ int main(int argc, char** argv) {
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   std::uint64_t seed = 0;
   bool trajectories = false, quiet = false, no_table = false;
+  double probe_timeout_s = 60.0;
   labelling::LabelSettings settings;
   app.add_option("shards", shard_paths, "input shard files (.h5)")->required();
   app.add_option("--out", out_dir, "output directory for <stem>.labels.h5 and <stem>.timings.h5")->required();
@@ -224,6 +251,9 @@ int main(int argc, char** argv) {
   app.add_flag("--no-table", no_table, "ignore the shards' table planes");
   app.add_option("--asset-dir", asset_dir, "panda_description directory (default: MOFEAS_ASSET_DIR or the shipped one)");
   app.add_flag("--quiet", quiet, "no progress line");
+  app.add_option("--probe-timeout", probe_timeout_s,
+                 "seconds allowed to read and validate one shard before it is reported corrupt (libhdf5 can hang on corrupt files)")
+      ->check(CLI::PositiveNumber);
   CLI11_PARSE(app, argc, argv);
   settings.keep_trajectory = trajectories;
   settings.use_table_plane = !no_table;
@@ -251,7 +281,7 @@ int main(int argc, char** argv) {
     io::LabelHeader header;
     std::vector<labelling::SceneInput> scenes;
     std::vector<std::vector<std::uint64_t>> seeds;
-    const Probe probe = probe_shard(path, out_dir, seed, settings.planner.max_iterations);
+    const Probe probe = probe_shard(path, out_dir, seed, settings.planner.max_iterations, probe_timeout_s);
     if (probe.kind == Probe::kCorrupt) {
       std::fprintf(stderr, "mofeas-label: corrupt shard %s, skipped: %s\n", path.c_str(), probe.message.c_str());
       ++summary.shards_corrupt;

@@ -333,7 +333,8 @@ def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path
     root = tmp_path_factory.mktemp("fuzz")
     path = root / "fuzzed.h5"
     path.write_bytes(mutated)
-    result = _run(binary, [path], root / "out", check=False)
+    # A short probe timeout: libhdf5 can loop forever on some corrupt files; those must be reported too.
+    result = _run(binary, [path], root / "out", "--probe-timeout", "5", check=False)
     assert result.returncode in (0, labelling.EXIT_CORRUPT_SHARD), result.stderr  # never a crash (< 0)
     if result.returncode == labelling.EXIT_CORRUPT_SHARD:
         assert f"corrupt shard {path}" in result.stderr or f"shard {path} could not be labelled" in result.stderr
