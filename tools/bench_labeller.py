@@ -29,7 +29,7 @@ import h5py
 import numpy as np
 
 import mofeas
-from mofeas import _core, labelling, labels_io
+from mofeas import _core, io, labelling
 
 
 def surface_box(center, size, step=0.005) -> np.ndarray:
@@ -113,7 +113,7 @@ def run_labeller(shard: pathlib.Path, out: pathlib.Path, extra: list[str]) -> di
     wall = time.perf_counter() - start
     if result.returncode != 0:
         raise RuntimeError(result.stderr)
-    labels = labels_io.read_labels(labels_io.label_file_path(out, shard))
+    labels = io.read_labels(io.label_file_path(shard, out))
     feasible = labels.concatenated("feasible").astype(bool)
     seconds = np.concatenate([labels.scenes[k].stage_seconds.sum(axis=1) for k in sorted(labels.scenes)])
     stages = labels.concatenated("failure_stage")
@@ -130,7 +130,7 @@ def describe(name: str, r: dict) -> None:
             t = 1e3 * r["seconds"][mask]
             print(f"    {label:10s} median {np.median(t):6.1f} ms  p95 {np.percentile(t, 95):6.1f} ms  "
                   f"mean {t.mean():6.1f} ms  (n={mask.sum()})")
-    counts = {labels_io.FAILURE_STAGES[s]: int((r["stages"] == s).sum()) for s in np.unique(r["stages"])}
+    counts = {io.FAILURE_STAGES[s]: int((r["stages"] == s).sum()) for s in np.unique(r["stages"])}
     print(f"    stages: {counts}")
 
 
@@ -153,7 +153,7 @@ def agreement(scenes: list[dict], ours: dict, queries: int) -> None:
             start = time.perf_counter()
             theirs = ref.label(grasp, max_iterations=10000, seed=g)
             seconds.append(time.perf_counter() - start)
-            our_stage = labels_io.FAILURE_STAGES[int(ours["stages"][offset + g])]
+            our_stage = io.FAILURE_STAGES[int(ours["stages"][offset + g])]
             same_verdict += (theirs["stage"] == "none") == (our_stage == "none")
             same_stage += theirs["stage"] == our_stage
             if theirs["stage"] != our_stage:

@@ -73,7 +73,7 @@ def label(
         robot: a ``RobotModel``; None for the shipped Panda.
 
     Returns:
-        dict with ``feasible`` bool [G], ``failure_stage`` uint8 [G] (see labels_io.FAILURE_STAGES),
+        dict with ``feasible`` bool [G], ``failure_stage`` uint8 [G] (see mofeas.io.FAILURE_STAGES),
         ``iterations`` int32 [G], ``seed`` uint64 [G], ``stage_seconds`` float64 [G, 4],
         ``trajectory_offsets`` int64 [G+1], ``trajectory`` [T, 7] and ``messages`` (list of str).
     """

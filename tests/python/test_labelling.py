@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 import mofeas
-from mofeas import labelling, labels_io
+from mofeas import io, labelling
 from labelling_scenes import blob, box_shell, plate, tabletop_scene, top_grasp, write_shard
 
-STAGE = {name: code for code, name in labels_io.FAILURE_STAGES.items()}
+STAGE = {name: code for code, name in enumerate(io.FAILURE_STAGES)}
 
 
 def _label_one(points, grasp, **kwargs):
@@ -41,7 +41,7 @@ def _label_one(points, grasp, **kwargs):
 def test_unobstructed_top_grasp_is_feasible_and_ends_at_the_grasp(panda):
     grasp = top_grasp([0.5, 0.0, 0.1])
     out = _label_one(np.zeros((0, 3)), grasp, seed=1, table_plane=(0.0, 0.0, 1.0, 0.0))
-    assert out["feasible"][0], labels_io.FAILURE_STAGES[int(out["failure_stage"][0])]
+    assert out["feasible"][0], io.FAILURE_STAGES[int(out["failure_stage"][0])]
     assert out["failure_stage"][0] == STAGE["none"]
     trajectory = out["trajectory"]
     np.testing.assert_allclose(trajectory[0], mofeas.HOME, atol=1e-6)
@@ -81,7 +81,7 @@ def test_empty_scenes_and_zero_grasps(binary, tmp_path):
                                                {"points": blob([0.5, 0.3, 0.03], 0.02),
                                                 "grasps": top_grasp([0.5, 0.0, 0.1])[None]}])
     _run(binary, [path], tmp_path / "out")
-    labels = labels_io.read_labels(tmp_path / "out" / "empty.labels.h5")
+    labels = io.read_labels(tmp_path / "out" / "empty.labels.h5")
     assert [len(labels.scenes[k].feasible) for k in sorted(labels.scenes)] == [0, 0, 1]
     assert labels.scenes["000002"].feasible[0] == 1
     # Grasps with an empty cloud break the schema ("P may be 0 only if the scene has no objects").
@@ -116,7 +116,7 @@ def test_known_answers_hold_in_any_table_frame(yaw, shift):
         ids = np.concatenate([np.full(len(points), 3), np.full(len(table), -1)])
         cloud_t = cloud @ T[:3, :3].T + T[:3, 3]
         out = labelling.label(cloud_t, ids, _transform_grasp(T, grasp)[None], T, table_plane=(0.0, 0.0, 1.0, 0.0))
-        assert labels_io.FAILURE_STAGES[int(out["failure_stage"][0])] == expected, (yaw, expected)
+        assert io.FAILURE_STAGES[int(out["failure_stage"][0])] == expected, (yaw, expected)
 
 
 def test_invalid_grasp_rows_are_labelled_not_raised():
@@ -178,7 +178,7 @@ def test_threads_1_and_2_give_identical_label_files(binary, shards, reference, t
 
 
 def test_label_files_read_back_and_match_the_bindings(shards, reference):
-    labels = labels_io.read_labels(labels_io.label_file_path(reference, shards[0]))
+    labels = io.read_labels(io.label_file_path(shards[0], reference))
     assert labels.shard == "shard0.h5"
     assert labels.seed == 7 and labels.max_iterations == 2000
     assert labels.settings["planner"]["max_iterations"] == 2000
@@ -203,6 +203,23 @@ def test_label_files_read_back_and_match_the_bindings(shards, reference):
                                            atol=1e-6)
 
 
+def test_label_files_written_from_python_are_accepted_by_mofeas_label(binary, shards, reference, tmp_path):
+    theirs = io.read_labels(io.label_file_path(shards[0], reference), shards[0])
+    ours = io.write_labels(io.label_file_path(shards[0], tmp_path), shards[0], theirs.scenes, seed=theirs.seed,
+                           max_iterations=theirs.max_iterations, settings=theirs.settings_json)
+    written = ours.read_bytes()
+    command = labelling.label_command([shards[0]], tmp_path, threads=1, seed=7, max_iterations=2000,
+                                      extra_args=["--trajectories"], binary=binary)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0 and "done already" in result.stderr, result.stderr
+    assert ours.read_bytes() == written  # skipped, not relabelled
+    # A different seed is not the same work: the labeller redoes the shard.
+    io.write_labels(ours, shards[0], theirs.scenes, seed=8, max_iterations=2000, settings=theirs.settings_json)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0 and "done already" not in result.stderr, result.stderr
+    assert ours.read_bytes() == io.label_file_path(shards[0], reference).read_bytes()
+
+
 def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp_path):
     command = labelling.label_command(shards, tmp_path, threads=1, seed=7, max_iterations=2000,
                                       extra_args=["--quiet", "--trajectories"], binary=binary)
@@ -214,7 +231,7 @@ def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp
     process.wait()
     # Whatever is there now is complete: every label file reads back.
     for path in tmp_path.glob("*.labels.h5"):
-        labels_io.read_labels(path)
+        io.read_labels(path)
     stale = tmp_path / "shard2.labels.h5.tmp-999999999"  # as a kill -9 mid-write leaves it
     stale.write_bytes(b"partial")
     result = _run(binary, shards, tmp_path, "--trajectories")
@@ -248,7 +265,7 @@ def test_sigterm_finishes_in_flight_and_exits_nonzero(binary, tmp_path):
         pytest.skip("the big shard finished before SIGTERM arrived")
     assert process.returncode == 128 + signal.SIGTERM, stderr
     assert "interrupted" in stderr
-    labels_io.read_labels(out / "small.labels.h5")  # the finished shard was kept
+    io.read_labels(out / "small.labels.h5")  # the finished shard was kept
     assert not (out / "big.labels.h5").exists()  # the unfinished one was not marked done
     assert not list(out.glob("*.tmp-*"))
 
@@ -340,4 +357,4 @@ def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path
         assert f"corrupt shard {path}" in result.stderr or f"shard {path} could not be labelled" in result.stderr
         assert not (root / "out" / "fuzzed.labels.h5").exists()
     else:
-        labels_io.read_labels(root / "out" / "fuzzed.labels.h5")
+        io.read_labels(root / "out" / "fuzzed.labels.h5")

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import mofeas
-from mofeas import labelling, labels_io
+from mofeas import io, labelling
 
 pytest.importorskip("frankik")
 pytest.importorskip("pybullet")
@@ -96,7 +96,7 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
     rows, unexplained = [], []
     for i, grasp in enumerate(grasps):
         width = float(grasp[1])
-        our_stage = labels_io.FAILURE_STAGES[int(ours["failure_stage"][i])]
+        our_stage = io.FAILURE_STAGES[int(ours["failure_stage"][i])]
         theirs = ref.label(grasp, max_iterations=300, seed=i)
         if our_stage == theirs["stage"]:
             continue

@@ -188,26 +188,6 @@ def test_writer_rejects_bad_scenes(tmp_path):
         shards.read_shard(tmp_path / "text.h5")
 
 
-def test_labels_round_trip(shard_file, tmp_path):
-    path, scenes = shard_file
-    labels = {
-        k: shards.SceneLabels(
-            np.arange(len(s.grasps)) % 2,
-            np.zeros(len(s.grasps)),
-            np.zeros(len(s.grasps)),
-            np.arange(len(s.grasps)),
-        )
-        for k, s in zip(["000000", "000001", "000002"], scenes)
-    }
-    lp = shards.write_labels(shards.labels_path_for(path), path, labels)
-    back = shards.read_labels(lp, path)
-    assert back["000000"].feasible.tolist() == [0, 1, 0, 1, 0, 1]
-    labels["000000"] = shards.SceneLabels(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
-    shards.write_labels(lp, path, labels)
-    with pytest.raises(shards.ShardError, match="rows"):
-        shards.read_labels(lp, path)
-
-
 # ------------------------------------------------------------------------------------------------ fuzzing
 
 _FUZZ_DIR = None

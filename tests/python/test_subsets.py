@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from mofeas import cli
 from mofeas.data import subsets
+from mofeas.io import labels as label_io
 from mofeas.io import shards
 from test_shards import make_scene
 
@@ -23,10 +24,10 @@ def labelled(tmp_path):
             g = len(s.grasps)
             feas = (rng.random(g) < 0.25).astype(np.uint8)
             stage = np.where(feas == 1, 0, rng.integers(1, 5, g)).astype(np.uint8)
-            labels[shards.scene_key(i)] = shards.SceneLabels(
+            labels[shards.scene_key(i)] = label_io.SceneLabels(
                 feas, stage, np.zeros(g, np.int32), np.zeros(g, np.uint64)
             )
-        shards.write_labels(shards.labels_path_for(p), p, labels)
+        label_io.write_labels(label_io.label_file_path(p), p, labels)
         paths.append(p)
     return tmp_path, paths
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Finding shard and label files on disk (shared by the stats, show and subset commands)."""
+"""Finding shard files on disk (shared by the stats, show and subset commands)."""
 
 from __future__ import annotations
 
@@ -39,9 +39,3 @@ def _is_shard(path: pathlib.Path) -> bool:
     fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
     return fmt == shards.SHARD_FORMAT
 
-
-def labels_for(shard: pathlib.Path, labels_dir=None) -> pathlib.Path | None:
-    """The label file of ``shard`` if it exists (in ``labels_dir`` or next to the shard)."""
-    candidates = [shards.labels_path_for(shard, labels_dir)] if labels_dir else []
-    candidates.append(shards.labels_path_for(shard))
-    return next((c for c in candidates if c.is_file()), None)

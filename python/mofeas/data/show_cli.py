@@ -116,7 +116,7 @@ def render(
 def run(args: argparse.Namespace) -> int:
     import pathlib
 
-    from mofeas.io import shards
+    from mofeas.io import labels, shards
 
     try:
         keys = shards.shard_keys(args.shard)
@@ -131,9 +131,9 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.shard}: no scene {args.scene!r} ({len(keys)} scenes)")
         scene = shards.read_scene(args.shard, key)
         feasible = None
-        lab_path = pathlib.Path(args.labels) if args.labels else shards.labels_path_for(args.shard)
+        lab_path = pathlib.Path(args.labels) if args.labels else labels.label_file_path(args.shard)
         if lab_path.is_file():
-            feasible = shards.read_labels(lab_path, args.shard)[key].feasible
+            feasible = labels.read_labels(lab_path, args.shard).scenes[key].feasible
         if args.grasp is not None and not 0 <= args.grasp < len(scene.grasps):
             raise ValueError(f"--grasp {args.grasp} out of range: scene has {len(scene.grasps)} grasps")
     except ValueError as e:

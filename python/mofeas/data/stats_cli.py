@@ -17,8 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def collect(paths, labels_dir=None) -> dict[str, dict]:
     """Per-split totals over shards (and their label files where present)."""
-    from mofeas.data.shard_files import find_shards, labels_for
-    from mofeas.io import shards
+    from mofeas import io
+    from mofeas.data.shard_files import find_shards
 
     rows: dict[str, dict] = collections.defaultdict(
         lambda: {
@@ -29,11 +29,11 @@ def collect(paths, labels_dir=None) -> dict[str, dict]:
             "grasps": 0,
             "labelled": 0,
             "feasible": 0,
-            "stages": np.zeros(len(shards.FAILURE_STAGES), np.int64),
+            "stages": np.zeros(len(io.FAILURE_STAGES), np.int64),
         }
     )
     for path in find_shards(paths):
-        shard = shards.read_shard(path)
+        shard = io.read_shard(path)
         row = rows[shard.split]
         row["shards"] += 1
         for scene in shard.scenes.values():
@@ -41,12 +41,12 @@ def collect(paths, labels_dir=None) -> dict[str, dict]:
             row["objects"].update(np.unique(scene.object_ids[scene.object_ids >= 0]).tolist())
             row["points"] += len(scene.points)
             row["grasps"] += len(scene.grasps)
-        lab_path = labels_for(path, labels_dir)
+        lab_path = io.find_label_file(path, labels_dir)
         if lab_path is not None:
-            for lab in shards.read_labels(lab_path, path).values():
+            for lab in io.read_labels(lab_path, path).scenes.values():
                 row["labelled"] += len(lab.feasible)
                 row["feasible"] += int(lab.feasible.sum())
-                row["stages"] += np.bincount(lab.failure_stage, minlength=len(shards.FAILURE_STAGES))
+                row["stages"] += np.bincount(lab.failure_stage, minlength=len(io.FAILURE_STAGES))
     return dict(rows)
 
 
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from mofeas.io import shards
+    from mofeas import io
 
     try:
         rows = collect(args.paths, args.labels)
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         "grasps/cloud",
         "labelled",
         "positive %",
-        *(f"fail:{s}" for s in shards.FAILURE_STAGES[1:]),
+        *(f"fail:{s}" for s in io.FAILURE_STAGES[1:]),
     ):
         table.add_column(col, justify="right")
     for split in sorted(rows):

@@ -17,7 +17,7 @@ import pathlib
 import h5py
 import numpy as np
 
-from mofeas.io import shards
+from mofeas.io import labels, shards
 
 SUBSET_FORMAT = "mofeas-subset"
 KINDS = ("balanced", "natural")
@@ -57,17 +57,15 @@ def collect_pool(shard_paths, labels_dir=None) -> GraspPool:
     Raises:
         ShardError: a shard without a label file, or any malformed file.
     """
-    from mofeas.data.shard_files import labels_for
-
     names, parts = [], []
     for si, path in enumerate(sorted(map(pathlib.Path, shard_paths))):
-        lab_path = labels_for(path, labels_dir)
+        lab_path = labels.find_label_file(path, labels_dir)
         if lab_path is None:
-            raise shards.ShardError(f"{path}: no label file {shards.labels_path_for(path, labels_dir)}")
-        labels = shards.read_labels(lab_path, path)
+            raise shards.ShardError(f"{path}: no label file {labels.label_file_path(path, labels_dir)}")
+        scene_labels = labels.read_labels(lab_path, path).scenes
         names.append(path.name)
         for key, scene in shards.iter_scenes(path):
-            lab = labels[key]
+            lab = scene_labels[key]
             g = len(scene.grasps)
             parts.append(
                 (

@@ -1,19 +1,26 @@
 # SPDX-License-Identifier: Apache-2.0
 """HDF5 shard and label files (``docs/shard-format.md``)."""
 
+from mofeas.io.labels import (
+    FAILURE_STAGES,
+    LabelFile,
+    SceneLabels,
+    find_label_file,
+    label_file_path,
+    read_labels,
+    timings_file_path,
+    write_labels,
+)
 from mofeas.io.shards import (
     GRASP_ARRAY_LEN,
     Grasps,
-    SceneLabels,
     Shard,
     ShardError,
     ShardScene,
     grasp_to_pregrasp,
     grasp_to_tcp,
     iter_scenes,
-    labels_path_for,
     pack_grasps,
-    read_labels,
     read_scene,
     read_shard,
     scene_key,
@@ -21,21 +28,23 @@ from mofeas.io.shards import (
     tcp_to_grasp,
     unpack_grasps,
     validate_scene,
-    write_labels,
     write_shard,
 )
 
 __all__ = [
+    "FAILURE_STAGES",
     "GRASP_ARRAY_LEN",
     "Grasps",
+    "LabelFile",
     "SceneLabels",
     "Shard",
     "ShardError",
     "ShardScene",
+    "find_label_file",
     "grasp_to_pregrasp",
     "grasp_to_tcp",
     "iter_scenes",
-    "labels_path_for",
+    "label_file_path",
     "pack_grasps",
     "read_labels",
     "read_scene",
@@ -43,6 +52,7 @@ __all__ = [
     "scene_key",
     "shard_keys",
     "tcp_to_grasp",
+    "timings_file_path",
     "unpack_grasps",
     "validate_scene",
     "write_labels",

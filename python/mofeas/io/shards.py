@@ -9,6 +9,7 @@ file, the dataset or attribute and the offending value.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import pathlib
@@ -20,7 +21,6 @@ import numpy as np
 from mofeas._core import FileFormatError
 
 SHARD_FORMAT = "mofeas-shard"
-LABELS_FORMAT = "mofeas-labels"
 SCHEMA_VERSION = 1
 GRASP_ARRAY_LEN = 17
 #: Jaw opening limit of the Panda hand (m).
@@ -31,11 +31,13 @@ TCP_TO_PAD_END_M = 0.0095
 PREGRASP_STANDOFF_M = 0.10
 #: Columns of ``R_gt``: TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x.
 R_GRASP_TO_TCP = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
-FAILURE_STAGES = ("none", "ik", "pregrasp_ik", "path", "approach_collision", "invalid_input")
 
 
 class ShardError(FileFormatError):
-    """A shard or label file that does not follow the schema. A ``ValueError`` (via ``FileFormatError``)."""
+    """A shard, label or subset file that does not follow the schema.
+
+    A ``ValueError`` (via ``FileFormatError``).
+    """
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -278,6 +280,18 @@ def _create(group: h5py.Group, name: str, data: np.ndarray) -> None:
     group.create_dataset(name, data=data, **kwargs)
 
 
+@contextlib.contextmanager
+def atomic_output(path: pathlib.Path) -> Iterator[pathlib.Path]:
+    """Yields a temporary name next to ``path``; renames it onto ``path`` if the block succeeds."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def _str_attr(obj, name: str, value: str) -> None:
     """Fixed-length UTF-8 string attribute: stored inside the (checksummed) object header."""
     raw = value.encode("utf-8")
@@ -301,34 +315,20 @@ def write_shard(
     for i, scene in enumerate(scenes):
         validate_scene(scene, where=f"scene {i}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with h5py.File(tmp, "w", libver=LIBVER) as f:
-            _str_attr(f, "format", SHARD_FORMAT)
-            f.attrs["schema_version"] = np.int64(SCHEMA_VERSION)
-            _str_attr(f, "split", split)
-            _str_attr(f, "source", source)
-            _str_attr(f, "generator", generator)
-            root = f.create_group("scenes")
-            for i, s in enumerate(scenes):
-                grp = root.create_group(scene_key(i))
-                grp.attrs["scene_id"] = np.int64(s.scene_id)
-                _str_attr(grp, "camera", s.camera)
-                grp.attrs["frame"] = np.int64(s.frame)
-                for name in (
-                    "points",
-                    "object_ids",
-                    "segmentation",
-                    "robot_base_pose",
-                    "table_plane",
-                    "grasps",
-                    "grasp_object_ids",
-                ):
-                    _create(grp, name, getattr(s, name))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_output(path) as tmp, h5py.File(tmp, "w", libver=LIBVER, track_times=False) as f:
+        _str_attr(f, "format", SHARD_FORMAT)
+        f.attrs["schema_version"] = np.int64(SCHEMA_VERSION)
+        _str_attr(f, "split", split)
+        _str_attr(f, "source", source)
+        _str_attr(f, "generator", generator)
+        root = f.create_group("scenes", track_times=False)
+        for i, s in enumerate(scenes):
+            grp = root.create_group(scene_key(i), track_times=False)
+            grp.attrs["scene_id"] = np.int64(s.scene_id)
+            _str_attr(grp, "camera", s.camera)
+            grp.attrs["frame"] = np.int64(s.frame)
+            for name in _SCENE_DATASETS:
+                _create(grp, name, getattr(s, name))
     return path
 
 
@@ -507,116 +507,3 @@ def shard_keys(path: os.PathLike | str) -> list[str]:
     with _guard(path), _open(path) as f:
         check_root(path, f)
         return sorted(_scenes_group(path, f).keys())
-
-
-# --------------------------------------------------------------------------------------------------------
-# labels (written by the labeller; read here for subsets and statistics)
-
-
-@dataclasses.dataclass
-class SceneLabels:
-    feasible: np.ndarray  # uint8 [G]
-    failure_stage: np.ndarray  # uint8 [G]
-    iterations: np.ndarray  # int32 [G]
-    seed: np.ndarray  # uint64 [G]
-
-
-def labels_path_for(shard_path: os.PathLike | str, out_dir: os.PathLike | str | None = None) -> pathlib.Path:
-    """``<out>/<shard stem>.labels.h5`` (``out`` defaults to the shard's folder)."""
-    shard_path = pathlib.Path(shard_path)
-    out = pathlib.Path(out_dir) if out_dir is not None else shard_path.parent
-    return out / f"{shard_path.stem}.labels.h5"
-
-
-def read_labels(
-    path: os.PathLike | str, shard_path: os.PathLike | str | None = None
-) -> dict[str, SceneLabels]:
-    """Reads a label file; with ``shard_path`` also checks that its scenes and grasp counts match the shard."""
-    spec = {
-        "feasible": (np.uint8,),
-        "failure_stage": (np.uint8,),
-        "iterations": (np.int32,),
-        "seed": (np.uint64,),
-    }
-    with _guard(path), _open(path) as f:
-        check_root(path, f, LABELS_FORMAT)
-        if _attr_int(path, f, "complete") != 1:
-            raise _fail(path, "attribute 'complete'", "label file is incomplete")
-        root = _scenes_group(path, f)
-        out = {}
-        for key in sorted(root.keys()):
-            grp = root[key]
-            arrays = {}
-            for name, (dtype,) in spec.items():
-                where = f"{grp.name}/{name}"
-                if name not in grp or not isinstance(grp[name], h5py.Dataset):
-                    raise _fail(path, where, "missing dataset")
-                ds = grp[name]
-                if ds.dtype != np.dtype(dtype) or len(ds.shape) != 1:
-                    raise _fail(
-                        path, where, f"dtype {ds.dtype} shape {ds.shape}, expected {np.dtype(dtype)} [G]"
-                    )
-                arrays[name] = ds[()]
-            g = arrays["feasible"].shape[0]
-            for name, arr in arrays.items():
-                if arr.shape != (g,):
-                    raise _fail(path, f"{grp.name}/{name}", f"length {arr.shape[0]}, expected {g}")
-            if (arrays["feasible"] > 1).any():
-                raise _fail(path, f"{grp.name}/feasible", f"value {arrays['feasible'].max()} not 0/1")
-            if (arrays["failure_stage"] >= len(FAILURE_STAGES)).any():
-                raise _fail(path, f"{grp.name}/failure_stage", f"value {arrays['failure_stage'].max()} > 5")
-            out[key] = SceneLabels(**arrays)
-    if shard_path is not None:
-        with _guard(shard_path), _open(shard_path) as f:
-            check_root(shard_path, f)
-            root = _scenes_group(shard_path, f)
-            if sorted(root.keys()) != list(out):
-                raise ShardError(f"{path}: scenes {list(out)[:5]}... do not match shard {shard_path}")
-            for key, lab in out.items():
-                g = root[key]["grasps"].shape[0]
-                if lab.feasible.shape[0] != g:
-                    raise ShardError(
-                        f"{path}: /scenes/{key}/feasible has {lab.feasible.shape[0]} rows, shard "
-                        f"{shard_path} has {g} grasps"
-                    )
-    return out
-
-
-def write_labels(
-    path: os.PathLike | str,
-    shard_path: os.PathLike | str,
-    labels: dict[str, SceneLabels],
-    seed: int = 0,
-    max_iterations: int = 10000,
-    settings_json: str = "{}",
-) -> pathlib.Path:
-    """Writes a label file (used by tests and tools; the C++ labeller writes the real ones)."""
-    import hashlib
-
-    path = pathlib.Path(path)
-    digest = hashlib.sha256(pathlib.Path(shard_path).read_bytes()).hexdigest()
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with h5py.File(tmp, "w", libver=LIBVER) as f:
-            _str_attr(f, "format", LABELS_FORMAT)
-            f.attrs["schema_version"] = np.int64(SCHEMA_VERSION)
-            _str_attr(f, "shard", pathlib.Path(shard_path).name)
-            _str_attr(f, "shard_sha256", digest)
-            f.attrs["seed"] = np.int64(seed)
-            f.attrs["max_iterations"] = np.int64(max_iterations)
-            _str_attr(f, "settings", settings_json)
-            f.attrs["complete"] = np.int64(1)
-            root = f.create_group("scenes")
-            for key, lab in labels.items():
-                grp = root.create_group(key)
-                grp.create_dataset("feasible", data=np.asarray(lab.feasible, np.uint8), track_times=False)
-                grp.create_dataset(
-                    "failure_stage", data=np.asarray(lab.failure_stage, np.uint8), track_times=False
-                )
-                grp.create_dataset("iterations", data=np.asarray(lab.iterations, np.int32), track_times=False)
-                grp.create_dataset("seed", data=np.asarray(lab.seed, np.uint64), track_times=False)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import pathlib
 
-import h5py
 import numpy as np
 
 
@@ -79,43 +78,22 @@ def write_toy_shard(
     grasps_per_object: int = 8,
 ) -> pathlib.Path:
     """Write ``path`` (a shard) and ``<stem>.labels.h5`` next to it; returns the shard path."""
-    path = pathlib.Path(path)
+    from mofeas import io
+
     rng = np.random.default_rng(seed)
-    labels_file = path.parent / f"{path.stem}.labels.h5"
-    with h5py.File(path, "w", track_order=False) as fs, h5py.File(labels_file, "w") as fl:
-        fs.attrs["format"] = "mofeas-shard"
-        fs.attrs["schema_version"] = 1
-        fs.attrs["split"] = split
-        fs.attrs["source"] = "synthetic"
-        fs.attrs["generator"] = f"mofeas.models.toydata seed={seed}"
-        fl.attrs["format"] = "mofeas-labels"
-        fl.attrs["schema_version"] = 1
-        fl.attrs["shard"] = path.name
-        fl.attrs["shard_sha256"] = ""
-        fl.attrs["seed"] = seed
-        fl.attrs["max_iterations"] = 0
-        fl.attrs["settings"] = "{}"
-        fl.attrs["complete"] = 1
-        for i in range(scenes):
-            points, ids, base, grasps, gids = toy_scene(
-                rng, table_points, object_points, objects, grasps_per_object
-            )
-            key = f"{i:06d}"
-            g = fs.create_group(f"scenes/{key}")
-            g.attrs["scene_id"] = i
-            g.attrs["camera"] = "toy"
-            g.attrs["frame"] = 0
-            g["points"] = points
-            g["object_ids"] = ids
-            g["segmentation"] = (ids >= 0).astype(np.uint8)
-            g["robot_base_pose"] = base
-            g["table_plane"] = np.array([0.0, 0.0, 1.0, 0.0])
-            g["grasps"] = grasps
-            g["grasp_object_ids"] = gids
-            feasible = toy_label(grasps, base)
-            lg = fl.create_group(f"scenes/{key}")
-            lg["feasible"] = feasible
-            lg["failure_stage"] = np.where(feasible == 1, 0, 3).astype(np.uint8)
-            lg["iterations"] = np.zeros(len(feasible), np.int32)
-            lg["seed"] = np.arange(len(feasible), dtype=np.uint64)
+    shard_scenes, labels = [], {}
+    for i in range(scenes):
+        points, ids, base, grasps, gids = toy_scene(
+            rng, table_points, object_points, objects, grasps_per_object
+        )
+        shard_scenes.append(
+            io.ShardScene(i, "toy", 0, points, ids, (ids >= 0).astype(np.uint8), base, [0.0, 0.0, 1.0, 0.0],
+                          grasps, gids)
+        )
+        feasible = toy_label(grasps, base)
+        labels[io.scene_key(i)] = io.SceneLabels(
+            feasible, np.where(feasible == 1, 0, 3), np.zeros(len(feasible)), np.arange(len(feasible))
+        )
+    path = io.write_shard(path, shard_scenes, split, "synthetic", f"mofeas.models.toydata seed={seed}")
+    io.write_labels(io.label_file_path(path), path, labels, seed=seed, max_iterations=0)
     return path
