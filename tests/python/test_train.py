@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -11,17 +12,14 @@ import pytest
 torch = pytest.importorskip("torch")
 h5py = pytest.importorskip("h5py")
 
+from mofeas.data import subsets  # noqa: E402
 from mofeas.models.dataset import (  # noqa: E402
     GraspDataset,
-    balanced_subset,
     grasp_segmentation,
     load_samples,
     load_scene,
-    natural_subset,
-    read_index,
     split_by_scene,
     table_to_base,
-    write_index,
 )
 from mofeas.models.metrics import auroc, best_threshold, rates, roc_curve, top_k_success  # noqa: E402
 from mofeas.models.toydata import random_rotation, write_toy_shard  # noqa: E402
@@ -130,21 +128,75 @@ def test_missing_labels_and_wrong_format_are_reported(tmp_path, toy_shard):
         f.attrs["format"] = "something-else"
     write_toy_shard(tmp_path / "bad_src.h5", scenes=1)
     (tmp_path / "bad_src.labels.h5").rename(tmp_path / "bad.labels.h5")
-    with pytest.raises(ValueError, match="'format' is 'something-else'"):
+    with pytest.raises(ValueError, match="bad.h5: attribute 'format': 'something-else'"):
         load_samples([bad])
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        load_samples([tmp_path / "nowhere.h5"])
 
 
-def test_subsets_and_index_round_trip(tmp_path, toy_shard):
+def test_invalid_input_grasps_are_never_samples(tmp_path):
+    from mofeas import io
+
+    shard = write_toy_shard(tmp_path / "t.h5", scenes=2, seed=4)
+    lf = io.read_labels(io.label_file_path(shard))
+    lf.scenes["000000"].failure_stage[:3] = subsets.INVALID_INPUT
+    lf.scenes["000000"].feasible[:3] = 0
+    io.write_labels(lf.path, shard, lf.scenes)
+    samples = load_samples([shard])
+    assert len(samples) == lf.num_labels - 3
+    assert not {("000000", g) for g in range(3)} & {(s.scene, s.grasp) for s in samples}
+
+
+def test_train_cli_subsets_and_the_recorded_rows(tmp_path, toy_shard):
+    from mofeas.cli import main
+
+    folder = toy_shard.parent
+    quick = ["--family", "nnet", "--epochs", "1", "--batch-size", "8", "--val-fraction", "0", "--no-progress"]
+    quick += [f"--set={k}={json.dumps(v)}" for k, v in SMALL["nnet"].items()]
+    sub = tmp_path / "bal.h5"
+    assert main(["subset", str(folder), "--size", "16", "--min-score", "0.3", "--seed", "2", "--out", str(sub)]) == 0
+    _, rows = subsets.read_subset(sub)
+    assert main(["train", "--subset", str(sub), str(folder), "--out", str(tmp_path / "a"), *quick]) == 0
+    attrs, used = subsets.read_subset(tmp_path / "a" / "train_subset.h5")
+    assert attrs["kind"] == "balanced" and len(used) == 16 and used.feasible.sum() == 8
+    for name in ("shard_index", "scene_key", "grasp_index", "feasible", "score"):
+        np.testing.assert_array_equal(getattr(used, name), getattr(rows, name))
+    assert used.shard_names == [str(toy_shard.resolve())]
+    meta = load_model_file(tmp_path / "a" / "model.pt")[2]
+    assert meta["settings"]["subset"] == "bal"
+    # The record is itself a subset file that trains again (its shards named by absolute path).
+    assert main(["train", "--subset", str(tmp_path / "a" / "train_subset.h5"), "--out", str(tmp_path / "b"),
+                 *quick]) == 0
+    # --balanced and --natural draw through mofeas.data.subsets, seeded.
+    pool = subsets.collect_pool([toy_shard])
+    for flags, kind, size in ((["--balanced", "12", "--min-score", "0.3"], "balanced", 12),
+                              (["--natural", "20"], "natural", 20)):
+        assert main(["train", str(toy_shard), *flags, "--seed", "3", "--out", str(tmp_path / kind), *quick]) == 0
+        _, used = subsets.read_subset(tmp_path / kind / "train_subset.h5")
+        expect = subsets.make_subset(pool, kind, size, 3, 0.3 if kind == "balanced" else 0.0)
+        np.testing.assert_array_equal(used.grasp_index, expect.grasp_index)
+        np.testing.assert_array_equal(used.scene_key, expect.scene_key)
+    # A subset whose labels no longer match the label files is refused.
+    lf_path = folder / "train.labels.h5"
+    from mofeas import io
+
+    lf = io.read_labels(lf_path)
+    saved = lf_path.read_bytes()
+    key, g = rows.scene_key[0].decode(), int(rows.grasp_index[0])
+    lf.scenes[key].feasible[g] ^= 1
+    lf.scenes[key].failure_stage[g] = 0 if lf.scenes[key].feasible[g] else 3
+    io.write_labels(lf_path, toy_shard, lf.scenes)
+    try:
+        with pytest.raises(SystemExit, match="relabelled"):
+            main(["train", "--subset", str(sub), str(folder), "--out", str(tmp_path / "c"), *quick])
+    finally:
+        lf_path.write_bytes(saved)
+    with pytest.raises(SystemExit, match="shard train.h5 not found"):
+        main(["train", "--subset", str(sub), "--out", str(tmp_path / "d"), *quick])  # looked up next to it
+
+
+def test_split_by_scene_holds_out_whole_scenes(toy_shard):
     samples = load_samples([toy_shard])
-    bal = balanced_subset(samples, 20, seed=3)
-    assert len(bal) == 20 and sum(s.label for s in bal) == 10
-    assert bal == balanced_subset(samples, 20, seed=3)
-    hi = balanced_subset(samples, 10, seed=3, min_score=0.6)
-    assert all(s.score >= 0.6 for s in hi)
-    nat = natural_subset(samples, 30, seed=4)
-    assert len(nat) == 30 and len(set(nat)) == 30
-    write_index(tmp_path / "idx.csv", bal)
-    assert read_index(tmp_path / "idx.csv") == bal
     train_s, val_s = split_by_scene(samples, 0.34, seed=0)
     assert {s.scene for s in train_s}.isdisjoint({s.scene for s in val_s}) and val_s
 

@@ -4,7 +4,7 @@
 - ``balanced``: quality-filtered (``score >= min_score``) and class-balanced, half feasible, half infeasible.
 - ``natural``: a uniform sample that keeps the natural positive rate.
 
-Both draw with a seeded RNG and list their rows sorted by (shard, scene, grasp), so the same inputs and seed
+Neither draws grasps labelled ``invalid_input`` (failure stage 5: not a learnable label). Both draw with a seeded RNG and list their rows sorted by (shard, scene, grasp), so the same inputs and seed
 give the same subset file. The file format is described in ``docs/shard-format.md`` ("Subset file").
 """
 
@@ -21,19 +21,23 @@ from mofeas.io import labels, shards
 
 SUBSET_FORMAT = "mofeas-subset"
 KINDS = ("balanced", "natural")
+#: ``failure_stage`` of grasps the labeller could not judge (bad grasp rows): never drawn, never trained on.
+INVALID_INPUT = labels.FAILURE_STAGES.index("invalid_input")
 
 
 @dataclasses.dataclass
 class GraspPool:
     """Every labelled grasp of a set of shards, one row each."""
 
-    shard_names: list[str]
+    shard_names: list[str]  # as stored in a subset file
     shard_index: np.ndarray  # int32 [N]
     scene_key: np.ndarray  # bytes S6 [N]
     grasp_index: np.ndarray  # int32 [N]
     feasible: np.ndarray  # uint8 [N]
     score: np.ndarray  # float32 [N]
     failure_stage: np.ndarray  # uint8 [N]
+    #: where ``shard_names`` are on disk (not stored; see :func:`collect_pool` and :func:`locate_shards`)
+    shard_paths: list[pathlib.Path] | None = None
 
     def __len__(self) -> int:
         return len(self.feasible)
@@ -48,22 +52,25 @@ class GraspPool:
             self.feasible[rows],
             self.score[rows],
             self.failure_stage[rows],
+            self.shard_paths,
         )
 
 
 def collect_pool(shard_paths, labels_dir=None) -> GraspPool:
-    """Reads shards and their label files (``<stem>.labels.h5`` in ``labels_dir`` or next to the shard).
+    """Reads shards (sorted by path) and their label files (in ``labels_dir`` or next to the shard).
 
     Raises:
-        ShardError: a shard without a label file, or any malformed file.
+        FileNotFoundError: a missing shard, or a shard without a label file.
+        ShardError: any malformed file.
+        ValueError: two shards with the same file name (a subset names its shards by file name).
     """
-    names, parts = [], []
-    for si, path in enumerate(sorted(map(pathlib.Path, shard_paths))):
-        lab_path = labels.find_label_file(path, labels_dir)
-        if lab_path is None:
-            raise shards.ShardError(f"{path}: no label file {labels.label_file_path(path, labels_dir)}")
-        scene_labels = labels.read_labels(lab_path, path).scenes
-        names.append(path.name)
+    paths = sorted(map(pathlib.Path, shard_paths))
+    names, parts = [p.name for p in paths], []
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"shards with the same file name in different folders: {twice[:3]}; use one folder")
+    for si, path in enumerate(paths):
+        scene_labels = _read_labels(path, labels_dir)
         for key, scene in shards.iter_scenes(path):
             lab = scene_labels[key]
             g = len(scene.grasps)
@@ -78,11 +85,60 @@ def collect_pool(shard_paths, labels_dir=None) -> GraspPool:
                 )
             )
     if not parts:
-        return GraspPool(
-            names, *(np.zeros(0, d) for d in (np.int32, "S6", np.int32, np.uint8, np.float32, np.uint8))
-        )
+        empty = (np.zeros(0, d) for d in (np.int32, "S6", np.int32, np.uint8, np.float32, np.uint8))
+        return GraspPool(names, *empty, shard_paths=paths)
     cols = [np.concatenate([p[i] for p in parts]) for i in range(6)]
-    return GraspPool(names, *cols)
+    return GraspPool(names, *cols, shard_paths=paths)
+
+
+def _read_labels(shard: pathlib.Path, labels_dir) -> dict[str, labels.SceneLabels]:
+    if not shard.is_file():
+        raise FileNotFoundError(f"shard {shard} does not exist")
+    lab_path = labels.find_label_file(shard, labels_dir)
+    if lab_path is None:
+        raise FileNotFoundError(f"{shard}: no label file {labels.label_file_path(shard, labels_dir)}")
+    return labels.read_labels(lab_path, shard, timings=False).scenes
+
+
+def locate_shards(pool: GraspPool, places) -> GraspPool:
+    """Sets ``pool.shard_paths``: each of ``pool.shard_names`` found in one of ``places``.
+
+    ``places`` are folders (a name is a path relative to one) or shard files (matched by file name).
+
+    Raises:
+        FileNotFoundError: a shard found nowhere. ValueError: a shard found in more than one place.
+    """
+    places = [pathlib.Path(p) for p in places]
+    found = []
+    for name in pool.shard_names:
+        hits = {p / name for p in places if p.is_dir() and (p / name).is_file()}
+        hits |= {p for p in places if p.is_file() and p.name == pathlib.Path(name).name}
+        hits = {h.resolve() for h in hits}
+        if not hits:
+            raise FileNotFoundError(f"shard {name} not found in {', '.join(map(str, places))}")
+        if len(hits) > 1:
+            raise ValueError(f"shard {name} found in more than one place: {sorted(map(str, hits))}")
+        found.append(hits.pop())
+    return dataclasses.replace(pool, shard_paths=found)
+
+
+def check_labels(pool: GraspPool, labels_dir=None) -> None:
+    """Checks a pool read from a subset file against the label files of its (located) shards.
+
+    Raises:
+        ValueError: a row whose scene or grasp does not exist, or whose label differs from the label file
+            (the shard was relabelled since the subset was drawn).
+    """
+    for si, path in enumerate(pool.shard_paths):
+        scene_labels = _read_labels(path, labels_dir)
+        rows = np.flatnonzero(pool.shard_index == si)
+        for key in np.unique(pool.scene_key[rows]):
+            scene = scene_labels.get(key.decode())
+            at = rows[pool.scene_key[rows] == key]
+            if scene is None or (pool.grasp_index[at] >= len(scene)).any():
+                raise ValueError(f"subset rows name grasps of {path} scene {key.decode()} that do not exist")
+            if (scene.feasible[pool.grasp_index[at]] != pool.feasible[at]).any():
+                raise ValueError(f"{path} scene {key.decode()}: labels differ from the subset's (relabelled?)")
 
 
 def make_subset(
@@ -98,11 +154,13 @@ def make_subset(
     if size <= 0:
         raise ValueError(f"subset size must be > 0, got {size}")
     rng = np.random.default_rng(np.random.SeedSequence([seed, KINDS.index(kind)]))
+    valid = pool.failure_stage != INVALID_INPUT
     if kind == "natural":
-        if size > len(pool) and not allow_smaller:
-            raise ValueError(f"natural subset of {size} requested but only {len(pool)} labelled grasps exist")
-        return pool.take(rng.choice(len(pool), min(size, len(pool)), replace=False))
-    good = pool.score >= min_score
+        rows = np.flatnonzero(valid)
+        if size > len(rows) and not allow_smaller:
+            raise ValueError(f"natural subset of {size} requested but only {len(rows)} labelled grasps exist")
+        return pool.take(rng.choice(rows, min(size, len(rows)), replace=False))
+    good = (pool.score >= min_score) & valid
     pos = np.flatnonzero(good & (pool.feasible == 1))
     neg = np.flatnonzero(good & (pool.feasible == 0))
     half = size // 2
@@ -121,27 +179,22 @@ def make_subset(
 def write_subset(
     path: os.PathLike | str, subset: GraspPool, kind: str, seed: int, min_score: float
 ) -> pathlib.Path:
+    """Writes a subset file (``kind``: balanced, natural, or ``all`` for a training run's record)."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = SUBSET_FORMAT
-            f.attrs["schema_version"] = np.int64(1)
-            f.attrs["kind"] = kind
-            f.attrs["seed"] = np.int64(seed)
-            f.attrs["min_score"] = float(min_score)
-            f.attrs["size"] = np.int64(len(subset))
-            f.attrs["positive_rate"] = float(subset.feasible.mean()) if len(subset) else 0.0
-            f.create_dataset(
-                "shards", data=np.array(subset.shard_names, dtype=h5py.string_dtype()), track_times=False
-            )
-            for name in ("shard_index", "scene_key", "grasp_index", "feasible", "score", "failure_stage"):
-                f.create_dataset(name, data=getattr(subset, name), track_times=False)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with shards.atomic_output(path) as tmp, h5py.File(tmp, "w", track_times=False) as f:
+        f.attrs["format"] = SUBSET_FORMAT
+        f.attrs["schema_version"] = np.int64(1)
+        f.attrs["kind"] = kind
+        f.attrs["seed"] = np.int64(seed)
+        f.attrs["min_score"] = float(min_score)
+        f.attrs["size"] = np.int64(len(subset))
+        f.attrs["positive_rate"] = float(subset.feasible.mean()) if len(subset) else 0.0
+        f.create_dataset(
+            "shards", data=np.array(subset.shard_names, dtype=h5py.string_dtype()), track_times=False
+        )
+        for name in ("shard_index", "scene_key", "grasp_index", "feasible", "score", "failure_stage"):
+            f.create_dataset(name, data=getattr(subset, name), track_times=False)
     return path
 
 

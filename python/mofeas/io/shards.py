@@ -502,6 +502,14 @@ def read_shard(path: os.PathLike | str) -> Shard:
     return Shard(split=split, source=source, generator=generator, scenes=scenes, path=pathlib.Path(path))
 
 
+def read_shard_header(path: os.PathLike | str) -> Shard:
+    """The root attributes of a shard (``scenes`` left empty), checked like :func:`read_shard` does."""
+    with _guard(path), _open(path) as f:
+        check_root(path, f)
+        attrs = {name: _attr_str(path, f, name) for name in ("split", "source", "generator")}
+    return Shard(**attrs, scenes={}, path=pathlib.Path(path))
+
+
 def shard_keys(path: os.PathLike | str) -> list[str]:
     """The scene keys of a shard in order, checking only the root attributes."""
     with _guard(path), _open(path) as f:

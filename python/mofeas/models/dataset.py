@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Labelled grasp samples from shards + label files (docs/shard-format.md, schema v1), read with h5py.
+"""Labelled grasp samples from shards + label files (docs/shard-format.md, schema v1), read with mofeas.io.
 
 Shards store the table frame; every scene is mapped into the **robot base frame** here with
 ``inv(robot_base_pose)``, which is the frame the exported model expects. Target vs distractor segmentation
@@ -8,17 +8,17 @@ is derived per grasp from ``object_ids``.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
 import pathlib
 from typing import Callable, Iterable, Sequence
 
-import h5py
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from mofeas import io
+from mofeas.data.subsets import INVALID_INPUT, GraspPool, collect_pool
 from mofeas.models.preprocess import Preprocessor, collate, farthest_point_sample
 
 
@@ -34,129 +34,35 @@ class Sample:
     failure_stage: int = 0
 
 
-def labels_path(shard: pathlib.Path, labels_dir: pathlib.Path | None) -> pathlib.Path:
-    directory = shard.parent if labels_dir is None else labels_dir
-    return directory / f"{shard.stem}.labels.h5"
-
-
-def _check_attr(f: h5py.File, path: pathlib.Path, name: str, expected) -> None:
-    value = f.attrs.get(name)
-    if isinstance(value, bytes):
-        value = value.decode()
-    if value != expected:
-        raise ValueError(f"{path}: attribute {name!r} is {value!r}, expected {expected!r}")
-
-
-def shard_split(shard: str | pathlib.Path) -> str:
-    with h5py.File(shard, "r") as f:
-        value = f.attrs.get("split", "")
-    return value.decode() if isinstance(value, bytes) else str(value)
+def samples_from_pool(pool: GraspPool) -> list[Sample]:
+    """One sample per row of a pool whose ``shard_paths`` are set; ``invalid_input`` rows are dropped."""
+    paths = [str(p) for p in pool.shard_paths]
+    keep = pool.failure_stage != INVALID_INPUT
+    columns = zip(
+        pool.shard_index[keep].tolist(),
+        pool.scene_key[keep].tolist(),
+        pool.grasp_index[keep].tolist(),
+        pool.feasible[keep].tolist(),
+        pool.score[keep].tolist(),
+        pool.failure_stage[keep].tolist(),
+    )
+    return [Sample(paths[si], key.decode(), g, y, score, stage) for si, key, g, y, score, stage in columns]
 
 
 def load_samples(
     shards: Iterable[str | pathlib.Path], labels_dir: str | pathlib.Path | None = None
 ) -> list[Sample]:
-    """Every labelled grasp of ``shards`` (labels from ``<labels_dir or shard dir>/<stem>.labels.h5``)."""
-    samples: list[Sample] = []
-    ldir = None if labels_dir is None else pathlib.Path(labels_dir)
-    for shard in shards:
-        shard = pathlib.Path(shard)
-        lpath = labels_path(shard, ldir)
-        if not shard.exists():
-            raise FileNotFoundError(f"shard {shard} does not exist")
-        if not lpath.exists():
-            raise FileNotFoundError(f"label file {lpath} for shard {shard} does not exist (label it first)")
-        with h5py.File(shard, "r") as fs, h5py.File(lpath, "r") as fl:
-            _check_attr(fs, shard, "format", "mofeas-shard")
-            _check_attr(fs, shard, "schema_version", 1)
-            _check_attr(fl, lpath, "format", "mofeas-labels")
-            if int(fl.attrs.get("complete", 0)) != 1:
-                raise ValueError(f"{lpath}: label file is not complete (attribute complete != 1)")
-            for key in sorted(fs["scenes"].keys()):
-                g = fs["scenes"][key]["grasps"]
-                n = g.shape[0]
-                if n == 0:
-                    continue
-                if key not in fl["scenes"]:
-                    raise ValueError(f"{lpath}: scene {key!r} of {shard.name} has no labels")
-                feasible = fl["scenes"][key]["feasible"][()]
-                stage = fl["scenes"][key]["failure_stage"][()]
-                if feasible.shape[0] != n:
-                    raise ValueError(
-                        f"{lpath}: scene {key!r} has {feasible.shape[0]} labels for {n} grasps "
-                        f"in {shard.name}"
-                    )
-                scores = g[:, 0]
-                for i in range(n):
-                    if int(stage[i]) == 5:  # invalid_input: not a learnable label
-                        continue
-                    samples.append(
-                        Sample(str(shard), key, i, int(feasible[i]), float(scores[i]), int(stage[i]))
-                    )
-    return samples
+    """Every labelled grasp of ``shards`` (sorted by path), read and validated by :mod:`mofeas.io`.
 
+    Label files are ``<stem>.labels.h5`` in ``labels_dir`` or next to the shard
+    (:func:`mofeas.io.find_label_file`).
 
-def read_index(path: str | pathlib.Path, labels_dir: str | pathlib.Path | None = None) -> list[Sample]:
-    """Samples listed by a subset index CSV with columns ``shard,scene,grasp`` (shards relative to it)."""
-    path = pathlib.Path(path)
-    wanted: dict[tuple[str, str, int], int] = {}
-    shards: list[str] = []
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        missing = {"shard", "scene", "grasp"} - set(reader.fieldnames or [])
-        if missing:
-            raise ValueError(
-                f"{path}: subset index lacks columns {sorted(missing)} (needs shard,scene,grasp)"
-            )
-        for row_no, row in enumerate(reader):
-            shard = pathlib.Path(row["shard"])
-            if not shard.is_absolute():
-                shard = path.parent / shard
-            key = (
-                str(shard),
-                row["scene"].zfill(6) if row["scene"].isdigit() else row["scene"],
-                int(row["grasp"]),
-            )
-            wanted[key] = row_no
-            if str(shard) not in shards:
-                shards.append(str(shard))
-    found = {(s.shard, s.scene, s.grasp): s for s in load_samples(shards, labels_dir)}
-    out: list[Sample | None] = [None] * len(wanted)
-    for key, row_no in wanted.items():
-        if key not in found:
-            raise ValueError(f"{path}: row {row_no} {key} is not a labelled grasp")
-        out[row_no] = found[key]
-    return [s for s in out if s is not None]
-
-
-def write_index(path: str | pathlib.Path, samples: Sequence[Sample]) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["shard", "scene", "grasp", "label"])
-        for s in samples:
-            w.writerow([s.shard, s.scene, s.grasp, s.label])
-
-
-def balanced_subset(samples: Sequence[Sample], size: int, seed: int, min_score: float = 0.0) -> list[Sample]:
-    """A class-balanced subset (5K-Bal style): ``size // 2`` per class among grasps scoring >= min_score."""
-    rng = np.random.default_rng(seed)
-    pool = [s for s in samples if s.score >= min_score]
-    pos = [s for s in pool if s.label == 1]
-    neg = [s for s in pool if s.label == 0]
-    half = size // 2
-    if len(pos) < half or len(neg) < half:
-        half = min(len(pos), len(neg))
-    pick = [pos[i] for i in rng.permutation(len(pos))[:half]] + [
-        neg[i] for i in rng.permutation(len(neg))[:half]
-    ]
-    return [pick[i] for i in rng.permutation(len(pick))]
-
-
-def natural_subset(samples: Sequence[Sample], size: int, seed: int) -> list[Sample]:
-    """A uniformly drawn subset keeping the natural positive rate."""
-    rng = np.random.default_rng(seed)
-    idx = rng.permutation(len(samples))[: min(size, len(samples))]
-    return [samples[i] for i in sorted(idx)]
+    Raises:
+        FileNotFoundError: a missing shard or label file.
+        ValueError: a malformed shard or label file (:class:`mofeas.io.ShardError`), or labels that do
+            not match their shard.
+    """
+    return samples_from_pool(collect_pool(shards, labels_dir))
 
 
 def split_by_scene(
@@ -204,10 +110,10 @@ def table_to_base(
 
 
 def load_scene(shard: str, key: str) -> Scene:
-    with h5py.File(shard, "r") as f:
-        g = f["scenes"][key]
-        pts, grasps = table_to_base(g["points"][()], g["grasps"][()], g["robot_base_pose"][()])
-        ids = g["object_ids"][()].astype(np.int64)
+    """One scene of a shard (read and validated by :func:`mofeas.io.read_scene`) in the robot base frame."""
+    scene = io.read_scene(shard, key)
+    pts, grasps = table_to_base(scene.points, scene.grasps, scene.robot_base_pose)
+    ids = scene.object_ids.astype(np.int64)
     return Scene(torch.from_numpy(pts), torch.from_numpy(ids), torch.from_numpy(grasps))
 
 

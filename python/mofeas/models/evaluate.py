@@ -11,9 +11,11 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
+from mofeas import io
+from mofeas.data.subsets import collect_pool, make_subset
 from mofeas.models import build_preprocessor, make_config
 from mofeas.models.augment import Dropout, FixedYaw, Jitter
-from mofeas.models.dataset import GraspDataset, Sample, load_samples, natural_subset, shard_split
+from mofeas.models.dataset import GraspDataset, Sample, samples_from_pool
 from mofeas.models.metrics import auroc, rates, roc_curve, top_k_success
 from mofeas.models.train import load_model_file, predict, resolve_device
 
@@ -83,9 +85,15 @@ def evaluate_model(
         cfg = make_config(meta["family"], meta["model_config"])
         pre = build_preprocessor(meta["family"], cfg, canonicalize=canonicalize)
     threshold = float(meta["threshold"])
-    by_split: dict[str, list[Sample]] = {}
+    shards_by_split: dict[str, list] = {}
     for shard in shards:
-        by_split.setdefault(shard_split(shard), []).extend(load_samples([shard], labels_dir))
+        shards_by_split.setdefault(io.read_shard_header(shard).split, []).append(shard)
+    by_split: dict[str, list[Sample]] = {}
+    for split, split_shards in shards_by_split.items():
+        pool = collect_pool(split_shards, labels_dir)
+        if max_samples:  # a natural-rate draw (mofeas.data.subsets), as the paper's 50k per split
+            pool = make_subset(pool, "natural", max_samples, seed, allow_smaller=True)
+        by_split[split] = samples_from_pool(pool)
     result: dict[str, Any] = {
         "model": str(model_file),
         "family": meta["family"],
@@ -103,9 +111,6 @@ def evaluate_model(
         return logits, labels, scene_ids
 
     for split, samples in sorted(by_split.items()):
-        if max_samples and len(samples) > max_samples:
-            samples = natural_subset(samples, max_samples, seed)
-            by_split[split] = samples
         if split in OOD_SPLITS:
             runs = []
             for s in range(seeds):

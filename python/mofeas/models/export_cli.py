@@ -18,16 +18,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def check_inputs_from_shard(shard: str, scenes: int = 2):
-    import h5py
     import torch
 
+    from mofeas import io
     from mofeas.models.dataset import grasp_segmentation, load_scene
 
     inputs = []
-    with h5py.File(shard, "r") as f:
-        keys = [k for k in sorted(f["scenes"].keys()) if f["scenes"][k]["grasps"].shape[0] > 0][:scenes]
-    for i, key in enumerate(keys):
-        sc = load_scene(shard, key)
+    with_grasps = (sc for sc in (load_scene(shard, key) for key in io.shard_keys(shard)) if len(sc.grasps))
+    for i, sc in zip(range(scenes), with_grasps):
         obj = int(sc.grasps[0, 16])
         same = sc.grasps[sc.grasps[:, 16] == obj]
         b = max(1, min(same.shape[0], 3 + 5 * i))

@@ -32,7 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     sub = parser.add_mutually_exclusive_group()
     sub.add_argument(
-        "--subset", default=None, help="subset index CSV (shard,scene,grasp) from `mofeas subset`"
+        "--subset",
+        default=None,
+        help="subset file from `mofeas subset`; its shards are looked up in the given shard folders/files "
+        "(default: the subset file's folder)",
     )
     sub.add_argument(
         "--balanced", type=int, default=0, metavar="N", help="build a class-balanced N-grasp subset here"
@@ -66,27 +69,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true")
 
 
-def run(args: argparse.Namespace) -> int:
-    from mofeas.models.dataset import balanced_subset, load_samples, natural_subset, read_index, write_index
-    from mofeas.models.train import TrainSettings, train
+def select(args: argparse.Namespace):
+    """The training rows: a subset file, a balanced or natural draw, or every labelled grasp.
+
+    Returns:
+        ``(pool, kind, name)``: the rows (with ``shard_paths`` set), their subset kind and a short name.
+    """
+    from mofeas.data import subsets
+    from mofeas.data.shard_files import find_shards
 
     if args.subset:
-        samples = read_index(args.subset, args.labels)
-        subset = pathlib.Path(args.subset).stem
-    else:
-        if not args.shards:
-            raise SystemExit("give training shards or --subset INDEX.csv")
-        samples = load_samples(args.shards, args.labels)
-        subset = "all"
-        if args.balanced:
-            samples = balanced_subset(samples, args.balanced, args.seed, args.min_score)
-            subset = f"{len(samples) // 1000}K-Bal" if len(samples) >= 1000 else f"{len(samples)}-Bal"
-        elif args.natural:
-            samples = natural_subset(samples, args.natural, args.seed)
-            subset = f"{len(samples) // 1000}K" if len(samples) >= 1000 else f"{len(samples)}"
+        attrs, pool = subsets.read_subset(args.subset)
+        pool = subsets.locate_shards(pool, args.shards or [pathlib.Path(args.subset).parent])
+        subsets.check_labels(pool, args.labels)
+        return pool, str(attrs["kind"]), pathlib.Path(args.subset).stem
+    if not args.shards:
+        raise SystemExit("give training shards or --subset FILE")
+    pool = subsets.collect_pool(find_shards(args.shards), args.labels)
+    size = args.balanced or args.natural
+    if not size:
+        return pool, "all", "all"
+    kind = "balanced" if args.balanced else "natural"
+    # allow_smaller: a small labelled set gives what it has (reported by the summary's sample counts)
+    pool = subsets.make_subset(pool, kind, size, args.seed, args.min_score, allow_smaller=True)
+    n = len(pool)
+    name = f"{n // 1000}K" if n >= 1000 else f"{n}"
+    return pool, kind, name + ("-Bal" if kind == "balanced" else "")
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from mofeas.data import subsets
+    from mofeas.models.dataset import samples_from_pool
+    from mofeas.models.train import TrainSettings, train
+
+    try:
+        pool, kind, subset = select(args)
+    except (ValueError, FileNotFoundError) as e:
+        raise SystemExit(f"mofeas train: {e}") from e
+    samples = samples_from_pool(pool)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    write_index(out / "train_index.csv", samples)
+    # The run's record of its rows, in the subset file format, naming the shards by absolute path.
+    record = dataclasses.replace(pool, shard_names=[str(p.resolve()) for p in pool.shard_paths])
+    subsets.write_subset(out / "train_subset.h5", record, kind, args.seed, args.min_score)
     settings = TrainSettings(
         family=args.family,
         model=parse_overrides(args.set),
