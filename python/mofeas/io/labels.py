@@ -61,6 +61,8 @@ class SceneLabels:
     def __post_init__(self) -> None:
         for name, dtype in _COLUMNS.items():
             setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=dtype).reshape(-1))
+        if (self.trajectory_offsets is None) != (self.trajectories is None):
+            raise ValueError("trajectory_offsets and trajectories go together")
         if self.trajectory_offsets is not None:
             offsets = np.ascontiguousarray(self.trajectory_offsets, dtype=np.int64)
             self.trajectory_offsets = offsets.reshape(-1)
