@@ -71,7 +71,7 @@ def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):
 def test_scripted_literals_match_named_constants():
     import inspect
 
-    src = inspect.getsource(pp.validate_inputs)
+    src = inspect.getsource(pp.validate_grasps)
     assert "grasps.shape[1] != 17" in src and pp.GRASP_WIDTH == 17
     assert pp.GRID_CHANNELS == 4 and pp.NUM_CLASSES == 3
     box = inspect.getsource(pp.inside_swept_volume)

@@ -116,6 +116,22 @@ class GraspFCConv3D(nn.Module):
         self.head = MLP([fused] + list(config.head) + [1])
 
     def forward(self, batch: Dict[str, Tensor]) -> Tensor:
+        return self.forward_cached(batch, self.scene_cache(batch))
+
+    def scene_cache(self, batch: Dict[str, Tensor]) -> Dict[str, Tensor]:
+        """The trunk's feature volumes ``conv3d_level<i>`` (grasp independent unless ``swept``)."""
+        out: Dict[str, Tensor] = {}
+        if not self.swept:
+            h = batch["grid"]
+            i = 0
+            for level in self.levels:
+                h = level(h)
+                out["conv3d_level" + str(i)] = h
+                i += 1
+        return out
+
+    def forward_cached(self, batch: Dict[str, Tensor], cache: Dict[str, Tensor]) -> Tensor:
+        """Logits ``[B]`` from a batch and its scenes' :meth:`scene_cache`."""
         scene_index = batch["scene_index"]
         grid = batch["grid"]
         center = batch["grid_center"]
@@ -131,8 +147,13 @@ class GraspFCConv3D(nn.Module):
         q = rel.flip(1).reshape(-1, 1, 1, 1, 3)
         feats: List[Tensor] = [self.pose(pose)]
         h = grid
+        i = 0
         for level in self.levels:
-            h = level(h)
+            if self.swept:
+                h = level(h)
+            else:
+                h = cache["conv3d_level" + str(i)]
+            i += 1
             if self.query:
                 feats.append(trilinear_query(h, q.to(h.dtype), scene_index))
             else:

@@ -19,7 +19,7 @@ import contextlib
 import json
 import pathlib
 import warnings
-from typing import Any
+from typing import Any, Dict
 
 import torch
 from torch import Tensor, nn
@@ -66,9 +66,29 @@ class ExportedGraspFC(nn.Module):
         self.threshold = threshold
 
     def forward(self, points: Tensor, segmentation: Tensor, grasps: Tensor) -> Tensor:
-        batch = self.preprocessor(points, segmentation, grasps, None)
+        """The one-call path: logits ``[B]`` of ``grasps`` in one scene."""
+        return self.score_encoded(self.encode_scene(points, segmentation), grasps)
+
+    @torch.jit.export
+    def encode_scene(self, points: Tensor, segmentation: Tensor) -> Dict[str, Tensor]:
+        """Everything about one scene and target that does not depend on the grasps (FPS, grids, the
+        family's scene encoder). Score any number of grasp batches against it with :meth:`score_encoded`;
+        the result equals :meth:`forward` on the same inputs."""
+        scene = self.preprocessor.encode_scene(points, segmentation, None)
+        cache = self.model.scene_cache(scene)
+        out: Dict[str, Tensor] = {}
+        for key, value in scene.items():
+            out[key] = value
+        for key, value in cache.items():
+            out[key] = value
+        return out
+
+    @torch.jit.export
+    def score_encoded(self, scene: Dict[str, Tensor], grasps: Tensor) -> Tensor:
+        """Logits ``[B]`` of ``grasps`` against an :meth:`encode_scene` result (which is left unchanged)."""
+        batch = self.preprocessor.encode_grasps(scene, grasps)
         batch["scene_index"] = torch.zeros(grasps.shape[0], dtype=torch.long, device=grasps.device)
-        return self.model(batch).float()
+        return self.model.forward_cached(batch, scene).float()
 
     @torch.jit.export
     def predict(self, points: Tensor, segmentation: Tensor, grasps: Tensor) -> Tensor:

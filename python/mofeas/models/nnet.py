@@ -145,10 +145,20 @@ class GraspFCNNet(nn.Module):
         )
 
     def forward(self, batch: Dict[str, Tensor]) -> Tensor:
+        return self.forward_cached(batch, self.scene_cache(batch))
+
+    def scene_cache(self, batch: Dict[str, Tensor]) -> Dict[str, Tensor]:
+        """The grasp-independent encodings (the PointNeXt feature ``[S, C]``), reusable across grasp batches."""
+        out: Dict[str, Tensor] = {}
+        if self.use_global:
+            out["nnet_global"] = self.globl(batch["cloud_xyz"], batch["cloud_feat"], batch["centroid"])
+        return out
+
+    def forward_cached(self, batch: Dict[str, Tensor], cache: Dict[str, Tensor]) -> Tensor:
+        """Logits ``[B]`` from a batch and its scenes' :meth:`scene_cache`."""
         feats = [self.pose(batch["pose"])]
         if self.use_local:
             feats.append(self.local(batch["crop_feat"], batch["crop_mask"]))
         if self.use_global:
-            g = self.globl(batch["cloud_xyz"], batch["cloud_feat"], batch["centroid"])
-            feats.append(gather_scene(g, batch["scene_index"]))
+            feats.append(gather_scene(cache["nnet_global"], batch["scene_index"]))
         return self.fusion(torch.cat(feats, dim=1)).squeeze(1)

@@ -53,6 +53,12 @@ SWEPT_HALF_THICKNESS_M = 0.035  # along the grasp z axis
 
 def validate_inputs(points: Tensor, segmentation: Tensor, grasps: Tensor) -> None:
     """Raise a clear error for malformed raw inputs (runs inside the exported module too)."""
+    validate_scene(points, segmentation)
+    validate_grasps(grasps)
+
+
+def validate_scene(points: Tensor, segmentation: Tensor) -> None:
+    """The scene half of :func:`validate_inputs`: cloud and segmentation."""
     if points.dim() != 2 or points.shape[1] != 3:
         raise ValueError("mofeas: points must have shape [N, 3], got " + str(list(points.shape)))
     if points.shape[0] == 0:
@@ -75,6 +81,10 @@ def validate_inputs(points: Tensor, segmentation: Tensor, grasps: Tensor) -> Non
         raise ValueError("mofeas: segmentation values must be 0 (table), 1 (target) or 2 (distractor)")
     if not bool((seg == 1).any()):
         raise ValueError("mofeas: segmentation has no target points (label 1); the target object is missing")
+
+
+def validate_grasps(grasps: Tensor) -> None:
+    """The grasp half of :func:`validate_inputs`: shape, finiteness and rotation of ``grasps [B, 17]``."""
     if grasps.dim() != 2 or grasps.shape[1] != 17:
         raise ValueError(
             "mofeas: grasps must have shape [B, 17] (GraspNet layout), got " + str(list(grasps.shape))
@@ -295,6 +305,10 @@ def swept_volume_grid(grasps: Tensor, center: Tensor, size: int, resolution: flo
     return flags.reshape(-1, 1, size, size, size)
 
 
+# Keys whose leading dimension is the scene (S), not the grasp (B).
+SCENE_KEYS = ("centroid", "cloud_xyz", "cloud_feat", "grid", "grid_center")
+
+
 class Preprocessor(torch.nn.Module):
     """Raw inputs of one scene and ``B`` grasps -> the tensors a family needs (TorchScript module).
 
@@ -332,9 +346,19 @@ class Preprocessor(torch.nn.Module):
     def forward(
         self, points: Tensor, segmentation: Tensor, grasps: Tensor, fps_index: Optional[Tensor] = None
     ) -> Dict[str, Tensor]:
-        validate_inputs(points, segmentation, grasps)
+        return self.encode_grasps(self.encode_scene(points, segmentation, fps_index), grasps)
+
+    @torch.jit.export
+    def encode_scene(
+        self, points: Tensor, segmentation: Tensor, fps_index: Optional[Tensor] = None
+    ) -> Dict[str, Tensor]:
+        """The grasp-independent half: validated cloud, FPS, canonicalisation, scene-level keys.
+
+        Besides the scene keys of :data:`SCENE_KEYS` it holds ``points`` / ``segmentation`` (canonicalised)
+        and ``rotation [3, 3]`` (the canonicalising yaw, identity without it) for :meth:`encode_grasps`.
+        """
+        validate_scene(points, segmentation)
         points = points.float()
-        grasps = grasps.float()
         segmentation = segmentation.long()
         # FPS runs on the points as given, before canonicalisation, so a cached index (training) and the
         # exported module pick the same points; FPS is rotation invariant up to float rounding anyway.
@@ -344,31 +368,53 @@ class Preprocessor(torch.nn.Module):
                 idx = farthest_point_sample(points, self.num_points)
             else:
                 idx = fps_index
+        rot = torch.eye(3, dtype=points.dtype, device=points.device)
         if self.canonicalize:
-            rotated = canonicalize_yaw(points, segmentation, grasps)
-            points = rotated[0]
-            grasps = rotated[1]
+            c = target_centroid(points, segmentation)
+            rot = yaw_rotation(-torch.atan2(c[1], c[0])).to(points.dtype)
+            points = points @ rot.t()
         centroid = target_centroid(points, segmentation)
         out: Dict[str, Tensor] = {}
-        out["pose"] = pose_descriptor(grasps, centroid)
+        out["points"] = points
+        out["segmentation"] = segmentation
+        out["rotation"] = rot
         out["centroid"] = centroid.unsqueeze(0)
         if self.num_points > 0:
-            cloud = points[idx]
-            out["cloud_xyz"] = cloud.unsqueeze(0)
+            out["cloud_xyz"] = points[idx].unsqueeze(0)
             out["cloud_feat"] = one_hot_segmentation(segmentation[idx]).unsqueeze(0)
-            if self.swept:
-                out["swept_points"] = swept_volume_points(cloud, grasps)
-        if self.crop_points > 0:
-            crop = local_crop(points, segmentation, grasps, self.crop_points, self.crop_radius)
-            out["crop_feat"] = crop[0]
-            out["crop_mask"] = crop[1]
         if self.grid_size > 0:
             out["grid"] = occupancy_grid(
                 points, segmentation, centroid, self.grid_size, self.grid_resolution
             ).unsqueeze(0)
             out["grid_center"] = centroid.unsqueeze(0)
-            if self.swept:
-                out["swept_grid"] = swept_volume_grid(grasps, centroid, self.grid_size, self.grid_resolution)
+        return out
+
+    @torch.jit.export
+    def encode_grasps(self, scene: Dict[str, Tensor], grasps: Tensor) -> Dict[str, Tensor]:
+        """The per-grasp half over a :meth:`encode_scene` result; returns the family's full batch.
+
+        ``scene`` is not modified, so one encoding can serve many grasp batches (the C++ cascade).
+        """
+        validate_grasps(grasps)
+        grasps = grasps.float()
+        points = scene["points"]
+        segmentation = scene["segmentation"]
+        if self.canonicalize:
+            grasps = rotate_scene(points[:0], grasps, scene["rotation"])[1]
+        centroid = scene["centroid"][0]
+        out: Dict[str, Tensor] = {}
+        for key in ["centroid", "cloud_xyz", "cloud_feat", "grid", "grid_center"]:  # SCENE_KEYS
+            if key in scene:
+                out[key] = scene[key]
+        out["pose"] = pose_descriptor(grasps, centroid)
+        if self.num_points > 0 and self.swept:
+            out["swept_points"] = swept_volume_points(scene["cloud_xyz"][0], grasps)
+        if self.crop_points > 0:
+            crop = local_crop(points, segmentation, grasps, self.crop_points, self.crop_radius)
+            out["crop_feat"] = crop[0]
+            out["crop_mask"] = crop[1]
+        if self.grid_size > 0 and self.swept:
+            out["swept_grid"] = swept_volume_grid(grasps, centroid, self.grid_size, self.grid_resolution)
         if self.rot_crop_size > 0:
             out["rot_crop"] = rotated_crop(
                 points, segmentation, grasps, self.rot_crop_size, self.rot_crop_extent
@@ -376,8 +422,6 @@ class Preprocessor(torch.nn.Module):
         return out
 
 
-# Keys whose leading dimension is the scene (S), not the grasp (B).
-SCENE_KEYS = ("centroid", "cloud_xyz", "cloud_feat", "grid", "grid_center")
 
 
 def collate(items: List[Dict[str, Tensor]]) -> Dict[str, Tensor]:

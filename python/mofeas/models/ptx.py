@@ -435,20 +435,42 @@ class GraspFCPTX(nn.Module):
         self.head = MLP([dim + config.pose_width] + list(config.head) + [1])
 
     def forward(self, batch: Dict[str, Tensor]) -> Tensor:
+        return self.forward_cached(batch, self.scene_cache(batch))
+
+    def scene_cache(self, batch: Dict[str, Tensor]) -> Dict[str, Tensor]:
+        """The encoder's tokens (grasp independent unless ``swept``), reusable across grasp batches."""
+        out: Dict[str, Tensor] = {}
+        if not self.swept:
+            xyz = batch["cloud_xyz"]
+            feat = torch.cat([xyz - batch["centroid"].unsqueeze(1), batch["cloud_feat"]], dim=2)
+            enc = self.encoder(xyz, feat)
+            out["ptx_memory"] = self.memory_proj(enc[0])
+            out["ptx_valid"] = enc[1]
+            out["ptx_tfrac"] = enc[2]
+        return out
+
+    def forward_cached(self, batch: Dict[str, Tensor], cache: Dict[str, Tensor]) -> Tensor:
+        """Logits ``[B]`` from a batch and its scenes' :meth:`scene_cache`."""
         scene_index = batch["scene_index"]
-        xyz = batch["cloud_xyz"]
-        feat = torch.cat([xyz - batch["centroid"].unsqueeze(1), batch["cloud_feat"]], dim=2)
         if self.swept:
+            xyz = batch["cloud_xyz"]
+            feat = torch.cat([xyz - batch["centroid"].unsqueeze(1), batch["cloud_feat"]], dim=2)
             xyz = gather_scene(xyz, scene_index)
             feat = torch.cat([gather_scene(feat, scene_index), batch["swept_points"].unsqueeze(2)], dim=2)
             scene_index = torch.arange(xyz.shape[0], device=xyz.device)
-        enc = self.encoder(xyz, feat)
-        memory = self.memory_proj(enc[0])
+            enc = self.encoder(xyz, feat)
+            memory = self.memory_proj(enc[0])
+            valid = enc[1]
+            tfrac = enc[2]
+        else:
+            memory = cache["ptx_memory"]
+            valid = cache["ptx_valid"]
+            tfrac = cache["ptx_tfrac"]
         pose = self.pose(batch["pose"])
         b = pose.shape[0]
         cls = self.cls_init + self.cls_proj(pose).unsqueeze(1)
         q = torch.cat([cls, self.registers.expand(b, -1, -1)], dim=1)
         for layer in self.layers:
-            q = layer(q, memory, enc[1], enc[2], scene_index)
+            q = layer(q, memory, valid, tfrac, scene_index)
         out = self.out_norm(q[:, 0])
         return self.head(torch.cat([out, pose], dim=1)).squeeze(1)
