@@ -41,3 +41,15 @@ if(MOFEAS_WITH_TORCH)
     message(STATUS "mofeas: Torch not found; the cascade is not built and its tests skip")
   endif()
 endif()
+
+# A binary linked to libtorch inherits odd RUNPATH entries from torch's MKL/CUDA targets: give it exactly
+# torch's own lib folder (where libtorch*.so and its bundled libgomp live), in the build and the install.
+function(mofeas_set_torch_rpath target)
+  set_target_properties(${target} PROPERTIES
+    SKIP_BUILD_RPATH OFF
+    BUILD_WITH_INSTALL_RPATH ON
+    INSTALL_RPATH "${MOFEAS_TORCH_LIB_DIR}")
+endfunction()
+if(MOFEAS_HAVE_TORCH)
+  set(MOFEAS_TORCH_LIB_DIR "${TORCH_INSTALL_PREFIX}/lib")
+endif()

@@ -29,6 +29,19 @@ target_compile_options(mofeas_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 target_compile_definitions(mofeas_core PRIVATE
   MOFEAS_SOURCE_ASSET_DIR="${PROJECT_SOURCE_DIR}/python/mofeas/assets")
 
+# The TorchScript cascade (classifier + labeller as the verifying planner), only with libtorch.
+if(MOFEAS_HAVE_TORCH)
+  add_library(mofeas_cascade src/cascade/cascade.cpp)
+  add_library(mofeas::cascade ALIAS mofeas_cascade)
+  set_target_properties(mofeas_cascade PROPERTIES EXPORT_NAME cascade OUTPUT_NAME mofeas_cascade)
+  target_include_directories(mofeas_cascade PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:include>)
+  # `torch` only (not torch_python): no torch.Tensor crosses the Python boundary.
+  target_link_libraries(mofeas_cascade PUBLIC mofeas_core torch)
+  target_compile_options(mofeas_cascade PRIVATE -Wall -Wextra -Wno-unused-parameter)
+endif()
+
 if(MOFEAS_BUILD_PYTHON)
   find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(pybind11 CONFIG REQUIRED)
@@ -41,6 +54,14 @@ if(MOFEAS_BUILD_PYTHON)
     bindings/numpy_convert.cpp
   )
   target_link_libraries(_core PRIVATE mofeas_core)
+  if(MOFEAS_HAVE_TORCH)
+    target_sources(_core PRIVATE bindings/bind_cascade.cpp)
+    target_link_libraries(_core PRIVATE mofeas_cascade)
+    target_compile_definitions(_core PRIVATE MOFEAS_HAVE_TORCH=1)
+    # Installed as site-packages/mofeas/_core*.so next to site-packages/torch: find libtorch there, so
+    # `import mofeas` works even before `import torch`. The build tree keeps torch's absolute path.
+    set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../torch/lib")
+  endif()
   install(TARGETS _core LIBRARY DESTINATION mofeas COMPONENT python)
 endif()
 
@@ -54,3 +75,38 @@ if(MOFEAS_BUILD_APPS)
     install(TARGETS mofeas-label RUNTIME DESTINATION bin COMPONENT apps)
   endif()
 endif()
+
+# Installation: headers, static libraries and a relocatable CMake package (mofeasConfig.cmake) so that
+# other projects can `find_package(mofeas)` and link mofeas::core / mofeas::cascade.
+# Component `dev` (pyproject's scikit-build install.components leaves it out of the wheel):
+#   cmake --install build/dev --component dev --prefix /opt/mofeas
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+set(MOFEAS_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/mofeas)
+set(_mofeas_targets mofeas_core)
+if(MOFEAS_HAVE_TORCH)
+  list(APPEND _mofeas_targets mofeas_cascade)
+endif()
+install(TARGETS ${_mofeas_targets} EXPORT mofeasTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/mofeas DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} COMPONENT dev
+  PATTERN "cascade" EXCLUDE)
+if(MOFEAS_HAVE_TORCH)
+  install(DIRECTORY include/mofeas/cascade DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/mofeas COMPONENT dev)
+endif()
+# The Panda description, for installed consumers (MOFEAS_ASSET_DIR / mofeas_ASSET_DIR).
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/python/mofeas/assets/panda_description
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/mofeas/assets COMPONENT dev)
+install(EXPORT mofeasTargets NAMESPACE mofeas:: DESTINATION ${MOFEAS_INSTALL_CMAKEDIR} COMPONENT dev)
+set(MOFEAS_CONFIG_HAVE_TORCH ${MOFEAS_HAVE_TORCH})
+set(MOFEAS_CONFIG_TORCH_DIR "${Torch_DIR}")
+configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/mofeasConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/mofeasConfig.cmake
+  INSTALL_DESTINATION ${MOFEAS_INSTALL_CMAKEDIR}
+  PATH_VARS CMAKE_INSTALL_DATADIR)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/mofeasConfigVersion.cmake
+  VERSION ${PROJECT_VERSION} COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/mofeasConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/mofeasConfigVersion.cmake
+  DESTINATION ${MOFEAS_INSTALL_CMAKEDIR} COMPONENT dev)

@@ -11,6 +11,9 @@ void bind_robot(py::module_& m);
 void bind_collision(py::module_& m);
 void bind_planning(py::module_& m);
 void bind_labelling(py::module_& m);
+#ifdef MOFEAS_HAVE_TORCH
+void bind_cascade(py::module_& m);
+#endif
 }
 
 PYBIND11_MODULE(_core, m) {
@@ -24,4 +27,10 @@ PYBIND11_MODULE(_core, m) {
   mofeas::bindings::bind_collision(m);
   mofeas::bindings::bind_planning(m);
   mofeas::bindings::bind_labelling(m);
+#ifdef MOFEAS_HAVE_TORCH
+  mofeas::bindings::bind_cascade(m);
+  m.attr("HAVE_CASCADE") = true;
+#else
+  m.attr("HAVE_CASCADE") = false;
+#endif
 }

@@ -20,3 +20,11 @@ mofeas_add_test(test_labelling test_labelling.cpp)
 mofeas_add_test(test_collision test_collision.cpp)
 # White-box tests of the early-out's building blocks (sphere covers, distance field).
 target_include_directories(test_collision PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)
+# The cascade needs libtorch; without it the test binary still builds and every test skips with a reason.
+mofeas_add_test(test_cascade test_cascade.cpp)
+target_include_directories(test_cascade PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)
+if(MOFEAS_HAVE_TORCH)
+  target_link_libraries(test_cascade PRIVATE mofeas_cascade)
+  target_compile_definitions(test_cascade PRIVATE MOFEAS_HAVE_TORCH=1)
+  mofeas_set_torch_rpath(test_cascade)
+endif()

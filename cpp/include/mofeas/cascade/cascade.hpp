@@ -1,0 +1,160 @@
+// SPDX-License-Identifier: Apache-2.0
+#pragma once
+
+#include <Eigen/Dense>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mofeas/collision/checker.hpp"
+#include "mofeas/io/shard_io.hpp"
+#include "mofeas/labelling/labeller.hpp"
+
+namespace mofeas::cascade {
+
+/// How the classifier's scores steer the planner (the paper's Appendix "Planner Integration").
+enum class Mode {
+  kPrefilter,  ///< Drop candidates with logit < tau; verify the rest in input order.
+  kRank,       ///< Verify every candidate in decreasing score order.
+  kBoth,       ///< Drop below tau, verify the survivors in decreasing score order.
+};
+std::string to_string(Mode mode);
+/// "prefilter", "rank" or "both"; throws mofeas::InvalidInput otherwise.
+Mode parse_mode(const std::string& name);
+
+/// The input spec every loadable model file must carry (INPUT_SPEC of mofeas.models.export, as JSON).
+std::string expected_input_spec_json();
+
+/// The export metadata of a model file (`_extra_files["mofeas.json"]`, docs/models.md).
+struct ModelInfo {
+  std::string path;
+  std::string family;            ///< nnet, conv3d or ptx.
+  int descriptor_version = 0;
+  double threshold = 0.0;        ///< The frozen logit threshold (balanced accuracy on validation scenes).
+  std::string canonicalization;  ///< none or target_azimuth.
+  std::string training_data_hash;
+  std::string torch_version;
+  std::string mofeas_version;
+  bool amortized = false;        ///< The module has encode_scene/score_encoded (scene encoded once).
+  std::string metadata_json;     ///< The raw metadata.
+};
+
+/// Cascade knobs. The same names are used by the Python binding and the CLI flags.
+struct CascadeSettings {
+  Mode mode = Mode::kBoth;
+  /// Pre-filter threshold tau on the logit; unset = the model's frozen threshold.
+  std::optional<double> threshold;
+  int batch_size = 64;     ///< Grasps per classifier call.
+  /// Encode each scene once and score grasp batches against it (if the model supports it).
+  bool amortize_scene = true;
+  /// Refuse a model of another family (nnet, conv3d, ptx); empty = any family.
+  std::string expected_family;
+  /// Verify with the labeller's four stages (LabelSettings.keep_trajectory is forced on).
+  labelling::LabelSettings label;
+  std::uint64_t seed = 0;  ///< Run seed for the per-grasp planner seeds (labelling::grasp_seed).
+
+  /// Throws mofeas::InvalidInput naming the first bad field.
+  void validate() const;
+};
+
+/// One scene as the classifier sees it: robot base frame, one target object.
+struct ClassifierScene {
+  Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor> points;  ///< [N, 3], base frame, metres.
+  std::vector<std::int64_t> segmentation;                           ///< [N]: 0 table, 1 target, 2 distractor.
+
+  /// The classifier's view of a shard scene (table frame) for target `object_id`: points mapped by
+  /// inv(base_pose); object id -1 -> table, == object_id -> target, else distractor.
+  static ClassifierScene from_scene_input(const labelling::SceneInput& scene, int object_id);
+};
+
+/// A shard scene (io::read_shard) as the labeller's and the cascade's input (table frame).
+labelling::SceneInput to_scene_input(const io::ShardScene& scene);
+
+/// Grasps [B, 17] (GraspNet layout), row-major floats.
+using GraspRows = Eigen::Matrix<float, Eigen::Dynamic, 17, Eigen::RowMajor>;
+/// Grasps of a shard scene (table frame) mapped into the robot base frame.
+GraspRows grasps_to_base(const std::vector<labelling::Grasp>& grasps, const Eigen::Isometry3d& base_pose);
+
+/// One planner call made by find_feasible, in the order it was made.
+struct PlannerCall {
+  std::size_t grasp_index = 0;  ///< Index into the scene's grasps.
+  float logit = 0.0f;
+  labelling::GraspLabel label;  ///< The verdict; trajectory filled when feasible.
+};
+
+/// What find_feasible spent.
+struct CascadeStats {
+  std::size_t candidates = 0;          ///< Grasps given.
+  std::size_t candidates_dropped = 0;  ///< Below tau (prefilter / both).
+  std::size_t planner_calls = 0;
+  std::size_t feasible_found = 0;
+  double classifier_seconds = 0.0;     ///< Scoring, preprocessing included.
+  double planner_seconds = 0.0;        ///< The labeller's four stages over all planner calls.
+  double total_seconds = 0.0;          ///< Wall clock of the whole call (scene building included).
+};
+
+/// The result of find_feasible.
+struct CascadeResult {
+  std::vector<float> logits;            ///< One per input grasp.
+  std::vector<std::size_t> order;       ///< The retained candidates, in verification order.
+  std::vector<PlannerCall> calls;       ///< Planner calls made (a prefix of `order`).
+  std::vector<std::size_t> feasible;    ///< Indices into `calls` of the verified feasible grasps.
+  CascadeStats stats;
+};
+
+/// A TorchScript GraspFC classifier (exported by `mofeas export`) composed with the labeller as the
+/// verifying planner.
+///
+/// Thread safety: a loaded Cascade is immutable. score(), score_scene() and find_feasible() may be
+/// called concurrently from several threads on one Cascade (TorchScript inference is re-entrant; each
+/// find_feasible call builds its own Labeller and collision checker). torch's intra-op thread pool is
+/// process-wide: set it with set_torch_threads() before concurrent use, not during.
+class Cascade {
+ public:
+  /// Loads and checks a model file. Throws mofeas::FileError for a missing, truncated or
+  /// non-TorchScript file, a file without mofeas metadata, another format, descriptor version or
+  /// input spec, or an unknown family. `robot` defaults to the shipped Panda.
+  static Cascade load(const std::string& path, CascadeSettings settings = {},
+                      std::shared_ptr<const collision::RobotGeometry> robot = nullptr);
+
+  /// Logits [B] of grasps (base frame) in one scene. Scored in batches of settings.batch_size, the
+  /// scene encoded once when amortized. Throws mofeas::InvalidInput for an empty cloud, bad
+  /// segmentation, no target points, NaN/Inf or non-rotation grasps (the message names the value).
+  std::vector<float> score(const ClassifierScene& scene, const GraspRows& grasps) const;
+  /// Logits of every grasp of a shard scene (table frame), grouped by target object internally.
+  std::vector<float> score_scene(const labelling::SceneInput& scene) const;
+
+  /// Scores the scene's grasps, orders/filters them by `settings().mode`, then verifies candidates
+  /// with the labeller's four stages in that order until `k` are feasible (k <= 0: verify all retained).
+  /// `seeds` (one per grasp) default to labelling::grasp_seed(settings.seed, "", "", index).
+  CascadeResult find_feasible(const labelling::SceneInput& scene, int k,
+                              const std::vector<std::uint64_t>* seeds = nullptr) const;
+
+  /// The verification order for given logits under the settings' mode and threshold.
+  std::vector<std::size_t> candidate_order(const std::vector<float>& logits) const;
+
+  const ModelInfo& info() const { return *info_; }
+  const CascadeSettings& settings() const { return settings_; }
+  /// The threshold tau in use (settings.threshold or the model's).
+  double threshold() const;
+
+  /// torch's intra-op threads (process-wide).
+  static void set_torch_threads(int threads);
+
+  Cascade(Cascade&&) noexcept;
+  Cascade& operator=(Cascade&&) noexcept;
+  ~Cascade();
+
+ private:
+  struct Impl;
+  Cascade(std::shared_ptr<const Impl> impl, std::shared_ptr<const ModelInfo> info, CascadeSettings settings,
+          std::shared_ptr<const collision::RobotGeometry> robot);
+  std::shared_ptr<const Impl> impl_;  // torch types stay out of this header
+  std::shared_ptr<const ModelInfo> info_;
+  CascadeSettings settings_;
+  std::shared_ptr<const collision::RobotGeometry> robot_;
+};
+
+}  // namespace mofeas::cascade

@@ -1,0 +1,388 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "mofeas/cascade/cascade.hpp"
+
+#include <torch/script.h>
+
+#include <ATen/Parallel.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "json.hpp"
+#include "mofeas/common/error.hpp"
+#include "mofeas/robot/assets.hpp"
+
+namespace mofeas::cascade {
+
+namespace {
+
+constexpr const char* kExportFormat = "mofeas-graspfc-torchscript";
+constexpr const char* kMetadataFile = "mofeas.json";
+constexpr int kDescriptorVersion = 1;
+// python/mofeas/models/export.py INPUT_SPEC (json.dumps, sort_keys); a test checks the two agree.
+constexpr const char* kInputSpecJson =
+    R"({"frame": "robot_base", "inputs": [{"dtype": "float32", "name": "points", "shape": ["N", 3], "units": "m"}, )"
+    R"({"dtype": "int64", "name": "segmentation", "shape": ["N"], "values": {"0": "table", "1": "target", "2": )"
+    R"("distractor"}}, {"dtype": "float32", "layout": "graspnet17", "name": "grasps", "shape": ["B", 17]}], )"
+    R"("outputs": [{"dtype": "float32", "name": "logits", "shape": ["B"]}]})";
+// Family -> the TorchScript class of the exported module's `model` submodule.
+const std::map<std::string, std::string> kFamilyClass = {
+    {"nnet", "GraspFCNNet"}, {"conv3d", "GraspFCConv3D"}, {"ptx", "GraspFCPTX"}};
+constexpr const char* kGraspFields[17] = {"score", "width", "height", "depth", "R00", "R01",
+                                          "R02",   "R10",   "R11",    "R12",   "R20", "R21",
+                                          "R22",   "tx",    "ty",     "tz",    "object_id"};
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+std::string first_line(const std::string& text) {
+  const auto nl = text.find('\n');
+  return nl == std::string::npos ? text : text.substr(0, nl);
+}
+
+std::string metadata_string(const json::Value& meta, const char* key) {
+  const json::Value* v = meta.find(key);
+  return v && v->type == json::Value::Type::kString ? v->string : std::string();
+}
+
+void validate_scene(const ClassifierScene& scene) {
+  const Eigen::Index n = scene.points.rows();
+  if (n == 0) throw InvalidInput("cascade: the scene cloud is empty (0 points); the classifier needs the target's points");
+  if (static_cast<Eigen::Index>(scene.segmentation.size()) != n)
+    throw InvalidInput("cascade: segmentation has " + std::to_string(scene.segmentation.size()) +
+                       " entries but the cloud has " + std::to_string(n) + " points");
+  bool any_target = false;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!scene.points.row(i).allFinite())
+      throw InvalidInput("cascade: scene point " + std::to_string(i) + " is not finite");
+    const std::int64_t s = scene.segmentation[i];
+    if (s < 0 || s > 2)
+      throw InvalidInput("cascade: segmentation[" + std::to_string(i) + "] = " + std::to_string(s) +
+                         "; expected 0 (table), 1 (target) or 2 (distractor)");
+    any_target = any_target || s == 1;
+  }
+  if (!any_target) throw InvalidInput("cascade: the segmentation has no target points (label 1)");
+}
+
+void validate_grasps(const GraspRows& grasps) {
+  if (grasps.rows() == 0) throw InvalidInput("cascade: no grasps to score (B = 0)");
+  for (Eigen::Index i = 0; i < grasps.rows(); ++i) {
+    for (int c = 0; c < 17; ++c)
+      if (!std::isfinite(grasps(i, c)))
+        throw InvalidInput("cascade: grasp " + std::to_string(i) + " field " + kGraspFields[c] + " is " +
+                           (std::isnan(grasps(i, c)) ? "NaN" : "infinite"));
+    Eigen::Matrix3f r;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) r(a, b) = grasps(i, 4 + 3 * a + b);
+    const float err = (r.transpose() * r - Eigen::Matrix3f::Identity()).cwiseAbs().maxCoeff();
+    if (err > 1e-3f)
+      throw InvalidInput("cascade: grasp " + std::to_string(i) + " R (fields R00..R22) is not a rotation (|R^T R - I| = " +
+                         std::to_string(err) + ")");
+  }
+}
+
+}  // namespace
+
+std::string expected_input_spec_json() { return kInputSpecJson; }
+
+std::string to_string(Mode mode) {
+  switch (mode) {
+    case Mode::kPrefilter: return "prefilter";
+    case Mode::kRank: return "rank";
+    case Mode::kBoth: return "both";
+  }
+  return "?";
+}
+
+Mode parse_mode(const std::string& name) {
+  if (name == "prefilter") return Mode::kPrefilter;
+  if (name == "rank") return Mode::kRank;
+  if (name == "both") return Mode::kBoth;
+  throw InvalidInput("cascade mode must be prefilter, rank or both, got '" + name + "'");
+}
+
+void CascadeSettings::validate() const {
+  if (batch_size < 1) throw InvalidInput("CascadeSettings.batch_size must be >= 1, got " + std::to_string(batch_size));
+  if (threshold && !std::isfinite(*threshold)) throw InvalidInput("CascadeSettings.threshold must be finite");
+  if (!expected_family.empty() && expected_family != "nnet" && expected_family != "conv3d" && expected_family != "ptx")
+    throw InvalidInput("CascadeSettings.expected_family must be nnet, conv3d, ptx or empty, got '" + expected_family + "'");
+  label.validate();
+}
+
+ClassifierScene ClassifierScene::from_scene_input(const labelling::SceneInput& scene, int object_id) {
+  const Eigen::Index n = scene.points.rows();
+  if (n > 0 && static_cast<Eigen::Index>(scene.object_ids.size()) != n)
+    throw InvalidInput("cascade: the scene has " + std::to_string(n) + " points but " +
+                       std::to_string(scene.object_ids.size()) +
+                       " object ids; the classifier needs per-point object ids to find the target");
+  ClassifierScene out;
+  out.points.resize(n, 3);
+  out.segmentation.resize(n);
+  const Eigen::Matrix3d r = scene.base_pose.rotation();
+  const Eigen::Vector3d t = scene.base_pose.translation();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Vector3d p = r.transpose() * (scene.points.row(i).transpose() - t);
+    out.points.row(i) = p.cast<float>().transpose();
+    const int id = scene.object_ids[i];
+    out.segmentation[i] = id < 0 ? 0 : (id == object_id ? 1 : 2);
+  }
+  return out;
+}
+
+labelling::SceneInput to_scene_input(const io::ShardScene& scene) {
+  labelling::SceneInput input;
+  input.points = scene.points.cast<double>();
+  input.base_pose.matrix() = scene.robot_base_pose;
+  input.table_plane = scene.table_plane;
+  input.object_ids.assign(scene.object_ids.begin(), scene.object_ids.end());
+  for (Eigen::Index g = 0; g < scene.grasps.rows(); ++g)
+    input.grasps.push_back(labelling::Grasp::from_row(scene.grasps.row(g).data()));
+  return input;
+}
+
+GraspRows grasps_to_base(const std::vector<labelling::Grasp>& grasps, const Eigen::Isometry3d& base_pose) {
+  GraspRows rows(static_cast<Eigen::Index>(grasps.size()), 17);
+  const Eigen::Matrix3d rb = base_pose.rotation();
+  const Eigen::Vector3d tb = base_pose.translation();
+  for (std::size_t i = 0; i < grasps.size(); ++i) {
+    const labelling::Grasp& g = grasps[i];
+    const Eigen::Matrix3d r = rb.transpose() * g.rotation;
+    const Eigen::Vector3d t = rb.transpose() * (g.translation - tb);
+    float* row = rows.row(static_cast<Eigen::Index>(i)).data();
+    row[0] = static_cast<float>(g.score);
+    row[1] = static_cast<float>(g.width);
+    row[2] = static_cast<float>(g.height);
+    row[3] = static_cast<float>(g.depth);
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) row[4 + 3 * a + b] = static_cast<float>(r(a, b));
+    for (int a = 0; a < 3; ++a) row[13 + a] = static_cast<float>(t[a]);
+    row[16] = static_cast<float>(g.object_id);
+  }
+  return rows;
+}
+
+struct Cascade::Impl {
+  torch::jit::Module module;
+};
+
+Cascade::Cascade(std::shared_ptr<const Impl> impl, std::shared_ptr<const ModelInfo> info, CascadeSettings settings,
+                 std::shared_ptr<const collision::RobotGeometry> robot)
+    : impl_(std::move(impl)), info_(std::move(info)), settings_(std::move(settings)), robot_(std::move(robot)) {}
+Cascade::Cascade(Cascade&&) noexcept = default;
+Cascade& Cascade::operator=(Cascade&&) noexcept = default;
+Cascade::~Cascade() = default;
+
+Cascade Cascade::load(const std::string& path, CascadeSettings settings,
+                      std::shared_ptr<const collision::RobotGeometry> robot) {
+  settings.validate();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) throw FileError(path + ": no such exported model file");
+  auto impl = std::make_shared<Impl>();
+  torch::jit::ExtraFilesMap extra{{kMetadataFile, ""}};
+  try {
+    impl->module = torch::jit::load(path, torch::kCPU, extra);
+  } catch (const std::exception& e) {
+    throw FileError(path + ": not a mofeas exported model (not a readable TorchScript archive: " +
+                    first_line(e.what()) + ")");
+  }
+  impl->module.eval();
+  const std::string& raw = extra[kMetadataFile];
+  if (raw.empty())
+    throw FileError(path + ": not a mofeas exported model (TorchScript file without " + kMetadataFile + " metadata)");
+  json::Value meta;
+  try {
+    meta = json::parse(raw);
+  } catch (const std::exception& e) {
+    throw FileError(path + ": " + kMetadataFile + " metadata is not valid JSON (" + e.what() + ")");
+  }
+  if (meta.type != json::Value::Type::kObject) throw FileError(path + ": " + kMetadataFile + " is not a JSON object");
+  auto info = std::make_shared<ModelInfo>();
+  info->path = path;
+  info->metadata_json = raw;
+  const std::string format = metadata_string(meta, "format");
+  if (format != kExportFormat)
+    throw FileError(path + ": metadata format is '" + format + "', expected '" + kExportFormat + "'");
+  const json::Value* version = meta.find("descriptor_version");
+  if (!version || version->type != json::Value::Type::kNumber || version->number != kDescriptorVersion)
+    throw FileError(path + ": descriptor version " +
+                    (version && version->type == json::Value::Type::kNumber ? std::to_string(static_cast<long>(version->number))
+                                                                          : std::string("(missing)")) +
+                    " does not match this mofeas (" + std::to_string(kDescriptorVersion) + "); re-export the model");
+  info->descriptor_version = kDescriptorVersion;
+  const json::Value* spec = meta.find("input_spec");
+  if (!spec || *spec != json::parse(kInputSpecJson))
+    throw FileError(path + ": input spec mismatch: the file's input_spec differs from this mofeas' " + kInputSpecJson);
+  info->family = metadata_string(meta, "family");
+  auto family = kFamilyClass.find(info->family);
+  if (family == kFamilyClass.end())
+    throw FileError(path + ": unknown model family '" + info->family + "' (expected nnet, conv3d or ptx)");
+  if (!settings.expected_family.empty() && info->family != settings.expected_family)
+    throw FileError(path + ": wrong model family: the file holds a '" + info->family + "' model, expected '" +
+                    settings.expected_family + "'");
+  // The metadata must describe the network inside: a file whose metadata was copied from another
+  // family's export is refused.
+  std::string model_class = "(none)";
+  if (impl->module.hasattr("model")) {
+    const auto type = impl->module.attr("model").toModule().type();
+    if (type->name()) model_class = type->name()->name();
+  }
+  if (model_class != family->second)
+    throw FileError(path + ": metadata says family '" + info->family + "' but the module holds a " + model_class +
+                    " (expected " + family->second + ")");
+  const json::Value* threshold = meta.find("threshold");
+  if (!threshold || threshold->type != json::Value::Type::kNumber || !std::isfinite(threshold->number))
+    throw FileError(path + ": metadata field 'threshold' is missing or not a finite number");
+  info->threshold = threshold->number;
+  info->canonicalization = metadata_string(meta, "canonicalization");
+  info->training_data_hash = metadata_string(meta, "training_data_hash");
+  info->torch_version = metadata_string(meta, "torch_version");
+  info->mofeas_version = metadata_string(meta, "mofeas_version");
+  info->amortized = impl->module.find_method("encode_scene").has_value() &&
+                    impl->module.find_method("score_encoded").has_value();
+  if (!robot) {
+    robot = collision::RobotGeometry::build(std::make_shared<const robot::RobotModel>(robot::load_panda()));
+  }
+  return Cascade(std::move(impl), std::move(info), std::move(settings), std::move(robot));
+}
+
+double Cascade::threshold() const { return settings_.threshold ? *settings_.threshold : info_->threshold; }
+
+void Cascade::set_torch_threads(int threads) {
+  if (threads < 1) throw InvalidInput("set_torch_threads: threads must be >= 1, got " + std::to_string(threads));
+  at::set_num_threads(threads);
+}
+
+std::vector<float> Cascade::score(const ClassifierScene& scene, const GraspRows& grasps) const {
+  validate_scene(scene);
+  validate_grasps(grasps);
+  const std::int64_t n = scene.points.rows();
+  const std::int64_t b = grasps.rows();
+  c10::InferenceMode guard;
+  torch::Tensor points =
+      torch::from_blob(const_cast<float*>(scene.points.data()), {n, 3}, torch::kFloat32).clone();
+  torch::Tensor segmentation =
+      torch::from_blob(const_cast<std::int64_t*>(scene.segmentation.data()), {n}, torch::kInt64).clone();
+  torch::Tensor all = torch::from_blob(const_cast<float*>(grasps.data()), {b, 17}, torch::kFloat32);
+  std::vector<float> out(static_cast<std::size_t>(b));
+  torch::jit::Module& module = const_cast<torch::jit::Module&>(impl_->module);
+  try {
+    const bool amortized = settings_.amortize_scene && info_->amortized;
+    c10::IValue encoded;
+    if (amortized) encoded = module.get_method("encode_scene")({points, segmentation});
+    for (std::int64_t start = 0; start < b; start += settings_.batch_size) {
+      const std::int64_t stop = std::min<std::int64_t>(b, start + settings_.batch_size);
+      torch::Tensor batch = all.slice(0, start, stop).clone();
+      torch::Tensor logits = amortized ? module.get_method("score_encoded")({encoded, batch}).toTensor()
+                                       : module.forward({points, segmentation, batch}).toTensor();
+      logits = logits.to(torch::kFloat32).contiguous();
+      if (logits.dim() != 1 || logits.size(0) != stop - start)
+        throw Error("cascade: " + info_->path + " returned logits of the wrong shape");
+      std::copy(logits.data_ptr<float>(), logits.data_ptr<float>() + (stop - start), out.begin() + start);
+    }
+  } catch (const c10::Error& e) {
+    // The module's own validation (messages start with "mofeas:") or a TorchScript runtime error.
+    throw InvalidInput("cascade: " + info_->path + " rejected the inputs: " + first_line(e.what_without_backtrace()));
+  }
+  return out;
+}
+
+std::vector<float> Cascade::score_scene(const labelling::SceneInput& scene) const {
+  // Name non-finite fields in the caller's (table) frame, before the base-frame mapping mixes them.
+  for (std::size_t i = 0; i < scene.grasps.size(); ++i) {
+    const labelling::Grasp& g = scene.grasps[i];
+    double row[17] = {g.score, g.width, g.height, g.depth};
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) row[4 + 3 * a + b] = g.rotation(a, b);
+    for (int a = 0; a < 3; ++a) row[13 + a] = g.translation[a];
+    row[16] = g.object_id;
+    for (int c = 0; c < 17; ++c)
+      if (!std::isfinite(row[c]))
+        throw InvalidInput("cascade: scene grasp " + std::to_string(i) + " field " + kGraspFields[c] + " is " +
+                           (std::isnan(row[c]) ? "NaN" : "infinite"));
+  }
+  if (!scene.base_pose.matrix().allFinite()) throw InvalidInput("cascade: robot_base_pose is not finite");
+  std::map<int, std::vector<std::size_t>> by_object;
+  for (std::size_t i = 0; i < scene.grasps.size(); ++i) by_object[scene.grasps[i].object_id].push_back(i);
+  std::vector<float> logits(scene.grasps.size(), 0.0f);
+  for (const auto& [object_id, indices] : by_object) {
+    const ClassifierScene view = ClassifierScene::from_scene_input(scene, object_id);
+    std::vector<labelling::Grasp> subset;
+    subset.reserve(indices.size());
+    for (std::size_t i : indices) subset.push_back(scene.grasps[i]);
+    GraspRows rows = grasps_to_base(subset, scene.base_pose);
+    std::vector<float> part;
+    try {
+      part = score(view, rows);
+    } catch (const InvalidInput& e) {
+      std::string what = e.what();
+      throw InvalidInput(what + " (grasps of target object " + std::to_string(object_id) +
+                         "; grasp numbers count within that object's grasps)");
+    }
+    for (std::size_t j = 0; j < indices.size(); ++j) logits[indices[j]] = part[j];
+  }
+  return logits;
+}
+
+std::vector<std::size_t> Cascade::candidate_order(const std::vector<float>& logits) const {
+  const double tau = threshold();
+  std::vector<std::size_t> order;
+  order.reserve(logits.size());
+  for (std::size_t i = 0; i < logits.size(); ++i)
+    if (settings_.mode == Mode::kRank || logits[i] >= tau) order.push_back(i);
+  if (settings_.mode != Mode::kPrefilter)
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return logits[a] > logits[b]; });
+  return order;
+}
+
+CascadeResult Cascade::find_feasible(const labelling::SceneInput& scene, int k,
+                                     const std::vector<std::uint64_t>* seeds) const {
+  const auto t0 = Clock::now();
+  if (seeds && seeds->size() != scene.grasps.size())
+    throw InvalidInput("find_feasible: " + std::to_string(seeds->size()) + " seeds for " +
+                       std::to_string(scene.grasps.size()) + " grasps");
+  CascadeResult result;
+  result.stats.candidates = scene.grasps.size();
+  if (scene.grasps.empty()) {
+    result.stats.total_seconds = seconds_since(t0);
+    return result;
+  }
+  const auto tc = Clock::now();
+  result.logits = score_scene(scene);
+  result.stats.classifier_seconds = seconds_since(tc);
+  result.order = candidate_order(result.logits);
+  result.stats.candidates_dropped = scene.grasps.size() - result.order.size();
+  if (!result.order.empty()) {
+    labelling::LabelSettings label_settings = settings_.label;
+    label_settings.keep_trajectory = true;
+    auto obstacles = labelling::build_scene(scene, label_settings);
+    collision::CheckerSettings checker_settings;
+    checker_settings.self_collision = label_settings.self_collision;
+    labelling::CheckerValidity validity(robot_, obstacles, checker_settings);
+    labelling::Labeller labeller(std::shared_ptr<const robot::RobotModel>(robot_, &robot_->model()), label_settings);
+    for (std::size_t index : result.order) {
+      const std::uint64_t seed = seeds ? (*seeds)[index] : labelling::grasp_seed(settings_.seed, "", "", index);
+      const auto tp = Clock::now();
+      PlannerCall call;
+      call.grasp_index = index;
+      call.logit = result.logits[index];
+      call.label = labeller.label(scene.grasps[index], scene.base_pose, validity, seed);
+      result.stats.planner_seconds += seconds_since(tp);
+      result.calls.push_back(std::move(call));
+      if (result.calls.back().label.feasible) {
+        result.feasible.push_back(result.calls.size() - 1);
+        if (k > 0 && static_cast<int>(result.feasible.size()) >= k) break;
+      }
+    }
+  }
+  result.stats.planner_calls = result.calls.size();
+  result.stats.feasible_found = result.feasible.size();
+  result.stats.total_seconds = seconds_since(t0);
+  return result;
+}
+
+}  // namespace mofeas::cascade
