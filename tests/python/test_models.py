@@ -73,6 +73,8 @@ def test_scripted_literals_match_named_constants():
 
     src = inspect.getsource(pp.validate_grasps)
     assert "grasps.shape[1] != 17" in src and pp.GRASP_WIDTH == 17
+    # TorchScript cannot iterate a global tuple: encode_grasps spells SCENE_KEYS out.
+    assert repr(list(pp.SCENE_KEYS)).replace("'", '"') in inspect.getsource(pp.Preprocessor.encode_grasps)
     assert pp.GRID_CHANNELS == 4 and pp.NUM_CLASSES == 3
     box = inspect.getsource(pp.inside_swept_volume)
     for value in (

@@ -214,14 +214,22 @@ def local_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, rad
 
     Returns ``features [B, k, 6]`` (xyz / radius, one-hot) and ``mask [B, k]`` (True where the point lies
     inside the ball); masked slots have zero features.
+
+    Distances are rotation invariant, so the neighbours are chosen in the base frame with one ``[B, N]``
+    matrix product, and only the ``k`` chosen points are moved into the grasp frames (not all ``N``).
     """
-    local = to_grasp_frame(points, grasps)  # [B, N, 3]
-    dist = local.pow(2).sum(2)
+    r = grasp_rotation(grasps)
+    t = grasp_translation(grasps)
+    # |p - t|^2 = |p|^2 - 2 p.t + |t|^2, clamped against rounding below 0.
+    dist = (points.pow(2).sum(1).unsqueeze(0) - 2.0 * (t @ points.t()) + t.pow(2).sum(1, keepdim=True)).clamp(
+        min=0.0
+    )
     kk = min(k, points.shape[0])
-    d, idx = torch.topk(dist, kk, dim=1, largest=False, sorted=True)
-    sel = torch.gather(local, 1, idx.unsqueeze(2).expand(-1, -1, 3))
+    _, idx = torch.topk(dist, kk, dim=1, largest=False, sorted=True)
+    near = points[idx]  # [B, kk, 3]
+    sel = torch.bmm(near - t.unsqueeze(1), r)  # R^T (p - t), row-vector form
     oh = one_hot_segmentation(segmentation)[idx]  # [B, kk, 3]
-    mask = d <= radius * radius
+    mask = sel.pow(2).sum(2) <= radius * radius
     feats = torch.cat([sel / radius, oh], dim=2) * mask.unsqueeze(2).to(sel.dtype)
     if kk < k:
         pad = k - kk
