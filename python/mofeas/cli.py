@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("mofeas.models.train_cli", "train a GraspFC feasibility classifier (nnet, conv3d, ptx)"),
     "eval": ("mofeas.models.eval_cli", "evaluate trained classifiers: Table 1, OOD, rotation, robustness, ROC"),
     "export": ("mofeas.models.export_cli", "export a trained classifier to TorchScript for the C++ cascade"),
+    "eval-cascade": ("mofeas.cascade_cli", "cascade tables (latency, pre-filtering, ranking) with the labeller as planner"),
 }
 
 

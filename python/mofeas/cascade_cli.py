@@ -1,0 +1,59 @@
+# SPDX-License-Identifier: Apache-2.0
+"""``mofeas eval-cascade``: the paper's cascade tables (2, 6, 7) on labelled shards, with the labeller as planner.
+
+    mofeas eval-cascade --models out/graspfc_nnet.ts --shards data/novel_*.h5 --out out/cascade
+
+Labels and per-grasp planner times come from ``<stem>.labels.h5`` + ``<stem>.timings.h5`` (``mofeas label``)
+when present, else the shards are labelled here. Writes ``results.json``, ``tables.md`` and
+``latency_hist.png``, and prints the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--models", nargs="+", required=True, help="exported model files (mofeas export)")
+    parser.add_argument("--shards", nargs="+", required=True, help="shards of the evaluation split (Novel)")
+    parser.add_argument("--labels", default=None, help="folder of label + timings files (default: next to shards)")
+    parser.add_argument("--out", default="out/cascade", help="output folder")
+    parser.add_argument("--tau", type=float, default=None, help="pre-filter logit threshold (default: the model's)")
+    parser.add_argument("--random-scans", type=int, default=50, help="random orders averaged for the baseline")
+    parser.add_argument("--latency-samples", type=int, default=50, help="queries timed at batch 1")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=2, help="labeller threads and torch threads")
+    parser.add_argument("--max-iterations", type=int, default=None, help="RRT-Connect budget when labelling here")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    import mofeas
+    from mofeas.cascade import Cascade
+    from mofeas.cascade_eval import evaluate
+
+    torch.set_num_threads(args.threads)
+    Cascade.set_torch_threads(args.threads)
+    settings = mofeas.LabelSettings()
+    if args.max_iterations is not None:
+        settings.planner.max_iterations = args.max_iterations
+    out = pathlib.Path(args.out)
+    report = evaluate(
+        args.models,
+        [pathlib.Path(s) for s in args.shards],
+        out,
+        labels_dir=pathlib.Path(args.labels) if args.labels else None,
+        settings=settings,
+        tau=args.tau,
+        random_scans=args.random_scans,
+        latency_samples=args.latency_samples,
+        seed=args.seed,
+        threads=args.threads,
+        progress=not args.no_progress,
+    )
+    print((out / "tables.md").read_text())
+    print(f"wrote {out / 'results.json'}, {out / 'tables.md'}, {out / 'latency_hist.png'}")
+    return 0 if report["candidates"] else 1

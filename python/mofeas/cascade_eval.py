@@ -1,0 +1,419 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Cascade evaluation: the paper's Tables 2 (latency), 6 (pre-filtering) and 7 (ranking) from labelled shards.
+
+The planner is mofeas' labeller (its four stages: IK, pre-grasp IK, RRT-Connect, approach). Every
+candidate is labelled once; its verdict and wall-clock time are what the planner would spend on it when
+the cascade calls it, so each cascade mode is evaluated on the same labels:
+
+* Table 2: per-query latency of the planner (feasible / infeasible: mean, median, p95) and of each
+  classifier at batch 1 (scene encoding included), with the speedup over the infeasible-planner mean.
+* Table 6: pre-filtering at ``tau`` (the model's frozen threshold unless given): planner calls, total
+  planner time, speedup over calling the planner on every candidate, feasible grasps retained.
+* Table 7: ranking: mean time to the first verified feasible grasp of a scene in score order against a
+  random scan (the expectation over seeded random orders), speedup, top-1 accuracy; the same for
+  pre-filter + rank ("both").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import time
+from typing import Any, Sequence
+
+import h5py
+import numpy as np
+
+INVALID_STAGE = 5
+
+
+@dataclasses.dataclass
+class SceneData:
+    shard: str
+    key: str
+    points: np.ndarray
+    object_ids: np.ndarray
+    base_pose: np.ndarray
+    table_plane: np.ndarray
+    grasps: np.ndarray
+    feasible: np.ndarray  # [G] bool
+    failure_stage: np.ndarray  # [G]
+    planner_seconds: np.ndarray  # [G]
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.failure_stage != INVALID_STAGE
+
+
+def read_scenes(shard: pathlib.Path) -> list[dict[str, Any]]:
+    with h5py.File(shard, "r") as f:
+        out = []
+        for key in sorted(f["scenes"]):
+            g = f["scenes"][key]
+            out.append(
+                {
+                    "key": key,
+                    "points": g["points"][()],
+                    "object_ids": g["object_ids"][()],
+                    "base_pose": g["robot_base_pose"][()],
+                    "table_plane": g["table_plane"][()] if "table_plane" in g else np.array([0, 0, 1.0, 0]),
+                    "grasps": g["grasps"][()],
+                }
+            )
+        return out
+
+
+def load_or_label(
+    shards: Sequence[pathlib.Path],
+    labels_dir: pathlib.Path | None,
+    settings,
+    seed: int,
+    threads: int,
+    progress: bool = True,
+) -> list[SceneData]:
+    """Scenes with per-grasp verdicts and planner times: from ``<stem>.labels.h5`` + ``<stem>.timings.h5``
+    (next to the shard or in ``labels_dir``) when both exist, else labelled here with the C++ labeller."""
+    import mofeas
+    from mofeas.labels_io import read_labels
+
+    scenes: list[SceneData] = []
+    for shard in shards:
+        raw = read_scenes(shard)
+        label_file = (labels_dir or shard.parent) / f"{shard.stem}.labels.h5"
+        timings_file = label_file.with_name(f"{shard.stem}.timings.h5")
+        labels = read_labels(label_file) if label_file.exists() and timings_file.exists() else None
+        it = raw
+        if progress:
+            from tqdm import tqdm
+
+            it = tqdm(raw, desc=f"label {shard.name}" if labels is None else f"read {shard.name}", leave=False)
+        for sc in it:
+            if labels is not None:
+                sl = labels.scenes[sc["key"]]
+                if sl.stage_seconds is None:
+                    raise ValueError(f"{label_file}: scene {sc['key']} has no timings in {timings_file}")
+                feasible, stage, seconds = sl.feasible.astype(bool), sl.failure_stage, sl.stage_seconds.sum(1)
+            elif len(sc["grasps"]):
+                out = mofeas.label(
+                    sc["points"],
+                    sc["object_ids"],
+                    sc["grasps"],
+                    sc["base_pose"],
+                    table_plane=sc["table_plane"],
+                    seed=seed,
+                    shard_name=shard.name,
+                    scene_key=sc["key"],
+                    settings=settings,
+                    threads=threads,
+                )
+                feasible, stage, seconds = out["feasible"], out["failure_stage"], out["stage_seconds"].sum(1)
+            else:
+                feasible, stage, seconds = np.zeros(0, bool), np.zeros(0, np.uint8), np.zeros(0)
+            scenes.append(
+                SceneData(
+                    shard=shard.name,
+                    key=sc["key"],
+                    points=sc["points"],
+                    object_ids=sc["object_ids"],
+                    base_pose=sc["base_pose"],
+                    table_plane=sc["table_plane"],
+                    grasps=sc["grasps"],
+                    feasible=np.asarray(feasible, bool),
+                    failure_stage=np.asarray(stage),
+                    planner_seconds=np.asarray(seconds, np.float64),
+                )
+            )
+    return scenes
+
+
+def _stats(x: np.ndarray) -> dict[str, float]:
+    if len(x) == 0:
+        return {"n": 0, "mean": float("nan"), "median": float("nan"), "p95": float("nan")}
+    return {
+        "n": int(len(x)),
+        "mean": float(np.mean(x)),
+        "median": float(np.median(x)),
+        "p95": float(np.percentile(x, 95)),
+    }
+
+
+def time_to_first(order: np.ndarray, feasible: np.ndarray, seconds: np.ndarray) -> tuple[float, bool]:
+    """Planner time spent verifying ``order`` until the first feasible (all of it if none)."""
+    spent = 0.0
+    for i in order:
+        spent += seconds[i]
+        if feasible[i]:
+            return spent, True
+    return spent, False
+
+
+def score_scenes(cascade, scenes: Sequence[SceneData]) -> tuple[list[np.ndarray], list[float]]:
+    """Logits per scene (C++ cascade, batched and amortised) and the wall time of each scene's scoring."""
+    logits, seconds = [], []
+    warm = next((sc for sc in scenes if sc.valid.any()), None)
+    if warm is not None:  # untimed: TorchScript optimises a method on its first runs
+        first = np.flatnonzero(warm.valid)[:1]
+        cascade.score_scene(warm.points, warm.object_ids, warm.grasps[first], warm.base_pose)
+    for sc in scenes:
+        if not sc.valid.any():
+            logits.append(np.full(len(sc.grasps), -np.inf, np.float32))
+            seconds.append(0.0)
+            continue
+        t0 = time.perf_counter()
+        out = np.full(len(sc.grasps), -np.inf, np.float32)
+        out[sc.valid] = cascade.score_scene(sc.points, sc.object_ids, sc.grasps[sc.valid], sc.base_pose)
+        seconds.append(time.perf_counter() - t0)
+        logits.append(out)
+    return logits, seconds
+
+
+def batch1_latency(cascade, scenes: Sequence[SceneData], samples: int, seed: int) -> np.ndarray:
+    """Per-query classifier latency at batch 1 (one scene + one grasp per call, encoding included)."""
+    rng = np.random.default_rng(seed)
+    pool = [(s, i) for s, sc in enumerate(scenes) for i in np.flatnonzero(sc.valid)]
+    if not pool:
+        return np.zeros(0)
+    pick = rng.choice(len(pool), size=min(samples, len(pool)), replace=False)
+    out = []
+    # One untimed call: TorchScript optimises a method on its first runs.
+    s0, i0 = pool[int(pick[0])]
+    cascade.score_scene(scenes[s0].points, scenes[s0].object_ids, scenes[s0].grasps[i0 : i0 + 1], scenes[s0].base_pose)
+    for p in pick:
+        s, i = pool[int(p)]
+        sc = scenes[s]
+        t0 = time.perf_counter()
+        cascade.score_scene(sc.points, sc.object_ids, sc.grasps[i : i + 1], sc.base_pose)
+        out.append(time.perf_counter() - t0)
+    return np.asarray(out)
+
+
+def evaluate_model(
+    model: str,
+    scenes: Sequence[SceneData],
+    tau: float | None,
+    random_scans: int,
+    latency_samples: int,
+    seed: int,
+    batch_size: int = 64,
+) -> dict[str, Any]:
+    from mofeas.cascade import Cascade
+
+    cascade = Cascade(model, threshold=tau, batch_size=batch_size)
+    tau_used = cascade.threshold
+    logits, score_seconds = score_scenes(cascade, scenes)
+    lat = batch1_latency(cascade, scenes, latency_samples, seed)
+    valid = np.concatenate([sc.valid for sc in scenes])
+    feas = np.concatenate([sc.feasible for sc in scenes])[valid]
+    secs = np.concatenate([sc.planner_seconds for sc in scenes])[valid]
+    lg = np.concatenate(logits)[valid]
+    keep = lg >= tau_used
+    base_time = float(secs.sum())
+    pre_time = float(secs[keep].sum())
+    classifier_total = float(np.sum(score_seconds))
+    prefilter = {
+        "tau": tau_used,
+        "baseline": {"planner_calls": int(valid.sum()), "planner_seconds": base_time, "feasible_retained": 1.0},
+        "prefilter": {
+            "planner_calls": int(keep.sum()),
+            "planner_seconds": pre_time,
+            "classifier_seconds": classifier_total,
+            "speedup": base_time / pre_time if pre_time > 0 else float("inf"),
+            "speedup_with_classifier": base_time / (pre_time + classifier_total)
+            if pre_time + classifier_total > 0
+            else float("inf"),
+            "feasible_retained": float(feas[keep].sum() / max(1, feas.sum())),
+        },
+        "candidates": int(valid.sum()),
+        "feasible_rate": float(feas.mean()) if len(feas) else float("nan"),
+    }
+    # A tau sweep (on the evaluation data itself: an upper bound, not a tuned deployment setting).
+    sweep = []
+    for q in np.linspace(0.0, 0.95, 20):
+        t = float(np.quantile(lg, q)) if len(lg) else 0.0
+        k = lg >= t
+        pt = float(secs[k].sum())
+        sweep.append(
+            {
+                "tau": t,
+                "planner_calls": int(k.sum()),
+                "speedup": base_time / pt if pt > 0 else float("inf"),
+                "feasible_retained": float(feas[k].sum() / max(1, feas.sum())),
+            }
+        )
+    prefilter["sweep"] = sweep
+
+    rng = np.random.default_rng(seed)
+    rand_t, rank_t, rank_tc, both_t, both_tc = [], [], [], [], []
+    top1, both_found, n_q = 0, 0, 0
+    for sc, lgs, cs in zip(scenes, logits, score_seconds):
+        idx = np.flatnonzero(sc.valid)
+        if len(idx) == 0 or not sc.feasible[idx].any():
+            continue  # no feasible grasp: time to first feasible is undefined
+        n_q += 1
+        scans = [time_to_first(rng.permutation(idx), sc.feasible, sc.planner_seconds)[0] for _ in range(random_scans)]
+        rand_t.append(float(np.mean(scans)))
+        ranked = idx[np.argsort(-lgs[idx], kind="stable")]
+        t, _ = time_to_first(ranked, sc.feasible, sc.planner_seconds)
+        rank_t.append(t)
+        rank_tc.append(t + cs)
+        top1 += int(sc.feasible[ranked[0]])
+        kept = ranked[lgs[ranked] >= tau_used]
+        tb, found = time_to_first(kept, sc.feasible, sc.planner_seconds)
+        both_found += int(found)
+        both_t.append(tb)
+        both_tc.append(tb + cs)
+    mean = lambda x: float(np.mean(x)) if x else float("nan")  # noqa: E731
+    ranking = {
+        "queries": n_q,
+        "random_scan_seconds": mean(rand_t),
+        "ranked_seconds": mean(rank_t),
+        "ranked_with_classifier_seconds": mean(rank_tc),
+        "speedup": mean(rand_t) / mean(rank_t) if rank_t and mean(rank_t) > 0 else float("nan"),
+        "speedup_with_classifier": mean(rand_t) / mean(rank_tc) if rank_tc and mean(rank_tc) > 0 else float("nan"),
+        "top1_accuracy": top1 / n_q if n_q else float("nan"),
+        "both": {
+            "seconds": mean(both_t),
+            "with_classifier_seconds": mean(both_tc),
+            "speedup": mean(rand_t) / mean(both_t) if both_t and mean(both_t) > 0 else float("nan"),
+            "found_fraction": both_found / n_q if n_q else float("nan"),
+        },
+    }
+    inf_mean = float(secs[~feas].mean()) if (~feas).any() else float("nan")
+    return {
+        "model": str(model),
+        "family": cascade.info["family"],
+        "threshold": cascade.info["threshold"],
+        "batch1_latency": _stats(lat),
+        "batch1_speedup_vs_infeasible_planner": inf_mean / float(np.mean(lat)) if len(lat) else float("nan"),
+        "throughput_candidates_per_s": float(valid.sum() / classifier_total) if classifier_total > 0 else float("nan"),
+        "latency_samples_s": lat.tolist(),
+        "prefilter": prefilter,
+        "ranking": ranking,
+    }
+
+
+FAMILY_NAMES = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
+
+
+def ms(x: float) -> str:
+    return "n/a" if not np.isfinite(x) else (f"{1e3 * x:.1f} ms" if x < 1 else f"{x:.2f} s")
+
+
+def markdown(report: dict[str, Any]) -> str:
+    p = report["planner"]
+    lines = [
+        f"# Cascade evaluation ({report['candidates']} candidates, {100 * report['feasible_rate']:.1f}% feasible, "
+        f"{report['scenes']} scenes; planner = mofeas labeller, {report['max_iterations']} RRT-Connect iterations)",
+        "",
+        "## Table 2: per-query decision time",
+        "",
+        "| Method | Variant | Latency / query | Speedup vs. infeasible planner |",
+        "|---|---|---|---|",
+    ]
+    inf = p["infeasible"]["mean"]
+    lines.append(
+        f"| Motion planner | Feasible grasp | {ms(p['feasible']['mean'])} (mean), {ms(p['feasible']['median'])} "
+        f"(median) | {inf / p['feasible']['mean']:.1f}x |"
+    )
+    lines.append(f"| Motion planner | Infeasible grasp | {ms(inf)} (mean), {ms(p['infeasible']['p95'])} (p95) | 1x (reference) |")
+    for m in report["models"]:
+        lines.append(
+            f"| {FAMILY_NAMES.get(m['family'], m['family'])} | batch 1, CPU, preprocessing included | "
+            f"{ms(m['batch1_latency']['mean'])} | {m['batch1_speedup_vs_infeasible_planner']:.1f}x |"
+        )
+    for m in report["models"]:
+        f = m["prefilter"]
+        b, q = f["baseline"], f["prefilter"]
+        name = FAMILY_NAMES.get(m["family"], m["family"])
+        lines += [
+            "",
+            f"## Table 6: pre-filtering with {name} (tau = {f['tau']:.3f}; {f['candidates']} candidates, "
+            f"{100 * f['feasible_rate']:.1f}% feasible)",
+            "",
+            "| Configuration | Planner calls | Total planner time | Speedup | Feasible retained |",
+            "|---|---|---|---|---|",
+            f"| No pre-filter (baseline) | {b['planner_calls']:,} | {b['planner_seconds']:.1f} s | 1x | 100% |",
+            f"| With pre-filter | {q['planner_calls']:,} | {q['planner_seconds']:.1f} s | **{q['speedup']:.1f}x** "
+            f"({q['speedup_with_classifier']:.1f}x incl. {q['classifier_seconds']:.1f} s classifier) | "
+            f"{100 * q['feasible_retained']:.1f}% |",
+        ]
+        r = m["ranking"]
+        lines += [
+            "",
+            f"## Table 7: ranking with {name} ({r['queries']} scenes with a feasible grasp)",
+            "",
+            "| Configuration | Order | Time to first feasible | Speedup | Top-1 accuracy |",
+            "|---|---|---|---|---|",
+            f"| No ranking (baseline) | random scan | {ms(r['random_scan_seconds'])} | 1x | --- |",
+            f"| With ranking | by score | **{ms(r['ranked_seconds'])}** ({ms(r['ranked_with_classifier_seconds'])} "
+            f"incl. classifier) | **{r['speedup']:.1f}x** ({r['speedup_with_classifier']:.1f}x) | "
+            f"{100 * r['top1_accuracy']:.1f}% |",
+            f"| Pre-filter + ranking | by score, tau | {ms(r['both']['seconds'])} | {r['both']['speedup']:.1f}x | "
+            f"found in {100 * r['both']['found_fraction']:.1f}% |",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def histogram(report: dict[str, Any], planner_feasible: np.ndarray, planner_infeasible: np.ndarray, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    allv = np.concatenate([planner_feasible, planner_infeasible, *[np.asarray(m["latency_samples_s"]) for m in report["models"]]])
+    allv = allv[allv > 0]
+    lo, hi = (allv.min(), allv.max()) if len(allv) else (1e-4, 1.0)
+    bins = np.logspace(np.log10(lo * 0.8), np.log10(hi * 1.25), 40)
+    ax.hist(planner_feasible, bins=bins, alpha=0.6, label=f"planner, feasible (n={len(planner_feasible)})")
+    ax.hist(planner_infeasible, bins=bins, alpha=0.6, label=f"planner, infeasible (n={len(planner_infeasible)})")
+    for m in report["models"]:
+        ax.hist(m["latency_samples_s"], bins=bins, alpha=0.6, histtype="step", linewidth=2,
+                label=f"{FAMILY_NAMES.get(m['family'], m['family'])} batch 1")
+    ax.set_xscale("log")
+    ax.set_xlabel("latency per query (s)")
+    ax.set_ylabel("queries")
+    ax.set_title("Per-query decision time (Table 2)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def evaluate(
+    models: Sequence[str],
+    shards: Sequence[pathlib.Path],
+    out_dir: pathlib.Path,
+    labels_dir: pathlib.Path | None = None,
+    settings=None,
+    tau: float | None = None,
+    random_scans: int = 50,
+    latency_samples: int = 50,
+    seed: int = 0,
+    threads: int = 2,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Everything: label (or read labels), score, the three tables; writes results.json, tables.md and
+    latency_hist.png into ``out_dir`` and returns the report."""
+    import mofeas
+
+    settings = settings or mofeas.LabelSettings()
+    scenes = load_or_label(shards, labels_dir, settings, seed, threads, progress)
+    valid = np.concatenate([sc.valid for sc in scenes]) if scenes else np.zeros(0, bool)
+    feas = np.concatenate([sc.feasible for sc in scenes])[valid] if scenes else np.zeros(0, bool)
+    secs = np.concatenate([sc.planner_seconds for sc in scenes])[valid] if scenes else np.zeros(0)
+    report: dict[str, Any] = {
+        "shards": [str(s) for s in shards],
+        "scenes": len(scenes),
+        "candidates": int(valid.sum()),
+        "feasible_rate": float(feas.mean()) if len(feas) else float("nan"),
+        "max_iterations": int(settings.planner.max_iterations),
+        "planner": {"feasible": _stats(secs[feas]), "infeasible": _stats(secs[~feas]), "all": _stats(secs)},
+        "models": [evaluate_model(m, scenes, tau, random_scans, latency_samples, seed) for m in models],
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "results.json").write_text(json.dumps(report, indent=2))
+    (out_dir / "tables.md").write_text(markdown(report))
+    histogram(report, secs[feas], secs[~feas], out_dir / "latency_hist.png")
+    return report

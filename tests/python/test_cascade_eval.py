@@ -1,0 +1,83 @@
+# SPDX-License-Identifier: Apache-2.0
+"""`mofeas eval-cascade`: the tables' numbers recomputed independently from the labeller's verdicts and
+the exported model's Python scores."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from mofeas import cascade as mc  # noqa: E402
+
+if not mc.HAVE_CASCADE:
+    pytest.skip("mofeas._core was built without libtorch: no cascade to evaluate", allow_module_level=True)
+
+import mofeas  # noqa: E402
+from mofeas.cascade_eval import read_scenes, time_to_first  # noqa: E402
+from mofeas.models.dataset import grasp_segmentation, table_to_base  # noqa: E402
+from mofeas.models.toydata import write_toy_shard  # noqa: E402
+from mofeas.models.toymodels import export_untrained, load_scripted  # noqa: E402
+
+
+def test_time_to_first():
+    feasible = np.array([False, True, False, True])
+    seconds = np.array([1.0, 2.0, 4.0, 8.0])
+    assert time_to_first(np.array([2, 0, 3, 1]), feasible, seconds) == (13.0, True)
+    assert time_to_first(np.array([0, 2]), feasible, seconds) == (5.0, False)
+
+
+def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
+    from mofeas.cli import main
+
+    shard = write_toy_shard(tmp_path / "novel.h5", scenes=2, seed=41, split="novel", grasps_per_object=5)
+    (tmp_path / "novel.labels.h5").unlink()  # toy labels carry no timings: eval-cascade labels it itself
+    model = export_untrained("nnet", tmp_path / "nnet.ts", seed=2)
+    args = ["eval-cascade", "--models", str(model), "--shards", str(shard), "--out", str(tmp_path / "ev"),
+            "--max-iterations", "300", "--latency-samples", "4", "--random-scans", "5", "--no-progress",
+            "--threads", "1", "--tau", "0.05"]
+    assert main(args) == 0
+    report = json.loads((tmp_path / "ev" / "results.json").read_text())
+    assert (tmp_path / "ev" / "latency_hist.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table = (tmp_path / "ev" / "tables.md").read_text()
+    assert "## Table 2" in table and "## Table 6" in table and "## Table 7" in table
+
+    # Independent recount: labeller verdicts (same seeds) and the Python module's logits.
+    settings = mofeas.LabelSettings()
+    settings.planner.max_iterations = 300
+    module = load_scripted(model)
+    feasible, logits = [], []
+    for sc in read_scenes(shard):
+        out = mofeas.label(sc["points"], sc["object_ids"], sc["grasps"], sc["base_pose"],
+                           table_plane=sc["table_plane"], seed=0, shard_name=shard.name, scene_key=sc["key"],
+                           settings=settings)
+        feasible.append(out["feasible"])
+        pts, g = table_to_base(sc["points"], sc["grasps"], sc["base_pose"])
+        ids = torch.from_numpy(sc["object_ids"].astype(np.int64))
+        lg = np.zeros(len(g), np.float32)
+        for obj in np.unique(g[:, 16]):
+            sel = g[:, 16] == obj
+            with torch.no_grad():
+                lg[sel] = module(torch.from_numpy(pts), grasp_segmentation(ids, int(obj)), torch.from_numpy(g[sel])).numpy()
+        logits.append(lg)
+    feasible, logits = np.concatenate(feasible), np.concatenate(logits)
+    m = report["models"][0]
+    pre = m["prefilter"]
+    assert report["candidates"] == len(feasible) == pre["baseline"]["planner_calls"]
+    assert report["feasible_rate"] == pytest.approx(feasible.mean())
+    assert pre["tau"] == pytest.approx(0.05)
+    assert pre["prefilter"]["planner_calls"] == int((logits >= 0.05).sum())
+    if feasible.any():
+        assert pre["prefilter"]["feasible_retained"] == pytest.approx(feasible[logits >= 0.05].sum() / feasible.sum())
+    assert pre["prefilter"]["planner_seconds"] <= pre["baseline"]["planner_seconds"]
+    assert m["batch1_latency"]["n"] == 4 and m["batch1_latency"]["mean"] > 0
+    r = m["ranking"]
+    scene_feasible = [f.any() for f in np.split(feasible, [10])]
+    assert r["queries"] == sum(scene_feasible)
+    if r["queries"]:
+        # Top-1: the best-scored grasp of each scene with a feasible grasp.
+        tops = [bool(f[np.argmax(lg)]) for f, lg in zip(np.split(feasible, [10]), np.split(logits, [10])) if f.any()]
+        assert r["top1_accuracy"] == pytest.approx(np.mean(tops))
