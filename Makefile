@@ -23,6 +23,7 @@ test-python: setup
 bench: setup
 	$(PY) tools/bench_core.py
 	$(PY) tools/bench_labeller.py
+	$(PY) tools/bench_cascade.py --families nnet,conv3d,ptx --out out/bench_cascade.json
 
 clean:
 	rm -rf build .venv
