@@ -23,6 +23,8 @@ test-python: setup
 bench: setup
 	$(PY) tools/bench_core.py
 	$(PY) tools/bench_labeller.py
+	$(PY) tools/bench_synth.py --preset full --scenes 4 --workers $(JOBS) --accuracy
+	$(PY) tools/bench_models.py
 	$(PY) tools/bench_cascade.py --families nnet,conv3d,ptx --out out/bench_cascade.json
 
 clean:

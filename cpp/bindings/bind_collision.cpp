@@ -31,15 +31,18 @@ using GeometryPtr = std::shared_ptr<RobotGeometry>;
 
 ScenePtr to_python(std::shared_ptr<const Scene> scene) { return std::const_pointer_cast<Scene>(std::move(scene)); }
 
-// One RobotGeometry per live RobotModel, so checkers built from the same model share the meshes.
-GeometryPtr geometry_for(const std::shared_ptr<RobotModel>& model) {
+// One RobotGeometry per live RobotModel (and solid_links setting), so checkers built from the same
+// model share the meshes.
+GeometryPtr geometry_for(const std::shared_ptr<RobotModel>& model, bool solid_links = true) {
   static std::mutex mutex;
-  static std::map<const RobotModel*, std::weak_ptr<const RobotGeometry>> cache;
+  static std::map<std::pair<const RobotModel*, bool>, std::weak_ptr<const RobotGeometry>> cache;
   std::lock_guard<std::mutex> lock(mutex);
-  auto& slot = cache[model.get()];
+  auto& slot = cache[{model.get(), solid_links}];
   std::shared_ptr<const RobotGeometry> geometry = slot.lock();
   if (!geometry) {
-    geometry = RobotGeometry::build(model);
+    collision::GeometrySettings settings;
+    settings.solid_links = solid_links;
+    geometry = RobotGeometry::build(model, settings);
     slot = geometry;
   }
   return std::const_pointer_cast<RobotGeometry>(geometry);
@@ -105,7 +108,13 @@ void bind_collision(py::module_& m) {
       });
 
   py::class_<RobotGeometry, GeometryPtr>(m, "RobotGeometry", "FCL geometry of a robot's links; immutable, shared.")
-      .def(py::init([](const std::shared_ptr<RobotModel>& model) { return geometry_for(model); }), py::arg("model"));
+      .def(py::init([](const std::shared_ptr<RobotModel>& model, bool solid_links) {
+             return geometry_for(model, solid_links);
+           }),
+           py::arg("model"), py::arg("solid_links") = true,
+           "solid_links: link meshes as solid convex hulls (default); False: triangle surfaces, which miss "
+           "obstacles wholly inside a link (for comparison only).")
+      .def_property_readonly("solid_links", [](const RobotGeometry& g) { return g.settings().solid_links; });
 
   py::class_<PyChecker>(m, "CollisionChecker",
                         "Collision queries of a robot against a Scene (FCL exact verdicts; the early-out only "
@@ -119,7 +128,7 @@ void bind_collision(py::module_& m) {
              settings.early_out = early_out;
              return std::make_unique<PyChecker>(geometry, scene, settings);
            }),
-           py::arg("robot"), py::arg("scene"), py::arg("self_collision") = true, py::arg("early_out") = true)
+           py::arg("robot_model"), py::arg("scene"), py::arg("self_collision") = true, py::arg("early_out") = true)
       .def(
           "is_valid",
           [](PyChecker& c, const py::handle& q_in, double opening_m) {
@@ -171,6 +180,35 @@ void bind_collision(py::module_& m) {
           },
           py::arg("tcp_pose"), py::arg("opening_m") = 0.0,
           "The hand and fingers alone with the TCP at tcp_pose (4, 4): True if they touch scene or table.")
+      .def(
+          "gripper_in_collision_batch",
+          [](PyChecker& c, const py::handle& poses_in, double opening_m) {
+            auto poses = as_float64(poses_in, "tcp_poses", {-1, 4, 4});
+            const py::ssize_t n = poses.shape(0);
+            std::vector<Eigen::Isometry3d> tcp(n);
+            for (py::ssize_t i = 0; i < n; ++i) {
+              const Eigen::Matrix4d m = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(poses.data(i, 0, 0));
+              if ((m.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
+                throw InvalidInput("tcp_poses[" + std::to_string(i) + "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
+              tcp[i].matrix() = m;
+            }
+            py::array_t<bool> out(n);
+            bool* dst = out.mutable_data();
+            {
+              py::gil_scoped_release release;
+              std::lock_guard<std::mutex> lock(c.mutex);
+              for (py::ssize_t i = 0; i < n; ++i) {
+                try {
+                  dst[i] = c.checker.gripper_in_collision(tcp[i], opening_m);
+                } catch (const InvalidInput& error) {
+                  throw InvalidInput("tcp_poses[" + std::to_string(i) + "]: " + error.what());
+                }
+              }
+            }
+            return out;
+          },
+          py::arg("tcp_poses"), py::arg("opening_m") = 0.0,
+          "Batch gripper_in_collision over tcp_poses (N, 4, 4) -> bool (N,). Releases the GIL.")
       .def(
           "gripper_contacts",
           [](PyChecker& c, const py::handle& pose_in, double opening_m) {

@@ -4,12 +4,19 @@
 ``Scene.from_points(points, resolution_m=0.01, table_plane=None)`` builds an OctoMap octree with one
 occupied voxel per point (no ray casting) and an optional table half-space ``(nx, ny, nz, d)``, solid where
 ``n.x + d <= 0``. ``CollisionChecker(robot_model, scene, self_collision=True, early_out=True)`` answers
-``is_valid``, ``is_valid_batch`` (GIL released), ``contacts``, ``gripper_in_collision`` and
-``gripper_contacts``. Every verdict comes from FCL; the early-out only skips FCL tests that conservative
-sphere covers prove cannot touch, so it changes speed, never answers.
+``is_valid``, ``is_valid_batch`` (GIL released), ``contacts`` (a list of ``(link, other)`` with other a
+link name, ``"scene"`` or ``"table"``), ``gripper_in_collision``, ``gripper_in_collision_batch`` and
+``gripper_contacts``; ``robot_model`` may also be a ``RobotGeometry`` (built once per model and shared
+anyway). ``Scene.without_ball(center, radius_m)`` returns a new scene without the points in the ball.
 
-Collision meshes are FCL triangle surfaces: an obstacle voxel lying wholly inside a link's hull, touching
-none of its triangles, is not a contact. Boxes (the fingers) are solid.
+Every verdict is the one FCL gives with the early-out off; the early-out only skips tests that
+conservative sphere covers prove cannot touch (tests compare both on thousands of configurations), so it
+changes speed, never answers.
+
+Link meshes are solid: each STL becomes the convex hull of its vertices (``fcl.Convex``; the shipped Panda
+meshes are convex to within 1 mm), so an obstacle voxel lying wholly inside a link is a contact. Boxes (the
+fingers) are solid too. ``RobotGeometry(model, solid_links=False)`` builds the old triangle-surface meshes,
+which miss such voxels, for comparison only.
 """
 
 from __future__ import annotations

@@ -90,6 +90,35 @@ def test_empty_scenes_and_zero_grasps(binary, tmp_path):
     assert result.returncode == labelling.EXIT_CORRUPT_SHARD and "empty cloud in a scene with grasps" in result.stderr
 
 
+def _transform_grasp(T, row):
+    out = row.copy()
+    rotation = T[:3, :3] @ row[4:13].reshape(3, 3)
+    out[4:13] = rotation.reshape(-1)
+    out[13:16] = T[:3, :3] @ row[13:16] + T[:3, 3]
+    return out
+
+
+@pytest.mark.parametrize("yaw, shift", [(0.0, (0.0, 0.0, 0.0)), (np.pi / 2, (0.3, -0.2, 0.0)), (-2.0, (-0.4, 0.1, 0.0))])
+def test_known_answers_hold_in_any_table_frame(yaw, shift):
+    # The same scenes with the robot base placed anywhere on the table (T_table_base): points, grasps
+    # and the table plane must all be mapped by inv(base_pose).
+    T = np.eye(4)
+    T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
+    T[:3, 3] = shift
+    lid = plate((0.42, 0.58), (-0.12, 0.12), 0.145)
+    table = plate((0.2, 0.8), (-0.4, 0.4), 0.0, 0.02)  # table points: replaced by the plane
+    cases = [(np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.1]), "none"),
+             (np.zeros((0, 3)), top_grasp([1.4, 0.0, 0.1]), "ik"),
+             (lid, top_grasp([0.5, 0.0, 0.1]), "approach_collision"),
+             (np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.005]), "approach_collision")]  # fingertips in the table
+    for points, grasp, expected in cases:
+        cloud = np.concatenate([points, table])
+        ids = np.concatenate([np.full(len(points), 3), np.full(len(table), -1)])
+        cloud_t = cloud @ T[:3, :3].T + T[:3, 3]
+        out = labelling.label(cloud_t, ids, _transform_grasp(T, grasp)[None], T, table_plane=(0.0, 0.0, 1.0, 0.0))
+        assert labels_io.FAILURE_STAGES[int(out["failure_stage"][0])] == expected, (yaw, expected)
+
+
 def test_invalid_grasp_rows_are_labelled_not_raised():
     wide = top_grasp([0.5, 0.0, 0.1], width=0.12)
     nan = top_grasp([0.5, 0.0, 0.1])
@@ -239,6 +268,15 @@ def test_corrupt_shard_is_reported_by_name_and_skipped(binary, shards, reference
     assert _bytes(out) == {"shard1.labels.h5": _bytes(reference)["shard1.labels.h5"]}
 
 
+def test_python_cli_local_mode_matches(shards, reference, tmp_path):
+    from mofeas import cli
+
+    code = cli.main(["label", *[str(s) for s in shards], "--out", str(tmp_path), "--threads", "2", "--seed", "7",
+                     "--max-iterations", "2000", "--trajectories"])
+    assert code == 0
+    assert _bytes(tmp_path) == _bytes(reference)
+
+
 def test_ray_tasks_match_the_local_run(shards, reference, tmp_path):
     ray = pytest.importorskip("ray")
     from mofeas import labelling_cli
@@ -254,12 +292,32 @@ def test_ray_tasks_match_the_local_run(shards, reference, tmp_path):
     assert _bytes(tmp_path) == _bytes(reference)
 
 
+def test_a_shard_that_crashes_libhdf5_is_reported_not_fatal(binary, shards, tmp_path):
+    # A variable-length string attribute (h5py's default) points into the global heap by (length,
+    # collection address, object index). An out-of-range index makes libhdf5 1.10 read out of bounds
+    # (a segfault found by the fuzz test below); mofeas-label validates each shard in a child process.
+    import struct
+
+    data = bytearray(shards[1].read_bytes())
+    heap = data.find(b"GCOL")
+    reference = next(i for i in range(len(data) - 16)
+                     if struct.unpack_from("<Q", data, i + 4)[0] == heap and 0 < struct.unpack_from("<I", data, i)[0] < 64)
+    struct.pack_into("<I", data, reference + 12, struct.unpack_from("<I", data, reference + 12)[0] + 0x10000)
+    broken = tmp_path / "heap.h5"
+    broken.write_bytes(bytes(data))
+    result = _run(binary, [broken, shards[0]], tmp_path / "out", check=False)
+    assert result.returncode == labelling.EXIT_CORRUPT_SHARD, result.stderr
+    assert f"corrupt shard {broken}" in result.stderr
+    assert (tmp_path / "out" / "shard0.labels.h5").exists()  # the run went on
+
+
 # ---- fuzzed shards through the C++ reader ---------------------------------------------------------
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
 
 
-@hsettings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@hsettings(max_examples=25, deadline=None, derandomize=True,
+           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path_factory, data):
     original = shards[2].read_bytes()

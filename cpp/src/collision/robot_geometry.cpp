@@ -1,12 +1,14 @@
 // SPDX-License-Identifier: Apache-2.0
-// FCL geometry of the robot's links (STL meshes as OBBRSS BVHs, URDF primitives as FCL shapes) and the
-// conservative sphere covers the checker's early-out tests first.
+// FCL geometry of the robot's links (STL meshes as solid convex hulls, fcl::Convex, or optionally as
+// OBBRSS triangle-surface BVHs; URDF primitives as FCL shapes) and the conservative sphere covers the
+// checker's early-out tests first.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <set>
 #include <sstream>
 
 #include "internal.hpp"
@@ -133,6 +135,7 @@ Sphere bound_points(const std::vector<Eigen::Vector3d>& points) {
   return {best_centre, best_radius * (1 + 1e-12) + 1e-9};
 }
 
+// Slabs have no corners: every vertex of (solid n slab) is a vertex of a clipped boundary triangle.
 std::vector<Sphere> slab_cover(const std::vector<Triangle>& triangles, const Eigen::Vector3d& axis, double t_min,
                                double t_max, int slabs) {
   std::vector<Sphere> out;
@@ -155,6 +158,7 @@ std::vector<Sphere> slab_cover(const std::vector<Triangle>& triangles, const Eig
 }
 
 }  // namespace
+
 
 std::vector<Triangle> read_stl(const std::string& path) {
   std::ifstream file(path, std::ios::binary);
@@ -183,7 +187,113 @@ std::vector<Triangle> read_stl(const std::string& path) {
   return triangles;
 }
 
-std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, int max_spheres) {
+namespace {
+
+// Grid cover: cut the geometry into cells of a box grid in its principal frame (counts per axis) and
+// bound each cell's clipped polygons. Outer cells extend to infinity so nothing falls outside.
+std::vector<Sphere> grid_cover(const std::vector<Triangle>& triangles, const std::vector<ConvexSolid>& solids,
+                               const Eigen::Matrix3d& axes, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi,
+                               const int counts[3]) {
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<Sphere> out;
+  std::vector<Eigen::Vector3d> a, b, collected;
+  for (int i = 0; i < counts[0]; ++i)
+    for (int j = 0; j < counts[1]; ++j)
+      for (int k = 0; k < counts[2]; ++k) {
+        const int index[3] = {i, j, k};
+        double from[3], to[3];
+        for (int d = 0; d < 3; ++d) {
+          from[d] = index[d] == 0 ? -inf : lo[d] + (hi[d] - lo[d]) * index[d] / counts[d];
+          to[d] = index[d] == counts[d] - 1 ? inf : lo[d] + (hi[d] - lo[d]) * (index[d] + 1) / counts[d];
+        }
+        collected.clear();
+        for (const Triangle& tri : triangles) {
+          a.assign(tri.begin(), tri.end());
+          for (int d = 0; d < 3 && !a.empty(); ++d) {
+            const Eigen::Vector3d axis = axes.col(d);
+            if (std::isfinite(from[d])) {
+              clip(a, axis, from[d], true, b);
+              a.swap(b);
+            }
+            if (!a.empty() && std::isfinite(to[d])) {
+              clip(a, axis, to[d], false, b);
+              a.swap(b);
+            }
+          }
+          collected.insert(collected.end(), a.begin(), a.end());
+        }
+        // Finite cell corners inside a solid are vertices of (solid n cell) that no clipped triangle
+        // has; corners within 1e-9 m of a solid count as inside (more points only grow the sphere).
+        for (int corner = 0; corner < 8; ++corner) {
+          Eigen::Vector3d t;
+          for (int d = 0; d < 3; ++d) t[d] = (corner >> d) & 1 ? to[d] : from[d];
+          if (!t.allFinite()) continue;
+          const Eigen::Vector3d p = axes * t;
+          for (const ConvexSolid& solid : solids) {
+            bool inside = true;
+            for (const Eigen::Vector4d& plane : solid)
+              if (plane.head<3>().dot(p) - plane[3] > 1e-9) {
+                inside = false;
+                break;
+              }
+            if (inside) {
+              collected.push_back(p);
+              break;
+            }
+          }
+        }
+        if (!collected.empty()) out.push_back(bound_points(collected));
+      }
+  return out;
+}
+
+// Monte Carlo volume of a union of spheres (deterministic samples): what a cover adds around the link
+// is what makes the early-out fail, so the cover with the smallest union wins.
+double union_volume(const std::vector<Sphere>& spheres) {
+  Eigen::Vector3d lo = spheres[0].center, hi = lo;
+  for (const auto& s : spheres) {
+    lo = lo.cwiseMin(s.center - Eigen::Vector3d::Constant(s.radius));
+    hi = hi.cwiseMax(s.center + Eigen::Vector3d::Constant(s.radius));
+  }
+  std::uint64_t state = 0x9E3779B97F4A7C15ull;
+  auto next = [&state] {
+    state ^= state << 13, state ^= state >> 7, state ^= state << 17;
+    return (state >> 11) * (1.0 / 9007199254740992.0);
+  };
+  const int samples = 8000;
+  int inside = 0;
+  for (int n = 0; n < samples; ++n) {
+    const Eigen::Vector3d p = lo + (hi - lo).cwiseProduct(Eigen::Vector3d(next(), next(), next()));
+    for (const auto& s : spheres)
+      if ((p - s.center).squaredNorm() <= s.radius * s.radius) {
+        ++inside;
+        break;
+      }
+  }
+  return (hi - lo).prod() * inside / samples;
+}
+
+}  // namespace
+
+ConvexSolid solid_of_triangles(const std::vector<Triangle>& triangles) {
+  // The vertex mean lies inside a convex solid: each plane is oriented to keep it inside, whatever
+  // the triangles' winding. Degenerate (zero-area) triangles give no plane.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Triangle& tri : triangles) mean += tri[0] + tri[1] + tri[2];
+  mean /= 3.0 * static_cast<double>(triangles.size());
+  ConvexSolid solid;
+  for (const Triangle& tri : triangles) {
+    Eigen::Vector3d n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+    if (!(n.norm() > 1e-15)) continue;
+    n.normalize();
+    if (n.dot(mean - tri[0]) > 0) n = -n;
+    solid.emplace_back(n.x(), n.y(), n.z(), n.dot(tri[0]));
+  }
+  return solid;
+}
+
+std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, int max_spheres,
+                                       const std::vector<ConvexSolid>& solids) {
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (const auto& tri : triangles)
     for (const auto& v : tri) mean += v;
@@ -192,21 +302,32 @@ std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, i
   for (const auto& tri : triangles)
     for (const auto& v : tri) covariance += (v - mean) * (v - mean).transpose();
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(covariance);
-  const Eigen::Vector3d axis = eigen.eigenvectors().col(2).normalized();  // Largest variance.
-  double t_min = std::numeric_limits<double>::infinity(), t_max = -t_min;
+  Eigen::Matrix3d axes;  // Principal axes, largest variance first.
+  for (int d = 0; d < 3; ++d) axes.col(d) = eigen.eigenvectors().col(2 - d).normalized();
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
   for (const auto& tri : triangles)
     for (const auto& v : tri) {
-      t_min = std::min(t_min, axis.dot(v));
-      t_max = std::max(t_max, axis.dot(v));
+      const Eigen::Vector3d t = axes.transpose() * v;
+      lo = lo.cwiseMin(t);
+      hi = hi.cwiseMax(t);
     }
+  const Eigen::Vector3d extent = (hi - lo).cwiseMax(1e-9);
+  // Candidates: slabs along the main axis (1..max) and grids of near-cubic cells of several sizes.
+  std::vector<std::vector<Sphere>> candidates;
+  for (int slabs = 1; slabs <= max_spheres; ++slabs)
+    candidates.push_back(slab_cover(triangles, axes.col(0), lo[0], hi[0], slabs));
+  for (double cell : {extent[2], 0.75 * extent[2], 0.5 * extent[2], extent[1], 0.5 * extent[1]}) {
+    int counts[3];
+    for (int d = 0; d < 3; ++d) counts[d] = std::max(1, static_cast<int>(std::round(extent[d] / cell)));
+    if (counts[0] * counts[1] * counts[2] > 4 * max_spheres) continue;
+    std::vector<Sphere> cover = grid_cover(triangles, solids, axes, lo, hi, counts);
+    if (static_cast<int>(cover.size()) <= max_spheres) candidates.push_back(std::move(cover));
+  }
   std::vector<Sphere> best;
   double best_score = std::numeric_limits<double>::infinity();
-  for (int slabs = 1; slabs <= max_spheres; ++slabs) {
-    std::vector<Sphere> cover = slab_cover(triangles, axis, t_min, t_max, slabs);
-    // Union volume proxy, with a small price per sphere (each costs a field lookup per query).
-    double score = 0;
-    for (const auto& s : cover) score += s.radius * s.radius * s.radius;
-    score *= 1.0 + 0.02 * slabs;
+  for (auto& cover : candidates) {
+    // A small price per sphere: each costs a field lookup per query.
+    const double score = union_volume(cover) * (1.0 + 0.01 * cover.size());
     if (score < best_score) best_score = score, best = std::move(cover);
   }
   return best;
@@ -215,6 +336,7 @@ std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, i
 RobotGeometry::RobotGeometry(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 RobotGeometry::~RobotGeometry() = default;
 const robot::RobotModel& RobotGeometry::model() const { return *impl_->model; }
+const GeometrySettings& RobotGeometry::settings() const { return impl_->settings; }
 
 std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const robot::RobotModel> model,
                                                           const GeometrySettings& settings) {
@@ -223,6 +345,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
     throw InvalidInput("max_spheres_per_link: must be >= 1, got " + std::to_string(settings.max_spheres_per_link));
   auto impl = std::make_unique<Impl>();
   impl->model = model;
+  impl->settings = settings;
   const auto& links = model->links();
   std::vector<int> geometry_of_link(links.size(), -1);
   for (size_t li = 0; li < links.size(); ++li) {
@@ -235,6 +358,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
     for (int at = static_cast<int>(li); at >= 0; at = links[at].parent)
       if (links[at].joint_type != robot::JointType::kFixed) geometry.is_static = false;
     std::vector<Triangle> cover_triangles;
+    std::vector<ConvexSolid> cover_solids;  // Solid pieces, so that the cover holds their insides too.
     std::vector<Sphere> exact_spheres;
     for (const CollisionShape& shape : link.collisions) {
       LinkShape fcl_shape;
@@ -242,35 +366,51 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
       switch (shape.type) {
         case CollisionShape::Type::kMesh: {
           std::vector<Triangle> triangles = read_stl(shape.mesh_path);
-          auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSS<double>>>();
+          // Link-frame vertices; `triangles` itself goes to the link frame below.
           std::vector<Eigen::Vector3d> vertices;
-          std::vector<fcl::Triangle> indices;
           vertices.reserve(3 * triangles.size());
-          for (auto& tri : triangles) {
+          for (auto& tri : triangles)
             for (auto& v : tri) {
               v = v.cwiseProduct(shape.mesh_scale);
               vertices.push_back(v);
             }
-            const size_t base = vertices.size() - 3;
-            indices.emplace_back(base, base + 1, base + 2);
-            for (auto& v : tri) v = shape.origin * v;
-          }
-          bvh->beginModel(static_cast<int>(indices.size()), static_cast<int>(vertices.size()));
-          bvh->addSubModel(vertices, indices);
-          bvh->endModel();
-          bvh->computeLocalAABB();
-          fcl_shape.geometry = bvh;
           fcl_shape.kind = LinkShape::Kind::kMesh;
-          {
-            std::vector<Eigen::Vector3d> unique;
-            for (const auto& tri : triangles) unique.insert(unique.end(), tri.begin(), tri.end());
-            auto less = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+          if (settings.solid_links) {
+            // The solid convex hull of the mesh's vertices. The cover is built from the hull's own
+            // triangles, so it contains the hull (see cover_with_spheres), not only the STL surface.
+            ConvexHull hull = convex_hull(vertices, shape.mesh_path);
+            auto hull_vertices = std::make_shared<std::vector<Eigen::Vector3d>>(hull.vertices);
+            auto encoded = std::make_shared<std::vector<int>>();
+            for (const auto& f : hull.faces) encoded->insert(encoded->end(), {3, f[0], f[1], f[2]});
+            const int face_count = static_cast<int>(hull.faces.size());
+            // throw_if_invalid: FCL checks that the faces form a closed manifold (its edge walking needs it).
+            try {
+              fcl_shape.geometry = std::make_shared<fcl::Convex<double>>(hull_vertices, face_count, encoded, true);
+            } catch (const std::exception& e) {
+              throw FileError(shape.mesh_path + ": its convex hull is not a closed polytope for FCL: " + e.what());
+            }
+            triangles.clear();
+            for (const auto& f : hull.faces)
+              triangles.push_back({hull.vertices[f[0]], hull.vertices[f[1]], hull.vertices[f[2]]});
+            fcl_shape.link_vertices = std::move(hull.vertices);
+          } else {
+            auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSS<double>>>();
+            std::vector<fcl::Triangle> indices;
+            for (size_t t = 0; t < triangles.size(); ++t) indices.emplace_back(3 * t, 3 * t + 1, 3 * t + 2);
+            bvh->beginModel(static_cast<int>(indices.size()), static_cast<int>(vertices.size()));
+            bvh->addSubModel(vertices, indices);
+            bvh->endModel();
+            fcl_shape.geometry = bvh;
+            std::sort(vertices.begin(), vertices.end(), [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
               return std::lexicographical_compare(a.data(), a.data() + 3, b.data(), b.data() + 3);
-            };
-            std::sort(unique.begin(), unique.end(), less);
-            unique.erase(std::unique(unique.begin(), unique.end()), unique.end());
-            fcl_shape.link_vertices = std::move(unique);
+            });
+            vertices.erase(std::unique(vertices.begin(), vertices.end()), vertices.end());
+            fcl_shape.link_vertices = std::move(vertices);
           }
+          for (auto& tri : triangles)
+            for (auto& v : tri) v = shape.origin * v;
+          for (auto& v : fcl_shape.link_vertices) v = shape.origin * v;
+          if (settings.solid_links) cover_solids.push_back(solid_of_triangles(triangles));
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
@@ -278,6 +418,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
           fcl_shape.geometry = std::make_shared<fcl::Box<double>>(shape.box_size);
           fcl_shape.kind = LinkShape::Kind::kBox;
           const auto triangles = box_triangles(shape.box_size, shape.origin);
+          cover_solids.push_back(solid_of_triangles(triangles));
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
@@ -288,6 +429,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
         case CollisionShape::Type::kCylinder: {
           fcl_shape.geometry = std::make_shared<fcl::Cylinder<double>>(shape.radius, shape.length);
           const auto triangles = cylinder_triangles(shape.radius, shape.length, shape.origin);
+          cover_solids.push_back(solid_of_triangles(triangles));
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
@@ -295,7 +437,8 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
       fcl_shape.geometry->computeLocalAABB();
       geometry.shapes.push_back(std::move(fcl_shape));
     }
-    if (!cover_triangles.empty()) geometry.spheres = cover_with_spheres(cover_triangles, settings.max_spheres_per_link);
+    if (!cover_triangles.empty())
+      geometry.spheres = cover_with_spheres(cover_triangles, settings.max_spheres_per_link, cover_solids);
     geometry.spheres.insert(geometry.spheres.end(), exact_spheres.begin(), exact_spheres.end());
     // One bounding sphere around the cover, for quick self-collision pair rejection.
     Eigen::Vector3d lo = geometry.spheres[0].center, hi = lo;
