@@ -2,6 +2,11 @@
 // mofeas-label: labels HDF5 shards with the four-stage RRT-Connect oracle.
 //
 //   mofeas-label shards/*.h5 --out labels/ --threads N --seed S --max-iterations 10000
+//   mofeas-label shards/*.h5 --out cascade/ --cascade graspfc_nnet.ts --mode both --k 1
+//
+// With --cascade (builds with libtorch only) each scene's grasps are scored by the exported classifier
+// and verified by the labeller in the mode's order until --k are feasible; results go to
+// <stem>.cascade.h5 (docs/shard-format.md) with the same progress, resume and atomic-write rules.
 //
 // Exit codes: 0 all shards labelled (or already done); 1 error (robot assets, output directory);
 // 3 at least one shard was corrupt, truncated or schema-mismatched (reported by name, skipped);
@@ -21,6 +26,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "mofeas/collision/checker.hpp"
@@ -29,6 +35,9 @@
 #include "mofeas/labelling/batch.hpp"
 #include "mofeas/labelling/labeller.hpp"
 #include "mofeas/robot/assets.hpp"
+#ifdef MOFEAS_HAVE_TORCH
+#include "mofeas/cascade/cascade.hpp"
+#endif
 
 namespace {
 
@@ -124,6 +133,104 @@ struct Probe {
 };
 
 std::string header_settings_json;  // set in main before probing
+bool g_cascade_mode = false;       // --cascade: results are <stem>.cascade.h5 files
+
+#ifdef MOFEAS_HAVE_TORCH
+struct CascadeTotals {
+  std::size_t candidates = 0, dropped = 0, planner_calls = 0, feasible_found = 0, scenes_unscored = 0;
+  double classifier_s = 0.0, planner_s = 0.0;
+};
+
+// One shard through the cascade: scenes on `threads` workers (a Cascade is thread-safe), invalid grasps
+// labelled kInvalidInput without scoring, the stop flag checked between scenes.
+void run_cascade(const cascade::Cascade& cascade, int k, const std::vector<labelling::SceneInput>& scenes,
+                 const std::vector<std::vector<std::uint64_t>>& seeds, double max_opening_m, int threads,
+                 std::atomic<std::size_t>& done, std::vector<std::vector<labelling::GraspLabel>>& labels,
+                 std::vector<io::CascadeColumns>& columns, std::size_t& unfinished, CascadeTotals& totals,
+                 std::vector<std::string>& warnings) {
+  labels.assign(scenes.size(), {});
+  columns.assign(scenes.size(), {});
+  std::atomic<std::size_t> next{0}, skipped{0};
+  std::mutex mutex;
+  std::exception_ptr failure;
+  auto worker = [&] {
+    try {
+      for (;;) {
+        const std::size_t s = next.fetch_add(1);
+        if (s >= scenes.size()) break;
+        const labelling::SceneInput& scene = scenes[s];
+        const std::size_t g = scene.grasps.size();
+        if (g_stop.load()) {
+          skipped.fetch_add(1);
+          continue;
+        }
+        std::vector<labelling::GraspLabel> out(g);
+        io::CascadeColumns col{std::vector<float>(g, std::nanf("")), std::vector<std::uint8_t>(g, 0),
+                               std::vector<std::int32_t>(g, -1)};
+        labelling::SceneInput valid = scene;
+        valid.grasps.clear();
+        std::vector<std::size_t> index;
+        std::vector<std::uint64_t> valid_seeds;
+        for (std::size_t i = 0; i < g; ++i) {
+          out[i].seed = seeds[s][i];
+          out[i].message = scene.grasps[i].validation_error(max_opening_m);
+          if (!out[i].message.empty()) {
+            col.verified[i] = 1;  // the labeller's verdict without a plan: invalid input
+            continue;
+          }
+          out[i].failure_stage = labelling::FailureStage::kNone;  // no verdict unless verified below
+          index.push_back(i);
+          valid.grasps.push_back(scene.grasps[i]);
+          valid_seeds.push_back(seeds[s][i]);
+        }
+        cascade::CascadeResult r;
+        std::string warning;
+        if (!valid.grasps.empty()) {
+          try {
+            r = cascade.find_feasible(valid, k, &valid_seeds);
+          } catch (const InvalidInput& e) {
+            warning = std::string("scene ") + std::to_string(s) + ": cannot score (" + e.what() + "); left unverified";
+          }
+        }
+        for (std::size_t j = 0; j < r.logits.size(); ++j) col.logit[index[j]] = r.logits[j];
+        for (std::size_t c = 0; c < r.calls.size(); ++c) {
+          const std::size_t i = index[r.calls[c].grasp_index];
+          out[i] = r.calls[c].label;
+          col.verified[i] = 1;
+          col.rank[i] = static_cast<std::int32_t>(c);
+        }
+        {
+          std::lock_guard<std::mutex> lock(mutex);
+          labels[s] = std::move(out);
+          columns[s] = std::move(col);
+          totals.candidates += r.stats.candidates;
+          totals.dropped += r.stats.candidates_dropped;
+          totals.planner_calls += r.stats.planner_calls;
+          totals.feasible_found += r.stats.feasible_found;
+          totals.classifier_s += r.stats.classifier_seconds;
+          totals.planner_s += r.stats.planner_seconds;
+          if (!warning.empty()) {
+            ++totals.scenes_unscored;
+            warnings.push_back(warning);
+          }
+        }
+        done.fetch_add(g);
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex);
+      if (!failure) failure = std::current_exception();
+      next.store(scenes.size());
+    }
+  };
+  threads = std::max(1, std::min<int>(threads, static_cast<int>(std::max<std::size_t>(1, scenes.size()))));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+  unfinished = skipped.load();
+}
+#endif
 
 Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint64_t seed,
                   std::int64_t max_iterations) {
@@ -146,7 +253,10 @@ Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint
       const io::Shard shard = io::read_shard(path);
       say("\n");  // the shard itself is fine; what follows concerns the label file
       const io::LabelHeader header{shard.name, io::sha256_file(path), seed, max_iterations, header_settings_json};
-      code = io::label_file_matches(io::label_path(out_dir, shard.name), shard, header) ? 0 : 10;
+      code = (g_cascade_mode ? io::cascade_file_matches(io::cascade_path(out_dir, shard.name), shard, header)
+                             : io::label_file_matches(io::label_path(out_dir, shard.name), shard, header))
+                 ? 0
+                 : 10;
     } catch (const std::exception& e) {
       say(e.what());
       code = 1;
@@ -224,7 +334,19 @@ int main(int argc, char** argv) {
   app.add_flag("--no-table", no_table, "ignore the shards' table planes");
   app.add_option("--asset-dir", asset_dir, "panda_description directory (default: MOFEAS_ASSET_DIR or the shipped one)");
   app.add_flag("--quiet", quiet, "no progress line");
+  std::string cascade_model, cascade_mode = "both";
+  std::optional<double> cascade_tau;
+  int cascade_k = 1, cascade_batch = 64;
+  app.add_option("--cascade", cascade_model,
+                 "exported classifier (mofeas export): score, then verify in --mode order until --k feasible");
+  app.add_option("--mode", cascade_mode, "cascade mode: prefilter, rank or both")
+      ->check(CLI::IsMember({"prefilter", "rank", "both"}));
+  app.add_option("--tau", cascade_tau, "cascade pre-filter logit threshold (default: the model's)");
+  app.add_option("--k", cascade_k, "cascade: feasible grasps wanted per scene (0: verify every retained one)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call")->check(CLI::PositiveNumber);
   CLI11_PARSE(app, argc, argv);
+  g_cascade_mode = !cascade_model.empty();
   settings.keep_trajectory = trajectories;
   settings.use_table_plane = !no_table;
 
@@ -239,9 +361,41 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "mofeas-label: %s\n", e.what());
     return kExitError;
   }
+  std::string settings_json = settings.to_json();
+#ifdef MOFEAS_HAVE_TORCH
+  std::optional<cascade::Cascade> cascade_engine;
+  CascadeTotals cascade_totals;
+  if (g_cascade_mode) {
+    try {
+      cascade::CascadeSettings cs;
+      cs.mode = cascade::parse_mode(cascade_mode);
+      cs.threshold = cascade_tau;
+      cs.batch_size = cascade_batch;
+      cs.label = settings;
+      cs.seed = seed;
+      // Workers score scenes in parallel; one torch thread each keeps the cores from being oversubscribed.
+      cascade::Cascade::set_torch_threads(threads > 1 ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+      cascade_engine.emplace(cascade::Cascade::load(cascade_model, cs, geometry));
+      char tau_text[64];
+      std::snprintf(tau_text, sizeof tau_text, "%.9g", cascade_engine->threshold());
+      // The header names the model by content, so a resumed run with another model redoes the shards.
+      settings_json = "{\"cascade\": {\"batch_size\": " + std::to_string(cascade_batch) + ", \"family\": \"" +
+                      cascade_engine->info().family + "\", \"k\": " + std::to_string(cascade_k) +
+                      ", \"mode\": \"" + cascade_mode + "\", \"model_sha256\": \"" + io::sha256_file(cascade_model) +
+                      "\", \"tau\": " + tau_text + "}, \"labeller\": " + settings_json + "}";
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "mofeas-label: --cascade %s: %s\n", cascade_model.c_str(), e.what());
+      return kExitError;
+    }
+  }
+#else
+  if (g_cascade_mode) {
+    std::fprintf(stderr, "mofeas-label: --cascade needs a build with libtorch (MOFEAS_WITH_TORCH=ON); this one has none\n");
+    return kExitError;
+  }
+#endif
   install_signal_handlers();
 
-  const std::string settings_json = settings.to_json();
   header_settings_json = settings_json;
   Summary summary;
   const bool tty = isatty(STDERR_FILENO);
@@ -285,7 +439,8 @@ int main(int argc, char** argv) {
       ++summary.shards_corrupt;
       continue;
     }
-    const std::string labels_file = io::label_path(out_dir, shard.name);
+    const std::string labels_file =
+        g_cascade_mode ? io::cascade_path(out_dir, shard.name) : io::label_path(out_dir, shard.name);
 
     remove_stale_temporaries(labels_file);
     remove_stale_temporaries(io::timings_path(out_dir, shard.name));
@@ -312,10 +467,18 @@ int main(int argc, char** argv) {
       if (tty) std::fprintf(stderr, "\n");
     });
     std::vector<std::vector<labelling::GraspLabel>> labels;
+    std::vector<io::CascadeColumns> cascade_columns;
+    std::vector<std::string> warnings;
     std::size_t unfinished = 0;
     std::string error;
     try {
-      labels = labelling::label_batch(geometry, scenes, seeds, settings, threads, {&g_stop, &done}, &unfinished);
+#ifdef MOFEAS_HAVE_TORCH
+      if (g_cascade_mode)
+        run_cascade(*cascade_engine, cascade_k, scenes, seeds, geometry->model().max_opening(), threads, done, labels,
+                    cascade_columns, unfinished, cascade_totals, warnings);
+      else
+#endif
+        labels = labelling::label_batch(geometry, scenes, seeds, settings, threads, {&g_stop, &done}, &unfinished);
     } catch (const std::exception& e) {
       error = e.what();
     }
@@ -325,6 +488,7 @@ int main(int argc, char** argv) {
     }
     wake.notify_all();
     progress.join();
+    for (const std::string& w : warnings) std::fprintf(stderr, "mofeas-label: %s: %s\n", shard.name.c_str(), w.c_str());
     summary.labelling_wall_s += std::chrono::duration<double>(Clock::now() - t0).count();
     if (!error.empty()) {
       std::fprintf(stderr, "mofeas-label: shard %s could not be labelled, skipped: %s\n", path.c_str(), error.c_str());
@@ -355,16 +519,37 @@ int main(int argc, char** argv) {
       }
     }
     try {
-      io::write_timings_file(io::timings_path(out_dir, shard.name), header, out);
-      io::write_label_file(labels_file, header, out);  // last: its presence marks the shard done
+      if (g_cascade_mode) {
+        io::write_cascade_file(labels_file, header, out, cascade_columns);
+      } else {
+        io::write_timings_file(io::timings_path(out_dir, shard.name), header, out);
+        io::write_label_file(labels_file, header, out);  // last: its presence marks the shard done
+      }
     } catch (const std::exception& e) {
       std::fprintf(stderr, "mofeas-label: %s\n", e.what());
       return kExitError;
     }
     ++summary.shards_done;
-    summary.add(labels);
+    if (g_cascade_mode) {  // the summary counts verdicts only, not the grasps the cascade never verified
+      std::vector<std::vector<labelling::GraspLabel>> verified(labels.size());
+      for (std::size_t s = 0; s < labels.size(); ++s)
+        for (std::size_t i = 0; i < labels[s].size(); ++i)
+          if (cascade_columns[s].verified[i]) verified[s].push_back(labels[s][i]);
+      summary.add(verified);
+    } else {
+      summary.add(labels);
+    }
   }
   summary.print(threads);
+#ifdef MOFEAS_HAVE_TORCH
+  if (g_cascade_mode)
+    std::fprintf(stderr,
+                 "  cascade (%s, k = %d): %zu candidates, %zu dropped, %zu planner calls (%.1f s), %zu feasible found, "
+                 "classifier %.1f s, %zu scenes unscored\n",
+                 cascade_mode.c_str(), cascade_k, cascade_totals.candidates, cascade_totals.dropped,
+                 cascade_totals.planner_calls, cascade_totals.planner_s, cascade_totals.feasible_found,
+                 cascade_totals.classifier_s, cascade_totals.scenes_unscored);
+#endif
   std::fflush(stderr);
   if (g_signal.load() != 0) {
     std::fprintf(stderr, "mofeas-label: interrupted by signal %d\n", g_signal.load());

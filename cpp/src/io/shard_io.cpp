@@ -446,13 +446,14 @@ void write_timings_file(const std::string& path, const LabelHeader& header, cons
   });
 }
 
-LabelFile read_label_file(const std::string& path) {
+namespace {
+LabelFile read_label_like(const std::string& path, const std::string& expected_format) {
   Context ctx{path};
   Handle file = open_file_readonly(ctx);
   LabelFile out;
   const std::string format = read_string_attribute(ctx, file.get(), "/", "format");
-  if (format != "mofeas-labels")
-    ctx.fail("/", "attribute 'format' is '" + printable(format) + "', expected 'mofeas-labels'");
+  if (format != expected_format)
+    ctx.fail("/", "attribute 'format' is '" + printable(format) + "', expected '" + expected_format + "'");
   const std::int64_t version = read_int_attribute(ctx, file.get(), "/", "schema_version");
   if (version != 1) ctx.fail("/", "schema_version " + std::to_string(version) + " is not supported (expected 1)");
   out.complete = has_attribute(file.get(), "complete") && read_int_attribute(ctx, file.get(), "/", "complete") == 1;
@@ -486,7 +487,8 @@ LabelFile read_label_file(const std::string& path) {
   return out;
 }
 
-bool label_file_matches(const std::string& path, const Shard& shard, const LabelHeader& expected, std::string* why) {
+bool label_like_matches(const std::string& path, const Shard& shard, const LabelHeader& expected, std::string* why,
+                        const std::string& format) {
   auto reject = [why](const std::string& reason) {
     if (why) *why = reason;
     return false;
@@ -495,7 +497,7 @@ bool label_file_matches(const std::string& path, const Shard& shard, const Label
   if (!fs::exists(path, ec)) return reject("no label file");
   LabelFile file;
   try {
-    file = read_label_file(path);
+    file = read_label_like(path, format);
   } catch (const std::exception& e) {
     return reject(e.what());
   }
@@ -512,6 +514,58 @@ bool label_file_matches(const std::string& path, const Shard& shard, const Label
       return reject("scene " + shard.scenes[i].key + ": grasp count differs");
   }
   return true;
+}
+
+}  // namespace
+
+LabelFile read_label_file(const std::string& path) { return read_label_like(path, "mofeas-labels"); }
+
+bool label_file_matches(const std::string& path, const Shard& shard, const LabelHeader& expected, std::string* why) {
+  return label_like_matches(path, shard, expected, why, "mofeas-labels");
+}
+
+std::string cascade_path(const std::string& out_dir, const std::string& shard_name) {
+  return (fs::path(out_dir) / (fs::path(shard_name).stem().string() + ".cascade.h5")).string();
+}
+
+void write_cascade_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes,
+                        const std::vector<CascadeColumns>& cascade) {
+  if (cascade.size() != scenes.size()) throw FileError(path + ": one cascade column set per scene is required");
+  for (std::size_t i = 0; i < scenes.size(); ++i) {
+    const SceneLabels& s = scenes[i];
+    check_scene_sizes(path, s);
+    const CascadeColumns& c = cascade[i];
+    if (c.logit.size() != s.size() || c.verified.size() != s.size() || c.rank.size() != s.size() ||
+        s.stage_seconds.size() != s.size() * 4)
+      throw FileError(path + ": scene " + s.key + ": cascade columns differ in length");
+  }
+  write_atomically(path, [&](Writer& w) {
+    w.header(header, "mofeas-cascade");
+    Handle root = w.group(w.file.get(), "scenes");
+    for (std::size_t i = 0; i < scenes.size(); ++i) {
+      const SceneLabels& s = scenes[i];
+      const CascadeColumns& c = cascade[i];
+      Handle g = w.group(root.get(), s.key);
+      const hsize_t n = s.size();
+      w.dataset(g.get(), "feasible", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.feasible.data());
+      w.dataset(g.get(), "failure_stage", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.failure_stage.data());
+      w.dataset(g.get(), "iterations", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.iterations.data());
+      w.dataset(g.get(), "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {n}, s.seed.data());
+      w.dataset(g.get(), "stage_seconds", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 4}, s.stage_seconds.data());
+      w.dataset(g.get(), "logit", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n}, c.logit.data());
+      w.dataset(g.get(), "verified", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, c.verified.data());
+      w.dataset(g.get(), "rank", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, c.rank.data());
+      if (!s.trajectory_offsets.empty()) {
+        w.dataset(g.get(), "trajectory_offsets", H5T_STD_I64LE, H5T_NATIVE_INT64, {n + 1}, s.trajectory_offsets.data());
+        w.dataset(g.get(), "trajectory", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {s.trajectory.size() / 7, 7},
+                  s.trajectory.data());
+      }
+    }
+  });
+}
+
+bool cascade_file_matches(const std::string& path, const Shard& shard, const LabelHeader& expected, std::string* why) {
+  return label_like_matches(path, shard, expected, why, "mofeas-cascade");
 }
 
 }  // namespace mofeas::io

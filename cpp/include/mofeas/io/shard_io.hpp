@@ -95,4 +95,23 @@ LabelFile read_label_file(const std::string& path);
 bool label_file_matches(const std::string& path, const Shard& shard, const LabelHeader& expected,
                         std::string* why = nullptr);
 
+/// Cascade-only columns of a scene (`mofeas-label --cascade`): the classifier's logit per grasp, whether
+/// the planner verified it, and its position in the verification order (-1: not verified).
+struct CascadeColumns {
+  std::vector<float> logit;
+  std::vector<std::uint8_t> verified;
+  std::vector<std::int32_t> rank;
+};
+
+/// `<out_dir>/<shard stem>.cascade.h5`.
+std::string cascade_path(const std::string& out_dir, const std::string& shard_name);
+/// Writes a cascade result file (format `mofeas-cascade`, schema 1; docs/shard-format.md): the label
+/// columns (rows with verified = 0 carry no verdict: feasible 0, failure_stage 0), stage_seconds, and
+/// the cascade columns. Atomic like write_label_file. Throws FileError.
+void write_cascade_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes,
+                        const std::vector<CascadeColumns>& cascade);
+/// label_file_matches for cascade files (a resumed --cascade run skips shards whose file matches).
+bool cascade_file_matches(const std::string& path, const Shard& shard, const LabelHeader& expected,
+                          std::string* why = nullptr);
+
 }  // namespace mofeas::io
