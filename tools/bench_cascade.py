@@ -28,12 +28,16 @@ import time
 import numpy as np
 
 
-def timed(fn, repeats: int) -> list[float]:
+def timed(fn, repeats: int, cpu: list[float] | None = None) -> list[float]:
+    """Wall seconds per call; process CPU seconds per call appended to ``cpu`` (on a shared machine the
+    CPU time divided by the thread count estimates the wall time the call would take alone)."""
     out = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         out.append(time.perf_counter() - t0)
+        if cpu is not None:
+            cpu.append(time.process_time() - c0)
     return out
 
 
@@ -72,12 +76,16 @@ def main() -> int:
                 row["family"] = cascade.info["family"]
                 for _ in range(args.warmup):
                     cascade.score(points, seg, grasps[: args.batch])
-                times = timed(lambda: cascade.score(points, seg, grasps), args.repeats)
+                cpu: list[float] = []
+                times = timed(lambda: cascade.score(points, seg, grasps), args.repeats, cpu)
                 best = min(times)
                 row[name] = {
                     "seconds_per_scene": best,
                     "candidates_per_s": args.candidates / best,
                     "seconds_all_repeats": times,
+                    "cpu_seconds_per_scene": min(cpu),
+                    # Wall-time estimate on idle cores: CPU seconds spread over the threads.
+                    "candidates_per_s_idle_estimate": args.candidates * args.threads / min(cpu),
                 }
                 if amortize:
                     one = timed(lambda: cascade.score(points, seg, grasps[:1]), args.repeats)
@@ -101,6 +109,11 @@ def main() -> int:
                 row["amortised"]["candidates_per_s"] / row["one_call"]["candidates_per_s"]
             )
             results.append(row)
+            print(
+                f"{row['family']:7s} [idle-core estimate from CPU time: one-call "
+                f"{row['one_call']['candidates_per_s_idle_estimate']:.0f}, amortised "
+                f"{row['amortised']['candidates_per_s_idle_estimate']:.0f} cand/s]"
+            )
             print(
                 f"{row['family']:7s} one-call {row['one_call']['candidates_per_s']:8.1f} cand/s | amortised "
                 f"{row['amortised']['candidates_per_s']:8.1f} cand/s (x{row['speedup_amortised_vs_one_call']:.1f}) | "
