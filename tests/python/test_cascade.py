@@ -79,7 +79,6 @@ def test_input_spec_matches_python():
 
 def test_score_scene_maps_table_frame_like_the_training_data(models):
     """score_scene (table frame, object ids, grouped by target) == Python on dataset.table_to_base inputs."""
-    rng = np.random.default_rng(9)
     points, seg, grasps = base_frame_inputs(6, 5)
     base = np.eye(4)
     yaw = 0.4
@@ -94,7 +93,6 @@ def test_score_scene_maps_table_frame_like_the_training_data(models):
     # Two grasps on the distractor (object 3) to exercise grouping by target.
     g_t[[1, 3], 16] = 3
     g_t = g_t.astype(np.float32)
-    rng.shuffle(g_t[:0])
     module = load_scripted(models["nnet"])
     cascade = mc.Cascade(models["nnet"])
     got = cascade.score_scene(pts_t, ids, g_t, base)
