@@ -9,7 +9,6 @@
 #include <string>
 
 #ifdef MOFEAS_HAVE_TORCH
-#include "cascade/json.hpp"
 #include "mofeas/cascade/cascade.hpp"
 #include "mofeas/common/error.hpp"
 
@@ -75,20 +74,6 @@ TEST(Cascade, SettingsAndModesAreValidated) {
   EXPECT_THROW(s.validate(), InvalidInput);
   // Settings are checked before the file is touched.
   EXPECT_NE(error_of([&] { Cascade::load("whatever.ts", s); }).find("InvalidInput"), std::string::npos);
-}
-
-TEST(CascadeJson, ParsesTheMetadataSubsetAndRejectsJunk) {
-  const json::Value v = json::parse(R"({"a": [1, -2.5e1, "x\"y\n"], "b": {"c": true, "d": null}, "e": false})");
-  ASSERT_EQ(v.type, json::Value::Type::kObject);
-  EXPECT_EQ(v.find("a")->array.at(1).number, -25.0);
-  EXPECT_EQ(v.find("a")->array.at(2).string, "x\"y\n");
-  EXPECT_TRUE(v.find("b")->find("c")->boolean);
-  EXPECT_EQ(v.find("b")->find("d")->type, json::Value::Type::kNull);
-  EXPECT_EQ(v.find("missing"), nullptr);
-  EXPECT_EQ(json::parse(expected_input_spec_json()), json::parse(expected_input_spec_json()));
-  EXPECT_NE(json::parse(R"({"a": 1})"), json::parse(R"({"a": 2})"));
-  for (const char* bad : {"{", "{\"a\" 1}", "[1,]", "\"open", "{} x", "tru", ""})
-    EXPECT_THROW(json::parse(bad), std::runtime_error) << bad;
 }
 
 TEST(Cascade, ClassifierSceneMapsTheTableFrameToTheBase) {

@@ -13,7 +13,7 @@
 #include <map>
 #include <sstream>
 
-#include "json.hpp"
+#include <nlohmann/json.hpp>
 #include "mofeas/common/error.hpp"
 #include "mofeas/robot/assets.hpp"
 
@@ -45,9 +45,11 @@ std::string first_line(const std::string& text) {
   return nl == std::string::npos ? text : text.substr(0, nl);
 }
 
-std::string metadata_string(const json::Value& meta, const char* key) {
-  const json::Value* v = meta.find(key);
-  return v && v->type == json::Value::Type::kString ? v->string : std::string();
+using Json = nlohmann::json;
+
+std::string metadata_string(const Json& meta, const char* key) {
+  const auto it = meta.find(key);
+  return it != meta.end() && it->is_string() ? it->get<std::string>() : std::string();
 }
 
 void validate_scene(const ClassifierScene& scene) {
@@ -194,28 +196,28 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
   const std::string& raw = extra[kMetadataFile];
   if (raw.empty())
     throw FileError(path + ": not a mofeas exported model (TorchScript file without " + kMetadataFile + " metadata)");
-  json::Value meta;
+  Json meta;
   try {
-    meta = json::parse(raw);
-  } catch (const std::exception& e) {
+    meta = Json::parse(raw);
+  } catch (const Json::parse_error& e) {
     throw FileError(path + ": " + kMetadataFile + " metadata is not valid JSON (" + e.what() + ")");
   }
-  if (meta.type != json::Value::Type::kObject) throw FileError(path + ": " + kMetadataFile + " is not a JSON object");
+  if (!meta.is_object()) throw FileError(path + ": " + kMetadataFile + " is not a JSON object");
   auto info = std::make_shared<ModelInfo>();
   info->path = path;
   info->metadata_json = raw;
   const std::string format = metadata_string(meta, "format");
   if (format != kExportFormat)
     throw FileError(path + ": metadata format is '" + format + "', expected '" + kExportFormat + "'");
-  const json::Value* version = meta.find("descriptor_version");
-  if (!version || version->type != json::Value::Type::kNumber || version->number != kDescriptorVersion)
+  const auto version = meta.find("descriptor_version");
+  const bool has_version = version != meta.end() && version->is_number();
+  if (!has_version || version->get<double>() != kDescriptorVersion)
     throw FileError(path + ": descriptor version " +
-                    (version && version->type == json::Value::Type::kNumber ? std::to_string(static_cast<long>(version->number))
-                                                                          : std::string("(missing)")) +
+                    (has_version ? std::to_string(version->get<long>()) : std::string("(missing)")) +
                     " does not match this mofeas (" + std::to_string(kDescriptorVersion) + "); re-export the model");
   info->descriptor_version = kDescriptorVersion;
-  const json::Value* spec = meta.find("input_spec");
-  if (!spec || *spec != json::parse(kInputSpecJson))
+  const auto spec = meta.find("input_spec");
+  if (spec == meta.end() || *spec != Json::parse(kInputSpecJson))
     throw FileError(path + ": input spec mismatch: the file's input_spec differs from this mofeas' " + kInputSpecJson);
   info->family = metadata_string(meta, "family");
   auto family = kFamilyClass.find(info->family);
@@ -234,10 +236,10 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
   if (model_class != family->second)
     throw FileError(path + ": metadata says family '" + info->family + "' but the module holds a " + model_class +
                     " (expected " + family->second + ")");
-  const json::Value* threshold = meta.find("threshold");
-  if (!threshold || threshold->type != json::Value::Type::kNumber || !std::isfinite(threshold->number))
+  const auto threshold = meta.find("threshold");
+  if (threshold == meta.end() || !threshold->is_number() || !std::isfinite(threshold->get<double>()))
     throw FileError(path + ": metadata field 'threshold' is missing or not a finite number");
-  info->threshold = threshold->number;
+  info->threshold = threshold->get<double>();
   info->canonicalization = metadata_string(meta, "canonicalization");
   info->training_data_hash = metadata_string(meta, "training_data_hash");
   info->torch_version = metadata_string(meta, "torch_version");
