@@ -1,14 +1,16 @@
 # SPDX-License-Identifier: Apache-2.0
-"""An independent reference labeller: frankik analytic IK + pybullet collision + a small numpy
-RRT-Connect, for label agreement in tests and benchmarks. It shares no code with mofeas' C++
+"""An independent reference labeller: frankik analytic IK + pybullet collision + pybullet-planning's
+RRT-Connect (or a small numpy RRT-Connect), for label agreement in tests and benchmarks. It shares no code with mofeas' C++
 labeller (only the grasp -> TCP formula of docs/shard-format.md and the shipped URDF).
 
 Stages in the paper's order, like mofeas (docs/labeller.md), with its own choices:
 * ik: every analytic solution within the Panda limits (q7 sampled over its range);
 * pregrasp_ik: for each grasp solution (nearest to home first), the analytic solution at the standoff
   closest to it, collision-free in pybullet;
-* path: RRT-Connect home -> pre-grasp (uniform samples from a seeded numpy generator, range 0.2 x the
-  joint-space extent, edges checked every ``edge_resolution_rad``), ``max_iterations`` samples;
+* path: pybullet-planning 0.6.1's ``rrt_connect`` (the paper's oracle, by default; ``planner="numpy"``
+  selects the small numpy RRT-Connect below) home -> pre-grasp, ``max_iterations`` iterations, samples from a
+  seeded numpy generator, extensions interpolated every ``edge_resolution_rad`` (no step range, as in
+  pybullet-planning), collision by pybullet with the SRDF pairs passed explicitly (tools/bench_collision.py);
 * approach: 21 poses, each the analytic solution closest to the previous one, joint jump <= 0.25 rad,
   collision-free. The pybullet scene is rebuilt per grasp without the points within ``epsilon_m`` of t.
 """
@@ -62,7 +64,47 @@ class AnalyticIk:
         return best
 
 
-def rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int, edge_resolution_rad: float = 0.05):
+def _pybullet_planning_rrt_connect():
+    import warnings
+
+    with warnings.catch_warnings():
+        # pybullet_planning 0.6.1 imports scipy.spatial.kdtree (deprecated namespace) at import time.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from pybullet_planning.motion_planners.rrt_connect import rrt_connect as planner
+    return planner
+
+
+def pybullet_planning_rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int,
+                                  edge_resolution_rad: float = 0.05, max_time_s: float = float("inf")):
+    """pybullet-planning's RRT-Connect. Returns (path or None, iterations used = samples drawn).
+    ``max_time_s`` is only a safety cap (pybullet-planning's ``max_time``); the budget is the iterations."""
+    planner = _pybullet_planning_rrt_connect()
+    samples = [0]
+
+    def sample_fn():
+        samples[0] += 1
+        return tuple(rng.uniform(lower, upper))
+
+    def distance_fn(a, b):
+        return float(np.linalg.norm(np.subtract(b, a)))
+
+    def extend_fn(a, b):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        n = max(1, int(np.ceil(np.abs(b - a).max() / edge_resolution_rad)))
+        return [tuple(a + (k / n) * (b - a)) for k in range(1, n + 1)]
+
+    def collision_fn(q):
+        return not valid(np.asarray(q, float))
+
+    path = planner(tuple(start), tuple(goal), distance_fn, sample_fn, extend_fn, collision_fn,
+                   max_iterations=max_iterations, max_time=max_time_s)
+    if path is None:
+        return None, samples[0]
+    return np.array(path, dtype=float), samples[0]
+
+
+def rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int, edge_resolution_rad: float = 0.05,
+                max_time_s: float = float("inf")):
     """Plain RRT-Connect (linear nearest-neighbour scan). Returns (path or None, iterations used)."""
     step = 0.2 * float(np.linalg.norm(upper - lower))
     trees = [([np.asarray(start, float)], [-1]), ([np.asarray(goal, float)], [-1])]
@@ -112,7 +154,11 @@ def rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int, edge
 class ReferenceLabeller:
     """Independent labels for the grasps of one scene (table frame = robot base frame here)."""
 
-    def __init__(self, points, object_ids, *, epsilon_m=0.03, table_z=-0.002, edge_resolution_rad=0.05):
+    def __init__(self, points, object_ids, *, epsilon_m=0.03, table_z=-0.002, edge_resolution_rad=0.05,
+                 planner: str = "pybullet_planning"):
+        if planner not in ("pybullet_planning", "numpy"):
+            raise ValueError(f"planner must be 'pybullet_planning' or 'numpy', got {planner!r}")
+        self.plan = pybullet_planning_rrt_connect if planner == "pybullet_planning" else rrt_connect
         self.robot = mofeas.load_panda()
         self.ik = AnalyticIk(self.robot)
         self.objects = np.asarray(points)[np.asarray(object_ids) >= 0]
@@ -120,16 +166,16 @@ class ReferenceLabeller:
         self.checker_class = _pybullet_checker_class()
         self.home = np.asarray(mofeas.HOME)
 
-    def label(self, grasp, *, max_iterations=10000, seed=0) -> dict:
+    def label(self, grasp, *, max_iterations=10000, seed=0, max_time_s=float("inf")) -> dict:
         width = float(grasp[1])
         kept = self.objects[np.linalg.norm(self.objects - grasp[13:16], axis=1) > self.epsilon_m]
         checker = self.checker_class(kept, np.array([0.0, 0.0, 1.0, -self.table_z]))
         try:
-            return self._label(checker, grasp, width, max_iterations, seed)
+            return self._label(checker, grasp, width, max_iterations, seed, max_time_s)
         finally:
             checker.close()
 
-    def _label(self, checker, grasp, width, max_iterations, seed) -> dict:
+    def _label(self, checker, grasp, width, max_iterations, seed, max_time_s) -> dict:
         def valid(q):
             return checker.is_valid(q, width)
 
@@ -153,8 +199,8 @@ class ReferenceLabeller:
             result["stage"] = "path"
             return result
         rng = np.random.default_rng(seed)
-        path, iterations = rrt_connect(valid, self.home, q_pre, self.ik.lower, self.ik.upper, rng, max_iterations,
-                                       self.edge_resolution_rad)
+        path, iterations = self.plan(valid, self.home, q_pre, self.ik.lower, self.ik.upper, rng, max_iterations,
+                                     self.edge_resolution_rad, max_time_s)
         result["iterations"] = iterations
         if path is None:
             result["stage"] = "path"

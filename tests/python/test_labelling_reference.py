@@ -1,10 +1,17 @@
 # SPDX-License-Identifier: Apache-2.0
 """The labeller against an independent reference labeller on a small query set.
 
-pybullet-planning is not installed and mplib needs numpy<2 (its own venv), so the reference is
-tools/reference_labeller.py: frankik's analytic IK (all branches) instead of our damped least squares,
-pybullet with the URDF meshes against the 1 cm voxels instead of FCL + OctoMap, and its own numpy
-RRT-Connect. Every query on which the stages differ is printed with an explanation that the test
+The reference is tools/reference_labeller.py: frankik's analytic IK (all branches) instead of our damped
+least squares, pybullet with the URDF meshes against the 1 cm voxels (SRDF pairs passed explicitly) instead
+of FCL + OctoMap, and pybullet-planning 0.6.1's ``rrt_connect`` (the paper's oracle) for the path stage,
+with the same 10,000-iteration budget as mofeas. mplib needs numpy<2 (its own venv) and is only compared
+in tools/bench_labeller.py.
+
+Runtime: a 10k-iteration *failure* in pybullet-planning (Python linear nearest-neighbour scan) takes
+minutes, so this fixed query set (seed 5, 38 grasps) is one where every query that reaches the path stage
+is solvable; the reference then needs a few hundred iterations at most and the test takes ~10 s. A budget
+safety cap of ``max_time_s`` (far above what these queries use) keeps a changed query set from hanging.
+Every query on which the stages differ is printed with an explanation that the test
 checks (e.g. that a trajectory one side found is collision-free for the other's checker too); the
 test fails on a disagreement it cannot explain.
 """
@@ -94,10 +101,12 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
     ref = reference.ReferenceLabeller(points, ids, epsilon_m=settings.epsilon_m, table_z=-settings.table_clearance_m)
     objects = points[ids >= 0]
     rows, unexplained = [], []
+    planned = 0
     for i, grasp in enumerate(grasps):
         width = float(grasp[1])
         our_stage = io.FAILURE_STAGES[int(ours["failure_stage"][i])]
-        theirs = ref.label(grasp, max_iterations=300, seed=i)
+        theirs = ref.label(grasp, max_iterations=settings.planner.max_iterations, seed=i, max_time_s=120.0)
+        planned += theirs["iterations"] > 0
         if our_stage == theirs["stage"]:
             continue
         explanation = None
@@ -143,9 +152,11 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
         if explanation is None:
             unexplained.append(i)
     with capsys.disabled():
-        print(f"\nlabeller vs independent reference: {len(grasps) - len(rows)}/{len(grasps)} stages agree")
+        print(f"\nlabeller vs independent reference (pybullet-planning RRT-Connect on {planned} path queries): "
+              f"{len(grasps) - len(rows)}/{len(grasps)} stages agree")
         for i, our_stage, their_stage, explanation in rows:
             print(f"  grasp {i:2d}: mofeas {our_stage:18s} reference {their_stage:18s} {explanation}")
     assert len(grasps) >= 15
+    assert planned >= 10, "too few queries exercised pybullet-planning's RRT-Connect"
     assert len(rows) <= 0.25 * len(grasps)
     assert not unexplained, f"unexplained disagreements: {unexplained}"
