@@ -6,8 +6,12 @@
   random grasps around them, table half-space), with the default settings;
 * the same run with the collision module's default distance-field margin (0.15 m) as a baseline
   measured in the same process run: the labels are identical, only the speed differs;
-* label agreement with tools/reference_labeller.py (frankik IK + pybullet collision + numpy RRT-Connect,
-  the same 10,000-iteration budget) on the first ``--reference-queries`` grasps, and its time per query;
+* label agreement with tools/reference_labeller.py (frankik IK + pybullet collision + pybullet-planning's
+  ``rrt_connect``, the paper's oracle, with the same 10,000-iteration budget) on the first
+  ``--reference-queries`` grasps, and its time per query;
+* mplib 0.2.1 (OMPL RRTConnect on FCL + OctoMap, budgeted by time only) on the path stage of those queries,
+  in its own venv ``.venv-mplib`` (mplib pins numpy<2; created on first use with pip) through
+  tools/mplib_worker.py, exchanging .npz files;
 * 10,000-iteration exhaustions (defaults, and the finer 0.02 rad edge checks as a baseline): RRT-Connect among the first scene's points with a joint-space wall
   (``blocked_joint``) that makes the query unsolvable, so every query spends the whole budget with real
   collision checks.
@@ -134,39 +138,119 @@ def describe(name: str, r: dict) -> None:
     print(f"    stages: {counts}")
 
 
-def agreement(scenes: list[dict], ours: dict, queries: int) -> None:
-    """Verdict and stage agreement with the independent reference labeller (same budget)."""
+def _load_tool(name: str):
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("reference_labeller", pathlib.Path(__file__).with_name("reference_labeller.py"))
-    reference = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(reference)
-    same_verdict = same_stage = done = 0
+    spec = importlib.util.spec_from_file_location(name, pathlib.Path(__file__).with_name(f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def agreement(scenes: list[dict], ours: dict, queries: int, cap_s: float) -> list[dict]:
+    """Verdict and stage agreement with the independent reference labeller (pybullet-planning's
+    RRT-Connect, the same 10k-iteration budget; ``cap_s`` is a wall-clock safety cap per query)."""
+    reference = _load_tool("reference_labeller")
+    same_verdict = same_stage = 0
     pairs: dict[tuple[str, str], int] = {}
-    seconds = []
+    done: list[dict] = []
     offset = 0
     for scene in scenes:
         ref = reference.ReferenceLabeller(scene["points"], scene["object_ids"])
         for g, grasp in enumerate(scene["grasps"]):
-            if done == queries:
+            if len(done) == queries:
                 break
             start = time.perf_counter()
-            theirs = ref.label(grasp, max_iterations=10000, seed=g)
-            seconds.append(time.perf_counter() - start)
-            our_stage = io.FAILURE_STAGES[int(ours["stages"][offset + g])]
-            same_verdict += (theirs["stage"] == "none") == (our_stage == "none")
-            same_stage += theirs["stage"] == our_stage
-            if theirs["stage"] != our_stage:
-                pairs[(our_stage, theirs["stage"])] = pairs.get((our_stage, theirs["stage"]), 0) + 1
-            done += 1
+            theirs = ref.label(grasp, max_iterations=10000, seed=g, max_time_s=cap_s)
+            theirs["seconds"] = time.perf_counter() - start
+            theirs["ours"] = io.FAILURE_STAGES[int(ours["stages"][offset + g])]
+            theirs["scene"], theirs["grasp"] = scene, grasp
+            same_verdict += (theirs["stage"] == "none") == (theirs["ours"] == "none")
+            same_stage += theirs["stage"] == theirs["ours"]
+            if theirs["stage"] != theirs["ours"]:
+                pairs[(theirs["ours"], theirs["stage"])] = pairs.get((theirs["ours"], theirs["stage"]), 0) + 1
+            done.append(theirs)
         offset += len(scene["grasps"])
-        if done == queries:
+        if len(done) == queries:
             break
-    print(f"reference (frankik + pybullet + numpy RRT-Connect, 10k budget) on {done} grasps: verdicts agree "
-          f"{100 * same_verdict / done:.1f}%, stages agree {100 * same_stage / done:.1f}%; reference median "
-          f"{1e3 * np.median(seconds):.0f} ms per grasp ({done / sum(seconds):.2f} labels/s)")
+    n = len(done)
+    seconds = np.array([d["seconds"] for d in done])
+    capped = sum(d["stage"] == "path" and 0 < d["iterations"] < 10000 for d in done)
+    print(f"reference (frankik IK + pybullet collision + pybullet-planning rrt_connect, 10k budget) on {n} grasps: "
+          f"verdicts agree {100 * same_verdict / n:.1f}%, stages agree {100 * same_stage / n:.1f}%; reference median "
+          f"{1e3 * np.median(seconds):.0f} ms, p95 {1e3 * np.percentile(seconds, 95):.0f} ms per grasp "
+          f"({n / seconds.sum():.2f} labels/s); {capped} path queries stopped by the {cap_s:.0f} s safety cap")
+    feasible = np.array([d["stage"] == "none" for d in done])
+    for label, mask in (("feasible", feasible), ("infeasible", ~feasible)):
+        if mask.any():
+            t = 1e3 * seconds[mask]
+            print(f"    reference {label:10s} median {np.median(t):6.1f} ms  p95 {np.percentile(t, 95):6.1f} ms  "
+                  f"(n={mask.sum()})")
     for (mine, theirs), count in sorted(pairs.items()):
         print(f"    mofeas {mine:18s} reference {theirs:18s} x{count}")
+    return done
+
+
+MPLIB_VENV = pathlib.Path(__file__).resolve().parents[1] / ".venv-mplib"
+
+
+def mplib_python() -> pathlib.Path | None:
+    """The mplib venv's python, created on first use (mplib 0.2.1 pins numpy<2); None if it cannot be made."""
+    python = MPLIB_VENV / "bin" / "python"
+    if not python.exists():
+        try:
+            subprocess.run(["python3", "-m", "venv", str(MPLIB_VENV)], check=True)
+            subprocess.run([str(MPLIB_VENV / "bin" / "pip"), "install", "-q", "mplib==0.2.1", "numpy<2"], check=True)
+        except (subprocess.CalledProcessError, OSError) as error:
+            print(f"mplib: no venv ({error}); skipped")
+            return None
+    return python
+
+
+def mplib_agreement(done: list[dict], time_s: float, tmp: pathlib.Path) -> None:
+    """mplib's RRTConnect (FCL + OctoMap + OMPL, time budget only) on the path stage of the reference's
+    queries that reached it (start home, goal the reference's pre-grasp configuration, the same kept points
+    plus the table points 5 mm below z = 0, 1 cm octree)."""
+    python = mplib_python()
+    if python is None:
+        return
+    rows = [d for d in done if d.get("q_pre") is not None]
+    if not rows:
+        print("mplib: no query reached the path stage")
+        return
+    clouds = []
+    for d in rows:
+        points, ids, grasp = d["scene"]["points"], d["scene"]["object_ids"], d["grasp"]
+        objects = points[ids >= 0]
+        kept = objects[np.linalg.norm(objects - grasp[13:16], axis=1) > labelling.default_settings().epsilon_m]
+        table = points[ids < 0] - np.array([0.0, 0.0, 0.005])
+        clouds.append(np.concatenate([kept, table]))
+    assets = mofeas.asset_dir()
+    np.savez(tmp / "mplib_in.npz", urdf=str(assets / "urdf" / "panda.urdf"), srdf=str(assets / "srdf" / "panda.srdf"),
+             home=np.asarray(mofeas.HOME), goals=np.stack([d["q_pre"] for d in rows]),
+             widths=np.array([float(d["grasp"][1]) for d in rows]), points=np.concatenate(clouds),
+             offsets=np.concatenate([[0], np.cumsum([len(c) for c in clouds])]), time_s=time_s, resolution_m=0.01,
+             range_rad=0.2 * float(np.linalg.norm(np.subtract(mofeas.load_panda().upper_limits,
+                                                               mofeas.load_panda().lower_limits))))
+    result = subprocess.run([str(python), str(pathlib.Path(__file__).with_name("mplib_worker.py")),
+                             str(tmp / "mplib_in.npz"), str(tmp / "mplib_out.npz")],
+                            capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        print(f"mplib worker failed: {result.stderr.strip().splitlines()[-1:]}")
+        return
+    out = np.load(tmp / "mplib_out.npz")
+    solved, seconds = out["solved"], out["seconds"]
+    reference_solved = np.array([d["stage"] not in ("path",) for d in rows])
+    ours_reached = np.array([d["ours"] not in ("ik", "pregrasp_ik") for d in rows])
+    ours_solved = np.array([d["ours"] != "path" for d in rows])
+    print(f"mplib 0.2.1 RRTConnect ({time_s:.1f} s time budget, no iteration cap) on the {len(rows)} path queries "
+          f"of the reference: path verdict agrees with pybullet-planning on {100 * np.mean(solved == reference_solved):.1f}%, "
+          f"with mofeas on {100 * np.mean((solved == ours_solved)[ours_reached]):.1f}% of the {ours_reached.sum()} "
+          f"mofeas also planned; {100 * solved.mean():.1f}% solved; median {1e3 * np.median(seconds):.1f} ms, "
+          f"p95 {1e3 * np.percentile(seconds, 95):.1f} ms per query (octree update excluded)")
+    for d, s, status in zip(rows, solved, out["status"]):
+        if s != (d["stage"] != "path"):
+            print(f"    mplib {status!s:16s} pybullet-planning {d['stage']:18s} mofeas {d['ours']}")
 
 
 def exhaustion(scene: dict, queries: int, motion_resolution_rad: float | None = None) -> np.ndarray:
@@ -193,7 +277,10 @@ def main(argv=None) -> int:
     parser.add_argument("--objects", type=int, default=5)
     parser.add_argument("--grasps-per-object", type=int, default=8)
     parser.add_argument("--exhaustions", type=int, default=10)
-    parser.add_argument("--reference-queries", type=int, default=40)
+    parser.add_argument("--reference-queries", type=int, default=300)
+    parser.add_argument("--reference-cap-s", type=float, default=60.0,
+                        help="wall-clock safety cap per pybullet-planning query (its 10k budget can take minutes)")
+    parser.add_argument("--mplib-time-s", type=float, default=1.0, help="mplib's time budget; 0 skips mplib")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
     scenes = [tabletop(rng, args.objects, args.grasps_per_object) for _ in range(args.scenes)]
@@ -211,7 +298,10 @@ def main(argv=None) -> int:
     same = all(np.array_equal(ours[k], base[k]) for k in ("feasible", "stages", "iterations"))
     print(f"    labels identical to the defaults: {same}")
     if args.reference_queries > 0:
-        agreement(scenes, ours, args.reference_queries)
+        done = agreement(scenes, ours, args.reference_queries, args.reference_cap_s)
+        if args.mplib_time_s > 0:
+            with tempfile.TemporaryDirectory() as tmp:
+                mplib_agreement(done, args.mplib_time_s, pathlib.Path(tmp))
     for name, resolution in (("defaults (edges every 0.05 rad)", None), ("baseline: edges every 0.02 rad", 0.02)):
         times = 1e3 * exhaustion(scenes[0], args.exhaustions, resolution)
         print(f"10k-iteration exhaustion, {name} ({args.exhaustions} queries, all iterations used): "

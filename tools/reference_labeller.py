@@ -195,6 +195,7 @@ class ReferenceLabeller:
         if q_pre is None:
             result["stage"] = "pregrasp_ik"
             return result
+        result["q_pre"] = q_pre
         if not valid(self.home):
             result["stage"] = "path"
             return result
