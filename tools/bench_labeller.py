@@ -225,7 +225,10 @@ def mplib_agreement(done: list[dict], time_s: float, tmp: pathlib.Path) -> None:
         kept = objects[np.linalg.norm(objects - grasp[13:16], axis=1) > labelling.default_settings().epsilon_m]
         table = points[ids < 0] - np.array([0.0, 0.0, 0.005])
         clouds.append(np.concatenate([kept, table]))
-    assets = mofeas.asset_dir()
+    import shutil
+
+    # mplib writes a processed URDF (``*_mplib.urdf``) beside the one it loads: give it a copy.
+    assets = shutil.copytree(mofeas.asset_dir(), tmp / "panda_description")
     np.savez(tmp / "mplib_in.npz", urdf=str(assets / "urdf" / "panda.urdf"), srdf=str(assets / "srdf" / "panda.srdf"),
              home=np.asarray(mofeas.HOME), goals=np.stack([d["q_pre"] for d in rows]),
              widths=np.array([float(d["grasp"][1]) for d in rows]), points=np.concatenate(clouds),
