@@ -8,7 +8,7 @@
 4. `mofeas train`: GraspFC-NNet on a class-balanced subset;
 5. `mofeas export`: TorchScript with metadata, checked against the eager model;
 6. `mofeas eval`: the paper's Table 1 layout on the held-out novel split;
-7. the C++ cascade, when it is built (cpp/examples/embed_cascade and `mofeas eval-cascade`).
+7. the C++ cascade: cpp/examples/embed_cascade built against an installed mofeas, then `mofeas eval-cascade`.
 
 Every stage is resumable: a second `make demo` reuses what the first one wrote under out/demo/.
 """
@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 import mofeas
+import mofeas.cascade
 import mofeas.collision
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -123,13 +124,23 @@ def main() -> int:
     for table in sorted((out / "eval").glob("*.md")):
         print(table.read_text())
 
-    cascade_demo = ROOT / "tools" / "demo_cascade.py"
-    if cascade_demo.exists() and hasattr(mofeas, "Cascade"):
-        banner("cascade: C++ embedding example + mofeas eval-cascade")
-        run(sys.executable, cascade_demo, "--model", out / "graspfc_nnet.ts", "--shards", *novel_shards,
-            "--labels", out / "labels", "--out", out / "cascade")
+    if mofeas.cascade.HAVE_CASCADE:
+        banner("cascade: the C++ embedding example (find_package(mofeas)) on a held-out novel scene")
+        build = ROOT / "build" / "wheel"
+        prefix, example_build = out / "install", out / "embed_build"
+        run("cmake", "--install", build, "--component", "dev", "--prefix", prefix)
+        run("cmake", "-S", ROOT / "cpp" / "examples" / "embed_cascade", "-B", example_build, "-G", "Ninja",
+            "-DCMAKE_BUILD_TYPE=Release", f"-DCMAKE_PREFIX_PATH={prefix}")
+        run("cmake", "--build", example_build, "-j", args.threads)
+        run(example_build / "embed_cascade", out / "graspfc_nnet.ts", novel_shards[0], "0", "both", "1")
+
+        banner("cascade tables: mofeas eval-cascade (Tables 2, 6, 7) on the novel split")
+        run(mofeas_cli, "eval-cascade", "--models", out / "graspfc_nnet.ts", "--shards", *novel_shards,
+            "--labels", out / "labels", "--out", out / "cascade", "--threads", args.threads, "--no-progress")
+        for table in sorted((out / "cascade").glob("*.md")):
+            print(table.read_text())
     else:
-        banner("cascade: not built yet (issue 6)")
+        banner("cascade: not built (torch was not found at configure time)")
 
     print(f"\ndemo finished in {time.perf_counter() - started:.0f} s; outputs under {out}")
     return 0
