@@ -75,7 +75,7 @@ def load_or_label(
     """Scenes with per-grasp verdicts and planner times: from ``<stem>.labels.h5`` + ``<stem>.timings.h5``
     (next to the shard or in ``labels_dir``) when both exist, else labelled here with the C++ labeller."""
     import mofeas
-    from mofeas.labels_io import read_labels
+    from mofeas.io.labels import read_labels
 
     scenes: list[SceneData] = []
     for shard in shards:

@@ -87,13 +87,13 @@ def test_installed_example_and_python_twin_agree(example, inputs):
     r = subprocess.run([str(example), *args], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     cpp = json.loads(r.stdout.strip().splitlines()[-1])
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "python"), os.environ.get("PYTHONPATH", "")]))
+    # The Python twin runs against the same installed mofeas as the tests (not the source tree, which has no
+    # compiled extension).
     r = subprocess.run(
         [sys.executable, str(REPO / "tools" / "examples" / "embed_cascade.py"), *args],
         capture_output=True,
         text=True,
         timeout=300,
-        env=env,
     )
     assert r.returncode == 0, r.stderr
     py = json.loads(r.stdout.strip().splitlines()[-1])
