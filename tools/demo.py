@@ -121,8 +121,6 @@ def main() -> int:
     banner("evaluation: mofeas eval on the novel split (Table 1 layout)")
     run(mofeas_cli, "eval", "--models", out / "nnet" / "model.pt", "--shards", *novel_shards, "--labels",
         out / "labels", "--out", out / "eval", "--no-rotation", "--no-robustness")
-    for table in sorted((out / "eval").glob("*.md")):
-        print(table.read_text())
 
     if mofeas.cascade.HAVE_CASCADE:
         banner("cascade: the C++ embedding example (find_package(mofeas)) on a held-out novel scene")
@@ -132,13 +130,11 @@ def main() -> int:
         run("cmake", "-S", ROOT / "cpp" / "examples" / "embed_cascade", "-B", example_build, "-G", "Ninja",
             "-DCMAKE_BUILD_TYPE=Release", f"-DCMAKE_PREFIX_PATH={prefix}")
         run("cmake", "--build", example_build, "-j", args.threads)
-        run(example_build / "embed_cascade", out / "graspfc_nnet.ts", novel_shards[0], "0", "both", "1")
+        run(example_build / "embed_cascade", out / "graspfc_nnet.ts", novel_shards[0], "0", "rank", "1")
 
         banner("cascade tables: mofeas eval-cascade (Tables 2, 6, 7) on the novel split")
         run(mofeas_cli, "eval-cascade", "--models", out / "graspfc_nnet.ts", "--shards", *novel_shards,
             "--labels", out / "labels", "--out", out / "cascade", "--threads", args.threads, "--no-progress")
-        for table in sorted((out / "cascade").glob("*.md")):
-            print(table.read_text())
     else:
         banner("cascade: not built (torch was not found at configure time)")
 
