@@ -25,6 +25,22 @@ def urdf_path():
     return mofeas.asset_dir() / "urdf" / "panda.urdf"
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread(request):
+    """One torch thread in modules that use torch (CI has 2 shared cores); module scope so it also covers
+    module fixtures. Modules that never import torch are left alone (and do not pay for importing it)."""
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
 def random_configurations(robot, n: int, seed: int) -> np.ndarray:
     """Uniform in-limit configurations."""
     rng = np.random.default_rng(seed)

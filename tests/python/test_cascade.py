@@ -26,14 +26,6 @@ from mofeas.models.export import INPUT_SPEC, METADATA_FILE, quiet_jit  # noqa: E
 from mofeas.models.toymodels import base_frame_inputs, export_untrained, load_scripted  # noqa: E402
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """One torch thread (2 shared cores); the C++ side shares torch's process-wide pool."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
 
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):

@@ -18,14 +18,6 @@ from mofeas.models.train import TrainSettings, load_model_file, train  # noqa: E
 from test_models import SMALL  # noqa: E402
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """One torch thread (CI has 2 shared cores); module scope so it covers module fixtures too."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):

@@ -36,14 +36,6 @@ SMALL = {
 }
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """One torch thread (CI has 2 shared cores); module scope so it covers module fixtures too."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
 
 def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):
     rng = np.random.default_rng(seed)

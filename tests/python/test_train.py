@@ -32,14 +32,6 @@ def read_log(path):
         return list(csv.DictReader(f))
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """One torch thread (CI has 2 shared cores); module scope so it covers module fixtures too."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
 
 @pytest.fixture(scope="module")
 def toy_shard(tmp_path_factory):
