@@ -18,23 +18,7 @@ from mofeas.models.ptx import SerializedPooling, hilbert_encode, zorder_encode  
 from mofeas.models.toydata import random_rotation  # noqa: E402
 
 # Small configurations: the same code as the paper-size models, fewer points / channels for 2-core CI.
-SMALL = {
-    "nnet": dict(num_points=128, crop_points=32),
-    "conv3d": dict(
-        grid_size=32, channels=(8, 16, 16, 32, 32), crop_channels=(8, 8, 8), head=(64,), rot_crop_size=12
-    ),
-    "ptx": dict(
-        num_points=128,
-        channels=(16, 16, 32, 32, 32),
-        heads=(1, 2, 2, 4, 4),
-        depths=(1, 1, 1, 1, 1),
-        decoder_dim=32,
-        decoder_heads=2,
-        patch_size=32,
-        cpe_neighbors=8,
-    ),
-}
-
+from mofeas.models.toymodels import TINY as SMALL  # noqa: E402
 
 
 def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):

@@ -14,7 +14,7 @@ from mofeas.models import build_model, build_preprocessor, make_config
 from mofeas.models.common import count_parameters
 from mofeas.models.export import METADATA_FILE, ExportedGraspFC, metadata_of, quiet_jit
 
-# Small widths (as tests/python/test_models.py's SMALL), so scripting and scoring take well under a second.
+# Small widths (the tests' configurations too), so scripting and scoring take well under a second.
 TINY = {
     "nnet": dict(num_points=128, crop_points=32),
     "conv3d": dict(
