@@ -53,6 +53,7 @@ if(MOFEAS_BUILD_PYTHON)
     bindings/bind_planning.cpp
     bindings/bind_labelling.cpp
     bindings/numpy_convert.cpp
+    bindings/scene_convert.cpp
   )
   target_link_libraries(_core PRIVATE mofeas_core)
   if(MOFEAS_HAVE_TORCH)

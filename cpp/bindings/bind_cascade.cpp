@@ -10,6 +10,7 @@
 #include "mofeas/cascade/cascade.hpp"
 #include "mofeas/common/error.hpp"
 #include "numpy_convert.hpp"
+#include "scene_convert.hpp"
 
 namespace mofeas::bindings {
 
@@ -44,25 +45,6 @@ cascade::GraspRows grasp_rows(const py::handle& grasps) {
   return rows;
 }
 
-labelling::SceneInput scene_input(const py::handle& cloud_points, const py::handle& object_ids,
-                                  const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane) {
-  auto points = as_float64(cloud_points, "cloud_points", {-1, 3}, /*require_finite=*/false);
-  const py::ssize_t p = points.shape(0);
-  auto ids = as_float64(object_ids, "object_ids", {p});
-  auto rows = as_float64(grasps, "grasps", {-1, 17}, /*require_finite=*/false);
-  labelling::SceneInput input;
-  input.points = Eigen::Map<const collision::PointMatrix>(points.data(), p, 3);
-  input.base_pose = as_pose(base_pose, "base_pose");
-  if (!table_plane.is_none()) input.table_plane = as_vector(table_plane, "table_plane", 4);
-  input.object_ids.resize(p);
-  for (py::ssize_t i = 0; i < p; ++i) input.object_ids[i] = static_cast<int>(std::lround(ids.at(i)));
-  for (py::ssize_t i = 0; i < rows.shape(0); ++i) {
-    float row[17];
-    for (int c = 0; c < 17; ++c) row[c] = static_cast<float>(rows.at(i, c));
-    input.grasps.push_back(labelling::Grasp::from_row(row));
-  }
-  return input;
-}
 
 py::array_t<float> to_numpy(const std::vector<float>& v) {
   py::array_t<float> out(static_cast<py::ssize_t>(v.size()));
@@ -173,7 +155,7 @@ void bind_cascade(py::module_& m) {
           "score_scene",
           [](const Cascade& c, const py::handle& cloud_points, const py::handle& object_ids, const py::handle& grasps,
              const py::handle& base_pose) {
-            auto input = scene_input(cloud_points, object_ids, grasps, base_pose, py::none());
+            auto input = scene_input(cloud_points, object_ids, grasps, base_pose, py::none(), /*require_finite_points=*/false);
             std::vector<float> logits;
             {
               py::gil_scoped_release release;
@@ -191,7 +173,7 @@ void bind_cascade(py::module_& m) {
           "find_feasible",
           [](const Cascade& c, const py::handle& cloud_points, const py::handle& object_ids, const py::handle& grasps,
              const py::handle& base_pose, const py::handle& table_plane, int k, const py::object& seeds) {
-            auto input = scene_input(cloud_points, object_ids, grasps, base_pose, table_plane);
+            auto input = scene_input(cloud_points, object_ids, grasps, base_pose, table_plane, /*require_finite_points=*/false);
             std::vector<std::uint64_t> seed_list;
             if (!seeds.is_none()) seed_list = seeds.cast<std::vector<std::uint64_t>>();
             cascade::CascadeResult result;

@@ -11,6 +11,7 @@
 #include <cmath>
 
 #include "numpy_convert.hpp"
+#include "scene_convert.hpp"
 
 namespace mofeas::bindings {
 
@@ -45,24 +46,12 @@ void bind_labelling(py::module_& m) {
       [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& cloud_points, const py::handle& object_ids,
          const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane, std::uint64_t seed,
          const std::string& shard_name, const std::string& scene_key, const LabelSettings& settings, int threads) {
-        auto points = as_float64(cloud_points, "cloud_points", {-1, 3});
-        const py::ssize_t p = points.shape(0);
-        auto ids = as_float64(object_ids, "object_ids", {p});
-        auto rows = as_float64(grasps, "grasps", {-1, 17}, /*require_finite=*/false);
-        const py::ssize_t g = rows.shape(0);
-        labelling::SceneInput input;
-        input.points = Eigen::Map<const collision::PointMatrix>(points.data(), p, 3);
-        input.base_pose = as_pose(base_pose, "base_pose");
-        if (!table_plane.is_none()) input.table_plane = as_vector(table_plane, "table_plane", 4);
-        input.object_ids.resize(p);
-        for (py::ssize_t i = 0; i < p; ++i) input.object_ids[i] = static_cast<int>(std::lround(ids.at(i)));
+        labelling::SceneInput input =
+            scene_input(cloud_points, object_ids, grasps, base_pose, table_plane, /*require_finite_points=*/true);
+        const py::ssize_t g = static_cast<py::ssize_t>(input.grasps.size());
         std::vector<std::vector<std::uint64_t>> seeds(1);
-        for (py::ssize_t i = 0; i < g; ++i) {
-          float row[17];
-          for (int c = 0; c < 17; ++c) row[c] = static_cast<float>(rows.at(i, c));
-          input.grasps.push_back(labelling::Grasp::from_row(row));
+        for (py::ssize_t i = 0; i < g; ++i)
           seeds[0].push_back(labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
-        }
         std::vector<std::vector<labelling::GraspLabel>> labels;
         {
           py::gil_scoped_release release;

@@ -413,6 +413,19 @@ void write_shard(const std::string& path, const Shard& shard) {
   }, /*mark_complete=*/false);
 }
 
+// The label columns of one scene (docs/shard-format.md, label file), shared by label and cascade files.
+void write_label_columns(Writer& w, hid_t g, const SceneLabels& s) {
+  const hsize_t n = s.size();
+  w.dataset(g, "feasible", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.feasible.data());
+  w.dataset(g, "failure_stage", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.failure_stage.data());
+  w.dataset(g, "iterations", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.iterations.data());
+  w.dataset(g, "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {n}, s.seed.data());
+  if (!s.trajectory_offsets.empty()) {
+    w.dataset(g, "trajectory_offsets", H5T_STD_I64LE, H5T_NATIVE_INT64, {n + 1}, s.trajectory_offsets.data());
+    w.dataset(g, "trajectory", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {s.trajectory.size() / 7, 7}, s.trajectory.data());
+  }
+}
+
 void write_label_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes) {
   for (const SceneLabels& s : scenes) check_scene_sizes(path, s);
   write_atomically(path, [&](Writer& w) {
@@ -420,16 +433,7 @@ void write_label_file(const std::string& path, const LabelHeader& header, const 
     Handle root = w.group(w.file.get(), "scenes");
     for (const SceneLabels& s : scenes) {
       Handle g = w.group(root.get(), s.key);
-      const hsize_t n = s.size();
-      w.dataset(g.get(), "feasible", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.feasible.data());
-      w.dataset(g.get(), "failure_stage", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.failure_stage.data());
-      w.dataset(g.get(), "iterations", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.iterations.data());
-      w.dataset(g.get(), "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {n}, s.seed.data());
-      if (!s.trajectory_offsets.empty()) {
-        w.dataset(g.get(), "trajectory_offsets", H5T_STD_I64LE, H5T_NATIVE_INT64, {n + 1}, s.trajectory_offsets.data());
-        w.dataset(g.get(), "trajectory", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {s.trajectory.size() / 7, 7},
-                  s.trajectory.data());
-      }
+      write_label_columns(w, g.get(), s);
     }
   });
 }
@@ -547,19 +551,11 @@ void write_cascade_file(const std::string& path, const LabelHeader& header, cons
       const CascadeColumns& c = cascade[i];
       Handle g = w.group(root.get(), s.key);
       const hsize_t n = s.size();
-      w.dataset(g.get(), "feasible", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.feasible.data());
-      w.dataset(g.get(), "failure_stage", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.failure_stage.data());
-      w.dataset(g.get(), "iterations", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.iterations.data());
-      w.dataset(g.get(), "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, {n}, s.seed.data());
+      write_label_columns(w, g.get(), s);
       w.dataset(g.get(), "stage_seconds", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {n, 4}, s.stage_seconds.data());
       w.dataset(g.get(), "logit", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n}, c.logit.data());
       w.dataset(g.get(), "verified", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, c.verified.data());
       w.dataset(g.get(), "rank", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, c.rank.data());
-      if (!s.trajectory_offsets.empty()) {
-        w.dataset(g.get(), "trajectory_offsets", H5T_STD_I64LE, H5T_NATIVE_INT64, {n + 1}, s.trajectory_offsets.data());
-        w.dataset(g.get(), "trajectory", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {s.trajectory.size() / 7, 7},
-                  s.trajectory.data());
-      }
     }
   });
 }

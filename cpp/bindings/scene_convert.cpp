@@ -1,0 +1,31 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "scene_convert.hpp"
+
+#include <cmath>
+
+#include "numpy_convert.hpp"
+
+namespace mofeas::bindings {
+
+labelling::SceneInput scene_input(const py::handle& cloud_points, const py::handle& object_ids,
+                                  const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane,
+                                  bool require_finite_points) {
+  auto points = as_float64(cloud_points, "cloud_points", {-1, 3}, require_finite_points);
+  const py::ssize_t p = points.shape(0);
+  auto ids = as_float64(object_ids, "object_ids", {p});
+  auto rows = as_float64(grasps, "grasps", {-1, 17}, /*require_finite=*/false);
+  labelling::SceneInput input;
+  input.points = Eigen::Map<const collision::PointMatrix>(points.data(), p, 3);
+  input.base_pose = as_pose(base_pose, "base_pose");
+  if (!table_plane.is_none()) input.table_plane = as_vector(table_plane, "table_plane", 4);
+  input.object_ids.resize(p);
+  for (py::ssize_t i = 0; i < p; ++i) input.object_ids[i] = static_cast<int>(std::lround(ids.at(i)));
+  for (py::ssize_t i = 0; i < rows.shape(0); ++i) {
+    float row[17];
+    for (int c = 0; c < 17; ++c) row[c] = static_cast<float>(rows.at(i, c));
+    input.grasps.push_back(labelling::Grasp::from_row(row));
+  }
+  return input;
+}
+
+}  // namespace mofeas::bindings
