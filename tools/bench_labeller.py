@@ -34,6 +34,7 @@ import numpy as np
 
 import mofeas
 from mofeas import _core, io, labelling
+from mofeas.io.shards import approach_rotation
 
 
 def surface_box(center, size, step=0.005) -> np.ndarray:
@@ -56,12 +57,7 @@ def grasp_rows(rng, center, size, count: int, object_id: int, checker) -> np.nda
             break
         tilt, azimuth, roll = rng.uniform(0, np.radians(70)), rng.uniform(0, 2 * np.pi), rng.uniform(0, np.pi)
         x = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), -np.cos(tilt)])
-        helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        y0 = np.cross(x, helper)
-        y0 /= np.linalg.norm(y0)
-        z0 = np.cross(x, y0)
-        y = np.cos(roll) * y0 + np.sin(roll) * z0
-        rotation = np.stack([x, y, np.cross(x, y)], axis=1)
+        rotation = approach_rotation(x, roll)
         row = np.zeros(17, dtype=np.float32)
         row[:4] = [rng.uniform(0.1, 1.1), rng.uniform(0.03, 0.08), 0.02, rng.uniform(0.01, 0.03)]
         row[4:13] = rotation.reshape(-1)

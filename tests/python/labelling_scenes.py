@@ -8,6 +8,8 @@ import pathlib
 import h5py
 import numpy as np
 
+from mofeas.io.shards import approach_rotation
+
 
 def top_grasp(t, width: float = 0.04, depth: float = 0.02, object_id: int = 3) -> np.ndarray:
     """A 17-float top-down grasp at t: approach -z (grasp x), fingers closing along y."""
@@ -87,12 +89,7 @@ def tabletop_scene(rng: np.random.Generator, n_objects: int = 3, grasps_per_obje
             # Random approach within 60 degrees of straight down, random roll.
             tilt, azimuth, roll = rng.uniform(0, np.pi / 3), rng.uniform(0, 2 * np.pi), rng.uniform(0, np.pi)
             x = np.array([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), -np.cos(tilt)])
-            helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-            y0 = np.cross(x, helper)
-            y0 /= np.linalg.norm(y0)
-            z0 = np.cross(x, y0)
-            y = np.cos(roll) * y0 + np.sin(roll) * z0
-            rotation = np.stack([x, y, np.cross(x, y)], axis=1)
+            rotation = approach_rotation(x, roll)
             row = np.zeros(17, dtype=np.float32)
             row[:4] = [rng.uniform(0.1, 1.1), rng.uniform(0.02, 0.08), 0.02, rng.uniform(0.01, 0.03)]
             row[4:13] = rotation.reshape(-1)

@@ -99,6 +99,18 @@ def unpack_grasps(array: np.ndarray) -> Grasps:
     )
 
 
+def approach_rotation(approach: np.ndarray, roll: float) -> np.ndarray:
+    """Grasp rotation (columns x = approach, y = closing axis, z) for a unit approach direction, with the
+    closing axis turned by ``roll`` (rad) about the approach from a fixed reference perpendicular to it."""
+    x = np.asarray(approach, dtype=np.float64)
+    x = x / np.linalg.norm(x)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    y0 = np.cross(x, helper)
+    y0 /= np.linalg.norm(y0)
+    y = np.cos(roll) * y0 + np.sin(roll) * np.cross(x, y0)
+    return np.stack([x, y, np.cross(x, y)], axis=1)
+
+
 def grasp_to_tcp(array: np.ndarray) -> np.ndarray:
     """Panda TCP poses ``[G, 4, 4]`` (table frame) for grasps: ``[R R_gt, t + (depth - 0.0095) x]``."""
     g = unpack_grasps(array)
