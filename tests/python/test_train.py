@@ -13,9 +13,12 @@ torch = pytest.importorskip("torch")
 h5py = pytest.importorskip("h5py")
 
 from mofeas.data import subsets  # noqa: E402
+from mofeas.models import build_model, build_preprocessor, make_config  # noqa: E402
 from mofeas.models.dataset import (  # noqa: E402
     GraspDataset,
+    collate_samples,
     grasp_segmentation,
+    grouped_batches,
     load_samples,
     load_scene,
     split_by_scene,
@@ -191,6 +194,40 @@ def test_split_by_scene_holds_out_whole_scenes(toy_shard):
     samples = load_samples([toy_shard])
     train_s, val_s = split_by_scene(samples, 0.34, seed=0)
     assert {s.scene for s in train_s}.isdisjoint({s.scene for s in val_s}) and val_s
+
+
+@pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx"])
+def test_grouped_fetch_matches_one_sample_at_a_time(toy_shard, family):
+    # A grouped batch encodes each (scene, target) once; its logits must equal scoring every sample alone,
+    # in the requested order (evaluation relies on it for per-scene Top-k).
+    torch.manual_seed(0)
+    samples = load_samples([toy_shard])
+    cfg = make_config(family, SMALL[family])
+    model = build_model(family, cfg).eval()
+    ds = GraspDataset(samples, build_preprocessor(family, cfg))
+    order = torch.randperm(len(samples), generator=torch.Generator().manual_seed(3))[:40].tolist()
+    inputs, labels = collate_samples(ds.__getitems__(order))
+    assert inputs["centroid"].shape[0] < len(order)  # fewer scene rows than samples: groups were shared
+    with torch.no_grad():
+        grouped = model(inputs)
+        single = torch.cat([model(collate_samples([ds[i]])[0]) for i in order])
+    assert torch.equal(labels, torch.tensor([float(samples[i].label) for i in order]))
+    torch.testing.assert_close(grouped, single, rtol=1e-4, atol=1e-4)
+
+
+def test_grouped_batches_cover_every_sample_once_and_keep_groups_together(toy_shard):
+    samples = load_samples([toy_shard])
+    cfg = make_config("nnet", SMALL["nnet"])
+    ds = GraspDataset(samples, build_preprocessor("nnet", cfg))
+    batches = grouped_batches(ds, 16, torch.Generator().manual_seed(0))
+    flat = [i for b in batches for i in b]
+    assert sorted(flat) == list(range(len(samples))) and all(len(b) <= 16 for b in batches)
+    keys = [ds.group_key(i) for i in flat]
+    runs = sum(1 for a, b in zip(keys, keys[1:]) if a != b) + 1
+    assert runs == len(set(keys))  # each group's samples are contiguous in the epoch order
+    again = grouped_batches(ds, 16, torch.Generator().manual_seed(0))
+    other = grouped_batches(ds, 16, torch.Generator().manual_seed(1))
+    assert again == batches and other != batches
 
 
 # ---------------------------------------------------------------------------------------------------- trainin

@@ -19,7 +19,7 @@ from torch.utils.data import Dataset
 
 from mofeas import io
 from mofeas.data.subsets import INVALID_INPUT, GraspPool, collect_pool
-from mofeas.models.preprocess import Preprocessor, collate, farthest_point_sample
+from mofeas.models.preprocess import SCENE_KEYS, Preprocessor, collate, farthest_point_sample
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,16 +163,37 @@ class GraspDataset(Dataset):
             self._scenes[k] = load_scene(shard, key)
         return self._scenes[k]
 
-    def raw(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def group_key(self, i: int) -> tuple[str, str, int]:
+        """Samples with the same key share one scene encoding: (shard, scene, target object id)."""
         s = self.samples[i]
-        sc = self.scene(s.shard, s.scene)
-        grasp = sc.grasps[s.grasp : s.grasp + 1]
-        seg = grasp_segmentation(sc.object_ids, int(grasp[0, 16]))
-        return sc.points, seg, grasp
+        return (s.shard, s.scene, int(self.scene(s.shard, s.scene).grasps[s.grasp, 16]))
 
     def __getitem__(self, i: int):
-        s = self.samples[i]
-        points, seg, grasp = self.raw(i)
+        return self._encode([i])
+
+    def __getitems__(self, indices: list[int]):
+        """A batch fetched group by group: the samples of one (scene, target) are preprocessed together.
+
+        The scene half (FPS, canonicalisation, grids) then runs once per group, and the collated batch
+        carries one scene row per group, so the model encodes each scene once (``scene_index``). Items come
+        back with their positions in ``indices``; :func:`collate_samples` restores the requested order.
+        """
+        groups: dict[tuple[str, str, int], list[int]] = {}
+        for pos, i in enumerate(indices):
+            groups.setdefault(self.group_key(i), []).append(pos)
+        items = []
+        for positions in groups.values():
+            out, labels = self._encode([indices[p] for p in positions])
+            items.append((out, labels, torch.tensor(positions, dtype=torch.long)))
+        return items
+
+    def _encode(self, members: list[int]):
+        s = self.samples[members[0]]
+        sc = self.scene(s.shard, s.scene)
+        rows = torch.tensor([self.samples[i].grasp for i in members], dtype=torch.long)
+        grasp = sc.grasps.index_select(0, rows)
+        points = sc.points
+        seg = grasp_segmentation(sc.object_ids, int(grasp[0, 16]))
         fps = None
         if self.preprocessor.num_points > 0 and not (
             self.transform is not None and self.transform_changes_points
@@ -182,14 +203,42 @@ class GraspDataset(Dataset):
                 self._fps[k] = farthest_point_sample(points, self.preprocessor.num_points)
             fps = self._fps[k]
         if self.transform is not None:
-            gen = torch.Generator().manual_seed(hash((self.seed, self.epoch, i)) & 0x7FFFFFFF)
+            gen = torch.Generator().manual_seed(hash((self.seed, self.epoch, members[0])) & 0x7FFFFFFF)
             points, seg, grasp = self.transform(points, seg, grasp, gen)
         with torch.no_grad():
             out = self.preprocessor(points, seg, grasp, fps)
-        return out, torch.tensor([float(s.label)])
+        labels = torch.tensor([float(self.samples[i].label) for i in members])
+        return out, labels
+
+
+def grouped_batches(
+    dataset: GraspDataset, batch_size: int, generator: torch.Generator
+) -> list[list[int]]:
+    """One epoch of shuffled batches in which the samples of a (scene, target) group sit together.
+
+    Groups are visited in random order and their samples (shuffled) laid end to end, then cut into batches of
+    ``batch_size``: each batch holds few groups, so the scene encoders run a few times per batch instead of
+    once per sample. Randomness comes only from ``generator``, so an epoch is reproducible.
+    """
+    groups: dict[tuple[str, str, int], list[int]] = {}
+    for i in range(len(dataset)):
+        groups.setdefault(dataset.group_key(i), []).append(i)
+    members = list(groups.values())
+    order: list[int] = []
+    for g in torch.randperm(len(members), generator=generator).tolist():
+        m = members[g]
+        order.extend(m[j] for j in torch.randperm(len(m), generator=generator).tolist())
+    return [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
 
 
 def collate_samples(items):
+    """Collate :class:`GraspDataset` items (single samples or groups) into ``(inputs, labels)``."""
     inputs = collate([it[0] for it in items])
     labels = torch.cat([it[1] for it in items])
+    if len(items[0]) == 3:  # grouped fetch: put the grasp rows back in the requested order
+        inv = torch.argsort(torch.cat([it[2] for it in items]))
+        for key in list(inputs):
+            if key not in SCENE_KEYS:
+                inputs[key] = inputs[key].index_select(0, inv)
+        labels = labels.index_select(0, inv)
     return inputs, labels

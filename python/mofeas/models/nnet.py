@@ -18,17 +18,18 @@ from mofeas.models.common import MLP, PoseMLP, gather_scene
 
 @dataclass
 class NNetConfig:
-    num_points: int = 4096
+    num_points: int = 2048  # the paper's main configuration (4096 is the other supported size)
     crop_points: int = 256
     crop_radius: float = 0.12
     use_local: bool = True
     use_global: bool = True
     pose_width: int = 128
-    local_widths: tuple = (64, 128, 256, 512)
+    local_widths: tuple = (64, 128, 256)  # shared per-point MLP
+    local_post: tuple = (512,)  # MLP after the max-pool (once per grasp, not per point)
     local_out: int = 256
     width: int = 32  # PointNeXt-S stem width
     stages: int = 4  # set-abstraction stages, stride 4 each
-    neighbors: int = 32
+    neighbors: int = 16  # ball-query neighbours per centre (PointNeXt uses 32; 16 halves the cost)
     radius: float = 0.05  # first-stage ball radius (m), doubled per stage
     sa_layers: int = 3  # linear layers per set-abstraction MLP
     global_out: int = 512
@@ -36,12 +37,21 @@ class NNetConfig:
 
 
 class PointNetLocal(nn.Module):
-    """Shared per-point MLP + masked max-pool over the grasp-frame local crop."""
+    """PointNet over the grasp-frame local crop: shared per-point MLP, masked max-pool, then an MLP.
 
-    def __init__(self, widths: tuple, out: int) -> None:
+    Most of the branch's parameters sit after the pool, where they run once per grasp instead of once per
+    crop point (``B x 256``): that keeps the per-candidate cost of the cascade low at the same size.
+    """
+
+    def __init__(self, widths: tuple, post: tuple, out: int) -> None:
         super().__init__()
         self.mlp = MLP([6] + list(widths))
-        self.out = nn.Sequential(nn.LayerNorm(widths[-1]), nn.GELU(), nn.Linear(widths[-1], out))
+        layers: List[nn.Module] = []
+        c = widths[-1]
+        for w in list(post) + [out]:
+            layers += [nn.LayerNorm(c), nn.GELU(), nn.Linear(c, w)]
+            c = w
+        self.out = nn.Sequential(*layers)
 
     def forward(self, feat: Tensor, mask: Tensor) -> Tensor:
         h = self.mlp(feat)  # [B, k, C]
@@ -125,7 +135,7 @@ class GraspFCNNet(nn.Module):
         self.use_global = config.use_global
         self.pose = PoseMLP(config.pose_width)
         fused = config.pose_width
-        self.local = PointNetLocal(config.local_widths, config.local_out)
+        self.local = PointNetLocal(config.local_widths, config.local_post, config.local_out)
         self.globl = PointNeXtS(
             config.width, config.stages, config.neighbors, config.radius, config.global_out, config.sa_layers
         )

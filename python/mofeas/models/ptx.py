@@ -153,9 +153,14 @@ class PointCPE(nn.Module):
         nx = gather_tokens(x, flat).reshape(s, m, k, c)
         nxyz = gather_tokens(xyz, flat).reshape(s, m, k, 3)
         nvalid = torch.gather(valid, 1, flat).reshape(s, m, k, 1).to(x.dtype)
-        rel = (nxyz - xyz.unsqueeze(2)) / scale
-        w = self.weight(rel.to(x.dtype))
-        h = (w * nx * nvalid).sum(2) / nvalid.sum(2).clamp(min=1.0)
+        rel = (nxyz - xyz.unsqueeze(2)) / scale * nvalid
+        # sum_k (W rel_k + b) * x_k = W-contraction of sum_k rel_k x_k^T, plus b * sum_k x_k: one small batched
+        # matmul per token instead of three elementwise products over [S, M, k, C].
+        nxv = nx * nvalid
+        moment = torch.matmul(rel.to(x.dtype).transpose(2, 3), nxv)  # [S, M, 3, C]
+        h = (moment * self.weight.weight.t().reshape(1, 1, 3, c)).sum(2)
+        h = h + self.weight.bias * nxv.sum(2)
+        h = h / nvalid.sum(2).clamp(min=1.0)
         return self.norm(self.linear(h))
 
 

@@ -25,7 +25,14 @@ from torch.utils.data import DataLoader
 from mofeas.models import build_model, build_preprocessor, make_config
 from mofeas.models.augment import RandomYaw
 from mofeas.models.common import count_parameters
-from mofeas.models.dataset import GraspDataset, Sample, collate_samples, samples_hash, split_by_scene
+from mofeas.models.dataset import (
+    GraspDataset,
+    Sample,
+    collate_samples,
+    grouped_batches,
+    samples_hash,
+    split_by_scene,
+)
 from mofeas.models.metrics import auroc, best_threshold, rates
 from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor
 
@@ -56,6 +63,8 @@ class TrainSettings:
     max_steps_per_epoch: int = 0  # 0 = all
     stop_after_epochs: int = 0  # stop this invocation after N epochs (resume later); 0 = run to the end
     subset: str = ""  # description of the training subset (shown in evaluation tables)
+    # Batches of few (scene, target) groups, so each scene is encoded once per batch, not once per sample.
+    group_batches: bool = True
 
 
 def resolve_device(name: str) -> torch.device:
@@ -212,15 +221,23 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
             torch.manual_seed(settings.seed * 1000003 + epoch)  # order shuffles, dropout: resumable
             ds_train.epoch = epoch
             gen = torch.Generator().manual_seed(settings.seed * 7919 + epoch)
-            loader = DataLoader(
-                ds_train,
-                batch_size=settings.batch_size,
-                shuffle=True,
-                generator=gen,
-                collate_fn=collate_samples,
-                num_workers=settings.num_workers,
-                drop_last=False,
-            )
+            if settings.group_batches:
+                loader = DataLoader(
+                    ds_train,
+                    batch_sampler=grouped_batches(ds_train, settings.batch_size, gen),
+                    collate_fn=collate_samples,
+                    num_workers=settings.num_workers,
+                )
+            else:
+                loader = DataLoader(
+                    ds_train,
+                    batch_size=settings.batch_size,
+                    shuffle=True,
+                    generator=gen,
+                    collate_fn=collate_samples,
+                    num_workers=settings.num_workers,
+                    drop_last=False,
+                )
             model.train()
             it = loader
             bar = None

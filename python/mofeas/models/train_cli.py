@@ -64,6 +64,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=0)
     parser.add_argument("--device", default="auto")
     parser.add_argument("--max-steps-per-epoch", type=int, default=0)
+    parser.add_argument(
+        "--no-group-batches",
+        action="store_true",
+        help="plain shuffled batches (default: batches of few scene+target groups, one scene encoding each)",
+    )
     parser.add_argument("--out", default="out/train", help="output folder (model.pt, checkpoint.pt, log.csv)")
     parser.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint in --out")
     parser.add_argument("--no-progress", action="store_true")
@@ -132,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         max_steps_per_epoch=args.max_steps_per_epoch,
         subset=subset,
+        group_batches=not args.no_group_batches,
     )
     summary = train(settings, samples)
     vm = summary["val_metrics"]
