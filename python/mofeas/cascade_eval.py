@@ -227,6 +227,15 @@ def evaluate_model(
         "candidates": int(valid.sum()),
         "feasible_rate": float(feas.mean()) if len(feas) else float("nan"),
     }
+    # The ceiling: a perfect classifier keeps exactly the feasible grasps. When the planner rejects infeasible
+    # grasps about as fast as it verifies feasible ones, no classifier can beat base / feasible time.
+    feasible_time = float(secs[feas].sum())
+    prefilter["perfect"] = {
+        "planner_calls": int(feas.sum()),
+        "planner_seconds": feasible_time,
+        "speedup": base_time / feasible_time if feasible_time > 0 else float("inf"),
+        "feasible_retained": 1.0,
+    }
     # A tau sweep (on the evaluation data itself: an upper bound, not a tuned deployment setting).
     sweep = []
     for q in np.linspace(0.0, 0.95, 20):
@@ -244,7 +253,7 @@ def evaluate_model(
     prefilter["sweep"] = sweep
 
     rng = np.random.default_rng(seed)
-    rand_t, rank_t, rank_tc, both_t, both_tc = [], [], [], [], []
+    rand_t, rank_t, rank_tc, both_t, both_tc, perfect_t = [], [], [], [], [], []
     top1, both_found, n_q = 0, 0, 0
     for sc, lgs, cs in zip(scenes, logits, score_seconds):
         idx = np.flatnonzero(sc.valid)
@@ -253,6 +262,7 @@ def evaluate_model(
         n_q += 1
         scans = [time_to_first(rng.permutation(idx), sc.feasible, sc.planner_seconds)[0] for _ in range(random_scans)]
         rand_t.append(float(np.mean(scans)))
+        perfect_t.append(float(sc.planner_seconds[idx][sc.feasible[idx]].mean()))  # a feasible grasp first
         ranked = idx[np.argsort(-lgs[idx], kind="stable")]
         t, _ = time_to_first(ranked, sc.feasible, sc.planner_seconds)
         rank_t.append(t)
@@ -272,6 +282,8 @@ def evaluate_model(
         "speedup": mean(rand_t) / mean(rank_t) if rank_t and mean(rank_t) > 0 else float("nan"),
         "speedup_with_classifier": mean(rand_t) / mean(rank_tc) if rank_tc and mean(rank_tc) > 0 else float("nan"),
         "top1_accuracy": top1 / n_q if n_q else float("nan"),
+        "perfect_seconds": mean(perfect_t),
+        "perfect_speedup": mean(rand_t) / mean(perfect_t) if perfect_t and mean(perfect_t) > 0 else float("nan"),
         "both": {
             "seconds": mean(both_t),
             "with_classifier_seconds": mean(both_tc),
@@ -337,6 +349,8 @@ def markdown(report: dict[str, Any]) -> str:
             f"| With pre-filter | {q['planner_calls']:,} | {q['planner_seconds']:.1f} s | **{q['speedup']:.1f}x** "
             f"({q['speedup_with_classifier']:.1f}x incl. {q['classifier_seconds']:.1f} s classifier) | "
             f"{100 * q['feasible_retained']:.1f}% |",
+            f"| Perfect classifier (ceiling) | {f['perfect']['planner_calls']:,} | "
+            f"{f['perfect']['planner_seconds']:.1f} s | {f['perfect']['speedup']:.1f}x | 100% |",
         ]
         r = m["ranking"]
         lines += [
@@ -351,6 +365,8 @@ def markdown(report: dict[str, Any]) -> str:
             f"{100 * r['top1_accuracy']:.1f}% |",
             f"| Pre-filter + ranking | by score, tau | {ms(r['both']['seconds'])} | {r['both']['speedup']:.1f}x | "
             f"found in {100 * r['both']['found_fraction']:.1f}% |",
+            f"| Perfect classifier (ceiling) | feasible first | {ms(r['perfect_seconds'])} | "
+            f"{r['perfect_speedup']:.1f}x | 100% |",
         ]
     return "\n".join(lines) + "\n"
 

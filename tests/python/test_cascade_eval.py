@@ -81,3 +81,10 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
         # Top-1: the best-scored grasp of each scene with a feasible grasp.
         tops = [bool(f[np.argmax(lg)]) for f, lg in zip(np.split(feasible, [10]), np.split(logits, [10])) if f.any()]
         assert r["top1_accuracy"] == pytest.approx(np.mean(tops))
+    # The perfect-classifier ceiling keeps exactly the feasible grasps, and no threshold does better.
+    assert pre["perfect"]["planner_calls"] == int(feasible.sum())
+    if feasible.any():
+        assert pre["perfect"]["planner_seconds"] <= pre["baseline"]["planner_seconds"]
+        full_keep = [row for row in pre["sweep"] if row["feasible_retained"] == 1.0]
+        assert all(row["speedup"] <= pre["perfect"]["speedup"] + 1e-9 for row in full_keep)
+    assert "Perfect classifier (ceiling)" in table
