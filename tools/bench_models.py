@@ -3,12 +3,14 @@
 
 Reports, per family:
   * training throughput (samples/s): data loading + preprocessing + forward/backward/AdamW step, batch
-    ``--train-batch``, and the model step alone on pre-collated batches;
+    ``--train-batch``, with one scene encoding per sample (baseline) and with grouped batches (one per
+    (scene, target) group, what ``mofeas train`` does; ``--per-group`` samples per group, 5K-Bal has ~2.6),
+    in the same run; and the model step alone on pre-collated grouped batches;
   * inference latency of the exported TorchScript module (preprocessing inside: FPS, crops, grids) at batch 1
     and 64 grasps on one scene, plus the classifier alone on preprocessed inputs;
   * candidates/s at batch 64.
 Speed is measured here only, never asserted in tests. Usage:
-    PYTHONPATH=python .venv/bin/python tools/bench_models.py [--threads 1] [--families nnet] [--json F]
+    .venv/bin/python tools/bench_models.py [--threads 1] [--families nnet] [--json F]
 """
 
 from __future__ import annotations
@@ -23,11 +25,17 @@ import time
 
 import torch
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "python"))
 
 from mofeas.models import build_model, build_preprocessor, make_config  # noqa: E402
 from mofeas.models.common import count_parameters  # noqa: E402
-from mofeas.models.dataset import GraspDataset, collate_samples, grasp_segmentation, load_samples, load_scene  # noqa: E402
+from mofeas.models.dataset import (  # noqa: E402
+    GraspDataset,
+    collate_samples,
+    grasp_segmentation,
+    grouped_batches,
+    load_samples,
+    load_scene,
+)
 from mofeas.models.export import ExportedGraspFC, quiet_jit  # noqa: E402
 from mofeas.models.toydata import write_toy_shard  # noqa: E402
 
@@ -53,6 +61,7 @@ def main() -> int:
     )
     ap.add_argument("--train-batch", type=int, default=16)
     ap.add_argument("--train-steps", type=int, default=3)
+    ap.add_argument("--per-group", type=int, default=3, help="training samples per (scene, target) group")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -72,6 +81,14 @@ def main() -> int:
         grasps_per_object=16,
     )
     samples = load_samples([shard])
+    seen: dict = {}
+    scenes = {key: load_scene(str(shard), key) for key in sorted({smp.scene for smp in samples})}
+    train_samples = []
+    for smp in samples:  # --per-group samples of each (scene, target) group, as in a 5K-Bal subset
+        key = (smp.scene, int(scenes[smp.scene].grasps[smp.grasp, 16]))
+        if seen.get(key, 0) < args.per_group:
+            seen[key] = seen.get(key, 0) + 1
+            train_samples.append(smp)
     sc = load_scene(str(shard), "000000")
     obj = int(sc.grasps[0, 16])
     seg = grasp_segmentation(sc.object_ids, obj)
@@ -84,15 +101,16 @@ def main() -> int:
         pre = build_preprocessor(family, cfg)
         opt = torch.optim.AdamW(model.parameters(), lr=1.5e-3)
         loss_fn = torch.nn.BCEWithLogitsLoss()
-        ds = GraspDataset(samples, pre)
+        ds = GraspDataset(train_samples, pre)
         # Pipeline throughput: dataset (preprocessing, FPS cached per scene after first use) + step.
         for i in range(len(ds)):  # warm the per-scene caches the way a training epoch does
-            if i % 16 == 0:
+            if i % args.per_group == 0:
                 ds[i]
-        batches = [
-            collate_samples([ds[(s * args.train_batch + j) % len(ds)] for j in range(args.train_batch)])
-            for s in range(args.train_steps)
-        ]
+        order = [i for b in grouped_batches(ds, len(ds), torch.Generator().manual_seed(0)) for i in b]
+        spread = torch.randperm(len(ds), generator=torch.Generator().manual_seed(0)).tolist()
+
+        def batch_indices(s: int, order: list) -> list:
+            return [order[(s * args.train_batch + j) % len(order)] for j in range(args.train_batch)]
 
         def step(batch):
             inputs, y = batch
@@ -103,11 +121,16 @@ def main() -> int:
             opt.step()
 
         model.train()
-        step(batches[0])
+        step(collate_samples(ds.__getitems__(batch_indices(0, order))))
+        t = time.perf_counter()
+        for s in range(args.train_steps):  # baseline: every sample its own scene encoding
+            step(collate_samples([ds[i] for i in batch_indices(s, spread)]))
+        per_sample = args.train_steps * args.train_batch / (time.perf_counter() - t)
         t = time.perf_counter()
         for s in range(args.train_steps):
-            step(collate_samples([ds[(s * args.train_batch + j) % len(ds)] for j in range(args.train_batch)]))
+            step(collate_samples(ds.__getitems__(batch_indices(s, order))))
         pipeline = args.train_steps * args.train_batch / (time.perf_counter() - t)
+        batches = [collate_samples(ds.__getitems__(batch_indices(s, order))) for s in range(args.train_steps)]
         t = time.perf_counter()
         for b in batches:
             step(b)
@@ -136,6 +159,8 @@ def main() -> int:
                 "parameters": count_parameters(model),
                 "train_batch": args.train_batch,
                 "train_samples_per_s": pipeline,
+                "train_per_sample_encoding_samples_per_s": per_sample,
+                "grouping_speedup": pipeline / per_sample,
                 "train_model_only_samples_per_s": model_only,
                 "latency_b1_ms": 1e3 * lat1,
                 "latency_b64_ms": 1e3 * lat64,
@@ -148,7 +173,9 @@ def main() -> int:
         r = rows[-1]
         print(
             f"{family}: {r['parameters'] / 1e6:.2f}M params | train {r['train_samples_per_s']:.1f} samples/s "
-            f"(model step only {r['train_model_only_samples_per_s']:.1f}) | exported latency b1 "
+            f"grouped vs {r['train_per_sample_encoding_samples_per_s']:.1f} one encoding per sample "
+            f"({r['grouping_speedup']:.2f}x; model step only {r['train_model_only_samples_per_s']:.1f}) | "
+            f"exported latency b1 "
             f"{r['latency_b1_ms']:.1f} ms, b64 {r['latency_b64_ms']:.1f} ms "
             f"({r['candidates_per_s_b64']:.0f} cand/s) "
             f"| classifier alone b1 {r['model_only_b1_ms']:.1f} ms, b64 {r['model_only_b64_ms']:.1f} ms | "

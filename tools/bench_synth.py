@@ -15,7 +15,6 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "python"))
 
 
 def accuracy(args, overrides) -> dict:
