@@ -275,6 +275,21 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path, toy_shard):
     assert len(read_log(tmp_path / "b" / "log.csv")) == 4
 
 
+def test_keep_best_selects_the_best_validation_epoch_and_survives_resume(tmp_path, toy_shard):
+    samples = load_samples([toy_shard])
+    base = dict(family="nnet", model=SMALL["nnet"], batch_size=8, val_fraction=0.34, progress=False, seed=1,
+                lr=3e-2, keep_best=True)  # a high lr makes validation AUROC move between epochs
+    part = TrainSettings(epochs=6, out_dir=str(tmp_path), stop_after_epochs=3, **base)
+    train(part, samples)
+    part.stop_after_epochs = 0
+    summary = train(part, samples)
+    log = [float(r["val_auroc"]) for r in read_log(tmp_path / "log.csv")]
+    assert len(log) == 6
+    assert summary["selected_epoch"] == int(np.argmax(log)) + 1
+    # The saved model is that epoch's: its validation AUROC, recomputed, is the log's maximum.
+    assert summary["val_metrics"]["auroc"] == pytest.approx(max(log), abs=1e-5)
+
+
 def test_resume_refuses_a_checkpoint_for_other_data(tmp_path, toy_shard):
     samples = load_samples([toy_shard])
     s = TrainSettings(

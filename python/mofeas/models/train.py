@@ -65,6 +65,9 @@ class TrainSettings:
     subset: str = ""  # description of the training subset (shown in evaluation tables)
     # Batches of few (scene, target) groups, so each scene is encoded once per batch, not once per sample.
     group_batches: bool = True
+    # Keep the weights of the epoch with the best validation AUROC (early-stopping selection) instead of the
+    # last epoch's. The threshold is then tuned on the same held-out scenes.
+    keep_best: bool = False
 
 
 def resolve_device(name: str) -> torch.device:
@@ -184,6 +187,7 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
     ckpt_path = out / "checkpoint.pt"
     log_path = out / "log.csv"
     start_epoch = 0
+    best: dict[str, Any] = {"auroc": -1.0, "epoch": 0, "state": None}  # for keep_best
     if settings.resume and ckpt_path.exists():
         ckpt = torch.load(ckpt_path, map_location=device, weights_only=True)
         if ckpt.get("data_hash") != data_hash or ckpt.get("family") != settings.family:
@@ -194,6 +198,7 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
         start_epoch = int(ckpt["epoch"])
+        best = ckpt.get("best", best)
     elif log_path.exists():
         log_path.unlink()
     fields = [
@@ -290,6 +295,12 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
                 val_loss = loss_fn(torch.from_numpy(vl).to(device), torch.from_numpy(vy).float().to(device))
                 row["val_loss"] = f"{float(val_loss):.6f}"
                 row["val_auroc"] = f"{auroc(vy, vl):.6f}"
+                if settings.keep_best and auroc(vy, vl) > best["auroc"]:
+                    best = {
+                        "auroc": auroc(vy, vl),
+                        "epoch": epoch + 1,
+                        "state": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+                    }
                 row["val_bacc"] = f"{rates(vy, vl, best_threshold(vy, vl))['balanced_accuracy']:.6f}"
             row["seconds"] = f"{time.perf_counter() - t0:.2f}"
             writer.writerow(row)
@@ -302,11 +313,16 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
                     "epoch": epoch + 1,
                     "data_hash": data_hash,
                     "family": settings.family,
+                    "best": best,
                 },
                 ckpt_path,
             )
     finally:
         log_file.close()
+    selected_epoch = end_epoch
+    if settings.keep_best and best["state"] is not None:
+        model.load_state_dict(best["state"])
+        selected_epoch = int(best["epoch"])
     # Threshold: tuned on validation (held-out scenes); training data only if there is no validation split.
     if len(ds_val):
         vl, vy = predict(model, ds_val, settings.batch_size, device)
@@ -328,6 +344,7 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
         "train_positive_rate": pos_rate,
         "pos_weight": pos_weight,
         "data_hash": data_hash,
+        "selected_epoch": selected_epoch,
         "num_train": len(train_s),
         "num_val": len(val_s),
         "parameters": count_parameters(model),

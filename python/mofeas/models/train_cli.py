@@ -65,6 +65,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto")
     parser.add_argument("--max-steps-per-epoch", type=int, default=0)
     parser.add_argument(
+        "--keep-best",
+        action="store_true",
+        help="keep the epoch with the best validation AUROC instead of the last one",
+    )
+    parser.add_argument(
         "--no-group-batches",
         action="store_true",
         help="plain shuffled batches (default: batches of few scene+target groups, one scene encoding each)",
@@ -138,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
         max_steps_per_epoch=args.max_steps_per_epoch,
         subset=subset,
         group_batches=not args.no_group_batches,
+        keep_best=args.keep_best,
     )
     summary = train(settings, samples)
     vm = summary["val_metrics"]
