@@ -83,7 +83,7 @@ def main() -> int:
     parser.add_argument("--out", type=pathlib.Path, default=ROOT / "out" / "demo")
     parser.add_argument("--train-scenes", type=int, default=6)
     parser.add_argument("--novel-scenes", type=int, default=3)
-    parser.add_argument("--epochs", type=int, default=3)
+    parser.add_argument("--epochs", type=int, default=10)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--fresh", action="store_true", help="delete --out first")
     args = parser.parse_args()
