@@ -132,6 +132,7 @@ void bind_cascade(py::module_& m) {
                                d["torch_version"] = i.torch_version;
                                d["mofeas_version"] = i.mofeas_version;
                                d["amortized"] = i.amortized;
+                               d["shared_sampling"] = i.shared_sampling;
                                d["metadata_json"] = i.metadata_json;
                                return d;
                              })

@@ -69,8 +69,12 @@ def test_input_spec_matches_python():
     assert json.loads(mofeas._core.cascade_input_spec_json()) == json.loads(json.dumps(INPUT_SPEC))
 
 
-def test_score_scene_maps_table_frame_like_the_training_data(models):
-    """score_scene (table frame, object ids, grouped by target) == Python on dataset.table_to_base inputs."""
+@pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx", "ptx_canon"])
+def test_score_scene_maps_table_frame_like_the_training_data(models, family):
+    """score_scene (table frame, object ids, grouped by target) == Python on dataset.table_to_base inputs.
+
+    With two target objects this also checks the shared point sampling (FPS once per scene, reused for each
+    target through encode_scene_indexed) against Python's per-target forward, which samples every time."""
     points, seg, grasps = base_frame_inputs(6, 5)
     base = np.eye(4)
     yaw = 0.4
@@ -85,8 +89,9 @@ def test_score_scene_maps_table_frame_like_the_training_data(models):
     # Two grasps on the distractor (object 3) to exercise grouping by target.
     g_t[[1, 3], 16] = 3
     g_t = g_t.astype(np.float32)
-    module = load_scripted(models["nnet"])
-    cascade = mc.Cascade(models["nnet"])
+    module = load_scripted(models[family])
+    cascade = mc.Cascade(models[family])
+    assert cascade.info["shared_sampling"]
     got = cascade.score_scene(pts_t, ids, g_t, base)
     p_b, g_b = table_to_base(pts_t, g_t, base)
     expected = np.zeros(len(g_t), np.float32)
@@ -95,7 +100,24 @@ def test_score_scene_maps_table_frame_like_the_training_data(models):
         s = grasp_segmentation(torch.from_numpy(ids.astype(np.int64)), obj)
         with torch.no_grad():
             expected[sel] = module(torch.from_numpy(p_b), s, torch.from_numpy(g_b[sel])).numpy()
+    assert np.ptp(expected) > 1e-4
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
+    unshared = mc.Cascade(models[family], amortize_scene=False).score_scene(pts_t, ids, g_t, base)
+    np.testing.assert_allclose(got, unshared, rtol=0, atol=1e-5)
+
+
+def test_encode_scene_indexed_checks_its_index(models):
+    module = load_scripted(models["nnet"])
+    points, seg, grasps = map(torch.from_numpy, base_frame_inputs(5, 3))
+    idx = module.sample_points(points)
+    with torch.no_grad():
+        torch.testing.assert_close(
+            module.score_encoded(module.encode_scene_indexed(points, seg, idx), grasps), module(points, seg, grasps)
+        )
+    with pytest.raises(Exception, match="fps_index out of range"):
+        module.encode_scene_indexed(points, seg, idx + points.shape[0])
+    with pytest.raises(Exception, match="fps_index must have shape"):
+        module.encode_scene_indexed(points, seg, idx[:-1])
 
 
 # ------------------------------------------------------------------------------------------------ bad input

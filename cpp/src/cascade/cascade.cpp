@@ -246,6 +246,8 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
   info->mofeas_version = metadata_string(meta, "mofeas_version");
   info->amortized = impl->module.find_method("encode_scene").has_value() &&
                     impl->module.find_method("score_encoded").has_value();
+  info->shared_sampling = info->amortized && impl->module.find_method("sample_points").has_value() &&
+                          impl->module.find_method("encode_scene_indexed").has_value();
   if (!robot) {
     robot = collision::RobotGeometry::build(std::make_shared<const robot::RobotModel>(robot::load_panda()));
   }
@@ -259,14 +261,27 @@ void Cascade::set_torch_threads(int threads) {
   at::set_num_threads(threads);
 }
 
+namespace {
+
+torch::Tensor points_tensor(const ClassifierScene& scene) {
+  return torch::from_blob(const_cast<float*>(scene.points.data()), {scene.points.rows(), 3}, torch::kFloat32)
+      .clone();
+}
+
+}  // namespace
+
 std::vector<float> Cascade::score(const ClassifierScene& scene, const GraspRows& grasps) const {
+  return score_sampled(scene, grasps, nullptr);
+}
+
+std::vector<float> Cascade::score_sampled(const ClassifierScene& scene, const GraspRows& grasps,
+                                          const void* sample) const {
   validate_scene(scene);
   validate_grasps(grasps);
   const std::int64_t n = scene.points.rows();
   const std::int64_t b = grasps.rows();
   c10::InferenceMode guard;
-  torch::Tensor points =
-      torch::from_blob(const_cast<float*>(scene.points.data()), {n, 3}, torch::kFloat32).clone();
+  torch::Tensor points = points_tensor(scene);
   torch::Tensor segmentation =
       torch::from_blob(const_cast<std::int64_t*>(scene.segmentation.data()), {n}, torch::kInt64).clone();
   torch::Tensor all = torch::from_blob(const_cast<float*>(grasps.data()), {b, 17}, torch::kFloat32);
@@ -275,7 +290,11 @@ std::vector<float> Cascade::score(const ClassifierScene& scene, const GraspRows&
   try {
     const bool amortized = settings_.amortize_scene && info_->amortized;
     c10::IValue encoded;
-    if (amortized) encoded = module.get_method("encode_scene")({points, segmentation});
+    if (amortized && sample != nullptr)
+      encoded = module.get_method("encode_scene_indexed")(
+          {points, segmentation, *static_cast<const torch::Tensor*>(sample)});
+    else if (amortized)
+      encoded = module.get_method("encode_scene")({points, segmentation});
     for (std::int64_t start = 0; start < b; start += settings_.batch_size) {
       const std::int64_t stop = std::min<std::int64_t>(b, start + settings_.batch_size);
       torch::Tensor batch = all.slice(0, start, stop).clone();
@@ -311,15 +330,27 @@ std::vector<float> Cascade::score_scene(const labelling::SceneInput& scene) cons
   std::map<int, std::vector<std::size_t>> by_object;
   for (std::size_t i = 0; i < scene.grasps.size(); ++i) by_object[scene.grasps[i].object_id].push_back(i);
   std::vector<float> logits(scene.grasps.size(), 0.0f);
+  // FPS depends on the points only: sample once, share across the target objects (same base-frame cloud).
+  const bool share = settings_.amortize_scene && info_->shared_sampling && by_object.size() > 1;
+  std::optional<torch::Tensor> sample;
   for (const auto& [object_id, indices] : by_object) {
     const ClassifierScene view = ClassifierScene::from_scene_input(scene, object_id);
+    if (share && !sample && view.points.rows() > 0 && view.points.allFinite()) {
+      c10::InferenceMode guard;
+      torch::jit::Module& module = const_cast<torch::jit::Module&>(impl_->module);
+      try {
+        sample = module.get_method("sample_points")({points_tensor(view)}).toTensor();
+      } catch (const c10::Error& e) {
+        throw InvalidInput("cascade: " + info_->path + " rejected the inputs: " + first_line(e.what_without_backtrace()));
+      }
+    }
     std::vector<labelling::Grasp> subset;
     subset.reserve(indices.size());
     for (std::size_t i : indices) subset.push_back(scene.grasps[i]);
     GraspRows rows = grasps_to_base(subset, scene.base_pose);
     std::vector<float> part;
     try {
-      part = score(view, rows);
+      part = score_sampled(view, rows, sample ? &*sample : nullptr);
     } catch (const InvalidInput& e) {
       std::string what = e.what();
       throw InvalidInput(what + " (grasps of target object " + std::to_string(object_id) +

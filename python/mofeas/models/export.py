@@ -24,7 +24,7 @@ from typing import Any, Dict
 import torch
 from torch import Tensor, nn
 
-from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor
+from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor, farthest_point_sample, validate_scene
 
 EXPORT_FORMAT = "mofeas-graspfc-torchscript"
 METADATA_FILE = "mofeas.json"
@@ -74,7 +74,29 @@ class ExportedGraspFC(nn.Module):
         """Everything about one scene and target that does not depend on the grasps (FPS, grids, the
         family's scene encoder). Score any number of grasp batches against it with :meth:`score_encoded`;
         the result equals :meth:`forward` on the same inputs."""
-        scene = self.preprocessor.encode_scene(points, segmentation, None)
+        return self.encode_scene_indexed(points, segmentation, self.sample_points(points))
+
+    @torch.jit.export
+    def sample_points(self, points: Tensor) -> Tensor:
+        """The FPS indices ``encode_scene`` uses (empty for a family without a point cloud). They depend on
+        the points only, not on the target, so one call can serve every target object of a scene."""
+        if self.preprocessor.num_points > 0 and points.dim() == 2 and points.shape[0] > 0 and points.shape[1] == 3:
+            return farthest_point_sample(points.float(), self.preprocessor.num_points)
+        return torch.zeros(0, dtype=torch.long, device=points.device)  # bad clouds: encode_scene* reports
+
+    @torch.jit.export
+    def encode_scene_indexed(self, points: Tensor, segmentation: Tensor, fps_index: Tensor) -> Dict[str, Tensor]:
+        """:meth:`encode_scene` with the FPS indices of :meth:`sample_points` passed in (shared across the
+        target objects of one scene by the C++ cascade)."""
+        validate_scene(points, segmentation)
+        if self.preprocessor.num_points > 0:
+            if fps_index.dim() != 1 or fps_index.shape[0] != self.preprocessor.num_points:
+                raise ValueError("mofeas: fps_index must have shape [" + str(self.preprocessor.num_points) + "]")
+            if bool((fps_index < 0).any()) or bool((fps_index >= points.shape[0]).any()):
+                raise ValueError("mofeas: fps_index out of range for " + str(points.shape[0]) + " points")
+            scene = self.preprocessor.encode_scene(points, segmentation, fps_index)
+        else:
+            scene = self.preprocessor.encode_scene(points, segmentation, None)
         cache = self.model.scene_cache(scene)
         out: Dict[str, Tensor] = {}
         for key, value in scene.items():

@@ -38,6 +38,9 @@ struct ModelInfo {
   std::string torch_version;
   std::string mofeas_version;
   bool amortized = false;        ///< The module has encode_scene/score_encoded (scene encoded once).
+  /// The module also has sample_points/encode_scene_indexed: score_scene() samples the cloud once per
+  /// scene and shares it across target objects (FPS does not depend on the target).
+  bool shared_sampling = false;
   std::string metadata_json;     ///< The raw metadata.
 };
 
@@ -123,7 +126,8 @@ class Cascade {
   /// scene encoded once when amortized. Throws mofeas::InvalidInput for an empty cloud, bad
   /// segmentation, no target points, NaN/Inf or non-rotation grasps (the message names the value).
   std::vector<float> score(const ClassifierScene& scene, const GraspRows& grasps) const;
-  /// Logits of every grasp of a shard scene (table frame), grouped by target object internally.
+  /// Logits of every grasp of a shard scene (table frame), grouped by target object internally; the
+  /// point sampling runs once per scene when the model supports it (ModelInfo::shared_sampling).
   std::vector<float> score_scene(const labelling::SceneInput& scene) const;
 
   /// Scores the scene's grasps, orders/filters them by `settings().mode`, then verifies candidates
@@ -151,6 +155,9 @@ class Cascade {
   struct Impl;
   Cascade(std::shared_ptr<const Impl> impl, std::shared_ptr<const ModelInfo> info, CascadeSettings settings,
           std::shared_ptr<const collision::RobotGeometry> robot);
+  /// score() with an optional precomputed point sample (a torch::Tensor of FPS indices, type-erased so
+  /// torch stays out of this header).
+  std::vector<float> score_sampled(const ClassifierScene& scene, const GraspRows& grasps, const void* sample) const;
   std::shared_ptr<const Impl> impl_;  // torch types stay out of this header
   std::shared_ptr<const ModelInfo> info_;
   CascadeSettings settings_;
