@@ -87,6 +87,26 @@ def test_objects_rest_on_table_without_interpenetration(split, scene_id):
             assert d > 0.002, f"objects {i} and {j} of scene {scene_id} are {d} m apart"
 
 
+def test_crowded_layouts_are_redrawn_not_fatal():
+    # Nine large Novel objects with 3 tries each: one layout attempt fails, many attempts find a layout.
+    import dataclasses
+
+    ids = scenes.choose_objects("novel", np.random.default_rng(0), 9)
+    tight = dataclasses.replace(scenes.SceneSettings(), max_placement_tries=3, max_layout_attempts=1)
+    with pytest.raises(ValueError, match="could not place objects"):
+        scenes.place_objects(ids, np.random.default_rng(1), tight)
+    retry = dataclasses.replace(tight, max_layout_attempts=300)
+    placed = scenes.place_objects(ids, np.random.default_rng(1), retry)
+    again = scenes.place_objects(ids, np.random.default_rng(1), retry)
+    assert [o.object_id for o in placed] == ids
+    assert all(np.array_equal(a.pose, b.pose) for a, b in zip(placed, again))
+    fobjs = [_fcl_mesh(o.mesh) for o in placed]
+    for i in range(len(fobjs)):
+        for j in range(i + 1, len(fobjs)):
+            d = fcl.distance(fobjs[i], fobjs[j], fcl.DistanceRequest(), fcl.DistanceResult())
+            assert d >= retry.min_clearance_m - 1e-6, (i, j, d)
+
+
 def test_ood_sets():
     clutter = scenes.build_scene("cluttered", 1000, 0)
     ids = clutter.object_ids

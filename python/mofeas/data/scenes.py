@@ -38,6 +38,8 @@ class SceneSettings:
     table_thickness_m: float = 0.03
     min_clearance_m: float = 0.004
     max_placement_tries: int = 300
+    #: a layout in which an object finds no free spot is re-drawn from scratch (same RNG stream) this often
+    max_layout_attempts: int = 20
     #: T_table_base: the robot base sits this far behind the table centre (-x), facing +x, on the table plane.
     base_offset_x_m: float = 0.5
     tile_spacing_y_m: float = 0.45
@@ -104,9 +106,24 @@ def place_objects(
 ) -> list[PlacedObject]:
     """Places objects one by one in random stable poses; each must keep ``min_clearance_m`` to the others.
 
+    When an object finds no free spot in ``max_placement_tries`` draws, the whole layout is re-drawn (the RNG
+    stream continues, so the result stays deterministic), up to ``max_layout_attempts`` layouts.
+
     Raises:
-        ValueError: an object could not be placed after ``max_placement_tries`` tries.
+        ValueError: an object larger than the placement region, or no layout found.
     """
+    for _ in range(settings.max_layout_attempts):
+        placed = _place_once(object_ids, rng, settings, centre_xy, half_xy)
+        if placed is not None:
+            return placed
+    raise ValueError(
+        f"could not place objects {list(object_ids)}: {settings.max_layout_attempts} layouts of "
+        f"{settings.max_placement_tries} tries per object each left an object without a free spot"
+    )
+
+
+def _place_once(object_ids, rng, settings: SceneSettings, centre_xy, half_xy) -> list[PlacedObject] | None:
+    """One layout attempt; ``None`` when some object found no free spot."""
     hx, hy = half_xy if half_xy is not None else (settings.region_half_x_m, settings.region_half_y_m)
     manager = trimesh.collision.CollisionManager()
     placed: list[PlacedObject] = []
@@ -135,8 +152,8 @@ def place_objects(
             placed.append(PlacedObject(oid, T, mesh))
             break
         else:
-            raise ValueError(f"could not place object {oid} after {settings.max_placement_tries} tries")
-        if placed[-1].object_id != oid:
+            return None
+        if not placed or placed[-1].object_id != oid:
             raise ValueError(f"object {oid} does not fit the placement region")
     return placed
 
