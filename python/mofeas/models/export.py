@@ -24,7 +24,7 @@ from typing import Any, Dict
 import torch
 from torch import Tensor, nn
 
-from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor, farthest_point_sample, validate_scene
+from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor, farthest_point_sample
 
 EXPORT_FORMAT = "mofeas-graspfc-torchscript"
 METADATA_FILE = "mofeas.json"
@@ -87,16 +87,10 @@ class ExportedGraspFC(nn.Module):
     @torch.jit.export
     def encode_scene_indexed(self, points: Tensor, segmentation: Tensor, fps_index: Tensor) -> Dict[str, Tensor]:
         """:meth:`encode_scene` with the FPS indices of :meth:`sample_points` passed in (shared across the
-        target objects of one scene by the C++ cascade)."""
-        validate_scene(points, segmentation)
-        if self.preprocessor.num_points > 0:
-            if fps_index.dim() != 1 or fps_index.shape[0] != self.preprocessor.num_points:
-                raise ValueError("mofeas: fps_index must have shape [" + str(self.preprocessor.num_points) + "]")
-            if bool((fps_index < 0).any()) or bool((fps_index >= points.shape[0]).any()):
-                raise ValueError("mofeas: fps_index out of range for " + str(points.shape[0]) + " points")
-            scene = self.preprocessor.encode_scene(points, segmentation, fps_index)
-        else:
-            scene = self.preprocessor.encode_scene(points, segmentation, None)
+        target objects of one scene by the C++ cascade); the preprocessor checks the index."""
+        scene = self.preprocessor.encode_scene(
+            points, segmentation, fps_index if self.preprocessor.num_points > 0 else None
+        )
         cache = self.model.scene_cache(scene)
         out: Dict[str, Tensor] = {}
         for key, value in scene.items():

@@ -375,6 +375,10 @@ class Preprocessor(torch.nn.Module):
             if fps_index is None:
                 idx = farthest_point_sample(points, self.num_points)
             else:
+                if fps_index.dim() != 1 or fps_index.shape[0] != self.num_points:
+                    raise ValueError("mofeas: fps_index must have shape [" + str(self.num_points) + "]")
+                if bool((fps_index < 0).any()) or bool((fps_index >= points.shape[0]).any()):
+                    raise ValueError("mofeas: fps_index out of range for " + str(points.shape[0]) + " points")
                 idx = fps_index
         rot = torch.eye(3, dtype=points.dtype, device=points.device)
         if self.canonicalize:

@@ -227,22 +227,13 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
             ds_train.epoch = epoch
             gen = torch.Generator().manual_seed(settings.seed * 7919 + epoch)
             if settings.group_batches:
-                loader = DataLoader(
-                    ds_train,
-                    batch_sampler=grouped_batches(ds_train, settings.batch_size, gen),
-                    collate_fn=collate_samples,
-                    num_workers=settings.num_workers,
-                )
-            else:
-                loader = DataLoader(
-                    ds_train,
-                    batch_size=settings.batch_size,
-                    shuffle=True,
-                    generator=gen,
-                    collate_fn=collate_samples,
-                    num_workers=settings.num_workers,
-                    drop_last=False,
-                )
+                batches = grouped_batches(ds_train, settings.batch_size, gen)
+            else:  # the order a shuffled DataLoader would draw
+                order = torch.randperm(len(ds_train), generator=gen).tolist()
+                batches = [order[i : i + settings.batch_size] for i in range(0, len(order), settings.batch_size)]
+            loader = DataLoader(
+                ds_train, batch_sampler=batches, collate_fn=collate_samples, num_workers=settings.num_workers
+            )
             model.train()
             it = loader
             bar = None
@@ -294,10 +285,11 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
                 vl, vy = predict(model, ds_val, settings.batch_size, device)
                 val_loss = loss_fn(torch.from_numpy(vl).to(device), torch.from_numpy(vy).float().to(device))
                 row["val_loss"] = f"{float(val_loss):.6f}"
-                row["val_auroc"] = f"{auroc(vy, vl):.6f}"
-                if settings.keep_best and auroc(vy, vl) > best["auroc"]:
+                val_auroc = auroc(vy, vl)
+                row["val_auroc"] = f"{val_auroc:.6f}"
+                if settings.keep_best and val_auroc > best["auroc"]:
                     best = {
-                        "auroc": auroc(vy, vl),
+                        "auroc": val_auroc,
                         "epoch": epoch + 1,
                         "state": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
                     }
