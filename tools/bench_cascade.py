@@ -13,6 +13,10 @@ Both paths run through the C++ cascade (``Cascade.score``) with ``--threads`` to
 ``--warmup`` untimed calls (TorchScript's profiling executor optimises on the first runs).
 
     python tools/bench_cascade.py --families nnet --out out/bench_cascade.json
+    python tools/bench_cascade.py --families nnet,nnet:use_clearance=false   # a config variant, same run
+
+A family may carry config overrides after a colon (``FAMILY:KEY=VALUE[:KEY=VALUE...]``, values parsed as JSON
+where they parse); each row also reports its amortised throughput relative to the first row of its family.
 """
 
 from __future__ import annotations
@@ -41,9 +45,26 @@ def timed(fn, repeats: int, cpu: list[float] | None = None) -> list[float]:
     return out
 
 
+def parse_variant(spec: str) -> tuple[str, dict]:
+    """``"nnet:use_clearance=false"`` -> ``("nnet", {"use_clearance": False})``."""
+    family, *items = spec.split(":")
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--families {spec!r}: expected FAMILY:KEY=VALUE")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value
+    return family, overrides
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--families", default="nnet", help="comma list of nnet, conv3d, ptx")
+    ap.add_argument(
+        "--families", default="nnet", help="comma list of nnet, conv3d, ptx, each optionally FAMILY:KEY=VALUE..."
+    )
     ap.add_argument("--model", default="", help="an exported model file instead of a random paper-size one")
     ap.add_argument("--points", type=int, default=12000)
     ap.add_argument("--candidates", type=int, default=640)
@@ -68,9 +89,17 @@ def main() -> int:
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         families = [args.model] if args.model else args.families.split(",")
-        for family in families:
-            path = pathlib.Path(family) if args.model else export_untrained(family, pathlib.Path(tmp) / f"{family}.ts", overrides={})
-            row: dict = {"model": str(path) if args.model else f"{family} (paper size, random weights)"}
+        first_of: dict[str, float] = {}
+        for number, spec in enumerate(families):
+            family, overrides = parse_variant(spec) if not args.model else (spec, {})
+            path = (
+                pathlib.Path(spec)
+                if args.model
+                else export_untrained(family, pathlib.Path(tmp) / f"{family}_{number}.ts", overrides=overrides)
+            )
+            label = f"{family} {overrides}" if overrides else family
+            row: dict = {"model": str(path) if args.model else f"{label} (paper size, random weights)"}
+            row["overrides"] = overrides
             for name, amortize in (("one_call", False), ("amortised", True)):
                 cascade = Cascade(path, batch_size=args.batch, amortize_scene=amortize)
                 row["family"] = cascade.info["family"]
@@ -108,7 +137,10 @@ def main() -> int:
             row["speedup_amortised_vs_one_call"] = (
                 row["amortised"]["candidates_per_s"] / row["one_call"]["candidates_per_s"]
             )
+            base = first_of.setdefault(row["family"], row["amortised"]["candidates_per_s"])
+            row["amortised_relative_to_first_of_family"] = row["amortised"]["candidates_per_s"] / base
             results.append(row)
+            print(f"{row['model']}: amortised x{row['amortised_relative_to_first_of_family']:.2f} of the first {row['family']} row")
             print(
                 f"{row['family']:7s} [idle-core estimate from CPU time: one-call "
                 f"{row['one_call']['candidates_per_s_idle_estimate']:.0f}, amortised "

@@ -49,6 +49,7 @@ def build_preprocessor(family: str, config, canonicalize: bool = False) -> Prepr
             crop_points=config.crop_points if config.use_local else 0,
             crop_radius=config.crop_radius,
             canonicalize=canonicalize,
+            clearance=config.use_clearance,
         )
     if family == "conv3d":
         return Preprocessor(
@@ -58,9 +59,15 @@ def build_preprocessor(family: str, config, canonicalize: bool = False) -> Prepr
             rot_crop_extent=config.rot_crop_extent,
             swept=config.swept,
             canonicalize=canonicalize,
+            clearance=config.use_clearance,
         )
     if family == "ptx":
-        return Preprocessor(num_points=config.num_points, swept=config.swept, canonicalize=canonicalize)
+        return Preprocessor(
+            num_points=config.num_points,
+            swept=config.swept,
+            canonicalize=canonicalize,
+            clearance=config.use_clearance,
+        )
     raise ValueError(f"unknown model family {family!r}")
 
 

@@ -8,7 +8,7 @@ from typing import Dict
 import torch
 from torch import Tensor, nn
 
-from mofeas.models.preprocess import POSE_DIM
+from mofeas.models.preprocess import CLEARANCE_FEATURES, POSE_DIM
 
 
 class PoseMLP(nn.Module):
@@ -29,6 +29,20 @@ class PoseMLP(nn.Module):
 
     def forward(self, pose: Tensor) -> Tensor:
         return self.net(pose * self.scale)
+
+
+def clearance_mlp(width: int = 64) -> nn.Sequential:
+    """Embeds the gripper-clearance features (:func:`mofeas.models.preprocess.gripper_clearance`, ``[B, 11]``).
+
+    Not in the paper: a small stream (~5K parameters) each family concatenates with its pose embedding."""
+    return nn.Sequential(
+        nn.Linear(CLEARANCE_FEATURES, width),
+        nn.LayerNorm(width),
+        nn.GELU(),
+        nn.Linear(width, width),
+        nn.LayerNorm(width),
+        nn.GELU(),
+    )
 
 
 class MLP(nn.Module):

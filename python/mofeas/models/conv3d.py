@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from mofeas.models.common import MLP, PoseMLP, gather_scene
+from mofeas.models.common import MLP, PoseMLP, clearance_mlp, gather_scene
 from mofeas.models.preprocess import GRID_CHANNELS
 
 
@@ -36,6 +36,8 @@ class Conv3DConfig:
     crop_out: int = 128
     pose_width: int = 128
     head: tuple = (1536, 768)
+    use_clearance: bool = True  # gripper-clearance stream (preprocess.gripper_clearance); not in the paper
+    clearance_width: int = 64
 
 
 def conv_block(c_in: int, c_out: int, stride: int) -> nn.Module:
@@ -87,7 +89,7 @@ def trilinear_query(volume: Tensor, q: Tensor, scene_index: Tensor) -> Tensor:
 class GraspFCConv3D(nn.Module):
     family: str = "conv3d"
     # TorchScript constants: switched-off branches are not compiled.
-    __constants__ = ["use_crop", "swept", "query"]
+    __constants__ = ["use_crop", "swept", "query", "use_clearance"]
 
     def __init__(self, config: Conv3DConfig) -> None:
         super().__init__()
@@ -113,6 +115,9 @@ class GraspFCConv3D(nn.Module):
             else nn.Identity()
         )
         fused = sum(config.channels) + config.pose_width + (config.crop_out if config.use_crop else 0)
+        self.use_clearance = config.use_clearance
+        self.clearance = clearance_mlp(config.clearance_width) if config.use_clearance else nn.Identity()
+        fused += config.clearance_width if config.use_clearance else 0
         self.head = MLP([fused] + list(config.head) + [1])
 
     def forward(self, batch: Dict[str, Tensor]) -> Tensor:
@@ -160,4 +165,6 @@ class GraspFCConv3D(nn.Module):
                 feats.append(gather_scene(h.mean(dim=(2, 3, 4)), scene_index))
         if self.use_crop:
             feats.append(self.crop(batch["rot_crop"]))
+        if self.use_clearance:
+            feats.append(self.clearance(batch["clearance"]))
         return self.head(torch.cat(feats, dim=1)).squeeze(1)

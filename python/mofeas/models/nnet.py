@@ -2,7 +2,9 @@
 """GraspFC-NNet: pose MLP + PointNet over the local crop + PointNeXt-S over the global FPS cloud.
 
 The three streams are concatenated and fused by a two-layer MLP. The local and global branches can be switched
-off for the paper's branch ablation (Pose + local 0.42M, Pose + global 1.41M, full 1.65M).
+off for the paper's branch ablation (Pose + local 0.42M, Pose + global 1.41M, full 1.65M). A fourth, small stream
+(not in the paper, ~5K parameters, ``use_clearance``) embeds the gripper-clearance features of
+:func:`mofeas.models.preprocess.gripper_clearance`; model files written before it load with it off.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import Dict, List
 import torch
 from torch import Tensor, nn
 
-from mofeas.models.common import MLP, PoseMLP, gather_scene
+from mofeas.models.common import MLP, PoseMLP, clearance_mlp, gather_scene
 
 
 @dataclass
@@ -23,6 +25,8 @@ class NNetConfig:
     crop_radius: float = 0.12
     use_local: bool = True
     use_global: bool = True
+    use_clearance: bool = True  # gripper-clearance branch (preprocess.gripper_clearance); not in the paper
+    clearance_width: int = 64
     pose_width: int = 128
     local_widths: tuple = (64, 128, 256)  # shared per-point MLP
     local_post: tuple = (512,)  # MLP after the max-pool (once per grasp, not per point)
@@ -127,14 +131,20 @@ class PointNeXtS(nn.Module):
 class GraspFCNNet(nn.Module):
     family: str = "nnet"
     # TorchScript constants: switched-off branches are not compiled.
-    __constants__ = ["use_local", "use_global"]
+    __constants__ = ["use_local", "use_global", "use_clearance"]
 
     def __init__(self, config: NNetConfig) -> None:
         super().__init__()
         self.use_local = config.use_local
         self.use_global = config.use_global
+        self.use_clearance = config.use_clearance
         self.pose = PoseMLP(config.pose_width)
         fused = config.pose_width
+        self.clearance = clearance_mlp(config.clearance_width)
+        if not config.use_clearance:
+            self.clearance = nn.Identity()  # type: ignore[assignment]
+        else:
+            fused += config.clearance_width
         self.local = PointNetLocal(config.local_widths, config.local_post, config.local_out)
         self.globl = PointNeXtS(
             config.width, config.stages, config.neighbors, config.radius, config.global_out, config.sa_layers
@@ -167,6 +177,8 @@ class GraspFCNNet(nn.Module):
     def forward_cached(self, batch: Dict[str, Tensor], cache: Dict[str, Tensor]) -> Tensor:
         """Logits ``[B]`` from a batch and its scenes' :meth:`scene_cache`."""
         feats = [self.pose(batch["pose"])]
+        if self.use_clearance:
+            feats.append(self.clearance(batch["clearance"]))
         if self.use_local:
             feats.append(self.local(batch["crop_feat"], batch["crop_mask"]))
         if self.use_global:

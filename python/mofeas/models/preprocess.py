@@ -23,6 +23,10 @@ Derived representations:
       distractor).
     * 24^3 rotated crop over an 8 cm cube centred on the grasp point, axes of the grasp frame, same channels.
     * Optional swept-volume channel: the box the hand sweeps from the pre-grasp standoff to the grasp.
+    * Optional gripper clearance ``[B, 20]``: the gap between the Panda gripper's collision boxes, at the grasp
+      and at the pre-grasp, and the voxels the labeller's octree would build from the nearest points (plus the
+      gripper's height above the table). Most infeasible grasps are a finger touching the scene at the grasp,
+      a precise geometric test that 5K samples do not teach a point network (docs/models.md).
     * Optional inference-time yaw canonicalisation: rotate scene and grasps about the base z axis so that the
       target centroid lies on the +x half-plane (azimuth 0).
 """
@@ -313,6 +317,293 @@ def swept_volume_grid(grasps: Tensor, center: Tensor, size: int, resolution: flo
     return flags.reshape(-1, 1, size, size, size)
 
 
+# Panda gripper collision boxes in the hand frame (panda.urdf: each finger's screw mount, diagonal finger and
+# rubber tip; its carriage sledge lies inside the hand's housing slab and is left out), and the hand mesh's
+# convex hull as three slabs. Rows: centre (3), half extents (3), rotation about the hand x axis (rad), finger
+# side (+1 left, -1 right, 0 hand: finger boxes move by side * opening / 2 along y). The labeller's TCP sits
+# 0.1034 m along the hand z axis, 0.0095 m short of the fingertips; the grasp frame has x = hand z (approach),
+# y = hand y (closing), z = -hand x.
+GRIPPER_BOX_TABLE = [
+    [0.0, -0.00178, -0.00795, 0.0316, 0.1022, 0.01795, 0.0, 0.0],  # hand, flange plate (z -0.026..0.010)
+    [0.0, -0.00178, 0.025, 0.0275, 0.1022, 0.015, 0.0, 0.0],  # hand, middle (z 0.010..0.040)
+    [0.0, -0.00178, 0.053, 0.0215, 0.1022, 0.013, 0.0, 0.0],  # hand, finger housing (z 0.040..0.066)
+    [0.0, 0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, 1.0],  # left screw mount
+    [0.0, 0.0159, 0.08675, 0.00875, 0.0035, 0.01175, 0.5235987755982988, 1.0],  # left diagonal finger
+    [0.0, 0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, 1.0],  # left rubber tip
+    [0.0, -0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, -1.0],  # right screw mount
+    [0.0, -0.0159, 0.08675, 0.00875, 0.0035, 0.01175, -0.5235987755982988, -1.0],  # right diagonal finger
+    [0.0, -0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, -1.0],  # right rubber tip
+]
+CLEARANCE_POINTS = 128  # voxels nearest the gripper's bounding box that a grasp's clearance is measured against
+CLEARANCE_FEATURES = 20
+
+
+def gripper_boxes(grasps: Tensor) -> List[Tensor]:
+    """The gripper's collision boxes in each grasp frame at the grasp's width: ``centres [B, 9, 3]``, ``axes
+    [9, 3, 3]`` (columns: box axes in grasp coordinates) and ``halves [9, 3]``."""
+    table = torch.tensor(
+        [
+            [0.0, -0.00178, -0.00795, 0.0316, 0.1022, 0.01795, 0.0, 0.0],
+            [0.0, -0.00178, 0.025, 0.0275, 0.1022, 0.015, 0.0, 0.0],
+            [0.0, -0.00178, 0.053, 0.0215, 0.1022, 0.013, 0.0, 0.0],
+            [0.0, 0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, 1.0],
+            [0.0, 0.0159, 0.08675, 0.00875, 0.0035, 0.01175, 0.5235987755982988, 1.0],
+            [0.0, 0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, 1.0],
+            [0.0, -0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, -1.0],
+            [0.0, -0.0159, 0.08675, 0.00875, 0.0035, 0.01175, -0.5235987755982988, -1.0],
+            [0.0, -0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, -1.0],
+        ],
+        dtype=grasps.dtype,
+        device=grasps.device,
+    )
+    width = grasps[:, 1].clamp(0.0, 0.08)
+    depth = grasps[:, 3]
+    # hand (hx, hy, hz) -> grasp (hz + depth - 0.1129, hy, -hx)
+    cx = table[:, 2].unsqueeze(0) + (depth - 0.1129).unsqueeze(1)  # [B, 9]
+    cy = table[:, 1].unsqueeze(0) + table[:, 7].unsqueeze(0) * (0.5 * width).unsqueeze(1)
+    cz = (-table[:, 0]).unsqueeze(0).expand_as(cx)
+    centres = torch.stack([cx, cy, cz], dim=2)
+    # Box axes in hand coordinates: Rx(a) columns (1,0,0), (0,c,s), (0,-s,c); mapped to grasp coordinates.
+    c = torch.cos(table[:, 6])
+    s = torch.sin(table[:, 6])
+    z = torch.zeros_like(c)
+    o = torch.ones_like(c)
+    ax = torch.stack([z, z, -o], dim=1)  # hand x -> grasp (0, 0, -1)
+    ay = torch.stack([s, c, z], dim=1)  # hand (0, c, s) -> grasp (s, c, 0)
+    az = torch.stack([c, -s, z], dim=1)  # hand (0, -s, c) -> grasp (c, -s, 0)
+    axes = torch.stack([ax, ay, az], dim=2)  # [9, 3, 3], columns
+    return [centres, axes, table[:, 3:6]]
+
+
+def box_cell_gaps(
+    local: Tensor, centres: Tensor, axes: Tensor, halves: Tensor, cell_axes: Tensor, half_cell: float
+) -> Tensor:
+    """Separation of voxel cells from the gripper boxes, per box: ``[B, M, K]`` (0 where they overlap).
+
+    ``local [B, K, 3]``: cell centres in the grasp frames; ``centres [B, M, 3]``, ``axes [M, 3, 3]``
+    (columns), ``halves [M, 3]``: the boxes; ``cell_axes [B, 3, 3]``: the grid's axes in grasp coordinates
+    (columns). The separating-axis test: the gap is the largest separation along the six face normals of the
+    two boxes, and a pair those do not separate is tested on the nine edge-edge axes too, so a zero gap means
+    the cell and the box overlap (exactly, as FCL decides it for an octree voxel).
+    """
+    b = local.shape[0]
+    k = local.shape[1]
+    m = axes.shape[0]
+    a_dot_g = torch.einsum("mci,bcj->bmij", axes, cell_axes)  # a_i . g_j: [B, M, 3, 3]
+    cell_support = half_cell * a_dot_g.abs().sum(3)  # [B, M, 3] along the box axes
+    box_support = (a_dot_g.abs() * halves.unsqueeze(0).unsqueeze(3)).sum(2)  # [B, M, 3] along the grid axes
+    # Projections as two plain matmuls (inner dimension 3): onto every box axis, onto the grid axes.
+    q = torch.matmul(local, axes.permute(1, 0, 2).reshape(3, m * 3)).reshape(b, k, m, 3)
+    qc = torch.einsum("bmc,mci->bmi", centres, axes)
+    # (in place: these [B, K, M, 3] temporaries are most of the cost)
+    gap = (q - qc.unsqueeze(1)).abs_().sub_((halves.unsqueeze(0) + cell_support).unsqueeze(1)).amax(3)
+    pg = torch.bmm(local, cell_axes)  # [B, K, 3]
+    pc = torch.bmm(centres, cell_axes)  # [B, M, 3]
+    gap_grid = (pg.unsqueeze(2) - pc.unsqueeze(1)).abs_().sub_((box_support + half_cell).unsqueeze(1)).amax(3)
+    gap = torch.maximum(gap, gap_grid).clamp(min=0.0).transpose(1, 2)  # [B, M, K]
+    # Edge-edge axes a_i x g_j, only where the face axes found no separation.
+    hit = (gap <= 0.0).nonzero()
+    if hit.shape[0] > 0:
+        u = torch.linalg.cross(
+            axes.transpose(1, 2).unsqueeze(0).unsqueeze(3).expand(b, m, 3, 3, 3),
+            cell_axes.transpose(1, 2).unsqueeze(1).unsqueeze(2).expand(b, m, 3, 3, 3),
+            dim=-1,
+        ).reshape(b, m, 9, 3)
+        norm = u.pow(2).sum(3).sqrt()  # ~0 for parallel edges, which separate nothing new
+        u = u / norm.clamp(min=1e-9).unsqueeze(3)
+        support = (torch.einsum("mci,bmuc->bmui", axes, u).abs() * halves.unsqueeze(0).unsqueeze(2)).sum(3)
+        support = support + half_cell * torch.einsum("bcj,bmuc->bmuj", cell_axes, u).abs().sum(3)
+        support = torch.where(norm > 1e-6, support, torch.full_like(support, 1.0e6))
+        bb = hit[:, 0]
+        mm = hit[:, 1]
+        kk = hit[:, 2]
+        dp = local[bb, kk] - centres[bb, mm]  # [P, 3]
+        up = u[bb, mm]  # [P, 9, 3]
+        sep = (dp.unsqueeze(1) * up).sum(2).abs() - support[bb, mm]
+        gap = gap.index_put((bb, mm, kk), sep.amax(1).clamp(min=0.0))
+    return gap
+
+
+def gripper_gaps(
+    points: Tensor,
+    segmentation: Tensor,
+    grasps: Tensor,
+    grid_rotation: Tensor,
+    resolution: float,
+    k: int,
+    epsilon: float,
+    standoff: float,
+) -> Tensor:
+    """How close each grasp's gripper comes to the scene, as the labeller's collision model sees it.
+
+    The labeller checks the robot against one ``resolution`` voxel per point (an octree in the base frame, the
+    table as a plane), keeping the target's points except within ``epsilon`` of the grasp point. This takes
+    the ``k`` voxels nearest the gripper's bounding box (grasp and pre-grasp) and measures the gap between
+    them and the gripper's boxes at the grasp width, at the grasp and at the ``standoff`` pre-grasp, plus the
+    gripper's lowest corner above the table. ``grid_rotation [3, 3]`` maps voxel-grid axes into the current
+    frame (the canonicalising yaw), so the voxels stay the labeller's.
+
+    Returns ``[B, 11]`` in metres: the min gap of hand / left / right finger to target and to distractor
+    voxels at the grasp (6), of hand / left / right to any voxel at the pre-grasp (3; 1e6 where none is
+    near), and the height of the lowest box corner above the table at the grasp and the pre-grasp (2).
+    """
+    cells = clearance_cells(points, segmentation, grid_rotation, resolution)
+    return gripper_gaps_cells(
+        cells[0], cells[1], cells[2], cells[3], grasps, grid_rotation, resolution, k, epsilon, standoff
+    )
+
+
+def clearance_cells(points: Tensor, segmentation: Tensor, grid_rotation: Tensor, resolution: float) -> List[Tensor]:
+    """The scene half of :func:`gripper_gaps`: the voxels the labeller's octree would hold (once per scene).
+
+    Returns ``[centres [C, 3], seg [C], raw [C, 3], table_z [1]]``. Distractor points are merged into their
+    unique cells; every target point keeps its own cell (duplicates allowed) and its raw position, because the
+    labeller drops target points within epsilon of the grasp point before it builds the octree. ``table_z`` is
+    the median height of the table points (0 without any).
+    """
+    seg = segmentation.long()
+    ijk = torch.floor((points @ grid_rotation) / resolution).long()
+    dijk = ijk[seg == 2]
+    off = 1048576  # 2^20: cell indices of +-10 km
+    span = 2097152  # 2^21
+    key = torch.unique(((dijk[:, 0] + off) * span + (dijk[:, 1] + off)) * span + (dijk[:, 2] + off))
+    dcells = torch.stack(
+        [
+            torch.div(key, span * span, rounding_mode="floor") - off,
+            torch.remainder(torch.div(key, span, rounding_mode="floor"), span) - off,
+            torch.remainder(key, span) - off,
+        ],
+        dim=1,
+    )
+    tmask = seg == 1
+    all_ijk = torch.cat([ijk[tmask], dcells], dim=0)
+    centres = ((all_ijk.to(points.dtype) + 0.5) * resolution) @ grid_rotation.t()
+    n_t = int(tmask.sum())
+    cseg = torch.cat(
+        [
+            torch.ones(n_t, dtype=torch.long, device=points.device),
+            torch.full([dcells.shape[0]], 2, dtype=torch.long, device=points.device),
+        ]
+    )
+    raw = torch.cat([points[tmask], centres[n_t:]], dim=0)
+    table = seg == 0
+    if bool(table.any()):
+        table_z = points[table][:, 2].median().reshape(1)
+    else:
+        table_z = torch.zeros(1, dtype=points.dtype, device=points.device)
+    return [centres, cseg, raw, table_z]
+
+
+def gripper_gaps_cells(
+    cells: Tensor,
+    cseg: Tensor,
+    raw: Tensor,
+    table_z: Tensor,
+    grasps: Tensor,
+    grid_rotation: Tensor,
+    resolution: float,
+    k: int,
+    epsilon: float,
+    standoff: float,
+) -> Tensor:
+    """:func:`gripper_gaps` over the voxels of :func:`clearance_cells` (the per-grasp half)."""
+    b = grasps.shape[0]
+    r = grasp_rotation(grasps)
+    t = grasp_translation(grasps)
+    big = 1.0e6
+    n = cells.shape[0]
+    # cells in every grasp frame with one GEMM: (c - t) R = c R - t R
+    local = torch.mm(cells, r.transpose(0, 1).reshape(3, 3 * b)).reshape(n, b, 3).transpose(0, 1)
+    local = local - torch.bmm(t.unsqueeze(1), r)  # [B, C, 3]
+    # distance to the gripper's bounding box (grasp and pre-grasp), the target's epsilon ball removed
+    depth = grasps[:, 3:4]
+    lo_x = depth - 0.1388 - standoff
+    dx = torch.maximum(lo_x - local[:, :, 0], local[:, :, 0] - depth).clamp(min=0.0)
+    dy = (local[:, :, 1].abs() - 0.104).clamp(min=0.0)
+    dz = (local[:, :, 2].abs() - 0.0316).clamp(min=0.0)
+    box_d = dx * dx + dy * dy + dz * dz
+    # ... plus the distance to the fingers' region, so the fingers' neighbours come first when the box is full
+    fx = torch.maximum((depth - 0.054) - local[:, :, 0], local[:, :, 0] - depth).clamp(min=0.0)
+    fy = (local[:, :, 1].abs() - (0.5 * grasps[:, 1:2] + 0.026)).clamp(min=0.0)
+    fz = (local[:, :, 2].abs() - 0.011).clamp(min=0.0)
+    box_d = box_d + fx * fx + fy * fy + fz * fz
+    d_t = raw.pow(2).sum(1).unsqueeze(0) - 2.0 * torch.mm(t, raw.t()) + t.pow(2).sum(1, keepdim=True)
+    near_t = (cseg == 1).unsqueeze(0) & (d_t <= epsilon * epsilon)
+    box_d = torch.where(near_t, torch.full_like(box_d, big), box_d)
+    kk = min(k, n)
+    d_sel, idx = torch.topk(box_d, kk, dim=1, largest=False, sorted=False)
+    near = torch.gather(local, 1, idx.unsqueeze(2).expand(-1, -1, 3))  # [B, kk, 3]
+    nseg = cseg[idx]
+    valid = d_sel < big
+    cell_axes = torch.matmul(r.transpose(1, 2), grid_rotation.unsqueeze(0))  # [B, 3, 3]
+    centres, axes, halves = gripper_boxes(grasps)
+    half_cell = 0.5 * resolution
+    feats: List[Tensor] = []
+    groups = [[0, 3], [3, 6], [6, 9]]
+    for shift in [0.0, standoff]:
+        c = centres.clone()
+        c[:, :, 0] = c[:, :, 0] - shift
+        gaps = box_cell_gaps(near, c, axes, halves, cell_axes, half_cell)  # [B, 9, kk]
+        gaps = torch.where(valid.unsqueeze(1), gaps, torch.full_like(gaps, big))
+        for grp in groups:
+            part = gaps[:, grp[0] : grp[1]].amin(1)  # [B, kk]
+            if shift == 0.0:
+                for cls in [1, 2]:
+                    feats.append(torch.where(nseg == cls, part, torch.full_like(part, big)).amin(1))
+            else:
+                feats.append(part.amin(1))
+    if kk > 0:
+        out = torch.stack(feats, dim=1)
+    else:
+        out = torch.full([b, 9], big, dtype=grasps.dtype, device=grasps.device)
+    # lowest gripper box corner above the table
+    signs = torch.tensor(
+        [
+            [-1.0, -1.0, -1.0], [-1.0, -1.0, 1.0], [-1.0, 1.0, -1.0], [-1.0, 1.0, 1.0],
+            [1.0, -1.0, -1.0], [1.0, -1.0, 1.0], [1.0, 1.0, -1.0], [1.0, 1.0, 1.0],
+        ],
+        dtype=grasps.dtype,
+        device=grasps.device,
+    )  # [8, 3]
+    corner_off = torch.einsum("mci,mni->mnc", axes, halves.unsqueeze(1) * signs.unsqueeze(0))  # [9, 8, 3]
+    lows: List[Tensor] = []
+    for shift in [0.0, standoff]:
+        c = centres.clone()
+        c[:, :, 0] = c[:, :, 0] - shift
+        corners = c.unsqueeze(2) + corner_off.unsqueeze(0)  # [B, 9, 8, 3] grasp frame
+        zc = torch.einsum("bmnc,bc->bmn", corners, r[:, 2, :]) + t[:, 2:3].unsqueeze(2)  # base z
+        lows.append(zc.reshape(b, -1).amin(1) - table_z)
+    return torch.cat([out, torch.stack(lows, dim=1)], dim=1)
+
+
+def gripper_clearance(
+    points: Tensor,
+    segmentation: Tensor,
+    grasps: Tensor,
+    grid_rotation: Tensor,
+    resolution: float,
+    k: int,
+    epsilon: float,
+    standoff: float,
+) -> Tensor:
+    """The network's encoding of :func:`gripper_gaps`: ``[B, 20]``.
+
+    A contact is a sharp boundary (gap exactly 0), which an MLP does not find from a gap scaled to [0, 1]
+    (a pose + clearance MLP reaches 0.94 Novel AUROC that way against 0.995 with this encoding). So each of
+    the 9 gaps gives a contact flag (9) and a log-scaled gap ``log1p(min(gap, 5 cm) / 1 mm) / log1p(50)``
+    (9); the two table heights are divided by 5 cm and clamped to [-1, 1] (2).
+    """
+    return encode_clearance(gripper_gaps(points, segmentation, grasps, grid_rotation, resolution, k, epsilon, standoff))
+
+
+def encode_clearance(raw: Tensor) -> Tensor:
+    """:func:`gripper_gaps` ``[B, 11]`` -> the ``[B, 20]`` network input of :func:`gripper_clearance`."""
+    gaps = raw[:, 0:9]
+    contact = (gaps <= 0.0).to(raw.dtype)
+    scaled = torch.log1p(gaps.clamp(max=0.05) / 0.001) / 3.9318256327243257  # log1p(50)
+    heights = (raw[:, 9:11] / 0.05).clamp(-1.0, 1.0)
+    return torch.cat([contact, scaled, heights], dim=1)
+
 # Keys whose leading dimension is the scene (S), not the grasp (B).
 SCENE_KEYS = ("centroid", "cloud_xyz", "cloud_feat", "grid", "grid_center")
 
@@ -324,7 +615,8 @@ class Preprocessor(torch.nn.Module):
     Keys: ``pose [B,17]`` always; ``cloud_xyz [1,M,3]``, ``cloud_feat [1,M,3]`` (one-hot) when
     ``num_points > 0``; ``crop_feat [B,k,6]``, ``crop_mask [B,k]`` when ``crop_points > 0``; ``grid
     [1,4,D,D,D]`` and ``grid_center [1,3]`` when ``grid_size > 0``; ``rot_crop [B,4,s,s,s]`` when
-    ``rot_crop_size > 0``; ``swept_grid [B,1,D,D,D]`` / ``swept_points [B,M]`` when ``swept``; ``centroid
+    ``rot_crop_size > 0``; ``swept_grid [B,1,D,D,D]`` / ``swept_points [B,M]`` when ``swept``; ``clearance [B,20]`` when
+    ``clearance`` (:func:`gripper_clearance`, with the labeller's voxel size, epsilon and standoff); ``centroid
     [1,3]`` always.
     """
 
@@ -339,8 +631,18 @@ class Preprocessor(torch.nn.Module):
         rot_crop_extent: float = 0.08,
         swept: bool = False,
         canonicalize: bool = False,
+        clearance: bool = False,
+        clearance_points: int = 128,
+        clearance_resolution: float = 0.01,
+        clearance_epsilon: float = 0.03,
+        clearance_standoff: float = 0.10,
     ) -> None:
         super().__init__()
+        self.clearance = clearance
+        self.clearance_points = clearance_points
+        self.clearance_resolution = clearance_resolution
+        self.clearance_epsilon = clearance_epsilon
+        self.clearance_standoff = clearance_standoff
         self.num_points = num_points
         self.crop_points = crop_points
         self.crop_radius = crop_radius
@@ -394,6 +696,12 @@ class Preprocessor(torch.nn.Module):
         if self.num_points > 0:
             out["cloud_xyz"] = points[idx].unsqueeze(0)
             out["cloud_feat"] = one_hot_segmentation(segmentation[idx]).unsqueeze(0)
+        if self.clearance:
+            cells = clearance_cells(points, segmentation, rot, self.clearance_resolution)
+            out["clearance_cells"] = cells[0]
+            out["clearance_seg"] = cells[1]
+            out["clearance_raw"] = cells[2]
+            out["clearance_table_z"] = cells[3]
         if self.grid_size > 0:
             out["grid"] = occupancy_grid(
                 points, segmentation, centroid, self.grid_size, self.grid_resolution
@@ -421,6 +729,20 @@ class Preprocessor(torch.nn.Module):
         out["pose"] = pose_descriptor(grasps, centroid)
         if self.num_points > 0 and self.swept:
             out["swept_points"] = swept_volume_points(scene["cloud_xyz"][0], grasps)
+        if self.clearance:
+            gaps = gripper_gaps_cells(
+                scene["clearance_cells"],
+                scene["clearance_seg"],
+                scene["clearance_raw"],
+                scene["clearance_table_z"],
+                grasps,
+                scene["rotation"],
+                self.clearance_resolution,
+                self.clearance_points,
+                self.clearance_epsilon,
+                self.clearance_standoff,
+            )
+            out["clearance"] = encode_clearance(gaps)
         if self.crop_points > 0:
             crop = local_crop(points, segmentation, grasps, self.crop_points, self.crop_radius)
             out["crop_feat"] = crop[0]

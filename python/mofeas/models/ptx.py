@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from mofeas.models.common import MLP, PoseMLP, gather_scene
+from mofeas.models.common import MLP, PoseMLP, clearance_mlp, gather_scene
 
 INVALID_CODE = 1 << 62
 SCENE_SHIFT = 40
@@ -54,6 +54,8 @@ class PTXConfig:
     swept: bool = False
     pose_width: int = 128
     head: tuple = (256,)
+    use_clearance: bool = True  # gripper-clearance stream (preprocess.gripper_clearance); not in the paper
+    clearance_width: int = 64
     code_bits: int = 10
 
 
@@ -415,7 +417,7 @@ class DecoderLayer(nn.Module):
 class GraspFCPTX(nn.Module):
     family: str = "ptx"
     # TorchScript constants: switched-off branches are not compiled.
-    __constants__ = ["swept"]
+    __constants__ = ["swept", "use_clearance"]
 
     def __init__(self, config: PTXConfig) -> None:
         super().__init__()
@@ -437,7 +439,10 @@ class GraspFCPTX(nn.Module):
             ]
         )
         self.out_norm = nn.LayerNorm(dim)
-        self.head = MLP([dim + config.pose_width] + list(config.head) + [1])
+        self.use_clearance = config.use_clearance
+        self.clearance = clearance_mlp(config.clearance_width) if config.use_clearance else nn.Identity()
+        extra = config.clearance_width if config.use_clearance else 0
+        self.head = MLP([dim + config.pose_width + extra] + list(config.head) + [1])
 
     def forward(self, batch: Dict[str, Tensor]) -> Tensor:
         return self.forward_cached(batch, self.scene_cache(batch))
@@ -478,4 +483,7 @@ class GraspFCPTX(nn.Module):
         for layer in self.layers:
             q = layer(q, memory, valid, tfrac, scene_index)
         out = self.out_norm(q[:, 0])
-        return self.head(torch.cat([out, pose], dim=1)).squeeze(1)
+        feats = [out, pose]
+        if self.use_clearance:
+            feats.append(self.clearance(batch["clearance"]))
+        return self.head(torch.cat(feats, dim=1)).squeeze(1)

@@ -135,12 +135,17 @@ def load_model_file(path: str | pathlib.Path, map_location: str = "cpu"):
             f"{path}: descriptor version {payload.get('descriptor_version')} != "
             f"supported {DESCRIPTOR_VERSION}"
         )
-    cfg = make_config(payload["family"], payload["model_config"])
+    saved = dict(payload["model_config"])
+    if "use_clearance" not in saved:
+        # written before the clearance branch existed (or with a partial config): the weights tell
+        saved["use_clearance"] = any(k.startswith("clearance.") for k in payload["state_dict"])
+    cfg = make_config(payload["family"], saved)
     model = build_model(payload["family"], cfg)
     model.load_state_dict(payload["state_dict"])
     model.eval()
     pre = build_preprocessor(payload["family"], cfg, canonicalize=bool(payload["canonicalize"]))
     meta = {k: v for k, v in payload.items() if k not in ("state_dict",)}
+    meta["model_config"] = dataclasses.asdict(cfg)  # the effective configuration, defaults filled in
     return model, pre, meta
 
 
