@@ -58,8 +58,10 @@ class PointNetLocal(nn.Module):
         self.out = nn.Sequential(*layers)
 
     def forward(self, feat: Tensor, mask: Tensor) -> Tensor:
+        # Empty slots repeat the nearest point (slot 0, valid whenever any is), so the max over all slots is
+        # the max over the valid ones without masking the [B, k, C] activations (PointNet++ ball-query padding).
+        feat = torch.where(mask.unsqueeze(2), feat, feat[:, :1])
         h = self.mlp(feat)  # [B, k, C]
-        h = h.masked_fill(~mask.unsqueeze(2), -1e4)
         pooled = h.amax(1)
         any_valid = mask.any(1, keepdim=True)
         pooled = torch.where(any_valid, pooled, torch.zeros_like(pooled))

@@ -224,6 +224,14 @@ def local_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, rad
     """
     r = grasp_rotation(grasps)
     t = grasp_translation(grasps)
+    # Only points within the radius of the grasp points' bounding box can be in any ball: the rest of the
+    # cloud (most of it for one target's grasps) skips the [B, N] distance matrix and its top-k.
+    lo = t.amin(0)
+    hi = t.amax(0)
+    gap = points - torch.minimum(torch.maximum(points, lo), hi)
+    cand = (gap.pow(2).sum(1) <= radius * radius).nonzero().squeeze(1)
+    points = points[cand]
+    segmentation = segmentation[cand]
     # |p - t|^2 = |p|^2 - 2 p.t + |t|^2, clamped against rounding below 0.
     dist = (points.pow(2).sum(1).unsqueeze(0) - 2.0 * (t @ points.t()) + t.pow(2).sum(1, keepdim=True)).clamp(
         min=0.0
