@@ -10,7 +10,8 @@
 6. `mofeas eval`: the paper's Table 1 layout on the held-out novel split;
 7. the C++ cascade: cpp/examples/embed_cascade built against an installed mofeas, then `mofeas eval-cascade`.
 
-Every stage is resumable: a second `make demo` reuses what the first one wrote under out/demo/.
+Every stage but training is resumable: a second `make demo` reuses the shards and labels the first one wrote
+under out/demo/, and trains again, so the classifier is always the current code's (about 30 s).
 """
 
 from __future__ import annotations
@@ -112,7 +113,7 @@ def main() -> int:
     # The demo trains a lighter global branch (1,024 points) so it fits the 15-minute budget on 2 cores.
     run(mofeas_cli, "train", *train_shards, "--labels", out / "labels", "--family", "nnet", "--balanced", "600",
         "--epochs", args.epochs, "--batch-size", "32", "--set", "num_points=1024", "--set", "neighbors=16",
-        "--seed", "0", "--out", out / "nnet", "--no-progress")
+        "--seed", "0", "--out", out / "nnet", "--no-resume", "--no-progress")  # always the current code
 
     banner("export: mofeas export (TorchScript + metadata)")
     run(mofeas_cli, "export", out / "nnet" / "model.pt", "--out", out / "graspfc_nnet.ts",

@@ -307,6 +307,31 @@ def test_resume_refuses_a_checkpoint_for_other_data(tmp_path, toy_shard):
         train(s, samples[16:40])
 
 
+@pytest.mark.parametrize("legacy", [False, True])
+def test_resume_refuses_a_checkpoint_for_another_configuration(tmp_path, toy_shard, legacy):
+    samples = load_samples([toy_shard])[:24]
+    s = TrainSettings(
+        family="nnet",
+        model=dict(SMALL["nnet"], use_clearance=False),
+        epochs=1,
+        batch_size=16,
+        val_fraction=0.0,
+        out_dir=str(tmp_path),
+        progress=False,
+    )
+    train(s, samples)
+    if legacy:  # a checkpoint from before checkpoints recorded their config: the weights tell
+        ckpt = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+        del ckpt["model_config"]
+        torch.save(ckpt, tmp_path / "checkpoint.pt")
+    s.epochs = 2
+    s.model = dict(SMALL["nnet"])  # the clearance stream on
+    with pytest.raises(ValueError, match="another nnet configuration.*--no-resume"):
+        train(s, samples)
+    s.model = dict(SMALL["nnet"], use_clearance=False)  # the same configuration resumes
+    assert train(s, samples)["selected_epoch"] == 2
+
+
 def test_single_class_training_set_is_rejected(tmp_path, toy_shard):
     neg = [s for s in load_samples([toy_shard]) if s.label == 0][:8]
     with pytest.raises(ValueError, match="single class"):

@@ -199,6 +199,18 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
             raise ValueError(
                 f"{ckpt_path}: checkpoint is for different data or family; use a new --out or --no-resume"
             )
+        config_now = json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=list)
+        saved_config = ckpt.get("model_config")
+        if saved_config is not None:
+            same = saved_config == config_now
+        else:  # written before checkpoints recorded their config: compare the weights' names and shapes
+            want = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+            same = want == {k: tuple(v.shape) for k, v in ckpt["model"].items()}
+        if not same:
+            raise ValueError(
+                f"{ckpt_path}: checkpoint is for another {settings.family} configuration (now {config_now}); "
+                "use a new --out or --no-resume"
+            )
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
         sched.load_state_dict(ckpt["scheduler"])
@@ -310,6 +322,7 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
                     "epoch": epoch + 1,
                     "data_hash": data_hash,
                     "family": settings.family,
+                    "model_config": json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=list),
                     "best": best,
                 },
                 ckpt_path,
