@@ -368,3 +368,32 @@ def test_learned_rule_transfers_to_held_out_scenes(tmp_path):
     model, pre, _ = load_model_file(tmp_path / "m" / "model.pt")
     logits, labels = predict(model, GraspDataset(test_s, pre), 64, torch.device("cpu"))
     assert auroc(labels, logits) > 0.9
+
+
+def test_a_model_file_from_before_the_clearance_stream_loads_without_it(tmp_path, toy_shard):
+    from mofeas.models.train import load_model_file
+
+    samples = load_samples([toy_shard])[:24]
+    s = TrainSettings(
+        family="nnet",
+        model=dict(SMALL["nnet"], use_clearance=False),
+        epochs=1,
+        batch_size=16,
+        val_fraction=0.0,
+        out_dir=str(tmp_path),
+        progress=False,
+    )
+    path = train(s, samples)["model_path"]
+    payload = torch.load(path, weights_only=True)
+    del payload["model_config"]["use_clearance"]  # the config such a file recorded
+    del payload["model_config"]["clearance_width"]
+    torch.save(payload, tmp_path / "old.pt")
+    model, pre, meta = load_model_file(tmp_path / "old.pt")
+    assert meta["model_config"]["use_clearance"] is False and not pre.clearance
+    assert not any(k.startswith("clearance.") for k in model.state_dict())
+    # a current file keeps its stream
+    _, pre_now, meta_now = load_model_file(path)
+    assert meta_now["model_config"]["use_clearance"] is False
+    s2 = TrainSettings(**{**s.__dict__, "model": dict(SMALL["nnet"]), "out_dir": str(tmp_path / "new")})
+    _, pre_new, meta_new = load_model_file(train(s2, samples)["model_path"])
+    assert meta_new["model_config"]["use_clearance"] is True and pre_new.clearance

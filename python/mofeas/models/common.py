@@ -16,14 +16,7 @@ class PoseMLP(nn.Module):
 
     def __init__(self, width: int = 128) -> None:
         super().__init__()
-        self.net = nn.Sequential(
-            nn.Linear(POSE_DIM, width),
-            nn.LayerNorm(width),
-            nn.GELU(),
-            nn.Linear(width, width),
-            nn.LayerNorm(width),
-            nn.GELU(),
-        )
+        self.net = embedding_mlp(POSE_DIM, width)
         # Fixed input normalisation: the descriptor mixes metres, unit vectors and scores of order 1.
         self.register_buffer("scale", torch.ones(POSE_DIM))
 
@@ -31,18 +24,23 @@ class PoseMLP(nn.Module):
         return self.net(pose * self.scale)
 
 
-def clearance_mlp(width: int = 64) -> nn.Sequential:
-    """Embeds the gripper-clearance features (:func:`mofeas.models.preprocess.gripper_clearance`, ``[B, 11]``).
-
-    Not in the paper: a small stream (~5K parameters) each family concatenates with its pose embedding."""
+def embedding_mlp(c_in: int, width: int) -> nn.Sequential:
+    """Linear -> LayerNorm -> GELU, twice: the pose and clearance embeddings."""
     return nn.Sequential(
-        nn.Linear(CLEARANCE_FEATURES, width),
+        nn.Linear(c_in, width),
         nn.LayerNorm(width),
         nn.GELU(),
         nn.Linear(width, width),
         nn.LayerNorm(width),
         nn.GELU(),
     )
+
+
+def clearance_mlp(width: int = 64) -> nn.Sequential:
+    """Embeds the gripper-clearance features (:func:`mofeas.models.preprocess.gripper_clearance`, ``[B, 20]``).
+
+    Not in the paper: a small stream (~6K parameters) each family concatenates with its pose embedding."""
+    return embedding_mlp(CLEARANCE_FEATURES, width)
 
 
 class MLP(nn.Module):

@@ -3,7 +3,7 @@
 
 The three streams are concatenated and fused by a two-layer MLP. The local and global branches can be switched
 off for the paper's branch ablation (Pose + local 0.42M, Pose + global 1.41M, full 1.65M). A fourth, small stream
-(not in the paper, ~5K parameters, ``use_clearance``) embeds the gripper-clearance features of
+(not in the paper, ~6K parameters, ``use_clearance``) embeds the gripper-clearance features of
 :func:`mofeas.models.preprocess.gripper_clearance`; model files written before it load with it off.
 """
 
