@@ -2,7 +2,7 @@
 """The documented Table-1 run on a synthetic benchmark: generate, label, 5K-Bal, train the three families, evaluate.
 
 Every step is resumable (finished shards, label files and checkpoints are kept), so the script can be stopped and
-rerun. The sizes default to what fits a 2-core CPU in about two hours (docs/models.md has the measured run); the paper-size run is
+rerun. The sizes default to what fits a 2-core CPU in about an hour and a half (docs/models.md has the measured run); the paper-size run is
 ``--preset full --train-scenes 100 --eval-scenes 30`` with more epochs on a GPU.
 
     python tools/run_table1.py --out out/table1
@@ -22,8 +22,8 @@ import sys
 import time
 
 FAMILIES = ("nnet", "conv3d", "ptx")
-#: epochs per family that fit the default CPU budget (measured throughput: docs/models.md)
-DEFAULT_EPOCHS = {"nnet": 24, "conv3d": 12, "ptx": 9}
+#: epochs per family of the documented run (docs/models.md; --keep-best picks the epoch)
+DEFAULT_EPOCHS = {"nnet": 10, "conv3d": 8, "ptx": 6}
 
 
 def run(*cmd) -> None:
@@ -45,7 +45,7 @@ def main() -> int:
     ap.add_argument("--min-score", type=float, default=0.8)
     ap.add_argument("--families", default=",".join(FAMILIES))
     ap.add_argument("--epochs", action="append", default=[], metavar="FAMILY=N")
-    ap.add_argument("--max-samples", type=int, default=3000, help="natural-rate test grasps per split")
+    ap.add_argument("--max-samples", type=int, default=2000, help="natural-rate test grasps per split")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
 
@@ -83,7 +83,7 @@ def main() -> int:
     models = []
     for fam in args.families.split(","):
         run(mofeas, "train", data / "train", "--subset", subset, "--labels", labels, "--family", fam,
-            "--epochs", epochs[fam], "--out", out / "runs" / fam, "--no-progress")
+            "--epochs", epochs[fam], "--keep-best", "--out", out / "runs" / fam, "--no-progress")
         models.append(out / "runs" / fam / "model.pt")
     test_shards = [p for split, _, _ in splits[1:] for p in sorted((data / split).glob("*.h5"))]
     run(mofeas, "eval", "--models", *models, "--shards", *test_shards, "--labels", labels, "--out", out / "eval",
