@@ -2,7 +2,7 @@
 """The documented Table-1 run on a synthetic benchmark: generate, label, 5K-Bal, train the three families, evaluate.
 
 Every step is resumable (finished shards, label files and checkpoints are kept), so the script can be stopped and
-rerun. The sizes default to what fits a 2-core CPU in about an hour and a half (docs/models.md has the measured run); the paper-size run is
+rerun. The sizes default to what fits a 2-core CPU (docs/models.md has the measured run and its training times); the paper-size run is
 ``--preset full --train-scenes 100 --eval-scenes 30`` with more epochs on a GPU.
 
     python tools/run_table1.py --out out/table1
