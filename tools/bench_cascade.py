@@ -53,6 +53,8 @@ def parse_variant(spec: str) -> tuple[str, dict]:
         key, sep, value = item.partition("=")
         if not sep:
             raise SystemExit(f"--families {spec!r}: expected FAMILY:KEY=VALUE")
+        if value in ("True", "False"):  # Python spelling of the booleans
+            value = value.lower()
         try:
             overrides[key] = json.loads(value)
         except json.JSONDecodeError:

@@ -52,7 +52,7 @@ def main() -> int:
     from tqdm import tqdm
 
     from mofeas import io
-    from mofeas.labelling import label
+    from mofeas.labelling import default_settings, label
     from mofeas.models.dataset import grasp_segmentation, table_to_base
     from mofeas.models.export import quiet_jit
     from mofeas.models.metrics import auroc
@@ -65,7 +65,14 @@ def main() -> int:
     work = [(sh, k) for sh in sorted(args.shards) for k in io.shard_keys(sh)[: args.scenes_per_shard]]
     for shard, key in tqdm(work, desc="scenes"):
         scene = io.read_scene(shard, key)
-        stored = io.read_labels(io.find_label_file(shard, args.labels)).scenes[key]
+        label_file = io.read_labels(io.find_label_file(shard, args.labels))
+        stored = label_file.scenes[key]
+        # relabel exactly as the stored labels were made: same run seed, same settings (else planner randomness
+        # or another configuration would count as "labels changed"; the yaw-0 row is the control)
+        settings = default_settings()
+        settings.planner.max_iterations = label_file.max_iterations
+        if json.loads(settings.to_json()) != label_file.settings:
+            raise SystemExit(f"{label_file.path}: labelled with other settings than the defaults; relabel those first")
         keep = stored.failure_stage != 5  # invalid_input rows have no verdict to compare
         t_tb = scene.robot_base_pose
         r_tb, p_tb = t_tb[:3, :3], t_tb[:3, 3]
@@ -88,7 +95,8 @@ def main() -> int:
                 rotate_rows(grasps, r_tb, p_tb),
                 t_tb,
                 table_plane=scene.table_plane,
-                seed=0,
+                seed=label_file.seed,
+                settings=settings,
                 shard_name=pathlib.Path(shard).name,
                 scene_key=key,
                 threads=args.threads,

@@ -58,9 +58,11 @@ class PointNetLocal(nn.Module):
         self.out = nn.Sequential(*layers)
 
     def forward(self, feat: Tensor, mask: Tensor) -> Tensor:
-        # Empty slots repeat the nearest point (slot 0, valid whenever any is), so the max over all slots is
+        # Empty slots repeat the first valid point, so the max over all slots is
         # the max over the valid ones without masking the [B, k, C] activations (PointNet++ ball-query padding).
-        feat = torch.where(mask.unsqueeze(2), feat, feat[:, :1])
+        first = mask.to(feat.dtype).argmax(1)  # the first valid slot (0 unless rounding says otherwise)
+        fill = torch.gather(feat, 1, first.view(-1, 1, 1).expand(-1, 1, feat.shape[2]))
+        feat = torch.where(mask.unsqueeze(2), feat, fill)
         h = self.mlp(feat)  # [B, k, C]
         pooled = h.amax(1)
         any_valid = mask.any(1, keepdim=True)
@@ -142,11 +144,6 @@ class GraspFCNNet(nn.Module):
         self.use_clearance = config.use_clearance
         self.pose = PoseMLP(config.pose_width)
         fused = config.pose_width
-        self.clearance = clearance_mlp(config.clearance_width)
-        if not config.use_clearance:
-            self.clearance = nn.Identity()  # type: ignore[assignment]
-        else:
-            fused += config.clearance_width
         self.local = PointNetLocal(config.local_widths, config.local_post, config.local_out)
         self.globl = PointNeXtS(
             config.width, config.stages, config.neighbors, config.radius, config.global_out, config.sa_layers
@@ -159,6 +156,9 @@ class GraspFCNNet(nn.Module):
             self.globl = nn.Identity()  # type: ignore[assignment]
         else:
             fused += config.global_out
+        # Built last, and only when on, so a use_clearance=False model initialises exactly as before it existed.
+        self.clearance = clearance_mlp(config.clearance_width) if config.use_clearance else nn.Identity()
+        fused += config.clearance_width if config.use_clearance else 0
         self.fusion = nn.Sequential(
             nn.Linear(fused, config.fusion_width),
             nn.LayerNorm(config.fusion_width),

@@ -229,7 +229,8 @@ def local_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, rad
     lo = t.amin(0)
     hi = t.amax(0)
     gap = points - torch.minimum(torch.maximum(points, lo), hi)
-    cand = (gap.pow(2).sum(1) <= radius * radius).nonzero().squeeze(1)
+    reach = radius + 1.0e-4  # a point on the ball's boundary must not be lost to rounding; the mask below decides
+    cand = (gap.pow(2).sum(1) <= reach * reach).nonzero().squeeze(1)
     points = points[cand]
     segmentation = segmentation[cand]
     # |p - t|^2 = |p|^2 - 2 p.t + |t|^2, clamped against rounding below 0.
@@ -325,16 +326,13 @@ def swept_volume_grid(grasps: Tensor, center: Tensor, size: int, resolution: flo
     return flags.reshape(-1, 1, size, size, size)
 
 
-# Panda gripper collision boxes in the hand frame (panda.urdf: each finger's screw mount, diagonal finger and
-# rubber tip; its carriage sledge lies inside the hand's housing slab and is left out), and the hand mesh's
-# convex hull as three slabs. Rows: centre (3), half extents (3), rotation about the hand x axis (rad), finger
-# side (+1 left, -1 right, 0 hand: finger boxes move by side * opening / 2 along y). The labeller's TCP sits
-# 0.1034 m along the hand z axis, 0.0095 m short of the fingertips; the grasp frame has x = hand z (approach),
-# y = hand y (closing), z = -hand x.
+# Panda finger collision boxes in the hand frame (panda.urdf: each finger's screw mount, diagonal finger and
+# rubber tip; its carriage sledge lies inside the hand's hull at every opening and is left out). Rows: centre
+# (3), half extents (3), rotation about the hand x axis (rad), side (+1 left, -1 right: the box moves by
+# side * opening / 2 along y). The hand itself is its mesh's convex hull (:func:`hand_hull`), as in the
+# labeller. The labeller's TCP sits 0.1034 m along the hand z axis, 0.0095 m short of the fingertips; the grasp
+# frame has x = hand z (approach), y = hand y (closing), z = -hand x.
 GRIPPER_BOX_TABLE = [
-    [0.0, -0.00178, -0.00795, 0.0316, 0.1022, 0.01795, 0.0, 0.0],  # hand, flange plate (z -0.026..0.010)
-    [0.0, -0.00178, 0.025, 0.0275, 0.1022, 0.015, 0.0, 0.0],  # hand, middle (z 0.010..0.040)
-    [0.0, -0.00178, 0.053, 0.0215, 0.1022, 0.013, 0.0, 0.0],  # hand, finger housing (z 0.040..0.066)
     [0.0, 0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, 1.0],  # left screw mount
     [0.0, 0.0159, 0.08675, 0.00875, 0.0035, 0.01175, 0.5235987755982988, 1.0],  # left diagonal finger
     [0.0, 0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, 1.0],  # left rubber tip
@@ -342,18 +340,37 @@ GRIPPER_BOX_TABLE = [
     [0.0, -0.0159, 0.08675, 0.00875, 0.0035, 0.01175, -0.5235987755982988, -1.0],  # right diagonal finger
     [0.0, -0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, -1.0],  # right rubber tip
 ]
-CLEARANCE_POINTS = 128  # voxels nearest the gripper's bounding box that a grasp's clearance is measured against
+CLEARANCE_POINTS = 128  # voxels nearest the grasp-pose gripper that its clearance is measured against
+CLEARANCE_PREGRASP_POINTS = 64  # and for the pre-grasp gripper
 CLEARANCE_FEATURES = 20
+TABLE_CLEARANCE_M = 0.002  # the labeller lowers its table plane by this much (LabelSettings.table_clearance_m)
+
+
+def hand_hull() -> List[Tensor]:
+    """The convex hull of the shipped ``hand.stl`` in the hand frame, as the labeller builds it (``fcl.Convex``
+    of the mesh's vertices): ``[normals [F, 3], offsets [F], vertices [V, 3]]`` (outward planes ``n.x <= d``,
+    coplanar faces merged). Python only (trimesh); the Preprocessor stores the result as buffers."""
+    import numpy as np
+    import trimesh
+
+    from mofeas.robot import asset_dir
+
+    hull = trimesh.load(asset_dir() / "meshes" / "collision" / "hand.stl", force="mesh").convex_hull
+    n = hull.face_normals
+    d = np.einsum("fc,fc->f", n, hull.vertices[hull.faces[:, 0]])
+    planes = np.unique(np.round(np.c_[n, d], 9), axis=0)
+    return [
+        torch.tensor(planes[:, :3], dtype=torch.float32),
+        torch.tensor(planes[:, 3], dtype=torch.float32),
+        torch.tensor(np.asarray(hull.vertices), dtype=torch.float32),
+    ]
 
 
 def gripper_boxes(grasps: Tensor) -> List[Tensor]:
-    """The gripper's collision boxes in each grasp frame at the grasp's width: ``centres [B, 9, 3]``, ``axes
-    [9, 3, 3]`` (columns: box axes in grasp coordinates) and ``halves [9, 3]``."""
+    """The fingers' collision boxes in each grasp frame at the grasp's width: ``centres [B, 6, 3]``, ``axes
+    [6, 3, 3]`` (columns: box axes in grasp coordinates) and ``halves [6, 3]``."""
     table = torch.tensor(
         [
-            [0.0, -0.00178, -0.00795, 0.0316, 0.1022, 0.01795, 0.0, 0.0],
-            [0.0, -0.00178, 0.025, 0.0275, 0.1022, 0.015, 0.0, 0.0],
-            [0.0, -0.00178, 0.053, 0.0215, 0.1022, 0.013, 0.0, 0.0],
             [0.0, 0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, 1.0],
             [0.0, 0.0159, 0.08675, 0.00875, 0.0035, 0.01175, 0.5235987755982988, 1.0],
             [0.0, 0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, 1.0],
@@ -367,7 +384,7 @@ def gripper_boxes(grasps: Tensor) -> List[Tensor]:
     width = grasps[:, 1].clamp(0.0, 0.08)
     depth = grasps[:, 3]
     # hand (hx, hy, hz) -> grasp (hz + depth - 0.1129, hy, -hx)
-    cx = table[:, 2].unsqueeze(0) + (depth - 0.1129).unsqueeze(1)  # [B, 9]
+    cx = table[:, 2].unsqueeze(0) + (depth - 0.1129).unsqueeze(1)  # [B, 6]
     cy = table[:, 1].unsqueeze(0) + table[:, 7].unsqueeze(0) * (0.5 * width).unsqueeze(1)
     cz = (-table[:, 0]).unsqueeze(0).expand_as(cx)
     centres = torch.stack([cx, cy, cz], dim=2)
@@ -379,8 +396,13 @@ def gripper_boxes(grasps: Tensor) -> List[Tensor]:
     ax = torch.stack([z, z, -o], dim=1)  # hand x -> grasp (0, 0, -1)
     ay = torch.stack([s, c, z], dim=1)  # hand (0, c, s) -> grasp (s, c, 0)
     az = torch.stack([c, -s, z], dim=1)  # hand (0, -s, c) -> grasp (c, -s, 0)
-    axes = torch.stack([ax, ay, az], dim=2)  # [9, 3, 3], columns
+    axes = torch.stack([ax, ay, az], dim=2)  # [6, 3, 3], columns
     return [centres, axes, table[:, 3:6]]
+
+
+def hand_to_grasp(v: Tensor) -> Tensor:
+    """Hand-frame vectors ``[..., 3]`` in grasp axes: ``(hz, hy, -hx)`` (no translation)."""
+    return torch.stack([v[..., 2], v[..., 1], -v[..., 0]], dim=-1)
 
 
 def box_cell_gaps(
@@ -432,139 +454,197 @@ def box_cell_gaps(
     return gap
 
 
+def hull_cell_gaps(
+    local: Tensor,
+    origin: Tensor,
+    normals: Tensor,
+    offsets: Tensor,
+    vertices: Tensor,
+    cell_axes: Tensor,
+    half_cell: float,
+) -> Tensor:
+    """Separation of voxel cells from the hand's convex hull: ``[B, K]`` (0 where they may overlap).
+
+    ``local [B, K, 3]``: cell centres in the grasp frames; ``origin [B, 3]``: the hand frame's origin there;
+    ``normals [F, 3]`` / ``offsets [F]`` / ``vertices [V, 3]``: the hull in the hand frame (:func:`hand_hull`);
+    ``cell_axes [B, 3, 3]``: the grid axes in grasp coordinates (columns). Separating axes: the hull's face
+    normals and the cell's three axes. The edge-edge axes are not tested, so a cell within a fraction of its
+    size of a hull edge can read as touching (conservative).
+    """
+    n = hand_to_grasp(normals)  # [F, 3]
+    d = offsets.unsqueeze(0) + origin @ n.t()  # [B, F]
+    s = half_cell * torch.matmul(n.unsqueeze(0), cell_axes).abs().sum(2)  # [B, F]: the cell's support
+    gap_face = (torch.matmul(local, n.t()) - (d + s).unsqueeze(1)).amax(2)  # [B, K]
+    v = hand_to_grasp(vertices).unsqueeze(0) + origin.unsqueeze(1)  # [B, V, 3]
+    pv = torch.bmm(v, cell_axes)  # [B, V, 3] on the grid axes
+    pc = torch.bmm(local, cell_axes)  # [B, K, 3]
+    above = pc - half_cell - pv.amax(1).unsqueeze(1)
+    below = pv.amin(1).unsqueeze(1) - pc - half_cell
+    gap_grid = torch.maximum(above, below).amax(2)
+    return torch.maximum(gap_face, gap_grid).clamp(min=0.0)
+
+
 def gripper_gaps(
     points: Tensor,
     segmentation: Tensor,
     grasps: Tensor,
     grid_rotation: Tensor,
+    hull: List[Tensor],
     resolution: float,
     k: int,
+    k_pregrasp: int,
     epsilon: float,
     standoff: float,
 ) -> Tensor:
     """How close each grasp's gripper comes to the scene, as the labeller's collision model sees it.
 
-    The labeller checks the robot against one ``resolution`` voxel per point (an octree in the base frame, the
-    table as a plane), keeping the target's points except within ``epsilon`` of the grasp point. This takes
-    the ``k`` voxels nearest the gripper's bounding box (grasp and pre-grasp) and measures the gap between
-    them and the gripper's boxes at the grasp width, at the grasp and at the ``standoff`` pre-grasp, plus the
-    gripper's lowest corner above the table. ``grid_rotation [3, 3]`` maps voxel-grid axes into the current
-    frame (the canonicalising yaw), so the voxels stay the labeller's.
+    The labeller checks the robot against one ``resolution`` voxel per point (an octree in the base frame,
+    the table as a plane lowered by 2 mm), after removing every point within ``epsilon`` of the grasp point.
+    This measures the gap between those voxels and the hand's convex hull (``hull``, :func:`hand_hull`) and
+    the fingers' boxes at the grasp width, at the grasp (against the ``k`` voxels nearest that gripper) and at
+    the ``standoff`` pre-grasp (the ``k_pregrasp`` nearest), plus the gripper's lowest point above the table.
+    ``grid_rotation [3, 3]`` maps voxel-grid axes into the current frame (the canonicalising yaw), so the
+    voxels stay the labeller's.
 
     Returns ``[B, 11]`` in metres: the min gap of hand / left / right finger to target and to distractor
-    voxels at the grasp (6), of hand / left / right to any voxel at the pre-grasp (3; 1e6 where none is
-    near), and the height of the lowest box corner above the table at the grasp and the pre-grasp (2).
+    voxels at the grasp (6), of hand / left / right to any voxel at the pre-grasp (3; 1e6 where no voxel was
+    considered), and the height of the lowest gripper point above the labeller's table at the grasp and the
+    pre-grasp (2).
     """
     cells = clearance_cells(points, segmentation, grid_rotation, resolution)
     return gripper_gaps_cells(
-        cells[0], cells[1], cells[2], cells[3], grasps, grid_rotation, resolution, k, epsilon, standoff
+        cells, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff
     )
 
 
 def clearance_cells(points: Tensor, segmentation: Tensor, grid_rotation: Tensor, resolution: float) -> List[Tensor]:
     """The scene half of :func:`gripper_gaps`: the voxels the labeller's octree would hold (once per scene).
 
-    Returns ``[centres [C, 3], seg [C], raw [C, 3], table_z [1]]``. Distractor points are merged into their
-    unique cells; every target point keeps its own cell (duplicates allowed) and its raw position, because the
-    labeller drops target points within epsilon of the grasp point before it builds the octree. ``table_z`` is
-    the median height of the table points (0 without any).
+    Returns ``[centres [C, 3], seg [C], points [P, 3], cell [P], table_z [1]]``: the unique (voxel, class)
+    pairs of the non-table points with their centres and class (1 target, 2 distractor), the non-table points
+    themselves and each one's index into the cells (the epsilon test is per point, so a voxel survives while
+    any of its points does), and the labeller's table height: the median height of the table points, lowered
+    by the labeller's 2 mm clearance (0 without table points).
     """
     seg = segmentation.long()
-    ijk = torch.floor((points @ grid_rotation) / resolution).long()
-    dijk = ijk[seg == 2]
-    off = 1048576  # 2^20: cell indices of +-10 km
-    span = 2097152  # 2^21
-    key = torch.unique(((dijk[:, 0] + off) * span + (dijk[:, 1] + off)) * span + (dijk[:, 2] + off))
-    dcells = torch.stack(
+    keep = seg != 0
+    pts = points[keep]
+    pseg = seg[keep]
+    ijk = torch.floor((pts @ grid_rotation) / resolution).long()
+    if pts.shape[0] > 0 and int(ijk.abs().max()) >= 524288:
+        raise ValueError("mofeas: cloud coordinates beyond 2^19 voxels of the origin; is the cloud in metres?")
+    off = 524288  # 2^19: the key (3 x 20 bits and the class bit) fits an int64
+    span = 1048576  # 2^20
+    key = (((ijk[:, 0] + off) * span + (ijk[:, 1] + off)) * span + (ijk[:, 2] + off)) * 2 + (pseg == 2).long()
+    ukey, inverse = torch.unique(key, sorted=True, return_inverse=True)
+    cell = torch.div(ukey, 2, rounding_mode="floor")
+    cseg = torch.remainder(ukey, 2) + 1
+    cijk = torch.stack(
         [
-            torch.div(key, span * span, rounding_mode="floor") - off,
-            torch.remainder(torch.div(key, span, rounding_mode="floor"), span) - off,
-            torch.remainder(key, span) - off,
+            torch.div(cell, span * span, rounding_mode="floor") - off,
+            torch.remainder(torch.div(cell, span, rounding_mode="floor"), span) - off,
+            torch.remainder(cell, span) - off,
         ],
         dim=1,
     )
-    tmask = seg == 1
-    all_ijk = torch.cat([ijk[tmask], dcells], dim=0)
-    centres = ((all_ijk.to(points.dtype) + 0.5) * resolution) @ grid_rotation.t()
-    n_t = int(tmask.sum())
-    cseg = torch.cat(
-        [
-            torch.ones(n_t, dtype=torch.long, device=points.device),
-            torch.full([dcells.shape[0]], 2, dtype=torch.long, device=points.device),
-        ]
-    )
-    raw = torch.cat([points[tmask], centres[n_t:]], dim=0)
+    centres = ((cijk.to(points.dtype) + 0.5) * resolution) @ grid_rotation.t()
     table = seg == 0
     if bool(table.any()):
-        table_z = points[table][:, 2].median().reshape(1)
+        table_z = points[table][:, 2].median().reshape(1) - 0.002  # TABLE_CLEARANCE_M
     else:
         table_z = torch.zeros(1, dtype=points.dtype, device=points.device)
-    return [centres, cseg, raw, table_z]
+    return [centres, cseg, pts, inverse, table_z]
 
 
 def gripper_gaps_cells(
-    cells: Tensor,
-    cseg: Tensor,
-    raw: Tensor,
-    table_z: Tensor,
+    cells: List[Tensor],
     grasps: Tensor,
     grid_rotation: Tensor,
+    hull: List[Tensor],
     resolution: float,
     k: int,
+    k_pregrasp: int,
     epsilon: float,
     standoff: float,
 ) -> Tensor:
     """:func:`gripper_gaps` over the voxels of :func:`clearance_cells` (the per-grasp half)."""
+    centres_c = cells[0]
+    cseg = cells[1]
+    pts = cells[2]
+    inverse = cells[3]
+    table_z = cells[4]
     b = grasps.shape[0]
     r = grasp_rotation(grasps)
     t = grasp_translation(grasps)
     big = 1.0e6
-    n = cells.shape[0]
+    n = centres_c.shape[0]
     # cells in every grasp frame with one GEMM: (c - t) R = c R - t R
-    local = torch.mm(cells, r.transpose(0, 1).reshape(3, 3 * b)).reshape(n, b, 3).transpose(0, 1)
+    local = torch.mm(centres_c, r.transpose(0, 1).reshape(3, 3 * b)).reshape(n, b, 3).transpose(0, 1)
     local = local - torch.bmm(t.unsqueeze(1), r)  # [B, C, 3]
-    # distance to the gripper's bounding box (grasp and pre-grasp), the target's epsilon ball removed
+    # The labeller removes every point within epsilon of the grasp point; a voxel survives while any of its
+    # points does.
+    d_t = pts.pow(2).sum(1).unsqueeze(0) - 2.0 * torch.mm(t, pts.t()) + t.pow(2).sum(1, keepdim=True)
+    alive = (d_t > epsilon * epsilon).to(local.dtype)  # [B, P]
+    cell_alive = torch.zeros(b, n, dtype=local.dtype, device=local.device).scatter_reduce(
+        1, inverse.unsqueeze(0).expand(b, -1), alive, "amax", include_self=True
+    )
     depth = grasps[:, 3:4]
-    lo_x = depth - 0.1388 - standoff
-    dx = torch.maximum(lo_x - local[:, :, 0], local[:, :, 0] - depth).clamp(min=0.0)
-    dy = (local[:, :, 1].abs() - 0.104).clamp(min=0.0)
-    dz = (local[:, :, 2].abs() - 0.0316).clamp(min=0.0)
-    box_d = dx * dx + dy * dy + dz * dz
-    # ... plus the distance to the fingers' region, so the fingers' neighbours come first when the box is full
-    fx = torch.maximum((depth - 0.054) - local[:, :, 0], local[:, :, 0] - depth).clamp(min=0.0)
-    fy = (local[:, :, 1].abs() - (0.5 * grasps[:, 1:2] + 0.026)).clamp(min=0.0)
-    fz = (local[:, :, 2].abs() - 0.011).clamp(min=0.0)
-    box_d = box_d + fx * fx + fy * fy + fz * fz
-    d_t = raw.pow(2).sum(1).unsqueeze(0) - 2.0 * torch.mm(t, raw.t()) + t.pow(2).sum(1, keepdim=True)
-    near_t = (cseg == 1).unsqueeze(0) & (d_t <= epsilon * epsilon)
-    box_d = torch.where(near_t, torch.full_like(box_d, big), box_d)
-    kk = min(k, n)
-    d_sel, idx = torch.topk(box_d, kk, dim=1, largest=False, sorted=False)
-    near = torch.gather(local, 1, idx.unsqueeze(2).expand(-1, -1, 3))  # [B, kk, 3]
-    nseg = cseg[idx]
-    valid = d_sel < big
+    width = grasps[:, 1:2].clamp(0.0, 0.08)
+    x = local[:, :, 0]
+    ay = local[:, :, 1].abs()
+    az = local[:, :, 2].abs()
+    half_cell = 0.5 * resolution
     cell_axes = torch.matmul(r.transpose(1, 2), grid_rotation.unsqueeze(0))  # [B, 3, 3]
     centres, axes, halves = gripper_boxes(grasps)
-    half_cell = 0.5 * resolution
+    normals = hull[0]
+    offsets = hull[1]
+    vertices = hull[2]
+    shifts = [0.0, standoff]
+    budgets = [k, k_pregrasp]
     feats: List[Tensor] = []
-    groups = [[0, 3], [3, 6], [6, 9]]
-    for shift in [0.0, standoff]:
+    for i in range(2):
+        shift = shifts[i]
+        # rank the voxels by their distance to the gripper's bounding box at this pose, then (a small tie
+        # breaker inside it) to the fingers' and the hand's own bounding boxes
+        xs = x + shift
+        box = (
+            torch.maximum((depth - 0.1388) - xs, xs - depth).clamp(min=0.0).pow(2)
+            + (ay - 0.104).clamp(min=0.0).pow(2)
+            + (az - 0.0316).clamp(min=0.0).pow(2)
+        )
+        fingers = (
+            torch.maximum((depth - 0.054) - xs, xs - depth).clamp(min=0.0).pow(2)
+            + (ay - (0.5 * width + 0.026)).clamp(min=0.0).pow(2)
+            + (az - 0.011).clamp(min=0.0).pow(2)
+        )
+        hand = (
+            torch.maximum((depth - 0.1388) - xs, xs - (depth - 0.0464)).clamp(min=0.0).pow(2)
+            + (ay - 0.104).clamp(min=0.0).pow(2)
+            + (az - 0.0316).clamp(min=0.0).pow(2)
+        )
+        score = box + 1.0e-3 * torch.minimum(fingers, hand)
+        score = torch.where(cell_alive > 0.0, score, torch.full_like(score, big))
+        kk = min(budgets[i], n)
+        s_sel, idx = torch.topk(score, kk, dim=1, largest=False, sorted=False)
+        near = torch.gather(local, 1, idx.unsqueeze(2).expand(-1, -1, 3))  # [B, kk, 3]
+        nseg = cseg[idx]
+        valid = s_sel < big
         c = centres.clone()
         c[:, :, 0] = c[:, :, 0] - shift
-        gaps = box_cell_gaps(near, c, axes, halves, cell_axes, half_cell)  # [B, 9, kk]
-        gaps = torch.where(valid.unsqueeze(1), gaps, torch.full_like(gaps, big))
-        for grp in groups:
-            part = gaps[:, grp[0] : grp[1]].amin(1)  # [B, kk]
-            if shift == 0.0:
+        box_gaps = box_cell_gaps(near, c, axes, halves, cell_axes, half_cell)  # [B, 6, kk]
+        origin = torch.zeros(b, 3, dtype=grasps.dtype, device=grasps.device)
+        origin[:, 0] = grasps[:, 3] - 0.1129 - shift
+        hand_gap = hull_cell_gaps(near, origin, normals, offsets, vertices, cell_axes, half_cell)  # [B, kk]
+        parts = [hand_gap, box_gaps[:, 0:3].amin(1), box_gaps[:, 3:6].amin(1)]
+        for part in parts:
+            part = torch.where(valid, part, torch.full_like(part, big))
+            if i == 0:
                 for cls in [1, 2]:
                     feats.append(torch.where(nseg == cls, part, torch.full_like(part, big)).amin(1))
             else:
                 feats.append(part.amin(1))
-    if kk > 0:
-        out = torch.stack(feats, dim=1)
-    else:
-        out = torch.full([b, 9], big, dtype=grasps.dtype, device=grasps.device)
-    # lowest gripper box corner above the table
+    out = torch.stack(feats, dim=1)
+    # the lowest gripper point above the labeller's table: hull vertices and finger box corners
     signs = torch.tensor(
         [
             [-1.0, -1.0, -1.0], [-1.0, -1.0, 1.0], [-1.0, 1.0, -1.0], [-1.0, 1.0, 1.0],
@@ -573,14 +653,19 @@ def gripper_gaps_cells(
         dtype=grasps.dtype,
         device=grasps.device,
     )  # [8, 3]
-    corner_off = torch.einsum("mci,mni->mnc", axes, halves.unsqueeze(1) * signs.unsqueeze(0))  # [9, 8, 3]
+    corner_off = torch.einsum("mci,mni->mnc", axes, halves.unsqueeze(1) * signs.unsqueeze(0))  # [6, 8, 3]
+    hull_v = hand_to_grasp(vertices.to(grasps.dtype))  # [V, 3], hand origin at 0
     lows: List[Tensor] = []
-    for shift in [0.0, standoff]:
+    for i in range(2):
+        shift = shifts[i]
         c = centres.clone()
         c[:, :, 0] = c[:, :, 0] - shift
-        corners = c.unsqueeze(2) + corner_off.unsqueeze(0)  # [B, 9, 8, 3] grasp frame
-        zc = torch.einsum("bmnc,bc->bmn", corners, r[:, 2, :]) + t[:, 2:3].unsqueeze(2)  # base z
-        lows.append(zc.reshape(b, -1).amin(1) - table_z)
+        corners = (c.unsqueeze(2) + corner_off.unsqueeze(0)).reshape(b, -1, 3)  # [B, 48, 3] grasp frame
+        hv = hull_v.unsqueeze(0).expand(b, -1, -1).clone()
+        hv[:, :, 0] = hv[:, :, 0] + (grasps[:, 3] - 0.1129 - shift).unsqueeze(1)
+        everything = torch.cat([corners, hv], dim=1)
+        zc = torch.einsum("bnc,bc->bn", everything, r[:, 2, :]) + t[:, 2:3]  # base z
+        lows.append(zc.amin(1) - table_z)
     return torch.cat([out, torch.stack(lows, dim=1)], dim=1)
 
 
@@ -589,8 +674,10 @@ def gripper_clearance(
     segmentation: Tensor,
     grasps: Tensor,
     grid_rotation: Tensor,
+    hull: List[Tensor],
     resolution: float,
     k: int,
+    k_pregrasp: int,
     epsilon: float,
     standoff: float,
 ) -> Tensor:
@@ -601,7 +688,9 @@ def gripper_clearance(
     the 9 gaps gives a contact flag (9) and a log-scaled gap ``log1p(min(gap, 5 cm) / 1 mm) / log1p(50)``
     (9); the two table heights are divided by 5 cm and clamped to [-1, 1] (2).
     """
-    return encode_clearance(gripper_gaps(points, segmentation, grasps, grid_rotation, resolution, k, epsilon, standoff))
+    return encode_clearance(
+        gripper_gaps(points, segmentation, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff)
+    )
 
 
 def encode_clearance(raw: Tensor) -> Tensor:
@@ -641,6 +730,7 @@ class Preprocessor(torch.nn.Module):
         canonicalize: bool = False,
         clearance: bool = False,
         clearance_points: int = 128,
+        clearance_pregrasp_points: int = 64,
         clearance_resolution: float = 0.01,
         clearance_epsilon: float = 0.03,
         clearance_standoff: float = 0.10,
@@ -648,6 +738,11 @@ class Preprocessor(torch.nn.Module):
         super().__init__()
         self.clearance = clearance
         self.clearance_points = clearance_points
+        self.clearance_pregrasp_points = clearance_pregrasp_points
+        hull = hand_hull() if clearance else [torch.zeros(0, 3), torch.zeros(0), torch.zeros(0, 3)]
+        self.register_buffer("hull_normals", hull[0], persistent=False)
+        self.register_buffer("hull_offsets", hull[1], persistent=False)
+        self.register_buffer("hull_vertices", hull[2], persistent=False)
         self.clearance_resolution = clearance_resolution
         self.clearance_epsilon = clearance_epsilon
         self.clearance_standoff = clearance_standoff
@@ -708,8 +803,9 @@ class Preprocessor(torch.nn.Module):
             cells = clearance_cells(points, segmentation, rot, self.clearance_resolution)
             out["clearance_cells"] = cells[0]
             out["clearance_seg"] = cells[1]
-            out["clearance_raw"] = cells[2]
-            out["clearance_table_z"] = cells[3]
+            out["clearance_points"] = cells[2]
+            out["clearance_index"] = cells[3]
+            out["clearance_table_z"] = cells[4]
         if self.grid_size > 0:
             out["grid"] = occupancy_grid(
                 points, segmentation, centroid, self.grid_size, self.grid_resolution
@@ -738,15 +834,22 @@ class Preprocessor(torch.nn.Module):
         if self.num_points > 0 and self.swept:
             out["swept_points"] = swept_volume_points(scene["cloud_xyz"][0], grasps)
         if self.clearance:
-            gaps = gripper_gaps_cells(
+            cells = [
                 scene["clearance_cells"],
                 scene["clearance_seg"],
-                scene["clearance_raw"],
+                scene["clearance_points"],
+                scene["clearance_index"],
                 scene["clearance_table_z"],
+            ]
+            hull = [self.hull_normals, self.hull_offsets, self.hull_vertices]
+            gaps = gripper_gaps_cells(
+                cells,
                 grasps,
                 scene["rotation"],
+                hull,
                 self.clearance_resolution,
                 self.clearance_points,
+                self.clearance_pregrasp_points,
                 self.clearance_epsilon,
                 self.clearance_standoff,
             )

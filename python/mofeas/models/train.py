@@ -204,6 +204,7 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
         if saved_config is not None:
             same = saved_config == config_now
         else:  # written before checkpoints recorded their config: compare the weights' names and shapes
+            # (a difference that changes no weight shape, e.g. crop_radius, goes unnoticed there)
             want = {k: tuple(v.shape) for k, v in model.state_dict().items()}
             same = want == {k: tuple(v.shape) for k, v in ckpt["model"].items()}
         if not same:
