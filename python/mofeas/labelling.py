@@ -61,8 +61,8 @@ def label(
 
     Args:
         cloud_points: [P, 3] scene cloud in the table frame.
-        object_ids: [P] per-point object id (-1 table). The target stays in the obstacle cloud except
-            within ``settings.epsilon_m`` of each grasp point.
+        object_ids: [P] per-point object id (-1 table). Every point within ``settings.epsilon_m`` of a
+            grasp point is removed from the obstacles for that grasp (the target's and any other's).
         grasps: [G, 17] GraspNet-1Billion rows in the table frame.
         base_pose: [4, 4] ``T_table_base``.
         table_plane: ``(n, d)`` in the table frame, or None for no table half-space.
