@@ -97,8 +97,9 @@ def test_installed_example_and_python_twin_agree(example, inputs):
     )
     assert r.returncode == 0, r.stderr
     py = json.loads(r.stdout.strip().splitlines()[-1])
-    for key in ("classifier_ms", "planner_ms"):
-        assert cpp.pop(key) > 0 and py.pop(key) > 0
+    assert cpp.pop("classifier_ms") > 0 and py.pop("classifier_ms") > 0
+    for out in (cpp, py):  # the planner only spends time when the pre-filter leaves it a candidate
+        assert (out.pop("planner_ms") > 0) == (out["planner_calls"] > 0)
     assert cpp == py
     assert cpp["family"] == "nnet" and cpp["scene"] == "000001" and cpp["candidates"] == 10
     assert cpp["planner_calls"] >= cpp["feasible_found"]
