@@ -226,3 +226,7 @@ def test_preprocessor_defaults_are_the_labellers_settings():
     assert pre.clearance_epsilon == pytest.approx(lab.epsilon_m)
     assert pre.clearance_standoff == pytest.approx(lab.pregrasp_standoff_m)
     assert pp.TABLE_CLEARANCE_M == pytest.approx(lab.table_clearance_m)
+    # TorchScript reads no globals: clearance_cells carries the same number as a literal
+    import inspect
+
+    assert f"- {pp.TABLE_CLEARANCE_M!r}" in inspect.getsource(pp.clearance_cells)

@@ -33,6 +33,7 @@ Derived representations:
 
 from __future__ import annotations
 
+import functools
 from typing import Dict, List, Optional
 
 import torch
@@ -349,7 +350,14 @@ TABLE_CLEARANCE_M = 0.002  # the labeller lowers its table plane by this much (L
 def hand_hull() -> List[Tensor]:
     """The convex hull of the shipped ``hand.stl`` in the hand frame, as the labeller builds it (``fcl.Convex``
     of the mesh's vertices): ``[normals [F, 3], offsets [F], vertices [V, 3]]`` (outward planes ``n.x <= d``,
-    coplanar faces merged). Python only (trimesh); the Preprocessor stores the result as buffers."""
+    coplanar faces merged). Python only (trimesh, read once per process); the Preprocessor stores the result
+    as buffers."""
+    normals, offsets, vertices = _hand_hull_arrays()
+    return [torch.tensor(normals), torch.tensor(offsets), torch.tensor(vertices)]
+
+
+@functools.lru_cache(maxsize=1)
+def _hand_hull_arrays():
     import numpy as np
     import trimesh
 
@@ -358,12 +366,8 @@ def hand_hull() -> List[Tensor]:
     hull = trimesh.load(asset_dir() / "meshes" / "collision" / "hand.stl", force="mesh").convex_hull
     n = hull.face_normals
     d = np.einsum("fc,fc->f", n, hull.vertices[hull.faces[:, 0]])
-    planes = np.unique(np.round(np.c_[n, d], 9), axis=0)
-    return [
-        torch.tensor(planes[:, :3], dtype=torch.float32),
-        torch.tensor(planes[:, 3], dtype=torch.float32),
-        torch.tensor(np.asarray(hull.vertices), dtype=torch.float32),
-    ]
+    planes = np.unique(np.round(np.c_[n, d], 9), axis=0).astype(np.float32)
+    return planes[:, :3].copy(), planes[:, 3].copy(), np.asarray(hull.vertices, dtype=np.float32)
 
 
 def gripper_boxes(grasps: Tensor) -> List[Tensor]:
