@@ -16,6 +16,7 @@ add_library(mofeas_core
   src/labelling/batch.cpp
   src/io/shard_io.cpp
   src/io/sha256.cpp
+  src/geometry/farthest_point_sampling.cpp
 )
 add_library(mofeas::core ALIAS mofeas_core)
 set_target_properties(mofeas_core PROPERTIES EXPORT_NAME core OUTPUT_NAME mofeas_core)
@@ -52,6 +53,7 @@ if(MOFEAS_BUILD_PYTHON)
     bindings/bind_collision.cpp
     bindings/bind_planning.cpp
     bindings/bind_labelling.cpp
+    bindings/bind_geometry.cpp
     bindings/numpy_convert.cpp
     bindings/scene_convert.cpp
   )

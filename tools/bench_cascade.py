@@ -6,8 +6,10 @@ For each family: a paper-size model with random weights (throughput does not dep
 
 * ``one-call``: ``forward(points, segmentation, grasps)`` per batch (FPS, grids and the scene encoder
   re-run for every batch): the exported model's only path before the amortised methods existed;
-* ``amortised``: ``encode_scene`` once per scene, then ``score_encoded`` per batch (what the cascade does);
-  the scene encoding is included in the candidates/s figure, and reported separately.
+* ``amortised_module_fps``: ``encode_scene`` once per scene, then ``score_encoded`` per batch, with the
+  module's own TorchScript farthest-point sampling (``native_sampling=False``);
+* ``amortised``: the same with the cascade's native sampling (the same indices; the default, what the
+  cascade does). The scene encoding is included in the candidates/s figures, and reported separately.
 
 Both paths run through the C++ cascade (``Cascade.score``) with ``--threads`` torch threads, after
 ``--warmup`` untimed calls (TorchScript's profiling executor optimises on the first runs).
@@ -102,8 +104,9 @@ def main() -> int:
             label = f"{family} {overrides}" if overrides else family
             row: dict = {"model": str(path) if args.model else f"{label} (paper size, random weights)"}
             row["overrides"] = overrides
-            for name, amortize in (("one_call", False), ("amortised", True)):
-                cascade = Cascade(path, batch_size=args.batch, amortize_scene=amortize)
+            paths = (("one_call", False, False), ("amortised_module_fps", True, False), ("amortised", True, True))
+            for name, amortize, native in paths:
+                cascade = Cascade(path, batch_size=args.batch, amortize_scene=amortize, native_sampling=native)
                 row["family"] = cascade.info["family"]
                 for _ in range(args.warmup):
                     cascade.score(points, seg, grasps[: args.batch])
@@ -139,6 +142,9 @@ def main() -> int:
             row["speedup_amortised_vs_one_call"] = (
                 row["amortised"]["candidates_per_s"] / row["one_call"]["candidates_per_s"]
             )
+            row["speedup_native_vs_module_fps"] = (
+                row["amortised"]["candidates_per_s"] / row["amortised_module_fps"]["candidates_per_s"]
+            )
             base = first_of.setdefault(row["family"], row["amortised"]["candidates_per_s"])
             row["amortised_relative_to_first_of_family"] = row["amortised"]["candidates_per_s"] / base
             results.append(row)
@@ -149,8 +155,10 @@ def main() -> int:
                 f"{row['amortised']['candidates_per_s_idle_estimate']:.0f} cand/s]"
             )
             print(
-                f"{row['family']:7s} one-call {row['one_call']['candidates_per_s']:8.1f} cand/s | amortised "
-                f"{row['amortised']['candidates_per_s']:8.1f} cand/s (x{row['speedup_amortised_vs_one_call']:.1f}) | "
+                f"{row['family']:7s} one-call {row['one_call']['candidates_per_s']:8.1f} cand/s | amortised, module FPS "
+                f"{row['amortised_module_fps']['candidates_per_s']:8.1f} | amortised "
+                f"{row['amortised']['candidates_per_s']:8.1f} cand/s (x{row['speedup_amortised_vs_one_call']:.1f} one-call, "
+                f"x{row['speedup_native_vs_module_fps']:.2f} module FPS) | "
                 f"encode {1e3 * enc_t:.0f} ms, batch {args.batch} {1e3 * batch_t:.0f} ms "
                 f"-> steady {row['steady_state_candidates_per_s']:.0f} cand/s"
             )

@@ -41,8 +41,8 @@ fi
 
 # The project: rebuilt only when a tracked build input changes (the CMake build dir is kept, so
 # a rebuild is incremental).
-src_hash=$( (git ls-files -co --exclude-standard -- CMakeLists.txt cmake cpp python pyproject.toml 2>/dev/null \
-            || find CMakeLists.txt cmake cpp python pyproject.toml -type f) | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -c1-16)
+src_hash=$( (git ls-files -co --exclude-standard -- CMakeLists.txt cmake cpp python tests/cpp pyproject.toml 2>/dev/null \
+            || find CMakeLists.txt cmake cpp python tests/cpp pyproject.toml -type f) | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -c1-16)
 if [ "$(cat .venv/.mofeas-build 2>/dev/null)" != "$src_hash" ] || ! .venv/bin/python -c "import mofeas._core" 2>/dev/null; then
   echo "[setup] building and installing mofeas (incremental, build/wheel)"
   quiet "${pip[@]}" install --no-build-isolation --no-deps .

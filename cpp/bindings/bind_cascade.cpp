@@ -102,6 +102,7 @@ void bind_cascade(py::module_& m) {
       .def_readwrite("threshold", &CascadeSettings::threshold, "tau on the logit; None = the model's threshold")
       .def_readwrite("batch_size", &CascadeSettings::batch_size)
       .def_readwrite("amortize_scene", &CascadeSettings::amortize_scene)
+      .def_readwrite("native_sampling", &CascadeSettings::native_sampling)
       .def_readwrite("expected_family", &CascadeSettings::expected_family)
       .def_readwrite("label", &CascadeSettings::label)
       .def_readwrite("seed", &CascadeSettings::seed)
@@ -133,6 +134,7 @@ void bind_cascade(py::module_& m) {
                                d["mofeas_version"] = i.mofeas_version;
                                d["amortized"] = i.amortized;
                                d["shared_sampling"] = i.shared_sampling;
+                               d["sample_points"] = i.sample_points;
                                d["metadata_json"] = i.metadata_json;
                                return d;
                              })

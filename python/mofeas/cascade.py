@@ -40,6 +40,8 @@ class Cascade:
         threshold: ``tau`` on the logit; ``None`` uses the model's frozen threshold.
         batch_size: grasps per classifier call.
         amortize_scene: encode each scene once and score grasp batches against it.
+        native_sampling: with ``amortize_scene``, run the model's farthest-point sampling in C++ (the same
+            indices as the module's own, ~14x faster); ``False`` runs the module's TorchScript sampling.
         expected_family: refuse a model of another family (``nnet``, ``conv3d``, ``ptx``); ``""`` = any.
         label_settings: :class:`mofeas.LabelSettings` of the verifying labeller.
         seed: run seed of the per-grasp planner seeds.
@@ -56,6 +58,7 @@ class Cascade:
         threshold: float | None = None,
         batch_size: int = 64,
         amortize_scene: bool = True,
+        native_sampling: bool = True,
         expected_family: str = "",
         label_settings: Any = None,
         seed: int = 0,
@@ -67,6 +70,7 @@ class Cascade:
         settings.threshold = threshold
         settings.batch_size = batch_size
         settings.amortize_scene = amortize_scene
+        settings.native_sampling = native_sampling
         settings.expected_family = expected_family
         if label_settings is not None:
             settings.label = label_settings

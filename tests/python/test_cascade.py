@@ -36,13 +36,14 @@ def models(tmp_path_factory):
 
 
 @pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx", "ptx_canon"])
-@pytest.mark.parametrize("amortize", [True, False])
-def test_cpp_scores_equal_python_scores(models, family, amortize):
+@pytest.mark.parametrize("amortize,native", [(True, True), (True, False), (False, False)])
+def test_cpp_scores_equal_python_scores(models, family, amortize, native):
     path = models[family]
     module = load_scripted(path)
-    cascade = mc.Cascade(path, batch_size=3, amortize_scene=amortize)
+    cascade = mc.Cascade(path, batch_size=3, amortize_scene=amortize, native_sampling=native)
     assert cascade.info["family"] == family.split("_")[0]
     assert cascade.info["amortized"]
+    assert cascade.info["sample_points"] == module.preprocessor.num_points
     for seed, b in [(0, 7), (1, 1), (2, 4)]:
         points, seg, grasps = base_frame_inputs(seed, b)
         with torch.no_grad():

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/cascade/cascade.hpp"
+#include "mofeas/geometry/farthest_point_sampling.hpp"
 
 #include <torch/script.h>
 
@@ -248,6 +249,11 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
                     impl->module.find_method("score_encoded").has_value();
   info->shared_sampling = info->amortized && impl->module.find_method("sample_points").has_value() &&
                           impl->module.find_method("encode_scene_indexed").has_value();
+  if (info->shared_sampling && impl->module.hasattr("preprocessor")) {
+    const auto pre = impl->module.attr("preprocessor").toModule();
+    if (pre.hasattr("num_points") && pre.attr("num_points").isInt())
+      info->sample_points = static_cast<int>(pre.attr("num_points").toInt());
+  }
   if (!robot) {
     robot = collision::RobotGeometry::build(std::make_shared<const robot::RobotModel>(robot::load_panda()));
   }
@@ -265,6 +271,14 @@ namespace {
 
 torch::Tensor points_tensor(const ClassifierScene& scene) {
   return torch::from_blob(const_cast<float*>(scene.points.data()), {scene.points.rows(), 3}, torch::kFloat32)
+      .clone();
+}
+
+// The module's sample_points, computed natively (index for index the same; tests/python/test_fps.py).
+torch::Tensor native_sample(const ClassifierScene& scene, int k) {
+  const auto idx = geometry::farthest_point_sample(scene.points.data(), scene.points.rows(), k);
+  return torch::from_blob(const_cast<std::int64_t*>(idx.data()), {static_cast<std::int64_t>(idx.size())},
+                          torch::kInt64)
       .clone();
 }
 
@@ -289,6 +303,13 @@ std::vector<float> Cascade::score_sampled(const ClassifierScene& scene, const Gr
   torch::jit::Module& module = const_cast<torch::jit::Module&>(impl_->module);
   try {
     const bool amortized = settings_.amortize_scene && info_->amortized;
+    std::optional<torch::Tensor> own_sample;
+    if (amortized && settings_.native_sampling && sample == nullptr && info_->shared_sampling &&
+        info_->sample_points > 0 && n > 0 &&
+        scene.points.allFinite()) {
+      own_sample = native_sample(scene, info_->sample_points);
+      sample = &*own_sample;
+    }
     c10::IValue encoded;
     if (amortized && sample != nullptr)
       encoded = module.get_method("encode_scene_indexed")(
@@ -336,12 +357,17 @@ std::vector<float> Cascade::score_scene(const labelling::SceneInput& scene) cons
   for (const auto& [object_id, indices] : by_object) {
     const ClassifierScene view = ClassifierScene::from_scene_input(scene, object_id);
     if (share && !sample && view.points.rows() > 0 && view.points.allFinite()) {
-      c10::InferenceMode guard;
-      torch::jit::Module& module = const_cast<torch::jit::Module&>(impl_->module);
-      try {
-        sample = module.get_method("sample_points")({points_tensor(view)}).toTensor();
-      } catch (const c10::Error& e) {
-        throw InvalidInput("cascade: " + info_->path + " rejected the inputs: " + first_line(e.what_without_backtrace()));
+      if (settings_.native_sampling && info_->sample_points > 0) {
+        sample = native_sample(view, info_->sample_points);
+      } else {
+        c10::InferenceMode guard;
+        torch::jit::Module& module = const_cast<torch::jit::Module&>(impl_->module);
+        try {
+          sample = module.get_method("sample_points")({points_tensor(view)}).toTensor();
+        } catch (const c10::Error& e) {
+          throw InvalidInput("cascade: " + info_->path + " rejected the inputs: " +
+                             first_line(e.what_without_backtrace()));
+        }
       }
     }
     std::vector<labelling::Grasp> subset;

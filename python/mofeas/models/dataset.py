@@ -17,9 +17,15 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from mofeas import io
+from mofeas import _core, io
 from mofeas.data.subsets import INVALID_INPUT, GraspPool, collect_pool
-from mofeas.models.preprocess import SCENE_KEYS, Preprocessor, collate, farthest_point_sample
+from mofeas.models.preprocess import SCENE_KEYS, Preprocessor, collate
+
+
+def native_farthest_point_sample(points: torch.Tensor, k: int) -> torch.Tensor:
+    """:func:`mofeas.models.preprocess.farthest_point_sample` in C++ (the same indices, ~14x faster;
+    tests/python/test_fps.py), as the C++ cascade samples."""
+    return torch.from_numpy(_core.farthest_point_sample(points.detach().cpu().float().numpy(), k)).to(points.device)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,11 +206,13 @@ class GraspDataset(Dataset):
         ):
             k = (s.shard, s.scene)
             if k not in self._fps:
-                self._fps[k] = farthest_point_sample(points, self.preprocessor.num_points)
+                self._fps[k] = native_farthest_point_sample(points, self.preprocessor.num_points)
             fps = self._fps[k]
         if self.transform is not None:
             gen = torch.Generator().manual_seed(hash((self.seed, self.epoch, members[0])) & 0x7FFFFFFF)
             points, seg, grasp = self.transform(points, seg, grasp, gen)
+        if self.preprocessor.num_points > 0 and fps is None and points.shape[0] > 0 and bool(points.isfinite().all()):
+            fps = native_farthest_point_sample(points, self.preprocessor.num_points)  # of the transformed cloud
         with torch.no_grad():
             out = self.preprocessor(points, seg, grasp, fps)
         labels = torch.tensor([float(self.samples[i].label) for i in members])

@@ -478,7 +478,12 @@ def hull_cell_gaps(
     n = hand_to_grasp(normals)  # [F, 3]
     d = offsets.unsqueeze(0) + origin @ n.t()  # [B, F]
     s = half_cell * torch.matmul(n.unsqueeze(0), cell_axes).abs().sum(2)  # [B, F]: the cell's support
-    gap_face = (torch.matmul(local, n.t()) - (d + s).unsqueeze(1)).amax(2)  # [B, K]
+    # n.p - (d + s) for every cell and face as one batched product over [p, 1] (a broadcast subtraction of
+    # the [B, K, F] product costs ~6x the product itself)
+    b = local.shape[0]
+    w = torch.cat([n.t().unsqueeze(0).expand(b, -1, -1), -(d + s).unsqueeze(1)], dim=1)  # [B, 4, F]
+    lp = torch.cat([local, torch.ones_like(local[:, :, :1])], dim=2)  # [B, K, 4]
+    gap_face = torch.bmm(lp, w).amax(2)  # [B, K]
     v = hand_to_grasp(vertices).unsqueeze(0) + origin.unsqueeze(1)  # [B, V, 3]
     pv = torch.bmm(v, cell_axes)  # [B, V, 3] on the grid axes
     pc = torch.bmm(local, cell_axes)  # [B, K, 3]

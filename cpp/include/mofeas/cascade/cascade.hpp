@@ -41,6 +41,10 @@ struct ModelInfo {
   /// The module also has sample_points/encode_scene_indexed: score_scene() samples the cloud once per
   /// scene and shares it across target objects (FPS does not depend on the target).
   bool shared_sampling = false;
+  /// The points the model's farthest-point sampling picks (0: the family reads no sampled cloud). With
+  /// shared_sampling the cascade samples them itself (mofeas::geometry::farthest_point_sample: the module's
+  /// own sample_points, index for index, in a fraction of the time) and passes them to encode_scene_indexed.
+  int sample_points = 0;
   std::string metadata_json;     ///< The raw metadata.
 };
 
@@ -52,6 +56,9 @@ struct CascadeSettings {
   int batch_size = 64;     ///< Grasps per classifier call.
   /// Encode each scene once and score grasp batches against it (if the model supports it).
   bool amortize_scene = true;
+  /// With amortize_scene, run the model's farthest-point sampling natively (ModelInfo::sample_points; the
+  /// same indices as the module's own sample_points, ~14x faster); false calls the module's TorchScript.
+  bool native_sampling = true;
   /// Refuse a model of another family (nnet, conv3d, ptx); empty = any family.
   std::string expected_family;
   /// Verify with the labeller's four stages (LabelSettings.keep_trajectory is forced on).
