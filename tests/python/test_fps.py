@@ -42,6 +42,8 @@ def clouds():
     # far from the origin (rounding of large coordinates) and very small extents
     yield "offset", (rng.uniform(0, 0.5, (3000, 3)) + 1000.0).astype(np.float32), 300
     yield "tiny", rng.uniform(0, 1e-5, (2000, 3)).astype(np.float32), 400
+    # squared differences that underflow float32 (subnormal and zero distances)
+    yield "underflow", rng.uniform(0, 1e-19, (600, 3)).astype(np.float32), 100
     yield "fewer_than_k", rng.uniform(0, 1, (7, 3)).astype(np.float32), 20
     yield "one_point", np.zeros((1, 3), np.float32), 5
     yield "k_zero", rng.uniform(0, 1, (10, 3)).astype(np.float32), 0

@@ -107,15 +107,16 @@ std::vector<std::int64_t> farthest_point_sample(const float* xyz, std::int64_t n
     std::int64_t best_index = 0;
     for (Block& blk : blocks) {
       // Squared distance from the new point to the block's box, in double. Every point of the block lies
-      // at least that far away; float rounding of its distance is < 1e-6 relative, so with the margin
-      // below its distance stays above its current one and min() would leave it unchanged.
+      // at least that far away; float rounding of its distance is < 1e-6 relative (plus, for differences
+      // below ~1e-19 whose squares underflow, < 1e-44 absolute), so with the margins below its distance
+      // stays above its current one and min() would leave it unchanged.
       double lb = 0.0;
       const double c[3] = {cx, cy, cz};
       for (int a = 0; a < 3; ++a) {
         const double g = std::max({0.0, static_cast<double>(blk.lo[a]) - c[a], c[a] - static_cast<double>(blk.hi[a])});
         lb += g * g;
       }
-      if (!(lb * (1.0 - 1.0e-5) > static_cast<double>(blk.max_dist))) {
+      if (!(lb * (1.0 - 1.0e-5) > static_cast<double>(blk.max_dist) + 1.0e-37)) {
         float bmax = -1.0f;
         for (std::int64_t i = blk.begin; i < blk.end; ++i) {
           const float dx = x[i] - cx, dy = y[i] - cy, dz = z[i] - cz;
