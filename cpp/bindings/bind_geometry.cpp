@@ -24,6 +24,11 @@ void bind_geometry(py::module_& m) {
         // float32 exactly (the sampling's distances are float32 ones); no silent float64 -> float32 surprise
         // for a caller who passes float64: it is converted the way torch's .float() would.
         auto xyz = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(arr);
+        if (!xyz) {
+          PyErr_Clear();  // ensure() leaves the failed conversion's error set
+          throw InvalidInput("farthest_point_sample: points of dtype " +
+                             py::str(arr.dtype()).cast<std::string>() + " do not convert to float32");
+        }
         std::vector<std::int64_t> idx;
         {
           py::gil_scoped_release release;
@@ -34,9 +39,9 @@ void bind_geometry(py::module_& m) {
         return out;
       },
       py::arg("points"), py::arg("k"),
-      "Farthest-point sampling of points [N, 3] (float32): k int64 indices, index for index those of "
-      "mofeas.models.preprocess.farthest_point_sample (the exported models' own sampling), in a fraction of "
-      "its time.");
+      "Farthest-point sampling of points [N, 3] (converted to float32 as torch's .float() does): k int64 "
+      "indices, index for index those of mofeas.models.preprocess.farthest_point_sample on the float32 "
+      "cloud (the exported models' own sampling, which runs on points.float()), in a fraction of its time.");
 }
 
 }  // namespace mofeas::bindings

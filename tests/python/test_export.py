@@ -247,3 +247,9 @@ def test_cli_train_export_eval_chain(tmp_path, data):
     table = (tmp_path / "e" / "table1.md").read_text()
     assert "| GraspFC-NNet | PointNeXt-S | Pose + Cloud | 24-Bal |" in table
     assert (tmp_path / "e" / "roc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "e" / "reliability.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    novel = results["splits"]["novel"]
+    assert 0.0 <= novel["ece"] <= 1.0 and 0.0 <= novel["brier_prior"] <= 1.0
+    assert sum(b["count"] for b in novel["reliability"]) == novel["n"]
+    assert "mean" in results["splits"]["cluttered"]["ece"]  # averaged over the OOD seeds
+    assert "| GraspFC-NNet | novel |" in table

@@ -74,6 +74,7 @@ def test_native_fps_converts_float64_like_torch_float():
         (np.array([[0, 0, np.inf]], np.float32), 1, "point 0 coordinate 2"),
         (np.zeros((5, 2), np.float32), 2, r"shape \[N, 3\]"),
         (np.zeros((5, 3), np.float32), -1, "k must be >= 0"),
+        (np.array([["a", "b", "c"]]), 1, "do not convert to float32"),
     ],
 )
 def test_native_fps_bad_input(points, k, match):

@@ -24,7 +24,15 @@ from mofeas.models.dataset import (  # noqa: E402
     split_by_scene,
     table_to_base,
 )
-from mofeas.models.metrics import auroc, best_threshold, rates, roc_curve, top_k_success  # noqa: E402
+from mofeas.models.metrics import (  # noqa: E402
+    auroc,
+    best_threshold,
+    calibration,
+    prior_logit,
+    rates,
+    roc_curve,
+    top_k_success,
+)
 from mofeas.models.toydata import random_rotation, write_toy_shard  # noqa: E402
 from mofeas.models.train import TrainSettings, load_model_file, predict, train  # noqa: E402
 from test_models import SMALL  # noqa: E402
@@ -397,3 +405,40 @@ def test_a_model_file_from_before_the_clearance_stream_loads_without_it(tmp_path
     s2 = TrainSettings(**{**s.__dict__, "model": dict(SMALL["nnet"]), "out_dir": str(tmp_path / "new")})
     _, pre_new, meta_new = load_model_file(train(s2, samples)["model_path"])
     assert meta_new["model_config"]["use_clearance"] is True and pre_new.clearance
+
+
+def _sigmoid(z):
+    return 1.0 / (1.0 + np.exp(-z))
+
+
+def test_calibration_of_a_calibrated_model_and_of_a_shifted_one():
+    """Labels drawn from sigmoid(logit): ECE ~ 0, Brier = E[p(1-p)], NLL = E[binary entropy] (derived from
+    the logits, not from the implementation). Labels drawn from sigmoid(logit + 1): the ECE is the mean gap
+    between the two probabilities (up to binning), and the shift of +1 removes it."""
+    rng = np.random.default_rng(0)
+    z = rng.normal(0.0, 2.0, 400_000)
+    p = _sigmoid(z)
+    y = rng.random(z.size) < p
+    cal = calibration(y, z)
+    assert cal["ece"] < 0.005
+    np.testing.assert_allclose(cal["brier"], np.mean(p * (1 - p)), atol=2e-3)
+    entropy = -(p * np.log(p) + (1 - p) * np.log1p(-p))
+    np.testing.assert_allclose(cal["nll"], entropy.mean(), atol=3e-3)
+    assert sum(b["count"] for b in cal["reliability"]) == z.size
+    y_shift = rng.random(z.size) < _sigmoid(z + 1.0)
+    off = calibration(y_shift, z)
+    gap = np.mean(_sigmoid(z + 1.0) - p)  # every bin under-predicts; binning can only shrink |gap|
+    assert 0.8 * gap < off["ece"] <= gap + 0.005
+    assert calibration(y_shift, z, logit_shift=1.0)["ece"] < 0.005
+    # a model whose logits are all +-30 stays finite and perfect on separable labels
+    sep = calibration(np.array([1, 0, 1, 0]), np.array([30.0, -30.0, 30.0, -30.0]))
+    assert sep["ece"] < 1e-9 and sep["brier"] < 1e-20 and np.isfinite(sep["nll"]) and sep["nll"] < 1e-12
+
+
+def test_prior_logit_moves_a_balanced_prior_to_the_base_rate():
+    """A score trained at a 50% prior, shifted by prior_logit(pi), has odds scaled by pi / (1 - pi)."""
+    for pi in (0.1, 0.25, 0.5, 0.9):
+        z = np.linspace(-4, 4, 9)
+        q = _sigmoid(z + prior_logit(pi))
+        np.testing.assert_allclose(q / (1 - q), np.exp(z) * pi / (1 - pi), rtol=1e-12)
+    assert prior_logit(0.0) == 0.0 and prior_logit(1.0) == 0.0

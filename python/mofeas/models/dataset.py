@@ -22,9 +22,13 @@ from mofeas.data.subsets import INVALID_INPUT, GraspPool, collect_pool
 from mofeas.models.preprocess import SCENE_KEYS, Preprocessor, collate
 
 
+def _samplable(points: torch.Tensor) -> bool:
+    return points.dim() == 2 and points.shape[0] > 0 and points.shape[1] == 3 and bool(points.isfinite().all())
+
+
 def native_farthest_point_sample(points: torch.Tensor, k: int) -> torch.Tensor:
-    """:func:`mofeas.models.preprocess.farthest_point_sample` in C++ (the same indices, ~14x faster;
-    tests/python/test_fps.py), as the C++ cascade samples."""
+    """:func:`mofeas.models.preprocess.farthest_point_sample` of ``points.float()`` in C++ (the same indices,
+    ~14x faster; tests/python/test_fps.py), as the C++ cascade samples."""
     return torch.from_numpy(_core.farthest_point_sample(points.detach().cpu().float().numpy(), k)).to(points.device)
 
 
@@ -201,7 +205,8 @@ class GraspDataset(Dataset):
         points = sc.points
         seg = grasp_segmentation(sc.object_ids, int(grasp[0, 16]))
         fps = None
-        if self.preprocessor.num_points > 0 and not (
+        # (a cloud the preprocessor will reject keeps fps None, so the preprocessor names the problem)
+        if self.preprocessor.num_points > 0 and _samplable(points) and not (
             self.transform is not None and self.transform_changes_points
         ):
             k = (s.shard, s.scene)
@@ -211,7 +216,7 @@ class GraspDataset(Dataset):
         if self.transform is not None:
             gen = torch.Generator().manual_seed(hash((self.seed, self.epoch, members[0])) & 0x7FFFFFFF)
             points, seg, grasp = self.transform(points, seg, grasp, gen)
-        if self.preprocessor.num_points > 0 and fps is None and points.shape[0] > 0 and bool(points.isfinite().all()):
+        if self.preprocessor.num_points > 0 and fps is None and _samplable(points):
             fps = native_farthest_point_sample(points, self.preprocessor.num_points)  # of the transformed cloud
         with torch.no_grad():
             out = self.preprocessor(points, seg, grasp, fps)

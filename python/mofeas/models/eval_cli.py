@@ -64,5 +64,5 @@ def run(args: argparse.Namespace) -> int:
         )
     paths = write_report(results, args.out)
     print(table1_markdown(results))
-    print(f"wrote {paths['json']}, {paths['markdown']}, {paths['roc']}")
+    print(f"wrote {paths['json']}, {paths['markdown']}, {paths['roc']}, {paths['reliability']}")
     return 0

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Evaluation: per-split AUROC/TPR/TNR/balanced accuracy, top-k per scene, OOD mean +- std over seeds,
-the yaw-rotation ablation, jitter/dropout robustness; JSON, a Table-1 markdown table and ROC PNGs."""
+"""Evaluation: per-split AUROC/TPR/TNR/balanced accuracy, top-k per scene, calibration, OOD mean +- std over
+seeds, the yaw-rotation ablation, jitter/dropout robustness; JSON, a Table-1 markdown table, ROC and
+reliability PNGs."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from mofeas.data.subsets import collect_pool, make_subset
 from mofeas.models import build_preprocessor, make_config
 from mofeas.models.augment import Dropout, FixedYaw, Jitter
 from mofeas.models.dataset import GraspDataset, Sample, samples_from_pool
-from mofeas.models.metrics import auroc, rates, roc_curve, top_k_success
+from mofeas.models.metrics import auroc, calibration, prior_logit, rates, roc_curve, top_k_success
 from mofeas.models.train import load_model_file, predict, resolve_device
 
 OOD_SPLITS = ("cluttered", "unseen")
@@ -49,6 +50,17 @@ def split_metrics(
     }
     for k in top_k:
         out[f"top{k}"] = top_k_success(scene_ids, labels, logits, k)
+    # Calibration of sigmoid(logit) as trained (class-weighted loss: an effective 50% prior), and after the
+    # prior shift to this split's base rate (what a deployment that knows or estimates its base rate does).
+    raw = calibration(labels, logits)
+    shifted = calibration(labels, logits, prior_logit(out["positive_rate"]) if labels.size else 0.0)
+    for name, cal in (("", raw), ("_prior", shifted)):
+        out["ece" + name] = cal["ece"]
+        out["brier" + name] = cal["brier"]
+        out["nll" + name] = cal["nll"]
+        out["mean_probability" + name] = cal["mean_probability"]
+    out["reliability"] = raw["reliability"]
+    out["reliability_prior"] = shifted["reliability"]
     return out
 
 
@@ -153,8 +165,20 @@ def _fmt(v: Any, pct: bool = False) -> str:
     return f"{100 * v:.1f}" if pct else f"{v:.3f}"
 
 
+def _per_split_table(pairs, columns: list[str], cells) -> list[str]:
+    """Markdown rows ``| model | split | cells(split metrics)... |`` after a blank line (none without pairs)."""
+    if not pairs:
+        return []
+    out = ["", "| Model | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    for r, split in pairs:
+        row = [DISPLAY.get(r["family"], r["family"]), split] + cells(r["splits"][split])
+        out.append("| " + " | ".join(row) + " |")
+    return out
+
+
 def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> str:
-    """Paper Table 1 layout: AUROC on Seen/Similar/Novel, TPR/TNR on Novel; then an OOD table if present."""
+    """Paper Table 1 layout: AUROC on Seen/Similar/Novel, TPR/TNR on Novel; then OOD, calibration, rotation and
+    robustness tables where present."""
     lines = [
         "| Model | Encoder (Architecture) | Input | Train. set | Seen | Similar | Novel "
         "| TPR (%) | TNR (%) |",
@@ -168,19 +192,23 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
         cells += [_fmt(sp.get(s, {}).get("auroc")) for s in TABLE1_SPLITS]
         cells += [_fmt(novel.get("tpr"), True), _fmt(novel.get("tnr"), True)]
         lines.append("| " + " | ".join(cells) + " |")
-    ood = [(r, s) for r in results for s in OOD_SPLITS if s in r["splits"]]
-    if ood:
-        lines += [
-            "",
-            "| Model | Setting | AUROC | TPR (%) | TNR (%) | Top-5 (%) |",
-            "|---|---|---|---|---|---|",
-        ]
-        for r, s in ood:
-            d = r["splits"][s]
-            lines.append(
-                f"| {DISPLAY.get(r['family'], r['family'])} | {s} | {_fmt(d.get('auroc'))} | "
-                f"{_fmt(d.get('tpr'), True)} | {_fmt(d.get('tnr'), True)} | {_fmt(d.get('top5'), True)} |"
-            )
+    lines += _per_split_table(
+        [(r, s) for r in results for s in OOD_SPLITS if s in r["splits"]],
+        ["Setting", "AUROC", "TPR (%)", "TNR (%)", "Top-5 (%)"],
+        lambda d: [_fmt(d.get("auroc")), _fmt(d.get("tpr"), True), _fmt(d.get("tnr"), True), _fmt(d.get("top5"), True)],
+    )
+    lines += _per_split_table(
+        [(r, s) for r in results for s in sorted(r["splits"]) if "ece" in r["splits"][s]],
+        ["Split", "Positive rate (%)", "Mean p (%)", "ECE", "Brier", "ECE, prior-shifted", "Brier, prior-shifted"],
+        lambda d: [
+            _fmt(d.get("positive_rate"), True),
+            _fmt(d.get("mean_probability"), True),
+            _fmt(d.get("ece")),
+            _fmt(d.get("brier")),
+            _fmt(d.get("ece_prior")),
+            _fmt(d.get("brier_prior")),
+        ],
+    )
     rot = [r for r in results if "rotation" in r]
     if rot:
         yaws = list(rot[0]["rotation"]["auroc"].keys())
@@ -226,14 +254,52 @@ def plot_roc(results: Sequence[dict[str, Any]], path: str | pathlib.Path) -> Non
                     label=f"{DISPLAY.get(r['family'], r['family'])} "
                     f"(AUROC {r['splits'][split]['auroc']:.3f})",
                 )
-        ax.plot([0, 1], [0, 1], "k:", lw=0.8)
-        ax.set_title(split)
-        ax.set_xlabel("false-positive rate")
-        ax.set_ylabel("true-positive rate")
-        ax.legend(loc="lower right", fontsize=8)
+        _finish_panel(ax, split, "false-positive rate", "true-positive rate", "lower right", 8)
+    _save(fig, path)
+
+
+def _finish_panel(ax, title: str, xlabel: str, ylabel: str, legend_loc: str, fontsize: int) -> None:
+    ax.plot([0, 1], [0, 1], "k:", lw=0.8)  # chance (ROC) / perfect calibration (reliability)
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(loc=legend_loc, fontsize=fontsize)
+
+
+def _save(fig, path) -> None:
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_reliability(results: Sequence[dict[str, Any]], path: str | pathlib.Path) -> None:
+    """Reliability diagrams per split: positive rate against mean p per bin, as trained and prior-shifted
+    (OOD splits: their first seed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def bins_of(r, split, key):
+        d = r["splits"][split]
+        return d["seeds"][0].get(key, []) if "seeds" in d else d.get(key, [])
+
+    splits = sorted({s for r in results for s in r["splits"]})
+    fig, axes = plt.subplots(1, max(1, len(splits)), figsize=(4 * max(1, len(splits)), 4), squeeze=False)
+    for ax, split in zip(axes[0], splits):
+        for r in results:
+            if split not in r["splits"]:
+                continue
+            name = DISPLAY.get(r["family"], r["family"])
+            for key, style, tag in (("reliability", "-o", "as trained"), ("reliability_prior", "--s", "prior-shifted")):
+                table = bins_of(r, split, key)
+                if table:
+                    ax.plot([b["mean_probability"] for b in table], [b["positive_rate"] for b in table], style,
+                            ms=3, label=f"{name}, {tag}")
+        _finish_panel(ax, split, "mean predicted p (bin)", "positive rate (bin)", "upper left", 7)
+    _save(fig, path)
 
 
 def write_report(results: Sequence[dict[str, Any]], out_dir: str | pathlib.Path) -> dict[str, str]:
@@ -243,8 +309,10 @@ def write_report(results: Sequence[dict[str, Any]], out_dir: str | pathlib.Path)
         "json": str(out / "results.json"),
         "markdown": str(out / "table1.md"),
         "roc": str(out / "roc.png"),
+        "reliability": str(out / "reliability.png"),
     }
     pathlib.Path(paths["json"]).write_text(json.dumps(list(results), indent=2))
     pathlib.Path(paths["markdown"]).write_text(table1_markdown(results))
     plot_roc(results, paths["roc"])
+    plot_reliability(results, paths["reliability"])
     return paths

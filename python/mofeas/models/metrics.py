@@ -1,7 +1,10 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Binary classification metrics (numpy): AUROC, ROC curve, TPR/TNR, balanced accuracy, threshold tuning."""
+"""Binary classification metrics (numpy): AUROC, ROC curve, TPR/TNR, balanced accuracy, threshold tuning,
+calibration (ECE, Brier, NLL, reliability bins)."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from scipy.stats import rankdata
@@ -79,3 +82,50 @@ def top_k_success(scene_ids: np.ndarray, labels: np.ndarray, scores: np.ndarray,
         top = np.argsort(-np.asarray(scores)[m], kind="stable")[:k]
         hits.append(bool(y[top].any()))
     return float(np.mean(hits)) if hits else float("nan")
+
+
+def calibration(
+    labels: np.ndarray, logits: np.ndarray, logit_shift: float = 0.0, bins: int = 15
+) -> dict[str, Any]:
+    """How well ``p = sigmoid(logit + logit_shift)`` reads as a probability of feasibility.
+
+    ``ece``: expected calibration error over ``bins`` equal-width bins of ``p`` (bin 0 closed on both sides,
+    the others ``(lo, hi]``), the count-weighted mean of ``|positive rate - mean p|``; ``brier``: mean squared
+    error of ``p``; ``nll``: mean binary cross-entropy (from the logits, so saturated scores stay finite);
+    ``mean_probability`` against ``positive_rate``; ``reliability``: per non-empty bin, its count, mean ``p``
+    and positive rate (for a reliability diagram). ``logit_shift = log(pi / (1 - pi))`` moves a model trained
+    at an effective 50% prior (class-weighted loss) to the base rate ``pi``.
+    """
+    y = np.asarray(labels).astype(np.float64)
+    z = np.asarray(logits, dtype=np.float64) + logit_shift
+    if y.size == 0:
+        nan = float("nan")
+        return {"ece": nan, "brier": nan, "nll": nan, "mean_probability": nan, "positive_rate": nan,
+                "reliability": []}
+    p = 1.0 / (1.0 + np.exp(-z))
+    # log(1 + e^-z) for positives, log(1 + e^z) for negatives, without overflow
+    nll = np.where(y > 0.5, np.logaddexp(0.0, -z), np.logaddexp(0.0, z))
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    which = np.clip(np.searchsorted(edges, p, side="left") - 1, 0, bins - 1)
+    ece = 0.0
+    table = []
+    for b in range(bins):
+        m = which == b
+        if not m.any():
+            continue
+        conf, freq = float(p[m].mean()), float(y[m].mean())
+        ece += m.sum() / y.size * abs(freq - conf)
+        table.append({"bin": b, "count": int(m.sum()), "mean_probability": conf, "positive_rate": freq})
+    return {
+        "ece": float(ece),
+        "brier": float(np.mean((p - y) ** 2)),
+        "nll": float(nll.mean()),
+        "mean_probability": float(p.mean()),
+        "positive_rate": float(y.mean()),
+        "reliability": table,
+    }
+
+
+def prior_logit(rate: float) -> float:
+    """``log(rate / (1 - rate))``: the logit shift to the base rate ``rate`` (0 outside (0, 1))."""
+    return float(np.log(rate / (1.0 - rate))) if 0.0 < rate < 1.0 else 0.0
