@@ -324,15 +324,17 @@ def markdown(report: dict[str, Any]) -> str:
         "|---|---|---|---|",
     ]
     inf = p["infeasible"]["mean"]
+    def latency(stats: dict[str, float]) -> str:
+        return f"{ms(stats['mean'])} (mean), {ms(stats['median'])} (median), {ms(stats['p95'])} (p95)"
+
     lines.append(
-        f"| Motion planner | Feasible grasp | {ms(p['feasible']['mean'])} (mean), {ms(p['feasible']['median'])} "
-        f"(median) | {inf / p['feasible']['mean']:.1f}x |"
+        f"| Motion planner | Feasible grasp | {latency(p['feasible'])} | {inf / p['feasible']['mean']:.1f}x |"
     )
-    lines.append(f"| Motion planner | Infeasible grasp | {ms(inf)} (mean), {ms(p['infeasible']['p95'])} (p95) | 1x (reference) |")
+    lines.append(f"| Motion planner | Infeasible grasp | {latency(p['infeasible'])} | 1x (reference) |")
     for m in report["models"]:
         lines.append(
             f"| {FAMILY_NAMES.get(m['family'], m['family'])} | batch 1, CPU, preprocessing included | "
-            f"{ms(m['batch1_latency']['mean'])} | {m['batch1_speedup_vs_infeasible_planner']:.1f}x |"
+            f"{latency(m['batch1_latency'])} | {m['batch1_speedup_vs_infeasible_planner']:.1f}x |"
         )
     for m in report["models"]:
         f = m["prefilter"]

@@ -229,11 +229,12 @@ def test_candidate_order_per_mode(models):
 
 @pytest.fixture(scope="module")
 def shard_scene():
-    """A toy shard scene (table frame) whose grasps hover over small boxes in front of the Panda."""
+    """A toy shard scene (table frame) whose grasps hover over small boxes in front of the Panda, plus three
+    top-down grasps on a cube in easy reach (feasible, so the stop-at-k checks have something to stop at)."""
     from mofeas.models.toydata import toy_scene
 
     rng = np.random.default_rng(21)
-    points, ids, base, grasps, _ = toy_scene(rng, 200, 80, 2, 5)
+    points, ids, base, grasps, _ = toy_scene(rng, 200, 80, 2, 5, reachable_grasps=3)
     return points, ids, base, grasps
 
 
@@ -287,11 +288,11 @@ def test_find_feasible_stops_at_k_and_drops_below_tau(models, shard_scene):
     assert full["stats"]["planner_calls"] == kept
     assert all(logits[c["grasp_index"]] >= tau for c in full["calls"])
     assert np.all(np.diff([c["logit"] for c in full["calls"]]) <= 0)
-    if full["feasible"]:
-        first = both.find_feasible(points, ids, grasps, base, table_plane=plane, k=1)
-        assert first["stats"]["feasible_found"] == 1
-        # It stops at the first feasible call of the full run.
-        assert first["stats"]["planner_calls"] == full["feasible"][0] + 1
+    assert full["feasible"], "the fixture scene must keep a feasible grasp above tau, or k=1 proves nothing"
+    first = both.find_feasible(points, ids, grasps, base, table_plane=plane, k=1)
+    assert first["stats"]["feasible_found"] == 1
+    # It stops at the first feasible call of the full run.
+    assert first["stats"]["planner_calls"] == full["feasible"][0] + 1
     empty = both.find_feasible(points, ids, grasps[:0], base, table_plane=plane, k=1)
     assert empty["stats"]["planner_calls"] == 0 and len(empty["logits"]) == 0
 

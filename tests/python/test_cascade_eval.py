@@ -33,7 +33,10 @@ def test_time_to_first():
 def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     from mofeas.cli import main
 
-    shard = write_toy_shard(tmp_path / "novel.h5", scenes=2, seed=41, split="novel", grasps_per_object=5)
+    shard = write_toy_shard(
+        tmp_path / "novel.h5", scenes=2, seed=41, split="novel", grasps_per_object=5, reachable_grasps=2
+    )
+    per_scene = 2 * 5 + 2
     (tmp_path / "novel.labels.h5").unlink()  # toy labels carry no timings: eval-cascade labels it itself
     model = export_untrained("nnet", tmp_path / "nnet.ts", seed=2)
     args = ["eval-cascade", "--models", str(model), "--shards", str(shard), "--out", str(tmp_path / "ev"),
@@ -44,6 +47,8 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     assert (tmp_path / "ev" / "latency_hist.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (tmp_path / "ev" / "tables.md").read_text()
     assert "## Table 2" in table and "## Table 6" in table and "## Table 7" in table
+    # Table 2: mean, median and p95 for the planner's feasible and infeasible calls and the classifier
+    assert table.count("(p95)") == 3
 
     # Independent recount: labeller verdicts (same seeds) and the Python module's logits.
     settings = mofeas.LabelSettings()
@@ -70,21 +75,20 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     assert report["feasible_rate"] == pytest.approx(feasible.mean())
     assert pre["tau"] == pytest.approx(0.05)
     assert pre["prefilter"]["planner_calls"] == int((logits >= 0.05).sum())
-    if feasible.any():
-        assert pre["prefilter"]["feasible_retained"] == pytest.approx(feasible[logits >= 0.05].sum() / feasible.sum())
+    assert feasible.any(), "the fixture needs feasible grasps for the retained / ceiling checks"
+    assert pre["prefilter"]["feasible_retained"] == pytest.approx(feasible[logits >= 0.05].sum() / feasible.sum())
     assert pre["prefilter"]["planner_seconds"] <= pre["baseline"]["planner_seconds"]
     assert m["batch1_latency"]["n"] == 4 and m["batch1_latency"]["mean"] > 0
     r = m["ranking"]
-    scene_feasible = [f.any() for f in np.split(feasible, [10])]
+    scene_feasible = [f.any() for f in np.split(feasible, [per_scene])]
     assert r["queries"] == sum(scene_feasible)
-    if r["queries"]:
-        # Top-1: the best-scored grasp of each scene with a feasible grasp.
-        tops = [bool(f[np.argmax(lg)]) for f, lg in zip(np.split(feasible, [10]), np.split(logits, [10])) if f.any()]
-        assert r["top1_accuracy"] == pytest.approx(np.mean(tops))
+    assert r["queries"] > 0
+    # Top-1: the best-scored grasp of each scene with a feasible grasp.
+    tops = [bool(f[np.argmax(lg)]) for f, lg in zip(np.split(feasible, [per_scene]), np.split(logits, [per_scene])) if f.any()]
+    assert r["top1_accuracy"] == pytest.approx(np.mean(tops))
     # The perfect-classifier ceiling keeps exactly the feasible grasps, and no threshold does better.
     assert pre["perfect"]["planner_calls"] == int(feasible.sum())
-    if feasible.any():
-        assert pre["perfect"]["planner_seconds"] <= pre["baseline"]["planner_seconds"]
-        full_keep = [row for row in pre["sweep"] if row["feasible_retained"] == 1.0]
-        assert all(row["speedup"] <= pre["perfect"]["speedup"] + 1e-9 for row in full_keep)
+    assert pre["perfect"]["planner_seconds"] <= pre["baseline"]["planner_seconds"]
+    full_keep = [row for row in pre["sweep"] if row["feasible_retained"] == 1.0]
+    assert all(row["speedup"] <= pre["perfect"]["speedup"] + 1e-9 for row in full_keep)
     assert "Perfect classifier (ceiling)" in table

@@ -39,7 +39,9 @@ def cascade_binary() -> pathlib.Path:
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("cascade_label")
-    shard = write_toy_shard(root / "novel.h5", scenes=2, seed=51, split="novel", grasps_per_object=4)
+    shard = write_toy_shard(
+        root / "novel.h5", scenes=2, seed=51, split="novel", grasps_per_object=4, reachable_grasps=2
+    )
     with h5py.File(shard, "r+") as f:
         g = f["scenes/000001/grasps"]
         rows = g[()]
@@ -96,8 +98,21 @@ def test_both_mode_drops_below_tau_and_stops_at_k(setup):
     binary = cascade_binary()
     full = read_after(binary, shard, root / "full", model, "rank", 0)
     logits = np.concatenate([s["logit"] for s in full.values()])
-    tau = float(np.nanmedian(logits))
+    feasible_logits = np.concatenate([s["logit"][s["feasible"] == 1] for s in full.values()])
+    assert feasible_logits.size, "the fixture's reachable cube must give feasible grasps"
+    # tau at the best-scored feasible grasp: it is kept, everything scored below it is dropped
+    tau = float(feasible_logits.max())
+    assert (logits[~np.isnan(logits)] < tau).any()
+    prefilter = read_after(binary, shard, root / "prefilter", model, "prefilter", 0, tau)
+    for key, sc in prefilter.items():
+        valid = ~np.isnan(sc["logit"])
+        kept = valid & (sc["logit"] >= tau)
+        # prefilter keeps the input order (no ranking) and verifies exactly the grasps at or above tau
+        assert (sc["verified"][kept] == 1).all() and (sc["verified"][valid & ~kept] == 0).all()
+        assert list(np.flatnonzero(kept)[np.argsort(sc["rank"][kept])]) == list(np.flatnonzero(kept))
+        np.testing.assert_array_equal(sc["feasible"][kept], full[key]["feasible"][kept])
     both = read_after(binary, shard, root / "both", model, "both", 1, tau)
+    stopped_early = 0
     for key, sc in both.items():
         valid = ~np.isnan(sc["logit"])
         np.testing.assert_allclose(sc["logit"][valid], full[key]["logit"][valid], rtol=0, atol=1e-6)
@@ -109,9 +124,11 @@ def test_both_mode_drops_below_tau_and_stops_at_k(setup):
         assert feas.sum() <= 1
         if feas.any():
             assert sc["rank"][ranked][feas][0] == ranked.sum() - 1
+            stopped_early += 1
         # Unverified rows carry no verdict.
         unverified = sc["verified"] == 0
         assert (sc["feasible"][unverified] == 0).all() and (sc["rank"][unverified] == -1).all()
+    assert stopped_early > 0, "no scene found a feasible grasp above tau: the stop-at-k check proved nothing"
 
 
 def read_after(binary, shard, out, model, mode, k, tau=None):
@@ -132,6 +149,10 @@ def test_resume_skips_matching_files_and_redoes_changed_runs(setup):
     other = export_untrained("nnet", root / "other.ts", seed=8)
     redo = run(binary, shard, out, other, "both", 1)
     assert redo.returncode == 0 and "1 labelled" in redo.stderr
+    # another mode is another run too
+    mode = run(binary, shard, out, other, "rank", 1)
+    assert mode.returncode == 0 and "1 labelled" in mode.stderr
+    assert read(out / "novel.cascade.h5")["000000"]["verified"].sum() >= 1
     assert not list(out.glob("*.tmp-*"))
 
 

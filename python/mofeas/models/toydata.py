@@ -26,8 +26,47 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     )
 
 
+# A 3 cm cube in easy reach (table frame, beside the random objects' area) for toy scenes that must hold
+# feasible grasps: top-down, fingers wider than the cube, tips 1 cm above the table.
+REACHABLE_CUBE_CENTRE = (0.0, 0.28, 0.015)
+REACHABLE_CUBE_HALF = 0.015
+
+
+def reachable_cube(grasps: int, object_id: int) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points of the reachable cube ``[P, 3]`` and ``grasps`` top-down grasps on it ``[G, 17]``
+    (rolls spread over 90 degrees; the labeller finds them feasible from a base 45 cm behind the table
+    centre: tests/python/test_cascade*.py assert it)."""
+    h = REACHABLE_CUBE_HALF
+    s = np.linspace(-h, h, 5)
+    u, v = (a.ravel() for a in np.meshgrid(s, s, indexing="ij"))
+    faces = []
+    for axis in range(3):
+        for side in (-h, h):
+            f = np.zeros((u.size, 3))
+            f[:, axis] = side
+            f[:, (axis + 1) % 3] = u
+            f[:, (axis + 2) % 3] = v
+            faces.append(f)
+    points = np.unique(np.round(np.concatenate(faces), 9), axis=0) + np.asarray(REACHABLE_CUBE_CENTRE)
+    rows = np.zeros((grasps, 17), np.float32)
+    for i in range(grasps):
+        roll = 0.5 * np.pi * i / max(1, grasps)
+        x = np.array([0.0, 0.0, -1.0])
+        y = np.array([np.cos(roll), np.sin(roll), 0.0])
+        rows[i, :4] = [1.0, 0.06, 0.02, 0.01]
+        rows[i, 4:13] = np.stack([x, y, np.cross(x, y)], axis=1).reshape(-1)
+        rows[i, 13:16] = np.asarray(REACHABLE_CUBE_CENTRE) + [0.0, 0.0, h]
+        rows[i, 16] = object_id
+    return points.astype(np.float32), rows
+
+
 def toy_scene(
-    rng: np.random.Generator, table_points: int, object_points: int, objects: int, grasps_per_object: int
+    rng: np.random.Generator,
+    table_points: int,
+    object_points: int,
+    objects: int,
+    grasps_per_object: int,
+    reachable_grasps: int = 0,
 ):
     base = np.eye(4)
     base[:3, 3] = [-0.45, 0.0, 0.0]  # T_table_base: robot base 45 cm behind the table centre
@@ -55,6 +94,13 @@ def toy_scene(
             g[16] = oid
             grasps.append(g)
             gids.append(oid)
+    if reachable_grasps:  # deterministic: draws nothing from rng, so the rest of the scene is unchanged
+        cube_id = min(set(range(88)) - {int(o) for o in obj_ids})  # a GraspNet object id not in the scene
+        cube, cube_grasps = reachable_cube(reachable_grasps, cube_id)
+        pts.append(cube)
+        ids.append(np.full(len(cube), cube_id))
+        grasps.extend(cube_grasps)
+        gids.extend([cube_id] * reachable_grasps)
     points = np.concatenate(pts).astype(np.float32)
     object_ids = np.concatenate(ids).astype(np.int32)
     grasps = np.asarray(grasps, np.float32).reshape(-1, 17)
@@ -76,6 +122,7 @@ def write_toy_shard(
     object_points: int = 120,
     objects: int = 2,
     grasps_per_object: int = 8,
+    reachable_grasps: int = 0,
 ) -> pathlib.Path:
     """Write ``path`` (a shard) and ``<stem>.labels.h5`` next to it; returns the shard path."""
     from mofeas import io
@@ -84,7 +131,7 @@ def write_toy_shard(
     shard_scenes, labels = [], {}
     for i in range(scenes):
         points, ids, base, grasps, gids = toy_scene(
-            rng, table_points, object_points, objects, grasps_per_object
+            rng, table_points, object_points, objects, grasps_per_object, reachable_grasps
         )
         shard_scenes.append(
             io.ShardScene(i, "toy", 0, points, ids, (ids >= 0).astype(np.uint8), base, [0.0, 0.0, 1.0, 0.0],
