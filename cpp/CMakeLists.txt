@@ -64,7 +64,10 @@ if(MOFEAS_BUILD_PYTHON)
     target_compile_definitions(_core PRIVATE MOFEAS_HAVE_TORCH=1)
     # Installed as site-packages/mofeas/_core*.so next to site-packages/torch: find libtorch there, so
     # `import mofeas` works even before `import torch`. The build tree keeps torch's absolute path.
-    set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../torch/lib")
+    # The build tree gets the same two entries (plus the build's torch, absolute): the automatic build
+    # RPATH would carry torch's MKL/CUDA link folders and an empty entry (the current directory).
+    set_target_properties(_core PROPERTIES BUILD_WITH_INSTALL_RPATH ON
+                                           INSTALL_RPATH "$ORIGIN/../torch/lib;${MOFEAS_TORCH_LIB_DIR}")
   endif()
   install(TARGETS _core LIBRARY DESTINATION mofeas COMPONENT python)
 endif()
