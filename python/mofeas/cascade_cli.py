@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=2, help="labeller threads and torch threads")
     parser.add_argument("--max-iterations", type=int, default=None, help="RRT-Connect budget when labelling here")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--no-live", action="store_true", help="skip the live check (the cascade's own find_feasible on every scene)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         threads=args.threads,
         progress=not args.no_progress,
+        live=not args.no_live,
     )
     print((out / "tables.md").read_text())
     print(f"wrote {out / 'results.json'}, {out / 'tables.md'}, {out / 'latency_hist.png'}")

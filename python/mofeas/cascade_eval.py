@@ -40,6 +40,7 @@ class SceneData:
     feasible: np.ndarray  # [G] bool
     failure_stage: np.ndarray  # [G]
     planner_seconds: np.ndarray  # [G]
+    seeds: np.ndarray  # [G] uint64: the labeller's per-grasp seeds (a live cascade run reuses them)
 
     @property
     def valid(self) -> np.ndarray:
@@ -94,6 +95,7 @@ def load_or_label(
                 if sl.stage_seconds is None:
                     raise ValueError(f"{label_file}: scene {sc['key']} has no timings in {timings_file}")
                 feasible, stage, seconds = sl.feasible.astype(bool), sl.failure_stage, sl.stage_seconds.sum(1)
+                seeds = sl.seed
             elif len(sc["grasps"]):
                 out = mofeas.label(
                     sc["points"],
@@ -108,8 +110,10 @@ def load_or_label(
                     threads=threads,
                 )
                 feasible, stage, seconds = out["feasible"], out["failure_stage"], out["stage_seconds"].sum(1)
+                seeds = out["seed"]
             else:
                 feasible, stage, seconds = np.zeros(0, bool), np.zeros(0, np.uint8), np.zeros(0)
+                seeds = np.zeros(0, np.uint64)
             scenes.append(
                 SceneData(
                     shard=shard.name,
@@ -122,6 +126,7 @@ def load_or_label(
                     feasible=np.asarray(feasible, bool),
                     failure_stage=np.asarray(stage),
                     planner_seconds=np.asarray(seconds, np.float64),
+                    seeds=np.asarray(seeds, np.uint64),
                 )
             )
     return scenes
@@ -305,6 +310,58 @@ def evaluate_model(
     }
 
 
+def live_check(model: str, scenes: Sequence[SceneData], tau: float | None, settings, batch_size: int = 64) -> dict:
+    """The tables replay stored verdicts and timings. This runs the cascade itself (``find_feasible``, mode
+    ``both``, k = 1, the labeller's own per-grasp seeds) on every scene with a valid grasp and compares: the
+    planner calls it makes against the replay's, its verdicts against the stored ones, and its measured
+    planner, classifier and total times against the replayed planner time of the same calls."""
+    from mofeas.cascade import Cascade
+
+    cascade = Cascade(model, mode="both", threshold=tau, batch_size=batch_size, label_settings=settings)
+    tau_used = cascade.threshold
+    calls = replay_calls = scenes_matching = verdicts = verdicts_agree = n = 0
+    planner = classifier = total = replay_seconds = 0.0
+    for sc in scenes:
+        idx = np.flatnonzero(sc.valid)
+        if len(idx) == 0:
+            continue
+        n += 1
+        r = cascade.find_feasible(sc.points, sc.object_ids, sc.grasps[idx], sc.base_pose,
+                                  table_plane=sc.table_plane, k=1, seeds=[int(x) for x in sc.seeds[idx]])
+        st = r["stats"]
+        calls += st["planner_calls"]
+        planner += st["planner_seconds"]
+        classifier += st["classifier_seconds"]
+        total += st["total_seconds"]
+        # the replay of the same rule: kept candidates by decreasing score until the first stored feasible
+        lg = np.asarray(r["logits"])
+        ranked = np.argsort(-lg, kind="stable")
+        kept = ranked[lg[ranked] >= tau_used]
+        feas = sc.feasible[idx][kept]
+        m = int(np.argmax(feas)) + 1 if feas.any() else len(kept)
+        replay_calls += m
+        replay_seconds += float(sc.planner_seconds[idx][kept[:m]].sum())
+        scenes_matching += int(m == st["planner_calls"])
+        for c in r["calls"]:
+            verdicts += 1
+            verdicts_agree += int(bool(c["feasible"]) == bool(sc.feasible[idx][c["grasp_index"]]))
+    return {
+        "mode": "both",
+        "k": 1,
+        "tau": tau_used,
+        "scenes": n,
+        "planner_calls": calls,
+        "replayed_planner_calls": replay_calls,
+        "scenes_with_the_replayed_calls": scenes_matching,
+        "verdicts": verdicts,
+        "verdict_agreement": verdicts_agree / verdicts if verdicts else float("nan"),
+        "planner_seconds": planner,
+        "replayed_planner_seconds": replay_seconds,
+        "classifier_seconds": classifier,
+        "total_seconds": total,
+    }
+
+
 FAMILY_NAMES = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
 
 
@@ -370,6 +427,17 @@ def markdown(report: dict[str, Any]) -> str:
             f"| Perfect classifier (ceiling) | feasible first | {ms(r['perfect_seconds'])} | "
             f"{r['perfect_speedup']:.1f}x | 100% |",
         ]
+        if "live" in m:
+            lv = m["live"]
+            lines += [
+                "",
+                f"Live check: the cascade itself (`find_feasible`, pre-filter + ranking, k = 1, the labeller's seeds) "
+                f"on {lv['scenes']} scenes made {lv['planner_calls']:,} planner calls (the tables' replay: "
+                f"{lv['replayed_planner_calls']:,}; the same count in {lv['scenes_with_the_replayed_calls']} scenes), "
+                f"with {100 * lv['verdict_agreement']:.1f}% of its verdicts equal to the stored ones. It spent "
+                f"{lv['planner_seconds']:.2f} s planning (replayed: {lv['replayed_planner_seconds']:.2f} s), "
+                f"{lv['classifier_seconds']:.2f} s scoring and {lv['total_seconds']:.2f} s in all.",
+            ]
     return "\n".join(lines) + "\n"
 
 
@@ -411,8 +479,10 @@ def evaluate(
     seed: int = 0,
     threads: int = 2,
     progress: bool = True,
+    live: bool = True,
 ) -> dict[str, Any]:
-    """Everything: label (or read labels), score, the three tables; writes results.json, tables.md and
+    """Everything: label (or read labels), score, the three tables, and (``live``) a run of the cascade
+    itself against the tables' replay (:func:`live_check`); writes results.json, tables.md and
     latency_hist.png into ``out_dir`` and returns the report."""
     import mofeas
 
@@ -430,6 +500,9 @@ def evaluate(
         "planner": {"feasible": _stats(secs[feas]), "infeasible": _stats(secs[~feas]), "all": _stats(secs)},
         "models": [evaluate_model(m, scenes, tau, random_scans, latency_samples, seed) for m in models],
     }
+    if live:
+        for m, entry in zip(models, report["models"]):
+            entry["live"] = live_check(m, scenes, tau, settings)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "results.json").write_text(json.dumps(report, indent=2))
     (out_dir / "tables.md").write_text(markdown(report))

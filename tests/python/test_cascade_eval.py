@@ -92,3 +92,10 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     full_keep = [row for row in pre["sweep"] if row["feasible_retained"] == 1.0]
     assert all(row["speedup"] <= pre["perfect"]["speedup"] + 1e-9 for row in full_keep)
     assert "Perfect classifier (ceiling)" in table
+    # The live run of the cascade makes exactly the replay's planner calls, with the stored verdicts.
+    live = m["live"]
+    assert live["scenes"] == 2 and live["scenes_with_the_replayed_calls"] == 2
+    assert live["planner_calls"] == live["replayed_planner_calls"] > 0
+    assert live["verdict_agreement"] == 1.0
+    assert live["total_seconds"] >= live["planner_seconds"] + live["classifier_seconds"] - 1e-6
+    assert "Live check" in table
