@@ -55,6 +55,9 @@ void bind_planning(py::module_& m) {
         const collision::PointMatrix cloud = as_points(points, "points");
         const Eigen::VectorXd q0 = as_vector(start, "start", model->dof());
         const Eigen::VectorXd q1 = as_vector(goal, "goal", model->dof());
+        if (!(opening_m >= 0.0 && opening_m <= model->max_opening()))
+          throw py::value_error("opening_m = " + std::to_string(opening_m) + " is outside [0, " +
+                                std::to_string(model->max_opening()) + "]");
         collision::SceneSettings scene_settings;
         scene_settings.resolution_m = resolution_m;
         if (!table_plane.is_none()) scene_settings.table_plane = as_vector(table_plane, "table_plane", 4);

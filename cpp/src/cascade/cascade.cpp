@@ -13,6 +13,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 #include "mofeas/common/error.hpp"
@@ -53,6 +54,10 @@ std::string metadata_string(const Json& meta, const char* key) {
   return it != meta.end() && it->is_string() ? it->get<std::string>() : std::string();
 }
 
+// Farther than this from the robot base, a coordinate is a unit or frame mistake (and float32 features
+// overflow): refused rather than scored.
+constexpr float kMaxCoordinateM = 1000.0f;
+
 void validate_scene(const ClassifierScene& scene) {
   const Eigen::Index n = scene.points.rows();
   if (n == 0) throw InvalidInput("cascade: the scene cloud is empty (0 points); the classifier needs the target's points");
@@ -63,6 +68,10 @@ void validate_scene(const ClassifierScene& scene) {
   for (Eigen::Index i = 0; i < n; ++i) {
     if (!scene.points.row(i).allFinite())
       throw InvalidInput("cascade: scene point " + std::to_string(i) + " is not finite");
+    if (scene.points.row(i).cwiseAbs().maxCoeff() > kMaxCoordinateM)
+      throw InvalidInput("cascade: scene point " + std::to_string(i) + " lies more than " +
+                         std::to_string(static_cast<int>(kMaxCoordinateM)) +
+                         " m from the robot base (is the cloud in metres, in the base frame?)");
     const std::int64_t s = scene.segmentation[i];
     if (s < 0 || s > 2)
       throw InvalidInput("cascade: segmentation[" + std::to_string(i) + "] = " + std::to_string(s) +
@@ -79,6 +88,11 @@ void validate_grasps(const GraspRows& grasps) {
       if (!std::isfinite(grasps(i, c)))
         throw InvalidInput("cascade: grasp " + std::to_string(i) + " field " + kGraspFields[c] + " is " +
                            (std::isnan(grasps(i, c)) ? "NaN" : "infinite"));
+    for (int c = 13; c < 16; ++c)
+      if (std::abs(grasps(i, c)) > kMaxCoordinateM)
+        throw InvalidInput("cascade: grasp " + std::to_string(i) + " field " + kGraspFields[c] + " = " +
+                           std::to_string(grasps(i, c)) + " lies more than " +
+                           std::to_string(static_cast<int>(kMaxCoordinateM)) + " m from the robot base");
     Eigen::Matrix3f r;
     for (int a = 0; a < 3; ++a)
       for (int b = 0; b < 3; ++b) r(a, b) = grasps(i, 4 + 3 * a + b);
@@ -264,6 +278,10 @@ double Cascade::threshold() const { return settings_.threshold ? *settings_.thre
 
 void Cascade::set_torch_threads(int threads) {
   if (threads < 1) throw InvalidInput("set_torch_threads: threads must be >= 1, got " + std::to_string(threads));
+  const int cap = 4 * static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (threads > cap)
+    throw InvalidInput("set_torch_threads: threads = " + std::to_string(threads) + " is more than 4x this machine's " +
+                       std::to_string(cap / 4) + " hardware threads");
   at::set_num_threads(threads);
 }
 
@@ -324,6 +342,12 @@ std::vector<float> Cascade::score_sampled(const ClassifierScene& scene, const Gr
       logits = logits.to(torch::kFloat32).contiguous();
       if (logits.dim() != 1 || logits.size(0) != stop - start)
         throw Error("cascade: " + info_->path + " returned logits of the wrong shape");
+      // A corrupted weight file or an input beyond what the model was exported for shows as NaN/inf.
+      const float* lp = logits.data_ptr<float>();
+      for (std::int64_t j = 0; j < stop - start; ++j)
+        if (!std::isfinite(lp[j]))
+          throw Error("cascade: " + info_->path + " returned a non-finite logit for grasp " +
+                      std::to_string(start + j) + " (corrupted weights, or inputs outside what it was trained on)");
       std::copy(logits.data_ptr<float>(), logits.data_ptr<float>() + (stop - start), out.begin() + start);
     }
   } catch (const c10::Error& e) {

@@ -132,6 +132,12 @@ void LabelSettings::validate() const {
   if (!(planner.range_rad >= 0)) bad("planner.range_rad", planner.range_rad, ">= 0");
   if (ik.max_iterations < 1) bad("ik.max_iterations", ik.max_iterations, ">= 1");
   if (ik.max_restarts < 0) bad("ik.max_restarts", ik.max_restarts, ">= 0");
+  if (!(ik.position_tolerance_m > 0) || !std::isfinite(ik.position_tolerance_m))
+    bad("ik.position_tolerance_m", ik.position_tolerance_m, "finite and > 0");
+  if (!(ik.orientation_tolerance_rad > 0) || !std::isfinite(ik.orientation_tolerance_rad))
+    bad("ik.orientation_tolerance_rad", ik.orientation_tolerance_rad, "finite and > 0");
+  if (!(ik.damping >= 0) || !std::isfinite(ik.damping)) bad("ik.damping", ik.damping, "finite and >= 0");
+  if (!(ik.max_step_rad > 0) || !std::isfinite(ik.max_step_rad)) bad("ik.max_step_rad", ik.max_step_rad, "finite and > 0");
 }
 
 std::string LabelSettings::to_json() const {

@@ -212,8 +212,12 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
   std::atomic<long>* samples = &p.samples;
   p.samples.store(0);
   const ob::PlannerTerminationCondition by_iterations([samples, budget] { return samples->load() >= budget; });
+  // (a deadline of 1e10 s or more overflows OMPL's clock arithmetic: a huge or infinite cap means none)
   const ob::PlannerTerminationCondition ptc =
-      ob::plannerOrTerminationCondition(by_iterations, ob::timedPlannerTerminationCondition(p.settings.time_limit_s));
+      p.settings.time_limit_s >= RrtConnectSettings::kNoTimeLimit
+          ? by_iterations
+          : ob::plannerOrTerminationCondition(by_iterations,
+                                              ob::timedPlannerTerminationCondition(p.settings.time_limit_s));
 
   // Plan with coarse edge checks; a path that then fails the fine re-validation is not a failure yet:
   // the rest of the budget goes to a planner whose edges are checked at the fine resolution.

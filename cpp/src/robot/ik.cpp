@@ -34,8 +34,23 @@ std::string to_string(IkStatus status) {
   return "unknown";
 }
 
+void IkSettings::validate() const {
+  auto bad = [](const char* field, double value, const char* want) {
+    throw InvalidInput(std::string("IkSettings.") + field + " = " + std::to_string(value) + ": must be " + want);
+  };
+  if (!(position_tolerance_m > 0) || !std::isfinite(position_tolerance_m))
+    bad("position_tolerance_m", position_tolerance_m, "finite and > 0");
+  if (!(orientation_tolerance_rad > 0) || !std::isfinite(orientation_tolerance_rad))
+    bad("orientation_tolerance_rad", orientation_tolerance_rad, "finite and > 0");
+  if (max_iterations < 1) bad("max_iterations", max_iterations, ">= 1");
+  if (max_restarts < 0) bad("max_restarts", max_restarts, ">= 0");
+  if (!(damping >= 0) || !std::isfinite(damping)) bad("damping", damping, "finite and >= 0");
+  if (!(max_step_rad > 0) || !std::isfinite(max_step_rad)) bad("max_step_rad", max_step_rad, "finite and > 0");
+}
+
 IkResult solve_ik(const Kinematics& kinematics, const Eigen::Isometry3d& target, const IkSettings& settings,
                   std::uint64_t seed, const Eigen::VectorXd* initial) {
+  settings.validate();
   const RobotModel& model = kinematics.model();
   if (!target.matrix().allFinite()) throw InvalidInput("IK target pose has a non-finite entry");
   const Eigen::Matrix3d rotation = target.linear();

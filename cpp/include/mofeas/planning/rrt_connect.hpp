@@ -20,7 +20,9 @@ struct RrtConnectSettings {
   int max_iterations = 10000;
   /// Wall-clock safety cap, OR'd with the iteration budget. Set it well above the time a full budget
   /// takes: a query stopped by the cap reports kTimeout, which depends on the machine's speed.
+  /// kNoTimeLimit or more (infinity included): no cap, the iteration budget alone.
   double time_limit_s = 30.0;
+  static constexpr double kNoTimeLimit = 1.0e6;
   /// Largest tree extension step (L2 in joint space, radians). 0: OMPL's default, 0.2 x the space's extent.
   double range_rad = 0.0;
   /// Edge collision-check spacing during planning (L2 in joint space, radians).

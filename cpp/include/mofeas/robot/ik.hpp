@@ -18,6 +18,10 @@ struct IkSettings {
   int max_restarts = 30;      ///< Random restarts after the first attempt (0: only the initial guess).
   double damping = 1e-3;      ///< Initial LM damping (lambda^2).
   double max_step_rad = 0.5;  ///< Per-iteration joint step cap.
+
+  /// Throws mofeas::InvalidInput naming the field and value (tolerances and the step cap finite and > 0,
+  /// damping finite and >= 0, max_iterations >= 1, max_restarts >= 0). solve_ik() calls it.
+  void validate() const;
 };
 
 enum class IkStatus { kSuccess, kNotConverged };
