@@ -106,3 +106,22 @@ def tabletop_scene(rng: np.random.Generator, n_objects: int = 3, grasps_per_obje
         "base_pose": np.eye(4),
         "table_plane": (0.0, 0.0, 1.0, 0.0),
     }
+
+
+def reachable_toy_scene():
+    """``toy_scene`` seed 21: two random boxes with 5 random grasps each, plus three feasible top-down grasps
+    on a cube in easy reach. Returns (points, object_ids, base_pose, grasps), table frame."""
+    from mofeas.models.toydata import toy_scene
+
+    points, ids, base, grasps, _ = toy_scene(np.random.default_rng(21), 200, 80, 2, 5, reachable_grasps=3)
+    return points, ids, base, grasps
+
+
+def small_label_settings():
+    """A labeller budget small enough for tests (300 RRT-Connect iterations, 3 IK restarts)."""
+    import mofeas
+
+    settings = mofeas.LabelSettings()
+    settings.planner.max_iterations = 300
+    settings.ik.max_restarts = 3
+    return settings

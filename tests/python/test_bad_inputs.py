@@ -11,22 +11,15 @@ import numpy as np
 import pytest
 
 import mofeas
+from labelling_scenes import reachable_toy_scene, small_label_settings
 from mofeas import _core
-from mofeas.models.toydata import toy_scene
+
+small_settings = small_label_settings
 
 
 @pytest.fixture(scope="module")
 def scene():
-    rng = np.random.default_rng(21)
-    points, ids, base, grasps, _ = toy_scene(rng, 200, 80, 2, 5, reachable_grasps=3)
-    return points, ids, base, grasps
-
-
-def small_settings():
-    s = mofeas.LabelSettings()
-    s.planner.max_iterations = 300
-    s.ik.max_restarts = 3
-    return s
+    return reachable_toy_scene()
 
 
 def test_an_unlimited_planner_time_cap_labels_as_the_default(scene):

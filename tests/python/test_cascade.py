@@ -13,6 +13,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 import mofeas  # noqa: E402
+from labelling_scenes import reachable_toy_scene, small_label_settings  # noqa: E402
 from mofeas import cascade as mc  # noqa: E402
 
 if not mc.HAVE_CASCADE:
@@ -231,18 +232,10 @@ def test_candidate_order_per_mode(models):
 def shard_scene():
     """A toy shard scene (table frame) whose grasps hover over small boxes in front of the Panda, plus three
     top-down grasps on a cube in easy reach (feasible, so the stop-at-k checks have something to stop at)."""
-    from mofeas.models.toydata import toy_scene
-
-    rng = np.random.default_rng(21)
-    points, ids, base, grasps, _ = toy_scene(rng, 200, 80, 2, 5, reachable_grasps=3)
-    return points, ids, base, grasps
+    return reachable_toy_scene()
 
 
-def small_budget():
-    settings = mofeas.LabelSettings()
-    settings.planner.max_iterations = 300
-    settings.ik.max_restarts = 3
-    return settings
+small_budget = small_label_settings
 
 
 def test_find_feasible_matches_the_labeller_on_the_same_grasps(models, shard_scene):
