@@ -74,7 +74,11 @@ class Cascade:
         settings.expected_family = expected_family
         if label_settings is not None:
             settings.label = label_settings
-        settings.seed = seed
+        if not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**64:
+            raise ValueError(f"seed = {seed!r}: must be an integer in [0, 2**64)")
+        settings.seed = int(seed)
+        if robot is not None and not isinstance(robot, _core.RobotModel):
+            raise TypeError(f"robot must be a mofeas.RobotModel (mofeas.load_panda()), got {type(robot).__name__}")
         self._impl = _core.Cascade.load(str(path), settings, robot)
 
     @property
@@ -123,6 +127,12 @@ class Cascade:
         (indices into ``calls``) and ``stats`` (candidates, candidates_dropped, planner_calls,
         feasible_found, classifier_seconds, planner_seconds, total_seconds).
         """
+        if seeds is not None:
+            seeds = list(seeds)
+            for i, s in enumerate(seeds):
+                if not isinstance(s, (int, np.integer)) or not 0 <= int(s) < 2**64:
+                    raise ValueError(f"seeds[{i}] = {s!r}: planner seeds are integers in [0, 2**64)")
+            seeds = [int(s) for s in seeds]
         return self._impl.find_feasible(cloud_points, object_ids, grasps, base_pose, table_plane, k, seeds)
 
     @staticmethod

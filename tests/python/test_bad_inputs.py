@@ -157,3 +157,17 @@ def test_a_model_with_corrupted_weights_is_an_error_not_nan_scores(nnet, tmp_pat
     p, s, g = base_frame_inputs(0, 3)
     with pytest.raises(mofeas.MofeasError, match="non-finite logit for grasp 0"):
         mc.Cascade(pathlib.Path(tmp_path / "nan.ts")).score(p, s, g)
+
+
+@needs_cascade
+def test_bad_seeds_and_robot_are_named(nnet, scene):
+    points, ids, base, grasps = scene
+    cascade = mc.Cascade(nnet)
+    with pytest.raises(ValueError, match=r"seeds\[1\] = -1"):
+        cascade.find_feasible(points, ids, grasps, base, seeds=[0, -1] + [0] * (len(grasps) - 2))
+    with pytest.raises(ValueError, match=r"seeds\[0\] = 0.5"):
+        cascade.find_feasible(points, ids, grasps, base, seeds=[0.5] * len(grasps))
+    with pytest.raises(TypeError, match="robot must be a mofeas.RobotModel"):
+        mc.Cascade(nnet, robot=5)
+    with pytest.raises(ValueError, match="seed = -3"):
+        mc.Cascade(nnet, seed=-3)
