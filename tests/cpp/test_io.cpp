@@ -174,6 +174,7 @@ TEST(Io, CorruptAndMismatchedShardsAreNamedErrors) {
   const std::string bytes = bytes_of(good);
 
   expect_file_error(dir / "missing.h5", "no such file");
+  expect_file_error(dir, "is a directory");
   std::ofstream(dir / "truncated.h5", std::ios::binary) << bytes.substr(0, bytes.size() / 3);
   EXPECT_THROW(read_shard((dir / "truncated.h5").string()), mofeas::FileError);
   std::ofstream(dir / "text.h5", std::ios::binary) << "not hdf5 at all";

@@ -181,6 +181,8 @@ def test_writer_rejects_bad_scenes(tmp_path):
     with pytest.raises(ValueError, match="points.*non-finite"):
         shards.write_shard(tmp_path / "bad.h5", [bad], "train")
     assert not (tmp_path / "bad.h5").exists()
+    with pytest.raises(shards.ShardError, match="is a directory"):
+        shards.read_shard(tmp_path)
     with pytest.raises(shards.ShardError, match="no such file"):
         shards.read_shard(tmp_path / "missing.h5")
     (tmp_path / "text.h5").write_text("not hdf5")

@@ -187,6 +187,7 @@ std::vector<std::string> list_groups(const Context& ctx, hid_t group, const std:
 Handle open_file_readonly(const Context& ctx) {
   silence_hdf5();
   std::error_code ec;
+  if (fs::is_directory(ctx.file, ec)) throw FileError(ctx.file + ": is a directory, not a shard or label file");
   if (!fs::is_regular_file(ctx.file, ec)) throw FileError(ctx.file + ": no such file");
   if (H5Fis_hdf5(ctx.file.c_str()) <= 0) throw FileError(ctx.file + ": not an HDF5 file (truncated or corrupt?)");
   Handle file(H5Fopen(ctx.file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);

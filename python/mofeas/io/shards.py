@@ -411,6 +411,8 @@ def check_root(path, f: h5py.File, expected_format: str = SHARD_FORMAT) -> None:
 
 def _open(path: os.PathLike | str) -> h5py.File:
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise ShardError(f"{path}: is a directory, not a shard or label file")
     if not path.is_file():
         raise ShardError(f"{path}: no such file")
     try:
