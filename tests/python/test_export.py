@@ -245,7 +245,8 @@ def test_cli_train_export_eval_chain(tmp_path, data):
     assert set(results["rotation"]["auroc"]) == {"0", "90"}
     assert set(results["robustness"]["auroc"]) == {"jitter_5mm", "jitter_10mm", "dropout_20", "dropout_50"}
     table = (tmp_path / "e" / "table1.md").read_text()
-    assert "| GraspFC-NNet | PointNeXt-S | Pose + Cloud | 24-Bal |" in table
+    # the default NNet: all three scene branches and the clearance stream, named from the model's config
+    assert "| GraspFC-NNet | PointNeXt-S | Pose + Crop + Cloud + clearance | 24-Bal |" in table
     assert (tmp_path / "e" / "roc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "e" / "reliability.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     novel = results["splits"]["novel"]

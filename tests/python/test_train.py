@@ -442,3 +442,16 @@ def test_prior_logit_moves_a_balanced_prior_to_the_base_rate():
         q = _sigmoid(z + prior_logit(pi))
         np.testing.assert_allclose(q / (1 - q), np.exp(z) * pi / (1 - pi), rtol=1e-12)
     assert prior_logit(0.0) == 0.0 and prior_logit(1.0) == 0.0
+
+
+def test_table1_names_the_branches_a_model_was_built_with():
+    from mofeas.models.evaluate import encoder_and_inputs
+
+    assert encoder_and_inputs("nnet", {}) == ("PointNeXt-S", "Pose + Crop + Cloud")
+    assert encoder_and_inputs("nnet", {"use_local": False, "use_global": False, "use_clearance": True}) == (
+        "MLP",
+        "Pose + clearance",
+    )
+    assert encoder_and_inputs("nnet", {"use_global": False, "use_clearance": False}) == ("PointNet", "Pose + Crop")
+    assert encoder_and_inputs("ptx", {"use_clearance": True}) == ("PTv3", "Pose + Cloud + clearance")
+    assert encoder_and_inputs("conv3d", None) == ("VGN + GIGA", "Pose + Voxel")

@@ -30,6 +30,24 @@ ENCODERS = {
 DISPLAY = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
 
 
+def encoder_and_inputs(family: str, model_config: dict[str, Any] | None) -> tuple[str, str]:
+    """The Table-1 "Encoder" and "Input" cells of a model, from its configuration (branches switched off
+    and the clearance stream show)."""
+    enc, inp = ENCODERS.get(family, ("", ""))
+    cfg = model_config or {}
+    if family == "nnet":
+        parts = ["Pose"]
+        if cfg.get("use_local", True):
+            parts.append("Crop")
+        if cfg.get("use_global", True):
+            parts.append("Cloud")
+        enc = "PointNeXt-S" if cfg.get("use_global", True) else ("PointNet" if cfg.get("use_local", True) else "MLP")
+        inp = " + ".join(parts)
+    if cfg.get("use_clearance", False):
+        inp += " + clearance"
+    return enc, inp
+
+
 class Permute:
     """Shuffle the point order with the sample's generator: FPS (fixed start index) then sub-samples the cloud
     differently per seed: the inference-time sampling stochasticity the OOD protocol averages over."""
@@ -112,6 +130,7 @@ def evaluate_model(
         "threshold": threshold,
         "canonicalize": bool(pre.canonicalize),
         "train_set": meta.get("settings", {}).get("subset", ""),
+        "encoder_and_inputs": list(encoder_and_inputs(meta["family"], meta.get("model_config"))),
         "splits": {},
         "roc": {},
     }
@@ -185,7 +204,7 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
-        enc, inp = ENCODERS.get(r["family"], ("", ""))
+        enc, inp = r.get("encoder_and_inputs") or ENCODERS.get(r["family"], ("", ""))
         sp = r["splits"]
         novel = sp.get("novel", {})
         cells = [DISPLAY.get(r["family"], r["family"]), enc, inp, r.get("train_set") or train_set]
