@@ -7,8 +7,8 @@ every training is resumable, so the script can be stopped and rerun. A variant i
 over ``NNetConfig`` fields (``--set`` of ``mofeas train``); an already trained model can be named instead with
 ``NAME=@path/to/model.pt`` (the documented full model, for instance).
 
-    python tools/run_nnet_ablation.py --bench /work/data/b1 --out out/nnet_ablation \\
-        --variant "full=@/work/data/b1/runs3/nnet/model.pt"
+    python tools/run_nnet_ablation.py --bench out/table1 --out out/nnet_ablation \\
+        --variant "full=@out/table1/runs/nnet/model.pt"
 
 Output: ``<out>/ablation.md``, ``<out>/ablation.json`` and one ``<out>/<name>/`` training folder per variant.
 """

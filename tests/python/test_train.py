@@ -315,18 +315,23 @@ def test_resume_refuses_a_checkpoint_for_other_data(tmp_path, toy_shard):
         train(s, samples[16:40])
 
 
-@pytest.mark.parametrize("legacy", [False, True])
-def test_resume_refuses_a_checkpoint_for_another_configuration(tmp_path, toy_shard, legacy):
-    samples = load_samples([toy_shard])[:24]
-    s = TrainSettings(
+def paper_nnet_settings(out_dir) -> TrainSettings:
+    """One epoch of the small NNet without the clearance stream (the paper's architecture), no validation."""
+    return TrainSettings(
         family="nnet",
         model=dict(SMALL["nnet"], use_clearance=False),
         epochs=1,
         batch_size=16,
         val_fraction=0.0,
-        out_dir=str(tmp_path),
+        out_dir=str(out_dir),
         progress=False,
     )
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+def test_resume_refuses_a_checkpoint_for_another_configuration(tmp_path, toy_shard, legacy):
+    samples = load_samples([toy_shard])[:24]
+    s = paper_nnet_settings(tmp_path)
     train(s, samples)
     if legacy:  # a checkpoint from before checkpoints recorded their config: the weights tell
         ckpt = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
@@ -382,15 +387,7 @@ def test_a_model_file_from_before_the_clearance_stream_loads_without_it(tmp_path
     from mofeas.models.train import load_model_file
 
     samples = load_samples([toy_shard])[:24]
-    s = TrainSettings(
-        family="nnet",
-        model=dict(SMALL["nnet"], use_clearance=False),
-        epochs=1,
-        batch_size=16,
-        val_fraction=0.0,
-        out_dir=str(tmp_path),
-        progress=False,
-    )
+    s = paper_nnet_settings(tmp_path)
     path = train(s, samples)["model_path"]
     payload = torch.load(path, weights_only=True)
     del payload["model_config"]["use_clearance"]  # the config such a file recorded
