@@ -171,3 +171,11 @@ def test_bad_seeds_and_robot_are_named(nnet, scene):
         mc.Cascade(nnet, robot=5)
     with pytest.raises(ValueError, match="seed = -3"):
         mc.Cascade(nnet, seed=-3)
+
+
+@needs_cascade
+def test_candidate_order_refuses_nan_logits(nnet):
+    cascade = mc.Cascade(nnet, mode="both", threshold=0.0)
+    assert cascade.candidate_order([1.0, float("inf"), -2.0]) == [1, 0]
+    with pytest.raises(ValueError, match="logit 1 is NaN"):
+        cascade.candidate_order([1.0, float("nan"), 2.0])

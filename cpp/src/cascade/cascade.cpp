@@ -413,6 +413,9 @@ std::vector<float> Cascade::score_scene(const labelling::SceneInput& scene) cons
 
 std::vector<std::size_t> Cascade::candidate_order(const std::vector<float>& logits) const {
   const double tau = threshold();
+  // (a NaN would also break the sort's strict weak ordering)
+  for (std::size_t i = 0; i < logits.size(); ++i)
+    if (std::isnan(logits[i])) throw InvalidInput("candidate_order: logit " + std::to_string(i) + " is NaN");
   std::vector<std::size_t> order;
   order.reserve(logits.size());
   for (std::size_t i = 0; i < logits.size(); ++i)

@@ -143,7 +143,8 @@ class Cascade {
   CascadeResult find_feasible(const labelling::SceneInput& scene, int k,
                               const std::vector<std::uint64_t>* seeds = nullptr) const;
 
-  /// The verification order for given logits under the settings' mode and threshold.
+  /// The verification order for given logits under the settings' mode and threshold (InvalidInput for a
+  /// NaN logit; +-inf sort as the extremes).
   std::vector<std::size_t> candidate_order(const std::vector<float>& logits) const;
 
   const ModelInfo& info() const { return *info_; }
