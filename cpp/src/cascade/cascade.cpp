@@ -322,9 +322,9 @@ std::vector<float> Cascade::score_sampled(const ClassifierScene& scene, const Gr
   try {
     const bool amortized = settings_.amortize_scene && info_->amortized;
     std::optional<torch::Tensor> own_sample;
+    // (validate_scene has refused empty and non-finite clouds)
     if (amortized && settings_.native_sampling && sample == nullptr && info_->shared_sampling &&
-        info_->sample_points > 0 && n > 0 &&
-        scene.points.allFinite()) {
+        info_->sample_points > 0) {
       own_sample = native_sample(scene, info_->sample_points);
       sample = &*own_sample;
     }

@@ -103,6 +103,7 @@ std::vector<std::int64_t> farthest_point_sample(const float* xyz, std::int64_t n
   for (std::int64_t step = 0; step < m; ++step) {
     chosen[step] = cur;
     const float cx = xyz[3 * cur], cy = xyz[3 * cur + 1], cz = xyz[3 * cur + 2];
+    const double c[3] = {cx, cy, cz};
     float best = -1.0f;
     std::int64_t best_index = 0;
     for (Block& blk : blocks) {
@@ -111,7 +112,6 @@ std::vector<std::int64_t> farthest_point_sample(const float* xyz, std::int64_t n
       // below ~1e-19 whose squares underflow, < 1e-44 absolute), so with the margins below its distance
       // stays above its current one and min() would leave it unchanged.
       double lb = 0.0;
-      const double c[3] = {cx, cy, cz};
       for (int a = 0; a < 3; ++a) {
         const double g = std::max({0.0, static_cast<double>(blk.lo[a]) - c[a], c[a] - static_cast<double>(blk.hi[a])});
         lb += g * g;

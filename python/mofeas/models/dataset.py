@@ -162,7 +162,7 @@ class GraspDataset(Dataset):
         self.seed = seed
         self.epoch = 0
         self._scenes: dict[tuple[str, str], Scene] = {}
-        self._fps: dict[tuple[str, str], torch.Tensor] = {}
+        self._fps: dict[tuple[str, str], torch.Tensor | None] = {}
 
     def __len__(self) -> int:
         return len(self.samples)
@@ -204,20 +204,21 @@ class GraspDataset(Dataset):
         grasp = sc.grasps.index_select(0, rows)
         points = sc.points
         seg = grasp_segmentation(sc.object_ids, int(grasp[0, 16]))
+        # FPS indices: cached per scene, or of the transformed cloud when the transform moves points. A cloud
+        # the preprocessor will reject gets none, so the preprocessor names the problem.
         fps = None
-        # (a cloud the preprocessor will reject keeps fps None, so the preprocessor names the problem)
-        if self.preprocessor.num_points > 0 and _samplable(points) and not (
-            self.transform is not None and self.transform_changes_points
-        ):
-            k = (s.shard, s.scene)
-            if k not in self._fps:
-                self._fps[k] = native_farthest_point_sample(points, self.preprocessor.num_points)
-            fps = self._fps[k]
+        k = self.preprocessor.num_points
+        per_sample = self.transform is not None and self.transform_changes_points
+        if k > 0 and not per_sample:
+            key = (s.shard, s.scene)
+            if key not in self._fps:
+                self._fps[key] = native_farthest_point_sample(points, k) if _samplable(points) else None
+            fps = self._fps[key]
         if self.transform is not None:
             gen = torch.Generator().manual_seed(hash((self.seed, self.epoch, members[0])) & 0x7FFFFFFF)
             points, seg, grasp = self.transform(points, seg, grasp, gen)
-        if self.preprocessor.num_points > 0 and fps is None and _samplable(points):
-            fps = native_farthest_point_sample(points, self.preprocessor.num_points)  # of the transformed cloud
+        if k > 0 and per_sample and _samplable(points):
+            fps = native_farthest_point_sample(points, k)
         with torch.no_grad():
             out = self.preprocessor(points, seg, grasp, fps)
         labels = torch.tensor([float(self.samples[i].label) for i in members])
