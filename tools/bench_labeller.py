@@ -270,6 +270,30 @@ def exhaustion(scene: dict, queries: int, motion_resolution_rad: float | None = 
     return np.array(times)
 
 
+def synth_throughput(preset: str, scenes: int) -> None:
+    """Labels/s/core of both target-exclusion rules on `scenes` synthetic Novel scenes of a preset, one run."""
+    from mofeas.data import synth
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        for scene_id in synth.scene_ids_for("novel", scenes, preset):
+            synth.write_scene("novel", scene_id, 9191, tmp / "shards", preset=preset)
+        shards = sorted((tmp / "shards").rglob("*.h5"))
+        rates = {}
+        for rule in ("ball", "jaw"):
+            command = labelling.label_command(shards, tmp / rule, threads=1, extra_args=["--quiet", "--target-exclusion", rule])
+            start = time.perf_counter()
+            subprocess.run(command, capture_output=True, check=True)
+            wall = time.perf_counter() - start
+            files = [io.read_labels(io.label_file_path(s, tmp / rule)) for s in shards]
+            n = sum(f.num_labels for f in files)
+            feasible = np.concatenate([f.concatenated("feasible") for f in files]).mean()
+            rates[rule] = n / wall
+            print(f"synthetic {preset} preset, {scenes} Novel scenes, {rule} rule: {n} labels in {wall:.2f} s "
+                  f"= {rates[rule]:.1f} labels/s/core, {100 * feasible:.1f}% feasible")
+        print(f"    jaw / ball labels/s ({preset}): {rates['jaw'] / rates['ball']:.2f}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=8)
@@ -280,6 +304,9 @@ def main(argv=None) -> int:
     parser.add_argument("--reference-cap-s", type=float, default=60.0,
                         help="wall-clock safety cap per pybullet-planning query (its 10k budget can take minutes)")
     parser.add_argument("--mplib-time-s", type=float, default=1.0, help="mplib's time budget; 0 skips mplib")
+    parser.add_argument("--synth-presets", type=lambda v: [p for p in v.split(",") if p], default=["small", "full"],
+                        help="synthetic presets whose Novel scenes are labelled with both rules ('' skips)")
+    parser.add_argument("--synth-scenes", type=int, default=2)
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
     scenes = [tabletop(rng, args.objects, args.grasps_per_object) for _ in range(args.scenes)]
@@ -290,12 +317,17 @@ def main(argv=None) -> int:
         tmp = pathlib.Path(tmp)
         shard = tmp / "bench.h5"
         write_shard(shard, scenes)
-        ours = run_labeller(shard, tmp / "ours", [])
-        base = run_labeller(shard, tmp / "baseline", ["--distance-field-margin", "0.15"])
-    describe("mofeas-label (defaults)", ours)
-    describe("baseline: distance-field margin 0.15 m", base)
+        jaw = run_labeller(shard, tmp / "ours", [])
+        ours = run_labeller(shard, tmp / "ball", ["--target-exclusion", "ball"])
+        base = run_labeller(shard, tmp / "baseline", ["--target-exclusion", "ball", "--distance-field-margin", "0.15"])
+    describe("mofeas-label (defaults: jaw rule)", jaw)
+    describe("mofeas-label --target-exclusion ball (the paper rule; the reference's rule)", ours)
+    print(f"    jaw / ball labels/s: {(jaw['n'] / jaw['wall_s']) / (ours['n'] / ours['wall_s']):.2f}")
+    describe("baseline: ball rule, distance-field margin 0.15 m", base)
     same = all(np.array_equal(ours[k], base[k]) for k in ("feasible", "stages", "iterations"))
-    print(f"    labels identical to the defaults: {same}")
+    print(f"    labels identical to the ball rule's: {same}")
+    for preset in args.synth_presets:
+        synth_throughput(preset, args.synth_scenes)
     if args.reference_queries > 0:
         done = agreement(scenes, ours, args.reference_queries, args.reference_cap_s)
         if args.mplib_time_s > 0:

@@ -350,7 +350,16 @@ int main(int argc, char** argv) {
                  "edge collision-check spacing while planning (rad)");
   app.add_option("--path-resolution", settings.planner.path_check_resolution_rad,
                  "spacing of the final path re-validation (rad)");
-  app.add_option("--epsilon", settings.epsilon_m, "radius of the ball around the grasp point removed from the obstacles (m)");
+  std::string target_exclusion = "jaw";
+  app.add_option("--target-exclusion", target_exclusion,
+                 "how a grasp's own target is kept out of its obstacles: jaw (default: the jaw region is removed, "
+                 "the rest of the target judged as points with --target-clearance) or ball (the paper's "
+                 "--epsilon ball, every point)")
+      ->check(CLI::IsMember({"jaw", "ball"}));
+  app.add_option("--epsilon", settings.epsilon_m, "ball rule: radius around the grasp point removed from the obstacles (m)");
+  app.add_option("--target-clearance", settings.target_clearance_m,
+                 "jaw rule: a link within this distance of a target point touches it (m, 0..0.05)")
+      ->check(CLI::Range(0.0, 0.05));
   app.add_option("--resolution", settings.scene_resolution_m, "OctoMap voxel size (m)");
   app.add_option("--distance-field-margin", settings.scene_distance_field_margin_m,
                  "padding of the checker's distance field (m; speed only, not verdicts)");
@@ -378,6 +387,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   g_cascade_mode = !cascade_model.empty();
   settings.keep_trajectory = trajectories;
+  settings.target_exclusion = labelling::target_exclusion_from_string(target_exclusion);
   settings.use_table_plane = !no_table;
 
   std::shared_ptr<const collision::RobotGeometry> geometry;
@@ -427,6 +437,10 @@ int main(int argc, char** argv) {
   install_signal_handlers();
 
   header_settings_json = settings_json;
+  std::string link_names_json = "[";
+  for (std::size_t l = 0; l < geometry->model().links().size(); ++l)
+    link_names_json += (l ? ", \"" : "\"") + geometry->model().links()[l].name + "\"";
+  link_names_json += "]";
   Summary summary;
   const bool tty = isatty(STDERR_FILENO);
   for (std::size_t index = 0; index < shard_paths.size() && !g_stop.load(); ++index) {
@@ -449,7 +463,7 @@ int main(int argc, char** argv) {
     }
     try {
       shard = io::read_shard(path);
-      header = {shard.name, io::sha256_file(path), seed, settings.planner.max_iterations, settings_json};
+      header = {shard.name, io::sha256_file(path), seed, settings.planner.max_iterations, settings_json, link_names_json};
       for (const io::ShardScene& s : shard.scenes) {
         labelling::SceneInput input;
         input.points = s.points.cast<double>();
@@ -540,6 +554,12 @@ int main(int argc, char** argv) {
         o.failure_stage.push_back(static_cast<std::uint8_t>(l.failure_stage));
         o.iterations.push_back(l.iterations);
         o.seed.push_back(l.seed);
+        o.cause_class.push_back(static_cast<std::uint8_t>(l.cause));
+        o.cause_link.push_back(static_cast<std::int16_t>(l.cause_link));
+        o.cause_object.push_back(l.cause_object);
+        o.cause_step.push_back(static_cast<std::int16_t>(l.cause_step));
+        for (int j = 0; j < 7; ++j)
+          o.cause_q.push_back(l.cause_q.size() == 7 ? static_cast<float>(l.cause_q[j]) : std::nanf(""));
         o.stage_seconds.insert(o.stage_seconds.end(), l.stage_seconds.begin(), l.stage_seconds.end());
         if (settings.keep_trajectory) {
           for (const Eigen::VectorXd& q : l.trajectory)

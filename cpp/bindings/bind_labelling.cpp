@@ -28,6 +28,11 @@ void bind_labelling(py::module_& m) {
       .def_readwrite("approach_steps", &LabelSettings::approach_steps)
       .def_readwrite("max_approach_joint_step_rad", &LabelSettings::max_approach_joint_step_rad)
       .def_readwrite("epsilon_m", &LabelSettings::epsilon_m)
+      .def_property(
+          "target_exclusion", [](const LabelSettings& s) { return labelling::to_string(s.target_exclusion); },
+          [](LabelSettings& s, const std::string& name) { s.target_exclusion = labelling::target_exclusion_from_string(name); },
+          "'jaw' (default) or 'ball' (the paper's epsilon-ball); docs/labeller.md")
+      .def_readwrite("target_clearance_m", &LabelSettings::target_clearance_m)
       .def_readwrite("ik_candidates", &LabelSettings::ik_candidates)
       .def_readwrite("scene_resolution_m", &LabelSettings::scene_resolution_m)
       .def_readwrite("use_table_plane", &LabelSettings::use_table_plane)
@@ -37,6 +42,62 @@ void bind_labelling(py::module_& m) {
       .def_readwrite("keep_trajectory", &LabelSettings::keep_trajectory)
       .def("validate", &LabelSettings::validate)
       .def("to_json", &LabelSettings::to_json);
+
+  m.def(
+      "jaw_region",
+      [](const std::shared_ptr<robot::RobotModel>& model, double opening_m) {
+        const collision::JawRegion jaw = collision::jaw_region(*geometry_for(model), opening_m);
+        py::dict out;
+        out["half_breadth_m"] = jaw.half_breadth_m;
+        out["half_gap_m"] = jaw.half_gap_m;
+        out["palm_z_m"] = jaw.palm_z_m;
+        out["tip_z_m"] = jaw.tip_z_m;
+        return out;
+      },
+      py::arg("robot"), py::arg("opening_m"),
+      "The region the open jaw closes over, in the TCP frame (the jaw rule's exclusion; docs/labeller.md): "
+      "|x| <= half_breadth_m, |y| < half_gap_m, palm_z_m < z <= tip_z_m.");
+
+  m.def(
+      "cheap_checks",
+      [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& cloud_points, const py::handle& object_ids,
+         const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane, std::uint64_t seed,
+         const std::string& shard_name, const std::string& scene_key, const LabelSettings& settings) {
+        settings.validate();
+        labelling::SceneInput input =
+            scene_input(cloud_points, object_ids, grasps, base_pose, table_plane, /*require_finite_points=*/true);
+        const py::ssize_t g = static_cast<py::ssize_t>(input.grasps.size());
+        py::array_t<bool> ik(g), at_grasp(g), at_pregrasp(g), valid(g);
+        std::vector<labelling::CheapChecks> checks(g);
+        {
+          py::gil_scoped_release release;
+          auto geometry = geometry_for(model);
+          collision::CheckerSettings checker_settings;
+          checker_settings.self_collision = settings.self_collision;
+          labelling::CheckerValidity validity(geometry, labelling::build_obstacles(input, settings), checker_settings);
+          labelling::Labeller labeller(model, settings);
+          for (py::ssize_t i = 0; i < g; ++i)
+            checks[i] = labeller.cheap_checks(input.grasps[i], input.base_pose, validity,
+                                              labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
+        }
+        for (py::ssize_t i = 0; i < g; ++i) {
+          valid.mutable_at(i) = checks[i].valid;
+          ik.mutable_at(i) = checks[i].ik;
+          at_grasp.mutable_at(i) = checks[i].gripper_at_grasp;
+          at_pregrasp.mutable_at(i) = checks[i].gripper_at_pregrasp;
+        }
+        py::dict out;
+        out["valid"] = valid;
+        out["ik"] = ik;
+        out["gripper_at_grasp"] = at_grasp;
+        out["gripper_at_pregrasp"] = at_pregrasp;
+        return out;
+      },
+      py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
+      py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "",
+      py::arg("scene_key") = "", py::arg("settings") = LabelSettings{},
+      "The non-learned baseline's checks per grasp [G, 17] (table frame): grasp IK from home, and the gripper "
+      "alone at the grasp and at the pre-grasp under the settings' target exclusion. No planning.");
 
   m.def("grasp_seed", &labelling::grasp_seed, py::arg("run_seed"), py::arg("shard_name"), py::arg("scene_key"),
         py::arg("grasp_index"), "The labeller's stable per-grasp seed.");
@@ -83,9 +144,26 @@ void bind_labelling(py::module_& m) {
             for (int j = 0; j < model->dof(); ++j) trajectory.mutable_at(row_index, j) = q[j];
             ++row_index;
           }
+        py::dict out;
         py::list messages;
         for (const auto& label : l) messages.append(label.message);
-        py::dict out;
+        py::array_t<std::uint8_t> cause_class(g);
+        py::array_t<std::int16_t> cause_link(g), cause_step(g);
+        py::array_t<std::int32_t> cause_object(g);
+        py::array_t<double> cause_q({g, static_cast<py::ssize_t>(model->dof())});
+        for (py::ssize_t i = 0; i < g; ++i) {
+          cause_class.mutable_at(i) = static_cast<std::uint8_t>(l[i].cause);
+          cause_link.mutable_at(i) = static_cast<std::int16_t>(l[i].cause_link);
+          cause_object.mutable_at(i) = l[i].cause_object;
+          cause_step.mutable_at(i) = static_cast<std::int16_t>(l[i].cause_step);
+          for (int j = 0; j < model->dof(); ++j)
+            cause_q.mutable_at(i, j) = l[i].cause_q.size() == model->dof() ? l[i].cause_q[j] : std::nan("");
+        }
+        out["cause_class"] = cause_class;
+        out["cause_link"] = cause_link;
+        out["cause_object"] = cause_object;
+        out["cause_step"] = cause_step;
+        out["cause_q"] = cause_q;
         out["feasible"] = feasible;
         out["failure_stage"] = stage;
         out["iterations"] = iterations;

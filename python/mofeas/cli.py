@@ -16,6 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "show": ("mofeas.data.show_cli", "render a shard scene (cloud, foreground, grasp close-up, top view)"),
     "stats": ("mofeas.data.stats_cli", "per-split statistics table for shards and labels"),
     "label": ("mofeas.labelling_cli", "label shards with the C++ labeller, locally or on Ray"),
+    "audit": ("mofeas.audit_cli", "audit label files: deciding causes, spurious target blocks, budget noise"),
     "train": ("mofeas.models.train_cli", "train a GraspFC feasibility classifier (nnet, conv3d, ptx)"),
     "eval": ("mofeas.models.eval_cli", "evaluate trained classifiers: Table 1, OOD, rotation, robustness, ROC"),
     "export": ("mofeas.models.export_cli", "export a trained classifier to TorchScript for the C++ cascade"),

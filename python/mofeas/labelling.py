@@ -38,6 +38,25 @@ def grasp_tcp_pose(grasp_row, standoff_m: float = 0.0) -> np.ndarray:
     return pose
 
 
+def _scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed, shard_name, scene_key,
+                settings) -> tuple:
+    """The positional arguments of the scene-level bindings (label, cheap_checks), with defaults filled in."""
+    from mofeas.robot import load_panda
+
+    return (
+        load_panda() if robot is None else robot,
+        np.asarray(cloud_points, dtype=np.float64),
+        np.asarray(object_ids),
+        np.asarray(grasps, dtype=np.float64),
+        np.asarray(base_pose, dtype=np.float64),
+        None if table_plane is None else np.asarray(table_plane, dtype=np.float64),
+        int(seed),
+        shard_name,
+        scene_key,
+        default_settings() if settings is None else settings,
+    )
+
+
 def default_settings() -> "_core.LabelSettings":
     """The labeller's default settings (10,000 RRT-Connect iterations, 10 cm standoff, 21 steps)."""
     return _core.LabelSettings()
@@ -61,8 +80,8 @@ def label(
 
     Args:
         cloud_points: [P, 3] scene cloud in the table frame.
-        object_ids: [P] per-point object id (-1 table). Every point within ``settings.epsilon_m`` of a
-            grasp point is removed from the obstacles for that grasp (the target's and any other's).
+        object_ids: [P] per-point object id (-1 table). The grasp's target is the points with its object
+            id; ``settings.target_exclusion`` decides which of them stay obstacles (docs/labeller.md).
         grasps: [G, 17] GraspNet-1Billion rows in the table frame.
         base_pose: [4, 4] ``T_table_base``.
         table_plane: ``(n, d)`` in the table frame, or None for no table half-space.
@@ -75,25 +94,39 @@ def label(
     Returns:
         dict with ``feasible`` bool [G], ``failure_stage`` uint8 [G] (see mofeas.io.FAILURE_STAGES),
         ``iterations`` int32 [G], ``seed`` uint64 [G], ``stage_seconds`` float64 [G, 4],
-        ``trajectory_offsets`` int64 [G+1], ``trajectory`` [T, 7] and ``messages`` (list of str).
+        ``trajectory_offsets`` int64 [G+1], ``trajectory`` [T, 7], ``messages`` (list of str), and the
+        deciding causes ``cause_class`` uint8 [G] (``mofeas.io`` cause codes), ``cause_link`` int16 [G]
+        (index into ``robot.link_names``, -1 none), ``cause_object`` int32 [G], ``cause_step`` int16 [G]
+        and ``cause_q`` [G, 7] (NaN rows where none).
     """
-    from mofeas.robot import load_panda
+    return _core.label(*_scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed,
+                                     shard_name, scene_key, settings), int(threads))
 
-    robot = load_panda() if robot is None else robot
-    settings = default_settings() if settings is None else settings
-    return _core.label(
-        robot,
-        np.asarray(cloud_points, dtype=np.float64),
-        np.asarray(object_ids),
-        np.asarray(grasps, dtype=np.float64),
-        np.asarray(base_pose, dtype=np.float64),
-        None if table_plane is None else np.asarray(table_plane, dtype=np.float64),
-        int(seed),
-        shard_name,
-        scene_key,
-        settings,
-        int(threads),
-    )
+
+def cheap_checks(
+    cloud_points,
+    object_ids,
+    grasps,
+    base_pose,
+    *,
+    table_plane=(0.0, 0.0, 1.0, 0.0),
+    seed: int = 0,
+    shard_name: str = "",
+    scene_key: str = "",
+    settings=None,
+    robot=None,
+) -> dict[str, np.ndarray]:
+    """The labeller's own cheap checks per grasp, without planning (the non-learned baseline):
+    ``valid``, ``ik`` (grasp IK from home, as the labeller's first candidate), ``gripper_at_grasp`` and
+    ``gripper_at_pregrasp`` (the gripper alone, free under the settings' target exclusion), bool [G] each.
+    The baseline predicts feasible when all four hold (``baseline_score``)."""
+    return _core.cheap_checks(*_scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed,
+                                           shard_name, scene_key, settings))
+
+
+def baseline_score(checks: dict[str, np.ndarray]) -> np.ndarray:
+    """1.0 where every cheap check passes, else 0.0 (a score for AUROC; ties are exact)."""
+    return (checks["valid"] & checks["ik"] & checks["gripper_at_grasp"] & checks["gripper_at_pregrasp"]).astype(float)
 
 
 def label_binary() -> pathlib.Path:

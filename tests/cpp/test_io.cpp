@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
+#include <cmath>
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
@@ -58,6 +59,11 @@ std::vector<SceneLabels> make_labels(const Shard& shard) {
       l.failure_stage.push_back(i % 2 ? 0 : 3);
       l.iterations.push_back(static_cast<int>(100 * i));
       l.seed.push_back(0xFFFFFFFFFFFFFFF0ull + i);  // > 2^63: must survive unsigned
+      l.cause_class.push_back(i % 2 ? 0 : 7);
+      l.cause_link.push_back(static_cast<std::int16_t>(i % 2 ? -1 : 10));
+      l.cause_object.push_back(i % 2 ? -1 : static_cast<std::int32_t>(i));
+      l.cause_step.push_back(static_cast<std::int16_t>(i % 2 ? -1 : 20));
+      for (int j = 0; j < 7; ++j) l.cause_q.push_back(i % 2 ? std::nanf("") : 0.1f * j);
       l.stage_seconds.insert(l.stage_seconds.end(), {0.1, 0.2, 0.3, 0.4});
     }
     l.trajectory_offsets.push_back(0);
@@ -128,6 +134,14 @@ TEST(Io, LabelFilesAreByteReproducibleAndComplete) {
   EXPECT_EQ(back.scenes[1].failure_stage, labels[1].failure_stage);
   EXPECT_EQ(back.scenes[1].trajectory_offsets, labels[1].trajectory_offsets);
   EXPECT_EQ(back.scenes[1].trajectory, labels[1].trajectory);
+  EXPECT_EQ(back.scenes[1].cause_class, labels[1].cause_class);
+  EXPECT_EQ(back.scenes[1].cause_link, labels[1].cause_link);
+  EXPECT_EQ(back.scenes[1].cause_object, labels[1].cause_object);
+  EXPECT_EQ(back.scenes[1].cause_step, labels[1].cause_step);
+  ASSERT_EQ(back.scenes[1].cause_q.size(), labels[1].cause_q.size());
+  for (std::size_t i = 0; i < labels[1].cause_q.size(); ++i)
+    EXPECT_TRUE(back.scenes[1].cause_q[i] == labels[1].cause_q[i] ||
+                (std::isnan(back.scenes[1].cause_q[i]) && std::isnan(labels[1].cause_q[i])));
 
   std::string why;
   EXPECT_TRUE(label_file_matches((dir / "one.labels.h5").string(), shard, header, &why)) << why;
@@ -190,13 +204,13 @@ TEST(Io, CorruptAndMismatchedShardsAreNamedErrors) {
     return path;
   };
   expect_file_error(variant("noformat.h5", [](hid_t f) { H5Adelete(f, "format"); }), "format");
-  expect_file_error(variant("v2.h5", [](hid_t f) {
-                      const std::int64_t two = 2;
+  expect_file_error(variant("v3.h5", [](hid_t f) {
+                      const std::int64_t two = 3;
                       hid_t a = H5Aopen(f, "schema_version", H5P_DEFAULT);
                       H5Awrite(a, H5T_NATIVE_INT64, &two);
                       H5Aclose(a);
                     }),
-                    "schema_version 2");
+                    "schema_version 3");
   expect_file_error(variant("nograsps.h5", [](hid_t f) { H5Ldelete(f, "/scenes/000001/grasps", H5P_DEFAULT); }),
                     "/scenes/000001/grasps: missing dataset");
   expect_file_error(variant("shape.h5",

@@ -25,12 +25,22 @@ std::shared_ptr<const RobotModel> panda() {
   return model;
 }
 
+GraspContext ball_context(const Eigen::Vector3d& center, double radius) {
+  GraspContext c;
+  c.rule = TargetExclusion::kBall;
+  c.grasp_point = center;
+  c.epsilon_m = radius;
+  return c;
+}
+
 // Robot: spheres along each parent->child segment of the arm chain (beyond link 1), a palm bar and two
 // finger bars at the TCP. Obstacles: points; those within the excluded ball are ignored.
 class SphereValidity : public ValidityModel {
  public:
   explicit SphereValidity(std::vector<Eigen::Vector3d> points) : points_(std::move(points)), kin_(*panda()) {}
-  void exclude_ball(const Eigen::Vector3d& center, double radius) override {
+  // Analytic obstacles have no target: every rule removes the ball around the grasp point.
+  void begin_grasp(const GraspContext& grasp) override { exclude_ball(grasp.grasp_point, grasp.epsilon_m); }
+  void exclude_ball(const Eigen::Vector3d& center, double radius) {
     active_.clear();
     for (const auto& p : points_)
       if ((p - center).norm() > radius) active_.push_back(p);
@@ -351,7 +361,7 @@ TEST(LabellingRealChecker, LazyEpsilonBallSceneGivesTheReducedScenesVerdicts) {
   const Eigen::Vector3d center(0.5, 0.0, 0.3);
   mofeas::collision::CollisionChecker reduced(geometry, full->without_ball(center, 0.1));
   CheckerValidity lazy(geometry, full);
-  lazy.exclude_ball(center, 0.1);
+  lazy.begin_grasp(ball_context(center, 0.1));
   std::mt19937_64 rng(4);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   int collide = 0;
@@ -367,7 +377,7 @@ TEST(LabellingRealChecker, LazyEpsilonBallSceneGivesTheReducedScenesVerdicts) {
   EXPECT_EQ(lazy.reduced_scenes_built(), 1u);
   // A ball holding no point never triggers a rebuild.
   CheckerValidity untouched(geometry, full);
-  untouched.exclude_ball(Eigen::Vector3d(2.0, 2.0, 2.0), 0.05);
+  untouched.begin_grasp(ball_context(Eigen::Vector3d(2.0, 2.0, 2.0), 0.05));
   Eigen::VectorXd q = panda()->home();
   untouched.is_valid(q.data(), 0.0);
   EXPECT_EQ(untouched.reduced_scenes_built(), 0u);

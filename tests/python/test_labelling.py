@@ -276,12 +276,12 @@ def test_corrupt_shard_is_reported_by_name_and_skipped(binary, shards, reference
     wrong = tmp_path / "wrong_schema.h5"
     wrong.write_bytes(shards[0].read_bytes())
     with h5py.File(wrong, "r+") as f:
-        f.attrs["schema_version"] = 2
+        f.attrs["schema_version"] = 3
     out = tmp_path / "out"
     result = _run(binary, [truncated, shards[1], wrong], out, "--trajectories", check=False)
     assert result.returncode == labelling.EXIT_CORRUPT_SHARD
     assert str(truncated) in result.stderr and str(wrong) in result.stderr
-    assert "schema_version 2" in result.stderr
+    assert "schema_version 3" in result.stderr
     assert _bytes(out) == {"shard1.labels.h5": _bytes(reference)["shard1.labels.h5"]}
 
 

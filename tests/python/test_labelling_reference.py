@@ -96,6 +96,7 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
     points, ids, grasps = scene["points"], scene["object_ids"], scene["grasps"]
     settings = labelling.default_settings()
     settings.keep_trajectory = True
+    settings.target_exclusion = "ball"  # the reference implements the paper's epsilon-ball rule
     ours = labelling.label(points, ids, grasps, np.eye(4), table_plane=(0.0, 0.0, 1.0, 0.0), seed=3,
                            settings=settings)
     ref = reference.ReferenceLabeller(points, ids, epsilon_m=settings.epsilon_m, table_z=-settings.table_clearance_m)

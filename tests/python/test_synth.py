@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """Synthetic benchmark generator: determinism, physical layout, registration accuracy, grasp validity
-(checked against trimesh and python-fcl, independent of the generator's own open3d-based tests), bad input."""
+(checked against trimesh and python-fcl, independent of the generator's own open3d-based tests), the ground
+truth written with every cloud, bad input."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 from mofeas.data import grasps as grasp_mod
-from mofeas.data import objects, scenes, synth
+from mofeas.data import objects, scenes, synth, truth
 from mofeas.io import shards
 
 SMALL = synth.SynthSettings.preset("small")
@@ -269,6 +270,17 @@ def test_grasps_antipodal_in_friction_cone_and_collision_free(small_scene):
     assert checked >= 5
 
 
+def test_every_cloud_carries_the_scene_truth(small_scene):
+    scene = small_scene.scene
+    for cloud in small_scene.clouds:
+        t = cloud.truth
+        assert t is not None and t.object_ids.tolist() == scene.object_ids
+        for k, o in enumerate(scene.objects):
+            v = objects.object_mesh(int(t.mesh_ids[k])).vertices * t.scales[k]
+            assert np.abs(trimesh.transform_points(v, t.poses[k]) - o.mesh.vertices).max() <= 1e-9
+        np.testing.assert_allclose(truth.fixture_meshes(cloud)[0][1].bounds, scene.table_mesh().bounds)
+
+
 def test_per_object_limit_and_diversity(small_scene):
     for cloud in small_scene.clouds:
         ids, counts = np.unique(cloud.grasp_object_ids, return_counts=True)
@@ -336,6 +348,19 @@ def test_cli_synth_and_stats(tmp_path, capsys):
     shard = tmp_path / "seen" / "scene_0100.h5"
     s = shards.read_shard(shard)
     assert s.split == "seen" and len(s.scenes) == 4
+    # every cloud carries the truth of every placed object: the same layout, rebuilt here from the seed
+    assert s.schema_version == 2
+    layout = scenes.build_scene("seen", 100, 1, SMALL.scene)
+    for key, cloud in s.scenes.items():
+        assert cloud.truth is not None, key
+        assert cloud.truth.object_ids.tolist() == layout.object_ids, key
+        np.testing.assert_array_equal(cloud.truth.poses, np.stack([o.pose for o in layout.objects]))
+        assert cloud.truth.fixture_kinds == ["table"]
+        assert set(cloud.grasp_object_ids.tolist()) <= set(layout.object_ids)
+    meshes = truth.object_meshes(cloud)
+    assert sorted(meshes) == sorted(layout.object_ids)
+    for o in layout.objects:
+        assert np.abs(meshes[o.object_id].vertices - o.mesh.vertices).max() <= 1e-9
     assert cli.main(["synth", "--split", "nope", "--out", str(tmp_path)]) == 2
     assert "unknown split" in capsys.readouterr().err
     assert cli.main(["stats", str(tmp_path / "seen")]) == 0

@@ -445,7 +445,7 @@ CascadeResult Cascade::find_feasible(const labelling::SceneInput& scene, int k,
   if (!result.order.empty()) {
     labelling::LabelSettings label_settings = settings_.label;
     label_settings.keep_trajectory = true;
-    auto obstacles = labelling::build_scene(scene, label_settings);
+    auto obstacles = labelling::build_obstacles(scene, label_settings);
     collision::CheckerSettings checker_settings;
     checker_settings.self_collision = label_settings.self_collision;
     labelling::CheckerValidity validity(robot_, obstacles, checker_settings);

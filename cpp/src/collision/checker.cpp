@@ -212,7 +212,7 @@ struct CollisionChecker::Impl {
           all->push_back({robot->links[l].name, "table"});
         }
       }
-    if (!all && settings.early_out) return first_contact_ordered(self);
+    if (!all && settings.early_out) return first_contact_ordered(self) || any_point_contact(nullptr);
     if (self && settings.self_collision)
       for (const auto& [a, b] : robot->self_pairs) {
         if (!may_touch_pair(a, b)) continue;
@@ -233,6 +233,10 @@ struct CollisionChecker::Impl {
           all->push_back({robot->links[l].name, "scene"});
         }
       }
+    if (any_point_contact(all)) {
+      if (!all) return true;
+      hit = true;
+    }
     return hit;
   }
 
@@ -302,6 +306,48 @@ struct CollisionChecker::Impl {
   fcl::CollisionRequest<double> request;
   fcl::CollisionResult<double> result;
   std::uint64_t exact = 0;
+  std::shared_ptr<const PointObstacles> points;
+  std::shared_ptr<fcl::Sphere<double>> point_sphere;
+
+  // Exact link vs the point obstacles: FCL's solid link shapes against a sphere of the clearance radius
+  // at every point that the link's bounding sphere can reach.
+  bool link_vs_points(size_t l) {
+    const PointObstacles& p = *points;
+    const LinkGeometry& link = robot->links[l];
+    const double c = p.clearance_m();
+    const double reach = link.bound.radius + c + settings.early_out_margin_m;
+    const Eigen::Vector3d& centre = bound_centres[l];
+    const Eigen::Vector3d outside = (p.lower() - centre).cwiseMax(centre - p.upper()).cwiseMax(0.0);
+    if (outside.squaredNorm() > reach * reach) return false;
+    const double reach2 = reach * reach;
+    const PointMatrix& pts = p.points();
+    for (Eigen::Index i = 0; i < pts.rows(); ++i) {
+      const Eigen::Vector3d x = pts.row(i).transpose();
+      if ((x - centre).squaredNorm() > reach2) continue;
+      bool near = !settings.early_out;
+      for (size_t s = 0; s < link.spheres.size() && !near; ++s) {
+        const double r = link.spheres[s].radius + c + settings.early_out_margin_m;
+        near = (centres[sphere_begin[l] + s] - x).squaredNorm() <= r * r;
+      }
+      if (!near) continue;
+      Eigen::Isometry3d at = Eigen::Isometry3d::Identity();
+      at.translation() = x;
+      for (const LinkShape& shape : link.shapes)
+        if (collide(shape.geometry.get(), link_world[l] * shape.origin, point_sphere.get(), at)) return true;
+    }
+    return false;
+  }
+  bool any_point_contact(std::vector<Contact>* all) {
+    if (!points || points->points().rows() == 0) return false;
+    bool hit = false;
+    for (size_t l = 0; l < robot->links.size(); ++l) {
+      if (!active[l] || !link_vs_points(l)) continue;
+      if (!all) return true;
+      hit = true;
+      all->push_back({robot->links[l].name, "points"});
+    }
+    return hit;
+  }
 };
 
 CollisionChecker::CollisionChecker(std::shared_ptr<const RobotGeometry> geometry, std::shared_ptr<const Scene> scene,
@@ -317,6 +363,84 @@ CollisionChecker::CollisionChecker(std::shared_ptr<const RobotGeometry> geometry
 CollisionChecker::~CollisionChecker() = default;
 
 void CollisionChecker::set_scene(std::shared_ptr<const Scene> scene) { impl_->attach(std::move(scene)); }
+
+void CollisionChecker::set_point_obstacles(std::shared_ptr<const PointObstacles> points) {
+  Impl& d = *impl_;
+  d.points = std::move(points);
+  if (d.points && (!d.point_sphere || d.point_sphere->radius != d.points->clearance_m()))
+    d.point_sphere = std::make_shared<fcl::Sphere<double>>(d.points->clearance_m());
+}
+
+std::shared_ptr<const PointObstacles> PointObstacles::make(PointMatrix points, double clearance_m) {
+  if (!std::isfinite(clearance_m) || clearance_m < 0) {
+    std::ostringstream msg;
+    msg << "clearance_m: must be finite and >= 0, got " << clearance_m;
+    throw InvalidInput(msg.str());
+  }
+  auto out = std::shared_ptr<PointObstacles>(new PointObstacles());
+  out->lower_ = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  out->upper_ = -out->lower_;
+  for (Eigen::Index i = 0; i < points.rows(); ++i) {
+    if (!points.row(i).allFinite()) {
+      std::ostringstream msg;
+      msg << "points row " << i << ": must be finite, got (" << points.row(i) << ")";
+      throw InvalidInput(msg.str());
+    }
+    out->lower_ = out->lower_.cwiseMin(points.row(i).transpose());
+    out->upper_ = out->upper_.cwiseMax(points.row(i).transpose());
+  }
+  out->points_ = std::move(points);
+  out->clearance_m_ = clearance_m;
+  return out;
+}
+
+JawRegion jaw_region(const RobotGeometry& geometry, double opening_m) {
+  const robot::RobotModel& model = geometry.model();
+  if (!std::isfinite(opening_m) || opening_m < -1e-12 || opening_m > model.max_opening() + 1e-12) {
+    std::ostringstream msg;
+    msg << "opening_m: must be a finite finger opening in [0, " << model.max_opening() << "] m, got " << opening_m;
+    throw InvalidInput(msg.str());
+  }
+  robot::Kinematics kinematics(model);
+  std::vector<Eigen::Isometry3d> poses;
+  kinematics.link_poses_unchecked(model.home().data(), opening_m, poses);
+  const Eigen::Isometry3d tcp_from_base = poses[model.tip_index()].inverse();
+  const double inf = std::numeric_limits<double>::infinity();
+  JawRegion jaw{0.0, inf, -inf, -inf};
+  bool any_finger = false;
+  for (int g : geometry.impl().gripper) {
+    const LinkGeometry& link = geometry.impl().links[g];
+    // A finger: a gripper link attached (directly or through fixed joints) by a finger joint.
+    bool finger = false;
+    for (int at = link.link_index; at >= 0 && !finger; at = model.links()[at].parent) {
+      finger = model.links()[at].joint_type == robot::JointType::kFinger;
+      if (model.links()[at].joint_type == robot::JointType::kArm) break;
+    }
+    for (const LinkShape& shape : link.shapes) {
+      std::vector<Eigen::Vector3d> vertices = shape.link_vertices;
+      if (shape.kind == LinkShape::Kind::kBox) {
+        const Eigen::Vector3d half = static_cast<const fcl::Box<double>&>(*shape.geometry).side / 2;
+        for (int c = 0; c < 8; ++c)
+          vertices.push_back(shape.origin * Eigen::Vector3d((c & 1 ? 1 : -1) * half.x(), (c & 2 ? 1 : -1) * half.y(),
+                                                            (c & 4 ? 1 : -1) * half.z()));
+      }  // Mesh vertices are stored in the link frame already.
+      for (const Eigen::Vector3d& v : vertices) {
+        const Eigen::Vector3d p = tcp_from_base * poses[link.link_index] * v;
+        if (finger) {
+          any_finger = true;
+          jaw.half_breadth_m = std::max(jaw.half_breadth_m, std::abs(p.x()));
+          jaw.half_gap_m = std::min(jaw.half_gap_m, std::abs(p.y()));
+          jaw.tip_z_m = std::max(jaw.tip_z_m, p.z());
+        } else {
+          jaw.palm_z_m = std::max(jaw.palm_z_m, p.z());
+        }
+      }
+    }
+  }
+  if (!any_finger || !std::isfinite(jaw.palm_z_m) || jaw.tip_z_m <= jaw.palm_z_m)
+    throw InvalidInput("jaw_region: the robot's gripper has no finger geometry ahead of a palm");
+  return jaw;
+}
 const Scene& CollisionChecker::scene() const { return *impl_->scene; }
 const robot::RobotModel& CollisionChecker::model() const { return impl_->geometry->model(); }
 std::uint64_t CollisionChecker::exact_tests() const { return impl_->exact; }

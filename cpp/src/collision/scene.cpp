@@ -274,6 +274,19 @@ std::shared_ptr<const Scene> Scene::without_ball(const Eigen::Vector3d& center, 
   return build(std::move(kept), impl_->settings, count < all.rows() ? impl_->shared_distance_field() : nullptr);
 }
 
+std::shared_ptr<const Scene> Scene::without_rows(const std::vector<bool>& remove) const {
+  const PointMatrix& all = impl_->points;
+  if (remove.size() != static_cast<std::size_t>(all.rows()))
+    throw InvalidInput("remove: has " + std::to_string(remove.size()) + " entries for " +
+                       std::to_string(all.rows()) + " points");
+  PointMatrix kept(all.rows(), 3);
+  Eigen::Index count = 0;
+  for (Eigen::Index i = 0; i < all.rows(); ++i)
+    if (!remove[i]) kept.row(count++) = all.row(i);
+  kept.conservativeResize(count, 3);
+  return build(std::move(kept), impl_->settings, count < all.rows() ? impl_->shared_distance_field() : nullptr);
+}
+
 const Scene::Impl& Scene::impl() const { return *impl_; }
 
 }  // namespace mofeas::collision

@@ -256,15 +256,16 @@ struct Writer {
     if (count > 0 && H5Dwrite(ds.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
       ctx.fail(name, "cannot write dataset");
   }
-  void header(const LabelHeader& h, const char* format) {
+  void header(const LabelHeader& h, const char* format, std::int64_t version = 1) {
     string_attribute(file.get(), "format", format);
-    scalar_attribute<std::int64_t>(file.get(), "schema_version", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
+    scalar_attribute<std::int64_t>(file.get(), "schema_version", H5T_STD_I64LE, H5T_NATIVE_INT64, version);
     string_attribute(file.get(), "shard", h.shard);
     string_attribute(file.get(), "shard_sha256", h.shard_sha256);
     scalar_attribute<std::uint64_t>(file.get(), "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, h.seed);
     scalar_attribute<std::int64_t>(file.get(), "max_iterations", H5T_STD_I64LE, H5T_NATIVE_INT64,
                                    h.max_iterations);
     string_attribute(file.get(), "settings", h.settings);
+    if (version >= 2) string_attribute(file.get(), "link_names", h.link_names);
   }
 };
 
@@ -334,8 +335,10 @@ Shard read_shard(const std::string& path) {
   if (format != "mofeas-shard")
     ctx.fail("/", "attribute 'format' is '" + printable(format) + "', expected 'mofeas-shard'");
   shard.schema_version = read_int_attribute(ctx, file.get(), "/", "schema_version");
-  if (shard.schema_version != 1)
-    ctx.fail("/", "schema_version " + std::to_string(shard.schema_version) + " is not supported (expected 1)");
+  // Version 2 adds the optional per-scene `truth` group (synthetic ground truth), which the labeller
+  // does not need.
+  if (shard.schema_version != 1 && shard.schema_version != 2)
+    ctx.fail("/", "schema_version " + std::to_string(shard.schema_version) + " is not supported (expected 1 or 2)");
   if (has_attribute(file.get(), "split")) shard.split = read_string_attribute(ctx, file.get(), "/", "split");
   if (has_attribute(file.get(), "source")) shard.source = read_string_attribute(ctx, file.get(), "/", "source");
   if (has_attribute(file.get(), "generator"))
@@ -428,13 +431,25 @@ void write_label_columns(Writer& w, hid_t g, const SceneLabels& s) {
 }
 
 void write_label_file(const std::string& path, const LabelHeader& header, const std::vector<SceneLabels>& scenes) {
-  for (const SceneLabels& s : scenes) check_scene_sizes(path, s);
+  for (const SceneLabels& s : scenes) {
+    check_scene_sizes(path, s);
+    const std::size_t g = s.size();
+    if (s.cause_class.size() != g || s.cause_link.size() != g || s.cause_object.size() != g ||
+        s.cause_step.size() != g || s.cause_q.size() != g * 7)
+      throw FileError(path + ": scene " + s.key + ": cause columns differ in length from the labels");
+  }
   write_atomically(path, [&](Writer& w) {
-    w.header(header, "mofeas-labels");
+    w.header(header, "mofeas-labels", kLabelSchemaVersion);
     Handle root = w.group(w.file.get(), "scenes");
     for (const SceneLabels& s : scenes) {
       Handle g = w.group(root.get(), s.key);
       write_label_columns(w, g.get(), s);
+      const hsize_t n = s.size();
+      w.dataset(g.get(), "cause_class", H5T_STD_U8LE, H5T_NATIVE_UINT8, {n}, s.cause_class.data());
+      w.dataset(g.get(), "cause_link", H5T_STD_I16LE, H5T_NATIVE_INT16, {n}, s.cause_link.data());
+      w.dataset(g.get(), "cause_object", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.cause_object.data());
+      w.dataset(g.get(), "cause_step", H5T_STD_I16LE, H5T_NATIVE_INT16, {n}, s.cause_step.data());
+      w.dataset(g.get(), "cause_q", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n, 7}, s.cause_q.data());
     }
   });
 }
@@ -460,7 +475,10 @@ LabelFile read_label_like(const std::string& path, const std::string& expected_f
   if (format != expected_format)
     ctx.fail("/", "attribute 'format' is '" + printable(format) + "', expected '" + expected_format + "'");
   const std::int64_t version = read_int_attribute(ctx, file.get(), "/", "schema_version");
-  if (version != 1) ctx.fail("/", "schema_version " + std::to_string(version) + " is not supported (expected 1)");
+  const bool labels_v2 = expected_format == "mofeas-labels" && version == 2;
+  if (version != 1 && !labels_v2)
+    ctx.fail("/", "schema_version " + std::to_string(version) + " is not supported (expected " +
+                      (expected_format == "mofeas-labels" ? "1 or 2" : "1") + ")");
   out.complete = has_attribute(file.get(), "complete") && read_int_attribute(ctx, file.get(), "/", "complete") == 1;
   out.header.shard = read_string_attribute(ctx, file.get(), "/", "shard");
   out.header.shard_sha256 = read_string_attribute(ctx, file.get(), "/", "shard_sha256");
@@ -487,6 +505,15 @@ LabelFile read_label_like(const std::string& path, const std::string& expected_f
     }
     for (std::uint8_t stage : s.failure_stage)
       if (stage > 5) ctx.fail(where + "/failure_stage", "value " + std::to_string(stage) + " is not a stage code");
+    if (labels_v2) {
+      s.cause_class = read_dataset<std::uint8_t>(ctx, group.get(), where, "cause_class", H5T_INTEGER, H5T_NATIVE_UINT8, {g});
+      s.cause_link = read_dataset<std::int16_t>(ctx, group.get(), where, "cause_link", H5T_INTEGER, H5T_NATIVE_INT16, {g});
+      s.cause_object = read_dataset<std::int32_t>(ctx, group.get(), where, "cause_object", H5T_INTEGER, H5T_NATIVE_INT32, {g});
+      s.cause_step = read_dataset<std::int16_t>(ctx, group.get(), where, "cause_step", H5T_INTEGER, H5T_NATIVE_INT16, {g});
+      s.cause_q = read_dataset<float>(ctx, group.get(), where, "cause_q", H5T_FLOAT, H5T_NATIVE_FLOAT, {g, 7});
+      for (std::uint8_t c : s.cause_class)
+        if (c > 8) ctx.fail(where + "/cause_class", "value " + std::to_string(c) + " is not a cause code");
+    }
     out.scenes.push_back(std::move(s));
   }
   return out;

@@ -31,14 +31,14 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
   // in scene order, so only about `threads` scenes (octree + distance field) are alive at a time.
   struct LazyScene {
     std::mutex mutex;
-    std::shared_ptr<const collision::Scene> scene;
+    std::shared_ptr<const Obstacles> scene;
     std::atomic<std::size_t> remaining{0};
   };
   std::vector<LazyScene> obstacle(scenes.size());
   for (std::size_t s = 0; s < scenes.size(); ++s) obstacle[s].remaining = scenes[s].grasps.size();
   auto acquire = [&](std::size_t s) {
     std::lock_guard<std::mutex> lock(obstacle[s].mutex);
-    if (!obstacle[s].scene) obstacle[s].scene = build_scene(scenes[s], settings);
+    if (!obstacle[s].scene) obstacle[s].scene = build_obstacles(scenes[s], settings);
     return obstacle[s].scene;
   };
   auto release_one = [&](std::size_t s) {
@@ -75,7 +75,7 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
         if (!validity) {
           validity = std::make_unique<CheckerValidity>(geometry, acquire(s), checker_settings);
         } else if (s != current_scene) {
-          validity->set_scene(acquire(s));
+          validity->set_obstacles(acquire(s));
         }
         current_scene = s;
         labels[s][g] = labeller.label(scenes[s].grasps[g], scenes[s].base_pose, *validity, seeds[s][g]);

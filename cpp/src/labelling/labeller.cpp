@@ -42,6 +42,20 @@ Eigen::Matrix3d grasp_to_tcp_rotation() {
 
 constexpr double kPadEndOffsetM = 0.0095;  // TCP -> end of the finger pads in the Panda URDF
 
+// What the validity model needs of one grasp (base frame).
+GraspContext grasp_context(const LabelSettings& settings, const Grasp& grasp, const Eigen::Vector3d& grasp_point,
+                           const Eigen::Isometry3d& tcp_pose, double opening_m) {
+  GraspContext context;
+  context.rule = settings.target_exclusion;
+  context.grasp_point = grasp_point;
+  context.tcp_pose = tcp_pose;
+  context.opening_m = opening_m;
+  context.target_object_id = grasp.object_id;
+  context.epsilon_m = settings.epsilon_m;
+  context.target_clearance_m = settings.target_clearance_m;
+  return context;
+}
+
 }  // namespace
 
 Grasp Grasp::from_row(const float* row) {
@@ -109,6 +123,38 @@ std::string to_string(FailureStage stage) {
   return "unknown";
 }
 
+std::string to_string(TargetExclusion rule) { return rule == TargetExclusion::kBall ? "ball" : "jaw"; }
+
+TargetExclusion target_exclusion_from_string(const std::string& name) {
+  if (name == "ball") return TargetExclusion::kBall;
+  if (name == "jaw") return TargetExclusion::kJaw;
+  throw InvalidInput("target_exclusion '" + name + "': must be 'jaw' (default) or 'ball' (the paper's epsilon-ball)");
+}
+
+std::string to_string(Cause cause) {
+  switch (cause) {
+    case Cause::kNone:
+      return "none";
+    case Cause::kTarget:
+      return "target";
+    case Cause::kDistractor:
+      return "distractor";
+    case Cause::kFixture:
+      return "fixture";
+    case Cause::kTable:
+      return "table";
+    case Cause::kSelf:
+      return "self";
+    case Cause::kKinematics:
+      return "kinematics";
+    case Cause::kBudget:
+      return "budget";
+    case Cause::kInvalidInput:
+      return "invalid_input";
+  }
+  return "unknown";
+}
+
 void LabelSettings::validate() const {
   auto bad = [](const std::string& field, double value, const std::string& want) {
     throw InvalidInput("LabelSettings." + field + " = " + fmt(value) + ": must be " + want);
@@ -118,6 +164,10 @@ void LabelSettings::validate() const {
   if (approach_steps < 2) bad("approach_steps", approach_steps, ">= 2");
   if (!(max_approach_joint_step_rad > 0)) bad("max_approach_joint_step_rad", max_approach_joint_step_rad, "> 0");
   if (!(epsilon_m >= 0) || !std::isfinite(epsilon_m)) bad("epsilon_m", epsilon_m, ">= 0");
+  if (target_exclusion != TargetExclusion::kBall && target_exclusion != TargetExclusion::kJaw)
+    bad("target_exclusion", static_cast<int>(target_exclusion), "0 (ball) or 1 (jaw)");
+  if (!(target_clearance_m >= 0) || !(target_clearance_m <= 0.05))
+    bad("target_clearance_m", target_clearance_m, "in [0, 0.05]");
   if (ik_candidates < 1) bad("ik_candidates", ik_candidates, ">= 1");
   if (!(scene_resolution_m > 0)) bad("scene_resolution_m", scene_resolution_m, "> 0");
   if (!(scene_distance_field_margin_m >= 0)) bad("scene_distance_field_margin_m", scene_distance_field_margin_m, ">= 0");
@@ -161,7 +211,8 @@ std::string LabelSettings::to_json() const {
     << ", \"self_collision\": " << (self_collision ? "true" : "false")
     << ", \"drop_table_points\": " << (drop_table_points ? "true" : "false")
     << ", \"table_clearance_m\": " << fmt(table_clearance_m)
-    << ", \"use_table_plane\": " << (use_table_plane ? "true" : "false") << "}";
+    << ", \"target_clearance_m\": " << fmt(target_clearance_m) << ", \"target_exclusion\": \"" << to_string(target_exclusion)
+    << "\", \"use_table_plane\": " << (use_table_plane ? "true" : "false") << "}";
   return s.str();
 }
 
@@ -213,7 +264,16 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   const Eigen::Isometry3d grasp_tcp = base_from_table * grasp_tcp_pose(grasp);
   const Eigen::Isometry3d pregrasp_tcp = base_from_table * pregrasp_tcp_pose(grasp, settings_.pregrasp_standoff_m);
   auto t_stage = Clock::now();
-  validity.exclude_ball(base_from_table * grasp.translation, settings_.epsilon_m);
+  validity.begin_grasp(grasp_context(settings_, grasp, base_from_table * grasp.translation, grasp_tcp, opening_m_));
+  auto blame = [&](const Eigen::VectorXd& q, int step) {
+    const Blocker b = validity.explain(q.data(), opening_m_);
+    label.cause = b.cause == Cause::kNone ? Cause::kKinematics : b.cause;
+    label.cause_link = b.link;
+    label.cause_object = b.object_id;
+    label.cause_step = step;
+    label.cause_q = q;
+  };
+  Eigen::VectorXd q_pregrasp_blocked;  // the first candidate whose pre-grasp IK succeeded but collided
 
   const int dof = model_->dof();
   robot::IkSettings local = settings_.ik;
@@ -246,6 +306,7 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
     const bool grasp_free = validity.is_valid(ik.q.data(), opening_m_);
     const robot::IkResult pre = robot::solve_ik(kinematics_, pregrasp_tcp, local, 0, &ik.q);
     const bool pre_ok = pre.success() && validity.is_valid(pre.q.data(), opening_m_);
+    if (pre.success() && !pre_ok && q_pregrasp_blocked.size() == 0) q_pregrasp_blocked = pre.q;
     t_stage = Clock::now();
     pregrasp_seconds += std::chrono::duration<double>(t_stage - t_pre).count();
     if (pre_ok && (!have_choice || (grasp_free && !choice_grasp_free))) {
@@ -259,10 +320,13 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   label.stage_seconds[1] = pregrasp_seconds;
   if (!any_grasp_ik) {
     label.failure_stage = FailureStage::kIk;
+    label.cause = Cause::kKinematics;
     return label;
   }
   if (!have_choice) {
     label.failure_stage = FailureStage::kPregraspIk;
+    label.cause = Cause::kKinematics;
+    if (q_pregrasp_blocked.size() > 0) blame(q_pregrasp_blocked, -1);
     return label;
   }
 
@@ -272,6 +336,8 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   label.stage_seconds[2] = plan.time_s;
   if (!plan.success()) {
     label.failure_stage = FailureStage::kPath;
+    label.cause = Cause::kBudget;
+    if (!validity.is_valid(model_->home().data(), opening_m_)) blame(model_->home(), -1);
     return label;
   }
 
@@ -282,28 +348,63 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   approach.push_back(q_pregrasp);
   bool approach_ok = true;
   const int steps = settings_.approach_steps;
+  int failed_step = -1;
+  bool failed_kinematics = false;
+  Eigen::VectorXd failed_q;
   for (int k = 1; k < steps && approach_ok; ++k) {
     const double s = static_cast<double>(k) / (steps - 1);
     Eigen::Isometry3d target = grasp_tcp;
     target.translation() = (1.0 - s) * pregrasp_tcp.translation() + s * grasp_tcp.translation();
     const robot::IkResult step = robot::solve_ik(kinematics_, target, local, 0, &approach.back());
-    approach_ok = step.success() &&
-                  (step.q - approach.back()).cwiseAbs().maxCoeff() <= settings_.max_approach_joint_step_rad &&
-                  validity.is_valid(step.q.data(), opening_m_);
-    if (approach_ok) approach.push_back(step.q);
+    const bool continuous =
+        step.success() && (step.q - approach.back()).cwiseAbs().maxCoeff() <= settings_.max_approach_joint_step_rad;
+    approach_ok = continuous && validity.is_valid(step.q.data(), opening_m_);
+    if (approach_ok) {
+      approach.push_back(step.q);
+    } else {
+      failed_step = k;
+      failed_kinematics = !continuous;
+      failed_q = step.q;
+    }
   }
   label.stage_seconds[3] = seconds_since(t_approach);
   if (!approach_ok) {
     label.failure_stage = FailureStage::kApproachCollision;
+    if (failed_kinematics) {
+      label.cause = Cause::kKinematics;
+      label.cause_step = failed_step;
+      if (failed_q.size() == dof && failed_q.allFinite()) label.cause_q = failed_q;
+    } else {
+      blame(failed_q, failed_step);
+    }
     return label;
   }
   label.feasible = true;
   label.failure_stage = FailureStage::kNone;
+  label.cause = Cause::kNone;
   if (settings_.keep_trajectory) {
     label.trajectory = plan.path;
     label.trajectory.insert(label.trajectory.end(), approach.begin() + 1, approach.end());
   }
   return label;
+}
+
+CheapChecks Labeller::cheap_checks(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
+                                   std::uint64_t seed) {
+  CheapChecks out;
+  if (!grasp.validation_error(model_->max_opening()).empty() || !base_pose.matrix().allFinite()) return out;
+  out.valid = true;
+  const double opening = std::min(grasp.width, model_->max_opening());
+  const Eigen::Isometry3d base_from_table = base_pose.inverse();
+  const Eigen::Isometry3d grasp_tcp = base_from_table * grasp_tcp_pose(grasp);
+  const Eigen::Isometry3d pregrasp_tcp = base_from_table * pregrasp_tcp_pose(grasp, settings_.pregrasp_standoff_m);
+  validity.begin_grasp(grasp_context(settings_, grasp, base_from_table * grasp.translation, grasp_tcp, opening));
+  const Eigen::VectorXd home = model_->home();
+  // The labeller's first IK candidate: from home with the settings' restarts, the same sub-seed.
+  out.ik = robot::solve_ik(kinematics_, grasp_tcp, settings_.ik, sub_seed(seed, 100), &home).success();
+  out.gripper_at_grasp = validity.gripper_free(grasp_tcp, opening);
+  out.gripper_at_pregrasp = validity.gripper_free(pregrasp_tcp, opening);
+  return out;
 }
 
 }  // namespace mofeas::labelling

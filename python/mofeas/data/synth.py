@@ -3,7 +3,8 @@
 
 Per scene: a layout (``scenes``), 2 cameras x K frames of simulated depth aligned by registration
 (``sensing``), antipodal grasps per object (``grasps``), and one shard file
-``<out>/<split>/scene_NNNN.h5`` holding one cloud per (camera, frame) with up to 20 grasps per visible object.
+``<out>/<split>/scene_NNNN.h5`` holding one cloud per (camera, frame) with up to 20 grasps per visible object
+and the scene's ground truth (library mesh, scale and pose per object, the table box; ``truth``).
 A finished scene's shard exists only once complete (temp file + rename), so a rerun skips it (resumable).
 Every random choice comes from an RNG derived from (seed, split, scene id), so the output does not depend
 on the worker count or scene order.
@@ -21,6 +22,7 @@ import numpy as np
 from mofeas.data import grasps as grasp_mod
 from mofeas.data import scenes as scene_mod
 from mofeas.data import sensing
+from mofeas.data import truth as truth_mod
 from mofeas.io import shards
 
 PRESETS = ("full", "small")
@@ -120,6 +122,7 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
     scene = scene_mod.build_scene(split, scene_id, seed, settings.scene)
     if not scene.objects:
         raise ValueError(f"scene {scene_id} of split {split!r} is empty")
+    truth = truth_mod.scene_truth(scene)  # checked: the posed library meshes are the layout's meshes
     timings.layout_s += time.perf_counter() - t0
 
     renderer = sensing.SceneRenderer(scene)
@@ -169,6 +172,7 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
                     robot_base_pose=scene.robot_base_pose,
                     table_plane=plane,
                     grasps=grasp_arrays,
+                    truth=truth,
                 )
             )
     timings.merging_s += time.perf_counter() - t0

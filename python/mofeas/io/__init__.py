@@ -2,7 +2,10 @@
 """HDF5 shard and label files (``docs/shard-format.md``)."""
 
 from mofeas.io.labels import (
+    CAUSE_CLASSES,
     FAILURE_STAGES,
+    LABELS_SCHEMA_VERSION,
+    Cause,
     LabelFile,
     SceneLabels,
     find_label_file,
@@ -33,7 +36,10 @@ from mofeas.io.shards import (
 )
 
 __all__ = [
+    "CAUSE_CLASSES",
+    "Cause",
     "FAILURE_STAGES",
+    "LABELS_SCHEMA_VERSION",
     "GRASP_ARRAY_LEN",
     "Grasps",
     "LabelFile",

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Writer and validating reader for mofeas shard files (``docs/shard-format.md``, schema v1).
+"""Writer and validating reader for mofeas shard files (``docs/shard-format.md``, schema v2; v1 still reads).
 
-A shard holds scenes (one per (scene, camera, frame) cloud) with their candidate grasps in the table frame.
+A shard holds scenes (one per (scene, camera, frame) cloud) with their candidate grasps in the table frame
+and, for synthetic scenes, optionally what made the scene (:class:`SceneTruth`, the ``truth`` group of v2).
 Files are written to a temporary name and renamed when complete, with HDF5 time tracking off, so the same
 content always gives the same bytes. Every problem found on read raises :class:`ShardError`, which names the
 file, the dataset or attribute and the offending value.
@@ -21,7 +22,12 @@ import numpy as np
 from mofeas._core import FileFormatError
 
 SHARD_FORMAT = "mofeas-shard"
-SCHEMA_VERSION = 1
+#: Shard schema version :func:`write_shard` writes (v2 added the optional per-scene ``truth`` group).
+SCHEMA_VERSION = 2
+#: Shard schema versions the reader accepts (a v1 shard is a v2 shard without ``truth`` groups).
+SCHEMA_VERSIONS = (1, 2)
+#: Largest library object id (``mofeas.data.objects.NUM_OBJECTS - 1``; GraspNet has the same 88 objects).
+MAX_OBJECT_ID = 87
 GRASP_ARRAY_LEN = 17
 #: Jaw opening limit of the Panda hand (m).
 PANDA_MAX_OPENING_M = 0.08
@@ -149,6 +155,45 @@ def tcp_to_grasp(
 # scenes
 
 
+def _as_array(value, dtype, tail: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a C-contiguous array of ``dtype``; an empty one gets the shape ``(0, *tail)``."""
+    arr = np.ascontiguousarray(value, dtype=dtype)
+    return arr.reshape((0, *tail)) if arr.size == 0 else arr
+
+
+@dataclasses.dataclass
+class SceneTruth:
+    """What made a synthetic scene (the ``truth`` group of a scene, schema v2), all in the table frame.
+
+    Object ``k`` is library mesh ``mesh_ids[k]`` (``mofeas.data.objects.object_mesh``, in its own frame)
+    scaled per axis by ``scales[k]`` and then moved by ``poses[k]``: a library vertex ``v`` lands at
+    ``poses[k] @ [scales[k] * v, 1]``. Tiled copies of one object share its ``object_ids`` entry. Fixture
+    ``j`` is a solid box of edge lengths ``fixture_extents[j]`` centred at ``fixture_poses[j]`` (box axes
+    along the pose's axes); the table top is fixture 0, kind ``table``. :mod:`mofeas.data.truth` builds
+    the meshes.
+    """
+
+    object_ids: np.ndarray  # int32 [O], in scene order
+    mesh_ids: np.ndarray  # int32 [O], library mesh of each object
+    scales: np.ndarray  # float64 [O, 3], applied to the library mesh before the pose
+    poses: np.ndarray  # float64 [O, 4, 4], object frame -> table frame
+    fixture_kinds: list[str]  # [F]
+    fixture_poses: np.ndarray  # float64 [F, 4, 4], box centre frame -> table frame
+    fixture_extents: np.ndarray  # float64 [F, 3], box edge lengths (m)
+
+    def __post_init__(self) -> None:
+        self.object_ids = _as_array(self.object_ids, np.int32, ())
+        self.mesh_ids = _as_array(self.mesh_ids, np.int32, ())
+        self.scales = _as_array(self.scales, np.float64, (3,))
+        self.poses = _as_array(self.poses, np.float64, (4, 4))
+        self.fixture_kinds = [str(k) for k in self.fixture_kinds]
+        self.fixture_poses = _as_array(self.fixture_poses, np.float64, (4, 4))
+        self.fixture_extents = _as_array(self.fixture_extents, np.float64, (3,))
+
+    def __len__(self) -> int:
+        return int(self.object_ids.shape[0])
+
+
 @dataclasses.dataclass
 class ShardScene:
     """One cloud with its candidate grasps, all in the table frame."""
@@ -163,6 +208,7 @@ class ShardScene:
     table_plane: np.ndarray  # float64 [4]
     grasps: np.ndarray  # float32 [G, 17]
     grasp_object_ids: np.ndarray | None = None  # int32 [G]; defaults to column 16
+    truth: SceneTruth | None = None  # what made the scene (synthetic shards, schema v2); None if not stored
 
     def __post_init__(self) -> None:
         self.points = np.ascontiguousarray(self.points, dtype=np.float32).reshape(-1, 3)
@@ -185,6 +231,7 @@ class Shard:
     generator: str
     scenes: dict[str, ShardScene]
     path: pathlib.Path | None = None
+    schema_version: int | None = None  # as read from the file (1 or 2); None for a shard not read from disk
 
 
 def scene_key(index: int) -> str:
@@ -199,7 +246,8 @@ def _fail(path: os.PathLike | str, where: str, message: str) -> ShardError:
 
 
 def validate_scene(scene: ShardScene, where: str = "scene") -> None:
-    """Checks one scene against schema v1; raises ``ValueError`` naming the field and value."""
+    """Checks one scene against schema v2 (its ``truth`` too, if any); raises ``ValueError`` naming the field
+    and value."""
     p = scene.points.shape[0]
     checks = [
         (scene.points.ndim == 2 and scene.points.shape[1] == 3, "points", f"shape {scene.points.shape}"),
@@ -274,6 +322,89 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
                 f"{where}/grasps: row {i} rotation is not a rotation (orthogonality error {err[i]:.2g},"
                 f" det {det[i]:.3g})"
             )
+    if scene.truth is not None:
+        validate_truth(scene.truth, f"{where}/truth", scene)
+
+
+def _first_not_rigid(poses: np.ndarray) -> tuple[int, str] | None:
+    """Index and reason of the first pose in ``[N, 4, 4]`` that is not a proper rigid transform."""
+    if not len(poses):
+        return None
+    last = np.abs(poses[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
+    rot = poses[:, :3, :3]
+    err = np.abs(rot @ np.transpose(rot, (0, 2, 1)) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(rot)
+    bad = (last > 1e-9) | (err > 1e-5) | (det < 0)
+    if not bad.any():
+        return None
+    i = int(np.argmax(bad))
+    return i, (
+        f"last row {poses[i, 3].tolist()}, rotation orthogonality error {err[i]:.2g}, det {det[i]:.3g} "
+        f"(pose {poses[i].tolist()})"
+    )
+
+
+def validate_truth(truth: SceneTruth, where: str = "truth", scene: ShardScene | None = None) -> None:
+    """Checks a scene's ground truth: dtypes, agreeing lengths, finite values, proper rigid poses, positive
+    scales and extents, object and mesh ids in [0, 87], non-empty fixture kinds and, with ``scene``, that
+    every object id of the cloud's points and grasps is one of the truth's objects.
+
+    Raises:
+        ValueError: naming ``where/<dataset>`` and the offending value.
+    """
+    if truth.object_ids.ndim != 1:
+        raise ValueError(f"{where}/object_ids: shape {truth.object_ids.shape}, expected [O]")
+    o, f = truth.object_ids.shape[0], len(truth.fixture_kinds)
+    expected = {
+        "object_ids": (np.int32, (o,)),
+        "mesh_ids": (np.int32, (o,)),
+        "scales": (np.float64, (o, 3)),
+        "poses": (np.float64, (o, 4, 4)),
+        "fixture_poses": (np.float64, (f, 4, 4)),
+        "fixture_extents": (np.float64, (f, 3)),
+    }
+    for name, (dtype, shape) in expected.items():
+        arr = getattr(truth, name)
+        if arr.dtype != np.dtype(dtype):
+            raise ValueError(f"{where}/{name}: dtype {arr.dtype}, expected {np.dtype(dtype)}")
+        if arr.shape != shape:
+            what = "fixture_kinds" if name.startswith("fixture_") else "object_ids"
+            raise ValueError(
+                f"{where}/{name}: shape {arr.shape}, expected {shape} (as many rows as {what})"
+            )
+    for name in ("scales", "poses", "fixture_poses", "fixture_extents"):
+        arr = getattr(truth, name)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(f"{where}/{name}: non-finite value {arr[idx]} at index {idx}")
+    for name in ("object_ids", "mesh_ids"):
+        ids = getattr(truth, name)
+        out = (ids < 0) | (ids > MAX_OBJECT_ID)
+        if out.any():
+            i = int(np.argmax(out))
+            raise ValueError(f"{where}/{name}: value {ids[i]} of row {i} outside [0, {MAX_OBJECT_ID}]")
+    for name in ("scales", "fixture_extents"):
+        arr = getattr(truth, name)
+        if (arr <= 0).any():
+            idx = tuple(int(i) for i in np.argwhere(arr <= 0)[0])
+            raise ValueError(f"{where}/{name}: value {arr[idx]} at index {idx} is not positive")
+    for name in ("poses", "fixture_poses"):
+        found = _first_not_rigid(getattr(truth, name))
+        if found is not None:
+            raise ValueError(f"{where}/{name}: row {found[0]} is not a rigid transform: {found[1]}")
+    for j, kind in enumerate(truth.fixture_kinds):
+        if not kind or kind != kind.strip() or "\x00" in kind:
+            raise ValueError(f"{where}/fixture_kinds: row {j} is {kind!r}, expected a non-empty name")
+    if scene is not None:
+        known = set(truth.object_ids.tolist())
+        for name, ids in (("object_ids", scene.object_ids), ("grasp_object_ids", scene.grasp_object_ids)):
+            seen = sorted(set(ids[ids >= 0].tolist()) - known)
+            if seen:
+                raise ValueError(
+                    f"{where}/object_ids: {sorted(known)} lacks object id {seen[0]}, which the scene's "
+                    f"{name} use"
+                )
 
 
 #: HDF5 1.10 file format (superblock v3, object header v2): all file metadata carries checksums, so a
@@ -282,8 +413,10 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
 LIBVER = ("v110", "v110")
 
 
-def _create(group: h5py.Group, name: str, data: np.ndarray) -> None:
+def _create(group: h5py.Group, name: str, data: np.ndarray, dtype=None) -> None:
     kwargs = {"track_times": False}
+    if dtype is not None:
+        kwargs["dtype"] = dtype
     if data.size:
         # chunked with a Fletcher-32 checksum per chunk; large ones also gzip-compressed
         kwargs.update(chunks=data.shape if data.size < 4096 else True, fletcher32=True)
@@ -341,7 +474,22 @@ def write_shard(
             grp.attrs["frame"] = np.int64(s.frame)
             for name in _SCENE_DATASETS:
                 _create(grp, name, getattr(s, name))
+            if s.truth is not None:
+                _write_truth(grp, s.truth)
     return path
+
+
+def _write_truth(grp: h5py.Group, truth: SceneTruth) -> None:
+    tg = grp.create_group("truth", track_times=False)
+    for name in _TRUTH_DATASETS:
+        if name == "fixture_kinds":
+            # fixed-length UTF-8 strings (null-padded), like the string attributes
+            raw = [k.encode("utf-8") for k in truth.fixture_kinds]
+            width = max([1, *(len(r) for r in raw)])
+            utf8 = h5py.string_dtype("utf-8", width)  # numpy S<width> tagged as UTF-8 for h5py
+            _create(tg, name, np.array(raw, dtype=utf8), dtype=utf8)
+        else:
+            _create(tg, name, getattr(truth, name))
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -355,6 +503,16 @@ _SCENE_DATASETS = {
     "table_plane": (np.float64, 1),
     "grasps": (np.float32, 2),
     "grasp_object_ids": (np.int32, 1),
+}
+#: Datasets of the optional ``/scenes/<key>/truth`` group (``fixture_kinds``: strings, dtype checked apart).
+_TRUTH_DATASETS = {
+    "object_ids": (np.int32, 1),
+    "mesh_ids": (np.int32, 1),
+    "scales": (np.float64, 2),
+    "poses": (np.float64, 3),
+    "fixture_kinds": (None, 1),
+    "fixture_poses": (np.float64, 3),
+    "fixture_extents": (np.float64, 2),
 }
 
 
@@ -382,15 +540,18 @@ def _attr_int(path, obj, name: str) -> int:
     return int(arr.reshape(-1)[0])
 
 
-def _read_dataset(path, grp: h5py.Group, name: str) -> np.ndarray:
-    dtype, ndim = _SCENE_DATASETS[name]
+def _read_dataset(path, grp: h5py.Group, name: str, spec: dict = _SCENE_DATASETS) -> np.ndarray:
+    dtype, ndim = spec[name]
     where = f"{grp.name}/{name}"
     if name not in grp:
         raise _fail(path, where, "missing dataset")
     ds = grp[name]
     if not isinstance(ds, h5py.Dataset):
         raise _fail(path, where, "not a dataset")
-    if ds.dtype != np.dtype(dtype):
+    if dtype is None:  # strings: fixed-length (as written) or variable-length
+        if h5py.check_string_dtype(ds.dtype) is None:
+            raise _fail(path, where, f"dtype {ds.dtype}, expected strings")
+    elif ds.dtype != np.dtype(dtype):
         raise _fail(path, where, f"dtype {ds.dtype}, expected {np.dtype(dtype)}")
     if len(ds.shape) != ndim:
         raise _fail(path, where, f"shape {ds.shape}, expected {ndim} dimensions")
@@ -399,14 +560,29 @@ def _read_dataset(path, grp: h5py.Group, name: str) -> np.ndarray:
     return ds[()]
 
 
-def check_root(path, f: h5py.File, expected_format: str = SHARD_FORMAT) -> None:
-    """Checks the root ``format`` and ``schema_version`` attributes."""
+def check_root(
+    path, f: h5py.File, expected_format: str = SHARD_FORMAT, versions: tuple[int, ...] | None = None
+) -> int:
+    """Checks the root ``format`` and ``schema_version`` attributes; returns the schema version.
+
+    ``versions`` defaults to :data:`SCHEMA_VERSIONS` (1 and 2) for shards and to ``(1,)`` for the other
+    formats that share this check (subset files), whose schema did not change with the shard's.
+    """
     fmt = _attr_str(path, f, "format")
     if fmt != expected_format:
         raise _fail(path, "attribute 'format'", f"{fmt!r}, expected {expected_format!r}")
     version = _attr_int(path, f, "schema_version")
-    if version != SCHEMA_VERSION:
-        raise _fail(path, "attribute 'schema_version'", f"{version}, this reader supports {SCHEMA_VERSION}")
+    if versions is not None:
+        supported = tuple(versions)
+    else:
+        supported = SCHEMA_VERSIONS if expected_format == SHARD_FORMAT else (1,)
+    if version not in supported:
+        raise _fail(
+            path,
+            "attribute 'schema_version'",
+            f"{version}, this reader supports {' and '.join(str(v) for v in supported)}",
+        )
+    return version
 
 
 def _open(path: os.PathLike | str) -> h5py.File:
@@ -451,12 +627,30 @@ def _read_scene_group(path, grp) -> ShardScene:
         camera=_attr_str(path, grp, "camera"),
         frame=_attr_int(path, grp, "frame"),
         **data,
+        truth=_read_truth(path, grp) if "truth" in grp else None,
     )
     try:
         validate_scene(scene, where=grp.name)
     except ValueError as e:
         raise ShardError(f"{path}: {e}") from e
     return scene
+
+
+def _read_truth(path, grp: h5py.Group) -> SceneTruth:
+    tg = grp["truth"]
+    if not isinstance(tg, h5py.Group):
+        raise _fail(path, f"{grp.name}/truth", "not a group")
+    data = {name: _read_dataset(path, tg, name, _TRUTH_DATASETS) for name in _TRUTH_DATASETS}
+    kinds = []
+    for j, raw in enumerate(np.asarray(data["fixture_kinds"]).reshape(-1)):
+        if isinstance(raw, (bytes, np.bytes_)):
+            try:
+                raw = bytes(raw).decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise _fail(path, f"{tg.name}/fixture_kinds", f"row {j} is not UTF-8: {raw!r}") from e
+        kinds.append(str(raw))
+    data["fixture_kinds"] = kinds
+    return SceneTruth(**data)
 
 
 class _guard:
@@ -507,21 +701,28 @@ def read_shard(path: os.PathLike | str) -> Shard:
             NaN/inf values, inconsistent ids.
     """
     with _guard(path), _open(path) as f:
-        check_root(path, f)
+        version = check_root(path, f)
         split = _attr_str(path, f, "split")
         source = _attr_str(path, f, "source")
         generator = _attr_str(path, f, "generator")
         root = _scenes_group(path, f)
         scenes = {key: _read_scene_group(path, root[key]) for key in sorted(root.keys())}
-    return Shard(split=split, source=source, generator=generator, scenes=scenes, path=pathlib.Path(path))
+    return Shard(
+        split=split,
+        source=source,
+        generator=generator,
+        scenes=scenes,
+        path=pathlib.Path(path),
+        schema_version=version,
+    )
 
 
 def read_shard_header(path: os.PathLike | str) -> Shard:
     """The root attributes of a shard (``scenes`` left empty), checked like :func:`read_shard` does."""
     with _guard(path), _open(path) as f:
-        check_root(path, f)
+        version = check_root(path, f)
         attrs = {name: _attr_str(path, f, name) for name in ("split", "source", "generator")}
-    return Shard(**attrs, scenes={}, path=pathlib.Path(path))
+    return Shard(**attrs, scenes={}, path=pathlib.Path(path), schema_version=version)
 
 
 def shard_keys(path: os.PathLike | str) -> list[str]:

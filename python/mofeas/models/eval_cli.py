@@ -33,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     canon.add_argument("--no-canonicalize", dest="canonicalize", action="store_false")
     parser.add_argument("--no-robustness", action="store_true")
+    parser.add_argument("--no-baseline", dest="baseline", action="store_false",
+                        help="skip the non-learned baseline row (grasp IK + gripper-alone collision checks)")
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--device", default="auto")
     parser.add_argument("--seed", type=int, default=0)
@@ -62,6 +64,12 @@ def run(args: argparse.Namespace) -> int:
                 progress=False,
             )
         )
+    if args.baseline:
+        from mofeas.models.baseline import evaluate_baseline
+
+        results.append(evaluate_baseline(args.shards, labels_dir=args.labels,
+                                         top_k=[int(k) for k in args.top_k.split(",") if k],
+                                         max_samples=args.max_samples, seed=args.seed))
     paths = write_report(results, args.out)
     print(table1_markdown(results))
     print(f"wrote {paths['json']}, {paths['markdown']}, {paths['roc']}, {paths['reliability']}")

@@ -27,7 +27,8 @@ ENCODERS = {
     "conv3d": ("VGN + GIGA", "Pose + Voxel"),
     "ptx": ("PTv3", "Pose + Cloud"),
 }
-DISPLAY = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
+DISPLAY = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX",
+           "baseline": "Cheap checks (non-learned baseline)"}
 
 
 def encoder_and_inputs(family: str, model_config: dict[str, Any] | None) -> tuple[str, str]:
@@ -252,6 +253,11 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
                 + " | ".join(_fmt(r["robustness"]["auroc"][n]) for n in names)
                 + " |"
             )
+    baseline = next((r for r in results if r.get("family") == "baseline"), None)
+    if baseline is not None and any(r.get("family") != "baseline" for r in results):
+        from mofeas.models.baseline import margins
+
+        lines += margins(results, baseline)
     return "\n".join(lines) + "\n"
 
 

@@ -3,6 +3,7 @@
 
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -44,7 +45,44 @@ class RobotGeometry {
   std::unique_ptr<Impl> impl_;
 };
 
-/// One pair in contact. `other` is a robot link name, "scene" (the octree) or "table".
+/// Obstacles given as points with a clearance: a robot link touches them when it comes within
+/// `clearance_m` of a point (FCL: the link's solid against a sphere of that radius; a point inside the
+/// link is a contact too). The labeller judges a grasp's own target this way (docs/labeller.md).
+/// Immutable: share it read-only between checkers.
+class PointObstacles {
+ public:
+  /// Throws InvalidInput on non-finite points or a clearance that is negative or not finite.
+  static std::shared_ptr<const PointObstacles> make(PointMatrix points, double clearance_m);
+  const PointMatrix& points() const { return points_; }
+  double clearance_m() const { return clearance_m_; }
+  /// Axis-aligned bounds of the points (min > max when there are none).
+  const Eigen::Vector3d& lower() const { return lower_; }
+  const Eigen::Vector3d& upper() const { return upper_; }
+
+ private:
+  PointMatrix points_;
+  double clearance_m_ = 0.0;
+  Eigen::Vector3d lower_, upper_;
+};
+
+/// The region the open jaw closes over, in the TCP frame (z = approach, y = finger travel, x = finger
+/// breadth) at a given opening, computed from the gripper's collision geometry by forward kinematics:
+/// |x| <= half_breadth_m, |y| < half_gap_m, palm_z_m < z <= tip_z_m. half_gap_m is the smallest |y| of
+/// any finger vertex (the pads' inner faces), half_breadth_m the largest |x| of any finger vertex,
+/// tip_z_m the largest z of any finger vertex (the fingertips) and palm_z_m the largest z of any vertex
+/// of the rest of the gripper (the hand's palm). No gripper geometry lies inside it.
+struct JawRegion {
+  double half_breadth_m = 0.0, half_gap_m = 0.0, palm_z_m = 0.0, tip_z_m = 0.0;
+  bool contains(const Eigen::Vector3d& p_tcp) const {
+    return std::abs(p_tcp.x()) <= half_breadth_m && std::abs(p_tcp.y()) < half_gap_m && p_tcp.z() > palm_z_m &&
+           p_tcp.z() <= tip_z_m;
+  }
+};
+/// Throws InvalidInput on an opening outside [0, max_opening].
+JawRegion jaw_region(const RobotGeometry& geometry, double opening_m);
+
+/// One pair in contact. `other` is a robot link name, "scene" (the octree), "table" or "points"
+/// (the PointObstacles).
 struct Contact {
   std::string link;
   std::string other;
@@ -77,6 +115,8 @@ class CollisionChecker {
  public:
   CollisionChecker(std::shared_ptr<const RobotGeometry> geometry, std::shared_ptr<const Scene> scene,
                    CheckerSettings settings = {});
+  /// Adds (or, with null, removes) point obstacles with a clearance; they count in every query.
+  void set_point_obstacles(std::shared_ptr<const PointObstacles> points);
   /// Switches to another scene (e.g. one from Scene::without_ball); builds its distance field now if the
   /// early-out needs it and it has none yet, so the first query is not slowed down.
   void set_scene(std::shared_ptr<const Scene> scene);

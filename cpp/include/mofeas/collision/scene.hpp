@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <memory>
 #include <optional>
+#include <vector>
 
 namespace fcl {
 template <typename S>
@@ -47,6 +48,10 @@ class Scene {
   /// Throws InvalidInput on a non-finite centre or a negative/non-finite radius. Cheap (no distance-field rebuild: the new scene
   /// shares this one's conservative field, still a valid bound after removing points).
   std::shared_ptr<const Scene> without_ball(const Eigen::Vector3d& center, double radius_m) const;
+
+  /// The same scene without the points whose entry in `remove` is true (one entry per point; throws
+  /// InvalidInput otherwise). Shares this scene's distance field like without_ball().
+  std::shared_ptr<const Scene> without_rows(const std::vector<bool>& remove) const;
 
   const PointMatrix& points() const;
   const SceneSettings& settings() const;

@@ -58,6 +58,14 @@ struct SceneLabels {
   std::vector<std::int64_t> trajectory_offsets;  ///< [G + 1] when trajectories are kept, else empty.
   std::vector<float> trajectory;                 ///< [T * 7] row-major.
   std::vector<double> stage_seconds;             ///< [G * 4] (timings file only).
+  /// The deciding causes (label files, schema 2; empty when read from a schema-1 file): cause class
+  /// (labelling::Cause), robot link (index into LabelHeader::link_names, -1 none), obstacle object id
+  /// (-1 none), approach step (-1 none) and the configuration ([G * 7] row-major, NaN rows where none).
+  std::vector<std::uint8_t> cause_class;
+  std::vector<std::int16_t> cause_link;
+  std::vector<std::int32_t> cause_object;
+  std::vector<std::int16_t> cause_step;
+  std::vector<float> cause_q;
   std::size_t size() const { return feasible.size(); }
 };
 
@@ -68,7 +76,11 @@ struct LabelHeader {
   std::uint64_t seed = 0;
   std::int64_t max_iterations = 0;
   std::string settings;      ///< JSON of every labeller setting.
+  std::string link_names;    ///< Label files: JSON list of the robot's link names (cause_link indexes it).
 };
+
+/// Label-file schema version written (2: cause columns); 1 still reads.
+constexpr std::int64_t kLabelSchemaVersion = 2;
 
 struct LabelFile {
   LabelHeader header;

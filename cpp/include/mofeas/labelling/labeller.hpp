@@ -5,7 +5,9 @@
 #include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -51,6 +53,38 @@ enum class FailureStage : std::uint8_t {
 std::string to_string(FailureStage stage);
 constexpr int kStageCount = 4;  ///< Timed stages: ik, pregrasp_ik, path, approach.
 
+/// How a grasp's own target is kept out of its obstacles (docs/labeller.md, "Target exclusion").
+enum class TargetExclusion : std::uint8_t {
+  /// The paper's rule: every point (any object's) within epsilon_m of the grasp point is removed; the
+  /// rest of the cloud, target included, stays as 1 cm voxels.
+  kBall = 0,
+  /// The default: the target's points inside the jaw region (between the finger pads, fingertips to
+  /// palm, at the grasp width; collision::jaw_region) are removed; the target's other points are
+  /// obstacles as points with target_clearance_m; distractors stay voxels.
+  kJaw = 1,
+};
+std::string to_string(TargetExclusion rule);
+/// "ball" or "jaw"; throws InvalidInput naming the value otherwise.
+TargetExclusion target_exclusion_from_string(const std::string& name);
+
+/// What decided an infeasible label: the obstacle class of the deciding contact. Values are the label
+/// file's `cause_class` codes.
+enum class Cause : std::uint8_t {
+  kNone = 0,          ///< Feasible.
+  kTarget = 1,        ///< The grasp's own target object.
+  kDistractor = 2,    ///< Another object.
+  kFixture = 3,       ///< A fixture (shelf, cabinet, bin; cloud points with a fixture object id).
+  kTable = 4,         ///< The table (half-space or table points).
+  kSelf = 5,          ///< The robot itself.
+  kKinematics = 6,    ///< No IK solution, or IK continuity lost on the approach.
+  kBudget = 7,        ///< The path stage ran out of its iteration budget (or time cap).
+  kInvalidInput = 8,  ///< Malformed grasp.
+};
+std::string to_string(Cause cause);
+
+/// Object ids at or above this value are fixtures (issue 14's shelves, cabinets, bins), not objects.
+constexpr int kFixtureObjectIdBegin = 1000;
+
 /// Every labeller knob. Serialised into the label file's `settings` attribute (settings_json()).
 struct LabelSettings {
   planning::RrtConnectSettings planner;  ///< Includes max_iterations (default 10,000).
@@ -60,8 +94,13 @@ struct LabelSettings {
   /// Largest change of any joint between consecutive approach steps; a larger jump counts as a loss of
   /// IK continuity (a branch switch), so the approach fails.
   double max_approach_joint_step_rad = 0.25;
-  /// Radius of the ball around the grasp point (t) whose cloud points are removed from the obstacles.
+  /// Which points of the grasp's target are kept out of its obstacles.
+  TargetExclusion target_exclusion = TargetExclusion::kJaw;
+  /// kBall: radius of the ball around the grasp point (t) whose cloud points are removed.
   double epsilon_m = 0.03;
+  /// kJaw: the target's points outside the jaw region block a robot link that comes within this
+  /// distance of them (FCL: link solids against spheres of this radius).
+  double target_clearance_m = 0.001;
   /// Grasp IK solutions tried (first from home, then from seeded random starts) to find one with a
   /// collision-free pre-grasp continuation and, preferably, a collision-free grasp configuration.
   int ik_candidates = 3;
@@ -96,7 +135,33 @@ struct GraspLabel {
   std::array<double, kStageCount> stage_seconds{};
   std::vector<Eigen::VectorXd> trajectory;           ///< If keep_trajectory and feasible.
   std::string message;                               ///< Why invalid input (empty otherwise).
+  /// The deciding cause (kNone when feasible). For a contact: the robot link (model link index, -1 if
+  /// none), the obstacle's object id (-1 if not an object), the configuration that collided and, for
+  /// the approach, its step (0 = pre-grasp .. approach_steps - 1 = the grasp; -1 otherwise).
+  Cause cause = Cause::kInvalidInput;
+  int cause_link = -1;
+  int cause_object = -1;
+  int cause_step = -1;
+  Eigen::VectorXd cause_q;  ///< Empty if no configuration decided.
   double total_seconds() const { return stage_seconds[0] + stage_seconds[1] + stage_seconds[2] + stage_seconds[3]; }
+};
+
+/// One grasp as the validity model needs it (robot base frame).
+struct GraspContext {
+  TargetExclusion rule = TargetExclusion::kJaw;
+  Eigen::Vector3d grasp_point = Eigen::Vector3d::Zero();  ///< t.
+  Eigen::Isometry3d tcp_pose = Eigen::Isometry3d::Identity();  ///< The TCP at the grasp.
+  double opening_m = 0.0;
+  int target_object_id = -1;
+  double epsilon_m = 0.03;            ///< kBall.
+  double target_clearance_m = 0.001;  ///< kJaw.
+};
+
+/// The obstacle behind a collision (see Cause).
+struct Blocker {
+  Cause cause = Cause::kNone;  ///< kNone: no contact found.
+  int link = -1;               ///< Robot model link index.
+  int object_id = -1;
 };
 
 /// What the labeller asks of collision checking. The production implementation is CheckerValidity
@@ -104,11 +169,49 @@ struct GraspLabel {
 class ValidityModel {
  public:
   virtual ~ValidityModel() = default;
-  /// Called once per grasp before any query: obstacles within `radius_m` of `center` (robot base frame)
-  /// are ignored for this grasp.
-  virtual void exclude_ball(const Eigen::Vector3d& center, double radius_m) = 0;
+  /// Called once per grasp before any query: sets up the grasp's target exclusion.
+  virtual void begin_grasp(const GraspContext& grasp) = 0;
   /// True if configuration q (dof doubles, within limits) with finger opening `opening_m` is free.
   virtual bool is_valid(const double* q, double opening_m) = 0;
+  /// For a configuration is_valid rejected: the deciding obstacle. Non-target obstacles are preferred,
+  /// so a label is blamed on its target only when nothing else blocks that configuration.
+  virtual Blocker explain(const double* q, double opening_m) { return {}; }
+  /// The gripper alone (hand and fingers, no arm) with its TCP at `tcp_pose` (base frame), under the
+  /// grasp's exclusion: true if it is free. Used by the non-learned baseline (Labeller::cheap_checks).
+  virtual bool gripper_free(const Eigen::Isometry3d& tcp_pose, double opening_m) { return true; }
+};
+
+/// The labeller's own cheap checks of one grasp (the non-learned baseline of Table 1).
+struct CheapChecks {
+  bool valid = false;          ///< The grasp row is well formed.
+  bool ik = false;             ///< Grasp IK succeeds (from home, with the IK settings' restarts).
+  bool gripper_at_grasp = false;     ///< The gripper alone at the grasp TCP is free.
+  bool gripper_at_pregrasp = false;  ///< The gripper alone at the pre-grasp TCP is free.
+  bool passed() const { return valid && ik && gripper_at_grasp && gripper_at_pregrasp; }
+};
+
+/// One scene's obstacles in the robot base frame: the voxel scene of the cloud, each point's object
+/// id, and (built on first use, thread-safe, shared) the scene without one object's points and that
+/// object's points alone. Immutable otherwise; share one between threads.
+class Obstacles {
+ public:
+  Obstacles(std::shared_ptr<const collision::Scene> full, std::vector<int> object_ids);
+  const std::shared_ptr<const collision::Scene>& full() const { return full_; }
+  /// Per point of full()->points(); -1: table or unknown. Empty when the cloud carried no ids.
+  const std::vector<int>& object_ids() const { return object_ids_; }
+  /// The voxel scene without every point of object `id` (full() itself if it has none).
+  std::shared_ptr<const collision::Scene> without_object(int id) const;
+  /// Rows of full()->points() that belong to object `id`.
+  const std::vector<Eigen::Index>& rows_of(int id) const;
+  /// Distinct object ids present (sorted).
+  const std::vector<int>& ids() const { return ids_; }
+
+ private:
+  std::shared_ptr<const collision::Scene> full_;
+  std::vector<int> object_ids_, ids_;
+  std::map<int, std::vector<Eigen::Index>> rows_;
+  mutable std::mutex mutex_;
+  mutable std::map<int, std::shared_ptr<const collision::Scene>> without_;
 };
 
 /// ValidityModel over a mofeas::collision scene (one per thread; the scene is shared read-only).
@@ -118,26 +221,40 @@ class ValidityModel {
 /// and builds the reduced scene (an octree rebuild) only when a query collides there: the verdicts
 /// are exactly those of the reduced scene, and grasps whose queries never touch the target's
 /// surroundings never pay for the rebuild.
+///
+/// With TargetExclusion::kJaw the grasp's obstacles are Obstacles::without_object(target) (shared,
+/// built once per scene and object) plus the target's points outside the jaw region as
+/// collision::PointObstacles; no per-grasp octree is built.
 class CheckerValidity : public ValidityModel {
  public:
   CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
+                  std::shared_ptr<const Obstacles> obstacles, collision::CheckerSettings settings = {});
+  /// A scene without object ids (every point is a distractor).
+  CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
                   std::shared_ptr<const collision::Scene> scene, collision::CheckerSettings settings = {});
-  /// Switches to another scene (the full scene of the next grasp batch).
+  /// Switches to other obstacles (the next scene of a batch).
+  void set_obstacles(std::shared_ptr<const Obstacles> obstacles);
   void set_scene(std::shared_ptr<const collision::Scene> scene);
-  void exclude_ball(const Eigen::Vector3d& center, double radius_m) override;
+  void begin_grasp(const GraspContext& grasp) override;
   bool is_valid(const double* q, double opening_m) override;
+  Blocker explain(const double* q, double opening_m) override;
+  bool gripper_free(const Eigen::Isometry3d& tcp_pose, double opening_m) override;
   /// Reduced scenes built so far (for tests and benchmarks).
   std::size_t reduced_scenes_built() const { return reduced_built_; }
+  /// kJaw: the current grasp's target points kept as point obstacles (null otherwise).
+  const std::shared_ptr<const collision::PointObstacles>& target_points() const { return target_points_; }
 
  private:
+  collision::CollisionChecker& active_checker();
   std::shared_ptr<const collision::RobotGeometry> geometry_;
   collision::CheckerSettings settings_;
-  std::shared_ptr<const collision::Scene> full_scene_;
+  std::shared_ptr<const Obstacles> obstacles_;
   std::unique_ptr<collision::CollisionChecker> full_checker_;
   std::unique_ptr<collision::CollisionChecker> reduced_checker_;  // null until needed
-  Eigen::Vector3d ball_center_ = Eigen::Vector3d::Zero();
-  double ball_radius_m_ = 0.0;
+  GraspContext grasp_;
   enum class Reduced { kSameAsFull, kPending, kReady } reduced_ = Reduced::kSameAsFull;
+  int reduced_target_ = -2;  // kJaw: the object the reduced checker's scene omits
+  std::shared_ptr<const collision::PointObstacles> target_points_;
   std::size_t reduced_built_ = 0;
 };
 
@@ -163,6 +280,11 @@ class Labeller {
   GraspLabel label(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
                    std::uint64_t seed);
 
+  /// The baseline's checks: grasp IK, and the gripper alone at the grasp and at the pre-grasp, under
+  /// the settings' target exclusion. No planning. Never throws on a bad grasp (valid = false).
+  CheapChecks cheap_checks(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
+                           std::uint64_t seed);
+
   const LabelSettings& settings() const { return settings_; }
   const robot::RobotModel& model() const { return *model_; }
 
@@ -187,5 +309,7 @@ struct SceneInput {
 /// Builds the obstacle scene of a SceneInput in the robot base frame (points and plane mapped by
 /// inv(base_pose)). Throws mofeas::InvalidInput on NaN points.
 std::shared_ptr<const collision::Scene> build_scene(const SceneInput& input, const LabelSettings& settings);
+/// The same scene with each kept point's object id (what CheckerValidity needs for the target rules).
+std::shared_ptr<const Obstacles> build_obstacles(const SceneInput& input, const LabelSettings& settings);
 
 }  // namespace mofeas::labelling
