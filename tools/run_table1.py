@@ -47,6 +47,9 @@ def main() -> int:
     ap.add_argument("--epochs", action="append", default=[], metavar="FAMILY=N")
     ap.add_argument("--max-samples", type=int, default=2000, help="natural-rate test grasps per split")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="model config override passed to every `mofeas train` (e.g. use_clearance=false)")
+    ap.add_argument("--label-args", default="", help="extra mofeas-label flags, e.g. '--target-exclusion ball'")
     args = ap.parse_args()
 
     exe = pathlib.Path(sys.executable).parent
@@ -75,7 +78,7 @@ def main() -> int:
             "--seed", seed, "--out", data, "--workers", args.threads, "--no-progress")
     for split, _, _ in splits:
         run(label_bin, *sorted((data / split).glob("*.h5")), "--out", labels, "--threads", args.threads,
-            "--seed", "0")
+            "--seed", "0", *args.label_args.split())
     subset = out / "subsets" / f"{args.subset_size // 1000}k_bal.h5"
     if not subset.exists():
         run(mofeas, "subset", data / "train", "--kind", "balanced", "--size", args.subset_size, "--min-score",
@@ -83,7 +86,8 @@ def main() -> int:
     models = []
     for fam in args.families.split(","):
         run(mofeas, "train", data / "train", "--subset", subset, "--labels", labels, "--family", fam,
-            "--epochs", epochs[fam], "--keep-best", "--out", out / "runs" / fam, "--no-progress")
+            "--epochs", epochs[fam], "--keep-best", "--out", out / "runs" / fam, "--no-progress",
+            *[a for kv in args.set for a in ("--set", kv)])
         models.append(out / "runs" / fam / "model.pt")
     test_shards = [p for split, _, _ in splits[1:] for p in sorted((data / split).glob("*.h5"))]
     run(mofeas, "eval", "--models", *models, "--shards", *test_shards, "--labels", labels, "--out", out / "eval",

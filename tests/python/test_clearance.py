@@ -230,3 +230,68 @@ def test_preprocessor_defaults_are_the_labellers_settings():
     import inspect
 
     assert f"- {pp.TABLE_CLEARANCE_M!r}" in inspect.getsource(pp.clearance_cells)
+
+
+def test_jaw_rule_features_agree_with_fcl_on_the_jaw_rules_voxels():
+    """With the jaw rule (the labeller's default) the stream removes the target's points inside the jaw region
+    and nothing else. Reference: FCL's gripper contacts on the voxels of every point except the target's points
+    inside the jaw region, that region computed here from ``jaw_region`` in each grasp's TCP frame."""
+    from mofeas import _core
+
+    robot = load_panda()
+    jaw = pp.jaw_parameters()
+    ours, fcl, removed = [], [], 0
+    for seed in range(3):
+        points, seg, grasps = toy_scene(seed, 100, True)
+        # every grasp at the target: on a target point, approaching the target's centre with a random roll, so
+        # its jaw region often holds target points
+        rng = np.random.default_rng(seed)
+        target = points.numpy()[seg.numpy() == 1]
+        centre = target.mean(0)
+        for i in range(len(grasps)):
+            t = target[rng.integers(len(target))]
+            x = centre - t + rng.normal(0.0, 0.005, 3)
+            x /= np.linalg.norm(x)
+            y = np.cross(x, rng.normal(size=3))
+            y /= np.linalg.norm(y)
+            grasps[i, 4:13] = torch.from_numpy(np.stack([x, y, np.cross(x, y)], axis=1).reshape(-1)).float()
+            grasps[i, 13:16] = torch.from_numpy(t).float()
+            grasps[i, 1] = float(rng.uniform(0.05, 0.08))
+            grasps[i, 3] = float(rng.uniform(0.0, 0.02))
+        raw = pp.gripper_gaps(points, seg, grasps, torch.eye(3), HULL, RES, K, KP, EPS, STANDOFF, jaw)
+        feats = raw.numpy()
+        pts = points.double().numpy()
+        for i, row in enumerate(grasps.double().numpy()):
+            region = _core.jaw_region(robot, float(np.clip(row[1], 0.0, 0.08)))
+            tcp = grasp_tcp_pose(row)
+            local = (pts - tcp[:3, 3]) @ tcp[:3, :3]
+            inside = ((np.abs(local[:, 0]) <= region["half_breadth_m"]) & (np.abs(local[:, 1]) < region["half_gap_m"])
+                      & (local[:, 2] > region["palm_z_m"]) & (local[:, 2] <= region["tip_z_m"]))
+            drop = inside & (seg.numpy() == 1)
+            removed += int(drop.any())
+            checker = CollisionChecker(robot, Scene.from_points(pts[~drop], RES, None))
+            links = {link for link, other in checker.gripper_contacts(tcp, float(row[1])) if other == "scene"}
+            fcl.append(["panda_hand" in links, "panda_leftfinger" in links, "panda_rightfinger" in links])
+            ours.append([feats[i, 0:2].min() == 0, feats[i, 2:4].min() == 0, feats[i, 4:6].min() == 0])
+    ours, fcl = np.array(ours), np.array(fcl)
+    assert removed > 20  # the jaw region held target points in many grasps
+    assert fcl.any(1).sum() >= 20 and (~fcl.any(1)).sum() >= 20  # both verdicts exercised
+    assert not (ours[:, 1:] & ~fcl[:, 1:]).any()
+    sledge_only = fcl[:, 1:] & ~ours[:, 1:]
+    assert np.all(ours[:, 0][sledge_only.any(1)])
+    assert not (fcl[:, 0] & ~ours[:, 0]).any()
+    assert (ours[:, 0] & ~fcl[:, 0]).mean() <= 0.03
+    # and the rule differs from the ball: somewhere the two streams disagree
+    ball = pp.gripper_gaps(points, seg, grasps, torch.eye(3), HULL, RES, K, KP, EPS, STANDOFF)
+    assert not torch.equal(ball, raw)
+
+
+def test_new_models_mirror_the_jaw_rule_and_old_files_the_ball():
+    from mofeas.models import build_preprocessor, make_config
+
+    assert make_config("nnet").clearance_rule == "jaw"
+    pre = build_preprocessor("nnet", make_config("nnet"))
+    assert pre.clearance_rule == "jaw" and len(pre.clearance_jaw) == 4
+    assert build_preprocessor("nnet", make_config("nnet", {"clearance_rule": "ball"})).clearance_jaw == []
+    with pytest.raises(ValueError, match="clearance_rule"):
+        pp.Preprocessor(clearance=True, clearance_rule="box")

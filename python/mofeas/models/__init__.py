@@ -50,6 +50,7 @@ def build_preprocessor(family: str, config, canonicalize: bool = False) -> Prepr
             crop_radius=config.crop_radius,
             canonicalize=canonicalize,
             clearance=config.use_clearance,
+            clearance_rule=config.clearance_rule,
         )
     if family == "conv3d":
         return Preprocessor(
@@ -60,6 +61,7 @@ def build_preprocessor(family: str, config, canonicalize: bool = False) -> Prepr
             swept=config.swept,
             canonicalize=canonicalize,
             clearance=config.use_clearance,
+            clearance_rule=config.clearance_rule,
         )
     if family == "ptx":
         return Preprocessor(
@@ -67,6 +69,7 @@ def build_preprocessor(family: str, config, canonicalize: bool = False) -> Prepr
             swept=config.swept,
             canonicalize=canonicalize,
             clearance=config.use_clearance,
+            clearance_rule=config.clearance_rule,
         )
     raise ValueError(f"unknown model family {family!r}")
 

@@ -26,6 +26,8 @@ class NNetConfig:
     use_local: bool = True
     use_global: bool = True
     use_clearance: bool = True  # gripper-clearance branch (preprocess.gripper_clearance); not in the paper
+    #: the labeller rule the clearance stream mirrors ("jaw", the default; "ball" for model files from before it)
+    clearance_rule: str = "jaw"
     clearance_width: int = 64
     pose_width: int = 128
     local_widths: tuple = (64, 128, 256)  # shared per-point MLP

@@ -347,6 +347,18 @@ CLEARANCE_FEATURES = 20
 TABLE_CLEARANCE_M = 0.002  # the labeller lowers its table plane by this much (LabelSettings.table_clearance_m)
 
 
+def jaw_parameters() -> List[float]:
+    """``[half_breadth, half_gap at width 0, palm_z, tip_z]`` of the labeller's jaw region (TCP frame), taken
+    from ``mofeas._core.jaw_region`` (one home: the C++ gripper geometry); the half gap grows by width / 2."""
+    from mofeas import _core
+    from mofeas.robot import load_panda
+
+    robot = load_panda()
+    wide = _core.jaw_region(robot, robot.max_opening)  # the pads' faces move by width / 2 each
+    return [float(wide["half_breadth_m"]), float(wide["half_gap_m"]) - 0.5 * robot.max_opening,
+            float(wide["palm_z_m"]), float(wide["tip_z_m"])]
+
+
 def hand_hull() -> List[Tensor]:
     """The convex hull of the shipped ``hand.stl`` in the hand frame, as the labeller builds it (``fcl.Convex``
     of the mesh's vertices): ``[normals [F, 3], offsets [F], vertices [V, 3]]`` (outward planes ``n.x <= d``,
@@ -504,6 +516,7 @@ def gripper_gaps(
     k_pregrasp: int,
     epsilon: float,
     standoff: float,
+    jaw: Optional[List[float]] = None,
 ) -> Tensor:
     """How close each grasp's gripper comes to the scene, as the labeller's collision model sees it.
 
@@ -522,7 +535,7 @@ def gripper_gaps(
     """
     cells = clearance_cells(points, segmentation, grid_rotation, resolution)
     return gripper_gaps_cells(
-        cells, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff
+        cells, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff, jaw
     )
 
 
@@ -575,8 +588,16 @@ def gripper_gaps_cells(
     k_pregrasp: int,
     epsilon: float,
     standoff: float,
+    jaw: Optional[List[float]] = None,
 ) -> Tensor:
-    """:func:`gripper_gaps` over the voxels of :func:`clearance_cells` (the per-grasp half)."""
+    """:func:`gripper_gaps` over the voxels of :func:`clearance_cells` (the per-grasp half).
+
+    ``jaw`` selects the labeller's target-exclusion rule (docs/labeller.md). None: the paper's ball, every
+    point within ``epsilon`` of the grasp point removed. ``[half_breadth, half_gap_at_0, palm_z, tip_z]``
+    (``jaw_parameters()``, from ``mofeas._core.jaw_region``): the jaw rule; the target's points inside the jaw
+    region (TCP frame at the grasp width: |x| <= half_breadth, |y| < half_gap_at_0 + width / 2,
+    palm_z < z <= tip_z) are removed and nothing else is. (The labeller then judges the target's remaining
+    points with a 1 mm clearance; here they still count as their 1 cm voxels, a conservative stand-in.)"""
     centres_c = cells[0]
     cseg = cells[1]
     pts = cells[2]
@@ -592,8 +613,20 @@ def gripper_gaps_cells(
     local = local - torch.bmm(t.unsqueeze(1), r)  # [B, C, 3]
     # The labeller removes every point within epsilon of the grasp point; a voxel survives while any of its
     # points does.
-    d_t = pts.pow(2).sum(1).unsqueeze(0) - 2.0 * torch.mm(t, pts.t()) + t.pow(2).sum(1, keepdim=True)
-    alive = (d_t > epsilon * epsilon).to(local.dtype)  # [B, P]
+    if jaw is None:
+        d_t = pts.pow(2).sum(1).unsqueeze(0) - 2.0 * torch.mm(t, pts.t()) + t.pow(2).sum(1, keepdim=True)
+        alive = (d_t > epsilon * epsilon).to(local.dtype)  # [B, P]
+    else:
+        # Points in every grasp frame; TCP frame: x_tcp = -z_g, y_tcp = y_g, z_tcp = x_g - (depth - 0.0095).
+        pl = torch.mm(pts, r.transpose(0, 1).reshape(3, 3 * b)).reshape(pts.shape[0], b, 3).transpose(0, 1)
+        pl = pl - torch.bmm(t.unsqueeze(1), r)  # [B, P, 3]
+        z_tcp = pl[:, :, 0] - (grasps[:, 3:4] - 0.0095)
+        half_gap = jaw[1] + 0.5 * grasps[:, 1:2].clamp(0.0, 0.08)
+        inside = (
+            (pl[:, :, 2].abs() <= jaw[0]) & (pl[:, :, 1].abs() < half_gap) & (z_tcp > jaw[2]) & (z_tcp <= jaw[3])
+        )
+        point_is_target = cseg[inverse] == 1  # [P]
+        alive = (~(inside & point_is_target.unsqueeze(0))).to(local.dtype)
     cell_alive = torch.zeros(b, n, dtype=local.dtype, device=local.device).scatter_reduce(
         1, inverse.unsqueeze(0).expand(b, -1), alive, "amax", include_self=True
     )
@@ -689,6 +722,7 @@ def gripper_clearance(
     k_pregrasp: int,
     epsilon: float,
     standoff: float,
+    jaw: Optional[List[float]] = None,
 ) -> Tensor:
     """The network's encoding of :func:`gripper_gaps`: ``[B, 20]``.
 
@@ -698,7 +732,8 @@ def gripper_clearance(
     (9); the two table heights are divided by 5 cm and clamped to [-1, 1] (2).
     """
     return encode_clearance(
-        gripper_gaps(points, segmentation, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff)
+        gripper_gaps(points, segmentation, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff,
+                     jaw)
     )
 
 
@@ -743,8 +778,14 @@ class Preprocessor(torch.nn.Module):
         clearance_resolution: float = 0.01,
         clearance_epsilon: float = 0.03,
         clearance_standoff: float = 0.10,
+        clearance_rule: str = "ball",
     ) -> None:
         super().__init__()
+        if clearance_rule not in ("ball", "jaw"):
+            raise ValueError(f"clearance_rule {clearance_rule!r}: must be 'jaw' or 'ball'")
+        self.clearance_rule = clearance_rule
+        #: the jaw region's constants ([] for the ball rule), from the C++ labeller's own geometry
+        self.clearance_jaw: List[float] = jaw_parameters() if clearance_rule == "jaw" else []
         self.clearance = clearance
         self.clearance_points = clearance_points
         self.clearance_pregrasp_points = clearance_pregrasp_points
@@ -861,6 +902,7 @@ class Preprocessor(torch.nn.Module):
                 self.clearance_pregrasp_points,
                 self.clearance_epsilon,
                 self.clearance_standoff,
+                self.clearance_jaw if len(self.clearance_jaw) == 4 else None,
             )
             out["clearance"] = encode_clearance(gaps)
         if self.crop_points > 0:

@@ -55,6 +55,8 @@ class PTXConfig:
     pose_width: int = 128
     head: tuple = (256,)
     use_clearance: bool = True  # gripper-clearance stream (preprocess.gripper_clearance); not in the paper
+    #: the labeller rule the clearance stream mirrors ("jaw", the default; "ball" for model files from before it)
+    clearance_rule: str = "jaw"
     clearance_width: int = 64
     code_bits: int = 10
 

@@ -139,6 +139,8 @@ def load_model_file(path: str | pathlib.Path, map_location: str = "cpu"):
     if "use_clearance" not in saved:
         # written before the clearance branch existed (or with a partial config): the weights tell
         saved["use_clearance"] = any(k.startswith("clearance.") for k in payload["state_dict"])
+    if "clearance_rule" not in saved:  # written before the jaw rule: its stream mirrored the paper's ball
+        saved["clearance_rule"] = "ball"
     cfg = make_config(payload["family"], saved)
     model = build_model(payload["family"], cfg)
     model.load_state_dict(payload["state_dict"])
