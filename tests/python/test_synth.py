@@ -5,6 +5,7 @@ truth written with every cloud, bad input."""
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import xml.etree.ElementTree as ET
 
@@ -390,3 +391,40 @@ def test_data_modules_do_not_import_torch():
         "mofeas.data.show_cli, mofeas.data.stats_cli; assert 'torch' not in sys.modules, 'torch imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True, env={**__import__("os").environ})
+
+
+def _object_point_errors_mm(clouds):
+    """Per cloud: the 99th percentile distance (mm) of object points to their object's true mesh (open3d)."""
+    import open3d as o3d
+
+    from mofeas.data import truth
+
+    out = []
+    for cloud in clouds:
+        d = []
+        for oid, mesh in truth.object_meshes(cloud).items():
+            pts = cloud.points[cloud.object_ids == oid].astype(np.float32)
+            if not len(pts):
+                continue
+            rs = o3d.t.geometry.RaycastingScene()
+            rs.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.geometry.TriangleMesh(
+                o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces))))
+            d.append(rs.compute_distance(o3d.core.Tensor(pts)).numpy())
+        out.append(1e3 * np.percentile(np.concatenate(d), 99))
+    return np.array(out)
+
+
+def test_failed_registrations_are_left_out_of_the_clouds():
+    # Seen scene 105 with seed 2 (tools/run_table1.py's Seen split): two of its four frames register 5-20 cm
+    # off. Without the gate their ghost is in the clouds; with it (the default) every cloud stays on its meshes.
+    from mofeas.data import synth
+
+    settings = synth.SynthSettings.preset("small", objects_per_scene=7)
+    gated = synth.generate_scene("seen", 105, 2, settings)
+    rejected = [f for frames in gated.frames.values() for f in frames if not f.registered]
+    assert rejected and all(f.registration_error_m > 0.005 for f in rejected)
+    assert all(f.registration_error_m <= 0.005 for frames in gated.frames.values() for f in frames if f.registered)
+    assert _object_point_errors_mm(gated.clouds).max() < 8.0
+    off = dataclasses.replace(settings, sensing=dataclasses.replace(settings.sensing, max_registration_error_m=0.0))
+    ungated = synth.generate_scene("seen", 105, 2, off)
+    assert _object_point_errors_mm(ungated.clouds).max() > 20.0

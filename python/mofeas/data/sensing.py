@@ -98,6 +98,11 @@ class SensingSettings:
         0.008  # points this close to z = 0 (estimated frame) count as table for registration
     )
     registration_table_voxel_m: float = 0.03
+    #: a frame whose registration leaves its points further than this from where they belong (95th percentile,
+    #: measured against the true camera pose) is a failed registration: it is left out of the model and of
+    #: every fused cloud, as a real pipeline's fitness check would reject it (issue 12: such ghosts of the scene,
+    #: 5-20 cm off, blocked grasps with geometry that is not there). 0 keeps every frame.
+    max_registration_error_m: float = 0.005
     azimuth_span_rad: float = np.deg2rad(120.0)
     elevation_rad: tuple[float, float] = (np.deg2rad(45.0), np.deg2rad(70.0))
 
@@ -113,6 +118,10 @@ class SensedFrame:
     object_ids: np.ndarray  # [N] int32, -1 table
     depth_mm: np.ndarray  # [H, W] uint16 (as GraspNet stores depth)
     label: np.ndarray  # [H, W] uint8, 0 background/table, object id + 1 (as GraspNet's label PNGs)
+    #: 95th percentile of the points' displacement from their true place after registration (0 for frame 0)
+    registration_error_m: float = 0.0
+    #: False: a failed registration (SensingSettings.max_registration_error_m), left out of the fused clouds
+    registered: bool = True
 
 
 @dataclasses.dataclass
@@ -455,6 +464,7 @@ def sense_camera(
         t0 = time.perf_counter()
         T_init = T_true if j == 0 else T_true @ random_pose_perturbation(rng, settings)
         pts = transform(pts_cam, T_init)
+        error = 0.0
         if j == 0:
             T_aligned = T_true
         else:
@@ -462,7 +472,11 @@ def sense_camera(
             correction = register_frame(pts, model, T_init[:3, 3], poses[0][:3, 3], settings, rng)
             T_aligned = snap_transform(correction @ T_init)
             pts = transform(pts_cam, T_aligned)
-        model_points.append(pts)
+            if len(pts):
+                error = float(np.percentile(np.linalg.norm(pts - transform(pts_cam, T_true), axis=1), 95))
+        registered = not (settings.max_registration_error_m > 0 and error > settings.max_registration_error_m)
+        if registered:
+            model_points.append(pts)
         if len(model_points) > 1:  # keep the model small
             merged = np.concatenate(model_points)
             merged, _ = voxel_downsample(merged, np.zeros(len(merged), np.int32), settings.voxel_m)
@@ -470,7 +484,8 @@ def sense_camera(
         timings.registration_s += time.perf_counter() - t0
         frames.append(
             SensedFrame(
-                camera.name, j, T_true, T_init, T_aligned, pts, labels.astype(np.int32), depth_mm, label_png
+                camera.name, j, T_true, T_init, T_aligned, pts, labels.astype(np.int32), depth_mm, label_png,
+                error, registered,
             )
         )
     return frames
@@ -485,9 +500,12 @@ def fuse_window(
     table_voxel_m: float | None = None,
 ):
     """The cloud of (camera, frame ``start``): frames start..start+count-1 (cyclic), merged, voxel-downsampled,
-    cropped to the table top and above. Returns (points float32 [P,3], object_ids int32 [P])."""
+    cropped to the table top and above. Frames whose registration failed (``SensedFrame.registered``) are left
+    out; a window with none left falls back to the camera's calibrated frame 0. Returns (points float32 [P,3],
+    object_ids int32 [P])."""
     k = len(frames)
     sel = [frames[(start + i) % k] for i in range(min(count, k))]
+    sel = [f for f in sel if f.registered] or [frames[0]]
     pts = np.concatenate([f.points for f in sel])
     ids = np.concatenate([f.object_ids for f in sel])
     crop = (

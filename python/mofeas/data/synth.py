@@ -245,6 +245,7 @@ def write_scene(
         "clouds": len(result.clouds),
         "points": int(sum(len(c.points) for c in result.clouds)),
         "grasps": int(sum(len(c.grasps) for c in result.clouds)),
+        "frames_rejected": int(sum(not f.registered for fl in result.frames.values() for f in fl)),
         "timings": dataclasses.asdict(result.timings),
     }
 
