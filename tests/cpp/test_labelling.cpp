@@ -384,3 +384,79 @@ TEST(LabellingRealChecker, LazyEpsilonBallSceneGivesTheReducedScenesVerdicts) {
 }
 
 }  // namespace
+
+namespace {
+TEST(LabellingRealChecker, JawRuleEqualsTheSceneWithoutTheTargetPlusItsPointsOutsideTheJaw) {
+  // A cloud of two objects; the grasp's target is object 7. The jaw rule's verdict must equal a checker on
+  // the voxels of every non-target point plus the target's points outside the jaw region as point obstacles.
+  SceneInput input;
+  std::vector<Eigen::Vector3d> cloud;
+  std::vector<int> ids;
+  for (double x = 0.40; x <= 0.60; x += 0.008)
+    for (double y = -0.10; y <= 0.10; y += 0.008) {
+      cloud.emplace_back(x, y, 0.25 + 0.1 * std::sin(10 * x));
+      ids.push_back(y < 0.0 ? 7 : 9);
+    }
+  input.points.resize(cloud.size(), 3);
+  for (std::size_t i = 0; i < cloud.size(); ++i) input.points.row(i) = cloud[i].transpose();
+  input.object_ids = ids;
+  LabelSettings settings;
+  ASSERT_EQ(settings.target_exclusion, TargetExclusion::kJaw);
+  auto geometry = mofeas::collision::RobotGeometry::build(panda());
+  auto obstacles = build_obstacles(input, settings);
+  GraspContext grasp;
+  grasp.rule = TargetExclusion::kJaw;
+  grasp.target_object_id = 7;
+  grasp.opening_m = 0.06;
+  grasp.tcp_pose.linear() << 1, 0, 0, 0, -1, 0, 0, 0, -1;  // approach -z
+  grasp.tcp_pose.translation() << 0.5, -0.05, 0.16;  // just above the surface (z = 0.25 + 0.1 sin(10 x))
+  grasp.target_clearance_m = settings.target_clearance_m;
+  CheckerValidity jaw(geometry, obstacles);
+  jaw.begin_grasp(grasp);
+  ASSERT_TRUE(jaw.target_points());
+  // The reference, built by hand.
+  const auto region = mofeas::collision::jaw_region(*geometry, grasp.opening_m);
+  std::vector<Eigen::Vector3d> others, kept;
+  int removed = 0;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    if (ids[i] != 7) {
+      others.push_back(cloud[i]);
+    } else if (region.contains(grasp.tcp_pose.inverse() * cloud[i])) {
+      ++removed;
+    } else {
+      kept.push_back(cloud[i]);
+    }
+  }
+  ASSERT_GT(removed, 0);
+  mofeas::collision::PointMatrix other_m(others.size(), 3), kept_m(kept.size(), 3);
+  for (std::size_t i = 0; i < others.size(); ++i) other_m.row(i) = others[i].transpose();
+  for (std::size_t i = 0; i < kept.size(); ++i) kept_m.row(i) = kept[i].transpose();
+  mofeas::collision::CollisionChecker reference(geometry, mofeas::collision::Scene::from_points(other_m));
+  reference.set_point_obstacles(mofeas::collision::PointObstacles::make(kept_m, settings.target_clearance_m));
+  EXPECT_EQ(jaw.target_points()->points().rows(), static_cast<Eigen::Index>(kept.size()));
+  mofeas::collision::CheckerSettings exact;
+  exact.early_out = false;
+  mofeas::collision::CollisionChecker slow(geometry, mofeas::collision::Scene::from_points(other_m), exact);
+  slow.set_point_obstacles(mofeas::collision::PointObstacles::make(kept_m, settings.target_clearance_m));
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int collide = 0, target_only = 0;
+  for (int k = 0; k < 400; ++k) {
+    Eigen::VectorXd q(7);
+    for (int j = 0; j < 7; ++j)
+      q[j] = panda()->lower_limits()[j] + unit(rng) * (panda()->upper_limits()[j] - panda()->lower_limits()[j]);
+    const bool expected = reference.is_valid(q, 0.06);
+    ASSERT_EQ(slow.is_valid(q, 0.06), expected) << k;  // the early-out never changes a point verdict
+    ASSERT_EQ(jaw.is_valid(q.data(), 0.06), expected) << k;
+    collide += !expected;
+    if (!expected) {
+      const Blocker b = jaw.explain(q.data(), 0.06);
+      EXPECT_NE(b.cause, Cause::kNone) << k;
+      if (b.cause == Cause::kTarget) ++target_only;
+      if (b.cause == Cause::kDistractor) EXPECT_EQ(b.object_id, 9) << k;
+    }
+  }
+  EXPECT_GT(collide, 20);
+  EXPECT_GT(target_only, 0);
+}
+}  // namespace
