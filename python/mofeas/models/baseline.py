@@ -72,6 +72,8 @@ def evaluate_baseline(
         logits = np.array([scores[(s.shard, s.scene, s.grasp)] for s in samples]) * 2.0 - 1.0  # pass: +1, fail: -1
         scene_ids = np.array([f"{s.shard}/{s.scene}" for s in samples])
         metrics = split_metrics(labels, logits, 0.0, scene_ids, top_k)
+        for key in [k for k in metrics if k.startswith(("ece", "brier", "nll", "mean_probability", "reliability"))]:
+            del metrics[key]  # a pass/fail score is not a probability: no calibration row
         result["splits"][split] = {**metrics, "ood": True} if split in OOD_SPLITS else metrics
     result["target_exclusion"] = sorted(rules)
     return result
@@ -91,5 +93,6 @@ def margins(results: Sequence[dict[str, Any]], baseline: dict[str, Any]) -> list
             b = baseline["splits"][s].get("auroc")
             a = a["mean"] if isinstance(a, dict) else a
             cells.append("–" if a is None or b is None else f"{a - b:+.3f}")
-        lines.append(f"| {r.get('family')} | " + " | ".join(cells) + " |")
+        inputs = (r.get("encoder_and_inputs") or ["", ""])[1]
+        lines.append(f"| {r.get('family')} ({inputs}) | " + " | ".join(cells) + " |")
     return lines
