@@ -101,11 +101,7 @@ void CheckerValidity::begin_grasp(const GraspContext& grasp) {
     if (!any) {
       reduced_ = Reduced::kSameAsFull;
     } else {
-      auto scene = obstacles_->full()->without_rows(remove);
-      if (reduced_checker_)
-        reduced_checker_->set_scene(std::move(scene));
-      else
-        reduced_checker_ = std::make_unique<collision::CollisionChecker>(geometry_, std::move(scene), settings_);
+      use_reduced(obstacles_->full()->without_rows(remove));
       ++reduced_built_;
       reduced_ = Reduced::kReady;
     }
@@ -120,11 +116,7 @@ void CheckerValidity::begin_grasp(const GraspContext& grasp) {
     if (!jaw.contains(tcp_from_base * points.row(r).transpose())) kept.row(count++) = points.row(r);
   kept.conservativeResize(count, 3);
   if (reduced_target_ != grasp.target_object_id || reduced_ != Reduced::kReady) {
-    auto scene = obstacles_->without_object(grasp.target_object_id);
-    if (reduced_checker_)
-      reduced_checker_->set_scene(std::move(scene));
-    else
-      reduced_checker_ = std::make_unique<collision::CollisionChecker>(geometry_, std::move(scene), settings_);
+    use_reduced(obstacles_->without_object(grasp.target_object_id));
     reduced_target_ = grasp.target_object_id;
   }
   reduced_ = Reduced::kReady;
@@ -132,14 +124,17 @@ void CheckerValidity::begin_grasp(const GraspContext& grasp) {
   reduced_checker_->set_point_obstacles(target_points_);
 }
 
+void CheckerValidity::use_reduced(std::shared_ptr<const collision::Scene> scene) {
+  if (reduced_checker_)
+    reduced_checker_->set_scene(std::move(scene));
+  else
+    reduced_checker_ = std::make_unique<collision::CollisionChecker>(geometry_, std::move(scene), settings_);
+}
+
 collision::CollisionChecker& CheckerValidity::active_checker() {
   if (grasp_.rule == TargetExclusion::kJaw) return reduced_ == Reduced::kReady ? *reduced_checker_ : *full_checker_;
   if (reduced_ == Reduced::kPending) {
-    auto reduced = obstacles_->full()->without_ball(grasp_.grasp_point, grasp_.epsilon_m);
-    if (reduced_checker_)
-      reduced_checker_->set_scene(std::move(reduced));
-    else
-      reduced_checker_ = std::make_unique<collision::CollisionChecker>(geometry_, std::move(reduced), settings_);
+    use_reduced(obstacles_->full()->without_ball(grasp_.grasp_point, grasp_.epsilon_m));
     reduced_checker_->set_point_obstacles(nullptr);
     reduced_ = Reduced::kReady;
     ++reduced_built_;

@@ -246,6 +246,7 @@ class CheckerValidity : public ValidityModel {
 
  private:
   collision::CollisionChecker& active_checker();
+  void use_reduced(std::shared_ptr<const collision::Scene> scene);  // the reduced checker, on this scene
   std::shared_ptr<const collision::RobotGeometry> geometry_;
   collision::CheckerSettings settings_;
   std::shared_ptr<const Obstacles> obstacles_;
