@@ -119,16 +119,19 @@ void bind_collision(py::module_& m) {
   py::class_<PyChecker>(m, "CollisionChecker",
                         "Collision queries of a robot against a Scene (FCL exact verdicts; the early-out only "
                         "skips FCL tests that conservative bounds prove free). One per thread is fastest.")
-      .def(py::init([](const py::object& robot, const ScenePtr& scene, bool self_collision, bool early_out) {
+      .def(py::init([](const py::object& robot, const ScenePtr& scene, bool self_collision, bool early_out,
+                       bool leaf_test) {
              GeometryPtr geometry;
              if (py::isinstance<RobotGeometry>(robot)) geometry = robot.cast<GeometryPtr>();
              else geometry = geometry_for(robot.cast<std::shared_ptr<RobotModel>>());
              CheckerSettings settings;
              settings.self_collision = self_collision;
              settings.early_out = early_out;
+             settings.leaf_test = leaf_test;
              return std::make_unique<PyChecker>(geometry, scene, settings);
            }),
-           py::arg("robot_model"), py::arg("scene"), py::arg("self_collision") = true, py::arg("early_out") = true)
+           py::arg("robot_model"), py::arg("scene"), py::arg("self_collision") = true, py::arg("early_out") = true,
+           py::arg("leaf_test") = true)
       .def(
           "is_valid",
           [](PyChecker& c, const py::handle& q_in, double opening_m) {
@@ -137,6 +140,23 @@ void bind_collision(py::module_& m) {
             return c.checker.is_valid(q, opening_m);
           },
           py::arg("q"), py::arg("opening_m") = 0.0, "True if q is free of scene, table and self contact.")
+      .def(
+          "free_extent",
+          [](PyChecker& c, const py::handle& q_in, const py::handle& direction_in, double opening_m) {
+            const int dof = c.checker.model().dof();
+            const Eigen::VectorXd q = as_vector(q_in, "q", dof);
+            const Eigen::VectorXd direction = as_vector(direction_in, "direction", dof);
+            if (!direction.allFinite()) throw py::value_error("direction: must be finite");
+            std::lock_guard<std::mutex> lock(c.mutex);
+            c.checker.validate(q, opening_m);
+            return c.checker.free_extent_unchecked(q.data(), direction.data(), opening_m);
+          },
+          py::arg("q"), py::arg("direction"), py::arg("opening_m") = 0.0,
+          "-1 if q is in contact; otherwise tau >= 0 such that q + t * direction is free for every |t| <= tau "
+          "(the certificate the planner uses to skip edge states; docs/labeller.md).")
+      .def_property_readonly(
+          "joint_reach", [](PyChecker& c) { return c.checker.joint_reach(); },
+          "Per checked link and joint: the bound on the distance of the link's cover from the joint's axis.")
       .def(
           "is_valid_batch",
           [](PyChecker& c, const py::handle& q_in, double opening_m) {

@@ -39,6 +39,7 @@ void bind_labelling(py::module_& m) {
       .def_readwrite("table_clearance_m", &LabelSettings::table_clearance_m)
       .def_readwrite("drop_table_points", &LabelSettings::drop_table_points)
       .def_readwrite("self_collision", &LabelSettings::self_collision)
+      .def_readwrite("leaf_test", &LabelSettings::leaf_test)
       .def_readwrite("keep_trajectory", &LabelSettings::keep_trajectory)
       .def("validate", &LabelSettings::validate)
       .def("to_json", &LabelSettings::to_json);
@@ -74,6 +75,7 @@ void bind_labelling(py::module_& m) {
           auto geometry = geometry_for(model);
           collision::CheckerSettings checker_settings;
           checker_settings.self_collision = settings.self_collision;
+  checker_settings.leaf_test = settings.leaf_test;
           labelling::CheckerValidity validity(geometry, labelling::build_obstacles(input, settings), checker_settings);
           labelling::Labeller labeller(model, settings);
           for (py::ssize_t i = 0; i < g; ++i)

@@ -5,6 +5,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <tuple>
@@ -45,13 +47,15 @@ void bind_planning(py::module_& m) {
       .def_readwrite("range_rad", &RrtConnectSettings::range_rad)
       .def_readwrite("motion_check_resolution_rad", &RrtConnectSettings::motion_check_resolution_rad)
       .def_readwrite("path_check_resolution_rad", &RrtConnectSettings::path_check_resolution_rad)
-      .def_readwrite("simplify", &RrtConnectSettings::simplify);
+      .def_readwrite("simplify", &RrtConnectSettings::simplify)
+      .def_readwrite("certified_edges", &RrtConnectSettings::certified_edges)
+      .def_readwrite("profile", &RrtConnectSettings::profile);
 
   m.def(
       "plan_rrt_connect",
       [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& points, const py::handle& start,
          const py::handle& goal, std::uint64_t seed, const RrtConnectSettings& settings, double opening_m,
-         const py::handle& table_plane, double resolution_m, const py::handle& blocked_joint) {
+         const py::handle& table_plane, double resolution_m, const py::handle& blocked_joint, bool leaf_test) {
         const collision::PointMatrix cloud = as_points(points, "points");
         const Eigen::VectorXd q0 = as_vector(start, "start", model->dof());
         const Eigen::VectorXd q1 = as_vector(goal, "goal", model->dof());
@@ -74,19 +78,35 @@ void bind_planning(py::module_& m) {
             throw py::value_error("blocked_joint: joint index " + std::to_string(blocked) + " is out of range");
         }
         planning::PlanResult result;
+        std::uint64_t exact_before = 0, exact_tests = 0;
         {
           py::gil_scoped_release release;
           auto geometry = geometry_for(model);
           auto scene = collision::Scene::from_points(cloud, scene_settings);
-          collision::CollisionChecker checker(geometry, scene);
+          collision::CheckerSettings checker_settings;
+          checker_settings.leaf_test = leaf_test;
+          collision::CollisionChecker checker(geometry, scene, checker_settings);
           planning::RrtConnectPlanner planner(
               model->lower_limits(), model->upper_limits(),
               [&](const double* q) {
                 if (blocked >= 0 && q[blocked] > blocked_lo && q[blocked] < blocked_hi) return false;
                 return checker.is_valid_unchecked(q, opening_m);
               },
-              settings);
+              settings,
+              [&](const double* q, const double* direction) {
+                double wall = std::numeric_limits<double>::infinity();
+                if (blocked >= 0) {
+                  if (q[blocked] > blocked_lo && q[blocked] < blocked_hi) return -1.0;
+                  // |t| up to the distance to the wall along the direction (either side, conservative)
+                  const double gap = q[blocked] <= blocked_lo ? blocked_lo - q[blocked] : q[blocked] - blocked_hi;
+                  if (direction[blocked] != 0.0) wall = gap / std::abs(direction[blocked]);
+                }
+                const double tau = checker.free_extent_unchecked(q, direction, opening_m);
+                return tau < 0 ? tau : std::min(tau, wall);
+              });
+          exact_before = checker.exact_tests();
           result = planner.plan(q0, q1, seed);
+          exact_tests = checker.exact_tests() - exact_before;
         }
         py::array_t<double> path({static_cast<py::ssize_t>(result.path.size()), static_cast<py::ssize_t>(model->dof())});
         for (std::size_t i = 0; i < result.path.size(); ++i)
@@ -97,13 +117,24 @@ void bind_planning(py::module_& m) {
         out["iterations"] = result.iterations;
         out["path"] = path;
         out["time_s"] = result.time_s;
+        out["cpu_time_s"] = result.cpu_time_s;
+        out["validity_queries"] = result.stats.validity_queries;
+        out["certificate_queries"] = result.stats.certificate_queries;
+        out["certified_states"] = result.stats.certified_states;
+        out["exact_tests"] = exact_tests;
+        out["collision_time_s"] = result.stats.collision_time_s;
+        out["nn_time_s"] = result.stats.nn_time_s;
+        out["start_tree"] = result.stats.start_tree;
+        out["goal_tree"] = result.stats.goal_tree;
         return out;
       },
       py::arg("robot"), py::arg("points"), py::arg("start"), py::arg("goal"), py::arg("seed") = 0,
       py::arg("settings") = RrtConnectSettings{}, py::arg("opening_m") = 0.0, py::arg("table_plane") = py::none(),
-      py::arg("resolution_m") = 0.01, py::arg("blocked_joint") = py::none(),
+      py::arg("resolution_m") = 0.01, py::arg("blocked_joint") = py::none(), py::arg("leaf_test") = true,
       "RRT-Connect from start to goal among the points (robot base frame). Returns a dict: status, success, "
-      "iterations, path [N, dof], time_s. The GIL is released while planning.");
+      "iterations, path [N, dof], time_s, and the work counters (validity_queries, certificate_queries, "
+      "certified_states, exact_tests; with settings.profile collision_time_s, nn_time_s, start_tree, goal_tree). "
+      "The GIL is released while planning.");
 }
 
 }  // namespace mofeas::bindings

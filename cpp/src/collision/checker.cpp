@@ -8,6 +8,9 @@
 #include <limits>
 #include <sstream>
 
+#include <fcl/geometry/shape/utility.h>
+#include <fcl/math/bv/utility.h>
+
 #include "internal.hpp"
 #include "mofeas/common/error.hpp"
 #include "mofeas/robot/kinematics.hpp"
@@ -28,7 +31,111 @@ struct CollisionChecker::Impl {
     centres.resize(sphere_begin.back());
     link_world.resize(robot->links.size());
     bound_centres.resize(robot->links.size());
+    centres_ready.assign(robot->links.size(), 0);
     active.assign(robot->links.size(), 1);
+    // reach[l][j]: an upper bound, valid in every configuration, on the distance from joint j's axis to
+    // any point of link l's cover. The axis passes through the joint's child-link origin; from there
+    // the chain to link l is a sum of fixed offsets (joint origins, plus the finger travel), then the
+    // cover's farthest sphere surface from link l's origin (triangle inequality).
+    const robot::RobotModel& model = geometry->model();
+    reach.assign(robot->links.size(), std::vector<double>(model.dof(), 0.0));
+    for (size_t l = 0; l < robot->links.size(); ++l) {
+      const LinkGeometry& link = robot->links[l];
+      double r = link.bound.center.norm() + link.bound.radius;
+      for (const Sphere& s : link.spheres) r = std::max(r, s.center.norm() + s.radius);
+      for (int k = link.link_index; k >= 0; k = model.links()[k].parent) {
+        const robot::Link& at = model.links()[k];
+        if (at.joint_type == robot::JointType::kArm)
+          reach[l][at.joint_index] = std::max(reach[l][at.joint_index], r * (1.0 + 1e-9));  // rounding
+        r += at.joint_origin.translation().norm();
+        if (at.joint_type == robot::JointType::kFinger)
+          r += std::max(std::abs(at.finger_lower), std::abs(at.finger_upper)) * at.axis.norm();
+      }
+    }
+    speed.assign(robot->links.size(), 0.0);
+  }
+
+  // The certificate of free_extent_unchecked for the placed links (all active, arm configuration):
+  // > 0 proves every configuration q + t * direction, |t| <= result, free; 0: no proof, run the exact
+  // test. Scene clearances come from the field's one-lookup bound first and its 8-lookup bound only
+  // where the first leaves a sphere within the margin.
+  double certified_extent(const double* direction) {
+    if (!settings.early_out || offset_mode) return 0.0;
+    if (world->octree && !field) return 0.0;
+    const int dof = geometry->model().dof();
+    const double margin = settings.early_out_margin_m;
+    const bool has_points = points && points->points().rows() > 0;
+    const double point_reach = has_points ? points->clearance_m() : 0.0;
+    double tau = std::numeric_limits<double>::infinity();
+    for (size_t l = 0; l < robot->links.size(); ++l) {
+      double v = 0.0;
+      for (int j = 0; j < dof; ++j) v += reach[l][j] * std::abs(direction[j]);
+      speed[l] = v;
+      const LinkGeometry& link = robot->links[l];
+      // Links that never move keep their exact, per-scene verdicts against the octree and the table.
+      if (link.is_static && (static_scene[l] || static_table[l])) return 0.0;
+      if (link.is_static && !has_points) continue;
+      double c = std::numeric_limits<double>::infinity();
+      // The bounding sphere alone first (one lookup); the cover only where it is not clear.
+      {
+        const Eigen::Vector3d& centre = bound_centres[l];
+        const double radius = link.bound.radius;
+        double cb = std::numeric_limits<double>::infinity();
+        if (field && !link.is_static) cb = std::min(cb, field->lower_bound(centre) - radius);
+        if (world->table && !link.is_static) {
+          const Eigen::Vector4d& plane = *world->settings.table_plane;
+          cb = std::min(cb, plane.head<3>().dot(centre) + plane[3] - radius);
+        }
+        if (has_points) {
+          const Eigen::Vector3d outside =
+              (points->lower() - centre).cwiseMax(centre - points->upper()).cwiseMax(0.0);
+          cb = std::min(cb, outside.norm() - radius - point_reach);
+        }
+        if (cb > margin) {
+          if (v > 0) tau = std::min(tau, (cb - margin) / v);
+          continue;
+        }
+      }
+      ensure_centres(l);
+      for (size_t s = 0; s < link.spheres.size(); ++s) {
+        const Eigen::Vector3d& centre = centres[sphere_begin[l] + s];
+        const double radius = link.spheres[s].radius;
+        if (field && !link.is_static) {
+          double d = field->lower_bound(centre) - radius;
+          if (d <= margin) d = field->tight_lower_bound(centre) - radius;
+          c = std::min(c, d);
+        }
+        if (world->table && !link.is_static) {
+          const Eigen::Vector4d& plane = *world->settings.table_plane;
+          c = std::min(c, plane.head<3>().dot(centre) + plane[3] - radius);
+        }
+        if (has_points) {
+          const Eigen::Vector3d outside =
+              (points->lower() - centre).cwiseMax(centre - points->upper()).cwiseMax(0.0);
+          c = std::min(c, outside.norm() - radius - point_reach);
+        }
+        if (c <= margin) return 0.0;
+      }
+      if (v > 0) tau = std::min(tau, (c - margin) / v);
+    }
+    if (settings.self_collision)
+      for (const auto& [a, b] : robot->self_pairs) {
+        const double v = speed[a] + speed[b];
+        const LinkGeometry& la = robot->links[a];
+        const LinkGeometry& lb = robot->links[b];
+        double c = (bound_centres[a] - bound_centres[b]).norm() - la.bound.radius - lb.bound.radius;
+        if (c > margin && (v <= 0 || (c - margin) / v >= tau)) continue;  // the bound spheres settle it
+        c = std::numeric_limits<double>::infinity();
+        ensure_centres(a);
+        ensure_centres(b);
+        for (size_t i = 0; i < la.spheres.size(); ++i)
+          for (size_t j = 0; j < lb.spheres.size(); ++j)
+            c = std::min(c, (centres[sphere_begin[a] + i] - centres[sphere_begin[b] + j]).norm() -
+                                la.spheres[i].radius - lb.spheres[j].radius);
+        if (c <= margin) return 0.0;
+        if (v > 0) tau = std::min(tau, (c - margin) / v);
+      }
+    return tau;
   }
 
   void attach(std::shared_ptr<const Scene> scene_in) {
@@ -37,6 +144,9 @@ struct CollisionChecker::Impl {
     world = &scene->impl();
     // Build (or fetch) the shared distance field now, not inside the first timed query.
     field = (settings.early_out && world->octree) ? world->distance_field() : nullptr;
+    leaves = (settings.early_out && settings.leaf_test && world->octree) ? world->leaf_index() : nullptr;
+    if (leaves) leaf_seen.assign(leaves->boxes.size(), 0);
+    leaf_stamp = 0;
     // Exact verdicts of the links that never move, once per scene (FCL, the same test as below).
     static_table.assign(robot->links.size(), 0);
     static_scene.assign(robot->links.size(), 0);
@@ -56,10 +166,18 @@ struct CollisionChecker::Impl {
       if (!active[l]) continue;
       const LinkGeometry& link = robot->links[l];
       link_world[l] = offset ? *offset * model_poses[link.link_index] : model_poses[link.link_index];
-      const Eigen::Isometry3d& pose = link_world[l];
-      for (size_t s = 0; s < link.spheres.size(); ++s) centres[sphere_begin[l] + s] = pose * link.spheres[s].center;
-      bound_centres[l] = pose * link.bound.center;
+      bound_centres[l] = link_world[l] * link.bound.center;
+      centres_ready[l] = 0;  // cover centres are placed on first use (ensure_centres)
     }
+  }
+
+  // The link's cover sphere centres in the world, placed on first use after place().
+  void ensure_centres(size_t l) const {
+    if (centres_ready[l]) return;
+    const LinkGeometry& link = robot->links[l];
+    const Eigen::Isometry3d& pose = link_world[l];
+    for (size_t s = 0; s < link.spheres.size(); ++s) centres[sphere_begin[l] + s] = pose * link.spheres[s].center;
+    centres_ready[l] = 1;
   }
 
   bool collide(const fcl::CollisionGeometry<double>* a, const Eigen::Isometry3d& ta,
@@ -67,6 +185,128 @@ struct CollisionChecker::Impl {
     ++exact;
     result.clear();
     return fcl::collide(a, ta, b, tb, request, result) > 0;
+  }
+
+  // Exact link vs the octree: FCL's own leaf test (OBB overlap, then its GJK shape-box intersection on
+  // the leaf box as its traversal computes it) on every occupied leaf that comes within the margin of
+  // the link's cover, instead of FCL's traversal from the root. Leaves farther from the cover than the
+  // margin cannot touch the link (the cover contains it), so the verdict is FCL's; the traversal, which
+  // prunes only by the links' loose OBBs, is skipped. Falls back to FCL's traversal without an index.
+  template <typename Shape>
+  bool shape_vs_leaves(const Shape& shape, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb, size_t from) {
+    const fcl::Transform3<double> identity = fcl::Transform3<double>::Identity();
+    for (size_t i = from; i < leaf_candidates.size(); ++i) {
+      const fcl::AABB<double>& bv = leaves->boxes[leaf_candidates[i]];
+      fcl::OBB<double> leaf_obb;
+      fcl::convertBV(bv, identity, leaf_obb);
+      if (!leaf_obb.overlap(obb)) continue;
+      fcl::Box<double> box;
+      fcl::Transform3<double> box_tf;
+      fcl::constructBox(bv, identity, box, box_tf);
+      if (gjk.shapeIntersect(box, box_tf, shape, tf, nullptr)) return true;
+    }
+    return false;
+  }
+  // FCL's leaf test of one shape against leaf_candidates[from...].
+  bool shape_vs_candidates(const LinkShape& shape, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb,
+                           size_t from) {
+    switch (shape.geometry->getNodeType()) {
+      case fcl::GEOM_CONVEX:
+        return shape_vs_leaves(static_cast<const fcl::Convex<double>&>(*shape.geometry), tf, obb, from);
+      case fcl::GEOM_BOX:
+        return shape_vs_leaves(static_cast<const fcl::Box<double>&>(*shape.geometry), tf, obb, from);
+      case fcl::GEOM_SPHERE:
+        return shape_vs_leaves(static_cast<const fcl::Sphere<double>&>(*shape.geometry), tf, obb, from);
+      case fcl::GEOM_CYLINDER:
+        return shape_vs_leaves(static_cast<const fcl::Cylinder<double>&>(*shape.geometry), tf, obb, from);
+      default:
+        return false;  // not reached: link_vs_scene sends other shapes to FCL's traversal
+    }
+  }
+  static bool leaf_testable(const LinkShape& shape) {
+    const auto type = shape.geometry->getNodeType();
+    return type == fcl::GEOM_CONVEX || type == fcl::GEOM_BOX || type == fcl::GEOM_SPHERE || type == fcl::GEOM_CYLINDER;
+  }
+
+  // Exact link vs the octree: FCL's own leaf test (OBB overlap, then its GJK shape-box intersection on
+  // the leaf box as its traversal computes it) on every occupied leaf that comes within the margin of
+  // one of the link's cover spheres, instead of FCL's traversal from the root. Leaves farther from the
+  // cover than the margin cannot touch the link (the cover contains it), so the verdict is FCL's. The
+  // spheres go deepest first and each one's new leaves are tested at once, so a contact ends the test
+  // early. Falls back to FCL's traversal without an index or for other shapes.
+  bool link_vs_scene(size_t l) {
+    if (!leaves) return link_vs(l, world->octree.get());
+    const LinkGeometry& link = robot->links[l];
+    for (const LinkShape& shape : link.shapes)
+      if (!leaf_testable(shape)) return link_vs(l, world->octree.get());
+    ensure_centres(l);
+    if (++leaf_stamp == 0) {
+      std::fill(leaf_seen.begin(), leaf_seen.end(), 0);
+      leaf_stamp = 1;
+    }
+    const double margin = settings.early_out_margin_m;
+    // Cover spheres that may reach a leaf, deepest overlap with the field's bound first.
+    sphere_order.clear();
+    for (size_t s = 0; s < link.spheres.size(); ++s) {
+      const Eigen::Vector3d& c = centres[sphere_begin[l] + s];
+      const double reach = link.spheres[s].radius + margin;
+      double bound = field ? field->lower_bound(c) : 0.0;
+      if (bound > reach) continue;
+      if (field) bound = field->tight_lower_bound(c);
+      if (bound > reach) continue;
+      sphere_order.push_back({reach - bound, static_cast<int>(s)});
+    }
+    std::sort(sphere_order.begin(), sphere_order.end(),
+              [](const std::pair<double, int>& x, const std::pair<double, int>& y) { return x.first > y.first; });
+    shape_obbs.resize(link.shapes.size());
+    shape_tfs.resize(link.shapes.size());
+    for (size_t k = 0; k < link.shapes.size(); ++k) {
+      shape_tfs[k] = link_world[l] * link.shapes[k].origin;
+      fcl::convertBV(link.shapes[k].local_aabb, shape_tfs[k], shape_obbs[k]);
+    }
+    ++exact;
+    const LeafIndex& index = *leaves;
+    const long dims[3] = {index.nx, index.ny, index.nz};
+    leaf_candidates.clear();
+    for (const auto& [depth, s] : sphere_order) {
+      const Eigen::Vector3d& c = centres[sphere_begin[l] + s];
+      const double reach = link.spheres[s].radius + margin, reach2 = reach * reach;
+      long from[3], to[3];
+      bool empty = false;
+      for (int a = 0; a < 3; ++a) {
+        from[a] = std::max(0L, static_cast<long>(std::floor((c[a] - reach - index.origin[a]) * index.inverse_cell - 1e-6)));
+        to[a] = std::min(dims[a] - 1, static_cast<long>(std::floor((c[a] + reach - index.origin[a]) * index.inverse_cell + 1e-6)));
+        empty |= from[a] > to[a];
+      }
+      if (empty) continue;
+      const size_t first_new = leaf_candidates.size();
+      for (long z = from[2]; z <= to[2]; ++z) {
+        // Distance from c to the cell slab z (and below, row y): rows the ball cannot reach are skipped.
+        const double z0 = index.origin.z() + z * index.cell;
+        const double dz = std::max({z0 - c.z(), c.z() - (z0 + index.cell), 0.0}) - 1e-9 * index.cell;
+        const double rz2 = reach2 - std::max(dz, 0.0) * std::max(dz, 0.0);
+        if (rz2 < 0) continue;
+        for (long y = from[1]; y <= to[1]; ++y) {
+          const double y0 = index.origin.y() + y * index.cell;
+          const double dy = std::max({y0 - c.y(), c.y() - (y0 + index.cell), 0.0}) - 1e-9 * index.cell;
+          if (rz2 - std::max(dy, 0.0) * std::max(dy, 0.0) < 0) continue;
+          const int* row = &index.grid[(z * index.ny + y) * index.nx];
+          for (long x = from[0]; x <= to[0]; ++x) {
+            const int id = row[x];
+            if (id < 0 || leaf_seen[id] == leaf_stamp) continue;
+            const fcl::AABB<double>& bv = index.boxes[id];
+            const Eigen::Vector3d gap = (bv.min_ - c).cwiseMax(c - bv.max_).cwiseMax(0.0);
+            if (gap.squaredNorm() > reach2) continue;
+            leaf_seen[id] = leaf_stamp;
+            leaf_candidates.push_back(id);
+          }
+        }
+      }
+      if (leaf_candidates.size() == first_new) continue;
+      for (size_t k = 0; k < link.shapes.size(); ++k)
+        if (shape_vs_candidates(link.shapes[k], shape_tfs[k], shape_obbs[k], first_new)) return true;
+    }
+    return false;
   }
 
   bool link_vs(size_t l, const fcl::CollisionGeometry<double>* obstacle) {
@@ -115,6 +355,9 @@ struct CollisionChecker::Impl {
     if (!settings.early_out) return true;
     const Eigen::Vector4d& plane = *world->settings.table_plane;
     const LinkGeometry& link = robot->links[l];
+    if (plane.head<3>().dot(bound_centres[l]) + plane[3] > link.bound.radius + settings.early_out_margin_m)
+      return false;  // the bounding sphere clears the table
+    ensure_centres(l);
     for (size_t s = 0; s < link.spheres.size(); ++s) {
       const double clearance = plane.head<3>().dot(centres[sphere_begin[l] + s]) + plane[3];
       if (clearance <= link.spheres[s].radius + settings.early_out_margin_m) return true;
@@ -124,17 +367,23 @@ struct CollisionChecker::Impl {
 
   // Largest amount by which a cover sphere reaches into the scene's conservative bound (plus margin):
   // > 0 means "may touch, run FCL"; <= 0 is a proof of no contact. Without a field: always "may touch".
+  // Two looks, the second only where the first cannot prove "free": the link's bounding sphere (one
+  // lookup), then its cover.
   double scene_overlap(size_t l) const {
     if (!field) return std::numeric_limits<double>::infinity();
     const LinkGeometry& link = robot->links[l];
+    const double margin = settings.early_out_margin_m;
+    const double bound_gap = field->lower_bound(bound_centres[l]) - (link.bound.radius + margin);
+    if (bound_gap > 0) return -bound_gap;
+    auto overlap_of = [&](const Eigen::Vector3d& centre, double radius) {
+      const double reach = radius + margin;
+      const double overlap = reach - field->lower_bound(centre);
+      return overlap >= 0 ? reach - field->tight_lower_bound(centre) : overlap;  // second look, 8 lookups
+    };
     double worst = -std::numeric_limits<double>::infinity();
-    for (size_t s = 0; s < link.spheres.size(); ++s) {
-      const Eigen::Vector3d& centre = centres[sphere_begin[l] + s];
-      const double reach = link.spheres[s].radius + settings.early_out_margin_m;
-      double overlap = reach - field->lower_bound(centre);
-      if (overlap >= 0) overlap = reach - field->tight_lower_bound(centre);  // Second look, 8 lookups.
-      worst = std::max(worst, overlap);
-    }
+    ensure_centres(l);
+    for (size_t s = 0; s < link.spheres.size(); ++s)
+      worst = std::max(worst, overlap_of(centres[sphere_begin[l] + s], link.spheres[s].radius));
     return worst;
   }
   bool may_touch_scene(size_t l) const { return scene_overlap(l) >= 0; }
@@ -148,6 +397,8 @@ struct CollisionChecker::Impl {
     const double reach = la.bound.radius + lb.bound.radius + margin;
     double worst = -std::numeric_limits<double>::infinity();
     if ((bound_centres[a] - bound_centres[b]).squaredNorm() > reach * reach) return worst;
+    ensure_centres(a);
+    ensure_centres(b);
     for (size_t i = 0; i < la.spheres.size(); ++i)
       for (size_t j = 0; j < lb.spheres.size(); ++j) {
         const double r = la.spheres[i].radius + lb.spheres[j].radius + margin;
@@ -184,7 +435,7 @@ struct CollisionChecker::Impl {
       if (c.is_pair) {
         const auto [a, b] = robot->self_pairs[c.index];
         if (pair_exact(a, b)) return true;
-      } else if (link_vs(c.index, world->octree.get())) {
+      } else if (link_vs_scene(c.index)) {
         return true;
       }
     }
@@ -226,7 +477,9 @@ struct CollisionChecker::Impl {
       for (size_t l = 0; l < robot->links.size(); ++l) {
         if (!active[l]) continue;
         const bool use_static = robot->links[l].is_static && !offset_mode && settings.early_out;
-        if (use_static ? !static_scene[l] : (!may_touch_scene(l) || !link_vs(l, world->octree.get()))) continue;
+        if (use_static ? !static_scene[l]
+                       : (!may_touch_scene(l) || !(settings.early_out ? link_vs_scene(l) : link_vs(l, world->octree.get()))))
+          continue;
         {
           if (!all) return true;
           hit = true;
@@ -292,7 +545,9 @@ struct CollisionChecker::Impl {
   CheckerSettings settings;
   robot::Kinematics kinematics;
   std::vector<Eigen::Isometry3d> poses, link_world;
-  std::vector<Eigen::Vector3d> centres, bound_centres;
+  mutable std::vector<Eigen::Vector3d> centres;
+  std::vector<Eigen::Vector3d> bound_centres;
+  mutable std::vector<char> centres_ready;  ///< Per link: centres placed for the current pose.
   std::vector<int> sphere_begin;
   std::vector<char> active;
   struct Candidate {
@@ -308,6 +563,20 @@ struct CollisionChecker::Impl {
   std::uint64_t exact = 0;
   std::shared_ptr<const PointObstacles> points;
   std::shared_ptr<fcl::Sphere<double>> point_sphere;
+  std::vector<std::vector<double>> reach;  ///< [link][joint], see the constructor.
+  std::vector<double> speed;               ///< Per link: sum_j reach * |direction_j| of the current query.
+  const LeafIndex* leaves = nullptr;         ///< The scene's leaf index (early-out only).
+  std::vector<std::uint32_t> leaf_seen;      ///< Per leaf: the stamp of the last query that took it.
+  std::uint32_t leaf_stamp = 0;
+  std::vector<int> leaf_candidates;
+  std::vector<std::pair<double, int>> sphere_order;
+  std::vector<fcl::OBB<double>> shape_obbs;
+  std::vector<Eigen::Isometry3d> shape_tfs;
+  fcl::detail::GJKSolver_libccd<double> gjk = [] {
+    fcl::detail::GJKSolver_libccd<double> solver;  // as fcl::collide sets it up for our request
+    solver.collision_tolerance = fcl::CollisionRequest<double>().gjk_tolerance;
+    return solver;
+  }();
 
   // Exact link vs the point obstacles: FCL's solid link shapes against a sphere of the clearance radius
   // at every point that the link's bounding sphere can reach.
@@ -324,6 +593,7 @@ struct CollisionChecker::Impl {
     for (Eigen::Index i = 0; i < pts.rows(); ++i) {
       const Eigen::Vector3d x = pts.row(i).transpose();
       if ((x - centre).squaredNorm() > reach2) continue;
+      ensure_centres(l);
       bool near = !settings.early_out;
       for (size_t s = 0; s < link.spheres.size() && !near; ++s) {
         const double r = link.spheres[s].radius + c + settings.early_out_margin_m;
@@ -459,6 +729,24 @@ bool CollisionChecker::is_valid_unchecked(const double* q, double opening_m) {
   d.activate_all();
   d.place(d.poses, nullptr);
   return !d.any_contact(true, nullptr);
+}
+
+double CollisionChecker::free_extent_unchecked(const double* q, const double* direction, double opening_m) {
+  Impl& d = *impl_;
+  d.kinematics.link_poses_unchecked(q, opening_m, d.poses);
+  d.activate_all();
+  d.place(d.poses, nullptr);
+  const double tau = d.certified_extent(direction);
+  if (tau > 0) return tau;
+  return d.any_contact(true, nullptr) ? -1.0 : 0.0;
+}
+
+Eigen::MatrixXd CollisionChecker::joint_reach() const {
+  const Impl& d = *impl_;
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(d.reach.size()), d.geometry->model().dof());
+  for (size_t l = 0; l < d.reach.size(); ++l)
+    for (int j = 0; j < out.cols(); ++j) out(static_cast<Eigen::Index>(l), j) = d.reach[l][j];
+  return out;
 }
 
 bool CollisionChecker::is_valid(const Eigen::VectorXd& q, double opening_m) {

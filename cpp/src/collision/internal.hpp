@@ -117,6 +117,20 @@ class DistanceField {
   std::vector<float> distance_;
 };
 
+/// The octree's occupied leaves as FCL's own traversal sees them, for the checker's exact test near
+/// contact. `boxes` are the leaf bounding boxes computed exactly as fcl::OcTree's collision traversal
+/// computes them (fcl::computeChildBV from getRootBV(), skipping the subtrees it skips: free inner
+/// nodes), so a test on them is bit-for-bit FCL's leaf test. `grid` maps a resolution cell (by the
+/// leaf centre) to its leaf, -1 where none.
+struct LeafIndex {
+  std::vector<fcl::AABB<double>> boxes;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  double cell = 0.0, inverse_cell = 0.0;
+  long nx = 0, ny = 0, nz = 0;
+  std::vector<int> grid;
+  int at(long x, long y, long z) const { return grid[(z * ny + y) * nx + x]; }
+};
+
 struct Scene::Impl {
   PointMatrix points;
   SceneSettings settings;
@@ -132,8 +146,13 @@ struct Scene::Impl {
   const DistanceField* distance_field() const { return shared_distance_field().get(); }
   std::shared_ptr<const DistanceField> shared_distance_field() const;
   std::shared_ptr<const DistanceField> inherited_field;
+  /// Built on first use (thread-safe), always from this scene's own octree; null without one (or when
+  /// the leaves spread over more cells than distance_field_max_cells).
+  const LeafIndex* leaf_index() const;
 
  private:
+  mutable std::once_flag leaf_once_;
+  mutable std::unique_ptr<const LeafIndex> leaf_index_;
   mutable std::once_flag field_once_;
   mutable std::shared_ptr<const DistanceField> field_;
 };
@@ -147,6 +166,8 @@ struct LinkShape {
   /// and for a triangle surface (halfspaceTriangleIntersect on every triangle), i.e. the same test over
   /// these vertices, which the early-out path evaluates without FCL's traversal.
   std::vector<Eigen::Vector3d> link_vertices;
+  /// fcl::computeBV of the geometry at the identity, as FCL's shape-vs-octree collision computes it.
+  fcl::AABB<double> local_aabb;
   /// kMesh: an STL mesh, as fcl::Convex (solid links) or as a BVH of triangles.
   enum class Kind { kMesh, kBox, kOther } kind = Kind::kOther;
 };

@@ -11,6 +11,8 @@
 #include <set>
 #include <sstream>
 
+#include <fcl/geometry/shape/utility.h>
+
 #include "internal.hpp"
 #include "mofeas/common/error.hpp"
 
@@ -333,6 +335,30 @@ std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, i
   return best;
 }
 
+namespace {
+fcl::AABB<double> local_aabb_of(const fcl::CollisionGeometry<double>& geometry) {
+  fcl::AABB<double> out;
+  const fcl::Transform3<double> identity = fcl::Transform3<double>::Identity();
+  switch (geometry.getNodeType()) {
+    case fcl::GEOM_CONVEX:
+      fcl::computeBV(static_cast<const fcl::Convex<double>&>(geometry), identity, out);
+      break;
+    case fcl::GEOM_BOX:
+      fcl::computeBV(static_cast<const fcl::Box<double>&>(geometry), identity, out);
+      break;
+    case fcl::GEOM_SPHERE:
+      fcl::computeBV(static_cast<const fcl::Sphere<double>&>(geometry), identity, out);
+      break;
+    case fcl::GEOM_CYLINDER:
+      fcl::computeBV(static_cast<const fcl::Cylinder<double>&>(geometry), identity, out);
+      break;
+    default:
+      out = geometry.aabb_local;
+  }
+  return out;
+}
+}  // namespace
+
 RobotGeometry::RobotGeometry(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 RobotGeometry::~RobotGeometry() = default;
 const robot::RobotModel& RobotGeometry::model() const { return *impl_->model; }
@@ -435,6 +461,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
         }
       }
       fcl_shape.geometry->computeLocalAABB();
+      fcl_shape.local_aabb = local_aabb_of(*fcl_shape.geometry);
       geometry.shapes.push_back(std::move(fcl_shape));
     }
     if (!cover_triangles.empty())

@@ -157,6 +157,59 @@ DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double
   }
 }
 
+namespace {
+// FCL's OcTreeShapeIntersectRecurse, visiting only: leaves that are occupied, under inner nodes that are
+// not free, with the bounding boxes it computes on the way down.
+void collect_leaves(const fcl::OcTree<double>& tree, const fcl::OcTree<double>::OcTreeNode* node,
+                    const fcl::AABB<double>& bv, std::vector<fcl::AABB<double>>& out) {
+  if (!tree.nodeHasChildren(node)) {
+    if (tree.isNodeOccupied(node)) out.push_back(bv);
+    return;
+  }
+  if (tree.isNodeFree(node)) return;
+  for (unsigned i = 0; i < 8; ++i) {
+    if (!tree.nodeChildExists(node, i)) continue;
+    fcl::AABB<double> child_bv;
+    fcl::computeChildBV(bv, i, child_bv);
+    collect_leaves(tree, tree.getNodeChild(node, i), child_bv, out);
+  }
+}
+}  // namespace
+
+const LeafIndex* Scene::Impl::leaf_index() const {
+  std::call_once(leaf_once_, [this] {
+    if (!octree || !octree->getRoot()) return;
+    auto index = std::make_unique<LeafIndex>();
+    collect_leaves(*octree, octree->getRoot(), octree->getRootBV(), index->boxes);
+    if (index->boxes.empty()) return;
+    index->cell = settings.resolution_m;
+    index->inverse_cell = 1.0 / index->cell;
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    for (const auto& box : index->boxes) {
+      lo = lo.cwiseMin(box.center());
+      hi = hi.cwiseMax(box.center());
+    }
+    // Cells centred on the leaf centres: cell k spans origin + [k, k + 1) * cell.
+    index->origin = lo - Eigen::Vector3d::Constant(0.5 * index->cell);
+    const Eigen::Vector3d span = (hi - index->origin) * index->inverse_cell;
+    index->nx = static_cast<long>(std::floor(span.x())) + 1;
+    index->ny = static_cast<long>(std::floor(span.y())) + 1;
+    index->nz = static_cast<long>(std::floor(span.z())) + 1;
+    // A scene spread far and wide (outliers) would need a huge grid: it keeps FCL's traversal instead.
+    if (static_cast<double>(index->nx) * index->ny * index->nz > static_cast<double>(settings.distance_field_max_cells))
+      return;
+    index->grid.assign(static_cast<std::size_t>(index->nx * index->ny * index->nz), -1);
+    for (std::size_t i = 0; i < index->boxes.size(); ++i) {
+      const Eigen::Vector3d k = (index->boxes[i].center() - index->origin) * index->inverse_cell;
+      const long x = static_cast<long>(std::floor(k.x())), y = static_cast<long>(std::floor(k.y())),
+                 z = static_cast<long>(std::floor(k.z()));
+      index->grid[(z * index->ny + y) * index->nx + x] = static_cast<int>(i);
+    }
+    leaf_index_ = std::move(index);
+  });
+  return leaf_index_.get();
+}
+
 std::shared_ptr<const DistanceField> Scene::Impl::shared_distance_field() const {
   std::call_once(field_once_, [this] {
     if (leaves.empty()) return;

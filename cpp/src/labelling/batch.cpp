@@ -56,6 +56,7 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
   std::mutex failure_mutex;
   collision::CheckerSettings checker_settings;
   checker_settings.self_collision = settings.self_collision;
+  checker_settings.leaf_test = settings.leaf_test;
 
   auto worker = [&] {
     try {

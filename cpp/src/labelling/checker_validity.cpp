@@ -149,6 +149,15 @@ bool CheckerValidity::is_valid(const double* q, double opening_m) {
   return active_checker().is_valid_unchecked(q, opening_m);
 }
 
+double CheckerValidity::free_extent(const double* q, const double* direction, double opening_m) {
+  if (grasp_.rule == TargetExclusion::kJaw) return active_checker().free_extent_unchecked(q, direction, opening_m);
+  // Ball rule: a motion free among more obstacles is free among fewer, so the full scene's certificate
+  // holds; where the full scene collides, the reduced scene decides (as in is_valid).
+  const double full = full_checker_->free_extent_unchecked(q, direction, opening_m);
+  if (full >= 0 || reduced_ == Reduced::kSameAsFull) return full;
+  return active_checker().free_extent_unchecked(q, direction, opening_m);
+}
+
 bool CheckerValidity::gripper_free(const Eigen::Isometry3d& tcp_pose, double opening_m) {
   if (grasp_.rule == TargetExclusion::kBall && !full_checker_->gripper_in_collision(tcp_pose, opening_m)) return true;
   if (grasp_.rule == TargetExclusion::kBall && reduced_ == Reduced::kSameAsFull) return false;

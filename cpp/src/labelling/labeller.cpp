@@ -244,7 +244,8 @@ Labeller::Labeller(std::shared_ptr<const robot::RobotModel> model, LabelSettings
   settings_.validate();
   planner_ = std::make_unique<planning::RrtConnectPlanner>(
       model_->lower_limits(), model_->upper_limits(),
-      [this](const double* q) { return validity_->is_valid(q, opening_m_); }, settings_.planner);
+      [this](const double* q) { return validity_->is_valid(q, opening_m_); }, settings_.planner,
+      [this](const double* q, const double* direction) { return validity_->free_extent(q, direction, opening_m_); });
 }
 
 Labeller::~Labeller() = default;

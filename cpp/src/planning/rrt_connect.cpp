@@ -1,18 +1,23 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/planning/rrt_connect.hpp"
 
+#include <ompl/base/MotionValidator.h>
+#include <ompl/base/PlannerData.h>
 #include <ompl/base/PlannerTerminationCondition.h>
 #include <ompl/base/ProblemDefinition.h>
 #include <ompl/base/SpaceInformation.h>
 #include <ompl/base/spaces/RealVectorStateSpace.h>
 #include <ompl/geometric/PathGeometric.h>
 #include <ompl/geometric/planners/rrt/RRTConnect.h>
+#include <ompl/datastructures/NearestNeighborsGNATNoThreadSafety.h>
 #include <ompl/util/Console.h>
 
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <mutex>
+#include <queue>
+#include <ctime>
 
 #include "mofeas/common/error.hpp"
 
@@ -45,16 +50,165 @@ class CountingSampler : public ob::RealVectorStateSampler {
   std::atomic<long>* counter_;
 };
 
+using Clock = std::chrono::steady_clock;
+
+double thread_cpu_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// Where the current plan() counts its work (the planner is single-threaded; thread_local keeps
+// planners on different threads apart, including the nearest-neighbour structures OMPL constructs).
+thread_local PlanStats* current_stats = nullptr;
+thread_local bool current_profile = false;
+
+struct ScopedTimer {
+  explicit ScopedTimer(double* sink) : sink_(current_profile ? sink : nullptr) {
+    if (sink_) start_ = Clock::now();
+  }
+  ~ScopedTimer() {
+    if (sink_) *sink_ += std::chrono::duration<double>(Clock::now() - start_).count();
+  }
+  double* sink_;
+  Clock::time_point start_;
+};
+
+double* collision_sink() { return current_stats ? &current_stats->collision_time_s : nullptr; }
+double* nn_sink() { return current_stats ? &current_stats->nn_time_s : nullptr; }
+
 class CallbackValidityChecker : public ob::StateValidityChecker {
  public:
   CallbackValidityChecker(const ob::SpaceInformationPtr& si, const StateValidityFn* fn)
       : ob::StateValidityChecker(si), fn_(fn) {}
   bool isValid(const ob::State* state) const override {
+    if (current_stats) ++current_stats->validity_queries;
+    ScopedTimer timer(collision_sink());
     return (*fn_)(state->as<ob::RealVectorStateSpace::StateType>()->values);
   }
 
  private:
   const StateValidityFn* fn_;
+};
+
+// OMPL's default nearest-neighbour structure for RRT-Connect here (GNAT), timed when profiling.
+template <typename T>
+class TimedGnat : public ompl::NearestNeighborsGNATNoThreadSafety<T> {
+  using Base = ompl::NearestNeighborsGNATNoThreadSafety<T>;
+
+ public:
+  void add(const T& data) override {
+    ScopedTimer timer(nn_sink());
+    Base::add(data);
+  }
+  void add(const std::vector<T>& data) override {
+    ScopedTimer timer(nn_sink());
+    Base::add(data);
+  }
+  T nearest(const T& data) const override {
+    ScopedTimer timer(nn_sink());
+    return Base::nearest(data);
+  }
+};
+
+// The discrete edge check of OMPL's DiscreteMotionValidator (the same states: the end state, then the
+// interior states j / n in bisection order, n = validSegmentCount), except that each judged state's
+// certificate marks the states it covers as valid without a query. Same verdicts, fewer queries.
+class CertifiedMotionValidator : public ob::MotionValidator {
+ public:
+  CertifiedMotionValidator(ob::SpaceInformation* si, const MotionCertificateFn* certificate, int dof)
+      : ob::MotionValidator(si), certificate_(certificate), dof_(dof), direction_(dof) {}
+
+  bool checkMotion(const ob::State* s1, const ob::State* s2) const override {
+    const int n = si_->getStateSpace()->validSegmentCount(s1, s2);
+    set_direction(s1, s2);
+    // The end state first, as OMPL does; it certifies the last k interior states.
+    const double tau_end = judge(s2);
+    if (tau_end < 0) return invalid();
+    const int k_end = covered(tau_end, n);
+    std::queue<std::pair<int, int>> open;
+    if (1 <= n - 1 - k_end) open.emplace(1, n - 1 - k_end);
+    else if (current_stats) current_stats->certified_states += std::max(0, n - 1);
+    ob::State* test = si_->allocState();
+    bool ok = true;
+    long judged = 1;
+    while (!open.empty()) {
+      const auto [lo, hi] = open.front();
+      open.pop();
+      const int mid = (lo + hi) / 2;
+      si_->getStateSpace()->interpolate(s1, s2, static_cast<double>(mid) / n, test);
+      const double tau = judge(test);
+      ++judged;
+      if (tau < 0) {
+        ok = false;
+        break;
+      }
+      const int k = covered(tau, n);
+      if (lo <= mid - k - 1) open.emplace(lo, mid - k - 1);
+      if (mid + k + 1 <= hi) open.emplace(mid + k + 1, hi);
+    }
+    si_->freeState(test);
+    if (ok && current_stats) current_stats->certified_states += std::max<long>(0, n - judged);
+    return ok ? valid() : invalid();
+  }
+
+  bool checkMotion(const ob::State* s1, const ob::State* s2, std::pair<ob::State*, double>& last_valid) const override {
+    // Sequential, as OMPL's: the first invalid state j (interior states first, then the end state).
+    const int n = si_->getStateSpace()->validSegmentCount(s1, s2);
+    set_direction(s1, s2);
+    ob::State* test = si_->allocState();
+    int j = 1;
+    int certified_to = 0;  // states <= certified_to are proven valid
+    bool ok = true;
+    while (j <= n) {
+      if (j <= certified_to) {
+        j = certified_to + 1;
+        continue;
+      }
+      const ob::State* state = j < n ? test : s2;
+      if (j < n) si_->getStateSpace()->interpolate(s1, s2, static_cast<double>(j) / n, test);
+      const double tau = judge(state);
+      if (tau < 0) {
+        last_valid.second = static_cast<double>(j - 1) / n;
+        if (last_valid.first) si_->getStateSpace()->interpolate(s1, s2, last_valid.second, last_valid.first);
+        ok = false;
+        break;
+      }
+      certified_to = j + covered(tau, n);
+      ++j;
+    }
+    si_->freeState(test);
+    return ok ? valid() : invalid();
+  }
+
+ private:
+  void set_direction(const ob::State* s1, const ob::State* s2) const {
+    const double* a = s1->as<ob::RealVectorStateSpace::StateType>()->values;
+    const double* b = s2->as<ob::RealVectorStateSpace::StateType>()->values;
+    for (int j = 0; j < dof_; ++j) direction_[j] = b[j] - a[j];
+  }
+  double judge(const ob::State* state) const {
+    if (current_stats) ++current_stats->certificate_queries;
+    ScopedTimer timer(collision_sink());
+    return (*certificate_)(state->as<ob::RealVectorStateSpace::StateType>()->values, direction_.data());
+  }
+  // States on each side of a judged one that its certificate covers: |i - mid| / n <= tau.
+  static int covered(double tau, int n) {
+    if (!(tau > 0)) return 0;
+    const double k = std::floor(tau * n);
+    return k >= n ? n : static_cast<int>(k);
+  }
+  bool valid() const {
+    ++valid_;
+    return true;
+  }
+  bool invalid() const {
+    ++invalid_;
+    return false;
+  }
+  const MotionCertificateFn* certificate_;
+  int dof_;
+  mutable std::vector<double> direction_;
 };
 
 // 64 -> 32 bit fold, so seeds differing only in high bits still give different sampler streams.
@@ -97,6 +251,9 @@ struct Tier {
 struct RrtConnectPlanner::Impl {
   RrtConnectSettings settings;
   StateValidityFn validity;
+  MotionCertificateFn certificate;  // null: plain discrete checks
+  PlanStats stats;
+  std::vector<double> direction;
   Eigen::VectorXd lower, upper;
   Tier coarse;  // edges checked at motion_check_resolution_rad
   Tier fine;    // fallback, edges checked at path_check_resolution_rad
@@ -110,7 +267,8 @@ struct RrtConnectPlanner::Impl {
 };
 
 RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const Eigen::VectorXd& upper_limits,
-                                     StateValidityFn validity, RrtConnectSettings settings)
+                                     StateValidityFn validity, RrtConnectSettings settings,
+                                     MotionCertificateFn certificate)
     : impl_(std::make_unique<Impl>()) {
   quiet_ompl_log();
   const int dof = static_cast<int>(lower_limits.size());
@@ -137,6 +295,8 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
   Impl& p = *impl_;
   p.settings = settings;
   p.validity = std::move(validity);
+  if (settings.certified_edges) p.certificate = std::move(certificate);
+  p.direction.resize(dof);
   p.lower = lower_limits;
   p.upper = upper_limits;
   p.scratch.resize(dof);
@@ -157,8 +317,11 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
     tier.si->setStateValidityChecker(std::make_shared<CallbackValidityChecker>(tier.si, &raw->validity));
     // OMPL's resolution is a fraction of the space's extent; ours is in radians.
     tier.si->setStateValidityCheckingResolution(std::min(0.5, resolution_rad / tier.space->getMaximumExtent()));
+    if (raw->certificate)
+      tier.si->setMotionValidator(std::make_shared<CertifiedMotionValidator>(tier.si.get(), &raw->certificate, dof));
     tier.si->setup();
     tier.planner = std::make_shared<og::RRTConnect>(tier.si);
+    tier.planner->setNearestNeighbors<TimedGnat>();
     if (settings.range_rad > 0.0) tier.planner->setRange(settings.range_rad);
     return tier;
   };
@@ -175,9 +338,31 @@ bool RrtConnectPlanner::segment_valid(const Eigen::VectorXd& a, const Eigen::Vec
   Impl& p = *impl_;
   const double length = (b - a).norm();
   const int segments = std::max(1, static_cast<int>(std::ceil(length / resolution_rad)));
+  if (p.certificate) {
+    // The same states, in the same order; each judged state's certificate skips the states it covers.
+    const Eigen::VectorXd direction = b - a;
+    for (int k = 0; k <= segments;) {
+      const double s = static_cast<double>(k) / segments;
+      p.scratch = a + s * (b - a);
+      double tau;
+      {
+        if (current_stats) ++current_stats->certificate_queries;
+        ScopedTimer timer(collision_sink());
+        tau = p.certificate(p.scratch.data(), direction.data());
+      }
+      if (tau < 0) return false;
+      const double skip = std::floor(tau * segments);
+      const int next = skip >= segments ? segments + 1 : k + static_cast<int>(skip) + 1;
+      if (current_stats) current_stats->certified_states += std::min(next, segments + 1) - k - 1;
+      k = next;
+    }
+    return true;
+  }
   for (int k = 0; k <= segments; ++k) {
     const double s = static_cast<double>(k) / segments;
     p.scratch = a + s * (b - a);
+    if (current_stats) ++current_stats->validity_queries;
+    ScopedTimer timer(collision_sink());
     if (!p.validity(p.scratch.data())) return false;
   }
   return true;
@@ -186,6 +371,7 @@ bool RrtConnectPlanner::segment_valid(const Eigen::VectorXd& a, const Eigen::Vec
 PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::VectorXd& goal, std::uint64_t seed) {
   Impl& p = *impl_;
   const auto t0 = std::chrono::steady_clock::now();
+  const double cpu0 = thread_cpu_s();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   const int n = dof();
   if (start.size() != n || goal.size() != n)
@@ -195,16 +381,36 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
     throw InvalidInput("RrtConnectPlanner::plan: start/goal has a non-finite entry");
 
   PlanResult result;
+  struct StatsScope {  // routes this plan()'s counters to result.stats, on every way out
+    StatsScope(PlanStats* stats, bool profile) {
+      current_stats = stats;
+      current_profile = profile;
+    }
+    ~StatsScope() {
+      current_stats = nullptr;
+      current_profile = false;
+    }
+  } stats_scope(&result.stats, p.settings.profile);
+  auto record_trees = [&](og::RRTConnect& planner) {
+    if (!p.settings.profile) return;
+    ob::PlannerData data(planner.getSpaceInformation());
+    planner.getPlannerData(data);
+    result.stats.start_tree = result.stats.goal_tree = 0;
+    for (unsigned i = 0; i < data.numVertices(); ++i)
+      (data.getVertex(i).getTag() == 1 ? result.stats.start_tree : result.stats.goal_tree) += 1;
+  };
   // Start and goal first: OMPL's goal sampling loops on an invalid goal for as long as the budget
   // lasts (with sleeps), and a budget cut-off is not a clear failure.
   if (!p.in_limits(start) || !p.validity(start.data())) {
     result.status = PlanStatus::kInvalidStart;
     result.time_s = elapsed();
+    result.cpu_time_s = thread_cpu_s() - cpu0;
     return result;
   }
   if (!p.in_limits(goal) || !p.validity(goal.data())) {
     result.status = PlanStatus::kInvalidGoal;
     result.time_s = elapsed();
+    result.cpu_time_s = thread_cpu_s() - cpu0;
     return result;
   }
 
@@ -238,6 +444,7 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
     if (!tier.planner->isSetup()) tier.planner->setup();
     const ob::PlannerStatus status = tier.planner->solve(ptc);
     result.iterations = static_cast<int>(samples->load());
+    record_trees(*tier.planner);
     if (status != ob::PlannerStatus::EXACT_SOLUTION || !pdef->hasExactSolution()) {
       tier.planner->clear();
       last_path_rejected = false;
@@ -275,6 +482,7 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
       result.path = std::move(shortcut);
     }
     result.time_s = elapsed();
+    result.cpu_time_s = thread_cpu_s() - cpu0;
     return result;
   }
   if (last_path_rejected)
@@ -282,6 +490,7 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
   else
     result.status = result.iterations >= budget ? PlanStatus::kBudgetExhausted : PlanStatus::kTimeout;
   result.time_s = elapsed();
+  result.cpu_time_s = thread_cpu_s() - cpu0;
   return result;
 }
 

@@ -100,6 +100,12 @@ struct CheckerSettings {
   bool early_out = true;
   /// Clearance a cover must keep to skip the exact test; absorbs FCL's GJK tolerance and rounding.
   double early_out_margin_m = 1e-4;
+  /// With the early-out: the exact link-vs-octree test runs FCL's own leaf test (OBB overlap, then GJK
+  /// on the leaf box FCL's traversal computes) on the occupied leaves within early_out_margin_m of the
+  /// link's cover, found through a per-scene grid, instead of FCL's traversal from the octree's root,
+  /// which prunes only by the link's loose OBB. Same verdicts (tests compare them on 100,000
+  /// configurations near obstacles), fewer GJK calls. False: FCL's traversal (the baseline).
+  bool leaf_test = true;
 };
 
 /// Collision queries of the robot against a Scene.
@@ -127,6 +133,19 @@ class CollisionChecker {
   bool is_valid(const Eigen::VectorXd& q, double opening_m = 0.0);
   /// As is_valid without validation: q points to model().dof() finite in-limit values.
   bool is_valid_unchecked(const double* q, double opening_m);
+
+  /// Validity of q with a certificate for the straight motion through it (docs/labeller.md, "Certified
+  /// edges"). Returns -1 if q is in contact (the exact verdict of is_valid_unchecked), otherwise the
+  /// largest tau >= 0 it can prove: every configuration q + t * direction with |t| <= tau is free by the
+  /// same exact test. The proof: every link's sphere cover keeps a clearance c > early_out_margin_m from
+  /// the distance field, the table, the point obstacles' bounding box and the other links' covers, and
+  /// no point of a link moves by more than sum_j reach_lj |t direction_j| (reach_lj bounds the distance
+  /// of the link's cover from joint j's axis over all configurations), so the covers stay clear. tau = 0
+  /// when a cover is within the margin (the exact test decided q alone) or with the early-out off.
+  /// q and direction point to model().dof() finite values; q within limits.
+  double free_extent_unchecked(const double* q, const double* direction, double opening_m);
+  /// reach_lj: the bound above, per checked link (rows: collision_link_names order) and joint.
+  Eigen::MatrixXd joint_reach() const;
 
   /// Every contact at q: (link, "scene"), (link, "table") and (link, other link) for checked pairs.
   std::vector<Contact> contacts(const Eigen::VectorXd& q, double opening_m = 0.0);

@@ -116,6 +116,9 @@ struct LabelSettings {
   /// the table exactly, while 1 cm voxels would thicken it and put voxels under the robot base.
   bool drop_table_points = true;
   bool self_collision = true;
+  /// collision::CheckerSettings::leaf_test (a speed setting: labels are the same either way, so it is
+  /// not part of to_json()).
+  bool leaf_test = true;
   bool keep_trajectory = false;  ///< Store home -> pre-grasp -> grasp joint paths.
 
   /// Throws mofeas::InvalidInput naming the first bad field.
@@ -173,6 +176,12 @@ class ValidityModel {
   virtual void begin_grasp(const GraspContext& grasp) = 0;
   /// True if configuration q (dof doubles, within limits) with finger opening `opening_m` is free.
   virtual bool is_valid(const double* q, double opening_m) = 0;
+  /// is_valid with a certificate for the straight motion through q (planning::MotionCertificateFn):
+  /// < 0 if invalid, else tau such that q + t * direction is valid for |t| <= tau. It must agree with
+  /// is_valid exactly. The default proves nothing beyond q.
+  virtual double free_extent(const double* q, const double* direction, double opening_m) {
+    return is_valid(q, opening_m) ? 0.0 : -1.0;
+  }
   /// For a configuration is_valid rejected: the deciding obstacle. Non-target obstacles are preferred,
   /// so a label is blamed on its target only when nothing else blocks that configuration.
   virtual Blocker explain(const double* q, double opening_m) { return {}; }
@@ -237,6 +246,7 @@ class CheckerValidity : public ValidityModel {
   void set_scene(std::shared_ptr<const collision::Scene> scene);
   void begin_grasp(const GraspContext& grasp) override;
   bool is_valid(const double* q, double opening_m) override;
+  double free_extent(const double* q, const double* direction, double opening_m) override;
   Blocker explain(const double* q, double opening_m) override;
   bool gripper_free(const Eigen::Isometry3d& tcp_pose, double opening_m) override;
   /// Reduced scenes built so far (for tests and benchmarks).

@@ -13,6 +13,12 @@ namespace mofeas::planning {
 /// Validity of one joint configuration (pointer to `dof` doubles). Called from the planner's thread only.
 using StateValidityFn = std::function<bool(const double* q)>;
 
+/// Validity of q with a certificate for the straight motion through it: < 0 if q is invalid, otherwise
+/// tau >= 0 such that q + t * direction is valid for every |t| <= tau (0: q alone). It must be exactly as
+/// strict as the StateValidityFn: the planner's verdicts then do not depend on whether it is used.
+/// collision::CollisionChecker::free_extent_unchecked is one.
+using MotionCertificateFn = std::function<double(const double* q, const double* direction)>;
+
 /// RRT-Connect settings. One knob, one name across C++, Python and the CLI.
 struct RrtConnectSettings {
   /// Iteration budget: the number of random samples RRT-Connect may draw (one per iteration), counted
@@ -33,6 +39,24 @@ struct RrtConnectSettings {
   /// Greedily shortcut the validated path (deterministic; every kept segment is valid at
   /// path_check_resolution_rad). Off by default: labels need the verdict, and shortcutting costs time.
   bool simplify = false;
+  /// With a MotionCertificateFn: an edge's discrete states are checked in OMPL's order (end state first,
+  /// then bisection) but every state a checked state's certificate covers is skipped. The same states
+  /// are judged, so the same verdicts, trees and paths result, with fewer collision queries. False: every
+  /// state is queried (the baseline of tools/bench_labeller.py).
+  bool certified_edges = false;
+  /// Collect PlanResult::stats timings (time in collision queries and nearest-neighbour search, tree
+  /// sizes). Counters are always collected. Costs a clock read per query.
+  bool profile = false;
+};
+
+/// What one plan() spent its work on (both searches together).
+struct PlanStats {
+  long validity_queries = 0;     ///< StateValidityFn calls.
+  long certificate_queries = 0;  ///< MotionCertificateFn calls.
+  long certified_states = 0;     ///< Edge states proven valid by a certificate without a query.
+  double collision_time_s = 0.0;  ///< profile: time inside both callbacks.
+  double nn_time_s = 0.0;         ///< profile: time in the trees' nearest-neighbour structure (add + query).
+  long start_tree = 0, goal_tree = 0;  ///< profile: tree sizes when the last search ended.
 };
 
 enum class PlanStatus {
@@ -51,6 +75,8 @@ struct PlanResult {
   int rejected_paths = 0;             ///< Paths found with coarse edge checks that failed the re-validation.
   std::vector<Eigen::VectorXd> path;  ///< start ... goal, only when solved.
   double time_s = 0.0;                ///< Wall-clock time of plan().
+  double cpu_time_s = 0.0;            ///< CPU time of plan() on its thread (unmoved by other load).
+  PlanStats stats;
   bool success() const { return status == PlanStatus::kSolved; }
 };
 
@@ -63,7 +89,8 @@ struct PlanResult {
 class RrtConnectPlanner {
  public:
   RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const Eigen::VectorXd& upper_limits,
-                    StateValidityFn validity, RrtConnectSettings settings = {});
+                    StateValidityFn validity, RrtConnectSettings settings = {},
+                    MotionCertificateFn certificate = nullptr);
   ~RrtConnectPlanner();
   RrtConnectPlanner(const RrtConnectPlanner&) = delete;
   RrtConnectPlanner& operator=(const RrtConnectPlanner&) = delete;

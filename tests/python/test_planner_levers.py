@@ -1,0 +1,177 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The planner's speed levers (issue 13) keep every verdict exact.
+
+* The leaf test (CheckerSettings.leaf_test: FCL's own leaf test on the octree leaves near the link's cover,
+  instead of FCL's traversal from the root) and the early-out agree with the plain FCL checker on 100,000
+  configurations near obstacles of the narrow-passage scenes (tools/narrow_passages.py), half of them in
+  contact.
+* The edge certificate (CollisionChecker.free_extent): every configuration it certifies free along its
+  direction is free by the plain FCL checker.
+* RRT-Connect gives the same status, iteration count and path with each lever on or off, and the labeller
+  the same labels.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import pathlib
+
+import numpy as np
+import pytest
+
+import mofeas
+from mofeas import _core, labelling
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+OPENING = 0.04
+
+
+def _narrow():
+    spec = importlib.util.spec_from_file_location("narrow_passages", REPO / "tools" / "narrow_passages.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return mofeas.load_panda()
+
+
+@pytest.fixture(scope="module")
+def queries():
+    return _narrow().queries(1)
+
+
+def near_contact(exact, rng, lo, hi, count, bisections=10, per_boundary=20, scale=0.003):
+    """`count` configurations within a few millimetres of the contact boundary: bisect a random segment
+    between a free and a colliding configuration (exact checker), then jitter around the boundary."""
+    out = []
+    while len(out) < count:
+        a, b = rng.uniform(lo, hi), rng.uniform(lo, hi)
+        va = exact.is_valid(a, OPENING)
+        if va == exact.is_valid(b, OPENING):
+            continue
+        for _ in range(bisections):
+            m = 0.5 * (a + b)
+            if exact.is_valid(m, OPENING) == va:
+                a = m
+            else:
+                b = m
+        out.extend(np.clip(a + rng.normal(scale=scale, size=(per_boundary, 7)), lo, hi))
+    return np.asarray(out[:count])
+
+
+def test_leaf_test_and_early_out_agree_with_fcl_near_obstacles(robot, queries):
+    lo, hi = robot.lower_limits, robot.upper_limits
+    total = collisions = 0
+    for index, q in enumerate(queries):
+        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        exact = _core.CollisionChecker(robot, scene, early_out=False)
+        leaf = _core.CollisionChecker(robot, scene)
+        traversal = _core.CollisionChecker(robot, scene, leaf_test=False)
+        configs = near_contact(exact, np.random.default_rng(100 + index), lo, hi, 34000)
+        truth = np.array([exact.is_valid(c, OPENING) for c in configs])
+        got_leaf = np.array([leaf.is_valid(c, OPENING) for c in configs])
+        got_traversal = np.array([traversal.is_valid(c, OPENING) for c in configs])
+        assert np.array_equal(got_leaf, truth), f"{q['name']}: {np.sum(got_leaf != truth)} disagreements (leaf test)"
+        assert np.array_equal(got_traversal, truth), f"{q['name']}: {np.sum(got_traversal != truth)} (traversal)"
+        total += len(configs)
+        collisions += int((~truth).sum())
+    assert total >= 100000
+    assert 0.3 < collisions / total < 0.7  # near the boundary: both verdicts well represented
+
+
+def test_edge_certificate_is_sound(robot, queries):
+    lo, hi = robot.lower_limits, robot.upper_limits
+    certified = checked = 0
+    for index, q in enumerate(queries):
+        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        exact = _core.CollisionChecker(robot, scene, early_out=False)
+        fast = _core.CollisionChecker(robot, scene)
+        rng = np.random.default_rng(7 + index)
+        for _ in range(1500):
+            x = rng.uniform(lo, hi)
+            d = rng.normal(size=7)
+            d *= rng.uniform(0.05, 2.6) / np.linalg.norm(d)
+            tau = fast.free_extent(x, d, OPENING)
+            assert (tau >= 0) == exact.is_valid(x, OPENING)
+            if tau <= 0:
+                continue
+            certified += 1
+            for t in np.concatenate([[-tau, tau], rng.uniform(-tau, tau, 4)]):
+                y = x + t * d
+                if np.all(y >= lo) and np.all(y <= hi):
+                    checked += 1
+                    assert exact.is_valid(y, OPENING), (q["name"], tau, t)
+    assert certified > 500 and checked > 2000
+
+
+def test_free_extent_rejects_bad_input(robot, queries):
+    scene = _core.Scene.from_points(queries[0]["points"], 0.01, queries[0]["table_plane"])
+    checker = _core.CollisionChecker(robot, scene)
+    with pytest.raises(ValueError, match="direction"):
+        checker.free_extent(np.asarray(mofeas.HOME), [np.nan] * 7, OPENING)
+    with pytest.raises(mofeas.InvalidInputError, match="opening_m"):
+        checker.free_extent(np.asarray(mofeas.HOME), np.ones(7), -1.0)
+
+
+def test_planner_results_do_not_depend_on_the_levers(robot, queries):
+    settings = []
+    for leaf_test in (False, True):
+        for certified in (False, True):
+            s = _core.RrtConnectSettings()
+            s.max_iterations = 1500
+            s.certified_edges = certified
+            settings.append((leaf_test, s))
+    for q in queries:
+        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        checker = _core.CollisionChecker(robot, scene, early_out=False)
+        rng = np.random.default_rng(3)
+        goals = [q["goal"]]
+        while len(goals) < 3:  # plus two free goals, which RRT-Connect usually solves
+            g = rng.uniform(robot.lower_limits, robot.upper_limits)
+            if checker.is_valid(g, OPENING):
+                goals.append(g)
+        for goal in goals:
+            outs = [_core.plan_rrt_connect(robot, q["points"], mofeas.HOME, goal, 11, s, OPENING, q["table_plane"],
+                                           0.01, leaf_test=leaf) for leaf, s in settings]
+            for out in outs[1:]:
+                assert out["status"] == outs[0]["status"]
+                assert out["iterations"] == outs[0]["iterations"]
+                assert np.array_equal(out["path"], outs[0]["path"])
+            assert outs[0]["validity_queries"] > 0 and outs[3]["certificate_queries"] > 0
+
+
+@pytest.fixture(scope="module")
+def synthetic_scene(tmp_path_factory):
+    """One cloud of a small synthetic Novel scene, with its grasps."""
+    from mofeas import io
+    from mofeas.data import synth
+
+    root = tmp_path_factory.mktemp("levers")
+    scene_id = synth.scene_ids_for("novel", 1, "small")[0]
+    synth.write_scene("novel", scene_id, 4242, root, preset="small")
+    shard = io.read_shard(sorted(root.rglob("*.h5"))[0])
+    return next(iter(shard.scenes.values()))
+
+
+@pytest.mark.parametrize("rule", ["jaw", "ball"])
+def test_labels_do_not_depend_on_the_levers(rule, synthetic_scene):
+    scene = synthetic_scene
+    results = []
+    for leaf_test, certified in ((False, False), (True, False), (True, True)):
+        settings = labelling.default_settings()
+        settings.target_exclusion = rule
+        settings.leaf_test = leaf_test
+        planner = settings.planner
+        planner.certified_edges = certified
+        planner.max_iterations = 2000
+        settings.planner = planner
+        results.append(labelling.label(scene.points, scene.object_ids, scene.grasps, scene.robot_base_pose,
+                                       table_plane=scene.table_plane, settings=settings, seed=3))
+    assert len(results[0]["feasible"]) == len(scene.grasps) >= 20
+    assert 0 < np.mean(results[0]["feasible"]) < 1  # both verdicts present
+    for other in results[1:]:
+        for key in ("feasible", "failure_stage", "iterations", "cause_class", "cause_step", "trajectory"):
+            assert np.array_equal(np.asarray(other[key]), np.asarray(results[0][key])), key
