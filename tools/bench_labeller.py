@@ -16,8 +16,14 @@
   (``blocked_joint``) that makes the query unsolvable, so every query spends the whole budget with real
   collision checks.
 
-Targets (issue 3): >= 100 labels/s per core, <= 50 ms median per 10k-iteration exhaustion. This is a
-measurement, not a test. Usage: ``python tools/bench_labeller.py [--scenes 8] [--grasps-per-object 6]``.
+* narrow passages (issue 13): 10k-iteration exhaustions on tools/narrow_passages.py's box-with-a-hole, cubby
+  and shelf queries, CPU time per failure before (FCL's octree traversal) and after (the leaf test), interleaved in
+  one run, with iterations/s, collision queries/s, exact tests/s, the time shares (collision, nearest-neighbour
+  search, the rest) and tree sizes; feasible queries in the same scenes; mplib with mofeas's median as its budget;
+* labelling cost with fixtures (tools/probe_fixture_paths.py's shelf, cubby, bin) before and after.
+
+Targets: issue 3: >= 100 labels/s per core, <= 50 ms median per 10k-iteration exhaustion (joint-space wall);
+issue 13: <= 0.3 s CPU median per 10k-iteration narrow-passage failure. This is a measurement, not a test. Usage: ``python tools/bench_labeller.py [--scenes 8] [--grasps-per-object 6]``.
 """
 
 from __future__ import annotations
@@ -270,6 +276,140 @@ def exhaustion(scene: dict, queries: int, motion_resolution_rad: float | None = 
     return np.array(times)
 
 
+NARROW_CONFIGS = (  # (name, leaf_test, certified_edges); the first is the baseline of every ratio
+    ("before: FCL's octree traversal", False, False),
+    ("after: leaf test (default)", True, False),
+    ("after + certified edges", True, True),
+)
+
+
+def _plan(robot, q, seed, leaf_test, certified, goal=None, profile=False):
+    settings = _core.RrtConnectSettings()
+    settings.certified_edges = certified
+    settings.profile = profile
+    return _core.plan_rrt_connect(robot, q["points"], mofeas.HOME, q["goal"] if goal is None else goal, seed, settings,
+                                  q["opening_m"], q["table_plane"], 0.01, leaf_test=leaf_test)
+
+
+def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> None:
+    """10k-iteration exhaustions on the narrow-passage queries of tools/narrow_passages.py (issue 13): CPU time
+    per failure of each configuration, interleaved query by query in this run, with where the time goes and the
+    trees' sizes; feasible queries in the same scenes; mplib on the same queries with mofeas's median as its
+    time budget."""
+    narrow = _load_tool("narrow_passages")
+    robot = mofeas.load_panda()
+    queries = narrow.queries(per_family)
+    cpu = {name: {} for name, _, _ in NARROW_CONFIGS}
+    profiled = {}
+    for q in queries:
+        for seed in range(seeds):
+            for name, leaf, certified in NARROW_CONFIGS:
+                out = _plan(robot, q, seed, leaf, certified)
+                if out["status"] != "budget_exhausted":
+                    raise RuntimeError(f"{q['name']} seed {seed}: {out['status']}, not an exhaustion")
+                cpu[name].setdefault(q["family"], []).append(out["cpu_time_s"])
+        profiled[q["name"]] = _plan(robot, q, 0, True, False, profile=True)
+    print(f"10k-iteration exhaustions on narrow passages: {len(queries)} queries ({per_family} per family, "
+          f"tools/narrow_passages.py) x {seeds} seeds, one thread, CPU time of plan() (thread clock), "
+          f"configurations interleaved per query")
+    base_name = NARROW_CONFIGS[0][0]
+    for name, _, _ in NARROW_CONFIGS:
+        every = np.concatenate(list(cpu[name].values()))
+        base = np.concatenate(list(cpu[base_name].values()))
+        per_family = "  ".join(f"{f} {1e3 * np.median(v):.0f}" for f, v in cpu[name].items())
+        print(f"    {name:32s} median {1e3 * np.median(every):6.0f} ms  p95 {1e3 * np.percentile(every, 95):6.0f} ms"
+              f"  ({np.median(base) / np.median(every):.2f}x)   per family (median ms): {per_family}")
+    print("    where the time goes (leaf test, seed 0, profiled run):")
+    for name, out in profiled.items():
+        t = out["time_s"]
+        checks = out["validity_queries"] + out["certificate_queries"]
+        print(f"      {name:11s} {out['iterations'] / t:8.0f} iterations/s  {checks / t:8.0f} collision queries/s  "
+              f"{out['exact_tests'] / t:7.0f} exact tests/s  collision {100 * out['collision_time_s'] / t:4.1f}%  "
+              f"nearest-neighbour {100 * out['nn_time_s'] / t:4.1f}%  rest "
+              f"{100 * (1 - (out['collision_time_s'] + out['nn_time_s']) / t):4.1f}%  trees {out['start_tree']} + "
+              f"{out['goal_tree']}")
+    # Feasible queries in the same scenes: random collision-free goals, each configuration on the same goals.
+    feasible = {name: [] for name, _, _ in NARROW_CONFIGS}
+    for index, q in enumerate(queries):
+        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        checker = _core.CollisionChecker(robot, scene)
+        rng = np.random.default_rng(index)
+        goals = []
+        while len(goals) < 4:
+            g = rng.uniform(robot.lower_limits, robot.upper_limits)
+            if checker.is_valid(g, q["opening_m"]):
+                goals.append(g)
+        for g in goals:
+            for name, leaf, certified in NARROW_CONFIGS:
+                out = _plan(robot, q, 5, leaf, certified, goal=g)
+                if out["success"]:
+                    feasible[name].append(out["cpu_time_s"])
+    base = np.median(feasible[base_name])
+    print(f"    feasible queries in the same scenes ({len(feasible[base_name])} solved of {4 * len(queries)} random "
+          f"free goals): " + "  ".join(f"{name.split(':')[0]} {'(' + name.split(':')[1].strip() + ')' if ':' in name else ''}"
+                                        f" median {1e3 * np.median(v):.1f} ms ({base / np.median(v):.2f}x)"
+                                        for name, v in feasible.items()))
+    if mplib_time_s is None:
+        mplib_time_s = float(np.median(np.concatenate(list(cpu[NARROW_CONFIGS[1][0]].values()))))
+    if mplib_time_s > 0:
+        mplib_narrow(queries, mplib_time_s)
+
+
+def mplib_narrow(queries: list[dict], time_s: float) -> None:
+    """mplib 0.2.1's RRTConnect on the same narrow-passage queries (the same cloud plus the table as points
+    5 mm below z = 0, 1 cm octree), with `time_s` as its time budget."""
+    python = mplib_python()
+    if python is None:
+        return
+    xs, ys = np.meshgrid(np.arange(-0.2, 1.0, 0.01), np.arange(-0.7, 0.7, 0.01), indexing="ij")
+    table = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, -0.005)], axis=1)
+    clouds = [np.concatenate([q["points"], table]) for q in queries]
+    import shutil
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        assets = shutil.copytree(mofeas.asset_dir(), tmp / "panda_description")
+        robot = mofeas.load_panda()
+        np.savez(tmp / "in.npz", urdf=str(assets / "urdf" / "panda.urdf"), srdf=str(assets / "srdf" / "panda.srdf"),
+                 home=np.asarray(mofeas.HOME), goals=np.stack([q["goal"] for q in queries]),
+                 widths=np.array([q["opening_m"] for q in queries]), points=np.concatenate(clouds),
+                 offsets=np.concatenate([[0], np.cumsum([len(c) for c in clouds])]), time_s=time_s, resolution_m=0.01,
+                 range_rad=0.2 * float(np.linalg.norm(np.subtract(robot.upper_limits, robot.lower_limits))))
+        result = subprocess.run([str(python), str(pathlib.Path(__file__).with_name("mplib_worker.py")),
+                                 str(tmp / "in.npz"), str(tmp / "out.npz")], capture_output=True, text=True, check=False)
+        if result.returncode != 0:
+            print(f"    mplib worker failed: {result.stderr.strip().splitlines()[-1:]}")
+            return
+        out = np.load(tmp / "out.npz")
+    print(f"    mplib 0.2.1 RRTConnect, time budget {1e3 * time_s:.0f} ms (mofeas's median): "
+          f"{int(out['solved'].sum())} of {len(queries)} solved, median {1e3 * np.median(out['seconds']):.0f} ms "
+          f"per query; statuses {sorted(set(map(str, out['status'])))}")
+
+
+def fixture_labelling(seeds: int) -> None:
+    """Labelling cost with fixtures (tools/probe_fixture_paths.py's shelf, cubby and bin; the structured families
+    of issue 14 do not exist yet), before and after, in labels/s/core and hours per 1M labels on 2 cores."""
+    probe = _load_tool("probe_fixture_paths")
+    kinds = {"shelf": {}, "cubby": {"floor": 0.12, "height": 0.4}, "bin": {"height": 0.2}}
+    print(f"labelling with fixtures (tools/probe_fixture_paths.py, {seeds} scenes per kind, one thread):")
+    for kind, extra in kinds.items():
+        c = dict(probe.DEFAULTS, kind=kind, **extra)
+        rates = {}
+        for name, leaf, certified in NARROW_CONFIGS[:2]:
+            settings = labelling.default_settings()
+            settings.leaf_test = leaf
+            start = time.process_time()
+            stages, seconds, iterations, _ = probe.label_config(c, range(seeds), settings)
+            spent = time.process_time() - start
+            path = stages == io.FAILURE_STAGES.index("path")
+            rates[name] = len(stages) / spent
+            print(f"    {kind:6s} {name:32s} {len(stages)} labels, {rates[name]:6.1f} labels/s/core, "
+                  f"{1e6 / (2 * rates[name]) / 3600:6.1f} h per 1M labels on 2 cores; path failures "
+                  f"{100 * path.mean():.1f}% of labels, {100 * seconds[path].sum() / max(seconds.sum(), 1e-12):.0f}% "
+                  f"of the planner's time")
+        print(f"    {kind:6s} after / before labels/s: {rates[NARROW_CONFIGS[1][0]] / rates[NARROW_CONFIGS[0][0]]:.2f}")
+
+
 def synth_throughput(preset: str, scenes: int) -> None:
     """Labels/s/core of both target-exclusion rules on `scenes` synthetic Novel scenes of a preset, one run."""
     from mofeas.data import synth
@@ -307,7 +447,17 @@ def main(argv=None) -> int:
     parser.add_argument("--synth-presets", type=lambda v: [p for p in v.split(",") if p], default=["small", "full"],
                         help="synthetic presets whose Novel scenes are labelled with both rules ('' skips)")
     parser.add_argument("--synth-scenes", type=int, default=2)
+    parser.add_argument("--narrow-per-family", type=int, default=2, help="narrow-passage queries per family (0 skips)")
+    parser.add_argument("--narrow-seeds", type=int, default=3, help="planner seeds per narrow-passage query")
+    parser.add_argument("--fixture-seeds", type=int, default=2, help="fixture scenes per kind to label (0 skips)")
+    parser.add_argument("--only-narrow", action="store_true", help="run only the narrow-passage and fixture parts")
     args = parser.parse_args(argv)
+    if args.narrow_per_family > 0:
+        narrow_passages(args.narrow_per_family, args.narrow_seeds, None if args.mplib_time_s > 0 else 0.0)
+    if args.fixture_seeds > 0:
+        fixture_labelling(args.fixture_seeds)
+    if args.only_narrow:
+        return 0
     rng = np.random.default_rng(0)
     scenes = [tabletop(rng, args.objects, args.grasps_per_object) for _ in range(args.scenes)]
     print(f"mofeas-label: {labelling.label_binary()}")

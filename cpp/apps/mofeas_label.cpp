@@ -360,6 +360,14 @@ int main(int argc, char** argv) {
   app.add_option("--target-clearance", settings.target_clearance_m,
                  "jaw rule: a link within this distance of a target point touches it (m, 0..0.05)")
       ->check(CLI::Range(0.0, 0.05));
+  std::string exact_test = "leaves";
+  app.add_option("--exact-test", exact_test,
+                 "exact link-vs-octree test: 'leaves' (FCL's leaf test on the leaves near the link's cover) or "
+                 "'traversal' (FCL's traversal from the root); the labels are the same")
+      ->check(CLI::IsMember({"leaves", "traversal"}))
+      ->capture_default_str();
+  app.add_flag("--certified-edges", settings.planner.certified_edges,
+               "skip the edge states a checked state's clearance certificate covers (same labels; docs/labeller.md)");
   app.add_option("--resolution", settings.scene_resolution_m, "OctoMap voxel size (m)");
   app.add_option("--distance-field-margin", settings.scene_distance_field_margin_m,
                  "padding of the checker's distance field (m; speed only, not verdicts)");
@@ -388,6 +396,7 @@ int main(int argc, char** argv) {
   g_cascade_mode = !cascade_model.empty();
   settings.keep_trajectory = trajectories;
   settings.target_exclusion = labelling::target_exclusion_from_string(target_exclusion);
+  settings.leaf_test = exact_test == "leaves";
   settings.use_table_plane = !no_table;
 
   std::shared_ptr<const collision::RobotGeometry> geometry;

@@ -175,3 +175,22 @@ def test_labels_do_not_depend_on_the_levers(rule, synthetic_scene):
     for other in results[1:]:
         for key in ("feasible", "failure_stage", "iterations", "cause_class", "cause_step", "trajectory"):
             assert np.array_equal(np.asarray(other[key]), np.asarray(results[0][key])), key
+
+
+def test_mofeas_label_exact_test_and_certified_edges_flags_keep_the_labels(tmp_path):
+    from mofeas import io
+    from mofeas.data import synth
+
+    scene_id = synth.scene_ids_for("novel", 1, "small")[0]
+    synth.write_scene("novel", scene_id, 77, tmp_path / "shards", preset="small")
+    shards = sorted((tmp_path / "shards").rglob("*.h5"))
+    runs = {}
+    for name, extra in (("default", []), ("traversal", ["--exact-test", "traversal"]),
+                        ("certified", ["--certified-edges"])):
+        assert labelling.run_label_binary(shards, tmp_path / name, threads=2, extra_args=["--quiet", *extra]) == 0
+        runs[name] = io.read_labels(io.label_file_path(shards[0], tmp_path / name))
+    for name in ("traversal", "certified"):
+        for key in ("feasible", "failure_stage", "iterations", "seed", "cause_class"):
+            assert np.array_equal(runs[name].concatenated(key), runs["default"].concatenated(key)), (name, key)
+    bad = labelling.run_label_binary(shards, tmp_path / "bad", threads=1, extra_args=["--exact-test", "nope"])
+    assert bad != 0

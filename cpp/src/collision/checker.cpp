@@ -32,6 +32,12 @@ struct CollisionChecker::Impl {
     link_world.resize(robot->links.size());
     bound_centres.resize(robot->links.size());
     centres_ready.assign(robot->links.size(), 0);
+    for (const auto& link : robot->links) {
+      shape_slot.push_back(last_separating.size());
+      last_separating.resize(last_separating.size() + link.shapes.size(), 0);
+    }
+    world_planes.resize(last_separating.size());
+    plane_placed.resize(last_separating.size());
     active.assign(robot->links.size(), 1);
     // reach[l][j]: an upper bound, valid in every configuration, on the distance from joint j's axis to
     // any point of link l's cover. The axis passes through the joint's child-link origin; from there
@@ -146,6 +152,7 @@ struct CollisionChecker::Impl {
     field = (settings.early_out && world->octree) ? world->distance_field() : nullptr;
     leaves = (settings.early_out && settings.leaf_test && world->octree) ? world->leaf_index() : nullptr;
     if (leaves) leaf_seen.assign(leaves->boxes.size(), 0);
+    for (auto& placed : plane_placed) std::fill(placed.begin(), placed.end(), 0);  // stamps restart
     leaf_stamp = 0;
     // Exact verdicts of the links that never move, once per scene (FCL, the same test as below).
     static_table.assign(robot->links.size(), 0);
@@ -192,11 +199,39 @@ struct CollisionChecker::Impl {
   // the link's cover, instead of FCL's traversal from the root. Leaves farther from the cover than the
   // margin cannot touch the link (the cover contains it), so the verdict is FCL's; the traversal, which
   // prunes only by the links' loose OBBs, is skipped. Falls back to FCL's traversal without an index.
+  // A face plane of the shape (world planes of the current test, `planes`) that keeps the whole leaf box
+  // more than the margin outside: then GJK cannot find an intersection. Starts at the last plane that
+  // separated a leaf from this shape.
+  bool separated(const fcl::AABB<double>& bv, size_t shape_index) {
+    const Eigen::Vector3d c = bv.center();
+    const Eigen::Vector3d h = 0.5 * (bv.max_ - bv.min_);
+    const size_t n = shape_planes->size();
+    size_t& start = last_separating[shape_index];
+    for (size_t k = 0; k < n; ++k) {
+      const size_t i = (start + k) % n;
+      Eigen::Vector4d& p = (*shape_planes)[i];
+      if ((*shape_planes_placed)[i] != leaf_stamp) {  // placed in the world on first use in this test
+        const Eigen::Vector4d& local = current_shape->planes[i];
+        const Eigen::Vector3d normal = current_pose->linear() * local.head<3>();
+        p = Eigen::Vector4d(normal.x(), normal.y(), normal.z(), local.w() + normal.dot(current_pose->translation()));
+        (*shape_planes_placed)[i] = leaf_stamp;
+      }
+      const double lowest = p.x() * c.x() + p.y() * c.y() + p.z() * c.z() -
+                            (std::abs(p.x()) * h.x() + std::abs(p.y()) * h.y() + std::abs(p.z()) * h.z());
+      if (lowest > p.w() + settings.early_out_margin_m) {
+        start = i;
+        return true;
+      }
+    }
+    return false;
+  }
   template <typename Shape>
-  bool shape_vs_leaves(const Shape& shape, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb, size_t from) {
+  bool shape_vs_leaves(const Shape& shape, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb, size_t from,
+                       size_t shape_index) {
     const fcl::Transform3<double> identity = fcl::Transform3<double>::Identity();
     for (size_t i = from; i < leaf_candidates.size(); ++i) {
       const fcl::AABB<double>& bv = leaves->boxes[leaf_candidates[i]];
+      if (!shape_planes->empty() && separated(bv, shape_index)) continue;  // cheaper than the OBB test
       fcl::OBB<double> leaf_obb;
       fcl::convertBV(bv, identity, leaf_obb);
       if (!leaf_obb.overlap(obb)) continue;
@@ -208,17 +243,31 @@ struct CollisionChecker::Impl {
     return false;
   }
   // FCL's leaf test of one shape against leaf_candidates[from...].
-  bool shape_vs_candidates(const LinkShape& shape, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb,
+  bool shape_vs_candidates(size_t l, size_t k, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb,
                            size_t from) {
+    const LinkShape& shape = robot->links[l].shapes[k];
+    const size_t index = shape_slot[l] + k;
+    // The shape's face planes in the world, once per exact test: n.x <= d in the link frame becomes
+    // (R n).x <= d + (R n).t for the link pose (R, t).
+    std::vector<Eigen::Vector4d>& planes = world_planes[index];
+    std::vector<std::uint32_t>& placed = plane_placed[index];
+    if (planes.size() != shape.planes.size()) {
+      planes.resize(shape.planes.size());
+      placed.assign(shape.planes.size(), 0);
+    }
+    shape_planes = &planes;
+    shape_planes_placed = &placed;
+    current_shape = &shape;
+    current_pose = &link_world[l];
     switch (shape.geometry->getNodeType()) {
       case fcl::GEOM_CONVEX:
-        return shape_vs_leaves(static_cast<const fcl::Convex<double>&>(*shape.geometry), tf, obb, from);
+        return shape_vs_leaves(static_cast<const fcl::Convex<double>&>(*shape.geometry), tf, obb, from, index);
       case fcl::GEOM_BOX:
-        return shape_vs_leaves(static_cast<const fcl::Box<double>&>(*shape.geometry), tf, obb, from);
+        return shape_vs_leaves(static_cast<const fcl::Box<double>&>(*shape.geometry), tf, obb, from, index);
       case fcl::GEOM_SPHERE:
-        return shape_vs_leaves(static_cast<const fcl::Sphere<double>&>(*shape.geometry), tf, obb, from);
+        return shape_vs_leaves(static_cast<const fcl::Sphere<double>&>(*shape.geometry), tf, obb, from, index);
       case fcl::GEOM_CYLINDER:
-        return shape_vs_leaves(static_cast<const fcl::Cylinder<double>&>(*shape.geometry), tf, obb, from);
+        return shape_vs_leaves(static_cast<const fcl::Cylinder<double>&>(*shape.geometry), tf, obb, from, index);
       default:
         return false;  // not reached: link_vs_scene sends other shapes to FCL's traversal
     }
@@ -242,6 +291,7 @@ struct CollisionChecker::Impl {
     ensure_centres(l);
     if (++leaf_stamp == 0) {
       std::fill(leaf_seen.begin(), leaf_seen.end(), 0);
+      for (auto& placed : plane_placed) std::fill(placed.begin(), placed.end(), 0);
       leaf_stamp = 1;
     }
     const double margin = settings.early_out_margin_m;
@@ -290,8 +340,12 @@ struct CollisionChecker::Impl {
           const double y0 = index.origin.y() + y * index.cell;
           const double dy = std::max({y0 - c.y(), c.y() - (y0 + index.cell), 0.0}) - 1e-9 * index.cell;
           if (rz2 - std::max(dy, 0.0) * std::max(dy, 0.0) < 0) continue;
+          const double dyp = std::max(dy, 0.0);
+          const double w = std::sqrt(std::max(0.0, rz2 - dyp * dyp)) + 1e-9 * index.cell;  // ball's x half-chord
+          const long x0 = std::max(from[0], static_cast<long>(std::floor((c.x() - w - index.origin.x()) * index.inverse_cell)));
+          const long x1 = std::min(to[0], static_cast<long>(std::floor((c.x() + w - index.origin.x()) * index.inverse_cell)));
           const int* row = &index.grid[(z * index.ny + y) * index.nx];
-          for (long x = from[0]; x <= to[0]; ++x) {
+          for (long x = x0; x <= x1; ++x) {
             const int id = row[x];
             if (id < 0 || leaf_seen[id] == leaf_stamp) continue;
             const fcl::AABB<double>& bv = index.boxes[id];
@@ -304,7 +358,7 @@ struct CollisionChecker::Impl {
       }
       if (leaf_candidates.size() == first_new) continue;
       for (size_t k = 0; k < link.shapes.size(); ++k)
-        if (shape_vs_candidates(link.shapes[k], shape_tfs[k], shape_obbs[k], first_new)) return true;
+        if (shape_vs_candidates(l, k, shape_tfs[k], shape_obbs[k], first_new)) return true;
     }
     return false;
   }
@@ -571,6 +625,14 @@ struct CollisionChecker::Impl {
   std::vector<int> leaf_candidates;
   std::vector<std::pair<double, int>> sphere_order;
   std::vector<fcl::OBB<double>> shape_obbs;
+  std::vector<std::vector<Eigen::Vector4d>> world_planes;  ///< Per shape: face planes in the world ...
+  std::vector<std::vector<std::uint32_t>> plane_placed;     ///< ... each for the exact test of this stamp.
+  std::vector<Eigen::Vector4d>* shape_planes = nullptr;     ///< The shape under test: its world planes,
+  std::vector<std::uint32_t>* shape_planes_placed = nullptr;  ///< their stamps,
+  const LinkShape* current_shape = nullptr;                   ///< the shape
+  const Eigen::Isometry3d* current_pose = nullptr;            ///< and its link's pose.
+  std::vector<size_t> shape_slot;             ///< Per link: index of its first shape in last_separating.
+  std::vector<size_t> last_separating;        ///< Per shape: the plane that last separated a leaf.
   std::vector<Eigen::Isometry3d> shape_tfs;
   fcl::detail::GJKSolver_libccd<double> gjk = [] {
     fcl::detail::GJKSolver_libccd<double> solver;  // as fcl::collide sets it up for our request

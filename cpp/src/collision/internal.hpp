@@ -168,6 +168,9 @@ struct LinkShape {
   std::vector<Eigen::Vector3d> link_vertices;
   /// fcl::computeBV of the geometry at the identity, as FCL's shape-vs-octree collision computes it.
   fcl::AABB<double> local_aabb;
+  /// Solid convex shapes (hull meshes, boxes): their faces' half-spaces n.x <= d in the link frame
+  /// (unit n, coplanar faces once), for the exact test's separating-plane shortcut. Empty otherwise.
+  std::vector<Eigen::Vector4d> planes;
   /// kMesh: an STL mesh, as fcl::Convex (solid links) or as a BVH of triangles.
   enum class Kind { kMesh, kBox, kOther } kind = Kind::kOther;
 };

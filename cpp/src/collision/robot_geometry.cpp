@@ -336,6 +336,17 @@ std::vector<Sphere> cover_with_spheres(const std::vector<Triangle>& triangles, i
 }
 
 namespace {
+// The solid's planes with (near-)duplicates of coplanar triangles dropped.
+std::vector<Eigen::Vector4d> distinct_planes(const ConvexSolid& solid) {
+  std::vector<Eigen::Vector4d> out;
+  for (const Eigen::Vector4d& plane : solid) {
+    bool seen = false;
+    for (const Eigen::Vector4d& kept : out) seen |= (kept - plane).cwiseAbs().maxCoeff() < 1e-12;
+    if (!seen) out.push_back(plane);
+  }
+  return out;
+}
+
 fcl::AABB<double> local_aabb_of(const fcl::CollisionGeometry<double>& geometry) {
   fcl::AABB<double> out;
   const fcl::Transform3<double> identity = fcl::Transform3<double>::Identity();
@@ -436,7 +447,10 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
           for (auto& tri : triangles)
             for (auto& v : tri) v = shape.origin * v;
           for (auto& v : fcl_shape.link_vertices) v = shape.origin * v;
-          if (settings.solid_links) cover_solids.push_back(solid_of_triangles(triangles));
+          if (settings.solid_links) {
+            cover_solids.push_back(solid_of_triangles(triangles));
+            fcl_shape.planes = distinct_planes(cover_solids.back());
+          }
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }
@@ -445,6 +459,7 @@ std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const 
           fcl_shape.kind = LinkShape::Kind::kBox;
           const auto triangles = box_triangles(shape.box_size, shape.origin);
           cover_solids.push_back(solid_of_triangles(triangles));
+          fcl_shape.planes = distinct_planes(cover_solids.back());
           cover_triangles.insert(cover_triangles.end(), triangles.begin(), triangles.end());
           break;
         }

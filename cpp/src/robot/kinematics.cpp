@@ -30,7 +30,18 @@ void Kinematics::link_poses_unchecked(const double* q, double opening_m, std::ve
   out.resize(links.size());
   for (size_t i = 0; i < links.size(); ++i) {
     const Link& link = links[i];
-    const Eigen::Isometry3d local = link.joint_origin * joint_motion(link, q, opening_m);
+    // joint_origin * joint_motion(...), without the products by zeros and ones (bit-identical: a fixed
+    // joint's motion is the identity, an arm joint's has no translation).
+    Eigen::Isometry3d local;
+    if (link.joint_type == JointType::kFixed) {
+      local = link.joint_origin;
+    } else if (link.joint_type == JointType::kArm) {
+      local.linear() = link.joint_origin.linear() * Eigen::AngleAxisd(q[link.joint_index], link.axis).toRotationMatrix();
+      local.translation() = link.joint_origin.translation();
+      local.makeAffine();
+    } else {
+      local = link.joint_origin * joint_motion(link, q, opening_m);
+    }
     out[i] = link.parent < 0 ? local : out[link.parent] * local;
   }
 }
