@@ -242,9 +242,8 @@ struct CollisionChecker::Impl {
     }
     return false;
   }
-  // FCL's leaf test of one shape against leaf_candidates[from...].
-  bool shape_vs_candidates(size_t l, size_t k, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb,
-                           size_t from) {
+  // Points shape_planes at shape k of link l: its face planes, placed in the world lazily (separated()).
+  void prepare_planes(size_t l, size_t k) {
     const LinkShape& shape = robot->links[l].shapes[k];
     const size_t index = shape_slot[l] + k;
     // The shape's face planes in the world, once per exact test: n.x <= d in the link frame becomes
@@ -259,6 +258,14 @@ struct CollisionChecker::Impl {
     shape_planes_placed = &placed;
     current_shape = &shape;
     current_pose = &link_world[l];
+  }
+
+  // FCL's leaf test of one shape against leaf_candidates[from...].
+  bool shape_vs_candidates(size_t l, size_t k, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb,
+                           size_t from) {
+    const LinkShape& shape = robot->links[l].shapes[k];
+    const size_t index = shape_slot[l] + k;
+    prepare_planes(l, k);
     switch (shape.geometry->getNodeType()) {
       case fcl::GEOM_CONVEX:
         return shape_vs_leaves(static_cast<const fcl::Convex<double>&>(*shape.geometry), tf, obb, from, index);
@@ -316,43 +323,44 @@ struct CollisionChecker::Impl {
     }
     ++exact;
     const LeafIndex& index = *leaves;
-    const long dims[3] = {index.nx, index.ny, index.nz};
     leaf_candidates.clear();
     for (const auto& [depth, s] : sphere_order) {
       const Eigen::Vector3d& c = centres[sphere_begin[l] + s];
       const double reach = link.spheres[s].radius + margin, reach2 = reach * reach;
+      // Blocks of cells the ball can reach, then their leaves.
+      const double block_m = LeafIndex::kBlock * index.cell;
+      const long bdims[3] = {index.bnx, index.bny, index.bnz};
       long from[3], to[3];
       bool empty = false;
       for (int a = 0; a < 3; ++a) {
-        from[a] = std::max(0L, static_cast<long>(std::floor((c[a] - reach - index.origin[a]) * index.inverse_cell - 1e-6)));
-        to[a] = std::min(dims[a] - 1, static_cast<long>(std::floor((c[a] + reach - index.origin[a]) * index.inverse_cell + 1e-6)));
+        from[a] = std::max(0L, static_cast<long>(std::floor((c[a] - reach - index.origin[a]) / block_m - 1e-6)));
+        to[a] = std::min(bdims[a] - 1, static_cast<long>(std::floor((c[a] + reach - index.origin[a]) / block_m + 1e-6)));
         empty |= from[a] > to[a];
       }
       if (empty) continue;
       const size_t first_new = leaf_candidates.size();
+      const double pad = 1e-9 * index.cell;
       for (long z = from[2]; z <= to[2]; ++z) {
-        // Distance from c to the cell slab z (and below, row y): rows the ball cannot reach are skipped.
-        const double z0 = index.origin.z() + z * index.cell;
-        const double dz = std::max({z0 - c.z(), c.z() - (z0 + index.cell), 0.0}) - 1e-9 * index.cell;
-        const double rz2 = reach2 - std::max(dz, 0.0) * std::max(dz, 0.0);
-        if (rz2 < 0) continue;
+        const double z0 = index.origin.z() + z * block_m;
+        const double dz = std::max({z0 - c.z(), c.z() - (z0 + block_m), 0.0});
         for (long y = from[1]; y <= to[1]; ++y) {
-          const double y0 = index.origin.y() + y * index.cell;
-          const double dy = std::max({y0 - c.y(), c.y() - (y0 + index.cell), 0.0}) - 1e-9 * index.cell;
-          if (rz2 - std::max(dy, 0.0) * std::max(dy, 0.0) < 0) continue;
-          const double dyp = std::max(dy, 0.0);
-          const double w = std::sqrt(std::max(0.0, rz2 - dyp * dyp)) + 1e-9 * index.cell;  // ball's x half-chord
-          const long x0 = std::max(from[0], static_cast<long>(std::floor((c.x() - w - index.origin.x()) * index.inverse_cell)));
-          const long x1 = std::min(to[0], static_cast<long>(std::floor((c.x() + w - index.origin.x()) * index.inverse_cell)));
-          const int* row = &index.grid[(z * index.ny + y) * index.nx];
-          for (long x = x0; x <= x1; ++x) {
-            const int id = row[x];
-            if (id < 0 || leaf_seen[id] == leaf_stamp) continue;
-            const fcl::AABB<double>& bv = index.boxes[id];
-            const Eigen::Vector3d gap = (bv.min_ - c).cwiseMax(c - bv.max_).cwiseMax(0.0);
-            if (gap.squaredNorm() > reach2) continue;
-            leaf_seen[id] = leaf_stamp;
-            leaf_candidates.push_back(id);
+          const double y0 = index.origin.y() + y * block_m;
+          const double dy = std::max({y0 - c.y(), c.y() - (y0 + block_m), 0.0});
+          for (long x = from[0]; x <= to[0]; ++x) {
+            const double x0 = index.origin.x() + x * block_m;
+            const double dx = std::max({x0 - c.x(), c.x() - (x0 + block_m), 0.0});
+            if (dx * dx + dy * dy + dz * dz > (reach + pad) * (reach + pad)) continue;
+            const long block = (z * index.bny + y) * index.bnx + x;
+            if (index.block_start[block] == index.block_start[block + 1]) continue;
+            for (int k = index.block_start[block]; k < index.block_start[block + 1]; ++k) {
+              const int id = index.block_leaves[k];
+              if (leaf_seen[id] == leaf_stamp) continue;
+              const fcl::AABB<double>& bv = index.boxes[id];
+              const Eigen::Vector3d gap = (bv.min_ - c).cwiseMax(c - bv.max_).cwiseMax(0.0);
+              if (gap.squaredNorm() > reach2) continue;
+              leaf_seen[id] = leaf_stamp;
+              leaf_candidates.push_back(id);
+            }
           }
         }
       }

@@ -129,6 +129,11 @@ struct LeafIndex {
   long nx = 0, ny = 0, nz = 0;
   std::vector<int> grid;
   int at(long x, long y, long z) const { return grid[(z * ny + y) * nx + x]; }
+  /// The leaves again, by block of kBlock^3 cells: block b's leaves are block_leaves[block_start[b],
+  /// block_start[b + 1]); blocks are indexed like the grid, over bnx x bny x bnz.
+  static constexpr long kBlock = 4;
+  long bnx = 0, bny = 0, bnz = 0;
+  std::vector<int> block_start, block_leaves;
 };
 
 struct Scene::Impl {
