@@ -32,6 +32,8 @@ struct CollisionChecker::Impl {
     link_world.resize(robot->links.size());
     bound_centres.resize(robot->links.size());
     centres_ready.assign(robot->links.size(), 0);
+    sphere_overlaps.assign(sphere_begin.back(), 0.0);
+    overlaps_at.assign(robot->links.size(), 0);
     for (const auto& link : robot->links) {
       shape_slot.push_back(last_separating.size());
       last_separating.resize(last_separating.size() + link.shapes.size(), 0);
@@ -169,12 +171,14 @@ struct CollisionChecker::Impl {
 
   // Places every link (or only `active` ones) and their sphere centres in the world.
   void place(const std::vector<Eigen::Isometry3d>& model_poses, const Eigen::Isometry3d* offset) {
+    if (++pose_stamp == 0) pose_stamp = 1;  // (overlaps_at is reset below for every placed link)
     for (size_t l = 0; l < robot->links.size(); ++l) {
       if (!active[l]) continue;
       const LinkGeometry& link = robot->links[l];
       link_world[l] = offset ? *offset * model_poses[link.link_index] : model_poses[link.link_index];
       bound_centres[l] = link_world[l] * link.bound.center;
       centres_ready[l] = 0;  // cover centres are placed on first use (ensure_centres)
+      overlaps_at[l] = 0;    // and no sphere overlap is known for this pose yet
     }
   }
 
@@ -304,7 +308,13 @@ struct CollisionChecker::Impl {
     const double margin = settings.early_out_margin_m;
     // Cover spheres that may reach a leaf, deepest overlap with the field's bound first.
     sphere_order.clear();
+    const bool known = field && overlaps_at[l] == pose_stamp;  // scene_overlap has just looked them up
     for (size_t s = 0; s < link.spheres.size(); ++s) {
+      if (known) {
+        const double overlap = sphere_overlaps[sphere_begin[l] + s];
+        if (overlap >= 0) sphere_order.push_back({overlap, static_cast<int>(s)});
+        continue;
+      }
       const Eigen::Vector3d& c = centres[sphere_begin[l] + s];
       const double reach = link.spheres[s].radius + margin;
       double bound = field ? field->lower_bound(c) : 0.0;
@@ -444,8 +454,12 @@ struct CollisionChecker::Impl {
     };
     double worst = -std::numeric_limits<double>::infinity();
     ensure_centres(l);
-    for (size_t s = 0; s < link.spheres.size(); ++s)
-      worst = std::max(worst, overlap_of(centres[sphere_begin[l] + s], link.spheres[s].radius));
+    for (size_t s = 0; s < link.spheres.size(); ++s) {
+      const double overlap = overlap_of(centres[sphere_begin[l] + s], link.spheres[s].radius);
+      sphere_overlaps[sphere_begin[l] + s] = overlap;  // kept for link_vs_scene's sphere order
+      worst = std::max(worst, overlap);
+    }
+    overlaps_at[l] = pose_stamp;
     return worst;
   }
   bool may_touch_scene(size_t l) const { return scene_overlap(l) >= 0; }
@@ -461,12 +475,17 @@ struct CollisionChecker::Impl {
     if ((bound_centres[a] - bound_centres[b]).squaredNorm() > reach * reach) return worst;
     ensure_centres(a);
     ensure_centres(b);
-    for (size_t i = 0; i < la.spheres.size(); ++i)
+    for (size_t i = 0; i < la.spheres.size(); ++i) {
+      const Eigen::Vector3d& ci = centres[sphere_begin[a] + i];
+      // A sphere of a clear of b's bounding sphere overlaps none of b's spheres (they lie inside it).
+      const double to_bound = la.spheres[i].radius + lb.bound.radius + margin;
+      if ((ci - bound_centres[b]).squaredNorm() > to_bound * to_bound) continue;
       for (size_t j = 0; j < lb.spheres.size(); ++j) {
         const double r = la.spheres[i].radius + lb.spheres[j].radius + margin;
-        const double d2 = (centres[sphere_begin[a] + i] - centres[sphere_begin[b] + j]).squaredNorm();
+        const double d2 = (ci - centres[sphere_begin[b] + j]).squaredNorm();
         if (d2 <= r * r) worst = std::max(worst, r - std::sqrt(d2));
       }
+    }
     return worst;
   }
   bool may_touch_pair(size_t a, size_t b) const { return pair_overlap(a, b) >= 0; }
@@ -610,6 +629,9 @@ struct CollisionChecker::Impl {
   mutable std::vector<Eigen::Vector3d> centres;
   std::vector<Eigen::Vector3d> bound_centres;
   mutable std::vector<char> centres_ready;  ///< Per link: centres placed for the current pose.
+  mutable std::vector<double> sphere_overlaps;   ///< Per cover sphere: scene_overlap's value ...
+  mutable std::vector<std::uint32_t> overlaps_at;  ///< ... valid for the link while this equals pose_stamp.
+  std::uint32_t pose_stamp = 0;
   std::vector<int> sphere_begin;
   std::vector<char> active;
   struct Candidate {

@@ -77,7 +77,8 @@ class DistanceField {
   /// Never larger than the true distance from p to the nearest occupied leaf box.
   double lower_bound(const Eigen::Vector3d& p) const {
     const Eigen::Vector3d outside = (occupied_min_ - p).cwiseMax(p - occupied_max_).cwiseMax(0.0);
-    const double box_distance = outside.norm();
+    // (inside the occupied box the distance to it is 0: no square root)
+    const double box_distance = (outside.array() > 0.0).any() ? outside.norm() : 0.0;
     const Eigen::Vector3d local = (p - origin_) * inverse_cell_;
     const double fx = std::floor(local.x()), fy = std::floor(local.y()), fz = std::floor(local.z());
     if (fx < 0 || fy < 0 || fz < 0 || fx >= nx_ || fy >= ny_ || fz >= nz_) return box_distance;

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <mutex>
 #include <queue>
+#include <ompl/util/Exception.h>
 #include <ctime>
 
 #include "mofeas/common/error.hpp"
@@ -62,6 +63,7 @@ double thread_cpu_s() {
 // planners on different threads apart, including the nearest-neighbour structures OMPL constructs).
 thread_local PlanStats* current_stats = nullptr;
 thread_local bool current_profile = false;
+thread_local unsigned current_dimension = 0;  // the joint count of the planner being set up or run
 
 struct ScopedTimer {
   explicit ScopedTimer(double* sink) : sink_(current_profile ? sink : nullptr) {
@@ -109,6 +111,105 @@ class TimedGnat : public ompl::NearestNeighborsGNATNoThreadSafety<T> {
     ScopedTimer timer(nn_sink());
     return Base::nearest(data);
   }
+};
+
+// Exact nearest neighbours for RRT-Connect's trees: a scan over the states' coordinates, kept in one flat
+// array (the trees of a 10,000-iteration query hold a few thousand states, where a scan is cheaper than
+// GNAT's inserts and queries); beyond kScanLimit states the structure moves everything into a GNAT. The
+// nearest state is the same as GNAT's (both exact; squared distances summed in OMPL's order), so the trees
+// are the same.
+template <typename T>
+class ScanThenGnat : public ompl::NearestNeighbors<T> {
+  using Gnat = ompl::NearestNeighborsGNATNoThreadSafety<T>;
+
+ public:
+  static constexpr std::size_t kScanLimit = 8192;
+  ScanThenGnat() : columns_(current_dimension) {}
+  void setDistanceFunction(const typename ompl::NearestNeighbors<T>::DistanceFunction& fn) override {
+    ompl::NearestNeighbors<T>::setDistanceFunction(fn);
+    if (gnat_) gnat_->setDistanceFunction(fn);
+  }
+  bool reportsSortedResults() const override { return true; }
+  void clear() override {
+    items_.clear();
+    for (auto& column : columns_) column.clear();
+    gnat_.reset();
+  }
+  void add(const T& data) override {
+    ScopedTimer timer(nn_sink());
+    items_.push_back(data);
+    const double* x = values(data);
+    for (std::size_t j = 0; j < columns_.size(); ++j) columns_[j].push_back(x[j]);
+    if (gnat_) gnat_->add(data);
+    else if (items_.size() > kScanLimit) to_gnat();
+  }
+  bool remove(const T& data) override {
+    const auto it = std::find(items_.begin(), items_.end(), data);
+    if (it == items_.end()) return false;
+    const long i = static_cast<long>(it - items_.begin());
+    items_.erase(it);
+    for (auto& column : columns_) column.erase(column.begin() + i);
+    if (gnat_) gnat_->remove(data);
+    return true;
+  }
+  T nearest(const T& data) const override {
+    ScopedTimer timer(nn_sink());
+    if (gnat_) return gnat_->nearest(data);
+    if (items_.empty()) throw ompl::Exception("No elements found in nearest neighbors data structure");
+    // Squared distances, one coordinate at a time over all states (the loops vectorise; each state's sum
+    // keeps OMPL's order, coordinate 0 first), then the first smallest.
+    const double* q = values(data);
+    const std::size_t n = items_.size();
+    distances_.assign(n, 0.0);
+    double* d = distances_.data();
+    for (std::size_t j = 0; j < columns_.size(); ++j) {
+      const double* x = columns_[j].data();
+      const double qj = q[j];
+      for (std::size_t i = 0; i < n; ++i) {
+        const double diff = x[i] - qj;
+        d[i] += diff * diff;
+      }
+    }
+    std::size_t best = 0;
+    for (std::size_t i = 1; i < n; ++i)
+      if (d[i] < d[best]) best = i;
+    return items_[best];
+  }
+  void nearestK(const T& data, std::size_t k, std::vector<T>& nbh) const override {
+    if (gnat_) return gnat_->nearestK(data, k, nbh);
+    nbh = sorted_by_distance(data);
+    if (nbh.size() > k) nbh.resize(k);
+  }
+  void nearestR(const T& data, double radius, std::vector<T>& nbh) const override {
+    if (gnat_) return gnat_->nearestR(data, radius, nbh);
+    nbh.clear();
+    for (const T& item : sorted_by_distance(data))
+      if (this->distFun_(item, data) <= radius) nbh.push_back(item);
+  }
+  std::size_t size() const override { return items_.size(); }
+  void list(std::vector<T>& data) const override { data = items_; }
+
+ private:
+  static const double* values(const T& data) {
+    return data->state->template as<ob::RealVectorStateSpace::StateType>()->values;
+  }
+  std::vector<T> sorted_by_distance(const T& data) const {
+    std::vector<std::pair<double, T>> scored;
+    for (const T& item : items_) scored.emplace_back(this->distFun_(item, data), item);
+    std::stable_sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::vector<T> out;
+    for (const auto& scored_item : scored) out.push_back(scored_item.second);
+    return out;
+  }
+  void to_gnat() {
+    gnat_ = std::make_unique<Gnat>();
+    gnat_->setDistanceFunction(this->distFun_);
+    gnat_->add(items_);
+  }
+  std::vector<std::vector<double>> columns_;  // per joint, the coordinate of every state
+  std::vector<T> items_;
+  mutable std::vector<double> distances_;
+  std::unique_ptr<Gnat> gnat_;
 };
 
 // The discrete edge check of OMPL's DiscreteMotionValidator (the same states: the end state, then the
@@ -321,7 +422,8 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
       tier.si->setMotionValidator(std::make_shared<CertifiedMotionValidator>(tier.si.get(), &raw->certificate, dof));
     tier.si->setup();
     tier.planner = std::make_shared<og::RRTConnect>(tier.si);
-    tier.planner->setNearestNeighbors<TimedGnat>();
+    current_dimension = static_cast<unsigned>(dof);  // read by ScanThenGnat's constructor
+    tier.planner->setNearestNeighbors<ScanThenGnat>();
     if (settings.range_rad > 0.0) tier.planner->setRange(settings.range_rad);
     return tier;
   };
