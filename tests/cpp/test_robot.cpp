@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -95,6 +96,41 @@ TEST(Kinematics, JacobianMatchesFiniteDifferences) {
       EXPECT_LT((jac.block<3, 1>(3, j) - angular).norm(), 1e-5);
     }
   }
+}
+
+TEST(Kinematics, LinkPosesAreBitIdenticalToTheGenericComposition) {
+  // link_poses_unchecked skips the products by the zeros and ones of fixed joints and z-axis rotations;
+  // the result must equal, bit for bit, parent * joint_origin * AngleAxis(q, axis) as Eigen computes it.
+  const RobotModel& model = panda();
+  Kinematics kinematics(model);
+  std::mt19937_64 rng(20261217);
+  std::vector<Eigen::Isometry3d> fast;
+  long compared = 0;
+  for (int trial = 0; trial < 100000; ++trial) {
+    Eigen::VectorXd q(model.dof());
+    for (int j = 0; j < model.dof(); ++j)
+      q[j] = std::uniform_real_distribution<double>(model.lower_limits()[j], model.upper_limits()[j])(rng);
+    const double opening = std::uniform_real_distribution<double>(0.0, model.max_opening())(rng);
+    kinematics.link_poses_unchecked(q.data(), opening, fast);
+    std::vector<Eigen::Isometry3d> generic(model.links().size());
+    for (size_t i = 0; i < model.links().size(); ++i) {
+      const Link& link = model.links()[i];
+      Eigen::Isometry3d motion = Eigen::Isometry3d::Identity();
+      if (link.joint_type == JointType::kArm)
+        motion.linear() = Eigen::AngleAxisd(q[link.joint_index], link.axis).toRotationMatrix();
+      if (link.joint_type == JointType::kFinger)
+        motion.translation() = std::clamp(0.5 * opening, link.finger_lower, link.finger_upper) * link.axis;
+      const Eigen::Isometry3d local = link.joint_origin * motion;
+      generic[i] = link.parent < 0 ? local : generic[link.parent] * local;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 4; ++c) {
+          ASSERT_EQ(fast[i].matrix()(r, c), generic[i].matrix()(r, c))
+              << "link " << link.name << " entry (" << r << ", " << c << ") at trial " << trial;
+          ++compared;
+        }
+    }
+  }
+  EXPECT_GT(compared, 100000L * 12 * 10);
 }
 
 TEST(Kinematics, FingersFollowOpening) {

@@ -2,6 +2,7 @@
 #include "mofeas/robot/kinematics.hpp"
 
 #include <algorithm>
+#include <cmath>
 
 namespace mofeas::robot {
 namespace {
@@ -36,7 +37,21 @@ void Kinematics::link_poses_unchecked(const double* q, double opening_m, std::ve
     if (link.joint_type == JointType::kFixed) {
       local = link.joint_origin;
     } else if (link.joint_type == JointType::kArm) {
-      local.linear() = link.joint_origin.linear() * Eigen::AngleAxisd(q[link.joint_index], link.axis).toRotationMatrix();
+      if (link.axis == Eigen::Vector3d::UnitZ()) {
+        // Eigen's AngleAxis(q, z).toRotationMatrix() is [[c, -s, 0], [s, c, 0], [0, 0, (1 - c) + c]] (its
+        // terms with the axis' zeros vanish exactly), and a product with it needs only its non-zero
+        // entries: the same values, bit for bit (tests/cpp/test_robot.cpp compares them).
+        const double angle = q[link.joint_index];
+        const double s = std::sin(angle), c = std::cos(angle), d = (1.0 - c) + c;
+        const Eigen::Matrix3d& a = link.joint_origin.linear();
+        Eigen::Matrix3d r;
+        r.col(0) = a.col(0) * c + a.col(1) * s;
+        r.col(1) = a.col(0) * -s + a.col(1) * c;
+        r.col(2) = a.col(2) * d;
+        local.linear() = r;
+      } else {
+        local.linear() = link.joint_origin.linear() * Eigen::AngleAxisd(q[link.joint_index], link.axis).toRotationMatrix();
+      }
       local.translation() = link.joint_origin.translation();
       local.makeAffine();
     } else {
