@@ -357,12 +357,13 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
 
 def mplib_narrow(queries: list[dict], time_s: float) -> None:
     """mplib 0.2.1's RRTConnect on the same narrow-passage queries (the same cloud plus the table as points
-    5 mm below z = 0, 1 cm octree), with `time_s` as its time budget."""
+    15 mm below z = 0, 1 cm octree), with `time_s` as its time budget."""
     python = mplib_python()
     if python is None:
         return
     xs, ys = np.meshgrid(np.arange(-0.2, 1.0, 0.01), np.arange(-0.7, 0.7, 0.01), indexing="ij")
-    table = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, -0.005)], axis=1)
+    # 15 mm down: mplib's 1 cm voxel of a point at -5 mm reaches z = 0 and touches link 0's base plate.
+    table = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, -0.015)], axis=1)
     clouds = [np.concatenate([q["points"], table]) for q in queries]
     import shutil
 
@@ -381,9 +382,13 @@ def mplib_narrow(queries: list[dict], time_s: float) -> None:
             print(f"    mplib worker failed: {result.stderr.strip().splitlines()[-1:]}")
             return
         out = np.load(tmp / "out.npz")
+    planned = np.array([str(s) != "invalid goal" and str(s) != "invalid start" for s in out["status"]])
     print(f"    mplib 0.2.1 RRTConnect, time budget {1e3 * time_s:.0f} ms (mofeas's median): "
-          f"{int(out['solved'].sum())} of {len(queries)} solved, median {1e3 * np.median(out['seconds']):.0f} ms "
-          f"per query; statuses {sorted(set(map(str, out['status'])))}")
+          f"{int(out['solved'].sum())} of {len(queries)} solved; "
+          + ", ".join(f"{q['name']} {out['status'][i]} {1e3 * out['seconds'][i]:.0f} ms" for i, q in enumerate(queries)))
+    if planned.any():
+        print(f"      median {1e3 * np.median(out['seconds'][planned]):.0f} ms over the {planned.sum()} queries it planned "
+              f"(the others: mplib finds the goal in collision under its own model of the robot and cloud)")
 
 
 def fixture_labelling(seeds: int) -> None:
