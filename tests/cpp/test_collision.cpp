@@ -863,6 +863,17 @@ TEST(CollisionChecker, BadInputIsRejectedWithNamedErrors) {
   bad_field.distance_field_max_cells = 64;
   bad_field.distance_field_margin_m = -1.0;
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_field), InvalidInput);
+  // Settings that would make the early-out's proofs unsound are refused by name.
+  for (const double margin : {-1e-6, std::nan(""), std::numeric_limits<double>::infinity() * -1.0}) {
+    CheckerSettings unsound;
+    unsound.early_out_margin_m = margin;
+    try {
+      CollisionChecker(geometry(), scene, unsound);
+      ADD_FAILURE() << "early_out_margin_m = " << margin << " was accepted";
+    } catch (const InvalidInput& e) {
+      EXPECT_NE(std::string(e.what()).find("early_out_margin_m"), std::string::npos) << e.what();
+    }
+  }
   SceneSettings bad_table;
   bad_table.table_plane = Eigen::Vector4d(0, 0, 0, 1);
   EXPECT_THROW(Scene::from_points(tabletop_cloud(10, 1), bad_table), InvalidInput);

@@ -182,6 +182,11 @@ const LeafIndex* Scene::Impl::leaf_index() const {
     auto index = std::make_unique<LeafIndex>();
     collect_leaves(*octree, octree->getRoot(), octree->getRootBV(), index->boxes);
     if (index->boxes.empty()) return;
+    // One leaf per resolution cell is what the grid holds; a tree with larger (pruned) leaves keeps FCL's
+    // traversal. Scenes built here never prune, so every leaf is resolution-sized.
+    for (const auto& box : index->boxes)
+      for (int a = 0; a < 3; ++a)
+        if (std::abs((box.max_[a] - box.min_[a]) - settings.resolution_m) > 1e-9 * settings.resolution_m) return;
     index->cell = settings.resolution_m;
     index->inverse_cell = 1.0 / index->cell;
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
