@@ -48,6 +48,7 @@ using namespace mofeas;
 using Clock = std::chrono::steady_clock;
 
 constexpr int kExitError = 1;
+constexpr int kExitUsage = 2;  // a flag's value outside its range (named), before any work
 constexpr int kExitCorruptShard = 3;
 
 std::atomic<int> g_signal{0};
@@ -399,9 +400,26 @@ int main(int argc, char** argv) {
   settings.leaf_test = exact_test == "leaves";
   settings.use_table_plane = !no_table;
 
-  std::shared_ptr<const collision::RobotGeometry> geometry;
   try {
     settings.validate();
+  } catch (const InvalidInput& e) {
+    // Name the flag that set the field.
+    static const std::pair<const char*, const char*> flags[] = {
+        {"planner.max_iterations", "--max-iterations"}, {"planner.time_limit_s", "--time-limit"},
+        {"planner.range_rad", "--range"}, {"planner.motion_check_resolution_rad", "--motion-resolution"},
+        {"planner.path_check_resolution_rad", "--path-resolution"}, {"epsilon_m", "--epsilon"},
+        {"target_clearance_m", "--target-clearance"}, {"scene_resolution_m", "--resolution"},
+        {"scene_distance_field_margin_m", "--distance-field-margin"}, {"pregrasp_standoff_m", "--standoff"},
+        {"approach_steps", "--approach-steps"}, {"ik_candidates", "--ik-candidates"}};
+    const std::string what = e.what();
+    std::string flag;
+    for (const auto& [field, name] : flags)
+      if (what.find(std::string("LabelSettings.") + field + " ") != std::string::npos) flag = std::string(name) + ": ";
+    std::fprintf(stderr, "mofeas-label: %s%s\n", flag.c_str(), e.what());
+    return kExitUsage;
+  }
+  std::shared_ptr<const collision::RobotGeometry> geometry;
+  try {
     const std::string dir = asset_dir.empty() ? robot::panda_description_dir() : asset_dir;
     auto model = std::make_shared<const robot::RobotModel>(robot::load_panda(dir));
     geometry = collision::RobotGeometry::build(model);

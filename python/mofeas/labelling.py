@@ -18,6 +18,7 @@ from mofeas import _core
 #: Exit codes of ``mofeas-label``.
 EXIT_OK = 0
 EXIT_ERROR = 1
+EXIT_USAGE = 2  # a setting outside its valid range (named), before any work
 EXIT_CORRUPT_SHARD = 3
 
 

@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
+
+#include <cmath>
 
 #include "mofeas/common/error.hpp"
 #include "mofeas/planning/rrt_connect.hpp"
@@ -117,6 +120,54 @@ TEST(Planning, GoesAroundAnObstacleAndPathHoldsAtFineResolution) {
   ASSERT_TRUE(result.success()) << to_string(result.status);
   EXPECT_GT(result.path.size(), 2u);
   EXPECT_TRUE(path_valid_at(result.path, obstacle, 0.005));
+}
+
+TEST(Planning, SettingsOutsideTheirRangesAreRefusedByName) {
+  const auto free = [](const double*) { return true; };
+  const struct {
+    const char* field;
+    void (*set)(RrtConnectSettings&);
+  } cases[] = {
+      {"path_check_resolution_rad", [](RrtConnectSettings& s) { s.path_check_resolution_rad = 5e-10; }},
+      {"motion_check_resolution_rad", [](RrtConnectSettings& s) { s.motion_check_resolution_rad = 1e-12; }},
+      {"motion_check_resolution_rad", [](RrtConnectSettings& s) { s.motion_check_resolution_rad = std::nan(""); }},
+      {"range_rad", [](RrtConnectSettings& s) { s.range_rad = 1e-12; }},
+      {"range_rad", [](RrtConnectSettings& s) { s.range_rad = std::numeric_limits<double>::infinity(); }},
+      {"max_iterations", [](RrtConnectSettings& s) { s.max_iterations = 0; }},
+      {"max_iterations", [](RrtConnectSettings& s) { s.max_iterations = 1000000000; }},
+      {"time_limit_s", [](RrtConnectSettings& s) { s.time_limit_s = std::nan(""); }},
+  };
+  for (const auto& c : cases) {
+    RrtConnectSettings settings;
+    c.set(settings);
+    try {
+      RrtConnectPlanner(panda().lower_limits(), panda().upper_limits(), free, settings);
+      ADD_FAILURE() << c.field << " accepted";
+    } catch (const mofeas::InvalidInput& e) {
+      EXPECT_NE(std::string(e.what()).find(c.field), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(Planning, ImpossibleQueryAtTheFinestAllowedResolutionsFails) {
+  // The overflow: at a path resolution near 5e-10 rad the step count wrapped and only the endpoints
+  // were checked. At the finest allowed resolutions every edge state is still checked, so a wall across
+  // joint 1 is never crossed.
+  const auto wall = [](const double* q) { return !(q[0] > 0.40 && q[0] < 0.60); };
+  RrtConnectSettings settings;
+  settings.motion_check_resolution_rad = RrtConnectSettings::kMinResolutionRad;
+  settings.path_check_resolution_rad = RrtConnectSettings::kMinResolutionRad;
+  settings.max_iterations = 200;
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), wall, settings);
+  Eigen::VectorXd goal = panda().home();
+  goal[0] += 1.0;  // beyond the wall
+  for (std::uint64_t seed = 0; seed < 3; ++seed) {
+    const PlanResult result = planner.plan(panda().home(), goal, seed);
+    EXPECT_FALSE(result.success()) << seed;
+    EXPECT_GT(result.stats.validity_queries, 200) << seed;
+  }
+  EXPECT_FALSE(planner.segment_valid(panda().home(), goal, RrtConnectSettings::kMinResolutionRad));
+  EXPECT_THROW(planner.segment_valid(panda().home(), goal, 1e-12), mofeas::InvalidInput);
 }
 
 TEST(Planning, CoarseEdgeChecksAreCaughtByTheFineRevalidation) {

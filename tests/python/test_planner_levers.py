@@ -194,3 +194,27 @@ def test_mofeas_label_exact_test_and_certified_edges_flags_keep_the_labels(tmp_p
             assert np.array_equal(runs[name].concatenated(key), runs["default"].concatenated(key)), (name, key)
     bad = labelling.run_label_binary(shards, tmp_path / "bad", threads=1, extra_args=["--exact-test", "nope"])
     assert bad != 0
+
+
+@pytest.mark.parametrize("flag, value, field", [
+    ("--path-resolution", "5e-10", "path_check_resolution_rad"),
+    ("--motion-resolution", "1e-12", "motion_check_resolution_rad"),
+    ("--range", "1e-12", "range_rad"),
+    ("--resolution", "inf", "scene_resolution_m"),
+    ("--resolution", "100", "scene_resolution_m"),
+    ("--epsilon", "1e9", "epsilon_m"),
+    ("--ik-candidates", "1000000000", "ik_candidates"),
+])
+def test_mofeas_label_refuses_settings_outside_their_ranges_before_any_work(tmp_path, flag, value, field):
+    import subprocess
+
+    from mofeas.data import synth
+
+    scene_id = synth.scene_ids_for("novel", 1, "small")[0]
+    synth.write_scene("novel", scene_id, 77, tmp_path / "shards", preset="small")
+    shards = sorted((tmp_path / "shards").rglob("*.h5"))
+    result = subprocess.run(labelling.label_command(shards, tmp_path / "out", threads=1, extra_args=[flag, value]),
+                            capture_output=True, text=True, check=False)
+    assert result.returncode == labelling.EXIT_USAGE, result.stderr
+    assert flag in result.stderr and field in result.stderr and "must be" in result.stderr, result.stderr
+    assert not list((tmp_path / "out").glob("*.labels.h5")) if (tmp_path / "out").exists() else True

@@ -159,27 +159,22 @@ void LabelSettings::validate() const {
   auto bad = [](const std::string& field, double value, const std::string& want) {
     throw InvalidInput("LabelSettings." + field + " = " + fmt(value) + ": must be " + want);
   };
-  if (!(pregrasp_standoff_m >= 0) || !std::isfinite(pregrasp_standoff_m))
-    bad("pregrasp_standoff_m", pregrasp_standoff_m, ">= 0");
-  if (approach_steps < 2) bad("approach_steps", approach_steps, ">= 2");
+  if (!(pregrasp_standoff_m >= 0 && pregrasp_standoff_m <= 0.5))
+    bad("pregrasp_standoff_m", pregrasp_standoff_m, "in [0, 0.5] m");
+  if (approach_steps < 2 || approach_steps > 1000) bad("approach_steps", approach_steps, "an integer in [2, 1000]");
   if (!(max_approach_joint_step_rad > 0)) bad("max_approach_joint_step_rad", max_approach_joint_step_rad, "> 0");
-  if (!(epsilon_m >= 0) || !std::isfinite(epsilon_m)) bad("epsilon_m", epsilon_m, ">= 0");
+  if (!(epsilon_m >= 0 && epsilon_m <= 0.5)) bad("epsilon_m", epsilon_m, "in [0, 0.5] m");
   if (target_exclusion != TargetExclusion::kBall && target_exclusion != TargetExclusion::kJaw)
     bad("target_exclusion", static_cast<int>(target_exclusion), "0 (ball) or 1 (jaw)");
   if (!(target_clearance_m >= 0) || !(target_clearance_m <= 0.05))
     bad("target_clearance_m", target_clearance_m, "in [0, 0.05]");
-  if (ik_candidates < 1) bad("ik_candidates", ik_candidates, ">= 1");
-  if (!(scene_resolution_m > 0)) bad("scene_resolution_m", scene_resolution_m, "> 0");
-  if (!(scene_distance_field_margin_m >= 0)) bad("scene_distance_field_margin_m", scene_distance_field_margin_m, ">= 0");
-  if (!(table_clearance_m >= 0) || !std::isfinite(table_clearance_m))
-    bad("table_clearance_m", table_clearance_m, ">= 0");
-  if (planner.max_iterations < 1) bad("planner.max_iterations", planner.max_iterations, ">= 1");
-  if (!(planner.time_limit_s > 0)) bad("planner.time_limit_s", planner.time_limit_s, "> 0");
-  if (!(planner.motion_check_resolution_rad > 0))
-    bad("planner.motion_check_resolution_rad", planner.motion_check_resolution_rad, "> 0");
-  if (!(planner.path_check_resolution_rad > 0))
-    bad("planner.path_check_resolution_rad", planner.path_check_resolution_rad, "> 0");
-  if (!(planner.range_rad >= 0)) bad("planner.range_rad", planner.range_rad, ">= 0");
+  if (ik_candidates < 1 || ik_candidates > 1000) bad("ik_candidates", ik_candidates, "an integer in [1, 1000]");
+  if (!(scene_resolution_m >= 0.002 && scene_resolution_m <= 0.1))
+    bad("scene_resolution_m", scene_resolution_m, "in [0.002, 0.1] m");
+  if (!(scene_distance_field_margin_m >= 0 && scene_distance_field_margin_m <= 1.0))
+    bad("scene_distance_field_margin_m", scene_distance_field_margin_m, "in [0, 1] m");
+  if (!(table_clearance_m >= 0 && table_clearance_m <= 0.1)) bad("table_clearance_m", table_clearance_m, "in [0, 0.1] m");
+  planner.validate("LabelSettings.planner.");
   if (ik.max_iterations < 1) bad("ik.max_iterations", ik.max_iterations, ">= 1");
   if (ik.max_restarts < 0) bad("ik.max_restarts", ik.max_restarts, ">= 0");
   if (!(ik.position_tolerance_m > 0) || !std::isfinite(ik.position_tolerance_m))

@@ -15,6 +15,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <mutex>
 #include <queue>
 #include <ompl/util/Exception.h>
@@ -383,15 +384,7 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
                          std::to_string(lower_limits[j]) + ", " + std::to_string(upper_limits[j]) +
                          "] are not a finite, non-empty interval");
   if (!validity) throw InvalidInput("RrtConnectPlanner: the validity function is empty");
-  if (settings.max_iterations < 1)
-    throw InvalidInput("RrtConnectSettings.max_iterations must be >= 1, got " +
-                       std::to_string(settings.max_iterations));
-  if (!(settings.time_limit_s > 0.0))
-    throw InvalidInput("RrtConnectSettings.time_limit_s must be > 0, got " + std::to_string(settings.time_limit_s));
-  if (!(settings.range_rad >= 0.0) || !std::isfinite(settings.range_rad))
-    throw InvalidInput("RrtConnectSettings.range_rad must be >= 0, got " + std::to_string(settings.range_rad));
-  if (!(settings.motion_check_resolution_rad > 0.0) || !(settings.path_check_resolution_rad > 0.0))
-    throw InvalidInput("RrtConnectSettings: motion_check_resolution_rad and path_check_resolution_rad must be > 0");
+  settings.validate();
 
   Impl& p = *impl_;
   p.settings = settings;
@@ -431,6 +424,23 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
   p.fine = make_tier(std::min(settings.motion_check_resolution_rad, settings.path_check_resolution_rad));
 }
 
+void RrtConnectSettings::validate(const std::string& prefix) const {
+  auto bad = [&](const char* field, double value, const char* range) {
+    char text[64];
+    std::snprintf(text, sizeof text, "%.17g", value);
+    throw InvalidInput(prefix + field + " = " + text + ": must be " + range);
+  };
+  if (max_iterations < 1 || max_iterations > kMaxIterations)
+    bad("max_iterations", max_iterations, "an integer in [1, 100000000]");
+  if (!(time_limit_s > 0.0)) bad("time_limit_s", time_limit_s, "> 0 s (inf: no cap)");
+  if (!(range_rad == 0.0 || (range_rad >= kMinResolutionRad && range_rad <= 100.0)))
+    bad("range_rad", range_rad, "0 (OMPL's default) or in [1e-4, 100] rad");
+  if (!(motion_check_resolution_rad >= kMinResolutionRad && motion_check_resolution_rad <= 1.0))
+    bad("motion_check_resolution_rad", motion_check_resolution_rad, "in [1e-4, 1] rad");
+  if (!(path_check_resolution_rad >= kMinResolutionRad && path_check_resolution_rad <= 1.0))
+    bad("path_check_resolution_rad", path_check_resolution_rad, "in [1e-4, 1] rad");
+}
+
 RrtConnectPlanner::~RrtConnectPlanner() = default;
 
 const RrtConnectSettings& RrtConnectPlanner::settings() const { return impl_->settings; }
@@ -439,7 +449,12 @@ int RrtConnectPlanner::dof() const { return static_cast<int>(impl_->lower.size()
 bool RrtConnectPlanner::segment_valid(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double resolution_rad) {
   Impl& p = *impl_;
   const double length = (b - a).norm();
-  const int segments = std::max(1, static_cast<int>(std::ceil(length / resolution_rad)));
+  // In double first: a tiny resolution must not wrap the count (the settings' range keeps it far below).
+  const double count = std::ceil(length / resolution_rad);
+  if (!(resolution_rad > 0.0) || !std::isfinite(count) || count > 1e8)
+    throw InvalidInput("segment_valid: " + std::to_string(length) + " rad at a resolution of " +
+                       std::to_string(resolution_rad) + " rad needs more than 1e8 checks");
+  const int segments = std::max(1, static_cast<int>(count));
   if (p.certificate) {
     // The same states, in the same order; each judged state's certificate skips the states it covers.
     const Eigen::VectorXd direction = b - a;

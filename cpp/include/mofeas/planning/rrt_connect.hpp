@@ -47,6 +47,14 @@ struct RrtConnectSettings {
   /// Collect PlanResult::stats timings (time in collision queries and nearest-neighbour search, tree
   /// sizes). Counters are always collected. Costs a clock read per query.
   bool profile = false;
+
+  /// Valid ranges (physical, not the type's): max_iterations in [1, kMaxIterations]; time_limit_s > 0
+  /// (infinity: no cap); range_rad 0 (OMPL's default) or in [kMinResolutionRad, 100]; both resolutions in
+  /// [kMinResolutionRad, 1] rad, which keeps every edge's step count far from overflow. Throws
+  /// mofeas::InvalidInput naming `prefix` + the field, the value and the range.
+  void validate(const std::string& prefix = "RrtConnectSettings.") const;
+  static constexpr int kMaxIterations = 100000000;
+  static constexpr double kMinResolutionRad = 1e-4;
 };
 
 /// What one plan() spent its work on (both searches together).
