@@ -12,19 +12,23 @@
 // 3 at least one shard was corrupt, truncated or schema-mismatched (reported by name, skipped);
 // 128 + signal number after SIGINT/SIGTERM (grasps in flight finished, finished shards kept).
 #include <CLI/CLI.hpp>
+#include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -341,8 +345,15 @@ int main(int argc, char** argv) {
   labelling::LabelSettings settings;
   app.add_option("shards", shard_paths, "input shard files (.h5)")->required();
   app.add_option("--out", out_dir, "output directory for <stem>.labels.h5 and <stem>.timings.h5")->required();
-  app.add_option("--threads", threads, "worker threads (one planner + collision checker each)")->check(CLI::PositiveNumber);
-  app.add_option("--seed", seed, "run seed; per-grasp seeds derive from (seed, shard, scene, grasp index)");
+  app.add_option("--threads", threads, "worker threads (one planner + collision checker each), in [1, 4 x cores]")
+      ->capture_default_str();
+  bool no_out_lock = false;
+  app.add_flag("--no-out-lock", no_out_lock,
+               "do not take --out's lock (.mofeas-label.lock): for a caller that holds it and gives each worker its "
+               "own shards, as `mofeas label --ray` does");
+  std::string seed_text = "0";
+  app.add_option("--seed", seed_text, "run seed in [0, 2^64); per-grasp seeds derive from (seed, shard, scene, grasp index)")
+      ->capture_default_str();
   app.add_option("--max-iterations", settings.planner.max_iterations, "RRT-Connect iteration budget")
       ->check(CLI::PositiveNumber);
   app.add_option("--time-limit", settings.planner.time_limit_s, "wall-clock safety cap per plan (s)");
@@ -400,6 +411,25 @@ int main(int argc, char** argv) {
   settings.leaf_test = exact_test == "leaves";
   settings.use_table_plane = !no_table;
 
+  // Integers CLI11 would wrap or accept: checked here, named, before any work.
+  {
+    const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+    if (threads < 1 || threads > static_cast<int>(4 * cores)) {
+      std::fprintf(stderr, "mofeas-label: --threads %d: must be in [1, %u] (4 x the %u cores)\n", threads, 4 * cores,
+                   cores);
+      return kExitUsage;
+    }
+    errno = 0;
+    char* end = nullptr;
+    const unsigned long long parsed = std::strtoull(seed_text.c_str(), &end, 10);
+    if (seed_text.empty() || seed_text.find_first_not_of("0123456789") != std::string::npos || errno == ERANGE ||
+        *end != '\0') {
+      std::fprintf(stderr, "mofeas-label: --seed %s: must be an integer in [0, 18446744073709551615]\n",
+                   seed_text.c_str());
+      return kExitUsage;
+    }
+    seed = static_cast<std::uint64_t>(parsed);
+  }
   try {
     settings.validate();
   } catch (const InvalidInput& e) {
@@ -426,6 +456,19 @@ int main(int argc, char** argv) {
     fs::create_directories(out_dir);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "mofeas-label: %s\n", e.what());
+    return kExitError;
+  }
+  // One run per output directory: a second one would redo the same shards and race for the files.
+  // The lock is held until the process ends (the kernel drops it even on kill -9).
+  const std::string lock_path = (fs::path(out_dir) / ".mofeas-label.lock").string();
+  const int lock_fd = no_out_lock ? -2 : ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd == -1) {
+    std::fprintf(stderr, "mofeas-label: cannot open %s: %s\n", lock_path.c_str(), std::strerror(errno));
+    return kExitError;
+  }
+  if (lock_fd >= 0 && ::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+    std::fprintf(stderr, "mofeas-label: another run is writing to %s (it holds %s); wait for it or use another --out\n",
+                 out_dir.c_str(), lock_path.c_str());
     return kExitError;
   }
   std::string settings_json = settings.to_json();

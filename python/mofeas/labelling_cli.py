@@ -39,9 +39,22 @@ def run_ray(args: argparse.Namespace) -> int:
     """One Ray task per shard; returns the worst exit code."""
     import ray
 
+    import fcntl
+
     binary = str(labelling.label_binary())
     out_dir = str(pathlib.Path(args.out).resolve())
     extra = _extra(args)
+    # The driver holds --out's lock for the whole run (as mofeas-label does), and each task labels its own
+    # shard without it.
+    pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
+    lock = open(pathlib.Path(out_dir) / ".mofeas-label.lock", "a")  # noqa: SIM115 - held until the run ends
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        print(f"mofeas label: another run is writing to {out_dir} (it holds {lock.name}); wait for it or use "
+              "another --out", file=sys.stderr)
+        return labelling.EXIT_ERROR
     started_here = not ray.is_initialized()
     if started_here:
         if args.address:
@@ -55,7 +68,7 @@ def run_ray(args: argparse.Namespace) -> int:
 
         command = labelling.label_command(
             [shard], out_dir, threads=args.threads, seed=args.seed, max_iterations=args.max_iterations,
-            extra_args=[*extra, "--quiet"], binary=binary,
+            extra_args=[*extra, "--quiet", "--no-out-lock"], binary=binary,
         )
         result = subprocess.run(command, check=False, capture_output=True, text=True)
         if result.returncode == labelling.EXIT_CORRUPT_SHARD:
@@ -82,6 +95,7 @@ def run_ray(args: argparse.Namespace) -> int:
     finally:
         if started_here:
             ray.shutdown()
+        lock.close()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -218,3 +218,42 @@ def test_mofeas_label_refuses_settings_outside_their_ranges_before_any_work(tmp_
     assert result.returncode == labelling.EXIT_USAGE, result.stderr
     assert flag in result.stderr and field in result.stderr and "must be" in result.stderr, result.stderr
     assert not list((tmp_path / "out").glob("*.labels.h5")) if (tmp_path / "out").exists() else True
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--seed", "-1"], "--seed -1"),
+    (["--seed", str(2**64)], f"--seed {2**64}"),
+    (["--seed", "1" * 30], "--seed " + "1" * 30),
+    (["--threads", "100000"], "--threads 100000"),
+    (["--threads", "0"], "--threads 0"),
+])
+def test_mofeas_label_refuses_seeds_and_thread_counts_it_would_wrap(tmp_path, args, needle):
+    import subprocess
+
+    result = subprocess.run([str(labelling.label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"),
+                             *args], capture_output=True, text=True, check=False)
+    assert result.returncode == labelling.EXIT_USAGE, result.stderr
+    assert needle in result.stderr and "must be" in result.stderr
+
+
+def test_one_mofeas_label_run_per_output_directory(tmp_path):
+    import fcntl
+    import subprocess
+
+    from mofeas.data import synth
+
+    scene_id = synth.scene_ids_for("novel", 1, "small")[0]
+    synth.write_scene("novel", scene_id, 77, tmp_path / "shards", preset="small")
+    shards = sorted((tmp_path / "shards").rglob("*.h5"))
+    out = tmp_path / "out"
+    out.mkdir()
+    with open(out / ".mofeas-label.lock", "w") as held:  # another run holds the directory
+        fcntl.flock(held, fcntl.LOCK_EX)
+        busy = subprocess.run(labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
+                              capture_output=True, text=True, check=False)
+    assert busy.returncode == labelling.EXIT_ERROR and "another run is writing to" in busy.stderr, busy.stderr
+    assert not list(out.glob("*.labels.h5"))
+    done = subprocess.run(labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
+                          capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr  # released: the next run proceeds
+    assert list(out.glob("*.labels.h5"))
