@@ -7,8 +7,10 @@ from __future__ import annotations
 import os
 import pathlib
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -186,10 +188,25 @@ def label_command(
 
 def run_label_binary(shards, out_dir, **kwargs) -> int:
     """Runs ``mofeas-label`` to completion and returns its exit code; stderr (progress, summary) passes
-    through. On Ctrl-C the labeller receives the same SIGINT: it finishes the grasps in flight, keeps
-    the finished shards and exits non-zero, so this waits for it instead of killing it."""
-    process = subprocess.Popen(label_command(shards, out_dir, **kwargs))
+    through.
+
+    SIGINT, SIGTERM and SIGHUP to this process (Ctrl-C included) are passed to the labeller once: it keeps
+    the finished shards and exits with 128 + the signal, which this returns. The labeller runs in its own
+    session, so a terminal's Ctrl-C reaches it only through here (not twice, which would make it quit at
+    once). Signals are forwarded only when called from the main thread (Python's rule for handlers).
+    """
+    process = subprocess.Popen(label_command(shards, out_dir, **kwargs), start_new_session=True)
+
+    def forward(signum, frame):  # noqa: ARG001 - signal handler signature
+        if process.poll() is None:
+            process.send_signal(signum)
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            previous[signum] = signal.signal(signum, forward)
     try:
         return process.wait()
-    except KeyboardInterrupt:
-        return process.wait()
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)

@@ -358,3 +358,32 @@ def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path
         assert not (root / "out" / "fuzzed.labels.h5").exists()
     else:
         io.read_labels(root / "out" / "fuzzed.labels.h5")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_mofeas_label_cli_passes_signals_to_the_labeller_and_leaves_no_orphan(tmp_path, signum):
+    """`mofeas label` (the Python CLI) forwards SIGINT/SIGTERM to mofeas-label once and exits with its
+    128 + signal; no labeller keeps running after it."""
+    import sys
+
+    rng = np.random.default_rng(12)
+    small = write_shard(tmp_path / "small.h5", [tabletop_scene(rng, n_objects=1, grasps_per_object=2)])
+    # ~4,000 grasps: seconds of work after the small shard, so the signal always lands mid-run.
+    big = write_shard(tmp_path / "big.h5", [tabletop_scene(rng, n_objects=4, grasps_per_object=25) for _ in range(40)])
+    out = tmp_path / "out_cli"
+    cli = pathlib.Path(sys.executable).parent / "mofeas"  # the console script of this environment
+    assert cli.exists(), cli
+    process = subprocess.Popen([str(cli), "label", str(small), str(big), "--out", str(out), "--threads", "1",
+                                "--seed", "1"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "small.labels.h5").exists() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.01)
+    time.sleep(0.3)
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 128 + signum, stderr  # not 0 (swallowed) nor -signum (the CLI killed alone)
+    assert "interrupted" in stderr
+    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True, check=False)
+    assert left.stdout.strip() == "", f"labeller still running: {left.stdout}"
+    io.read_labels(out / "small.labels.h5")  # the finished shard was kept
+    assert not (out / "big.labels.h5").exists()
