@@ -335,6 +335,7 @@ void remove_stale_temporaries(const std::string& final_path) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  io::prepare_hdf5();  // before any HDF5 use (see there)
   CLI::App app{"mofeas-label: label grasp shards with RRT-Connect (IK, pre-grasp IK, path, approach)"};
   std::vector<std::string> shard_paths;
   std::string out_dir, asset_dir;

@@ -387,3 +387,26 @@ def test_mofeas_label_cli_passes_signals_to_the_labeller_and_leaves_no_orphan(tm
     assert left.stdout.strip() == "", f"labeller still running: {left.stdout}"
     io.read_labels(out / "small.labels.h5")  # the finished shard was kept
     assert not (out / "big.labels.h5").exists()
+
+
+def test_a_failed_label_write_exits_1_naming_the_file_and_never_crashes(binary, tmp_path):
+    """A full disk (here a file-size limit: writes past it fail with EFBIG, as ENOSPC would) while writing a
+    label file: mofeas-label names the file and the reason and exits 1. It used to segfault at exit (rc 139)
+    in HDF5's clean-up of the half-closed file."""
+    import resource
+
+    rng = np.random.default_rng(13)
+    shard = write_shard(tmp_path / "shard.h5", [tabletop_scene(rng, n_objects=3, grasps_per_object=20) for _ in range(3)])
+    out = tmp_path / "out"
+
+    def limit_file_size():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a failed write, not a killed process
+        resource.setrlimit(resource.RLIMIT_FSIZE, (12000, 12000))
+
+    command = labelling.label_command([shard], out, threads=1, seed=1, max_iterations=2000, binary=binary,
+                                      extra_args=["--trajectories"])
+    result = subprocess.run(command, capture_output=True, text=True, check=False, preexec_fn=limit_file_size)
+    assert result.returncode == labelling.EXIT_ERROR, (result.returncode, result.stderr)
+    assert "shard.labels.h5" in result.stderr and "File too large" in result.stderr, result.stderr
+    assert not (out / "shard.labels.h5").exists()  # nothing marked done
+    assert not list(out.glob("*.tmp-*"))  # the partial file was removed

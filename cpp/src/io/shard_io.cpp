@@ -7,8 +7,10 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <mutex>
 
@@ -21,7 +23,14 @@ namespace fs = std::filesystem;
 
 void silence_hdf5() {
   static std::once_flag once;
-  std::call_once(once, [] { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
+  std::call_once(once, [] {
+    // No HDF5 clean-up at exit: after a write fails (a full disk), H5Fclose leaves the file half-closed and
+    // HDF5 1.10's exit handler crashes on it (rc 139 after "flush failed"). Every file here is closed by
+    // its Handle; the handler has nothing else to do. Only effective before the library starts, so it
+    // comes first (mofeas-label also calls io::prepare_hdf5() first thing).
+    H5dont_atexit();
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  });
 }
 
 // Owns an hid_t and closes it with the right H5*close.
@@ -269,6 +278,12 @@ struct Writer {
   }
 };
 
+}  // namespace
+
+void prepare_hdf5() { silence_hdf5(); }
+
+namespace {
+
 void fsync_path(const std::string& path, bool directory) {
   const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
   if (fd >= 0) {
@@ -287,7 +302,11 @@ void write_atomically(const std::string& path, Fill fill, bool mark_complete = t
       // `complete` last: a file without it was cut short.
       if (mark_complete)
         writer.scalar_attribute<std::int64_t>(writer.file.get(), "complete", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
-      if (H5Fflush(writer.file.get(), H5F_SCOPE_GLOBAL) < 0) throw FileError(temp + ": flush failed");
+      errno = 0;
+      if (H5Fflush(writer.file.get(), H5F_SCOPE_GLOBAL) < 0) {
+        const int error = errno;  // the failed write's, e.g. ENOSPC
+        throw FileError(temp + ": flush failed" + (error ? std::string(": ") + std::strerror(error) : std::string()));
+      }
     }
     fsync_path(temp, false);
     std::error_code ec;

@@ -8,6 +8,11 @@
 
 namespace mofeas::io {
 
+/// Sets HDF5 up for this library (errors silenced, no clean-up at exit, which crashes on a file a full
+/// disk left half-closed). Called by every reader and writer; a program should call it before any other
+/// HDF5 use, because the exit setting only takes effect before the library starts.
+void prepare_hdf5();
+
 using FloatPoints = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
 using GraspRows = Eigen::Matrix<float, Eigen::Dynamic, 17, Eigen::RowMajor>;
 
