@@ -355,8 +355,8 @@ int main(int argc, char** argv) {
   std::string seed_text = "0";
   app.add_option("--seed", seed_text, "run seed in [0, 2^64); per-grasp seeds derive from (seed, shard, scene, grasp index)")
       ->capture_default_str();
-  app.add_option("--max-iterations", settings.planner.max_iterations, "RRT-Connect iteration budget")
-      ->check(CLI::PositiveNumber);
+  app.add_option("--max-iterations", settings.planner.max_iterations, "RRT-Connect iteration budget, in [1, 1e8]")
+      ->capture_default_str();
   app.add_option("--time-limit", settings.planner.time_limit_s, "wall-clock safety cap per plan (s)");
   app.add_option("--range", settings.planner.range_rad, "RRT-Connect range (rad, 0: OMPL default)");
   app.add_option("--motion-resolution", settings.planner.motion_check_resolution_rad,
@@ -393,7 +393,8 @@ int main(int argc, char** argv) {
   app.add_flag("--quiet", quiet, "no progress line");
   app.add_option("--probe-timeout", probe_timeout_s,
                  "seconds allowed to read and validate one shard before it is reported corrupt (libhdf5 can hang on corrupt files)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(0.1, 86400.0))
+      ->capture_default_str();
   std::string cascade_model, cascade_mode = "both";
   std::optional<double> cascade_tau;
   int cascade_k = 1, cascade_batch = 64;
@@ -403,9 +404,16 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"prefilter", "rank", "both"}));
   app.add_option("--tau", cascade_tau, "cascade pre-filter logit threshold (default: the model's)");
   app.add_option("--k", cascade_k, "cascade: feasible grasps wanted per scene (0: verify every retained one)")
-      ->check(CLI::NonNegativeNumber);
-  app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call")->check(CLI::PositiveNumber);
-  CLI11_PARSE(app, argc, argv);
+      ->check(CLI::Range(0, 1000000));
+  app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call")->check(CLI::Range(1, 1 << 20));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // CLI11 prints the message (or --help); a bad command line is a usage error, exit 2, whatever CLI11's
+    // own code for its kind of error.
+    const int code = app.exit(e);
+    return code == 0 ? 0 : kExitUsage;
+  }
   g_cascade_mode = !cascade_model.empty();
   settings.keep_trajectory = trajectories;
   settings.target_exclusion = labelling::target_exclusion_from_string(target_exclusion);

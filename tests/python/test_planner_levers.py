@@ -257,3 +257,19 @@ def test_one_mofeas_label_run_per_output_directory(tmp_path):
                           capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr  # released: the next run proceeds
     assert list(out.glob("*.labels.h5"))
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--bogus"], "--bogus"),
+    (["--max-iterations", "0"], "[1, 100000000]"),
+    (["--probe-timeout", "1e-9"], "--probe-timeout"),
+    (["--target-exclusion", "nope"], "--target-exclusion"),
+])
+def test_mofeas_label_command_line_errors_exit_2(tmp_path, args, needle):
+    import subprocess
+
+    result = subprocess.run([str(labelling.label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"),
+                             *args], capture_output=True, text=True, check=False)
+    assert result.returncode == labelling.EXIT_USAGE, (result.returncode, result.stderr)
+    assert needle in result.stderr, result.stderr
+    assert "309" not in result.stderr and "1797693" not in result.stderr  # no DBL_MAX in a range
