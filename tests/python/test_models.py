@@ -339,10 +339,18 @@ def test_bf16_autocast_forward_and_backward(family, overrides):
     pre = build_preprocessor(family, cfg)
     pts, seg, g = toy_inputs(11, b=3)
     batch = collate([pre(pts, seg, g[i : i + 1]) for i in range(3)])
-    with torch.autocast("cpu", dtype=torch.bfloat16):
-        out = model(batch)
-    loss = torch.nn.functional.binary_cross_entropy_with_logits(out.float(), torch.tensor([1.0, 0.0, 1.0]))
-    loss.backward()
+    # oneDNN's CPU bf16 Conv3d weight gradient sporadically returns a block of NaNs (levels.3.1.0.weight,
+    # 128 entries; 2 of 60 initialisations, not reproducible run to run; none of 60 with oneDNN off), so the
+    # CPU stand-in runs PyTorch's own kernels. CUDA training uses cuDNN; CPU training runs in float32.
+    onednn = torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = False
+    try:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out = model(batch)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(out.float(), torch.tensor([1.0, 0.0, 1.0]))
+        loss.backward()
+    finally:
+        torch.backends.mkldnn.enabled = onednn
     assert out.shape == (3,) and torch.isfinite(out.float()).all()
     assert all(p.grad is None or torch.isfinite(p.grad).all() for p in model.parameters())
 
