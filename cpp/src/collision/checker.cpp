@@ -83,35 +83,13 @@ struct CollisionChecker::Impl {
       // Links that never move keep their exact, per-scene verdicts against the octree and the table.
       if (link.is_static && (static_scene[l] || static_table[l])) return 0.0;
       if (link.is_static && !has_points) continue;
-      double c = std::numeric_limits<double>::infinity();
-      // The bounding sphere alone first (one lookup); the cover only where it is not clear.
-      {
-        const Eigen::Vector3d& centre = bound_centres[l];
-        const double radius = link.bound.radius;
-        double cb = std::numeric_limits<double>::infinity();
-        if (field && !link.is_static) cb = std::min(cb, field->lower_bound(centre) - radius);
-        if (world->table && !link.is_static) {
-          const Eigen::Vector4d& plane = *world->settings.table_plane;
-          cb = std::min(cb, plane.head<3>().dot(centre) + plane[3] - radius);
-        }
-        if (has_points) {
-          const Eigen::Vector3d outside =
-              (points->lower() - centre).cwiseMax(centre - points->upper()).cwiseMax(0.0);
-          cb = std::min(cb, outside.norm() - radius - point_reach);
-        }
-        if (cb > margin) {
-          if (v > 0) tau = std::min(tau, (cb - margin) / v);
-          continue;
-        }
-      }
-      ensure_centres(l);
-      for (size_t s = 0; s < link.spheres.size(); ++s) {
-        const Eigen::Vector3d& centre = centres[sphere_begin[l] + s];
-        const double radius = link.spheres[s].radius;
+      // Clearance of one sphere from the field (8 lookups only near it), the table and the points' box;
+      // static links keep their exact per-scene verdicts against the first two.
+      auto clearance = [&](const Eigen::Vector3d& centre, double radius) {
+        double c = std::numeric_limits<double>::infinity();
         if (field && !link.is_static) {
-          double d = field->lower_bound(centre) - radius;
-          if (d <= margin) d = field->tight_lower_bound(centre) - radius;
-          c = std::min(c, d);
+          c = field->lower_bound(centre) - radius;
+          if (c <= margin) c = field->tight_lower_bound(centre) - radius;
         }
         if (world->table && !link.is_static) {
           const Eigen::Vector4d& plane = *world->settings.table_plane;
@@ -122,6 +100,15 @@ struct CollisionChecker::Impl {
               (points->lower() - centre).cwiseMax(centre - points->upper()).cwiseMax(0.0);
           c = std::min(c, outside.norm() - radius - point_reach);
         }
+        return c;
+      };
+      // The bounding sphere alone first; the cover only where it is not clear.
+      double c = clearance(bound_centres[l], link.bound.radius);
+      if (!(c > margin)) {
+        ensure_centres(l);
+        c = std::numeric_limits<double>::infinity();
+        for (size_t s = 0; s < link.spheres.size() && c > margin; ++s)
+          c = std::min(c, clearance(centres[sphere_begin[l] + s], link.spheres[s].radius));
         if (c <= margin) return 0.0;
       }
       if (v > 0) tau = std::min(tau, (c - margin) / v);
@@ -198,11 +185,6 @@ struct CollisionChecker::Impl {
     return fcl::collide(a, ta, b, tb, request, result) > 0;
   }
 
-  // Exact link vs the octree: FCL's own leaf test (OBB overlap, then its GJK shape-box intersection on
-  // the leaf box as its traversal computes it) on every occupied leaf that comes within the margin of
-  // the link's cover, instead of FCL's traversal from the root. Leaves farther from the cover than the
-  // margin cannot touch the link (the cover contains it), so the verdict is FCL's; the traversal, which
-  // prunes only by the links' loose OBBs, is skipped. Falls back to FCL's traversal without an index.
   // A face plane of the shape (world planes of the current test, `planes`) that keeps the whole leaf box
   // more than the margin outside: then GJK cannot find an intersection. Starts at the last plane that
   // separated a leaf from this shape.
@@ -306,22 +288,15 @@ struct CollisionChecker::Impl {
       leaf_stamp = 1;
     }
     const double margin = settings.early_out_margin_m;
-    // Cover spheres that may reach a leaf, deepest overlap with the field's bound first.
+    // Cover spheres that may reach a leaf, deepest overlap with the field's bound first: scene_overlap's
+    // per-sphere values (usually just computed by the early-out for this pose). When it stops at the
+    // bounding sphere, no cover sphere comes within the margin of any leaf.
+    if (overlaps_at[l] != pose_stamp) scene_overlap(l);
+    if (overlaps_at[l] != pose_stamp) return false;
     sphere_order.clear();
-    const bool known = field && overlaps_at[l] == pose_stamp;  // scene_overlap has just looked them up
     for (size_t s = 0; s < link.spheres.size(); ++s) {
-      if (known) {
-        const double overlap = sphere_overlaps[sphere_begin[l] + s];
-        if (overlap >= 0) sphere_order.push_back({overlap, static_cast<int>(s)});
-        continue;
-      }
-      const Eigen::Vector3d& c = centres[sphere_begin[l] + s];
-      const double reach = link.spheres[s].radius + margin;
-      double bound = field ? field->lower_bound(c) : 0.0;
-      if (bound > reach) continue;
-      if (field) bound = field->tight_lower_bound(c);
-      if (bound > reach) continue;
-      sphere_order.push_back({reach - bound, static_cast<int>(s)});
+      const double overlap = sphere_overlaps[sphere_begin[l] + s];
+      if (overlap >= 0) sphere_order.push_back({overlap, static_cast<int>(s)});
     }
     std::sort(sphere_order.begin(), sphere_order.end(),
               [](const std::pair<double, int>& x, const std::pair<double, int>& y) { return x.first > y.first; });

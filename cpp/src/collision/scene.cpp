@@ -204,36 +204,26 @@ const LeafIndex* Scene::Impl::leaf_index() const {
     if (static_cast<double>(index->nx) * index->ny * index->nz > static_cast<double>(settings.distance_field_max_cells))
       return;
     index->grid.assign(static_cast<std::size_t>(index->nx * index->ny * index->nz), -1);
-    for (std::size_t i = 0; i < index->boxes.size(); ++i) {
-      const Eigen::Vector3d k = (index->boxes[i].center() - index->origin) * index->inverse_cell;
-      const long x = static_cast<long>(std::floor(k.x())), y = static_cast<long>(std::floor(k.y())),
-                 z = static_cast<long>(std::floor(k.z()));
-      index->grid[(z * index->ny + y) * index->nx + x] = static_cast<int>(i);
-    }
-    // The same leaves by block (a counting sort over the block index).
+    // Each leaf's cell (by its centre) in the grid, and its block, counted for a counting sort by block.
     const long b = LeafIndex::kBlock;
     index->bnx = (index->nx + b - 1) / b;
     index->bny = (index->ny + b - 1) / b;
     index->bnz = (index->nz + b - 1) / b;
     std::vector<int> block_of(index->boxes.size());
     index->block_start.assign(static_cast<std::size_t>(index->bnx * index->bny * index->bnz) + 1, 0);
-    for (long z = 0; z < index->nz; ++z)
-      for (long y = 0; y < index->ny; ++y)
-        for (long x = 0; x < index->nx; ++x) {
-          const int id = index->at(x, y, z);
-          if (id < 0) continue;
-          block_of[id] = static_cast<int>(((z / b) * index->bny + y / b) * index->bnx + x / b);
-          ++index->block_start[block_of[id] + 1];
-        }
+    for (std::size_t i = 0; i < index->boxes.size(); ++i) {
+      const Eigen::Vector3d k = (index->boxes[i].center() - index->origin) * index->inverse_cell;
+      const long x = static_cast<long>(std::floor(k.x())), y = static_cast<long>(std::floor(k.y())),
+                 z = static_cast<long>(std::floor(k.z()));
+      index->grid[(z * index->ny + y) * index->nx + x] = static_cast<int>(i);
+      block_of[i] = static_cast<int>(((z / b) * index->bny + y / b) * index->bnx + x / b);
+      ++index->block_start[block_of[i] + 1];
+    }
     for (std::size_t k = 1; k < index->block_start.size(); ++k) index->block_start[k] += index->block_start[k - 1];
     index->block_leaves.assign(index->boxes.size(), -1);
     std::vector<int> fill(index->block_start.begin(), index->block_start.end() - 1);
-    for (long z = 0; z < index->nz; ++z)  // grid order within each block: deterministic
-      for (long y = 0; y < index->ny; ++y)
-        for (long x = 0; x < index->nx; ++x) {
-          const int id = index->at(x, y, z);
-          if (id >= 0) index->block_leaves[fill[block_of[id]]++] = id;
-        }
+    for (std::size_t i = 0; i < index->boxes.size(); ++i)  // leaf order within each block
+      index->block_leaves[fill[block_of[i]]++] = static_cast<int>(i);
     leaf_index_ = std::move(index);
   });
   return leaf_index_.get();

@@ -94,26 +94,6 @@ class CallbackValidityChecker : public ob::StateValidityChecker {
   const StateValidityFn* fn_;
 };
 
-// OMPL's default nearest-neighbour structure for RRT-Connect here (GNAT), timed when profiling.
-template <typename T>
-class TimedGnat : public ompl::NearestNeighborsGNATNoThreadSafety<T> {
-  using Base = ompl::NearestNeighborsGNATNoThreadSafety<T>;
-
- public:
-  void add(const T& data) override {
-    ScopedTimer timer(nn_sink());
-    Base::add(data);
-  }
-  void add(const std::vector<T>& data) override {
-    ScopedTimer timer(nn_sink());
-    Base::add(data);
-  }
-  T nearest(const T& data) const override {
-    ScopedTimer timer(nn_sink());
-    return Base::nearest(data);
-  }
-};
-
 // Exact nearest neighbours for RRT-Connect's trees: a scan over the states' coordinates, kept in one flat
 // array (the trees of a 10,000-iteration query hold a few thousand states, where a scan is cheaper than
 // GNAT's inserts and queries); beyond kScanLimit states the structure moves everything into a GNAT. The
