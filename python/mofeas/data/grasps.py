@@ -392,6 +392,20 @@ def collision_free(
     return cands.subset(np.flatnonzero(~collider.in_collision(tcp, cands.width, settings)))
 
 
+def pregrasp_clear(
+    cands: GraspCandidates, collider: SceneCollider, settings: GraspSettings, standoff_m: float
+) -> GraspCandidates:
+    """Keeps the candidates whose hand, moved back by ``standoff_m`` along its approach (the labeller's
+    pre-grasp), misses ``collider``'s meshes. The structured families test it against their fixtures: a
+    grasp proposer for a shelf or a bin does not offer grasps whose approach starts inside a wall, and
+    without this filter nine in ten of their labels would be that trivial hand-in-the-board failure."""
+    if len(cands) == 0:
+        return cands
+    tcp = tcp_poses(cands.rotation, cands.translation, cands.depth)
+    tcp[:, :3, 3] -= standoff_m * cands.rotation[:, :, 0]
+    return cands.subset(np.flatnonzero(~collider.in_collision(tcp, cands.width, settings)))
+
+
 # ---------------------------------------------------------------------------------------------------------
 # quality-diverse selection
 

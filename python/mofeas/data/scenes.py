@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Tabletop scenes: objects in stable resting poses on a table in front of the Panda, without
-interpenetration (trimesh stable poses + rejection sampling checked with FCL through trimesh), and the two
-out-of-distribution layouts (Cluttered: one scene tiled 3x; Unseen: the objects of 3 Novel scenes fused)."""
+"""Scenes: objects in stable resting poses on a table in front of the Panda, without interpenetration
+(trimesh stable poses + rejection sampling checked with FCL through trimesh), the two out-of-distribution
+layouts (Cluttered: one scene tiled 3x; Unseen: the objects of 3 Novel scenes fused), and the structured
+environment families of :mod:`mofeas.data.environments` (shelf, cabinet, bin, overhang, dense), whose
+objects stand on the fixtures' supports and whose robot base pose is drawn per scene."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import dataclasses
 import numpy as np
 import trimesh
 
+from mofeas.data import environments as env_mod
 from mofeas.data import objects
 
 #: Scene ids per split, as in GraspNet-1Billion. OOD scenes get ids from 1000 on.
@@ -43,6 +46,12 @@ class SceneSettings:
     #: T_table_base: the robot base sits this far behind the table centre (-x), facing +x, on the table plane.
     base_offset_x_m: float = 0.5
     tile_spacing_y_m: float = 0.45
+    #: environment family (mofeas.data.environments.FAMILIES); tabletop is today's benchmark
+    env: str = "tabletop"
+    #: objects per scene of a structured family (None: the family's default, environments.DEFAULT_OBJECTS)
+    family_objects: int | None = None
+    #: where the robot base stands in a structured family (tabletop keeps ``base_offset_x_m``)
+    base_range: env_mod.BaseRange = dataclasses.field(default_factory=env_mod.BaseRange)
 
 
 @dataclasses.dataclass
@@ -63,6 +72,13 @@ class Scene:
     robot_base_pose: np.ndarray  # T_table_base
     #: centres of the object regions (one, or three when tiled), table frame
     region_centres: np.ndarray
+    env: str = "tabletop"
+    #: solid box fixtures beyond the table top (truth fixtures 1.., cloud ids FIXTURE_ID_BEGIN + 1..)
+    fixtures: list = dataclasses.field(default_factory=list)
+    #: camera targets: point, distance and elevation range (None: the tabletop's arc)
+    view_centre: np.ndarray | None = None
+    view_distance_m: float | None = None
+    view_elevation_rad: tuple[float, float] | None = None
 
     @property
     def object_ids(self) -> list[int]:
@@ -81,6 +97,24 @@ def robot_base_pose(settings: SceneSettings) -> np.ndarray:
     pose = np.eye(4)
     pose[0, 3] = -settings.base_offset_x_m
     return pose
+
+
+def validate_settings(settings: SceneSettings) -> None:
+    """Raises ValueError naming the setting: an unknown family, a bad object count, a base range that puts
+    the robot on the table (and so into its fixtures)."""
+    env_mod.check_family(settings.env)
+    if settings.objects_per_scene < 1:
+        raise ValueError(
+            f"objects_per_scene must be >= 1 (an empty scene has nothing to grasp), got "
+            f"{settings.objects_per_scene}"
+        )
+    if settings.family_objects is not None and not 1 <= settings.family_objects <= 24:
+        raise ValueError(
+            f"objects per scene of the {settings.env} family must be in [1, 24] (a split offers 24 or more "
+            f"objects), got {settings.family_objects}"
+        )
+    if settings.env != "tabletop":
+        settings.base_range.validate(settings.table_half_x_m)
 
 
 def scene_seed(seed: int, split: str, scene_id: int, stream: str) -> np.random.Generator:
@@ -178,11 +212,9 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
     """
     if split not in SPLIT_SCENE_IDS:
         raise ValueError(f"unknown split {split!r}; expected one of {', '.join(SPLITS)}")
-    if settings.objects_per_scene < 1:
-        raise ValueError(
-            f"objects_per_scene must be >= 1 (an empty scene has nothing to grasp), got "
-            f"{settings.objects_per_scene}"
-        )
+    validate_settings(settings)
+    if settings.env != "tabletop":
+        return build_structured_scene(split, scene_id, seed, settings)
     rng = scene_seed(seed, split, scene_id, "layout")
     base = robot_base_pose(settings)
     if split == "cluttered":
@@ -245,4 +277,165 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
         settings.table_thickness_m,
         base,
         np.zeros((1, 2)),
+    )
+
+
+# ---------------------------------------------------------------------------------------------------------
+# structured families
+
+#: Splits a structured family offers (the OOD tilings are tabletop constructions).
+FAMILY_SPLITS = ("train", "seen", "similar", "novel")
+
+
+def _resting(oid: int, max_height: float):
+    """Stable poses of object ``oid`` no taller than ``max_height`` and their renormalised probabilities."""
+    transforms, probs = objects.stable_poses(oid)
+    v0 = objects.object_mesh(oid).vertices
+    heights = np.array([np.ptp(trimesh.transform_points(v0, T)[:, 2]) for T in transforms])
+    ok = heights <= max_height
+    if not ok.any():
+        return None, None
+    return transforms[ok], probs[ok] / probs[ok].sum()
+
+
+def place_on_supports(
+    object_ids: list[int], layout: env_mod.Layout, rng: np.random.Generator, settings: SceneSettings
+) -> list[PlacedObject] | None:
+    """One attempt at placing ``object_ids`` (in order, ``support.count`` per support) on the layout's
+    supports, clear of the fixtures and of each other by ``min_clearance_m``; an object on a fixture board
+    rests ``REST_LIFT_M`` above it. ``None`` when some object found no free spot."""
+    fixture_meshes = [f.mesh() for f in layout.fixtures]
+    managers, sizes = [], []
+    for s in layout.supports:  # each support's manager leaves out the board the object rests on
+        m = trimesh.collision.CollisionManager()
+        for j, mesh in enumerate(fixture_meshes):
+            if j != s.board:
+                m.add_object(f"f{j}", mesh)
+        managers.append(m)
+        sizes.append(len(fixture_meshes) - (s.board is not None))
+    placed: list[PlacedObject] = []
+    todo = iter(object_ids)
+    for si, s in enumerate(layout.supports):
+        hx, hy = s.half_xy
+        lift = env_mod.REST_LIFT_M if s.board is not None else 0.0
+        for _ in range(s.count):
+            oid = next(todo)
+            mesh0 = objects.object_mesh(oid)
+            transforms, probs = _resting(oid, s.max_height_m)
+            if transforms is None:
+                return None
+            for _ in range(settings.max_placement_tries):
+                T = _rot_z(rng.uniform(-np.pi, np.pi)) @ transforms[rng.choice(len(probs), p=probs)]
+                v = trimesh.transform_points(mesh0.vertices, T)
+                lo, hi = v[:, :2].min(axis=0), v[:, :2].max(axis=0)
+                half = (hi - lo) / 2
+                if half[0] > hx or half[1] > hy:
+                    continue
+                c = np.array([rng.uniform(-hx + half[0], hx - half[0]), rng.uniform(-hy + half[1], hy - half[1])])
+                if s.wall_bias > 0 and rng.random() < s.wall_bias:
+                    # against a wall (one axis snapped to the region's edge) or into a corner (both)
+                    gap = settings.min_clearance_m + 0.0005
+                    axes = [int(rng.integers(0, 2))] if rng.random() < 0.5 else [0, 1]
+                    for a in axes:
+                        c[a] = (s.half_xy[a] - half[a] - gap) * (1 if rng.random() < 0.5 else -1)
+                T = T.copy()
+                T[0, 3] += c[0] - (lo[0] + hi[0]) / 2
+                T[1, 3] += c[1] - (lo[1] + hi[1]) / 2
+                T[2, 3] += lift - v[:, 2].min()
+                T = s.frame @ T
+                mesh = mesh0.copy()
+                mesh.apply_transform(T)
+                if sizes[si] and managers[si].min_distance_single(mesh) < settings.min_clearance_m:
+                    continue
+                for k, m in enumerate(managers):
+                    m.add_object(f"o{len(placed)}", mesh)
+                    sizes[k] += 1
+                placed.append(PlacedObject(oid, T, mesh))
+                break
+            else:
+                return None
+    return placed
+
+
+def _home_is_clear(fixtures: list, base: np.ndarray) -> bool:
+    """The robot at home (mofeas.HOME) is collision-free against the fixtures' surfaces (1 cm points, the
+    labeller's octree), so the planner's start state is valid."""
+    if not fixtures:
+        return True
+    import mofeas
+    from mofeas import _core
+
+    pts = np.concatenate([_surface_points(f.mesh(), 0.008) for f in fixtures])
+    inv = np.linalg.inv(base)
+    pts = pts @ inv[:3, :3].T + inv[:3, 3]
+    checker = _core.CollisionChecker(mofeas.load_panda(), _core.Scene.from_points(pts, 0.01))
+    return bool(checker.is_valid(mofeas.HOME))
+
+
+def _surface_points(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
+    """Points on a box mesh's faces, at most ``spacing`` apart (a grid per face, corners included)."""
+    out = []
+    for tri in mesh.triangles:
+        a, b, c = tri
+        n = max(2, int(np.ceil(max(np.linalg.norm(b - a), np.linalg.norm(c - a)) / spacing)) + 1)
+        u, w = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+        keep = (u + w) <= 1 + 1e-9
+        out.append(a + u[keep, None] * (b - a) + w[keep, None] * (c - a))
+    return np.concatenate(out)
+
+
+def build_structured_scene(split: str, scene_id: int, seed: int, settings: SceneSettings) -> Scene:
+    """One scene of a structured family: fixtures (re-drawn until they fit the table), objects chosen from
+    the split that fit the supports, placed on them, and a base pose from ``settings.base_range`` whose home
+    configuration is clear of the fixtures (re-drawn from its own stream otherwise).
+
+    Raises:
+        ValueError: a split the family does not offer, or no layout / base pose found.
+    """
+    env = settings.env
+    if split not in FAMILY_SPLITS:
+        raise ValueError(
+            f"split {split!r} is a tabletop construction; the {env} family offers {', '.join(FAMILY_SPLITS)}"
+        )
+    rng = scene_seed(seed, split, scene_id, f"layout-{env}")
+    count = settings.family_objects or env_mod.DEFAULT_OBJECTS[env]
+    for _ in range(settings.max_layout_attempts):
+        layout = env_mod.build_layout(env, rng, count, settings.table_half_x_m, settings.table_half_y_m)
+        lowest = min(s.max_height_m for s in layout.supports)
+        pool = [
+            i for i in objects.object_ids_for_split(split) if _resting(int(i), lowest)[0] is not None
+        ]
+        if len(pool) < count:
+            continue
+        ids = [int(i) for i in rng.choice(pool, size=count, replace=False)]
+        placed = place_on_supports(ids, layout, rng, settings)
+        if placed is not None:
+            break
+    else:
+        raise ValueError(
+            f"{env} scene {scene_id} of split {split!r}: {settings.max_layout_attempts} layouts left an object "
+            "without a free spot"
+        )
+    base_rng = scene_seed(seed, split, scene_id, f"base-{env}")
+    for _ in range(50):
+        base = settings.base_range.sample(base_rng)
+        if _home_is_clear(layout.fixtures, base):
+            break
+    else:
+        raise ValueError(f"{env} scene {scene_id} of split {split!r}: no base pose in 50 draws leaves home clear")
+    centres = np.array([s.frame[:2, 3] for s in layout.supports])
+    return Scene(
+        scene_id,
+        split,
+        placed,
+        settings.table_half_x_m,
+        settings.table_half_y_m,
+        settings.table_thickness_m,
+        base,
+        centres,
+        env=env,
+        fixtures=list(layout.fixtures),
+        view_centre=layout.view_centre,
+        view_distance_m=layout.view_distance_m,
+        view_elevation_rad=layout.view_elevation_rad,
     )

@@ -189,16 +189,19 @@ def camera_trajectory(
     scene: Scene, camera: CameraModel, settings: SensingSettings, camera_index: int
 ) -> list:
     """True camera poses of the K frames: an arc on the robot's side of the table, looking at the scene."""
-    centre = np.array([0.0, 0.0, 0.04])
+    centre = np.array([0.0, 0.0, 0.04]) if scene.view_centre is None else np.asarray(scene.view_centre, float)
     span_y = float(np.ptp(scene.region_centres[:, 1])) + 2 * 0.21
     span_y = max(span_y, 2 * max((abs(o.mesh.bounds[:, 1]).max() for o in scene.objects), default=0.2))
-    distance = camera.distance_m * max(1.0, span_y / 0.5)
+    if scene.view_distance_m is not None:  # a structured family frames its fixture
+        distance = camera.distance_m / 0.62 * scene.view_distance_m
+    else:
+        distance = camera.distance_m * max(1.0, span_y / 0.5)
     k = settings.frames
     poses = []
     for j in range(k):
         u = 0.5 if k == 1 else j / (k - 1)
         azimuth = np.pi + (u - 0.5) * settings.azimuth_span_rad + camera_index * 0.15
-        lo, hi = settings.elevation_rad
+        lo, hi = settings.elevation_rad if scene.view_elevation_rad is None else scene.view_elevation_rad
         elevation = lo + (hi - lo) * (0.5 + 0.5 * np.sin(2 * np.pi * u + camera_index))
         eye = centre + distance * np.array(
             [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
@@ -220,13 +223,20 @@ class SceneRenderer:
         self._o3d = o3d
         self.scene = scene
         self.raycaster = o3d.t.geometry.RaycastingScene()
-        meshes = [scene.table_mesh()] + [o.mesh for o in scene.objects]
+        from mofeas.io.shards import FIXTURE_ID_BEGIN
+
+        fixtures = list(scene.fixtures or [])
+        meshes = [scene.table_mesh()] + [o.mesh for o in scene.objects] + [f.mesh() for f in fixtures]
         for m in meshes:
             self.raycaster.add_triangles(
                 o3d.core.Tensor(np.asarray(m.vertices, np.float32)),
                 o3d.core.Tensor(np.asarray(m.faces, np.uint32)),
             )
-        self.geometry_labels = np.array([-1] + [o.object_id for o in scene.objects], dtype=np.int32)
+        # fixture j of the truth group (the table top is 0) is labelled FIXTURE_ID_BEGIN + j
+        self.geometry_labels = np.array(
+            [-1] + [o.object_id for o in scene.objects] + [FIXTURE_ID_BEGIN + 1 + j for j in range(len(fixtures))],
+            dtype=np.int32,
+        )
 
     def render(self, camera: CameraModel, T_table_cam: np.ndarray):
         """Noise-free z-depth [H, W] (0 where nothing is hit), object ids (-2 none, -1 table), cos of incidence."""
@@ -459,7 +469,7 @@ def sense_camera(
         labels = ids.reshape(-1)[pix]
         keep = labels >= -1
         pts_cam, labels = pts_cam[keep], labels[keep]
-        label_png = np.where(ids >= 0, ids + 1, 0).astype(np.uint8)
+        label_png = np.where((ids >= 0) & (ids < 255), ids + 1, 0).astype(np.uint8)  # fixtures: background
         timings.rendering_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         T_init = T_true if j == 0 else T_true @ random_pose_perturbation(rng, settings)
@@ -498,6 +508,7 @@ def fuse_window(
     voxel_m: float,
     scene: Scene,
     table_voxel_m: float | None = None,
+    fixture_voxel_m: float = 0.01,
 ):
     """The cloud of (camera, frame ``start``): frames start..start+count-1 (cyclic), merged, voxel-downsampled,
     cropped to the table top and above. Frames whose registration failed (``SensedFrame.registered``) are left
@@ -508,14 +519,23 @@ def fuse_window(
     sel = [f for f in sel if f.registered] or [frames[0]]
     pts = np.concatenate([f.points for f in sel])
     ids = np.concatenate([f.object_ids for f in sel])
+    top = max([0.5] + [float(f.mesh().bounds[1, 2]) + 0.01 for f in (scene.fixtures or [])])
     crop = (
         (pts[:, 2] > -0.01)
-        & (pts[:, 2] < 0.5)
+        & (pts[:, 2] < top)
         & (np.abs(pts[:, 0]) <= scene.table_half_x_m + 0.01)
         & (np.abs(pts[:, 1]) <= scene.table_half_y_m + 0.01)
     )
     pts, ids = pts[crop], ids[crop]
+    from mofeas.io.shards import FIXTURE_ID_BEGIN
+
     table = ids == -1
+    fixture = ids >= FIXTURE_ID_BEGIN
     tp, ti = voxel_downsample(pts[table], ids[table], table_voxel_m or voxel_m)
-    op, oi = voxel_downsample(pts[~table], ids[~table], voxel_m)
-    return np.concatenate([tp, op]).astype(np.float32), np.concatenate([ti, oi]).astype(np.int32)
+    op, oi = voxel_downsample(pts[~table & ~fixture], ids[~table & ~fixture], voxel_m)
+    parts_p, parts_i = [tp, op], [ti, oi]
+    if fixture.any():  # fixtures are planes like the table: 1 cm keeps them solid in the labeller's 1 cm octree
+        fp, fi = voxel_downsample(pts[fixture], ids[fixture], fixture_voxel_m)
+        parts_p.append(fp)
+        parts_i.append(fi)
+    return np.concatenate(parts_p).astype(np.float32), np.concatenate(parts_i).astype(np.int32)

@@ -2,8 +2,10 @@
 """``mofeas show SHARD --scene I --out scene.png``: the paper's four panels, rendered offscreen.
 
 Panels: the cloud with the table; the foreground; a close-up of one grasp with its approach arrow; a top
-view with all grasps. Colours: target teal, distractors orange, table grey, feasible grasps green,
-infeasible red (grasps without labels are drawn purple).
+view with all grasps and the robot base (a black triangle pointing along the base's x axis). Colours:
+target teal, distractors orange, fixtures (shelves, cabinets, bins, overhangs) brown, table grey; grasps by
+the stage that decided their label: feasible green, grasp IK red, pre-grasp IK pink, path (planner budget)
+blue, approach black (grasps without labels are drawn purple).
 """
 
 from __future__ import annotations
@@ -14,6 +16,10 @@ import sys
 import numpy as np
 
 TEAL, ORANGE, GREY, GREEN, RED, PURPLE = "#159a9c", "#f28e2b", "#b0b0b0", "#2ca02c", "#d62728", "#7b4fa0"
+BROWN = "#8c6d31"
+#: grasp colour per failure stage (mofeas.io.FAILURE_STAGES order; invalid input purple)
+STAGE_COLOURS = {"none": GREEN, "ik": RED, "pregrasp_ik": "#e377c2", "path": "#1f77b4",
+                 "approach_collision": "#000000", "invalid_input": PURPLE}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +52,8 @@ def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
 
 
 def render(
-    scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = ""
+    scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "",
+    stages=None,
 ) -> int:
     """Draws the four panels for one ``ShardScene``; returns the grasp index shown in the close-up."""
     import matplotlib
@@ -62,9 +69,13 @@ def render(
     rng = np.random.default_rng(0)
     sub = rng.choice(len(pts), min(len(pts), max_points), replace=False) if len(pts) else np.zeros(0, int)
     p, i = pts[sub], ids[sub]
-    colours = np.where(i < 0, GREY, np.where(i == target, TEAL, ORANGE))
+    from mofeas.io import FAILURE_STAGES, FIXTURE_ID_BEGIN
+
+    colours = np.where(i < 0, GREY, np.where(i == target, TEAL, np.where(i >= FIXTURE_ID_BEGIN, BROWN, ORANGE)))
 
     def grasp_colour(k):
+        if stages is not None:
+            return STAGE_COLOURS.get(FAILURE_STAGES[int(stages[k])], PURPLE)
         if feasible is None:
             return PURPLE
         return GREEN if feasible[k] else RED
@@ -76,7 +87,7 @@ def render(
     fg = i >= 0
     ax2 = fig.add_subplot(1, 4, 2, projection="3d")
     ax2.scatter(p[fg, 0], p[fg, 1], p[fg, 2], c=colours[fg], s=1.0, depthshade=False)
-    ax2.set_title("foreground")
+    ax2.set_title("foreground (fixtures brown)" if (i >= FIXTURE_ID_BEGIN).any() else "foreground")
     ax3 = fig.add_subplot(1, 4, 3, projection="3d")
     if grasp_index >= 0:
         t = g[grasp_index, 13:16]
@@ -97,6 +108,19 @@ def render(
     if len(g):
         cols = [grasp_colour(k) for k in range(len(g))]
         ax4.scatter(g[:, 13], g[:, 14], c=cols, s=8, marker="x", linewidths=0.8)
+    base = np.asarray(scene.robot_base_pose, dtype=np.float64)
+    heading = np.degrees(np.arctan2(base[1, 0], base[0, 0]))
+    ax4.scatter([base[0, 3]], [base[1, 3]], marker=(3, 0, heading - 90), s=160, c="k")
+    ax4.annotate("base", (base[0, 3], base[1, 3]), textcoords="offset points", xytext=(6, 6), fontsize=7)
+    ax1.scatter([base[0, 3]], [base[1, 3]], [base[2, 3]], marker="^", s=60, c="k", depthshade=False)
+    if stages is not None and len(g):
+        from matplotlib.lines import Line2D
+
+        present = [FAILURE_STAGES[int(k)] for k in np.unique(stages)]
+        ax4.legend(
+            handles=[Line2D([], [], marker="x", ls="", color=STAGE_COLOURS.get(n, PURPLE), label=n) for n in present],
+            fontsize=6, loc="lower right",
+        )
     ax4.set_aspect("equal")
     ax4.set_title("top view")
     for ax in (ax1, ax2, ax3):
@@ -130,10 +154,11 @@ def run(args: argparse.Namespace) -> int:
         if key is None:
             raise ValueError(f"{args.shard}: no scene {args.scene!r} ({len(keys)} scenes)")
         scene = shards.read_scene(args.shard, key)
-        feasible = None
+        feasible = stages = None
         lab_path = pathlib.Path(args.labels) if args.labels else labels.label_file_path(args.shard)
         if lab_path.is_file():
-            feasible = labels.read_labels(lab_path, args.shard).scenes[key].feasible
+            scene_labels = labels.read_labels(lab_path, args.shard).scenes[key]
+            feasible, stages = scene_labels.feasible, scene_labels.failure_stage
         if args.grasp is not None and not 0 <= args.grasp < len(scene.grasps):
             raise ValueError(f"--grasp {args.grasp} out of range: scene has {len(scene.grasps)} grasps")
     except ValueError as e:
@@ -147,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
         args.max_points,
         f"{pathlib.Path(args.shard).name} scene {key}: id {scene.scene_id}, {scene.camera} frame "
         f"{scene.frame}, {len(scene.points)} points, {len(scene.grasps)} grasps",
+        stages,
     )
     print(f"wrote {args.out} (grasp {shown})")
     return 0

@@ -38,7 +38,8 @@ def collect(paths, labels_dir=None) -> dict[str, dict]:
         row["shards"] += 1
         for scene in shard.scenes.values():
             row["clouds"] += 1
-            row["objects"].update(np.unique(scene.object_ids[scene.object_ids >= 0]).tolist())
+            ids = scene.object_ids
+            row["objects"].update(np.unique(ids[(ids >= 0) & (ids < io.FIXTURE_ID_BEGIN)]).tolist())
             row["points"] += len(scene.points)
             row["grasps"] += len(scene.grasps)
         lab_path = io.find_label_file(path, labels_dir)

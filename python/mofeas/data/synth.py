@@ -133,14 +133,20 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
         frames[cam_name] = sensing.sense_camera(renderer, cam, ci, settings.sensing, rng, timings)
 
     t0 = time.perf_counter()
-    collider = grasp_mod.SceneCollider([o.mesh for o in scene.objects])
+    # grasps are collision-free against the objects and the fixtures (a hand inside a shelf board is not a
+    # grasp candidate, as GraspNet's collision-free grasps are not)
+    collider = grasp_mod.SceneCollider([o.mesh for o in scene.objects] + [f.mesh() for f in scene.fixtures])
+    fixtures = grasp_mod.SceneCollider([f.mesh() for f in scene.fixtures]) if scene.fixtures else None
     candidates = {}
     for k, obj in enumerate(scene.objects):
         rng = scene_mod.scene_seed(seed, split, scene_id, f"grasps-{k}")
         found = []
         for _ in range(settings.grasp_rounds):  # sample more while an object has few collision-free grasps
             cands = grasp_mod.sample_antipodal(obj.mesh, obj.object_id, rng, settings.grasps)
-            found.append(grasp_mod.collision_free(cands, collider, settings.grasps, rng))
+            cands = grasp_mod.collision_free(cands, collider, settings.grasps, rng)
+            if fixtures is not None:
+                cands = grasp_mod.pregrasp_clear(cands, fixtures, settings.grasps, shards.PREGRASP_STANDOFF_M)
+            found.append(cands)
             if sum(len(c) for c in found) >= 3 * settings.grasps.per_object:
                 break
         candidates[k] = grasp_mod.GraspCandidates.concatenate(found)
@@ -168,7 +174,7 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
                     frame=f,
                     points=pts,
                     object_ids=ids,
-                    segmentation=(ids >= 0).astype(np.uint8),
+                    segmentation=shards.segmentation_of(ids),
                     robot_base_pose=scene.robot_base_pose,
                     table_plane=plane,
                     grasps=grasp_arrays,
@@ -212,10 +218,19 @@ def shard_path(out_dir: os.PathLike | str, split: str, scene_id: int) -> pathlib
     return pathlib.Path(out_dir) / split / f"scene_{scene_id:04d}.h5"
 
 
-def generator_string(seed: int, preset: str) -> str:
+def generator_string(seed: int, preset: str, env: str = "tabletop") -> str:
     from mofeas import __version__
 
-    return f"mofeas {__version__} synth preset={preset} seed={seed}"
+    family = "" if env == "tabletop" else f" env={env}"
+    return f"mofeas {__version__} synth preset={preset} seed={seed}{family}"
+
+
+def _generator_fields(generator: str) -> dict:
+    """``preset``, ``seed`` and ``env`` of a generator string (the version is left out: a rerun after an
+    upgrade still resumes)."""
+    fields = dict(w.split("=", 1) for w in generator.split() if "=" in w)
+    fields.setdefault("env", "tabletop")
+    return fields
 
 
 def write_scene(
@@ -228,14 +243,14 @@ def write_scene(
 ) -> dict:
     """Generates and writes one scene shard unless it already exists. Returns a summary dict."""
     path = shard_path(out_dir, split, scene_id)
-    if path.exists():
-        return {"scene_id": scene_id, "path": str(path), "skipped": True}
     settings = SynthSettings.preset(preset, **(overrides or {}))
+    generator = generator_string(seed, preset, settings.scene.env)
+    if path.exists():
+        _check_resumable(path, generator)
+        return {"scene_id": scene_id, "path": str(path), "skipped": True}
     result = generate_scene(split, scene_id, seed, settings)
     t0 = time.perf_counter()
-    shards.write_shard(
-        path, result.clouds, split=split, source="synthetic", generator=generator_string(seed, preset)
-    )
+    shards.write_shard(path, result.clouds, split=split, source="synthetic", generator=generator)
     result.timings.writing_s += time.perf_counter() - t0
     return {
         "scene_id": scene_id,
@@ -248,6 +263,26 @@ def write_scene(
         "frames_rejected": int(sum(not f.registered for fl in result.frames.values() for f in fl)),
         "timings": dataclasses.asdict(result.timings),
     }
+
+
+def _check_resumable(path: pathlib.Path, generator: str) -> None:
+    """A finished shard may be skipped only when the same family, preset and seed made it; anything else
+    (another ``--env`` into the same folder, say) would silently mix benchmarks."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            found = f.attrs.get("generator", b"")
+    except OSError as e:
+        raise ValueError(f"{path}: exists but cannot be read as a shard ({e}); remove it to regenerate") from e
+    found = found.decode() if isinstance(found, bytes) else str(found)
+    want, have = _generator_fields(generator), _generator_fields(found)
+    diff = {k: (have.get(k), want[k]) for k in ("preset", "seed", "env") if have.get(k) != want[k]}
+    if diff:
+        what = ", ".join(f"{k} {h!r} (asked: {w!r})" for k, (h, w) in diff.items())
+        raise ValueError(
+            f"{path}: already written by another run ({what}); use another --out or remove the folder"
+        )
 
 
 def _worker_init() -> None:

@@ -2,6 +2,8 @@
 """``mofeas synth``: generate a synthetic GraspNet-style benchmark as one HDF5 shard per scene.
 
 Example: ``mofeas synth --split train --scenes 100 --seed 0 --out data/``. Reruns skip finished scenes.
+``--env shelf|cabinet|bin|overhang|dense`` builds a structured family (``mofeas.data.environments``) with the
+robot base drawn per scene (``--base-x/--base-y/--base-yaw``); the default ``tabletop`` is the paper's.
 """
 
 from __future__ import annotations
@@ -24,6 +26,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--env",
+        default="tabletop",
+        help="environment family: tabletop (default), shelf, cabinet, bin, overhang, dense; the structured "
+        "families offer train, seen, similar and novel",
+    )
+    parser.add_argument("--base-x", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
+                        help="robot base x range in the table frame, m (structured families; default -0.58 -0.47)")
+    parser.add_argument("--base-y", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
+                        help="robot base y range, m (default -0.1 0.1)")
+    parser.add_argument("--base-yaw", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
+                        help="robot base yaw range, rad (default -0.25 0.25)")
+    parser.add_argument(
         "--out", default="data", help="output folder; shards go to <out>/<split>/scene_NNNN.h5"
     )
     parser.add_argument("--preset", default="full", choices=["full", "small"])
@@ -35,20 +49,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mofeas.data import scenes, synth
+    from mofeas.data import environments, scenes, synth
 
-    splits = list(scenes.SPLITS) if args.split == "all" else [args.split]
+    structured = args.env != "tabletop"
+    all_splits = scenes.FAMILY_SPLITS if structured else scenes.SPLITS
+    splits = list(all_splits) if args.split == "all" else [args.split]
     overrides = {
         k: v
         for k, v in {
             "frames": args.frames,
-            "objects_per_scene": args.objects_per_scene,
+            "objects_per_scene": None if structured else args.objects_per_scene,
+            "family_objects": args.objects_per_scene if structured else None,
             "image_width": args.image_width,
         }.items()
         if v is not None
     }
     try:
-        synth.SynthSettings.preset(args.preset, **overrides)
+        environments.check_family(args.env)
+        base = [args.base_x, args.base_y, args.base_yaw]
+        if any(b is not None for b in base):
+            if not structured:
+                raise ValueError("--base-x/--base-y/--base-yaw apply to the structured families (--env), not tabletop")
+            default = environments.BaseRange()
+            overrides["base_range"] = environments.BaseRange(
+                tuple(args.base_x or default.x_m), tuple(args.base_y or default.y_m),
+                tuple(args.base_yaw or default.yaw_rad),
+            )
+        if structured:
+            overrides["env"] = args.env
+            for split in splits:
+                if split not in scenes.FAMILY_SPLITS:
+                    raise ValueError(
+                        f"split {split!r} is a tabletop construction; --env {args.env} offers "
+                        f"{', '.join(scenes.FAMILY_SPLITS)}"
+                    )
+        settings = synth.SynthSettings.preset(args.preset, **overrides)
+        scenes.validate_settings(settings.scene)
         plans = [(s, synth.scene_ids_for(s, args.scenes, args.preset)) for s in splits]
     except ValueError as e:
         print(f"mofeas synth: {e}", file=sys.stderr)

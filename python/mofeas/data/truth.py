@@ -58,7 +58,9 @@ def table_fixture(scene: Scene) -> tuple[str, np.ndarray, np.ndarray]:
 
 
 def scene_truth(scene: Scene, tolerance_m: float = MESH_TOLERANCE_M) -> shards.SceneTruth:
-    """The ground truth of a built layout: its objects (library mesh, scale, pose) and fixtures (the table).
+    """The ground truth of a built layout: its objects (library mesh, scale, pose) and fixtures (the table
+    top, then the structured family's boxes, whose cloud points carry object id
+    ``environments.FIXTURE_ID_BEGIN + j``).
 
     The library already bakes each object's scale into its mesh, so scales are 1 and the mesh id is the
     object id; the truth is only returned once every posed library mesh matches the layout's mesh (same
@@ -85,14 +87,15 @@ def scene_truth(scene: Scene, tolerance_m: float = MESH_TOLERANCE_M) -> shards.S
                 f"{tolerance_m:g} m)"
             )
     kind, pose, extents = table_fixture(scene)
+    fixtures = list(getattr(scene, "fixtures", []) or [])
     return shards.SceneTruth(
         object_ids=ids,
         mesh_ids=ids.copy(),
         scales=scales,
         poses=poses,
-        fixture_kinds=[kind],
-        fixture_poses=pose[None],
-        fixture_extents=extents[None],
+        fixture_kinds=[kind] + [f.kind for f in fixtures],
+        fixture_poses=np.array([pose] + [f.pose for f in fixtures], dtype=np.float64),
+        fixture_extents=np.array([extents] + [f.extents for f in fixtures], dtype=np.float64),
     )
 
 

@@ -15,6 +15,7 @@ from mofeas.io.labels import (
     write_labels,
 )
 from mofeas.io.shards import (
+    FIXTURE_ID_BEGIN,
     GRASP_ARRAY_LEN,
     Grasps,
     Shard,
@@ -31,11 +32,14 @@ from mofeas.io.shards import (
     shard_keys,
     tcp_to_grasp,
     unpack_grasps,
+    segmentation_of,
     validate_scene,
     write_shard,
 )
 
 __all__ = [
+    "FIXTURE_ID_BEGIN",
+    "segmentation_of",
     "CAUSE_CLASSES",
     "Cause",
     "FAILURE_STAGES",

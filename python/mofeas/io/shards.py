@@ -29,6 +29,13 @@ SCHEMA_VERSIONS = (1, 2)
 #: Largest library object id (``mofeas.data.objects.NUM_OBJECTS - 1``; GraspNet has the same 88 objects).
 MAX_OBJECT_ID = 87
 GRASP_ARRAY_LEN = 17
+#: Cloud object ids from here on are fixtures: id ``FIXTURE_ID_BEGIN + j`` is fixture ``j`` of the scene's
+#: ``truth`` group (j >= 1; fixture 0, the table top, keeps id -1). The C++ labeller's kFixtureObjectIdBegin.
+FIXTURE_ID_BEGIN = 1000
+#: Largest fixture id a scene may use (999 fixtures).
+MAX_FIXTURE_ID = 1999
+#: ``segmentation`` classes: table, object, fixture.
+SEG_TABLE, SEG_OBJECT, SEG_FIXTURE = 0, 1, 2
 #: Jaw opening limit of the Panda hand (m).
 PANDA_MAX_OPENING_M = 0.08
 #: Distance from ``panda_hand_tcp`` to the end of the finger pads along the approach axis (m).
@@ -241,6 +248,13 @@ def scene_key(index: int) -> str:
     return f"{index:06d}"
 
 
+def segmentation_of(object_ids: np.ndarray) -> np.ndarray:
+    """The ``segmentation`` a scene's ``object_ids`` imply: 0 table (-1), 1 object, 2 fixture."""
+    ids = np.asarray(object_ids)
+    seg = np.where(ids >= FIXTURE_ID_BEGIN, SEG_FIXTURE, np.where(ids >= 0, SEG_OBJECT, SEG_TABLE))
+    return seg.astype(np.uint8)
+
+
 def _fail(path: os.PathLike | str, where: str, message: str) -> ShardError:
     return ShardError(f"{path}: {where}: {message}")
 
@@ -273,16 +287,29 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
             raise ValueError(f"{where}/{name}: non-finite value {arr[idx]} at index {idx}")
-    if p and ((scene.object_ids < -1).any() or (scene.object_ids > 87).any()):
-        bad = scene.object_ids[(scene.object_ids < -1) | (scene.object_ids > 87)][0]
-        raise ValueError(f"{where}/object_ids: value {bad} outside [-1, 87]")
-    if p and (scene.segmentation > 1).any():
-        raise ValueError(f"{where}/segmentation: value {scene.segmentation.max()} outside {{0, 1}}")
-    if p and not np.array_equal(scene.segmentation == 1, scene.object_ids >= 0):
-        i = int(np.argmax((scene.segmentation == 1) != (scene.object_ids >= 0)))
+    ids = scene.object_ids
+    last_fixture = (
+        FIXTURE_ID_BEGIN + len(scene.truth.fixture_kinds) - 1 if scene.truth is not None else MAX_FIXTURE_ID
+    )
+    bad = (ids < -1) | ((ids > MAX_OBJECT_ID) & ((ids <= FIXTURE_ID_BEGIN) | (ids > last_fixture)))
+    if p and bad.any():
+        fixtures = (
+            f"[{FIXTURE_ID_BEGIN + 1}, {last_fixture}] (the truth group's fixtures)"
+            if last_fixture > FIXTURE_ID_BEGIN
+            else "no fixture ids (the truth group has only the table)"
+        )
+        raise ValueError(
+            f"{where}/object_ids: value {ids[bad][0]} at point {int(np.argmax(bad))} outside [-1, 87] and "
+            f"{fixtures}"
+        )
+    if p and (scene.segmentation > SEG_FIXTURE).any():
+        raise ValueError(f"{where}/segmentation: value {scene.segmentation.max()} outside {{0, 1, 2}}")
+    implied = segmentation_of(ids)
+    if p and not np.array_equal(scene.segmentation, implied):
+        i = int(np.argmax(scene.segmentation != implied))
         raise ValueError(
             f"{where}/segmentation: point {i} has segmentation {scene.segmentation[i]} but object id "
-            f"{scene.object_ids[i]}"
+            f"{scene.object_ids[i]} (0 table = -1, 1 object = 0-87, 2 fixture = {FIXTURE_ID_BEGIN + 1}+)"
         )
     pose = scene.robot_base_pose
     if not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(
@@ -399,7 +426,7 @@ def validate_truth(truth: SceneTruth, where: str = "truth", scene: ShardScene | 
     if scene is not None:
         known = set(truth.object_ids.tolist())
         for name, ids in (("object_ids", scene.object_ids), ("grasp_object_ids", scene.grasp_object_ids)):
-            seen = sorted(set(ids[ids >= 0].tolist()) - known)
+            seen = sorted(set(ids[(ids >= 0) & (ids < FIXTURE_ID_BEGIN)].tolist()) - known)
             if seen:
                 raise ValueError(
                     f"{where}/object_ids: {sorted(known)} lacks object id {seen[0]}, which the scene's "

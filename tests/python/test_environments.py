@@ -1,0 +1,244 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The structured environment families of ``mofeas synth --env`` (issue 14): layouts, fixtures in the
+clouds and the truth group, determinism, bad input, and that the shelf family makes the planner decide."""
+
+from __future__ import annotations
+
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+from mofeas import io
+from mofeas.data import environments, scenes, synth, truth
+
+FIXTURE_FAMILIES = ("shelf", "cabinet", "bin", "overhang")
+
+
+def _scene(env: str, split: str = "seen", scene_id: int = 100, seed: int = 0) -> scenes.Scene:
+    return scenes.build_scene(split, scene_id, seed, scenes.SceneSettings(env=env))
+
+
+@pytest.mark.parametrize("env", FIXTURE_FAMILIES)
+def test_fixtures_are_watertight_solid_boxes(env):
+    scene = _scene(env)
+    assert scene.fixtures, f"{env}: no fixture"
+    for f in scene.fixtures:
+        mesh = f.mesh()
+        assert mesh.is_watertight and mesh.is_winding_consistent
+        assert mesh.volume == pytest.approx(float(np.prod(f.extents)), rel=1e-9)
+        assert np.allclose(f.pose[:3, :3] @ f.pose[:3, :3].T, np.eye(3), atol=1e-12)
+
+
+@pytest.mark.parametrize("env", FIXTURE_FAMILIES + ("dense",))
+@pytest.mark.parametrize("split,scene_id", [("train", 3), ("novel", 161)])
+def test_no_object_intersects_a_fixture_or_another_object(env, split, scene_id):
+    """FCL (through trimesh) on the solids: objects are pairwise disjoint and disjoint from every fixture;
+    all of it lies on the table top (z >= 0) inside its edges."""
+    scene = _scene(env, split, scene_id)
+    objs = trimesh.collision.CollisionManager()
+    for k, o in enumerate(scene.objects):
+        objs.add_object(f"o{k}", o.mesh)
+    assert not objs.in_collision_internal(), f"{env}: two objects intersect"
+    if scene.fixtures:
+        fixtures = trimesh.collision.CollisionManager()
+        for j, f in enumerate(scene.fixtures):
+            fixtures.add_object(f"f{j}", f.mesh())
+        hit, names = objs.in_collision_other(fixtures, return_names=True)
+        assert not hit, f"{env}: object/fixture intersections {sorted(names)}"
+    for mesh in [o.mesh for o in scene.objects] + [f.mesh() for f in scene.fixtures]:
+        lo, hi = mesh.bounds
+        assert lo[2] >= -1e-9
+        assert (np.abs(lo[:2]) <= [scene.table_half_x_m, scene.table_half_y_m]).all()
+        assert (np.abs(hi[:2]) <= [scene.table_half_x_m, scene.table_half_y_m]).all()
+
+
+def test_family_contents():
+    """What each family promises: shelf levels with objects on every level (the inner ones included), cabinet
+    doors partly closed, bin walls that matter with objects inside, an overhang with objects under it, and a
+    dense table of 20 or more objects."""
+    for scene_id in (100, 101, 102):
+        shelf = _scene("shelf", scene_id=scene_id)
+        boards = sorted({round(f.pose[2, 3], 6) for f in shelf.fixtures if f.kind == "shelf_board"})
+        assert 3 <= len(boards) <= 5  # 2-4 levels and the top board
+        tops = sorted({round(b + environments.BOARD_M / 2, 6) for b in boards[:-1]})
+        rests = {round(min(tops, key=lambda z: abs(z - o.mesh.bounds[0, 2])), 6) for o in shelf.objects}
+        assert rests == set(tops), "a shelf level without objects"
+        assert {"shelf_back", "shelf_side"} <= {f.kind for f in shelf.fixtures}
+
+        bin_scene = _scene("bin", scene_id=scene_id)
+        walls = [f for f in bin_scene.fixtures if f.kind == "bin_wall"]
+        assert min(f.extents[2] for f in walls) >= 0.12
+        inside = [f for f in bin_scene.fixtures if f.kind == "bin_floor"]
+        for o in bin_scene.objects:
+            c = o.mesh.bounds.mean(axis=0)
+            local = [np.linalg.inv(f.pose) @ np.r_[c, 1.0] for f in inside]
+            assert any((np.abs(p[:2]) < f.extents[:2] / 2).all() for p, f in zip(local, inside))
+
+        dense = _scene("dense", scene_id=scene_id)
+        assert len(dense.objects) >= 20 and not dense.fixtures
+
+        over = _scene("overhang", scene_id=scene_id)
+        plate = next(f for f in over.fixtures if f.kind == "overhang_plate")
+        under = [
+            o
+            for o in over.objects
+            if o.mesh.bounds[1, 2] < plate.pose[2, 3]
+            and abs((np.linalg.inv(plate.pose) @ np.r_[o.mesh.bounds.mean(0), 1])[0]) < plate.extents[0] / 2
+        ]
+        assert len(under) >= len(over.objects) // 2
+    doors = [
+        f
+        for sid in range(100, 106)
+        for f in _scene("cabinet", scene_id=sid).fixtures
+        if f.kind == "cabinet_door"
+    ]
+    assert doors
+    angles = [np.degrees(np.arctan2(f.pose[1, 0], f.pose[0, 0])) for f in doors]
+    yaws = [0.0]  # doors are turned with their cabinet (|yaw| <= YAW_RANGE_RAD) and opened 15-45 degrees
+    slack = np.degrees(environments.YAW_RANGE_RAD) + 1e-6
+    assert all(15 - slack <= a <= 45 + slack for a in angles), angles
+    del yaws
+
+
+@pytest.mark.parametrize("env", environments.FAMILIES[1:])
+def test_base_pose_is_drawn_in_range_and_home_is_clear(env):
+    rng_range = environments.BaseRange()
+    poses = [_scene(env, scene_id=s).robot_base_pose for s in range(100, 104)]
+    xs = [p[0, 3] for p in poses]
+    assert len({round(x, 9) for x in xs}) == len(xs), "the base pose does not vary per scene"
+    for p in poses:
+        yaw = np.arctan2(p[1, 0], p[0, 0])
+        assert rng_range.x_m[0] <= p[0, 3] <= rng_range.x_m[1]
+        assert rng_range.y_m[0] <= p[1, 3] <= rng_range.y_m[1]
+        assert rng_range.yaw_rad[0] <= yaw <= rng_range.yaw_rad[1]
+        assert p[2, 3] == 0.0
+
+
+def test_clouds_and_truth_carry_the_fixtures(tmp_path):
+    (r,) = synth.generate_split(
+        "seen", [100], 2, tmp_path, preset="small", workers=1, progress=False, overrides={"env": "shelf"}
+    )
+    shard = io.read_shard(r["path"])  # the reader validates ids and segmentation against the truth
+    assert "env=shelf" in shard.generator
+    for scene in shard.scenes.values():
+        t = scene.truth
+        assert t.fixture_kinds[0] == truth.TABLE and len(t.fixture_kinds) > 1
+        fid = scene.object_ids[scene.object_ids >= io.FIXTURE_ID_BEGIN]
+        assert len(fid) > 0
+        assert set(np.unique(fid)) <= set(
+            range(io.FIXTURE_ID_BEGIN + 1, io.FIXTURE_ID_BEGIN + len(t.fixture_kinds))
+        )
+        np.testing.assert_array_equal(scene.segmentation, io.segmentation_of(scene.object_ids))
+        assert (scene.segmentation == 2).sum() == len(fid)
+        # every fixture point lies on (within 1.5 cm of the surface of) the box its id names
+        pts = scene.points[scene.object_ids >= io.FIXTURE_ID_BEGIN].astype(np.float64)
+        ids = fid - io.FIXTURE_ID_BEGIN
+        for j in np.unique(ids):
+            inv = np.linalg.inv(t.fixture_poses[j])
+            local = np.abs(pts[ids == j] @ inv[:3, :3].T + inv[:3, 3])
+            half = t.fixture_extents[j] / 2
+            outside = np.linalg.norm(np.maximum(local - half, 0.0), axis=1)
+            inside = np.where((local <= half).all(axis=1), (half - local).min(axis=1), 0.0)
+            assert (outside + inside).max() < 0.015, t.fixture_kinds[j]
+        assert not np.allclose(scene.robot_base_pose, scenes.robot_base_pose(scenes.SceneSettings()))
+
+
+def test_validator_refuses_fixture_ids_the_truth_lacks(tmp_path):
+    (r,) = synth.generate_split(
+        "seen", [100], 2, tmp_path, preset="small", workers=1, progress=False, overrides={"env": "bin"}
+    )
+    scene = next(iter(io.read_shard(r["path"]).scenes.values()))
+    io.validate_scene(scene)
+    bad = io.ShardScene(**{**vars(scene), "object_ids": scene.object_ids.copy()})
+    bad.object_ids[np.argmax(bad.object_ids >= io.FIXTURE_ID_BEGIN)] = io.FIXTURE_ID_BEGIN + 50
+    with pytest.raises(ValueError, match="object_ids: value 1050"):
+        io.validate_scene(bad)
+    wrong_seg = io.ShardScene(**{**vars(scene), "segmentation": (scene.object_ids >= 0).astype(np.uint8)})
+    with pytest.raises(ValueError, match="segmentation: point"):
+        io.validate_scene(wrong_seg)
+
+
+def test_structured_family_same_bytes_whatever_the_worker_count(tmp_path):
+    over = {"env": "cabinet"}
+    one = synth.generate_split(
+        "novel", [160, 161], 4, tmp_path / "one", preset="small", workers=1, progress=False, overrides=over
+    )
+    two = synth.generate_split(
+        "novel", [160, 161], 4, tmp_path / "two", preset="small", workers=2, progress=False, overrides=over
+    )
+    for a, b in zip(one, two):
+        assert pathlib.Path(a["path"]).read_bytes() == pathlib.Path(b["path"]).read_bytes()
+    # another family into the same folder is refused, not silently skipped
+    with pytest.raises(ValueError, match="env 'cabinet'"):
+        synth.generate_split(
+            "novel",
+            [160],
+            4,
+            tmp_path / "one",
+            preset="small",
+            workers=1,
+            progress=False,
+            overrides={"env": "shelf"},
+        )
+
+
+def _synth_cli(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "mofeas.cli", "synth", *args],
+        cwd=cwd,
+        capture_output=True,
+        check=False,
+        text=True,
+    )
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--env", "garage"], "unknown environment family 'garage'"),
+        (["--env", "shelf", "--base-x", "-0.4", "-0.3"], "footprint inside the table"),
+        (["--env", "shelf", "--base-x", "-0.5", "-0.6"], "min <= max"),
+        (["--env", "shelf", "--split", "cluttered"], "tabletop construction"),
+        (["--env", "dense", "--objects-per-scene", "40"], "must be in [1, 24]"),
+        (["--base-yaw", "0", "0.1"], "apply to the structured families"),
+    ],
+)
+def test_bad_family_input_is_named_before_anything_is_written(tmp_path, args, message):
+    out = tmp_path / "out"
+    res = _synth_cli(
+        *args, "--out", str(out), "--preset", "small", "--scenes", "1", "--no-progress", cwd=tmp_path
+    )
+    assert res.returncode == 2, res.stderr
+    assert message in res.stderr
+    assert not out.exists()
+
+
+def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
+    """One shelf scene at the documented 10,000-iteration budget: at least one grasp passes both IK stages
+    and then exhausts RRT-Connect's budget (failure stage ``path``, cause ``budget``), which no tabletop split
+    ever shows. Fails if the family's geometry stops producing planner-decided labels."""
+    from mofeas import labelling
+
+    (r,) = synth.generate_split(
+        "seen",
+        [100],
+        0,
+        tmp_path / "data",
+        preset="small",
+        workers=1,
+        progress=False,
+        overrides={"env": "shelf"},
+    )
+    assert labelling.run_label_binary([r["path"]], tmp_path / "labels", threads=2) == 0
+    lf = io.read_labels(io.label_file_path(r["path"], tmp_path / "labels"))
+    stages = np.concatenate([sc.failure_stage for sc in lf.scenes.values()])
+    causes = np.concatenate([sc.cause_class for sc in lf.scenes.values()])
+    iterations = np.concatenate([sc.iterations for sc in lf.scenes.values()])
+    path = stages == io.FAILURE_STAGES.index("path")
+    assert path.sum() >= 1, np.bincount(stages, minlength=len(io.FAILURE_STAGES))
+    assert (causes[path] == io.Cause.BUDGET).all()
+    assert (iterations[path] >= lf.max_iterations).all()
+    assert (stages == 0).any()  # and the family is not all failures
