@@ -166,6 +166,21 @@ void bind_labelling(py::module_& m) {
         out["cause_object"] = cause_object;
         out["cause_step"] = cause_step;
         out["cause_q"] = cause_q;
+        if (settings.planner.keep_trees) {  // per grasp: (tcp [V, 3] base frame, parent [V], tag [V])
+          py::list trees;
+          for (const auto& label : l) {
+            const py::ssize_t v = static_cast<py::ssize_t>(label.tree_tcp.size());
+            py::array_t<double> tcp({v, static_cast<py::ssize_t>(3)});
+            py::array_t<std::int32_t> parent(v), tag(v);
+            for (py::ssize_t k = 0; k < v; ++k) {
+              for (int c = 0; c < 3; ++c) tcp.mutable_at(k, c) = label.tree_tcp[k][c];
+              parent.mutable_at(k) = label.tree_parent[k];
+              tag.mutable_at(k) = label.tree_tag[k];
+            }
+            trees.append(py::make_tuple(tcp, parent, tag));
+          }
+          out["trees"] = trees;
+        }
         out["feasible"] = feasible;
         out["failure_stage"] = stage;
         out["iterations"] = iterations;

@@ -49,7 +49,8 @@ void bind_planning(py::module_& m) {
       .def_readwrite("path_check_resolution_rad", &RrtConnectSettings::path_check_resolution_rad)
       .def_readwrite("simplify", &RrtConnectSettings::simplify)
       .def_readwrite("certified_edges", &RrtConnectSettings::certified_edges)
-      .def_readwrite("profile", &RrtConnectSettings::profile);
+      .def_readwrite("profile", &RrtConnectSettings::profile)
+      .def_readwrite("keep_trees", &RrtConnectSettings::keep_trees);
 
   m.def(
       "plan_rrt_connect",

@@ -122,6 +122,44 @@ TEST(Planning, GoesAroundAnObstacleAndPathHoldsAtFineResolution) {
   EXPECT_TRUE(path_valid_at(result.path, obstacle, 0.005));
 }
 
+TEST(Planning, KeptTreesAreTheSearchsTreesAndChangeNothing) {
+  // A wall across joint 1: the budget runs out, so both trees are whole when the search ends.
+  const auto wall = [](const double* q) { return !(q[0] > 0.4 && q[0] < 0.6); };
+  RrtConnectSettings plain, kept;
+  plain.max_iterations = kept.max_iterations = 300;
+  plain.profile = kept.profile = true;  // tree sizes from the counters, to compare with the kept trees
+  kept.keep_trees = true;
+  RrtConnectPlanner a(panda().lower_limits(), panda().upper_limits(), wall, plain);
+  RrtConnectPlanner b(panda().lower_limits(), panda().upper_limits(), wall, kept);
+  const PlanResult without = a.plan(panda().home(), goal_config(), 9);
+  const PlanResult with = b.plan(panda().home(), goal_config(), 9);
+  EXPECT_EQ(without.status, with.status);
+  EXPECT_EQ(without.iterations, with.iterations);
+  EXPECT_EQ(without.stats.validity_queries, with.stats.validity_queries);
+  EXPECT_TRUE(without.tree_states.empty());
+  const std::size_t v = with.tree_states.size();
+  ASSERT_EQ(v, static_cast<std::size_t>(with.stats.start_tree + with.stats.goal_tree));
+  ASSERT_EQ(with.tree_parent.size(), v);
+  ASSERT_EQ(with.tree_tag.size(), v);
+  int roots = 0;
+  for (std::size_t i = 0; i < v; ++i) {
+    ASSERT_TRUE(with.tree_tag[i] == 1 || with.tree_tag[i] == 2);
+    // every state stays on its own side of the wall, which no edge crosses
+    EXPECT_TRUE(wall(with.tree_states[i].data()));
+    if (with.tree_parent[i] < 0) {
+      ++roots;
+      const Eigen::VectorXd& root = with.tree_tag[i] == 1 ? panda().home() : goal_config();
+      EXPECT_LT((with.tree_states[i] - root).norm(), 1e-12);
+      continue;
+    }
+    const std::size_t parent = static_cast<std::size_t>(with.tree_parent[i]);
+    ASSERT_LT(parent, v);
+    EXPECT_EQ(with.tree_tag[parent], with.tree_tag[i]);  // an edge never joins the two trees
+    EXPECT_EQ(with.tree_states[parent][0] < 0.5, with.tree_states[i][0] < 0.5);
+  }
+  EXPECT_EQ(roots, 2);
+}
+
 TEST(Planning, SettingsOutsideTheirRangesAreRefusedByName) {
   const auto free = [](const double*) { return true; };
   const struct {

@@ -242,3 +242,31 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     assert (causes[path] == io.Cause.BUDGET).all()
     assert (iterations[path] >= lf.max_iterations).all()
     assert (stages == 0).any()  # and the family is not all failures
+
+    # the picture of that failure: the grasp re-planned with its file's seed and the trees kept reproduces
+    # the stored label (planner_trees refuses otherwise); the start tree is rooted at home, the goal tree at
+    # the pre-grasp, and mofeas show draws them
+    import mofeas
+    from mofeas.data import show_cli
+
+    key, scene_labels = next((k, sl) for k, sl in lf.scenes.items() if (sl.failure_stage == 3).any())
+    g = int(np.flatnonzero(scene_labels.failure_stage == 3)[0])
+    scene = io.read_scene(r["path"], key)
+    tcp, parent, tag = show_cli.planner_trees(r["path"], key, scene, lf, g)
+    assert set(np.unique(tag)) == {1, 2} and (parent[tag == 1] >= 0).sum() > 0
+    base = scene.robot_base_pose
+    home_tcp = base @ mofeas.load_panda().tcp_pose(mofeas.HOME)
+    roots = np.flatnonzero(parent < 0)
+    assert len(roots) == 2
+    pre = labelling.grasp_tcp_pose(scene.grasps[g], standoff_m=0.10)[:3, 3]  # the labeller's standoff
+    goal_root = tcp[roots[tag[roots] == 2][0]]
+    assert np.linalg.norm(goal_root - pre) < 1e-3  # the goal tree grows from the pre-grasp
+    assert np.linalg.norm(tcp[roots[tag[roots] == 1][0]] - home_tcp[:3, 3]) < 1e-6
+    out = tmp_path / "trees.png"
+    args = ["show", r["path"], "--scene", key, "--labels", str(tmp_path / "labels" / "scene_0100.labels.h5"),
+            "--trees", "--out", str(out)]
+    res = subprocess.run(
+        [sys.executable, "-m", "mofeas.cli", *args], capture_output=True, text=True, check=False
+    )
+    assert res.returncode == 0, res.stderr
+    assert out.stat().st_size > 10_000

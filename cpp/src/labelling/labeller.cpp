@@ -330,9 +330,16 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   const planning::PlanResult plan = planner_->plan(model_->home(), q_pregrasp, sub_seed(seed, 2));
   label.iterations = plan.iterations;
   label.stage_seconds[2] = plan.time_s;
+  if (settings_.planner.keep_trees) {
+    label.tree_tcp.reserve(plan.tree_states.size());
+    for (const Eigen::VectorXd& q : plan.tree_states) label.tree_tcp.push_back(kinematics_.tcp_pose(q).translation());
+    label.tree_parent = plan.tree_parent;
+    label.tree_tag = plan.tree_tag;
+  }
   if (!plan.success()) {
     label.failure_stage = FailureStage::kPath;
     label.cause = Cause::kBudget;
+    label.cause_q = q_pregrasp;  // the goal the budget did not reach
     if (!validity.is_valid(model_->home().data(), opening_m_)) blame(model_->home(), -1);
     return label;
   }

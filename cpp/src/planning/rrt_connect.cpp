@@ -489,12 +489,37 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
     }
   } stats_scope(&result.stats, p.settings.profile);
   auto record_trees = [&](og::RRTConnect& planner) {
-    if (!p.settings.profile) return;
+    if (!p.settings.profile && !p.settings.keep_trees) return;
     ob::PlannerData data(planner.getSpaceInformation());
     planner.getPlannerData(data);
     result.stats.start_tree = result.stats.goal_tree = 0;
     for (unsigned i = 0; i < data.numVertices(); ++i)
       (data.getVertex(i).getTag() == 1 ? result.stats.start_tree : result.stats.goal_tree) += 1;
+    if (!p.settings.keep_trees) return;
+    const unsigned count = data.numVertices();
+    result.tree_states.assign(count, Eigen::VectorXd());
+    result.tree_parent.assign(count, -1);
+    result.tree_tag.assign(count, 0);
+    std::vector<unsigned> children;
+    for (unsigned i = 0; i < count; ++i) {
+      const ob::PlannerDataVertex& v = data.getVertex(i);
+      const double* values = v.getState()->as<ob::RealVectorStateSpace::StateType>()->values;
+      result.tree_states[i] = Eigen::Map<const Eigen::VectorXd>(values, n);
+      result.tree_tag[i] = v.getTag();
+    }
+    // OMPL's RRTConnect::getPlannerData adds start-tree edges parent -> child and goal-tree edges
+    // child -> parent (and, when solved, one edge joining the trees, which is no parent link).
+    for (unsigned i = 0; i < count; ++i) {
+      children.clear();
+      data.getEdges(i, children);
+      for (unsigned c : children) {
+        if (result.tree_tag[c] != result.tree_tag[i]) continue;
+        if (result.tree_tag[i] == 1)
+          result.tree_parent[c] = static_cast<int>(i);
+        else
+          result.tree_parent[i] = static_cast<int>(c);
+      }
+    }
   };
   // Start and goal first: OMPL's goal sampling loops on an invalid goal for as long as the budget
   // lasts (with sleeps), and a budget cut-off is not a clear failure.

@@ -32,6 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--labels", default=None, help="label file (default: <shard stem>.labels.h5 if present)"
     )
     parser.add_argument("--out", default="scene.png")
+    parser.add_argument(
+        "--trees",
+        action="store_true",
+        help="for a path failure (the --grasp, or the scene's first one): re-plan it with the label file's "
+        "settings and seed and draw RRT-Connect's two trees (end-effector traces) in a fifth panel",
+    )
     parser.add_argument("--max-points", type=int, default=20000)
 
 
@@ -51,9 +57,41 @@ def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
     return lines
 
 
+def planner_trees(shard_path, key: str, scene, labels_file, grasp_index: int):
+    """RRT-Connect's trees for grasp ``grasp_index`` of a scene: the grasp is labelled again with the label
+    file's settings and per-grasp seed, the planner keeping its trees. Returns ``(tcp [V, 3] table frame,
+    parent [V], tag [V])``, 1 the start tree (home) and 2 the goal tree (the pre-grasp).
+
+    Raises:
+        ValueError: the re-label does not reproduce the stored label (stage or iterations), so the trees
+            would not be the ones that decided it.
+    """
+    from mofeas import io
+    from mofeas.audit import settings_from_json
+    from mofeas.labelling import label
+
+    settings = settings_from_json(labels_file.settings_json)
+    settings.planner.keep_trees = True
+    rows = np.full((grasp_index + 1, io.GRASP_ARRAY_LEN), np.nan)
+    rows[grasp_index] = scene.grasps[grasp_index]
+    out = label(scene.points, scene.object_ids, rows, scene.robot_base_pose, table_plane=scene.table_plane,
+                seed=labels_file.seed, shard_name=labels_file.shard, scene_key=key, settings=settings)
+    stored = labels_file.scenes[key]
+    got = (int(out["failure_stage"][grasp_index]), int(out["iterations"][grasp_index]))
+    want = (int(stored.failure_stage[grasp_index]), int(stored.iterations[grasp_index]))
+    if got != want:
+        raise ValueError(
+            f"{shard_path} scene {key} grasp {grasp_index}: re-planning gave (stage, iterations) {got}, the label "
+            f"file has {want}; relabel with this build to draw its trees"
+        )
+    tcp, parent, tag = out["trees"][grasp_index]
+    base = np.asarray(scene.robot_base_pose, dtype=np.float64)
+    return tcp @ base[:3, :3].T + base[:3, 3], np.asarray(parent), np.asarray(tag)
+
+
 def render(
     scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "",
-    stages=None,
+    stages=None, trees=None,
 ) -> int:
     """Draws the four panels for one ``ShardScene``; returns the grasp index shown in the close-up."""
     import matplotlib
@@ -80,15 +118,16 @@ def render(
             return PURPLE
         return GREEN if feasible[k] else RED
 
-    fig = plt.figure(figsize=(16, 4.4))
-    ax1 = fig.add_subplot(1, 4, 1, projection="3d")
+    panels = 5 if trees is not None else 4
+    fig = plt.figure(figsize=(4 * panels, 4.4))
+    ax1 = fig.add_subplot(1, panels, 1, projection="3d")
     ax1.scatter(p[:, 0], p[:, 1], p[:, 2], c=colours, s=0.5, depthshade=False)
     ax1.set_title("cloud with table")
     fg = i >= 0
-    ax2 = fig.add_subplot(1, 4, 2, projection="3d")
+    ax2 = fig.add_subplot(1, panels, 2, projection="3d")
     ax2.scatter(p[fg, 0], p[fg, 1], p[fg, 2], c=colours[fg], s=1.0, depthshade=False)
     ax2.set_title("foreground (fixtures brown)" if (i >= FIXTURE_ID_BEGIN).any() else "foreground")
-    ax3 = fig.add_subplot(1, 4, 3, projection="3d")
+    ax3 = fig.add_subplot(1, panels, 3, projection="3d")
     if grasp_index >= 0:
         t = g[grasp_index, 13:16]
         near = np.linalg.norm(p - t, axis=1) < 0.09
@@ -103,7 +142,7 @@ def render(
         ax3.set_title(f"grasp {grasp_index} (score {g[grasp_index, 0]:.2f})")
     else:
         ax3.set_title("no grasps")
-    ax4 = fig.add_subplot(1, 4, 4)
+    ax4 = fig.add_subplot(1, panels, 4)
     ax4.scatter(p[:, 0], p[:, 1], c=colours, s=0.3)
     if len(g):
         cols = [grasp_colour(k) for k in range(len(g))]
@@ -123,7 +162,22 @@ def render(
         )
     ax4.set_aspect("equal")
     ax4.set_title("top view")
-    for ax in (ax1, ax2, ax3):
+    axes3d = [ax1, ax2, ax3]
+    if trees is not None:
+        tcp, parent, tag = trees
+        ax5 = fig.add_subplot(1, panels, 5, projection="3d")
+        keep = i >= 0
+        ax5.scatter(p[keep, 0], p[keep, 1], p[keep, 2], c=colours[keep], s=0.3, alpha=0.3, depthshade=False)
+        for which, colour, name in ((1, "#1f77b4", "start tree (home)"), (2, "#d62728", "goal tree (pre-grasp)")):
+            sel = np.flatnonzero((tag == which) & (parent >= 0))
+            segs = np.stack([tcp[parent[sel]], tcp[sel]], axis=1) if len(sel) else np.zeros((0, 2, 3))
+            for seg in segs:
+                ax5.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=colour, lw=0.4)
+            ax5.plot([], [], color=colour, label=f"{name}: {int((tag == which).sum())} nodes")
+        ax5.legend(fontsize=6, loc="upper left")
+        ax5.set_title(f"RRT-Connect trees, grasp {grasp_index}")
+        axes3d.append(ax5)
+    for ax in axes3d:
         ax.set_xlabel("x")
         ax.set_ylabel("y")
         lo, hi = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()]).T
@@ -157,8 +211,22 @@ def run(args: argparse.Namespace) -> int:
         feasible = stages = None
         lab_path = pathlib.Path(args.labels) if args.labels else labels.label_file_path(args.shard)
         if lab_path.is_file():
-            scene_labels = labels.read_labels(lab_path, args.shard).scenes[key]
+            label_file = labels.read_labels(lab_path, args.shard)
+            scene_labels = label_file.scenes[key]
             feasible, stages = scene_labels.feasible, scene_labels.failure_stage
+        trees = None
+        if args.trees:
+            if stages is None:
+                raise ValueError(f"--trees needs the scene's label file ({lab_path} not found)")
+            path_stage = labels.FAILURE_STAGES.index("path")
+            if args.grasp is None:
+                failures = np.flatnonzero(stages == path_stage)
+                if not len(failures):
+                    raise ValueError(f"{args.shard} scene {key}: no path failure to draw the trees of")
+                args.grasp = int(failures[0])
+            elif not 0 <= args.grasp < len(stages) or stages[args.grasp] != path_stage:
+                raise ValueError(f"--trees: grasp {args.grasp} of scene {key} is not a path failure")
+            trees = planner_trees(args.shard, key, scene, label_file, args.grasp)
         if args.grasp is not None and not 0 <= args.grasp < len(scene.grasps):
             raise ValueError(f"--grasp {args.grasp} out of range: scene has {len(scene.grasps)} grasps")
     except ValueError as e:
@@ -173,6 +241,7 @@ def run(args: argparse.Namespace) -> int:
         f"{pathlib.Path(args.shard).name} scene {key}: id {scene.scene_id}, {scene.camera} frame "
         f"{scene.frame}, {len(scene.points)} points, {len(scene.grasps)} grasps",
         stages,
+        trees,
     )
     print(f"wrote {args.out} (grasp {shown})")
     return 0

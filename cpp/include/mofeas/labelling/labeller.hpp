@@ -145,7 +145,12 @@ struct GraspLabel {
   int cause_link = -1;
   int cause_object = -1;
   int cause_step = -1;
-  Eigen::VectorXd cause_q;  ///< Empty if no configuration decided.
+  Eigen::VectorXd cause_q;  ///< Empty if no configuration decided; the pre-grasp goal for a path failure.
+  /// settings.planner.keep_trees and the path stage reached: the TCP position of every tree vertex (robot
+  /// base frame), its parent (-1 a root) and its tree (1 start at home, 2 goal at the pre-grasp).
+  std::vector<Eigen::Vector3d> tree_tcp;
+  std::vector<int> tree_parent;
+  std::vector<int> tree_tag;
   double total_seconds() const { return stage_seconds[0] + stage_seconds[1] + stage_seconds[2] + stage_seconds[3]; }
 };
 

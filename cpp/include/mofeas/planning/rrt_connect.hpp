@@ -47,6 +47,9 @@ struct RrtConnectSettings {
   /// Collect PlanResult::stats timings (time in collision queries and nearest-neighbour search, tree
   /// sizes). Counters are always collected. Costs a clock read per query.
   bool profile = false;
+  /// Keep the trees of the last search in PlanResult (tree_states, tree_parent, tree_tag), for pictures
+  /// of a failure (`mofeas show`). Changes nothing else: same trees, verdicts and counters.
+  bool keep_trees = false;
 
   /// Valid ranges (physical, not the type's): max_iterations in [1, kMaxIterations]; time_limit_s > 0
   /// (infinity: no cap); range_rad 0 (OMPL's default) or in [kMinResolutionRad, 100]; both resolutions in
@@ -85,6 +88,11 @@ struct PlanResult {
   double time_s = 0.0;                ///< Wall-clock time of plan().
   double cpu_time_s = 0.0;            ///< CPU time of plan() on its thread (unmoved by other load).
   PlanStats stats;
+  /// keep_trees: every tree vertex of the last search, its parent's index (-1 for a root) and its tree
+  /// (1 the start tree, 2 the goal tree).
+  std::vector<Eigen::VectorXd> tree_states;
+  std::vector<int> tree_parent;
+  std::vector<int> tree_tag;
   bool success() const { return status == PlanStatus::kSolved; }
 };
 
