@@ -144,7 +144,7 @@ def test_far_coordinates_are_refused_not_scored_as_nan(nnet, scene):
 
 @needs_cascade
 def test_a_model_with_corrupted_weights_is_an_error_not_nan_scores(nnet, tmp_path):
-    from mofeas.models.export import METADATA_FILE, quiet_jit
+    from mofeas.models.export import METADATA_FILE, quiet_jit, save_exported
     from mofeas.models.toymodels import base_frame_inputs
 
     with quiet_jit():
@@ -152,8 +152,14 @@ def test_a_model_with_corrupted_weights_is_an_error_not_nan_scores(nnet, tmp_pat
         module = torch.jit.load(str(nnet), _extra_files=extra)
         with torch.no_grad():
             next(module.parameters()).fill_(float("nan"))
-        torch.jit.save(module, str(tmp_path / "nan.ts"), _extra_files=extra)
-    assert json.loads(extra[METADATA_FILE])["family"] == "nnet"
+        torch.jit.save(module, str(tmp_path / "edited.ts"), _extra_files=extra)
+    meta = json.loads(extra[METADATA_FILE])
+    assert meta["family"] == "nnet"
+    # weights edited after export: refused at load, naming the file and the tensor
+    with pytest.raises(mofeas.FileFormatError, match=r"edited\.ts: tensor .* recorded digest"):
+        mc.Cascade(pathlib.Path(tmp_path / "edited.ts"))
+    # a model exported with NaN weights (digests recorded after the damage) loads, and its scores are refused
+    save_exported(module, tmp_path / "nan.ts", {k: v for k, v in meta.items() if k != "tensor_sha256"})
     p, s, g = base_frame_inputs(0, 3)
     with pytest.raises(mofeas.MofeasError, match="non-finite logit for grasp 0"):
         mc.Cascade(pathlib.Path(tmp_path / "nan.ts")).score(p, s, g)

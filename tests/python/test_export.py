@@ -5,6 +5,7 @@ input validation inside the exported module, the narrow jit-deprecation filter, 
 from __future__ import annotations
 
 import json
+import pathlib
 import warnings
 
 import pytest
@@ -16,7 +17,6 @@ from mofeas.models.export import INPUT_SPEC, export_model, load_exported, quiet_
 from mofeas.models.toydata import write_toy_shard  # noqa: E402
 from mofeas.models.train import TrainSettings, load_model_file, train  # noqa: E402
 from test_models import SMALL  # noqa: E402
-
 
 
 @pytest.fixture(scope="module")
@@ -254,3 +254,75 @@ def test_cli_train_export_eval_chain(tmp_path, data):
     assert sum(b["count"] for b in novel["reliability"]) == novel["n"]
     assert "mean" in results["splits"]["cluttered"]["ece"]  # averaged over the OOD seeds
     assert "| GraspFC-NNet | novel |" in table
+
+
+def _patch_largest_tensor(path: pathlib.Path, out: pathlib.Path) -> None:
+    """A copy of an exported archive with 8 bytes changed in place inside its largest tensor record (the
+    archive's CRC is left stale, as a bit flip on disk would leave it)."""
+    import zipfile
+
+    raw = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as z:
+        info = max((i for i in z.infolist() if "/data/" in i.filename), key=lambda i: i.file_size)
+    name_len, extra_len = (
+        int.from_bytes(raw[info.header_offset + 26 : info.header_offset + 28], "little"),
+        int.from_bytes(raw[info.header_offset + 28 : info.header_offset + 30], "little"),
+    )
+    start = info.header_offset + 30 + name_len + extra_len + info.file_size // 2
+    for k in range(8):
+        raw[start + k] ^= 0x5A
+    out.write_bytes(bytes(raw))
+
+
+def test_changed_weights_are_refused_naming_the_file_and_tensor(tmp_path, exported):
+    import mofeas
+
+    family, model_file = exported
+    path = tmp_path / "m.ts"
+    meta = export_model(model_file, path)
+    assert len(meta["tensor_sha256"]) >= 4 and all(len(d) == 64 for d in meta["tensor_sha256"].values())
+    load_exported(path)  # the untouched file loads
+    bad = tmp_path / "patched.ts"
+    _patch_largest_tensor(path, bad)
+    with pytest.raises(
+        mofeas.FileFormatError, match=r"patched\.ts: tensor '.+' does not match its recorded digest"
+    ):
+        load_exported(bad)
+    if hasattr(mofeas, "Cascade") and getattr(mofeas._core, "Cascade", None) is not None:
+        mofeas.Cascade(str(path), expected_family=family)  # the C++ loader accepts the untouched file
+        with pytest.raises(mofeas.FileFormatError, match="does not match its recorded digest"):
+            mofeas.Cascade(str(bad))
+    # a file without digests (exported before they existed, or stripped) is refused with what to do
+    with quiet_jit():
+        extra = {"mofeas.json": ""}
+        module = torch.jit.load(str(path), _extra_files=extra)
+        stripped = json.loads(extra["mofeas.json"])
+        del stripped["tensor_sha256"]
+        torch.jit.save(module, str(tmp_path / "old.ts"), _extra_files={"mofeas.json": json.dumps(stripped)})
+    with pytest.raises(mofeas.FileFormatError, match="no tensor digests.*re-export"):
+        load_exported(tmp_path / "old.ts")
+
+
+@pytest.mark.parametrize(
+    "raw,message",
+    [
+        (b"\xff\xfe not utf-8 \x80", "not UTF-8|not valid JSON"),
+        (b"[1, 2]", "not a JSON object"),
+        (b"{oops", "not valid JSON"),
+    ],
+)
+def test_undecodable_metadata_is_a_file_format_error_naming_the_file(tmp_path, exported, raw, message):
+    import zipfile
+
+    import mofeas
+
+    _, model_file = exported
+    path = tmp_path / "m.ts"
+    export_model(model_file, path)
+    bad = tmp_path / "bad_meta.ts"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(bad, "w", zipfile.ZIP_STORED) as dst:
+        for info in src.infolist():
+            data = raw if info.filename.endswith("extra/mofeas.json") else src.read(info.filename)
+            dst.writestr(info, data)
+    with pytest.raises(mofeas.FileFormatError, match=rf"bad_meta\.ts: .*({message})"):
+        load_exported(bad)

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/cascade/cascade.hpp"
+#include "mofeas/io/shard_io.hpp"
 #include "mofeas/geometry/farthest_point_sampling.hpp"
 
 #include <torch/script.h>
@@ -12,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -192,6 +194,36 @@ Cascade::Cascade(std::shared_ptr<const Impl> impl, std::shared_ptr<const ModelIn
     : impl_(std::move(impl)), info_(std::move(info)), settings_(std::move(settings)), robot_(std::move(robot)) {}
 Cascade::Cascade(Cascade&&) noexcept = default;
 Cascade& Cascade::operator=(Cascade&&) noexcept = default;
+namespace {
+
+/// Checks every parameter and buffer of `module` against the export's `tensor_sha256` (name -> SHA-256 of
+/// the tensor's contiguous bytes, as mofeas.models.export.tensor_digests computes it): a file whose weights
+/// changed after export (a flipped bit, a patched tensor) is refused, naming the file and the tensor.
+void verify_tensor_digests(const torch::jit::Module& module, const Json& meta, const std::string& path) {
+  const auto recorded = meta.find("tensor_sha256");
+  if (recorded == meta.end() || !recorded->is_object())
+    throw FileError(path + ": metadata has no tensor digests ('tensor_sha256'); re-export the model with this mofeas");
+  std::set<std::string> seen;
+  auto check = [&](const std::string& name, const torch::Tensor& value) {
+    const auto want = recorded->find(name);
+    if (want == recorded->end() || !want->is_string())
+      throw FileError(path + ": tensor '" + name + "' has no recorded digest; the file was changed after export");
+    const torch::Tensor t = value.detach().to(torch::kCPU).contiguous();
+    const std::string got = io::sha256_bytes(t.data_ptr(), t.nbytes());
+    if (got != want->get<std::string>())
+      throw FileError(path + ": tensor '" + name + "' does not match its recorded digest: the weights changed after "
+                      "export (corrupted or edited file)");
+    seen.insert(name);
+  };
+  for (const auto& p : module.named_parameters(/*recurse=*/true)) check(p.name, p.value);
+  for (const auto& b : module.named_buffers(/*recurse=*/true)) check(b.name, b.value);
+  if (seen.size() != recorded->size())
+    throw FileError(path + ": the metadata records " + std::to_string(recorded->size()) + " tensor digests but the "
+                    "module holds " + std::to_string(seen.size()) + " tensors; the file was changed after export");
+}
+
+}  // namespace
+
 Cascade::~Cascade() = default;
 
 Cascade Cascade::load(const std::string& path, CascadeSettings settings,
@@ -251,6 +283,7 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
   if (model_class != family->second)
     throw FileError(path + ": metadata says family '" + info->family + "' but the module holds a " + model_class +
                     " (expected " + family->second + ")");
+  verify_tensor_digests(impl->module, meta, path);
   const auto threshold = meta.find("threshold");
   if (threshold == meta.end() || !threshold->is_number() || !std::isfinite(threshold->get<double>()))
     throw FileError(path + ": metadata field 'threshold' is missing or not a finite number");

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
-// SHA-256 (FIPS 180-4) of a file, for the label files' `shard_sha256`.
+// SHA-256 (FIPS 180-4) of a file, for the label files' `shard_sha256`, and of a buffer, for the exported
+// models' tensor digests.
 #include <array>
 #include <cstdint>
 #include <cstdio>
@@ -96,6 +97,12 @@ std::string sha256_file(const std::string& path) {
     sha.update(reinterpret_cast<const unsigned char*>(buffer.data()), static_cast<std::size_t>(in.gcount()));
   }
   if (in.bad()) throw FileError(path + ": read error while hashing");
+  return sha.hex();
+}
+
+std::string sha256_bytes(const void* data, std::size_t size) {
+  Sha256 sha;
+  sha.update(static_cast<const unsigned char*>(data), size);
   return sha.hex();
 }
 

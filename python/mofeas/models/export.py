@@ -16,6 +16,7 @@ torch 2.13 marks ``torch.jit`` deprecated; TorchScript stays because the C++ cas
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import pathlib
 import warnings
@@ -24,6 +25,7 @@ from typing import Any, Dict
 import torch
 from torch import Tensor, nn
 
+from mofeas._core import FileFormatError
 from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor, farthest_point_sample
 
 EXPORT_FORMAT = "mofeas-graspfc-torchscript"
@@ -112,6 +114,43 @@ class ExportedGraspFC(nn.Module):
         return self.forward(points, segmentation, grasps) >= self.threshold
 
 
+def tensor_digests(module: torch.nn.Module) -> dict[str, str]:
+    """SHA-256 of every parameter and buffer's contiguous CPU bytes, by name (the C++ cascade's
+    ``verify_tensor_digests`` computes the same over ``named_parameters`` and ``named_buffers``)."""
+    out: dict[str, str] = {}
+    for name, t in list(module.named_parameters()) + list(module.named_buffers()):
+        flat = t.detach().cpu().contiguous().reshape(-1)
+        raw = flat.view(torch.uint8).numpy().tobytes() if flat.numel() else b""
+        out[name] = hashlib.sha256(raw).hexdigest()
+    return out
+
+
+def verify_tensor_digests(module: torch.nn.Module, meta: dict[str, Any], path) -> None:
+    """Refuses (``FileFormatError`` naming the file and tensor) a module whose weights are not the ones its
+    metadata recorded at export."""
+    recorded = meta.get("tensor_sha256")
+    if not isinstance(recorded, dict):
+        raise FileFormatError(
+            f"{path}: metadata has no tensor digests ('tensor_sha256'); re-export the model with this mofeas"
+        )
+    got = tensor_digests(module)
+    for name, digest in got.items():
+        if name not in recorded:
+            raise FileFormatError(
+                f"{path}: tensor '{name}' has no recorded digest; the file was changed after export"
+            )
+        if recorded[name] != digest:
+            raise FileFormatError(
+                f"{path}: tensor '{name}' does not match its recorded digest: the weights changed after "
+                "export (corrupted or edited file)"
+            )
+    if len(got) != len(recorded):
+        raise FileFormatError(
+            f"{path}: the metadata records {len(recorded)} tensor digests but the module holds {len(got)} "
+            "tensors; the file was changed after export"
+        )
+
+
 def metadata_of(meta: dict[str, Any]) -> dict[str, Any]:
     import mofeas
 
@@ -163,6 +202,13 @@ def export_model(
                 )
     if check_inputs:
         metadata["max_abs_diff"] = worst
+    return save_exported(scripted, out, metadata)
+
+
+def save_exported(scripted, out: str | pathlib.Path, metadata: dict[str, Any]) -> dict[str, Any]:
+    """Writes a scripted ``ExportedGraspFC`` with its metadata and the digests of its tensors (the one place
+    exported files are written). Returns the metadata as written."""
+    metadata = {**metadata, "tensor_sha256": tensor_digests(scripted)}
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with quiet_jit():
@@ -171,7 +217,8 @@ def export_model(
 
 
 def load_exported(path: str | pathlib.Path, expected_spec: dict[str, Any] | None = None):
-    """Load an exported model -> ``(module, metadata)``; ValueError for non-mofeas or mismatched files."""
+    """Load an exported model -> ``(module, metadata)``; ``mofeas.FileFormatError`` (a ValueError) naming the
+    file for non-mofeas, undecodable, mismatched or altered files."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such exported model file")
@@ -179,30 +226,37 @@ def load_exported(path: str | pathlib.Path, expected_spec: dict[str, Any] | None
     try:
         with quiet_jit():
             module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
+    except UnicodeDecodeError as exc:  # torch decodes the extra file as UTF-8
+        raise FileFormatError(f"{path}: {METADATA_FILE} metadata is not UTF-8 text ({exc.reason})") from exc
     except Exception as exc:  # noqa: BLE001 - torch raises RuntimeError subclasses for bad archives
-        raise ValueError(
+        raise FileFormatError(
             f"{path}: not a mofeas exported model (not a TorchScript archive: {str(exc).splitlines()[0]})"
         ) from exc
     raw = extra[METADATA_FILE]
     if not raw:
-        raise ValueError(
+        raise FileFormatError(
             f"{path}: not a mofeas exported model (TorchScript file without {METADATA_FILE} metadata)"
         )
     try:
         meta = json.loads(raw)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: {METADATA_FILE} metadata is not valid JSON ({exc})") from exc
+        raise FileFormatError(f"{path}: {METADATA_FILE} metadata is not valid JSON ({exc})") from exc
+    if not isinstance(meta, dict):
+        raise FileFormatError(f"{path}: {METADATA_FILE} metadata is not a JSON object")
     if meta.get("format") != EXPORT_FORMAT:
-        raise ValueError(f"{path}: metadata format is {meta.get('format')!r}, expected {EXPORT_FORMAT!r}")
+        raise FileFormatError(
+            f"{path}: metadata format is {meta.get('format')!r}, expected {EXPORT_FORMAT!r}"
+        )
     if meta.get("descriptor_version") != DESCRIPTOR_VERSION:
-        raise ValueError(
+        raise FileFormatError(
             f"{path}: descriptor version {meta.get('descriptor_version')} does not match this mofeas "
             f"({DESCRIPTOR_VERSION}); re-export the model"
         )
     spec = INPUT_SPEC if expected_spec is None else expected_spec
     if meta.get("input_spec") != json.loads(json.dumps(spec)):
-        raise ValueError(
+        raise FileFormatError(
             f"{path}: input spec mismatch: file has {json.dumps(meta.get('input_spec'))}, "
             f"expected {json.dumps(spec)}"
         )
+    verify_tensor_digests(module, meta, path)
     return module, meta

@@ -4,7 +4,6 @@ benchmarks and examples. No training: the cascade's contract does not depend on 
 
 from __future__ import annotations
 
-import json
 import pathlib
 
 import numpy as np
@@ -12,7 +11,7 @@ import torch
 
 from mofeas.models import build_model, build_preprocessor, make_config
 from mofeas.models.common import count_parameters
-from mofeas.models.export import METADATA_FILE, ExportedGraspFC, metadata_of, quiet_jit
+from mofeas.models.export import ExportedGraspFC, metadata_of, quiet_jit, save_exported
 
 # Small widths (the tests' configurations too), so scripting and scoring take well under a second.
 TINY = {
@@ -60,9 +59,8 @@ def export_untrained(
     )
     with quiet_jit():
         scripted = torch.jit.script(module)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        torch.jit.save(scripted, str(path), _extra_files={METADATA_FILE: json.dumps(meta, sort_keys=True)})
-    return path
+    save_exported(scripted, path, meta)
+    return pathlib.Path(path)
 
 
 def load_scripted(path: pathlib.Path):

@@ -52,6 +52,8 @@ void write_shard(const std::string& path, const Shard& shard);
 
 /// Lower-case hex SHA-256 of a file's bytes. Throws mofeas::FileError if unreadable.
 std::string sha256_file(const std::string& path);
+/// Lower-case hex SHA-256 of `size` bytes at `data`.
+std::string sha256_bytes(const void* data, std::size_t size);
 
 /// The labels of one scene, one row per grasp in shard order.
 struct SceneLabels {
