@@ -96,11 +96,10 @@ def test_family_contents():
         if f.kind == "cabinet_door"
     ]
     assert doors
+    # a door's yaw is its opening angle (15-45 degrees) plus its cabinet's yaw (|yaw| <= YAW_RANGE_RAD)
     angles = [np.degrees(np.arctan2(f.pose[1, 0], f.pose[0, 0])) for f in doors]
-    yaws = [0.0]  # doors are turned with their cabinet (|yaw| <= YAW_RANGE_RAD) and opened 15-45 degrees
     slack = np.degrees(environments.YAW_RANGE_RAD) + 1e-6
     assert all(15 - slack <= a <= 45 + slack for a in angles), angles
-    del yaws
 
 
 @pytest.mark.parametrize("env", environments.FAMILIES[1:])
