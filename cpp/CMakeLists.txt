@@ -76,6 +76,7 @@ if(MOFEAS_BUILD_APPS)
   add_executable(mofeas-label apps/mofeas_label.cpp)
   target_link_libraries(mofeas-label PRIVATE mofeas_core CLI11::CLI11)
   target_compile_options(mofeas-label PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  target_compile_definitions(mofeas-label PRIVATE MOFEAS_VERSION="${PROJECT_VERSION}")
   if(MOFEAS_HAVE_TORCH)
     target_link_libraries(mofeas-label PRIVATE mofeas_cascade)  # --cascade
     target_compile_definitions(mofeas-label PRIVATE MOFEAS_HAVE_TORCH=1)

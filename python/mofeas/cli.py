@@ -25,7 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def main(argv: list[str] | None = None) -> int:
+    from mofeas import __version__
+
     parser = argparse.ArgumentParser(prog="mofeas", description="motion-feasibility benchmark and classifiers")
+    parser.add_argument("--version", action="version", version=f"mofeas {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     argv = sys.argv[1:] if argv is None else argv
     chosen = next((a for a in argv if not a.startswith("-")), None)
