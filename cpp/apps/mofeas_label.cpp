@@ -338,6 +338,7 @@ int main(int argc, char** argv) {
   io::prepare_hdf5();  // before any HDF5 use (see there)
   CLI::App app{"mofeas-label: label grasp shards with RRT-Connect (IK, pre-grasp IK, path, approach)"};
   app.set_version_flag("--version", std::string("mofeas-label ") + MOFEAS_VERSION);
+  app.option_defaults()->always_capture_default();  // --help shows every option's default
   std::vector<std::string> shard_paths;
   std::string out_dir, asset_dir;
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));

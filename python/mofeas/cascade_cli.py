@@ -22,10 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tau", type=float, default=None, help="pre-filter logit threshold (default: the model's)")
     parser.add_argument("--random-scans", type=int, default=50, help="random orders averaged for the baseline")
     parser.add_argument("--latency-samples", type=int, default=50, help="queries timed at batch 1")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="run seed of the per-grasp planner seeds")
     parser.add_argument("--threads", type=int, default=2, help="labeller threads and torch threads")
     parser.add_argument("--max-iterations", type=int, default=None, help="RRT-Connect budget when labelling here")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument(
         "--no-live", action="store_true", help="skip the live check (the cascade's own find_feasible on every scene)"
     )

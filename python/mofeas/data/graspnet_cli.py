@@ -15,15 +15,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--root", required=True, help="GraspNet-1Billion root (holds scenes/, grasp_label/, ...)"
     )
     parser.add_argument("--split", default="train", help="train (0-99), seen, similar, novel")
-    parser.add_argument("--camera", default="realsense", choices=["realsense", "kinect", "both"])
+    parser.add_argument("--camera", default="realsense", choices=["realsense", "kinect", "both"], help="which camera folders to read")
     parser.add_argument("--scenes", type=int, default=None, help="only the first N scenes of the split")
     parser.add_argument("--frames", type=int, default=40, help="annotations sampled per (scene, camera)")
-    parser.add_argument("--frames-per-cloud", type=int, default=3)
+    parser.add_argument("--frames-per-cloud", type=int, default=3, help="consecutive registered annotations fused into one cloud")
     parser.add_argument(
         "--no-register", action="store_true", help="trust the calibrated poses (no RANSAC/ICP)"
     )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default="data")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the registration's RANSAC")
+    parser.add_argument("--out", default="data", help="output folder for the shards")
 
 
 def run(args: argparse.Namespace) -> int:

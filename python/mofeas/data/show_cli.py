@@ -31,14 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--labels", default=None, help="label file (default: <shard stem>.labels.h5 if present)"
     )
-    parser.add_argument("--out", default="scene.png")
+    parser.add_argument("--out", default="scene.png", help="PNG to write")
     parser.add_argument(
         "--trees",
         action="store_true",
         help="for a path failure (the --grasp, or the scene's first one): re-plan it with the label file's "
         "settings and seed and draw RRT-Connect's two trees (end-effector traces) in a fifth panel",
     )
-    parser.add_argument("--max-points", type=int, default=20000)
+    parser.add_argument("--max-points", type=int, default=20000, help="points drawn at most (a seeded random sample)")
 
 
 def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:

@@ -12,15 +12,15 @@ import sys
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("paths", nargs="+", help="labelled shard files or folders")
-    parser.add_argument("--kind", default="balanced", choices=["balanced", "natural"])
+    parser.add_argument("--kind", default="balanced", choices=["balanced", "natural"], help="half feasible / half infeasible, or at the natural positive rate")
     parser.add_argument(
         "--size", type=int, default=None, help="rows (default: balanced 5000, natural 200000)"
     )
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed")
     parser.add_argument("--min-score", type=float, default=0.8, help="quality filter for balanced subsets")
     parser.add_argument("--labels", default=None, help="folder of label files (default: next to the shards)")
     parser.add_argument("--allow-smaller", action="store_true", help="take what there is instead of failing")
-    parser.add_argument("--out", required=True)
+    parser.add_argument("--out", required=True, help="subset file to write (.h5)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="number of scenes (default: the preset's size; full = paper sizes 100/30/30/30/1/1)",
     )
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="run seed; every scene's RNG derives from it")
     parser.add_argument(
         "--env",
         default="tabletop",
@@ -40,12 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", default="data", help="output folder; shards go to <out>/<split>/scene_NNNN.h5"
     )
-    parser.add_argument("--preset", default="full", choices=["full", "small"])
+    parser.add_argument("--preset", default="full", choices=["full", "small"], help="sizes: full (paper) or small (demo, tests)")
     parser.add_argument("--workers", type=int, default=2, help="parallel worker processes (default 2)")
     parser.add_argument("--frames", type=int, default=None, help="frames per camera (full: 40, small: 2)")
-    parser.add_argument("--objects-per-scene", type=int, default=None)
-    parser.add_argument("--image-width", type=int, default=None)
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--objects-per-scene", type=int, default=None, help="objects per scene (default: the preset's, or the family's)")
+    parser.add_argument("--image-width", type=int, default=None, help="rendered depth image width in pixels (default: the preset's)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:

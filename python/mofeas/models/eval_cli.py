@@ -12,14 +12,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--shards", nargs="+", required=True, help="labelled test shards, grouped by their split"
     )
     parser.add_argument("--labels", default=None, help="folder of label files (default: next to each shard)")
-    parser.add_argument("--out", default="out/eval")
+    parser.add_argument("--out", default="out/eval", help="output folder (results.json, table1.md, ROC PNGs)")
     parser.add_argument(
         "--seeds", type=int, default=3, help="sampling seeds for OOD splits (cluttered, unseen)"
     )
-    parser.add_argument("--top-k", default="1,5")
+    parser.add_argument("--top-k", default="1,5", help="comma-separated K of the top-K ranking metrics")
     parser.add_argument("--max-samples", type=int, default=0, help="per split, 0 = all (paper: 50000)")
-    parser.add_argument("--no-rotation", action="store_true")
-    parser.add_argument("--rotation-split", default=None)
+    parser.add_argument("--no-rotation", action="store_true", help="skip the yaw-rotation ablation")
+    parser.add_argument("--rotation-split", default=None, help="split of the rotation ablation (default: novel, else similar, else seen)")
     parser.add_argument(
         "--yaws", default="0,30,90,180", help="yaw angles (deg) of scene+pose for the ablation"
     )
@@ -31,13 +31,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="force inference-time yaw canonicalisation",
     )
-    canon.add_argument("--no-canonicalize", dest="canonicalize", action="store_false")
-    parser.add_argument("--no-robustness", action="store_true")
+    canon.add_argument("--no-canonicalize", dest="canonicalize", action="store_false", help="force it off (default: as each model was trained)")
+    parser.add_argument("--no-robustness", action="store_true", help="skip the sensor-noise robustness study")
     parser.add_argument("--no-baseline", dest="baseline", action="store_false",
                         help="skip the non-learned baseline row (grasp IK + gripper-alone collision checks)")
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--device", default="auto")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--batch-size", type=int, default=64, help="grasps per classifier call")
+    parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed of the test grasps")
 
 
 def run(args: argparse.Namespace) -> int:

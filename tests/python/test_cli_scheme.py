@@ -1,0 +1,76 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The two command lines behave like one tool (issue 16, part): ``--version`` on both, one version everywhere
+(the package metadata from pyproject.toml, ``mofeas.__version__`` and CMake's project version compiled into
+mofeas-label must agree, so a release cannot bump one and not the others), and every option's help text with
+its default shown."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.metadata
+import re
+import subprocess
+import sys
+
+import mofeas
+import pytest
+from mofeas import labelling
+
+
+def test_one_version_on_both_command_lines():
+    wanted = importlib.metadata.version("mofeas")
+    assert mofeas.__version__ == wanted
+    py = subprocess.run(
+        [sys.executable, "-m", "mofeas.cli", "--version"], capture_output=True, text=True, check=False
+    )
+    assert py.returncode == 0, py.stderr
+    assert py.stdout.strip() == f"mofeas {wanted}"
+    cpp = subprocess.run(
+        [str(labelling.label_binary()), "--version"], capture_output=True, text=True, check=False
+    )
+    assert cpp.returncode == 0, cpp.stderr
+    assert cpp.stdout.strip() == f"mofeas-label {wanted}"
+
+
+@pytest.mark.parametrize("command", sorted(__import__("mofeas.cli").cli.COMMANDS))
+def test_every_mofeas_option_has_help_with_its_default(command):
+    from mofeas.cli import COMMANDS, DefaultsHelpFormatter
+
+    parser = argparse.ArgumentParser(prog=f"mofeas {command}", formatter_class=DefaultsHelpFormatter)
+    importlib.import_module(COMMANDS[command][0]).add_arguments(parser)
+    text = parser.format_help()
+    for action in parser._actions:
+        if isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
+            continue
+        name = action.option_strings[0] if action.option_strings else action.dest
+        assert action.help, f"mofeas {command} {name}: no help text"
+        shown = action.default is not None and action.default is not False and action.default != []
+        if action.option_strings and shown:
+            helpline = parser._get_formatter()._get_help_string(action)
+            assert "default" in helpline.lower(), (
+                f"mofeas {command} {name}: default {action.default!r} not shown"
+            )
+    assert "--help" in text
+
+
+def test_every_mofeas_label_option_has_help_and_shows_its_default():
+    res = subprocess.run(
+        [str(labelling.label_binary()), "--help"], capture_output=True, text=True, check=False
+    )
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    options = [i for i, line in enumerate(lines) if re.match(r"^  (-\w,)?--[\w-]+", line)]
+    assert len(options) > 20
+    for i in options:
+        line = lines[i]
+        name = re.match(r"^  (?:-\w,)?(--[\w-]+)", line).group(1)
+        words = line.split()
+        has_text = len(re.split(r"\s{2,}", line.strip())) > 1 or (
+            i + 1 < len(lines) and lines[i + 1].startswith(" " * 20)
+        )
+        assert has_text, f"mofeas-label {name}: no help text"
+        takes_value = len(words) > 1 and re.match(r"^(TEXT|INT|FLOAT|UINT)", words[1])
+        if takes_value and "REQUIRED" not in line and name not in ("--asset-dir", "--cascade", "--tau"):
+            spec = re.split(r"\s{2,}", line.strip())[0]  # e.g. "--k INT:INT in [0 - 1000000]=1"
+            assert "=" in spec, f"mofeas-label {name}: default not shown ({line.strip()})"
