@@ -24,8 +24,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-
 FAMILIES = ("shelf", "cabinet", "bin", "overhang", "dense")
 SPLITS = ("train", "seen", "similar", "novel")
 
@@ -36,35 +34,34 @@ def run(*cmd) -> None:
     subprocess.run(cmd, check=True)
 
 
-def _label_stats(label_dir: pathlib.Path) -> dict:
-    """Stage and cause counts, and labelling seconds per stage, over a folder of label files."""
+def _exhaustion_share(label_dir: pathlib.Path) -> float | None:
+    """Share of the labelling seconds (timings files) spent on labels that failed at the path stage."""
     from mofeas import io
 
-    stages = np.zeros(len(io.FAILURE_STAGES), np.int64)
-    causes: dict[str, int] = {}
-    seconds = 0.0
-    path_fail_seconds = 0.0
+    total = path_fail = 0.0
     for p in sorted(label_dir.glob("*.labels.h5")):
-        lf = io.read_labels(p)
-        for sc in lf.scenes.values():
-            stages += np.bincount(sc.failure_stage, minlength=len(io.FAILURE_STAGES))[
-                : len(io.FAILURE_STAGES)
-            ]
-            for s, c in zip(sc.failure_stage, sc.cause_class):
-                key = f"{io.FAILURE_STAGES[s]}/{io.CAUSE_CLASSES[c]}"
-                causes[key] = causes.get(key, 0) + 1
+        for sc in io.read_labels(p).scenes.values():
             if sc.stage_seconds is not None:
                 per = sc.stage_seconds.sum(axis=1)
-                seconds += float(per.sum())
-                path_fail_seconds += float(per[sc.failure_stage == io.FAILURE_STAGES.index("path")].sum())
-    total = int(stages.sum())
-    return {
-        "labels": total,
-        "stages": {io.FAILURE_STAGES[s]: int(stages[s]) for s in range(len(stages))},
-        "causes": dict(sorted(causes.items(), key=lambda kv: -kv[1])),
-        "label_cpu_s": seconds,
-        "exhaustion_share": path_fail_seconds / seconds if seconds > 0 else None,
-    }
+                total += float(per.sum())
+                path_fail += float(per[sc.failure_stage == io.FAILURE_STAGES.index("path")].sum())
+    return path_fail / total if total > 0 else None
+
+
+def _mix(report: dict) -> dict:
+    """Labels, stage counts and stage/cause counts over the audited splits (from ``mofeas audit``'s report)."""
+    stages: dict[str, int] = {"none": 0}
+    causes: dict[str, int] = {}
+    labels = 0
+    for entry in report["splits"].values():
+        labels += entry["labels"]
+        stages["none"] += entry["feasible"]
+        for stage, mode in entry["failure_modes"].items():
+            stages[stage] = stages.get(stage, 0) + mode["count"]
+        for stage, by_cause in entry["causes"]["by_stage"].items():
+            for cause, n in by_cause.items():
+                causes[f"{stage}/{cause}"] = causes.get(f"{stage}/{cause}", 0) + n
+    return {"labels": labels, "stages": stages, "causes": dict(sorted(causes.items(), key=lambda kv: -kv[1]))}
 
 
 def main() -> int:
@@ -114,7 +111,6 @@ def main() -> int:
         t0 = time.perf_counter()
         run(mofeas, "label", *shards, "--out", labels, "--threads", args.threads, "--seed", args.seed)
         label_wall = time.perf_counter() - t0
-        stats = _label_stats(labels)
         run(
             mofeas,
             "audit",
@@ -133,7 +129,8 @@ def main() -> int:
         results[fam] = {
             "generation": gen,
             "label_wall_s": label_wall,
-            **stats,
+            **_mix(report),
+            "exhaustion_share": _exhaustion_share(labels),
             "audit": _audit_summary(report),
         }
     (out / "families.json").write_text(json.dumps(results, indent=2))

@@ -583,25 +583,35 @@ def _check_seeds(chosen: list[tuple[_Input, str, int]]) -> None:
             )
 
 
-def _replan_one(job, settings, robot) -> dict:
-    """Labels grasp ``i`` of a scene again with ``settings``. The grasp keeps its row index (the rows before
+def relabel_grasp(scene: io.ShardScene, labels: io.LabelFile, key: str, i: int, settings, robot=None) -> dict:
+    """Labels grasp ``i`` of scene ``key`` again with ``settings`` and the label file's run seed; returns
+    ``mofeas.labelling.label``'s dict (index ``i`` is the grasp). The grasp keeps its row index (the rows before
     it are NaN, refused at once as invalid input), so the labeller derives the file's per-grasp seed from
-    (run seed, shard name, scene key, grasp index)."""
+    (run seed, shard name, scene key, grasp index).
+
+    Raises:
+        AuditError: the re-label drew another seed than the file records for the grasp.
+    """
     from mofeas.labelling import label
 
-    inp, key, i = job
-    scene = io.read_scene(inp.shard_path, key)
     rows = np.full((i + 1, io.GRASP_ARRAY_LEN), np.nan)
     rows[i] = scene.grasps[i]
     out = label(scene.points, scene.object_ids, rows, scene.robot_base_pose, table_plane=scene.table_plane,
-                seed=inp.labels.seed, shard_name=inp.labels.shard, scene_key=key, settings=settings,
+                seed=labels.seed, shard_name=labels.shard, scene_key=key, settings=settings,
                 threads=1, robot=robot)
     seed = int(out["seed"][i])
-    if seed != int(inp.labels.scenes[key].seed[i]):
-        raise AuditError(f"{inp.labels.path}: scene {key} grasp {i}: the re-plan drew seed {seed}, the file has "
-                         f"{int(inp.labels.scenes[key].seed[i])}")
+    if seed != int(labels.scenes[key].seed[i]):
+        raise AuditError(f"{labels.path}: scene {key} grasp {i}: the re-plan drew seed {seed}, the file has "
+                         f"{int(labels.scenes[key].seed[i])}")
+    return out
+
+
+def _replan_one(job, settings, robot) -> dict:
+    """Re-plans one path failure (``relabel_grasp``) and summarises the outcome."""
+    inp, key, i = job
+    out = relabel_grasp(io.read_scene(inp.shard_path, key), inp.labels, key, i, settings, robot)
     return {"feasible": bool(out["feasible"][i]), "stage": FAILURE_STAGES[int(out["failure_stage"][i])],
-            "iterations": int(out["iterations"][i]), "seed": seed}
+            "iterations": int(out["iterations"][i]), "seed": int(out["seed"][i])}
 
 
 def _select(failures: list, cap: int | None) -> list:

@@ -16,6 +16,7 @@ import sys
 import mofeas
 import pytest
 from mofeas import labelling
+from mofeas.cli import COMMANDS, DefaultsHelpFormatter
 
 
 def test_one_version_on_both_command_lines():
@@ -33,10 +34,8 @@ def test_one_version_on_both_command_lines():
     assert cpp.stdout.strip() == f"mofeas-label {wanted}"
 
 
-@pytest.mark.parametrize("command", sorted(__import__("mofeas.cli").cli.COMMANDS))
+@pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_every_mofeas_option_has_help_with_its_default(command):
-    from mofeas.cli import COMMANDS, DefaultsHelpFormatter
-
     parser = argparse.ArgumentParser(prog=f"mofeas {command}", formatter_class=DefaultsHelpFormatter)
     importlib.import_module(COMMANDS[command][0]).add_arguments(parser)
     text = parser.format_help()

@@ -21,6 +21,13 @@ def _scene(env: str, split: str = "seen", scene_id: int = 100, seed: int = 0) ->
     return scenes.build_scene(split, scene_id, seed, scenes.SceneSettings(env=env))
 
 
+def _synth(out, env: str, split: str = "seen", ids=(100,), seed: int = 0, workers: int = 1) -> list[dict]:
+    """``mofeas synth --env ENV --preset small`` through the API, without a progress bar."""
+    return synth.generate_split(
+        split, list(ids), seed, out, preset="small", workers=workers, progress=False, overrides={"env": env}
+    )
+
+
 @pytest.mark.parametrize("env", FIXTURE_FAMILIES)
 def test_fixtures_are_watertight_solid_boxes(env):
     scene = _scene(env)
@@ -117,9 +124,7 @@ def test_base_pose_is_drawn_in_range_and_home_is_clear(env):
 
 
 def test_clouds_and_truth_carry_the_fixtures(tmp_path):
-    (r,) = synth.generate_split(
-        "seen", [100], 2, tmp_path, preset="small", workers=1, progress=False, overrides={"env": "shelf"}
-    )
+    (r,) = _synth(tmp_path, "shelf", seed=2)
     shard = io.read_shard(r["path"])  # the reader validates ids and segmentation against the truth
     assert "env=shelf" in shard.generator
     for scene in shard.scenes.values():
@@ -146,9 +151,7 @@ def test_clouds_and_truth_carry_the_fixtures(tmp_path):
 
 
 def test_validator_refuses_fixture_ids_the_truth_lacks(tmp_path):
-    (r,) = synth.generate_split(
-        "seen", [100], 2, tmp_path, preset="small", workers=1, progress=False, overrides={"env": "bin"}
-    )
+    (r,) = _synth(tmp_path, "bin", seed=2)
     scene = next(iter(io.read_shard(r["path"]).scenes.values()))
     io.validate_scene(scene)
     bad = io.ShardScene(**{**vars(scene), "object_ids": scene.object_ids.copy()})
@@ -161,27 +164,13 @@ def test_validator_refuses_fixture_ids_the_truth_lacks(tmp_path):
 
 
 def test_structured_family_same_bytes_whatever_the_worker_count(tmp_path):
-    over = {"env": "cabinet"}
-    one = synth.generate_split(
-        "novel", [160, 161], 4, tmp_path / "one", preset="small", workers=1, progress=False, overrides=over
-    )
-    two = synth.generate_split(
-        "novel", [160, 161], 4, tmp_path / "two", preset="small", workers=2, progress=False, overrides=over
-    )
+    one = _synth(tmp_path / "one", "cabinet", "novel", (160, 161), seed=4, workers=1)
+    two = _synth(tmp_path / "two", "cabinet", "novel", (160, 161), seed=4, workers=2)
     for a, b in zip(one, two):
         assert pathlib.Path(a["path"]).read_bytes() == pathlib.Path(b["path"]).read_bytes()
     # another family into the same folder is refused, not silently skipped
     with pytest.raises(ValueError, match="env 'cabinet'"):
-        synth.generate_split(
-            "novel",
-            [160],
-            4,
-            tmp_path / "one",
-            preset="small",
-            workers=1,
-            progress=False,
-            overrides={"env": "shelf"},
-        )
+        _synth(tmp_path / "one", "shelf", "novel", (160,), seed=4)
 
 
 def _synth_cli(*args, cwd):
@@ -221,16 +210,7 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     ever shows. Fails if the family's geometry stops producing planner-decided labels."""
     from mofeas import labelling
 
-    (r,) = synth.generate_split(
-        "seen",
-        [100],
-        0,
-        tmp_path / "data",
-        preset="small",
-        workers=1,
-        progress=False,
-        overrides={"env": "shelf"},
-    )
+    (r,) = _synth(tmp_path / "data", "shelf")
     assert labelling.run_label_binary([r["path"]], tmp_path / "labels", threads=2) == 0
     lf = io.read_labels(io.label_file_path(r["path"], tmp_path / "labels"))
     stages = np.concatenate([sc.failure_stage for sc in lf.scenes.values()])

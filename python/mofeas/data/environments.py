@@ -26,6 +26,7 @@ no free spot, is re-drawn from the same stream (deterministic).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import trimesh
@@ -89,7 +90,15 @@ class Fixture:
     extents: np.ndarray
 
     def mesh(self) -> trimesh.Trimesh:
-        return trimesh.creation.box(extents=self.extents, transform=self.pose)
+        """The solid box (``truth.box_fixture``, as the truth group is read back); built once per fixture,
+        and shared, so callers must not modify it."""
+        return self._mesh
+
+    @functools.cached_property
+    def _mesh(self) -> trimesh.Trimesh:
+        from mofeas.data.truth import box_fixture
+
+        return box_fixture(self.extents, self.pose)
 
 
 @dataclasses.dataclass(frozen=True)

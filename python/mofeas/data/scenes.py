@@ -8,6 +8,7 @@ objects stand on the fixtures' supports and whose robot base pose is drawn per s
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import trimesh
@@ -287,12 +288,18 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
 FAMILY_SPLITS = ("train", "seen", "similar", "novel")
 
 
+@functools.cache
+def _pose_heights(oid: int) -> np.ndarray:
+    """Height of object ``oid`` in each of its stable poses (``objects.stable_poses`` order)."""
+    transforms, _ = objects.stable_poses(oid)
+    v0 = objects.object_mesh(oid).vertices
+    return np.array([np.ptp(trimesh.transform_points(v0, T)[:, 2]) for T in transforms])
+
+
 def _resting(oid: int, max_height: float):
     """Stable poses of object ``oid`` no taller than ``max_height`` and their renormalised probabilities."""
     transforms, probs = objects.stable_poses(oid)
-    v0 = objects.object_mesh(oid).vertices
-    heights = np.array([np.ptp(trimesh.transform_points(v0, T)[:, 2]) for T in transforms])
-    ok = heights <= max_height
+    ok = _pose_heights(oid) <= max_height
     if not ok.any():
         return None, None
     return transforms[ok], probs[ok] / probs[ok].sum()

@@ -66,16 +66,11 @@ def planner_trees(shard_path, key: str, scene, labels_file, grasp_index: int):
         ValueError: the re-label does not reproduce the stored label (stage or iterations), so the trees
             would not be the ones that decided it.
     """
-    from mofeas import io
-    from mofeas.audit import settings_from_json
-    from mofeas.labelling import label
+    from mofeas.audit import relabel_grasp, settings_from_json
 
     settings = settings_from_json(labels_file.settings_json)
     settings.planner.keep_trees = True
-    rows = np.full((grasp_index + 1, io.GRASP_ARRAY_LEN), np.nan)
-    rows[grasp_index] = scene.grasps[grasp_index]
-    out = label(scene.points, scene.object_ids, rows, scene.robot_base_pose, table_plane=scene.table_plane,
-                seed=labels_file.seed, shard_name=labels_file.shard, scene_key=key, settings=settings)
+    out = relabel_grasp(scene, labels_file, key, grasp_index, settings)
     stored = labels_file.scenes[key]
     got = (int(out["failure_stage"][grasp_index]), int(out["iterations"][grasp_index]))
     want = (int(stored.failure_stage[grasp_index]), int(stored.iterations[grasp_index]))

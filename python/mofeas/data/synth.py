@@ -268,14 +268,10 @@ def write_scene(
 def _check_resumable(path: pathlib.Path, generator: str) -> None:
     """A finished shard may be skipped only when the same family, preset and seed made it; anything else
     (another ``--env`` into the same folder, say) would silently mix benchmarks."""
-    import h5py
-
     try:
-        with h5py.File(path, "r") as f:
-            found = f.attrs.get("generator", b"")
-    except OSError as e:
-        raise ValueError(f"{path}: exists but cannot be read as a shard ({e}); remove it to regenerate") from e
-    found = found.decode() if isinstance(found, bytes) else str(found)
+        found = shards.read_shard_header(path).generator
+    except shards.ShardError as e:
+        raise ValueError(f"{e}; remove it to regenerate") from e
     want, have = _generator_fields(generator), _generator_fields(found)
     diff = {k: (have.get(k), want[k]) for k in ("preset", "seed", "env") if have.get(k) != want[k]}
     if diff:
