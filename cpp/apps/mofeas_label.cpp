@@ -10,7 +10,8 @@
 //
 // Exit codes: 0 all shards labelled (or already done); 1 error (robot assets, output directory);
 // 3 at least one shard was corrupt, truncated or schema-mismatched (reported by name, skipped);
-// 128 + signal number after SIGINT/SIGTERM (grasps in flight finished, finished shards kept).
+// 128 + signal number after SIGINT/SIGTERM, within milliseconds (grasps in flight abandoned, their shard
+// left unfinished for the resume; finished shards kept).
 #include <CLI/CLI.hpp>
 #include <fcntl.h>
 #include <poll.h>
@@ -33,6 +34,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <system_error>
 #include <thread>
 
 #include "mofeas/collision/checker.hpp"
@@ -91,7 +93,7 @@ double percentile(std::vector<double> values, double p) {
 }
 
 struct Summary {
-  std::size_t labels = 0, feasible = 0, shards_done = 0, shards_skipped = 0, shards_corrupt = 0;
+  std::size_t labels = 0, feasible = 0, capped = 0, shards_done = 0, shards_skipped = 0, shards_corrupt = 0;
   std::map<int, std::size_t> stages;
   std::vector<double> feasible_s, infeasible_s;
   double labelling_wall_s = 0.0;
@@ -101,6 +103,7 @@ struct Summary {
       for (const auto& label : scene) {
         ++labels;
         feasible += label.feasible;
+        capped += label.capped;
         ++stages[static_cast<int>(label.failure_stage)];
         (label.feasible ? feasible_s : infeasible_s).push_back(label.total_seconds());
       }
@@ -111,6 +114,11 @@ struct Summary {
                  shards_skipped, shards_corrupt);
     std::fprintf(stderr, "  labels: %zu, feasible %zu (positive rate %.1f%%)\n", labels, feasible,
                  labels ? 100.0 * feasible / labels : 0.0);
+    if (capped > 0)
+      std::fprintf(stderr,
+                   "  %zu grasps hit the per-grasp wall-clock cap (--time-limit) and were labelled infeasible at the "
+                   "stage they had reached: those labels depend on this machine's speed; raise --time-limit\n",
+                   capped);
     for (const auto& [stage, count] : stages)
       std::fprintf(stderr, "    %-20s %8zu (%.1f%%)\n", labelling::to_string(static_cast<labelling::FailureStage>(stage)).c_str(),
                    count, 100.0 * count / std::max<std::size_t>(1, labels));
@@ -194,10 +202,14 @@ void run_cascade(const cascade::Cascade& cascade, int k, const std::vector<label
         std::string warning;
         if (!valid.grasps.empty()) {
           try {
-            r = cascade.find_feasible(valid, k, &valid_seeds);
+            r = cascade.find_feasible(valid, k, &valid_seeds, &g_stop);
           } catch (const InvalidInput& e) {
             warning = std::string("scene ") + std::to_string(s) + ": cannot score (" + e.what() + "); left unverified";
           }
+        }
+        if (r.stopped) {  // a signal abandoned a grasp mid-verification: the scene has no complete result
+          skipped.fetch_add(1);
+          continue;
         }
         for (std::size_t j = 0; j < r.logits.size(); ++j) col.logit[index[j]] = r.logits[j];
         for (std::size_t c = 0; c < r.calls.size(); ++c) {
@@ -231,7 +243,14 @@ void run_cascade(const cascade::Cascade& cascade, int k, const std::vector<label
   };
   threads = std::max(1, std::min<int>(threads, static_cast<int>(std::max<std::size_t>(1, scenes.size()))));
   std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  try {
+    for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  } catch (const std::system_error& e) {
+    next.store(scenes.size());  // the workers already started end their scene in flight
+    for (std::thread& t : pool) t.join();
+    throw ResourceError("cannot start worker thread " + std::to_string(pool.size() + 2) + " of " +
+                        std::to_string(threads) + ": " + e.what() + " (a memory or process limit? try fewer --threads)");
+  }
   worker();
   for (std::thread& t : pool) t.join();
   if (failure) std::rethrow_exception(failure);
@@ -359,7 +378,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-iterations", settings.planner.max_iterations, "RRT-Connect iteration budget, in [1, 1e8]")
       ->capture_default_str();
-  app.add_option("--time-limit", settings.planner.time_limit_s, "wall-clock safety cap per plan (s)");
+  app.add_option("--time-limit", settings.planner.time_limit_s,
+                 "wall-clock safety cap per grasp, all four stages (s; a capped grasp is infeasible, counted in the summary)");
   app.add_option("--range", settings.planner.range_rad, "RRT-Connect range (rad, 0: OMPL default)");
   app.add_option("--motion-resolution", settings.planner.motion_check_resolution_rad,
                  "edge collision-check spacing while planning (rad)");
@@ -577,7 +597,9 @@ int main(int argc, char** argv) {
     std::mutex mutex;
     std::condition_variable wake;
     const auto t0 = Clock::now();
-    std::thread progress([&] {
+    std::thread progress;
+    try {
+      progress = std::thread([&] {
       if (quiet) return;
       std::unique_lock<std::mutex> lock(mutex);
       while (!finished.load()) {
@@ -590,12 +612,16 @@ int main(int argc, char** argv) {
                      format_duration(rate > 0 ? (total - n) / rate : NAN).c_str(), tty ? "   " : "\n");
       }
       if (tty) std::fprintf(stderr, "\n");
-    });
+      });
+    } catch (const std::system_error& e) {
+      std::fprintf(stderr, "mofeas-label: cannot start the progress thread: %s (a memory or process limit?)\n", e.what());
+      return kExitError;
+    }
     std::vector<std::vector<labelling::GraspLabel>> labels;
     std::vector<io::CascadeColumns> cascade_columns;
     std::vector<std::string> warnings;
     std::size_t unfinished = 0;
-    std::string error;
+    std::string error, resource_error;
     try {
 #ifdef MOFEAS_HAVE_TORCH
       if (g_cascade_mode)
@@ -604,6 +630,8 @@ int main(int argc, char** argv) {
       else
 #endif
         labels = labelling::label_batch(geometry, scenes, seeds, settings, threads, {&g_stop, &done}, &unfinished);
+    } catch (const ResourceError& e) {
+      resource_error = e.what();
     } catch (const std::exception& e) {
       error = e.what();
     }
@@ -615,6 +643,10 @@ int main(int argc, char** argv) {
     progress.join();
     for (const std::string& w : warnings) std::fprintf(stderr, "mofeas-label: %s: %s\n", shard.name.c_str(), w.c_str());
     summary.labelling_wall_s += std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!resource_error.empty()) {  // the machine, not the shard: stop, keeping every finished shard
+      std::fprintf(stderr, "mofeas-label: %s: %s\n", shard.name.c_str(), resource_error.c_str());
+      return kExitError;
+    }
     if (!error.empty()) {
       std::fprintf(stderr, "mofeas-label: shard %s could not be labelled, skipped: %s\n", path.c_str(), error.c_str());
       ++summary.shards_corrupt;

@@ -189,6 +189,9 @@ void bind_labelling(py::module_& m) {
         out["trajectory_offsets"] = offsets;
         out["trajectory"] = trajectory;
         out["messages"] = messages;
+        py::array_t<bool> capped(g);
+        for (py::ssize_t i = 0; i < g; ++i) capped.mutable_at(i) = l[i].capped;
+        out["capped"] = capped;
         return out;
       },
       py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),

@@ -100,7 +100,9 @@ def label(
         ``trajectory_offsets`` int64 [G+1], ``trajectory`` [T, 7], ``messages`` (list of str), and the
         deciding causes ``cause_class`` uint8 [G] (``mofeas.io`` cause codes), ``cause_link`` int16 [G]
         (index into ``robot.link_names``, -1 none), ``cause_object`` int32 [G], ``cause_step`` int16 [G]
-        and ``cause_q`` [G, 7] (NaN rows where none).
+        and ``cause_q`` [G, 7] (NaN rows where none), and ``capped`` bool [G]: the grasp hit the per-grasp
+        wall-clock cap (``settings.planner.time_limit_s``, all four stages) and is labelled infeasible at
+        the stage it had reached, cause ``budget`` (a label that depends on the machine's speed).
     """
     return _core.label(*_scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed,
                                      shard_name, scene_key, settings), int(threads))

@@ -2,8 +2,11 @@
 // RRT-Connect over hand-written joint-space validity functions (independent of the collision module).
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <limits>
+#include <thread>
 
 #include <cmath>
 
@@ -90,6 +93,50 @@ TEST(Planning, IterationBudgetIsCountedExactly) {
     EXPECT_EQ(result.iterations, budget);
     EXPECT_TRUE(result.path.empty());
   }
+}
+
+TEST(Planning, AnInterruptEndsTheSearchMidEdgeWithoutAVerdict) {
+  // A wall across joint 1 and a budget of 10^8 iterations: the search would run for many minutes. A stop
+  // flag set from another thread while it runs, or a deadline, ends it within milliseconds, even inside
+  // one very long edge check (range 100 rad at 1e-4 rad: up to a million states per edge).
+  const auto wall = [](const double* q) { return !(q[0] > 0.4 && q[0] < 0.6); };
+  RrtConnectSettings settings;
+  settings.max_iterations = RrtConnectSettings::kMaxIterations;
+  settings.time_limit_s = std::numeric_limits<double>::infinity();
+  settings.range_rad = 100.0;
+  settings.motion_check_resolution_rad = RrtConnectSettings::kMinResolutionRad;
+  RrtConnectPlanner planner(panda().lower_limits(), panda().upper_limits(), wall, settings);
+  std::atomic<bool> stop{false};
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    stop.store(true);
+  });
+  const mofeas::Interrupt by_flag(&stop, mofeas::Interrupt::Clock::time_point::max());
+  const auto t0 = std::chrono::steady_clock::now();
+  const PlanResult stopped = planner.plan(panda().home(), goal_config(), 3, &by_flag);
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stopper.join();
+  EXPECT_EQ(stopped.status, PlanStatus::kInterrupted) << to_string(stopped.status);
+  EXPECT_TRUE(stopped.path.empty());
+  EXPECT_LT(stopped.iterations, RrtConnectSettings::kMaxIterations);
+  EXPECT_LT(took, 5.0);
+
+  const mofeas::Interrupt by_deadline(nullptr, mofeas::Interrupt::Clock::now() + std::chrono::milliseconds(200));
+  const PlanResult capped = planner.plan(panda().home(), goal_config(), 3, &by_deadline);
+  EXPECT_EQ(capped.status, PlanStatus::kTimeout) << to_string(capped.status);
+  EXPECT_TRUE(capped.path.empty());
+
+  // Without an interrupt (or with one that never fires) the search is the same as before.
+  RrtConnectSettings small;
+  small.max_iterations = 500;
+  RrtConnectPlanner reference(panda().lower_limits(), panda().upper_limits(), wall, small);
+  std::atomic<bool> never{false};
+  const mofeas::Interrupt idle(&never, mofeas::Interrupt::Clock::now() + std::chrono::hours(1));
+  const PlanResult a = reference.plan(panda().home(), goal_config(), 5);
+  const PlanResult b = reference.plan(panda().home(), goal_config(), 5, &idle);
+  EXPECT_EQ(a.status, b.status);
+  EXPECT_EQ(a.iterations, b.iterations);
+  EXPECT_EQ(a.stats.validity_queries, b.stats.validity_queries);
 }
 
 TEST(Planning, PerQuerySeedIsIndependentOfOrderAndPlanner) {

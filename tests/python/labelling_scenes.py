@@ -125,3 +125,30 @@ def small_label_settings():
     settings.planner.max_iterations = 300
     settings.ik.max_restarts = 3
     return settings
+
+
+def enclosed_goal_scene() -> dict:
+    """A grasp whose pre-grasp lies inside tools/narrow_passages.py's closed box (link 7 through a hole in the
+    lid): grasp and pre-grasp IK succeed, and RRT-Connect from home never reaches it (its 10,000-iteration
+    budget runs out in about half a second; with a larger budget it runs as long as it is allowed to)."""
+    import importlib.util
+
+    import mofeas
+    from mofeas import labelling
+
+    spec = importlib.util.spec_from_file_location(
+        "narrow_passages", pathlib.Path(__file__).resolve().parents[2] / "tools" / "narrow_passages.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    query = next(q for q in module.queries(1) if q["family"] == "box_hole")
+    pregrasp = mofeas.load_panda().tcp_pose(query["goal"])  # base frame = table frame here
+    rotation = pregrasp[:3, :3] @ labelling.R_GRASP_TO_TCP.T
+    approach, depth, standoff = rotation[:, 0], 0.02, 0.10
+    row = np.zeros(17)
+    row[:4] = 1.0, query["opening_m"], 0.02, depth
+    row[4:13] = rotation.reshape(-1)
+    row[13:16] = pregrasp[:3, 3] + (standoff - depth + labelling.PAD_END_OFFSET_M) * approach
+    points = query["points"]
+    return {"points": points, "object_ids": np.ones(len(points), np.int32), "grasps": row[None],
+            "table_plane": query["table_plane"]}

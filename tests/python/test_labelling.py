@@ -17,7 +17,7 @@ import pytest
 
 import mofeas
 from mofeas import io, labelling
-from labelling_scenes import blob, box_shell, plate, tabletop_scene, top_grasp, write_shard
+from labelling_scenes import blob, box_shell, enclosed_goal_scene, plate, tabletop_scene, top_grasp, write_shard
 
 STAGE = {name: code for code, name in enumerate(io.FAILURE_STAGES)}
 
@@ -248,7 +248,7 @@ def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp
     assert _bytes(tmp_path) == _bytes(reference)
 
 
-def test_sigterm_finishes_in_flight_and_exits_nonzero(binary, tmp_path):
+def test_sigterm_keeps_finished_shards_and_exits_nonzero(binary, tmp_path):
     rng = np.random.default_rng(11)
     big = write_shard(tmp_path / "big.h5", [tabletop_scene(rng, n_objects=4, grasps_per_object=25) for _ in range(3)])
     small = write_shard(tmp_path / "small.h5", [tabletop_scene(rng, n_objects=1, grasps_per_object=2)])
@@ -268,6 +268,86 @@ def test_sigterm_finishes_in_flight_and_exits_nonzero(binary, tmp_path):
     io.read_labels(out / "small.labels.h5")  # the finished shard was kept
     assert not (out / "big.labels.h5").exists()  # the unfinished one was not marked done
     assert not list(out.glob("*.tmp-*"))
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_the_run_within_5_s_whatever_is_in_flight(binary, tmp_path, signum):
+    """Issue 15 item 3: a grasp whose plan would run for hours (10^8 iterations, no time cap, an enclosed
+    pre-grasp) is abandoned when the signal arrives: mofeas-label exits 128 + signal within 5 s and writes no
+    label file for the unfinished shard, so a resume redoes it."""
+    shard = write_shard(tmp_path / "slow.h5", [enclosed_goal_scene()])
+    out = tmp_path / "out"
+    command = labelling.label_command([shard], out, threads=1, max_iterations=100_000_000, binary=binary,
+                                      extra_args=["--time-limit", "1e9"])
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        # in flight: 1.5 s of CPU is three times the 10,000-iteration budget of this query
+        while process.poll() is None and _cpu_seconds(process.pid) < 1.5 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert process.poll() is None, process.communicate()[1]
+        process.send_signal(signum)
+        sent = time.monotonic()
+        _, stderr = process.communicate(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 128 + signum, stderr
+    assert took <= 5.0, f"exit took {took:.1f} s after the signal"
+    assert "interrupted" in stderr and "unfinished" in stderr
+    assert not (out / "slow.labels.h5").exists() and not list(out.glob("*.tmp-*"))
+
+
+def test_the_wall_clock_cap_bounds_the_whole_grasp(binary, tmp_path):
+    """--time-limit caps a grasp over all four stages: the enclosed pre-grasp with 10^8 iterations stops at
+    the cap as a path failure (far short of its budget); a cap too small for the IK stages stops the grasp
+    there. Either is labelled infeasible with cause `budget`, flagged `capped`, and counted in the summary."""
+    scene = enclosed_goal_scene()
+    settings = labelling.default_settings()
+    settings.planner.max_iterations = 100_000_000
+    settings.planner.time_limit_s = 0.5
+    args = (scene["points"], scene["object_ids"], scene["grasps"], np.eye(4))
+    out = labelling.label(*args, table_plane=scene["table_plane"], settings=settings)
+    assert out["capped"][0] and not out["feasible"][0]
+    assert io.FAILURE_STAGES[int(out["failure_stage"][0])] == "path"
+    assert 0 < out["iterations"][0] < 100_000_000
+    assert io.CAUSE_CLASSES[int(out["cause_class"][0])] == "budget"
+
+    settings.planner.time_limit_s = 1e-9  # passes before the first IK candidate is tried
+    out = labelling.label(*args, table_plane=scene["table_plane"], settings=settings)
+    assert out["capped"][0] and io.FAILURE_STAGES[int(out["failure_stage"][0])] == "ik"
+    assert out["iterations"][0] == 0 and io.CAUSE_CLASSES[int(out["cause_class"][0])] == "budget"
+
+    uncapped = labelling.label(*args, table_plane=scene["table_plane"], settings=labelling.default_settings())
+    assert not uncapped["capped"][0] and uncapped["iterations"][0] == 10_000
+
+    shard = write_shard(tmp_path / "slow.h5", [scene])
+    result = subprocess.run(
+        labelling.label_command([shard], tmp_path / "out", max_iterations=100_000_000, binary=binary,
+                                extra_args=["--time-limit", "0.5"]),
+        capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "1 grasps hit the per-grasp wall-clock cap" in result.stderr
+
+
+def test_a_thread_the_os_refuses_is_a_named_error_exit_1(binary, tmp_path):
+    """Issue 15 item 4: with 4 GB thread stacks under a 6 GB address-space limit the OS refuses a thread
+    (the progress thread or a worker, depending on the binary's own size): mofeas-label names the failure and
+    exits 1; it does not abort (rc 134) and writes no label file."""
+    shard = write_shard(tmp_path / "s.h5", [tabletop_scene(np.random.default_rng(0), 2, 2)])
+    command = " ".join(labelling.label_command([shard], tmp_path / "out", threads=2, binary=binary))
+    result = subprocess.run(["bash", "-c", f"ulimit -s 4000000 && ulimit -v 6000000 && exec {command}"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1, result.stderr
+    assert "cannot start" in result.stderr and "a memory or process limit" in result.stderr
+    assert "terminate" not in result.stderr
+    assert not list((tmp_path / "out").glob("*.labels.h5")) and not list((tmp_path / "out").glob("*.tmp-*"))
 
 
 def test_corrupt_shard_is_reported_by_name_and_skipped(binary, shards, reference, tmp_path):

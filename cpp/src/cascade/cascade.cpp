@@ -459,7 +459,8 @@ std::vector<std::size_t> Cascade::candidate_order(const std::vector<float>& logi
 }
 
 CascadeResult Cascade::find_feasible(const labelling::SceneInput& scene, int k,
-                                     const std::vector<std::uint64_t>* seeds) const {
+                                     const std::vector<std::uint64_t>* seeds,
+                                     const std::atomic<bool>* stop) const {
   const auto t0 = Clock::now();
   if (seeds && seeds->size() != scene.grasps.size())
     throw InvalidInput("find_feasible: " + std::to_string(seeds->size()) + " seeds for " +
@@ -489,8 +490,12 @@ CascadeResult Cascade::find_feasible(const labelling::SceneInput& scene, int k,
       PlannerCall call;
       call.grasp_index = index;
       call.logit = result.logits[index];
-      call.label = labeller.label(scene.grasps[index], scene.base_pose, validity, seed);
+      call.label = labeller.label(scene.grasps[index], scene.base_pose, validity, seed, stop);
       result.stats.planner_seconds += seconds_since(tp);
+      if (call.label.abandoned) {
+        result.stopped = true;
+        break;
+      }
       result.calls.push_back(std::move(call));
       if (result.calls.back().label.feasible) {
         result.feasible.push_back(result.calls.size() - 1);

@@ -3,6 +3,7 @@
 
 #include <exception>
 #include <mutex>
+#include <system_error>
 #include <thread>
 
 #include "mofeas/common/error.hpp"
@@ -79,8 +80,12 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
           validity->set_obstacles(acquire(s));
         }
         current_scene = s;
-        labels[s][g] = labeller.label(scenes[s].grasps[g], scenes[s].base_pose, *validity, seeds[s][g]);
+        labels[s][g] = labeller.label(scenes[s].grasps[g], scenes[s].base_pose, *validity, seeds[s][g], control.stop);
         release_one(s);
+        if (labels[s][g].abandoned) {  // stopped mid-grasp: no verdict, the shard stays unfinished
+          skipped.fetch_add(1);
+          continue;
+        }
         if (control.done) control.done->fetch_add(1);
       }
     } catch (...) {
@@ -93,7 +98,17 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
     worker();
   } else {
     std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+    pool.reserve(static_cast<std::size_t>(threads));
+    try {
+      for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+    } catch (const std::system_error& e) {
+      // The OS refused a thread (a memory or process limit): stop the workers already started (each ends
+      // its grasp in flight), join them, and name the failure; nothing of this batch is kept.
+      next.store(tasks.size());
+      for (std::thread& t : pool) t.join();
+      throw ResourceError("cannot start worker thread " + std::to_string(pool.size() + 1) + " of " +
+                          std::to_string(threads) + ": " + e.what() + " (a memory or process limit? try fewer --threads)");
+    }
     for (std::thread& t : pool) t.join();
   }
   if (failure) std::rethrow_exception(failure);

@@ -246,8 +246,29 @@ Labeller::Labeller(std::shared_ptr<const robot::RobotModel> model, LabelSettings
 Labeller::~Labeller() = default;
 
 GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
-                           std::uint64_t seed) {
+                           std::uint64_t seed, const std::atomic<bool>* stop) {
   GraspLabel label;
+  // The whole grasp shares one wall-clock cap (planner.time_limit_s) and the caller's stop flag.
+  const double cap_s = settings_.planner.time_limit_s;
+  const Interrupt interrupt(
+      stop, cap_s >= planning::RrtConnectSettings::kNoTimeLimit
+                ? Interrupt::Clock::time_point::max()
+                : Interrupt::Clock::now() +
+                      std::chrono::duration_cast<Interrupt::Clock::duration>(std::chrono::duration<double>(cap_s)));
+  // Ends the grasp early: abandoned on a stop request (no verdict), else capped at `stage`.
+  auto cut = [&](FailureStage stage) -> GraspLabel& {
+    if (interrupt.stop_requested()) {
+      label.abandoned = true;
+      return label;
+    }
+    label.capped = true;
+    label.feasible = false;
+    label.failure_stage = stage;
+    label.cause = Cause::kBudget;
+    label.cause_link = label.cause_object = label.cause_step = -1;
+    label.cause_q.resize(0);
+    return label;
+  };
   label.seed = seed;
   label.failure_stage = FailureStage::kInvalidInput;
   label.message = grasp.validation_error(model_->max_opening());
@@ -283,6 +304,11 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   Eigen::VectorXd q_pregrasp;
   double ik_seconds = 0.0, pregrasp_seconds = 0.0;
   for (int candidate = 0; candidate < settings_.ik_candidates; ++candidate) {
+    if (interrupt.requested()) {
+      label.stage_seconds[0] = ik_seconds;
+      label.stage_seconds[1] = pregrasp_seconds;
+      return cut(any_grasp_ik ? FailureStage::kPregraspIk : FailureStage::kIk);
+    }
     Eigen::VectorXd initial = model_->home();
     if (candidate > 0)
       for (int j = 0; j < dof; ++j) {
@@ -327,9 +353,15 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   }
 
   // Stage 3: RRT-Connect home -> pre-grasp (fingers at the grasp width throughout).
-  const planning::PlanResult plan = planner_->plan(model_->home(), q_pregrasp, sub_seed(seed, 2));
+  if (interrupt.requested()) return cut(FailureStage::kPath);
+  const planning::PlanResult plan = planner_->plan(model_->home(), q_pregrasp, sub_seed(seed, 2), &interrupt);
   label.iterations = plan.iterations;
   label.stage_seconds[2] = plan.time_s;
+  if (plan.status == planning::PlanStatus::kInterrupted) {
+    label.abandoned = true;
+    return label;
+  }
+  label.capped = plan.status == planning::PlanStatus::kTimeout;
   if (settings_.planner.keep_trees) {
     label.tree_tcp.reserve(plan.tree_states.size());
     for (const Eigen::VectorXd& q : plan.tree_states) label.tree_tcp.push_back(kinematics_.tcp_pose(q).translation());
@@ -355,6 +387,10 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
   bool failed_kinematics = false;
   Eigen::VectorXd failed_q;
   for (int k = 1; k < steps && approach_ok; ++k) {
+    if (interrupt.requested()) {
+      label.stage_seconds[3] = seconds_since(t_approach);
+      return cut(FailureStage::kApproachCollision);
+    }
     const double s = static_cast<double>(k) / (steps - 1);
     Eigen::Isometry3d target = grasp_tcp;
     target.translation() = (1.0 - s) * pregrasp_tcp.translation() + s * grasp_tcp.translation();

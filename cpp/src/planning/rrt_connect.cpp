@@ -80,11 +80,27 @@ struct ScopedTimer {
 double* collision_sink() { return current_stats ? &current_stats->collision_time_s : nullptr; }
 double* nn_sink() { return current_stats ? &current_stats->nn_time_s : nullptr; }
 
+// The Interrupt of the plan() running on this thread (null: none), latched once it fires. Polled by every
+// validity query (the clock every 16th), so that a long edge check ends as soon as the caller asks.
+thread_local const Interrupt* current_interrupt = nullptr;
+thread_local bool current_interrupt_fired = false;
+thread_local unsigned current_interrupt_polls = 0;
+
+bool interrupted() {
+  if (current_interrupt_fired) return true;
+  if (current_interrupt == nullptr) return false;
+  if (current_interrupt->stop_requested() ||
+      ((++current_interrupt_polls & 15u) == 0 && current_interrupt->expired()))
+    current_interrupt_fired = true;
+  return current_interrupt_fired;
+}
+
 class CallbackValidityChecker : public ob::StateValidityChecker {
  public:
   CallbackValidityChecker(const ob::SpaceInformationPtr& si, const StateValidityFn* fn)
       : ob::StateValidityChecker(si), fn_(fn) {}
   bool isValid(const ob::State* state) const override {
+    if (interrupted()) return false;  // the search is being stopped: no edge is accepted from here on
     if (current_stats) ++current_stats->validity_queries;
     ScopedTimer timer(collision_sink());
     return (*fn_)(state->as<ob::RealVectorStateSpace::StateType>()->values);
@@ -270,6 +286,7 @@ class CertifiedMotionValidator : public ob::MotionValidator {
     for (int j = 0; j < dof_; ++j) direction_[j] = b[j] - a[j];
   }
   double judge(const ob::State* state) const {
+    if (interrupted()) return -1.0;  // being stopped: blocked
     if (current_stats) ++current_stats->certificate_queries;
     ScopedTimer timer(collision_sink());
     return (*certificate_)(state->as<ob::RealVectorStateSpace::StateType>()->values, direction_.data());
@@ -318,6 +335,8 @@ std::string to_string(PlanStatus status) {
       return "timeout";
     case PlanStatus::kInvalidPath:
       return "invalid_path";
+    case PlanStatus::kInterrupted:
+      return "interrupted";
   }
   return "unknown";
 }
@@ -442,6 +461,7 @@ bool RrtConnectPlanner::segment_valid(const Eigen::VectorXd& a, const Eigen::Vec
       const double s = static_cast<double>(k) / segments;
       p.scratch = a + s * (b - a);
       double tau;
+      if (interrupted()) return false;
       {
         if (current_stats) ++current_stats->certificate_queries;
         ScopedTimer timer(collision_sink());
@@ -458,6 +478,7 @@ bool RrtConnectPlanner::segment_valid(const Eigen::VectorXd& a, const Eigen::Vec
   for (int k = 0; k <= segments; ++k) {
     const double s = static_cast<double>(k) / segments;
     p.scratch = a + s * (b - a);
+    if (interrupted()) return false;
     if (current_stats) ++current_stats->validity_queries;
     ScopedTimer timer(collision_sink());
     if (!p.validity(p.scratch.data())) return false;
@@ -465,7 +486,8 @@ bool RrtConnectPlanner::segment_valid(const Eigen::VectorXd& a, const Eigen::Vec
   return true;
 }
 
-PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::VectorXd& goal, std::uint64_t seed) {
+PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::VectorXd& goal, std::uint64_t seed,
+                                   const Interrupt* interrupt) {
   Impl& p = *impl_;
   const auto t0 = std::chrono::steady_clock::now();
   const double cpu0 = thread_cpu_s();
@@ -488,6 +510,29 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
       current_profile = false;
     }
   } stats_scope(&result.stats, p.settings.profile);
+  struct InterruptScope {  // routes the caller's Interrupt to this thread's edge checks, on every way out
+    explicit InterruptScope(const Interrupt* interrupt) {
+      current_interrupt = interrupt;
+      current_interrupt_fired = false;
+      current_interrupt_polls = 0;
+    }
+    ~InterruptScope() {
+      current_interrupt = nullptr;
+      current_interrupt_fired = false;
+    }
+  } interrupt_scope(interrupt);
+  // A fired interrupt leaves no verdict: a stop request is kInterrupted, a passed deadline kTimeout.
+  auto interrupted_result = [&]() -> PlanResult& {
+    result.status = interrupt->stop_requested() ? PlanStatus::kInterrupted : PlanStatus::kTimeout;
+    result.path.clear();
+    result.time_s = elapsed();
+    result.cpu_time_s = thread_cpu_s() - cpu0;
+    return result;
+  };
+  if (interrupt != nullptr && interrupt->requested()) {
+    current_interrupt_fired = true;
+    return interrupted_result();
+  }
   auto record_trees = [&](og::RRTConnect& planner) {
     if (!p.settings.profile && !p.settings.keep_trees) return;
     ob::PlannerData data(planner.getSpaceInformation());
@@ -541,11 +586,19 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
   p.samples.store(0);
   const ob::PlannerTerminationCondition by_iterations([samples, budget] { return samples->load() >= budget; });
   // (a deadline of 1e10 s or more overflows OMPL's clock arithmetic: a huge or infinite cap means none)
-  const ob::PlannerTerminationCondition ptc =
+  const ob::PlannerTerminationCondition by_budget =
       p.settings.time_limit_s >= RrtConnectSettings::kNoTimeLimit
           ? by_iterations
           : ob::plannerOrTerminationCondition(by_iterations,
                                               ob::timedPlannerTerminationCondition(p.settings.time_limit_s));
+  // The caller's interrupt, polled once per iteration (evaluated on this thread: no period).
+  const ob::PlannerTerminationCondition ptc =
+      interrupt == nullptr ? by_budget
+                           : ob::plannerOrTerminationCondition(
+                                 by_budget, ob::PlannerTerminationCondition([interrupt] {
+                                   if (!current_interrupt_fired && interrupt->requested()) current_interrupt_fired = true;
+                                   return current_interrupt_fired;
+                                 }));
 
   // Plan with coarse edge checks; a path that then fails the fine re-validation is not a failure yet:
   // the rest of the budget goes to a planner whose edges are checked at the fine resolution.
@@ -603,10 +656,12 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
       }
       result.path = std::move(shortcut);
     }
+    if (current_interrupt_fired) return interrupted_result();
     result.time_s = elapsed();
     result.cpu_time_s = thread_cpu_s() - cpu0;
     return result;
   }
+  if (current_interrupt_fired) return interrupted_result();
   if (last_path_rejected)
     result.status = PlanStatus::kInvalidPath;
   else

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #pragma once
 
+#include <atomic>
 #include <Eigen/Dense>
 #include <cstdint>
 #include <memory>
@@ -112,6 +113,9 @@ struct CascadeResult {
   std::vector<PlannerCall> calls;       ///< Planner calls made (a prefix of `order`).
   std::vector<std::size_t> feasible;    ///< Indices into `calls` of the verified feasible grasps.
   CascadeStats stats;
+  /// The caller's stop flag ended verification mid-way: `calls` holds the verdicts made before it (the
+  /// grasp in flight is dropped), so the result is incomplete.
+  bool stopped = false;
 };
 
 /// A TorchScript GraspFC classifier (exported by `mofeas export`) composed with the labeller as the
@@ -139,9 +143,11 @@ class Cascade {
 
   /// Scores the scene's grasps, orders/filters them by `settings().mode`, then verifies candidates
   /// with the labeller's four stages in that order until `k` are feasible (k <= 0: verify all retained).
-  /// `seeds` (one per grasp) default to labelling::grasp_seed(settings.seed, "", "", index).
+  /// `seeds` (one per grasp) default to labelling::grasp_seed(settings.seed, "", "", index). `stop`
+  /// (optional) abandons the grasp in flight within milliseconds and ends the call (CascadeResult::stopped).
   CascadeResult find_feasible(const labelling::SceneInput& scene, int k,
-                              const std::vector<std::uint64_t>* seeds = nullptr) const;
+                              const std::vector<std::uint64_t>* seeds = nullptr,
+                              const std::atomic<bool>* stop = nullptr) const;
 
   /// The verification order for given logits under the settings' mode and threshold (InvalidInput for a
   /// NaN logit; +-inf sort as the extremes).

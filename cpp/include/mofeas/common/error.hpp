@@ -25,4 +25,11 @@ class InvalidInput : public Error {
   using Error::Error;
 };
 
+/// The machine refused a resource the work needs (a worker thread, memory): not the input's fault, so
+/// never reported as a corrupt shard. mofeas-label exits 1 on it.
+class ResourceError : public Error {
+ public:
+  using Error::Error;
+};
+
 }  // namespace mofeas

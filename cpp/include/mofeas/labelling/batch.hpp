@@ -21,8 +21,9 @@ struct BatchControl {
 /// Labels every grasp of `scenes` on `threads` worker threads (0: hardware concurrency), each with its
 /// own Labeller and collision checker; each scene's obstacle Scene is built once and shared read-only.
 /// `seeds[s][g]` is grasp g of scene s's seed. The result is independent of the thread count.
-/// Grasps not labelled because of a stop keep the default label (kInvalidInput, empty message) and are
-/// counted in `*unfinished` if given.
+/// A stop (control.stop) ends the batch within milliseconds: grasps in flight are abandoned mid-stage
+/// (GraspLabel::abandoned) and the rest are not started. Those keep no verdict and are counted in
+/// `*unfinished` if given; a caller must not write a shard with unfinished grasps.
 std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision::RobotGeometry> geometry,
                                                  const std::vector<SceneInput>& scenes,
                                                  const std::vector<std::vector<std::uint64_t>>& seeds,

@@ -4,6 +4,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -77,7 +78,7 @@ enum class Cause : std::uint8_t {
   kTable = 4,         ///< The table (half-space or table points).
   kSelf = 5,          ///< The robot itself.
   kKinematics = 6,    ///< No IK solution, or IK continuity lost on the approach.
-  kBudget = 7,        ///< The path stage ran out of its iteration budget (or time cap).
+  kBudget = 7,        ///< The path stage ran out of its iteration budget, or any stage hit the time cap.
   kInvalidInput = 8,  ///< Malformed grasp.
 };
 std::string to_string(Cause cause);
@@ -151,6 +152,13 @@ struct GraspLabel {
   std::vector<Eigen::Vector3d> tree_tcp;
   std::vector<int> tree_parent;
   std::vector<int> tree_tag;
+  /// The caller's stop flag ended this grasp before a verdict: the label means nothing and must not be
+  /// written (label_batch counts it as unfinished, so its shard is redone on resume).
+  bool abandoned = false;
+  /// The per-grasp wall-clock cap (settings.planner.time_limit_s, over all four stages) ended this grasp:
+  /// it is labelled infeasible at the stage it had reached, cause kBudget. Such a label depends on the
+  /// machine's speed; mofeas-label counts them in its summary.
+  bool capped = false;
   double total_seconds() const { return stage_seconds[0] + stage_seconds[1] + stage_seconds[2] + stage_seconds[3]; }
 };
 
@@ -293,8 +301,12 @@ class Labeller {
 
   /// Labels one grasp given in the table frame, with the robot base at `base_pose` (T_table_base).
   /// Never throws on a bad grasp: it is labelled kInvalidInput with a message.
+  ///
+  /// Every wait is bounded: settings.planner.time_limit_s caps the whole grasp (all four stages, edge
+  /// checks included; GraspLabel::capped), and `stop` (optional, e.g. set by a signal handler) abandons it
+  /// within milliseconds (GraspLabel::abandoned).
   GraspLabel label(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
-                   std::uint64_t seed);
+                   std::uint64_t seed, const std::atomic<bool>* stop = nullptr);
 
   /// The baseline's checks: grasp IK, and the gripper alone at the grasp and at the pre-grasp, under
   /// the settings' target exclusion. No planning. Never throws on a bad grasp (valid = false).

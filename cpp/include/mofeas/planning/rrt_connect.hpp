@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "mofeas/common/interrupt.hpp"
+
 namespace mofeas::planning {
 
 /// Validity of one joint configuration (pointer to `dof` doubles). Called from the planner's thread only.
@@ -77,6 +79,7 @@ enum class PlanStatus {
   kBudgetExhausted,  ///< max_iterations samples drawn without connecting the trees.
   kTimeout,          ///< The wall-clock cap stopped the search first.
   kInvalidPath,      ///< The last path found failed the fine re-validation and no budget was left.
+  kInterrupted,      ///< The caller's Interrupt asked to stop (its stop flag): no verdict.
 };
 std::string to_string(PlanStatus status);
 
@@ -114,7 +117,12 @@ class RrtConnectPlanner {
   /// Plans from start to goal. Checks both (limits, then validity) before searching; accepts only
   /// exact solutions, re-validated at settings().path_check_resolution_rad. Throws mofeas::InvalidInput
   /// on a wrong size or non-finite entry.
-  PlanResult plan(const Eigen::VectorXd& start, const Eigen::VectorXd& goal, std::uint64_t seed);
+  ///
+  /// `interrupt` (optional) ends the search within milliseconds: it is polled at every iteration and
+  /// inside every edge check (an edge then counts as blocked, so no path can be accepted through it). A stop
+  /// request gives kInterrupted, a passed deadline kTimeout, and neither keeps a path.
+  PlanResult plan(const Eigen::VectorXd& start, const Eigen::VectorXd& goal, std::uint64_t seed,
+                  const Interrupt* interrupt = nullptr);
 
   /// True if the straight segment a -> b is valid at `resolution_rad` spacing (endpoints included).
   bool segment_valid(const Eigen::VectorXd& a, const Eigen::VectorXd& b, double resolution_rad);
