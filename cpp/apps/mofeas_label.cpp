@@ -297,8 +297,13 @@ Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint
   char buffer[4096];
   bool timed_out = false;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  bool stopped = false;
   for (;;) {
     const auto left_ms = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+    if (g_stop.load()) {  // a signal: do not wait out a slow probe
+      stopped = true;
+      break;
+    }
     if (left_ms <= 0) {
       timed_out = true;
       break;
@@ -315,10 +320,11 @@ Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint
     }
   }
   ::close(pipe_fds[0]);
-  if (timed_out) ::kill(child, SIGKILL);
+  if (timed_out || stopped) ::kill(child, SIGKILL);
   int status = 0;
   while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
   }
+  if (stopped) return {Probe::kTodo, ""};  // the caller sees the stop before labelling anything
   const bool shard_ok = !message.empty() && message[0] == '\n';
   if (timed_out) {
     if (shard_ok) return {Probe::kTodo, ""};  // hung on the old label file: relabel
@@ -354,6 +360,8 @@ void remove_stale_temporaries(const std::string& final_path) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // First of all: a signal during start-up (asset or model loading) is a stop too, never a lost one.
+  install_signal_handlers();
   io::prepare_hdf5();  // before any HDF5 use (see there)
   CLI::App app{"mofeas-label: label grasp shards with RRT-Connect (IK, pre-grasp IK, path, approach)"};
   app.set_version_flag("--version", std::string("mofeas-label ") + MOFEAS_VERSION);
@@ -535,8 +543,6 @@ int main(int argc, char** argv) {
     return kExitError;
   }
 #endif
-  install_signal_handlers();
-
   header_settings_json = settings_json;
   std::string link_names_json = "[";
   for (std::size_t l = 0; l < geometry->model().links().size(); ++l)
@@ -551,6 +557,7 @@ int main(int argc, char** argv) {
     std::vector<labelling::SceneInput> scenes;
     std::vector<std::vector<std::uint64_t>> seeds;
     const Probe probe = probe_shard(path, out_dir, seed, settings.planner.max_iterations, probe_timeout_s);
+    if (g_stop.load()) break;
     if (probe.kind == Probe::kCorrupt) {
       std::fprintf(stderr, "mofeas-label: corrupt shard %s, skipped: %s\n", path.c_str(), probe.message.c_str());
       ++summary.shards_corrupt;
