@@ -15,6 +15,7 @@ add_library(mofeas_core
   src/labelling/checker_validity.cpp
   src/labelling/batch.cpp
   src/io/shard_io.cpp
+  src/io/shard_schema.cpp
   src/io/sha256.cpp
   src/geometry/farthest_point_sampling.cpp
 )
@@ -54,6 +55,7 @@ if(MOFEAS_BUILD_PYTHON)
     bindings/bind_planning.cpp
     bindings/bind_labelling.cpp
     bindings/bind_geometry.cpp
+    bindings/bind_io.cpp
     bindings/numpy_convert.cpp
     bindings/scene_convert.cpp
   )

@@ -381,6 +381,9 @@ int main(int argc, char** argv) {
   app.add_flag("--no-out-lock", no_out_lock,
                "do not take --out's lock (.mofeas-label.lock): for a caller that holds it and gives each worker its "
                "own shards, as `mofeas label --ray` does");
+  bool wait_for_lock = false;
+  app.add_flag("--wait", wait_for_lock,
+               "if another run holds --out's lock, wait for it to finish instead of exiting 1 (SIGINT/SIGTERM still stop)");
   std::string seed_text = "0";
   app.add_option("--seed", seed_text, "run seed in [0, 2^64); per-grasp seeds derive from (seed, shard, scene, grasp index)")
       ->capture_default_str();
@@ -435,7 +438,7 @@ int main(int argc, char** argv) {
   app.add_option("--tau", cascade_tau, "cascade pre-filter logit threshold (default: the model's)");
   app.add_option("--k", cascade_k, "cascade: feasible grasps wanted per scene (0: verify every retained one)")
       ->check(CLI::Range(0, 1000000));
-  app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call")->check(CLI::Range(1, 1 << 20));
+  app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call (CascadeSettings::kMaxBatchSize)")->check(CLI::Range(1, 65536));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -497,6 +500,20 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "mofeas-label: %s\n", e.what());
     return kExitError;
   }
+  // --out must take a file before any grasp is labelled (a read-only or full folder is refused now, with
+  // the reason, not after the first shard's work).
+  {
+    const std::string probe = (fs::path(out_dir) / (".mofeas-write-probe-" + std::to_string(::getpid()))).string();
+    const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    const bool ok = fd >= 0 && ::write(fd, "x", 1) == 1 && ::fsync(fd) == 0;
+    const int error = errno;
+    if (fd >= 0) ::close(fd);
+    ::unlink(probe.c_str());
+    if (!ok) {
+      std::fprintf(stderr, "mofeas-label: cannot write to --out %s: %s\n", out_dir.c_str(), std::strerror(error));
+      return kExitError;
+    }
+  }
   // One run per output directory: a second one would redo the same shards and race for the files.
   // The lock is held until the process ends (the kernel drops it even on kill -9).
   const std::string lock_path = (fs::path(out_dir) / ".mofeas-label.lock").string();
@@ -506,9 +523,30 @@ int main(int argc, char** argv) {
     return kExitError;
   }
   if (lock_fd >= 0 && ::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
-    std::fprintf(stderr, "mofeas-label: another run is writing to %s (it holds %s); wait for it or use another --out\n",
-                 out_dir.c_str(), lock_path.c_str());
-    return kExitError;
+    // The holder wrote its pid into the lock file when it took it.
+    char holder[32] = {0};
+    const ssize_t n = ::pread(lock_fd, holder, sizeof holder - 1, 0);
+    std::string pid = n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : std::string();
+    while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
+    const std::string who = pid.empty() ? std::string("another run") : "another run (pid " + pid + ")";
+    if (!wait_for_lock) {
+      std::fprintf(stderr, "mofeas-label: %s is writing to %s (it holds %s); wait for it (--wait) or use another --out\n",
+                   who.c_str(), out_dir.c_str(), lock_path.c_str());
+      return kExitError;
+    }
+    std::fprintf(stderr, "mofeas-label: %s is writing to %s; waiting for it (--wait)\n", who.c_str(), out_dir.c_str());
+    while (::flock(lock_fd, LOCK_EX) != 0) {  // a signal interrupts the wait (no SA_RESTART)
+      if (errno != EINTR || g_stop.load()) {
+        std::fprintf(stderr, "mofeas-label: stopped while waiting for %s\n", lock_path.c_str());
+        return g_signal.load() ? 128 + g_signal.load() : kExitError;
+      }
+    }
+  }
+  if (lock_fd >= 0) {  // name this run in the lock for anyone refused by it
+    const std::string pid = std::to_string(::getpid()) + "\n";
+    if (::ftruncate(lock_fd, 0) != 0 || ::pwrite(lock_fd, pid.data(), pid.size(), 0) < 0) {
+      // a diagnostic only: the lock itself is held
+    }
   }
   std::string settings_json = settings.to_json();
 #ifdef MOFEAS_HAVE_TORCH

@@ -12,6 +12,7 @@ void bind_collision(py::module_& m);
 void bind_planning(py::module_& m);
 void bind_labelling(py::module_& m);
 void bind_geometry(py::module_& m);
+void bind_io(py::module_& m);
 #ifdef MOFEAS_HAVE_TORCH
 void bind_cascade(py::module_& m);
 #endif
@@ -28,6 +29,7 @@ PYBIND11_MODULE(_core, m) {
   mofeas::bindings::bind_planning(m);
   mofeas::bindings::bind_labelling(m);
   mofeas::bindings::bind_geometry(m);
+  mofeas::bindings::bind_io(m);
 #ifdef MOFEAS_HAVE_TORCH
   mofeas::bindings::bind_cascade(m);
   m.attr("HAVE_CASCADE") = true;

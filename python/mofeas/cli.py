@@ -24,6 +24,72 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+#: What each command's ``--out`` names: a folder it writes into, or a file it writes. main() checks that it
+#: can write there before the command starts, so a read-only or missing location fails at once, by name.
+OUTPUTS: dict[str, str] = {
+    "synth": "dir", "graspnet": "dir", "subset": "file", "show": "file", "audit": "dir", "train": "dir",
+    "eval": "dir", "export": "file", "eval-cascade": "dir",
+}  # fmt: skip
+
+#: Exit codes of every mofeas command (docs/cli.md): the labeller's scheme.
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_BAD_FILE = 0, 1, 2, 3
+
+
+class OutputError(OSError):
+    """``--out`` cannot be written (read-only, not a folder, no space): raised before any work."""
+
+
+def check_writable(path: str, kind: str) -> None:
+    """Checks that ``path`` (a folder, or a file's folder) can take a file: creates the missing folders,
+    writes and removes a probe file, then removes the folders it created (the command makes them when it
+    writes, so a command refused later leaves nothing behind).
+
+    Raises:
+        OutputError: naming the path and the operating system's reason.
+    """
+    import os
+    import pathlib
+
+    target = pathlib.Path(path)
+    folder = target if kind == "dir" else (target.parent if str(target.parent) else pathlib.Path("."))
+    if kind == "file" and target.is_dir():
+        raise OutputError(f"--out {path}: is a folder, expected a file name")
+    created = [p for p in [folder, *folder.parents] if not p.exists()]
+    probe = folder / f".mofeas-write-probe-{os.getpid()}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with open(probe, "wb") as f:
+            f.write(b"x")
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        raise OutputError(f"cannot write to --out {path}: {e.strerror or e}") from None
+    finally:
+        for p in [probe, *created]:  # deepest first
+            try:
+                p.rmdir() if p.is_dir() else p.unlink()
+            except OSError:
+                pass
+
+
+def exit_code(exc: BaseException) -> int:
+    """The scheme's code for a known failure: 3 a malformed or missing input file, 2 a value outside its
+    range (or another invalid argument), 1 the file system or the machine."""
+    from mofeas import FileFormatError
+
+    if isinstance(exc, (FileFormatError, FileNotFoundError)):
+        return EXIT_BAD_FILE
+    if isinstance(exc, ValueError):
+        return EXIT_USAGE
+    return EXIT_ERROR
+
+
+def report_error(command: str, exc: BaseException) -> int:
+    """Prints ``mofeas COMMAND: error: ...`` (one line, no traceback) and returns :func:`exit_code`."""
+    print(f"mofeas {command}: error: {exc}", file=sys.stderr)
+    return exit_code(exc)
+
+
 class DefaultsHelpFormatter(argparse.HelpFormatter):
     """Appends ``(default: X)`` to an option's help unless the help already names its default, or the
     option has none worth showing (None, a flag's False, an empty list)."""
@@ -60,7 +126,28 @@ def main(argv: list[str] | None = None) -> int:
             module.add_arguments(command_parser)
             command_parser.set_defaults(_run=module.run)
     args = parser.parse_args(argv)
-    return int(args._run(args) or 0)
+    return run_command(args.command, args)
+
+
+def run_command(name: str, args: argparse.Namespace) -> int:
+    """Runs a parsed command with the one error scheme: an unwritable ``--out`` is refused before any work;
+    a known failure prints one line ``mofeas NAME: error: ...`` (no traceback; ``MOFEAS_DEBUG=1`` re-raises)
+    and exits 1 (the file system, the machine), 2 (a value out of range) or 3 (a malformed input file)."""
+    import os
+
+    from mofeas import FileFormatError, InvalidInputError, MofeasError
+
+    try:
+        if name in OUTPUTS and getattr(args, "out", None):
+            check_writable(args.out, OUTPUTS[name])
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        print(f"mofeas {name}: interrupted", file=sys.stderr)
+        return 128 + 2
+    except (FileFormatError, InvalidInputError, MofeasError, OSError) as e:
+        if os.environ.get("MOFEAS_DEBUG"):
+            raise
+        return report_error(name, e)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,14 @@ Shard make_shard() {
     scene.object_ids.assign(p, 7);
     scene.segmentation.assign(p, 1);
     scene.robot_base_pose(0, 3) = -0.5;
-    scene.grasps = GraspRows::Random(g, 17);
+    scene.grasps = GraspRows::Zero(g, 17);
+    for (int i = 0; i < g; ++i) {  // valid rows: score, width, identity rotation, object 7
+      scene.grasps(i, 0) = 0.5f + 0.1f * i;
+      scene.grasps(i, 1) = 0.04f;
+      scene.grasps(i, 4) = scene.grasps(i, 8) = scene.grasps(i, 12) = 1.0f;
+      scene.grasps(i, 13) = 0.01f * i;
+      scene.grasps(i, 16) = 7.0f;
+    }
     scene.grasp_object_ids.assign(g, 7);
     shard.scenes.push_back(scene);
   }
@@ -210,7 +217,7 @@ TEST(Io, CorruptAndMismatchedShardsAreNamedErrors) {
                       H5Awrite(a, H5T_NATIVE_INT64, &two);
                       H5Aclose(a);
                     }),
-                    "schema_version 3");
+                    "attribute 'schema_version': 3, this reader supports 1 and 2");
   expect_file_error(variant("nograsps.h5", [](hid_t f) { H5Ldelete(f, "/scenes/000001/grasps", H5P_DEFAULT); }),
                     "/scenes/000001/grasps: missing dataset");
   expect_file_error(variant("shape.h5",
@@ -220,10 +227,34 @@ TEST(Io, CorruptAndMismatchedShardsAreNamedErrors) {
                               hid_t space = H5Screate_simple(2, dims, nullptr);
                               hid_t ds = H5Dcreate2(f, "/scenes/000000/grasps", H5T_IEEE_F32LE, space, H5P_DEFAULT,
                                                     H5P_DEFAULT, H5P_DEFAULT);
+                              const std::vector<float> zeros(3 * 16, 0.0f);
+                              H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, zeros.data());
                               H5Dclose(ds);
                               H5Sclose(space);
                             }),
-                    "shape [3, 16]");
+                    "/scenes/000000/grasps: bad shape (3, 16)");
+  // The 281 KB file declaring 10M grasp rows that were never written: refused before allocating.
+  expect_file_error(variant("unwritten.h5",
+                            [](hid_t f) {
+                              H5Ldelete(f, "/scenes/000000/grasps", H5P_DEFAULT);
+                              const hsize_t dims[2] = {2000000, 17};  // 10M rows: "implausibly large"
+                              hid_t space = H5Screate_simple(2, dims, nullptr);
+                              hid_t ds = H5Dcreate2(f, "/scenes/000000/grasps", H5T_IEEE_F32LE, space, H5P_DEFAULT,
+                                                    H5P_DEFAULT, H5P_DEFAULT);
+                              H5Dclose(ds);
+                              H5Sclose(space);
+                            }),
+                    "/scenes/000000/grasps: declares shape (2000000, 17) but its data was never written");
+  expect_file_error(variant("badscore.h5",
+                            [](hid_t f) {
+                              hid_t ds = H5Dopen2(f, "/scenes/000001/grasps", H5P_DEFAULT);
+                              std::vector<float> rows(4 * 17);
+                              H5Dread(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data());
+                              rows[2 * 17] = -3.0f;
+                              H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, rows.data());
+                              H5Dclose(ds);
+                            }),
+                    "/scenes/000001/grasps: score -3.0 of row 2 outside (0, 1.1]");
 
   // Bit flips anywhere: every outcome is a clean read or a FileError, never a crash.
   std::mt19937 rng(7);

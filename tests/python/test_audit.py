@@ -338,7 +338,7 @@ def test_bad_input_is_refused_and_nothing_written(tmp_path, truth, capsys):
     _assert_refused(tmp_path, [lp_a, lp_a], "second label file", capsys)
     # a label file that is not one
     (tmp_path / "junk.labels.h5").write_text("not hdf5")
-    _assert_refused(tmp_path, [tmp_path / "junk.labels.h5"], "not a readable HDF5", capsys)
+    _assert_refused(tmp_path, [tmp_path / "junk.labels.h5"], "not an HDF5 file", capsys)
     # the good file still audits
     assert audit.audit([lp_a], tmp_path / "shards", max_replans=0)["splits"]["novel"]["labels"] == 6
 

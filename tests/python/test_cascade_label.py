@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """`mofeas-label --cascade`: the cascade file's verdicts equal the plain labeller's for the same seeds,
-order and drop rules hold per mode, invalid grasps keep their kInvalidInput verdict, and a rerun with the
+order and drop rules hold per mode, a shard with an invalid grasp is refused by name, and a rerun with the
 same model/settings resumes (skips) while another mode or model redoes the shard."""
 
 from __future__ import annotations
@@ -42,11 +42,6 @@ def setup(tmp_path_factory):
     shard = write_toy_shard(
         root / "novel.h5", scenes=2, seed=51, split="novel", grasps_per_object=4, reachable_grasps=2
     )
-    with h5py.File(shard, "r+") as f:
-        g = f["scenes/000001/grasps"]
-        rows = g[()]
-        rows[3, 13] = np.nan  # an invalid grasp: the labeller's kInvalidInput, never scored
-        g[...] = rows
     model = export_untrained("nnet", root / "nnet.ts", seed=7)
     return root, shard, model
 
@@ -90,7 +85,23 @@ def test_cascade_file_matches_the_labeller_and_the_mode(setup):
             order = np.argsort(sc["rank"][valid])
             assert np.all(np.diff(sc["logit"][valid][order]) <= 0)
             assert sorted(sc["rank"][valid]) == list(range(valid.sum()))
-    assert (out["000001"]["failure_stage"][3]) == 5
+
+
+def test_a_shard_with_an_invalid_grasp_is_refused_by_name(setup, tmp_path):
+    """A NaN grasp row breaks the shard schema: the cascade labeller refuses the shard (exit 3) with the
+    schema's message, as the plain labeller and mofeas.io.read_shard do (one check), and writes nothing."""
+    root, shard, model = setup
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(shard.read_bytes())
+    with h5py.File(bad, "r+") as f:
+        g = f["scenes/000001/grasps"]
+        rows = g[()]
+        rows[3, 13] = np.nan
+        g[...] = rows
+    r = run(cascade_binary(), bad, tmp_path / "out", model, "rank", 0)
+    assert r.returncode == 3, r.stderr
+    assert f"{bad}: /scenes/000001/grasps: non-finite value nan at index (3, 13)" in r.stderr
+    assert not list((tmp_path / "out").glob("*.cascade.h5"))
 
 
 def test_both_mode_drops_below_tau_and_stops_at_k(setup):

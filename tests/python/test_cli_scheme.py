@@ -73,3 +73,33 @@ def test_every_mofeas_label_option_has_help_and_shows_its_default():
         if takes_value and "REQUIRED" not in line and name not in ("--asset-dir", "--cascade", "--tau"):
             spec = re.split(r"\s{2,}", line.strip())[0]  # e.g. "--k INT:INT in [0 - 1000000]=1"
             assert "=" in spec, f"mofeas-label {name}: default not shown ({line.strip()})"
+
+
+def _mofeas(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "mofeas.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=300, cwd=cwd)
+
+
+def test_an_unwritable_out_is_refused_before_any_work(tmp_path):
+    """Every writing command checks --out first: /proc/sys takes no file, even for root."""
+    for command in (["synth", "--split", "seen", "--scenes", "1", "--preset", "small", "--no-progress"],
+                    ["eval-cascade", "--models", str(tmp_path / "none.ts"), "--shards", str(tmp_path / "none.h5")]):
+        r = _mofeas(*command, "--out", "/proc/sys/mofeas")
+        assert r.returncode == 1, r.stderr
+        assert f"mofeas {command[0]}: error: cannot write to --out /proc/sys/mofeas" in r.stderr
+        assert "Traceback" not in r.stderr
+
+
+def test_the_probe_leaves_no_folder_behind_when_the_command_refuses(tmp_path):
+    out = tmp_path / "new" / "deeper"
+    r = _mofeas("synth", "--split", "nope", "--out", out)
+    assert r.returncode == 2 and "mofeas synth: error:" in r.stderr, r.stderr
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_malformed_input_file_exits_3_naming_it(tmp_path):
+    bad = tmp_path / "scene_0000.h5"
+    bad.write_text("not a shard")
+    r = _mofeas("stats", bad)
+    assert r.returncode == 3, r.stderr
+    assert f"mofeas stats: error: {bad}: not an HDF5 file" in r.stderr and "Traceback" not in r.stderr

@@ -361,7 +361,7 @@ def test_corrupt_shard_is_reported_by_name_and_skipped(binary, shards, reference
     result = _run(binary, [truncated, shards[1], wrong], out, "--trajectories", check=False)
     assert result.returncode == labelling.EXIT_CORRUPT_SHARD
     assert str(truncated) in result.stderr and str(wrong) in result.stderr
-    assert "schema_version 3" in result.stderr
+    assert "attribute 'schema_version': 3, this reader supports 1 and 2" in result.stderr
     assert _bytes(out) == {"shard1.labels.h5": _bytes(reference)["shard1.labels.h5"]}
 
 

@@ -115,7 +115,7 @@ def test_broken_and_mismatched_label_files_are_rejected(shard, tmp_path):
         with pytest.raises(io.ShardError, match=message):
             io.read_labels(broken)
     (tmp_path / "text.labels.h5").write_text("not hdf5")
-    with pytest.raises(io.ShardError, match="not a readable HDF5"):
+    with pytest.raises(io.ShardError, match="not an HDF5 file"):
         io.read_labels(tmp_path / "text.labels.h5")
     with pytest.raises(io.ShardError, match="no such file"):
         io.read_labels(tmp_path / "missing.labels.h5")

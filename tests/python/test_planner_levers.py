@@ -251,8 +251,20 @@ def test_one_mofeas_label_run_per_output_directory(tmp_path):
         fcntl.flock(held, fcntl.LOCK_EX)
         busy = subprocess.run(labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
                               capture_output=True, text=True, check=False)
-    assert busy.returncode == labelling.EXIT_ERROR and "another run is writing to" in busy.stderr, busy.stderr
-    assert not list(out.glob("*.labels.h5"))
+        assert busy.returncode == labelling.EXIT_ERROR and "another run is writing to" in busy.stderr, busy.stderr
+        assert "--wait" in busy.stderr
+        # --wait: the run blocks on the lock (nothing written) until the holder lets go, then labels
+        waiting = subprocess.Popen(labelling.label_command(shards, out, threads=1, extra_args=["--quiet", "--wait"]),
+                                   stderr=subprocess.PIPE, text=True)
+        import time
+
+        time.sleep(1.5)
+        assert waiting.poll() is None and not list(out.glob("*.labels.h5"))
+    _, waited = waiting.communicate(timeout=300)
+    assert waiting.returncode == 0 and "waiting for it (--wait)" in waited, waited
+    assert list(out.glob("*.labels.h5"))
+    for f in out.glob("*.labels.h5"):
+        f.unlink()
     done = subprocess.run(labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
                           capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr  # released: the next run proceeds

@@ -401,7 +401,7 @@ def test_writer_rejects_bad_scenes(tmp_path):
     with pytest.raises(shards.ShardError, match="no such file"):
         shards.read_shard(tmp_path / "missing.h5")
     (tmp_path / "text.h5").write_text("not hdf5")
-    with pytest.raises(shards.ShardError, match="not a readable HDF5"):
+    with pytest.raises(shards.ShardError, match="not an HDF5 file"):
         shards.read_shard(tmp_path / "text.h5")
 
 

@@ -67,12 +67,12 @@ def test_subset_cli_round_trip(labelled, capsys):
         scene = shards.read_scene(folder / rows.shard_names[si], key.decode())
         assert scene.grasps[gi, 0] == score
     assert cli.main(["stats", str(folder)]) == 0
-    out = capsys.readouterr().out
-    assert "train" in out and "fail:ik" in out
+    table = capsys.readouterr().out
+    assert "train" in table and "fail:ik" in table
     png = folder / "labelled.png"  # labels present: feasible green / infeasible red
     assert cli.main(["show", str(paths[1]), "--scene", "000001", "--out", str(png)]) == 0
     assert png.stat().st_size > 10_000
     assert cli.main(["show", str(paths[1]), "--scene", "9", "--out", str(png)]) == 2
     (paths[0].parent / "scene_0000.labels.h5").unlink()
-    assert cli.main(["subset", str(folder), "--out", str(out)]) == 2
+    assert cli.main(["subset", str(folder), "--out", str(out)]) == 3  # a missing input file (docs/cli.md)
     assert "no label file" in capsys.readouterr().err

@@ -126,7 +126,9 @@ Mode parse_mode(const std::string& name) {
 }
 
 void CascadeSettings::validate() const {
-  if (batch_size < 1) throw InvalidInput("CascadeSettings.batch_size must be >= 1, got " + std::to_string(batch_size));
+  if (batch_size < 1 || batch_size > kMaxBatchSize)
+    throw InvalidInput("CascadeSettings.batch_size = " + std::to_string(batch_size) + ": must be an integer in [1, " +
+                       std::to_string(kMaxBatchSize) + "]");
   if (threshold && !std::isfinite(*threshold)) throw InvalidInput("CascadeSettings.threshold must be finite");
   if (!expected_family.empty() && expected_family != "nnet" && expected_family != "conv3d" && expected_family != "ptx")
     throw InvalidInput("CascadeSettings.expected_family must be nnet, conv3d, ptx or empty, got '" + expected_family + "'");
@@ -237,7 +239,7 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
     impl->module = torch::jit::load(path, torch::kCPU, extra);
   } catch (const std::exception& e) {
     throw FileError(path + ": not a mofeas exported model (not a readable TorchScript archive: " +
-                    first_line(e.what()) + ")");
+                    printable(first_line(e.what())) + ")");
   }
   impl->module.eval();
   const std::string& raw = extra[kMetadataFile];
@@ -247,7 +249,7 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
   try {
     meta = Json::parse(raw);
   } catch (const Json::parse_error& e) {
-    throw FileError(path + ": " + kMetadataFile + " metadata is not valid JSON (" + e.what() + ")");
+    throw FileError(path + ": " + kMetadataFile + " metadata is not valid JSON (" + printable(e.what()) + ")");
   }
   if (!meta.is_object()) throw FileError(path + ": " + kMetadataFile + " is not a JSON object");
   auto info = std::make_shared<ModelInfo>();

@@ -3,6 +3,7 @@
 // the optional early-out only skips FCL tests that conservative sphere covers prove cannot touch.
 #include "mofeas/collision/checker.hpp"
 
+#include <cstdio>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -687,12 +688,18 @@ struct CollisionChecker::Impl {
   }
 };
 
+void CheckerSettings::validate(const std::string& prefix) const {
+  if (!(early_out_margin_m >= 0.0 && early_out_margin_m <= 0.01)) {
+    char text[64];
+    std::snprintf(text, sizeof text, "%.17g", early_out_margin_m);
+    throw InvalidInput(prefix + "early_out_margin_m = " + text + ": must be in [0, 0.01] m");
+  }
+}
+
 CollisionChecker::CollisionChecker(std::shared_ptr<const RobotGeometry> geometry, std::shared_ptr<const Scene> scene,
                                    CheckerSettings settings) {
   if (!geometry) throw InvalidInput("CollisionChecker: geometry is null");
-  if (!std::isfinite(settings.early_out_margin_m) || settings.early_out_margin_m < 0)
-    throw InvalidInput("early_out_margin_m: must be finite and >= 0, got " +
-                       std::to_string(settings.early_out_margin_m));
+  settings.validate();
   impl_ = std::make_unique<Impl>(std::move(geometry), settings);
   impl_->attach(std::move(scene));
 }

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/collision/scene.hpp"
 
+#include <cstdio>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -298,18 +299,24 @@ std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings sett
   return std::shared_ptr<const Scene>(new Scene(std::move(impl)));
 }
 
+void SceneSettings::validate(const std::string& prefix) const {
+  auto bad = [&](const char* field, double value, const char* want) {
+    char text[64];
+    std::snprintf(text, sizeof text, "%.17g", value);
+    throw InvalidInput(prefix + field + " = " + text + ": must be " + want);
+  };
+  if (!(resolution_m >= kMinResolutionM && resolution_m <= kMaxResolutionM))
+    bad("resolution_m", resolution_m, "in [0.002, 0.1] m");
+  if (!(distance_field_margin_m >= 0.0 && distance_field_margin_m <= 1.0))
+    bad("distance_field_margin_m", distance_field_margin_m, "in [0, 1] m");
+  if (distance_field_max_cells < 64)
+    bad("distance_field_max_cells", static_cast<double>(distance_field_max_cells), "at least 64");
+  if (table_plane && (!table_plane->allFinite() || table_plane->head<3>().norm() == 0.0))
+    throw InvalidInput(prefix + "table_plane: must be finite with a non-zero normal");
+}
+
 std::shared_ptr<const Scene> Scene::from_points(const PointMatrix& points, const SceneSettings& settings) {
-  if (!std::isfinite(settings.resolution_m) || !(settings.resolution_m > 0.0)) {
-    std::ostringstream msg;
-    msg << "resolution_m: must be a finite positive length, got " << settings.resolution_m;
-    throw InvalidInput(msg.str());
-  }
-  if (!std::isfinite(settings.distance_field_margin_m) || settings.distance_field_margin_m < 0.0)
-    throw InvalidInput("distance_field_margin_m: must be finite and >= 0, got " +
-                       std::to_string(settings.distance_field_margin_m));
-  if (settings.distance_field_max_cells < 64)
-    throw InvalidInput("distance_field_max_cells: must be at least 64, got " +
-                       std::to_string(settings.distance_field_max_cells));
+  settings.validate();
   for (Eigen::Index i = 0; i < points.rows(); ++i)
     for (int a = 0; a < 3; ++a)
       if (!std::isfinite(points(i, a))) {

@@ -175,14 +175,11 @@ void LabelSettings::validate() const {
     bad("scene_distance_field_margin_m", scene_distance_field_margin_m, "in [0, 1] m");
   if (!(table_clearance_m >= 0 && table_clearance_m <= 0.1)) bad("table_clearance_m", table_clearance_m, "in [0, 0.1] m");
   planner.validate("LabelSettings.planner.");
-  if (ik.max_iterations < 1) bad("ik.max_iterations", ik.max_iterations, ">= 1");
-  if (ik.max_restarts < 0) bad("ik.max_restarts", ik.max_restarts, ">= 0");
-  if (!(ik.position_tolerance_m > 0) || !std::isfinite(ik.position_tolerance_m))
-    bad("ik.position_tolerance_m", ik.position_tolerance_m, "finite and > 0");
-  if (!(ik.orientation_tolerance_rad > 0) || !std::isfinite(ik.orientation_tolerance_rad))
-    bad("ik.orientation_tolerance_rad", ik.orientation_tolerance_rad, "finite and > 0");
-  if (!(ik.damping >= 0) || !std::isfinite(ik.damping)) bad("ik.damping", ik.damping, "finite and >= 0");
-  if (!(ik.max_step_rad > 0) || !std::isfinite(ik.max_step_rad)) bad("ik.max_step_rad", ik.max_step_rad, "finite and > 0");
+  ik.validate("LabelSettings.ik.");
+  collision::SceneSettings scene;
+  scene.resolution_m = scene_resolution_m;
+  scene.distance_field_margin_m = scene_distance_field_margin_m;
+  scene.validate("LabelSettings.scene_");
 }
 
 std::string LabelSettings::to_json() const {

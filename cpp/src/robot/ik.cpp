@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/robot/ik.hpp"
 
+#include <cstdio>
 #include <cmath>
 #include <random>
 
@@ -34,16 +35,18 @@ std::string to_string(IkStatus status) {
   return "unknown";
 }
 
-void IkSettings::validate() const {
-  auto bad = [](const char* field, double value, const char* want) {
-    throw InvalidInput(std::string("IkSettings.") + field + " = " + std::to_string(value) + ": must be " + want);
+void IkSettings::validate(const std::string& prefix) const {
+  auto bad = [&](const char* field, double value, const char* want) {
+    char text[64];
+    std::snprintf(text, sizeof text, "%.17g", value);
+    throw InvalidInput(prefix + field + " = " + text + ": must be " + want);
   };
   if (!(position_tolerance_m > 0) || !std::isfinite(position_tolerance_m))
     bad("position_tolerance_m", position_tolerance_m, "finite and > 0");
   if (!(orientation_tolerance_rad > 0) || !std::isfinite(orientation_tolerance_rad))
     bad("orientation_tolerance_rad", orientation_tolerance_rad, "finite and > 0");
-  if (max_iterations < 1) bad("max_iterations", max_iterations, ">= 1");
-  if (max_restarts < 0) bad("max_restarts", max_restarts, ">= 0");
+  if (max_iterations < 1 || max_iterations > kMaxIterations) bad("max_iterations", max_iterations, "an integer in [1, 100000]");
+  if (max_restarts < 0 || max_restarts > kMaxRestarts) bad("max_restarts", max_restarts, "an integer in [0, 10000]");
   if (!(damping >= 0) || !std::isfinite(damping)) bad("damping", damping, "finite and >= 0");
   if (!(max_step_rad > 0) || !std::isfinite(max_step_rad)) bad("max_step_rad", max_step_rad, "finite and > 0");
 }

@@ -7,7 +7,6 @@ Example: ``mofeas graspnet --root /data/graspnet --split seen --camera realsense
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
             for cam in cameras:
                 graspnet.write_scene_shard(args.root, sid, cam, args.out, args.split, settings, args.seed)
     except ValueError as e:
-        print(f"mofeas graspnet: {e}", file=sys.stderr)
-        return 2
+        from mofeas.cli import report_error
+
+        return report_error("graspnet", e)
     print(f"{args.split}: {len(ids)} scenes -> {args.out}/{args.split}/")
     return 0

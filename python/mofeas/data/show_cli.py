@@ -11,7 +11,6 @@ blue, approach black (grasps without labels are drawn purple).
 from __future__ import annotations
 
 import argparse
-import sys
 
 import numpy as np
 
@@ -225,8 +224,9 @@ def run(args: argparse.Namespace) -> int:
         if args.grasp is not None and not 0 <= args.grasp < len(scene.grasps):
             raise ValueError(f"--grasp {args.grasp} out of range: scene has {len(scene.grasps)} grasps")
     except ValueError as e:
-        print(f"mofeas show: {e}", file=sys.stderr)
-        return 2
+        from mofeas.cli import report_error
+
+        return report_error("show", e)
     shown = render(
         scene,
         args.out,

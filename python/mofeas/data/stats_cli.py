@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import sys
 
 import numpy as np
 
@@ -60,8 +59,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         rows = collect(args.paths, args.labels)
     except (FileNotFoundError, ValueError) as e:
-        print(f"mofeas stats: {e}", file=sys.stderr)
-        return 2
+        from mofeas.cli import report_error
+
+        return report_error("stats", e)
     table = Table(title="mofeas benchmark statistics")
     for col in (
         "split",

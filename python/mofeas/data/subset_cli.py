@@ -7,7 +7,6 @@ Example: ``mofeas subset data/train --kind balanced --size 5000 --seed 0 --out d
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,8 +31,9 @@ def run(args: argparse.Namespace) -> int:
         pool = subsets.collect_pool(find_shards(args.paths), args.labels)
         subset = subsets.make_subset(pool, args.kind, size, args.seed, args.min_score, args.allow_smaller)
     except (ValueError, FileNotFoundError) as e:
-        print(f"mofeas subset: {e}", file=sys.stderr)
-        return 2
+        from mofeas.cli import report_error
+
+        return report_error("subset", e)
     subsets.write_subset(args.out, subset, args.kind, args.seed, args.min_score)
     rate = 100 * subset.feasible.mean() if len(subset) else 0.0
     print(f"{args.kind} subset: {len(subset)} of {len(pool)} grasps, {rate:.1f}% feasible -> {args.out}")

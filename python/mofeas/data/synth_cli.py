@@ -9,7 +9,6 @@ robot base drawn per scene (``--base-x/--base-y/--base-yaw``); the default ``tab
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -87,8 +86,9 @@ def run(args: argparse.Namespace) -> int:
         scenes.validate_settings(settings.scene)
         plans = [(s, synth.scene_ids_for(s, args.scenes, args.preset)) for s in splits]
     except ValueError as e:
-        print(f"mofeas synth: {e}", file=sys.stderr)
-        return 2
+        from mofeas.cli import report_error
+
+        return report_error("synth", e)
     for split, ids in plans:
         results = synth.generate_split(
             split,

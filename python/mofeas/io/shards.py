@@ -19,6 +19,7 @@ from collections.abc import Iterable, Iterator
 import h5py
 import numpy as np
 
+from mofeas import _core
 from mofeas._core import FileFormatError
 
 SHARD_FORMAT = "mofeas-shard"
@@ -26,18 +27,20 @@ SHARD_FORMAT = "mofeas-shard"
 SCHEMA_VERSION = 2
 #: Shard schema versions the reader accepts (a v1 shard is a v2 shard without ``truth`` groups).
 SCHEMA_VERSIONS = (1, 2)
+#: The schema's constants come from the C++ reader (cpp/include/mofeas/io/shard_schema.hpp), their one home.
+_SCHEMA = _core.SHARD_SCHEMA
 #: Largest library object id (``mofeas.data.objects.NUM_OBJECTS - 1``; GraspNet has the same 88 objects).
-MAX_OBJECT_ID = 87
+MAX_OBJECT_ID = int(_SCHEMA["max_object_id"])
 GRASP_ARRAY_LEN = 17
 #: Cloud object ids from here on are fixtures: id ``FIXTURE_ID_BEGIN + j`` is fixture ``j`` of the scene's
 #: ``truth`` group (j >= 1; fixture 0, the table top, keeps id -1). The C++ labeller's kFixtureObjectIdBegin.
-FIXTURE_ID_BEGIN = 1000
+FIXTURE_ID_BEGIN = int(_SCHEMA["fixture_id_begin"])
 #: Largest fixture id a scene may use (999 fixtures).
-MAX_FIXTURE_ID = 1999
+MAX_FIXTURE_ID = int(_SCHEMA["max_fixture_id"])
 #: ``segmentation`` classes: table, object, fixture.
-SEG_TABLE, SEG_OBJECT, SEG_FIXTURE = 0, 1, 2
+SEG_TABLE, SEG_OBJECT, SEG_FIXTURE = (int(_SCHEMA[k]) for k in ("seg_table", "seg_object", "seg_fixture"))
 #: Jaw opening limit of the Panda hand (m).
-PANDA_MAX_OPENING_M = 0.08
+PANDA_MAX_OPENING_M = float(_SCHEMA["max_opening_m"])
 #: Distance from ``panda_hand_tcp`` to the end of the finger pads along the approach axis (m).
 TCP_TO_PAD_END_M = 0.0095
 #: Pre-grasp standoff along the approach axis (m).
@@ -261,177 +264,24 @@ def _fail(path: os.PathLike | str, where: str, message: str) -> ShardError:
 
 def validate_scene(scene: ShardScene, where: str = "scene") -> None:
     """Checks one scene against schema v2 (its ``truth`` too, if any); raises ``ValueError`` naming the field
-    and value."""
-    p = scene.points.shape[0]
-    checks = [
-        (scene.points.ndim == 2 and scene.points.shape[1] == 3, "points", f"shape {scene.points.shape}"),
-        (scene.object_ids.shape == (p,), "object_ids", f"shape {scene.object_ids.shape}, expected ({p},)"),
-        (scene.segmentation.shape == (p,), "segmentation", f"shape {scene.segmentation.shape}"),
-        (scene.robot_base_pose.shape == (4, 4), "robot_base_pose", f"shape {scene.robot_base_pose.shape}"),
-        (scene.table_plane.shape == (4,), "table_plane", f"shape {scene.table_plane.shape}"),
-        (
-            scene.grasps.ndim == 2 and scene.grasps.shape[1] == GRASP_ARRAY_LEN,
-            "grasps",
-            f"shape {scene.grasps.shape}",
-        ),
-    ]
-    for ok, name, detail in checks:
-        if not ok:
-            raise ValueError(f"{where}/{name}: bad {detail}")
-    g = scene.grasps.shape[0]
-    if scene.grasp_object_ids.shape != (g,):
-        raise ValueError(f"{where}/grasp_object_ids: shape {scene.grasp_object_ids.shape}, expected ({g},)")
-    for name in ("points", "robot_base_pose", "table_plane", "grasps"):
-        arr = getattr(scene, name)
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            idx = tuple(int(i) for i in np.argwhere(bad)[0])
-            raise ValueError(f"{where}/{name}: non-finite value {arr[idx]} at index {idx}")
-    ids = scene.object_ids
-    last_fixture = (
-        FIXTURE_ID_BEGIN + len(scene.truth.fixture_kinds) - 1 if scene.truth is not None else MAX_FIXTURE_ID
-    )
-    bad = (ids < -1) | ((ids > MAX_OBJECT_ID) & ((ids <= FIXTURE_ID_BEGIN) | (ids > last_fixture)))
-    if p and bad.any():
-        fixtures = (
-            f"[{FIXTURE_ID_BEGIN + 1}, {last_fixture}] (the truth group's fixtures)"
-            if last_fixture > FIXTURE_ID_BEGIN
-            else "no fixture ids (the truth group has only the table)"
-        )
-        raise ValueError(
-            f"{where}/object_ids: value {ids[bad][0]} at point {int(np.argmax(bad))} outside [-1, 87] and "
-            f"{fixtures}"
-        )
-    if p and (scene.segmentation > SEG_FIXTURE).any():
-        raise ValueError(f"{where}/segmentation: value {scene.segmentation.max()} outside {{0, 1, 2}}")
-    implied = segmentation_of(ids)
-    if p and not np.array_equal(scene.segmentation, implied):
-        i = int(np.argmax(scene.segmentation != implied))
-        raise ValueError(
-            f"{where}/segmentation: point {i} has segmentation {scene.segmentation[i]} but object id "
-            f"{scene.object_ids[i]} (0 table = -1, 1 object = 0-87, 2 fixture = {FIXTURE_ID_BEGIN + 1}+)"
-        )
-    pose = scene.robot_base_pose
-    if not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(
-        pose[:3, :3] @ pose[:3, :3].T, np.eye(3), atol=1e-5
-    ):
-        raise ValueError(f"{where}/robot_base_pose: not a rigid transform: {pose.tolist()}")
-    n = scene.table_plane[:3]
-    if abs(np.linalg.norm(n) - 1.0) > 1e-5:
-        raise ValueError(f"{where}/table_plane: normal {n.tolist()} is not unit length")
-    if g:
-        col = scene.grasps[:, 16].astype(np.float64)
-        if ((col < -0.5) | (col > 87.5)).any():
-            i = int(np.argmax((col < -0.5) | (col > 87.5)))
-            raise ValueError(f"{where}/grasps: object id {col[i]} of row {i} outside [0, 87]")
-        cols16 = np.rint(col).astype(np.int64)
-        if not np.array_equal(cols16, scene.grasp_object_ids):
-            i = int(np.argmax(cols16 != scene.grasp_object_ids))
-            raise ValueError(
-                f"{where}/grasp_object_ids: row {i} is {scene.grasp_object_ids[i]} but grasps[{i},16] "
-                f"is {scene.grasps[i, 16]}"
-            )
-        if (scene.grasp_object_ids < 0).any() or (scene.grasp_object_ids > 87).any():
-            raise ValueError(f"{where}/grasp_object_ids: value outside [0, 87]")
-        score, width = scene.grasps[:, 0], scene.grasps[:, 1]
-        if (score <= 0).any() or (score > 1.1 + 1e-5).any():
-            i = int(np.argmax((score <= 0) | (score > 1.1 + 1e-5)))
-            raise ValueError(f"{where}/grasps: score {score[i]} of row {i} outside (0, 1.1]")
-        if (width < 0).any() or (width > PANDA_MAX_OPENING_M + 1e-5).any():
-            i = int(np.argmax((width < 0) | (width > PANDA_MAX_OPENING_M + 1e-5)))
-            raise ValueError(f"{where}/grasps: width {width[i]} of row {i} outside [0, 0.08]")
-        rot = scene.grasps[:, 4:13].astype(np.float64).reshape(-1, 3, 3)
-        err = np.abs(rot @ np.transpose(rot, (0, 2, 1)) - np.eye(3)).max(axis=(1, 2))
-        det = np.linalg.det(rot)
-        if (err > 1e-3).any() or (det < 0).any():
-            i = int(np.argmax((err > 1e-3) | (det < 0)))
-            raise ValueError(
-                f"{where}/grasps: row {i} rotation is not a rotation (orthogonality error {err[i]:.2g},"
-                f" det {det[i]:.3g})"
-            )
-    if scene.truth is not None:
-        validate_truth(scene.truth, f"{where}/truth", scene)
+    and value.
 
-
-def _first_not_rigid(poses: np.ndarray) -> tuple[int, str] | None:
-    """Index and reason of the first pose in ``[N, 4, 4]`` that is not a proper rigid transform."""
-    if not len(poses):
-        return None
-    last = np.abs(poses[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
-    rot = poses[:, :3, :3]
-    err = np.abs(rot @ np.transpose(rot, (0, 2, 1)) - np.eye(3)).max(axis=(1, 2))
-    det = np.linalg.det(rot)
-    bad = (last > 1e-9) | (err > 1e-5) | (det < 0)
-    if not bad.any():
-        return None
-    i = int(np.argmax(bad))
-    return i, (
-        f"last row {poses[i, 3].tolist()}, rotation orthogonality error {err[i]:.2g}, det {det[i]:.3g} "
-        f"(pose {poses[i].tolist()})"
-    )
+    The check is the C++ shard reader's own (``mofeas._core.validate_shard_scene``, cpp/src/io/shard_schema.cpp):
+    one implementation, so a scene Python writes is one the labeller reads, and a file both readers refuse
+    gets the same message from each.
+    """
+    _core.validate_shard_scene(scene, where)
 
 
 def validate_truth(truth: SceneTruth, where: str = "truth", scene: ShardScene | None = None) -> None:
-    """Checks a scene's ground truth: dtypes, agreeing lengths, finite values, proper rigid poses, positive
-    scales and extents, object and mesh ids in [0, 87], non-empty fixture kinds and, with ``scene``, that
-    every object id of the cloud's points and grasps is one of the truth's objects.
+    """Checks a scene's ground truth: agreeing lengths, finite values, proper rigid poses, positive scales and
+    extents, object and mesh ids in [0, 87], non-empty fixture kinds and, with ``scene``, that every object id
+    of the cloud's points and grasps is one of the truth's objects (the C++ reader's check).
 
     Raises:
         ValueError: naming ``where/<dataset>`` and the offending value.
     """
-    if truth.object_ids.ndim != 1:
-        raise ValueError(f"{where}/object_ids: shape {truth.object_ids.shape}, expected [O]")
-    o, f = truth.object_ids.shape[0], len(truth.fixture_kinds)
-    expected = {
-        "object_ids": (np.int32, (o,)),
-        "mesh_ids": (np.int32, (o,)),
-        "scales": (np.float64, (o, 3)),
-        "poses": (np.float64, (o, 4, 4)),
-        "fixture_poses": (np.float64, (f, 4, 4)),
-        "fixture_extents": (np.float64, (f, 3)),
-    }
-    for name, (dtype, shape) in expected.items():
-        arr = getattr(truth, name)
-        if arr.dtype != np.dtype(dtype):
-            raise ValueError(f"{where}/{name}: dtype {arr.dtype}, expected {np.dtype(dtype)}")
-        if arr.shape != shape:
-            what = "fixture_kinds" if name.startswith("fixture_") else "object_ids"
-            raise ValueError(
-                f"{where}/{name}: shape {arr.shape}, expected {shape} (as many rows as {what})"
-            )
-    for name in ("scales", "poses", "fixture_poses", "fixture_extents"):
-        arr = getattr(truth, name)
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            idx = tuple(int(i) for i in np.argwhere(bad)[0])
-            raise ValueError(f"{where}/{name}: non-finite value {arr[idx]} at index {idx}")
-    for name in ("object_ids", "mesh_ids"):
-        ids = getattr(truth, name)
-        out = (ids < 0) | (ids > MAX_OBJECT_ID)
-        if out.any():
-            i = int(np.argmax(out))
-            raise ValueError(f"{where}/{name}: value {ids[i]} of row {i} outside [0, {MAX_OBJECT_ID}]")
-    for name in ("scales", "fixture_extents"):
-        arr = getattr(truth, name)
-        if (arr <= 0).any():
-            idx = tuple(int(i) for i in np.argwhere(arr <= 0)[0])
-            raise ValueError(f"{where}/{name}: value {arr[idx]} at index {idx} is not positive")
-    for name in ("poses", "fixture_poses"):
-        found = _first_not_rigid(getattr(truth, name))
-        if found is not None:
-            raise ValueError(f"{where}/{name}: row {found[0]} is not a rigid transform: {found[1]}")
-    for j, kind in enumerate(truth.fixture_kinds):
-        if not kind or kind != kind.strip() or "\x00" in kind:
-            raise ValueError(f"{where}/fixture_kinds: row {j} is {kind!r}, expected a non-empty name")
-    if scene is not None:
-        known = set(truth.object_ids.tolist())
-        for name, ids in (("object_ids", scene.object_ids), ("grasp_object_ids", scene.grasp_object_ids)):
-            seen = sorted(set(ids[(ids >= 0) & (ids < FIXTURE_ID_BEGIN)].tolist()) - known)
-            if seen:
-                raise ValueError(
-                    f"{where}/object_ids: {sorted(known)} lacks object id {seen[0]}, which the scene's "
-                    f"{name} use"
-                )
+    _core.validate_shard_truth(truth, where, scene)
 
 
 #: HDF5 1.10 file format (superblock v3, object header v2): all file metadata carries checksums, so a
@@ -582,7 +432,7 @@ def _read_dataset(path, grp: h5py.Group, name: str, spec: dict = _SCENE_DATASETS
         raise _fail(path, where, f"dtype {ds.dtype}, expected {np.dtype(dtype)}")
     if len(ds.shape) != ndim:
         raise _fail(path, where, f"shape {ds.shape}, expected {ndim} dimensions")
-    if ds.size > 50_000_000:
+    if ds.size > _SCHEMA["max_dataset_elements"]:
         raise _fail(path, where, f"implausibly large ({ds.shape})")
     return ds[()]
 
@@ -621,7 +471,7 @@ def _open(path: os.PathLike | str) -> h5py.File:
     try:
         return h5py.File(path, "r")
     except Exception as e:
-        raise ShardError(f"{path}: not a readable HDF5 file ({type(e).__name__}: {e})") from e
+        raise ShardError(f"{path}: not an HDF5 file (truncated or corrupt?)") from e
 
 
 def _scenes_group(path, f: h5py.File) -> h5py.Group:
@@ -630,37 +480,42 @@ def _scenes_group(path, f: h5py.File) -> h5py.Group:
     return f["scenes"]
 
 
+def check_shard(path: os.PathLike | str, key: str | None = None) -> None:
+    """The shard schema's one check (the C++ reader's, ``mofeas-label`` runs the same): raises
+    :class:`ShardError` naming the file, the object and the value for anything the schema refuses
+    (docs/shard-format.md). ``key``: only that scene (and the root). Every reader here calls it first."""
+    if not pathlib.Path(path).is_file():
+        _open(path)  # the same "no such file" / "is a directory" errors
+    try:
+        _core.check_shard(os.fspath(path), key)
+    except FileFormatError as e:
+        raise ShardError(str(e)) from None
+
+
 def read_scene(path: os.PathLike | str, key: str | int) -> ShardScene:
     """Reads and validates one scene of a shard (by key string or index in sorted key order)."""
+    if isinstance(key, (int, np.integer)):
+        keys = shard_keys(path)
+        if not 0 <= key < len(keys):
+            raise ShardError(f"{path}: scene index {key} out of range [0, {len(keys)})")
+        key = keys[key]
+    check_shard(path, key)
     with _guard(path), _open(path) as f:
-        check_root(path, f)
-        grp_root = _scenes_group(path, f)
-        keys = sorted(grp_root.keys())
-        if isinstance(key, (int, np.integer)):
-            if not 0 <= key < len(keys):
-                raise ShardError(f"{path}: scene index {key} out of range [0, {len(keys)})")
-            key = keys[key]
-        if key not in grp_root:
-            raise ShardError(f"{path}: no scene '{key}' (has {len(keys)} scenes)")
-        return _read_scene_group(path, grp_root[key])
+        return _read_scene_group(path, _scenes_group(path, f)[key])
 
 
 def _read_scene_group(path, grp) -> ShardScene:
     if not isinstance(grp, h5py.Group):
         raise _fail(path, grp.name, "not a group")
+    # check_shard has validated the file: this only extracts the data
     data = {name: _read_dataset(path, grp, name) for name in _SCENE_DATASETS}
-    scene = ShardScene(
+    return ShardScene(
         scene_id=_attr_int(path, grp, "scene_id"),
         camera=_attr_str(path, grp, "camera"),
         frame=_attr_int(path, grp, "frame"),
         **data,
         truth=_read_truth(path, grp) if "truth" in grp else None,
     )
-    try:
-        validate_scene(scene, where=grp.name)
-    except ValueError as e:
-        raise ShardError(f"{path}: {e}") from e
-    return scene
 
 
 def _read_truth(path, grp: h5py.Group) -> SceneTruth:
@@ -713,6 +568,7 @@ class _guard:
 
 def iter_scenes(path: os.PathLike | str) -> Iterator[tuple[str, ShardScene]]:
     """Yields ``(key, scene)`` in key order, validating each."""
+    check_shard(path)
     with _guard(path), _open(path) as f:
         check_root(path, f)
         root = _scenes_group(path, f)
@@ -725,8 +581,9 @@ def read_shard(path: os.PathLike | str) -> Shard:
 
     Raises:
         ShardError: missing file, not HDF5, wrong format/schema, missing or mistyped datasets, bad shapes,
-            NaN/inf values, inconsistent ids.
+            NaN/inf values, inconsistent ids (:func:`check_shard`).
     """
+    check_shard(path)
     with _guard(path), _open(path) as f:
         version = check_root(path, f)
         split = _attr_str(path, f, "split")

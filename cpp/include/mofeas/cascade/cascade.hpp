@@ -66,8 +66,11 @@ struct CascadeSettings {
   labelling::LabelSettings label;
   std::uint64_t seed = 0;  ///< Run seed for the per-grasp planner seeds (labelling::grasp_seed).
 
-  /// Throws mofeas::InvalidInput naming the first bad field.
+  /// Valid ranges: batch_size in [1, kMaxBatchSize], a finite threshold, a known family, and the label
+  /// settings' own (LabelSettings::validate). Throws mofeas::InvalidInput naming the first bad field.
+  /// Cascade::load, the bindings and mofeas-label --cascade call it.
   void validate() const;
+  static constexpr int kMaxBatchSize = 65536;
 };
 
 /// One scene as the classifier sees it: robot base frame, one target object.

@@ -106,6 +106,10 @@ struct CheckerSettings {
   /// which prunes only by the link's loose OBB. Same verdicts (tests compare them on 100,000
   /// configurations near obstacles), fewer GJK calls. False: FCL's traversal (the baseline).
   bool leaf_test = true;
+
+  /// Valid ranges: early_out_margin_m finite and in [0, 0.01] m (a negative margin would make the early-out
+  /// unsound). Throws mofeas::InvalidInput naming `prefix` + the field. The checker's constructor calls it.
+  void validate(const std::string& prefix = "CheckerSettings.") const;
 };
 
 /// Collision queries of the robot against a Scene.

@@ -30,6 +30,14 @@ struct SceneSettings {
   double distance_field_margin_m = 0.15;
   /// Cell budget of that field; beyond it the field coarsens by powers of two (still conservative).
   std::size_t distance_field_max_cells = std::size_t{8} << 20;
+
+  /// Valid ranges: resolution_m in [kMinResolutionM, kMaxResolutionM] (2 mm to 10 cm), the distance field's
+  /// margin finite and in [0, 1] m, at least 64 field cells, a table plane finite with a non-zero normal.
+  /// Throws mofeas::InvalidInput naming `prefix` + the field, the value and the range. Scene::from_points()
+  /// calls it.
+  void validate(const std::string& prefix = "SceneSettings.") const;
+  static constexpr double kMinResolutionM = 0.002;
+  static constexpr double kMaxResolutionM = 0.1;
 };
 
 /// An obstacle scene: an OctoMap octree built from a point cloud (robot base frame), wrapped for FCL,

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #pragma once
 
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 
@@ -31,5 +32,21 @@ class ResourceError : public Error {
  public:
   using Error::Error;
 };
+
+/// File-derived text quoted in an error message, with anything but printable ASCII escaped (\xNN), so
+/// that a message about a corrupt file stays valid UTF-8 (Python decodes every message).
+inline std::string printable(const std::string& text) {
+  std::string out;
+  for (unsigned char c : text) {
+    if (c >= 0x20 && c < 0x7f) {
+      out += static_cast<char>(c);
+    } else {
+      char buffer[8];
+      std::snprintf(buffer, sizeof buffer, "\\x%02x", c);
+      out += buffer;
+    }
+  }
+  return out;
+}
 
 }  // namespace mofeas

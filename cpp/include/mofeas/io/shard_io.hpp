@@ -40,11 +40,16 @@ struct Shard {
   std::size_t grasp_count() const;
 };
 
-/// Reads and validates a whole shard. Throws mofeas::FileError naming the file and the object or
-/// attribute on a missing/unreadable file, truncation, a wrong `format`/`schema_version`, a missing
-/// dataset, a wrong shape or dtype class, inconsistent sizes, or non-finite points / base pose.
+/// Reads and validates a whole shard: the schema's one check (docs/shard-format.md), which mofeas.io's
+/// Python readers call too (`_core.check_shard`), so both refuse the same files with the same messages.
+/// Throws mofeas::FileError naming the file and the object or attribute on a missing/unreadable file,
+/// truncation, a wrong `format`/`schema_version`, a missing attribute or dataset, a dtype other than the
+/// schema's (exactly), a wrong rank or shape, a size the file cannot hold or data never written (checked
+/// before anything is allocated), and every value check of io::validate_scene (truth group included).
 /// Not thread-safe (HDF5): call from one thread.
 Shard read_shard(const std::string& path);
+/// The same, reading only the scene `*only_key` (all scenes if null); FileError if there is no such scene.
+Shard read_shard(const std::string& path, const std::string* only_key);
 
 /// Writes a shard (atomically, time tracking off). The Python writer (h5py) is the main producer; this
 /// one serves tests and tools. Throws FileError.

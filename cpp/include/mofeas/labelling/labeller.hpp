@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "mofeas/io/shard_schema.hpp"
+
 #include "mofeas/collision/checker.hpp"
 #include "mofeas/collision/scene.hpp"
 #include "mofeas/planning/rrt_connect.hpp"
@@ -84,7 +86,7 @@ enum class Cause : std::uint8_t {
 std::string to_string(Cause cause);
 
 /// Object ids at or above this value are fixtures (issue 14's shelves, cabinets, bins), not objects.
-constexpr int kFixtureObjectIdBegin = 1000;
+constexpr int kFixtureObjectIdBegin = io::kFixtureIdBegin;  // the shard schema's (one home)
 
 /// Every labeller knob. Serialised into the label file's `settings` attribute (settings_json()).
 struct LabelSettings {

@@ -19,9 +19,12 @@ struct IkSettings {
   double damping = 1e-3;      ///< Initial LM damping (lambda^2).
   double max_step_rad = 0.5;  ///< Per-iteration joint step cap.
 
-  /// Throws mofeas::InvalidInput naming the field and value (tolerances and the step cap finite and > 0,
-  /// damping finite and >= 0, max_iterations >= 1, max_restarts >= 0). solve_ik() calls it.
-  void validate() const;
+  /// Throws mofeas::InvalidInput naming `prefix` + the field, the value and the range (tolerances and the
+  /// step cap finite and > 0, damping finite and >= 0, max_iterations in [1, kMaxIterations], max_restarts
+  /// in [0, kMaxRestarts]: one solve stays bounded). solve_ik() and LabelSettings::validate() call it.
+  void validate(const std::string& prefix = "IkSettings.") const;
+  static constexpr int kMaxIterations = 100000;
+  static constexpr int kMaxRestarts = 10000;
 };
 
 enum class IkStatus { kSuccess, kNotConverged };
