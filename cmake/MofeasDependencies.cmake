@@ -7,6 +7,7 @@ find_package(urdfdom REQUIRED)
 find_package(Threads REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Qhull REQUIRED)  # convex hulls of the link meshes (solid fcl::Convex)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)  # SHA-256 of shards and model tensors (libcrypto, as HDF5 links)
 
 # OMPL 1.5.2 ships no imported target, and OMPL_LIBRARIES names unversioned boost libraries
 # that only the -dev packages provide; wrap libompl.so ourselves.

@@ -26,7 +26,7 @@ target_include_directories(mofeas_core PUBLIC
   $<INSTALL_INTERFACE:include>)
 target_link_libraries(mofeas_core
   PUBLIC Eigen3::Eigen fcl octomap octomath ompl::ompl Threads::Threads
-  PRIVATE urdfdom::urdfdom_model tinyxml console_bridge Qhull::qhull_r ${HDF5_C_LIBRARIES})
+  PRIVATE urdfdom::urdfdom_model tinyxml console_bridge Qhull::qhull_r OpenSSL::Crypto ${HDF5_C_LIBRARIES})
 target_include_directories(mofeas_core SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_compile_options(mofeas_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 target_compile_definitions(mofeas_core PRIVATE

@@ -33,7 +33,7 @@ def probe(shard_dir: pathlib.Path, scenes: int, goals: int, seed: int) -> dict:
     settings = default_settings()
     settings.keep_trajectory = True
     steps = settings.approach_steps
-    for path in sorted(shard_dir.glob("*.h5"))[:scenes]:
+    for path in sorted(shard_dir.glob("*.h5"))[:scenes]:  # `scenes` shards, each several clouds
         shard = io.read_shard(path)
         for key, scene in shard.scenes.items():
             out = label(scene.points, scene.object_ids, scene.grasps, scene.robot_base_pose,
@@ -72,7 +72,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     r = probe(args.shards, args.scenes, args.goals, args.seed)
-    print(f"{args.shards}: {r['scenes']} scenes, {r['plans']} plans from a pick start, {r['unsolved']} unsolved "
+    print(f"{args.shards}: {r['scenes']} clouds, {r['plans']} plans from a pick start, {r['unsolved']} unsolved "
           f"at 10,000 iterations ({100 * r['unsolved_fraction']:.1f}%), median {1e3 * r['median_cpu_s']:.0f} ms CPU")
 
 

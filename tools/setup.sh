@@ -8,7 +8,7 @@ cd "$root"
 
 debs=(build-essential cmake ninja-build pkg-config
       libompl-dev libfcl-dev liboctomap-dev liburdfdom-dev libeigen3-dev libcli11-dev
-      libhdf5-dev libgtest-dev libqhull-dev nlohmann-json3-dev libusb-1.0-0 libgl1 libgomp1
+      libhdf5-dev libssl-dev libgtest-dev libqhull-dev nlohmann-json3-dev libusb-1.0-0 libgl1 libgomp1
       libboost-serialization-dev libboost-filesystem-dev libboost-system-dev)
 missing=()
 for p in "${debs[@]}"; do
