@@ -439,6 +439,37 @@ int main(int argc, char** argv) {
   app.add_option("--k", cascade_k, "cascade: feasible grasps wanted per scene (0: verify every retained one)")
       ->check(CLI::Range(0, 1000000));
   app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call (CascadeSettings::kMaxBatchSize)")->check(CLI::Range(1, 65536));
+  // The option table as JSON (name, whether it takes a value, default, help), for `mofeas label`, which
+  // offers exactly these options with these defaults by reading them from here: one home.
+  app.add_flag_callback(
+         "--options-json",
+         [&app] {
+           std::string out = "[";
+           bool first = true;
+           for (const CLI::Option* o : app.get_options()) {
+             const std::string name = o->get_name(false, true);
+             if (name.rfind("--", 0) != 0 || name == "--help" || name == "--version" || name == "--options-json")
+               continue;
+             auto quote = [](const std::string& text) {
+               std::string q = "\"";
+               for (char c : text) {
+                 if (c == '"' || c == '\\') q += '\\';
+                 q += c;
+               }
+               return q + "\"";
+             };
+             out += (first ? "" : ", ") + std::string("{\"name\": ") + quote(name) +
+                    ", \"takes_value\": " + (o->get_items_expected_max() != 0 ? "true" : "false") +
+                    ", \"required\": " + (o->get_required() ? "true" : "false") + ", \"default\": " +
+                    quote(o->get_default_str()) + ", \"help\": " + quote(o->get_description()) + "}";
+             first = false;
+           }
+           std::printf("%s]\n", out.c_str());
+           throw CLI::Success();
+         },
+         "print the option table as JSON and exit (for `mofeas label`)")
+      ->trigger_on_parse()
+      ->group("");  // not listed in --help
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -197,7 +197,13 @@ def run_label_binary(shards, out_dir, **kwargs) -> int:
     session, so a terminal's Ctrl-C reaches it only through here (not twice, which would make it quit at
     once). Signals are forwarded only when called from the main thread (Python's rule for handlers).
     """
-    process = subprocess.Popen(label_command(shards, out_dir, **kwargs), start_new_session=True)
+    return run_command(label_command(shards, out_dir, **kwargs))
+
+
+def run_command(command: Sequence[str]) -> int:
+    """Runs a ``mofeas-label`` command line to completion with :func:`run_label_binary`'s signal forwarding,
+    and returns its exit code."""
+    process = subprocess.Popen(list(command), start_new_session=True)
 
     def forward(signum, frame):  # noqa: ARG001 - signal handler signature
         if process.poll() is None:

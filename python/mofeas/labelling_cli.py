@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
-"""``mofeas label SHARDS --out DIR [--threads N] [--ray [--address ADDR]]``.
+"""``mofeas label SHARDS --out DIR [mofeas-label options] [--ray [--address ADDR]]``.
 
-Local mode runs the C++ ``mofeas-label`` binary over all shards. ``--ray`` runs one Ray task per
+Takes every ``mofeas-label`` option, with its defaults (read from the binary: one home), and passes the ones
+given on to it. Local mode runs the C++ ``mofeas-label`` binary over all shards. ``--ray`` runs one Ray task per
 shard, each calling the same binary on its shard, with retries; per-grasp seeds depend only on
 (seed, shard name, scene key, grasp index), so the label files equal a local run's byte for byte.
 """
@@ -14,36 +15,84 @@ import sys
 
 from mofeas import labelling
 
+#: Options of ``mofeas label`` itself; every other one is mofeas-label's.
+_OWN = {"--out", "--no-out-lock"}
+
+
+def labeller_options() -> list[dict]:
+    """mofeas-label's option table (``mofeas-label --options-json``): name, takes_value, default, help. The
+    binary is the one home of the labeller's options and defaults; ``mofeas label`` offers exactly these."""
+    import json
+    import subprocess
+
+    out = subprocess.run([str(labelling.label_binary()), "--options-json"], capture_output=True, text=True,
+                         check=True, timeout=60)
+    return [o for o in json.loads(out.stdout) if o["name"] not in _OWN]
+
+
+def _dest(name: str) -> str:
+    return "labeller_" + name.lstrip("-").replace("-", "_")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("shards", nargs="+", help="shard files (.h5)")
     parser.add_argument("--out", required=True, help="output directory for the label files")
-    parser.add_argument("--threads", type=int, default=1, help="threads (local) or CPUs per Ray task")
-    parser.add_argument("--seed", type=int, default=0, help="run seed")
-    parser.add_argument("--max-iterations", type=int, default=10000, help="RRT-Connect iteration budget")
-    parser.add_argument("--trajectories", action="store_true", help="store joint trajectories")
     parser.add_argument("--ray", action="store_true", help="one Ray task per shard")
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
     parser.add_argument("--max-retries", type=int, default=3, help="Ray retries per failed shard task")
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of a locally started Ray")
-    parser.add_argument(
-        "--labeller-arg", action="append", default=[], help="extra argument passed to mofeas-label (repeatable)"
-    )
+    group = parser.add_argument_group(
+        "labeller options", "mofeas-label's own options, passed to it unchanged; an option left out takes "
+        "mofeas-label's default (shown). With --ray, --threads is also each task's CPU count.")
+    try:
+        options = labeller_options()
+    except Exception as exc:  # noqa: BLE001 - help still works without the binary
+        parser.epilog = f"(mofeas-label's options could not be listed: {exc})"
+        return
+    parser.set_defaults(_labeller_options=options)
+    for o in options:
+        default = f" (default: {o['default']})" if o["default"] else ""
+        if o["takes_value"]:
+            group.add_argument(o["name"], dest=_dest(o["name"]), default=None, metavar="VALUE",
+                               help=f"{o['help']}{default}")
+        else:
+            group.add_argument(o["name"], dest=_dest(o["name"]), action="store_true", help=o["help"])
 
 
-def _extra(args: argparse.Namespace) -> list[str]:
-    return (["--trajectories"] if args.trajectories else []) + list(args.labeller_arg)
+def forwarded(args: argparse.Namespace) -> list[str]:
+    """The labeller options given on the command line, as mofeas-label arguments (the rest keep its defaults)."""
+    out: list[str] = []
+    for o in getattr(args, "_labeller_options", []):
+        value = getattr(args, _dest(o["name"]), None)
+        if o["takes_value"] and value is not None:
+            out += [o["name"], str(value)]
+        elif not o["takes_value"] and value:
+            out.append(o["name"])
+    return out
+
+
+def _threads(args: argparse.Namespace) -> int:
+    value = getattr(args, "labeller_threads", None)
+    if value is None:
+        value = next(o["default"] for o in args._labeller_options if o["name"] == "--threads")
+    return int(value)
 
 
 def run_ray(args: argparse.Namespace) -> int:
     """One Ray task per shard; returns the worst exit code."""
-    import ray
-
     import fcntl
+
+    try:
+        import ray
+    except ImportError:
+        print("mofeas label: error: --ray needs Ray, an optional dependency: pip install 'ray[default]'",
+              file=sys.stderr)
+        return labelling.EXIT_ERROR
 
     binary = str(labelling.label_binary())
     out_dir = str(pathlib.Path(args.out).resolve())
-    extra = _extra(args)
+    extra = forwarded(args)
+    threads = _threads(args)
     # The driver holds --out's lock for the whole run (as mofeas-label does), and each task labels its own
     # shard without it.
     pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
@@ -62,14 +111,11 @@ def run_ray(args: argparse.Namespace) -> int:
         else:
             ray.init(num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
 
-    @ray.remote(num_cpus=args.threads, max_retries=args.max_retries, retry_exceptions=True)
+    @ray.remote(num_cpus=threads, max_retries=args.max_retries, retry_exceptions=True)
     def label_shard(shard: str) -> int:
         import subprocess
 
-        command = labelling.label_command(
-            [shard], out_dir, threads=args.threads, seed=args.seed, max_iterations=args.max_iterations,
-            extra_args=[*extra, "--quiet", "--no-out-lock"], binary=binary,
-        )
+        command = [binary, shard, "--out", out_dir, *extra, "--quiet", "--no-out-lock"]
         result = subprocess.run(command, check=False, capture_output=True, text=True)
         if result.returncode == labelling.EXIT_CORRUPT_SHARD:
             return result.returncode  # deterministic: retrying cannot help
@@ -78,19 +124,38 @@ def run_ray(args: argparse.Namespace) -> int:
         return 0
 
     try:
+        import time
+
+        from tqdm import tqdm
+
+        from mofeas import io
+
         shards = [str(pathlib.Path(s).resolve()) for s in args.shards]
         futures = {label_shard.remote(s): s for s in shards}
-        worst = 0
-        for future, shard in futures.items():
-            try:
-                code = ray.get(future)
-            except Exception as exc:  # noqa: BLE001 - reported per shard, the run goes on
-                print(f"mofeas label: {shard}: {exc}", file=sys.stderr)
-                code = labelling.EXIT_ERROR
-            if code == labelling.EXIT_CORRUPT_SHARD:
-                print(f"mofeas label: corrupt shard {shard}, skipped", file=sys.stderr)
-            worst = max(worst, code)
-        print(f"mofeas label: {len(shards)} shard task(s) finished on Ray", file=sys.stderr)
+        worst, labels, t0 = 0, 0, time.monotonic()
+        pending = list(futures)
+        # progress: shards done and labels/s (each finished shard's label count), as mofeas-label shows locally
+        with tqdm(total=len(shards), desc="mofeas label (Ray)", unit="shard", file=sys.stderr) as bar:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                shard = futures[done[0]]
+                try:
+                    code = ray.get(done[0])
+                except Exception as exc:  # noqa: BLE001 - reported per shard, the run goes on
+                    print(f"mofeas label: {shard}: {exc}", file=sys.stderr)
+                    code = labelling.EXIT_ERROR
+                if code == labelling.EXIT_CORRUPT_SHARD:
+                    print(f"mofeas label: corrupt shard {shard}, skipped", file=sys.stderr)
+                elif code == 0:
+                    label_file = pathlib.Path(out_dir) / f"{pathlib.Path(shard).stem}.labels.h5"
+                    try:
+                        labels += sum(len(s.feasible) for s in io.read_labels(label_file).scenes.values())
+                    except (OSError, ValueError):
+                        pass  # a cascade file, or one another run replaced: progress only
+                worst = max(worst, code)
+                bar.set_postfix_str(f"{labels} labels, {labels / max(time.monotonic() - t0, 1e-9):.1f} labels/s")
+                bar.update(1)
+        print(f"mofeas label: {len(shards)} shard task(s) finished on Ray, {labels} labels", file=sys.stderr)
         return worst
     finally:
         if started_here:
@@ -101,7 +166,5 @@ def run_ray(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.ray:
         return run_ray(args)
-    return labelling.run_label_binary(
-        args.shards, args.out, threads=args.threads, seed=args.seed, max_iterations=args.max_iterations,
-        extra_args=_extra(args),
-    )
+    command = [str(labelling.label_binary()), *map(str, args.shards), "--out", str(args.out), *forwarded(args)]
+    return labelling.run_command(command)

@@ -103,3 +103,40 @@ def test_a_malformed_input_file_exits_3_naming_it(tmp_path):
     r = _mofeas("stats", bad)
     assert r.returncode == 3, r.stderr
     assert f"mofeas stats: error: {bad}: not an HDF5 file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_mofeas_label_offers_every_labeller_option_with_its_default(capsys):
+    """`mofeas label` reads mofeas-label's option table (one home) and offers each option, showing its default."""
+    from mofeas import cli, labelling_cli
+
+    options = labelling_cli.labeller_options()
+    assert {"--threads", "--seed", "--max-iterations", "--resolution", "--wait", "--cascade"} <= {o["name"] for o in options}
+    with pytest.raises(SystemExit):
+        cli.main(["label", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    text = text[text.index("labeller options"):]
+    starts = [text.index(f"{o['name']} VALUE" if o["takes_value"] else f"{o['name']} ") for o in options]
+    assert starts == sorted(starts)  # listed in the labeller's order
+    for o, begin, end in zip(options, starts, [*starts[1:], len(text)]):
+        if o["default"]:
+            assert f"(default: {o['default']})" in text[begin:end], o["name"]
+    threads = next(o for o in options if o["name"] == "--threads")
+    assert threads["default"] == "2"  # the labeller's default, not a second one in Python
+
+
+def test_mofeas_label_forwards_only_what_was_given():
+    from mofeas import labelling_cli
+
+    parser = argparse.ArgumentParser()
+    labelling_cli.add_arguments(parser)
+    args = parser.parse_args(["a.h5", "--out", "o", "--threads", "1", "--resolution", "0.02", "--trajectories"])
+    assert labelling_cli.forwarded(args) == ["--threads", "1", "--resolution", "0.02", "--trajectories"]
+    assert labelling_cli.forwarded(parser.parse_args(["a.h5", "--out", "o"])) == []
+
+
+def test_ray_missing_is_one_line_not_a_traceback(monkeypatch, tmp_path, capsys):
+    from mofeas import cli
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    assert cli.main(["label", str(tmp_path / "a.h5"), "--out", str(tmp_path / "o"), "--ray"]) == 1
+    assert "--ray needs Ray" in capsys.readouterr().err

@@ -9,7 +9,6 @@ import pathlib
 import signal
 import subprocess
 import time
-import types
 
 import h5py
 import numpy as np
@@ -374,19 +373,20 @@ def test_python_cli_local_mode_matches(shards, reference, tmp_path):
     assert _bytes(tmp_path) == _bytes(reference)
 
 
-def test_ray_tasks_match_the_local_run(shards, reference, tmp_path):
+def test_ray_tasks_match_the_local_run(shards, reference, tmp_path, capsys):
     ray = pytest.importorskip("ray")
-    from mofeas import labelling_cli
+    from mofeas import cli
 
-    args = types.SimpleNamespace(shards=[str(s) for s in shards], out=str(tmp_path), threads=1, seed=7,
-                                 max_iterations=2000, trajectories=True, ray=True, address=None, max_retries=2,
-                                 num_cpus=2, labeller_arg=[])
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        assert labelling_cli.run(args) == 0
+        code = cli.main(["label", *map(str, shards), "--out", str(tmp_path), "--ray", "--threads", "1", "--seed",
+                         "7", "--max-iterations", "2000", "--trajectories", "--max-retries", "2"])
+        assert code == 0
     finally:
         ray.shutdown()
     assert _bytes(tmp_path) == _bytes(reference)
+    err = capsys.readouterr().err
+    assert "3 shard task(s) finished on Ray, 72 labels" in err and "labels/s" in err  # progress: shards, labels/s
 
 
 def test_a_shard_that_crashes_libhdf5_is_reported_not_fatal(binary, shards, tmp_path):
