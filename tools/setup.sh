@@ -45,7 +45,8 @@ src_hash=$( (git ls-files -co --exclude-standard -- CMakeLists.txt cmake cpp pyt
             || find CMakeLists.txt cmake cpp python tests/cpp pyproject.toml -type f) | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -c1-16)
 if [ "$(cat .venv/.mofeas-build 2>/dev/null)" != "$src_hash" ] || ! .venv/bin/python -c "import mofeas._core" 2>/dev/null; then
   echo "[setup] building and installing mofeas (incremental, build/wheel)"
-  quiet "${pip[@]}" install --no-build-isolation --no-deps .
+  # -C ...TESTS=ON: this build also compiles the C++ tests that `make test` runs (wheels leave them out)
+  quiet "${pip[@]}" install --no-build-isolation --no-deps -C cmake.define.MOFEAS_BUILD_TESTS=ON .
   echo "$src_hash" > .venv/.mofeas-build
 fi
 echo "[setup] ready: $(.venv/bin/python -c 'import mofeas; print("mofeas", mofeas.__version__)')"
