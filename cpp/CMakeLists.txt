@@ -1,6 +1,17 @@
 # SPDX-License-Identifier: Apache-2.0
 # The mofeas C++ core: one library per area folder, linked into mofeas_core.
 
+# A pip install puts mofeas-label in the environment's scripts folder (<venv>/bin) and the package in its
+# platlib (<venv>/lib/pythonX.Y/site-packages): the installed binary finds torch's libraries and the Panda
+# through this relative path ($ORIGIN-based), wherever the environment is.
+if(DEFINED SKBUILD_SCRIPTS_DIR)
+  find_package(Python 3.10 REQUIRED COMPONENTS Interpreter)
+  execute_process(
+    COMMAND ${Python_EXECUTABLE} -c
+      "import os, sysconfig; print(os.path.relpath(sysconfig.get_path('platlib'), sysconfig.get_path('scripts')))"
+    OUTPUT_VARIABLE MOFEAS_SCRIPTS_TO_PLATLIB OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
+endif()
+
 add_library(mofeas_core
   src/robot/robot_model.cpp
   src/robot/kinematics.cpp
@@ -31,6 +42,9 @@ target_include_directories(mofeas_core SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_compile_options(mofeas_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 target_compile_definitions(mofeas_core PRIVATE
   MOFEAS_SOURCE_ASSET_DIR="${PROJECT_SOURCE_DIR}/python/mofeas/assets")
+if(MOFEAS_SCRIPTS_TO_PLATLIB)
+  target_compile_definitions(mofeas_core PRIVATE MOFEAS_PROGRAM_TO_ASSETS="${MOFEAS_SCRIPTS_TO_PLATLIB}/mofeas/assets")
+endif()
 
 # The TorchScript cascade (classifier + labeller as the verifying planner), only with libtorch.
 if(MOFEAS_HAVE_TORCH)
@@ -83,6 +97,12 @@ if(MOFEAS_BUILD_APPS)
     target_link_libraries(mofeas-label PRIVATE mofeas_cascade)  # --cascade
     target_compile_definitions(mofeas-label PRIVATE MOFEAS_HAVE_TORCH=1)
     mofeas_set_torch_rpath(mofeas-label)
+    if(MOFEAS_SCRIPTS_TO_PLATLIB)
+      # Installed: torch of the same environment first, found from the binary's own place; the build's
+      # torch (absolute) only as a fallback.
+      set_target_properties(mofeas-label PROPERTIES
+        INSTALL_RPATH "$ORIGIN/${MOFEAS_SCRIPTS_TO_PLATLIB}/torch/lib;${MOFEAS_TORCH_LIB_DIR}")
+    endif()
   endif()
   if(DEFINED SKBUILD_SCRIPTS_DIR)
     install(TARGETS mofeas-label RUNTIME DESTINATION ${SKBUILD_SCRIPTS_DIR} COMPONENT apps)

@@ -364,7 +364,13 @@ int main(int argc, char** argv) {
   install_signal_handlers();
   io::prepare_hdf5();  // before any HDF5 use (see there)
   CLI::App app{"mofeas-label: label grasp shards with RRT-Connect (IK, pre-grasp IK, path, approach)"};
-  app.set_version_flag("--version", std::string("mofeas-label ") + MOFEAS_VERSION);
+  std::string robot_from;
+  try {
+    robot_from = robot::asset_dir();
+  } catch (const std::exception& e) {
+    robot_from = std::string("not found: ") + e.what();
+  }
+  app.set_version_flag("--version", std::string("mofeas-label ") + MOFEAS_VERSION + " (Panda assets: " + robot_from + ")");
   app.option_defaults()->always_capture_default();  // --help shows every option's default
   std::vector<std::string> shard_paths;
   std::string out_dir, asset_dir;
@@ -422,7 +428,9 @@ int main(int argc, char** argv) {
   app.add_option("--ik-candidates", settings.ik_candidates, "grasp IK solutions tried");
   app.add_flag("--trajectories", trajectories, "store home -> pre-grasp -> grasp joint trajectories");
   app.add_flag("--no-table", no_table, "ignore the shards' table planes");
-  app.add_option("--asset-dir", asset_dir, "panda_description directory (default: MOFEAS_ASSET_DIR or the shipped one)");
+  app.add_option("--asset-dir", asset_dir,
+                 "the folder holding panda_description/, as MOFEAS_ASSET_DIR (default: MOFEAS_ASSET_DIR, else the "
+                 "installed package's)");
   app.add_flag("--quiet", quiet, "no progress line");
   app.add_option("--probe-timeout", probe_timeout_s,
                  "seconds allowed to read and validate one shard before it is reported corrupt (libhdf5 can hang on corrupt files)")
@@ -523,7 +531,14 @@ int main(int argc, char** argv) {
   }
   std::shared_ptr<const collision::RobotGeometry> geometry;
   try {
-    const std::string dir = asset_dir.empty() ? robot::panda_description_dir() : asset_dir;
+    if (!asset_dir.empty() && !fs::is_directory(fs::path(asset_dir) / "panda_description")) {
+      const bool is_one = fs::exists(fs::path(asset_dir) / "urdf" / "panda.urdf");
+      std::fprintf(stderr, "mofeas-label: --asset-dir %s: holds no panda_description/ folder%s\n", asset_dir.c_str(),
+                   is_one ? " (it is one: pass its parent folder)" : "");
+      return kExitUsage;
+    }
+    const std::string dir = asset_dir.empty() ? robot::panda_description_dir()
+                                              : (fs::path(asset_dir) / "panda_description").string();
     auto model = std::make_shared<const robot::RobotModel>(robot::load_panda(dir));
     geometry = collision::RobotGeometry::build(model);
     fs::create_directories(out_dir);

@@ -31,7 +31,7 @@ def test_one_version_on_both_command_lines():
         [str(labelling.label_binary()), "--version"], capture_output=True, text=True, check=False
     )
     assert cpp.returncode == 0, cpp.stderr
-    assert cpp.stdout.strip() == f"mofeas-label {wanted}"
+    assert cpp.stdout.strip().split(" (Panda assets: ")[0] == f"mofeas-label {wanted}"
 
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))

@@ -56,3 +56,62 @@ def test_label_binary_finds_this_torch():
     assert any(pathlib.Path(e).resolve() == torch_lib() for e in entries if not e.startswith("$")), entries
     ldd = subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
     assert "not found" not in ldd, ldd
+
+
+def test_the_installed_labeller_runs_from_any_environment(tmp_path):
+    """Issue 16, item 1: an installed mofeas-label finds torch's libraries and the Panda relative to itself.
+    A copy of it in another environment's bin/, with that environment's site-packages holding torch (a link to
+    this torch) and mofeas's assets (a copy), loads libtorch and the robot from there, not from the
+    environment that built it, and labels a shard."""
+    import os
+    import sys
+    import sysconfig
+
+    import numpy as np
+
+    sys.path.insert(0, str(pathlib.Path(__file__).parent))
+    from labelling_scenes import tabletop_scene, write_shard
+
+    import mofeas
+
+    installed = label_binary()
+    rel = os.path.relpath(sysconfig.get_path("platlib"), sysconfig.get_path("scripts"))
+    assert runpath(installed)[0] == f"$ORIGIN/{rel}/torch/lib", runpath(installed)
+    env = tmp_path / "other-env"
+    site = (env / "bin" / rel).resolve()
+    (env / "bin").mkdir(parents=True)
+    (site / "mofeas").mkdir(parents=True)
+    shutil.copy2(installed, env / "bin" / "mofeas-label")
+    (site / "torch").symlink_to(torch_lib().parent)
+    shutil.copytree(mofeas.asset_dir().parent, site / "mofeas" / "assets")
+    clean = {k: v for k, v in os.environ.items() if k not in ("MOFEAS_ASSET_DIR", "LD_LIBRARY_PATH")}
+    r = subprocess.run([str(env / "bin" / "mofeas-label"), "--version"], capture_output=True, text=True,
+                       env={**clean, "LD_DEBUG": "libs"}, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert f"(Panda assets: {site / 'mofeas' / 'assets'})" in r.stdout, r.stdout
+    loaded = [line for line in r.stderr.splitlines() if "calling init:" in line and "libtorch_cpu.so" in line]
+    assert loaded and str(env / "bin") in loaded[0], loaded  # via $ORIGIN, not the build's absolute entry
+    shard = write_shard(tmp_path / "s.h5", [tabletop_scene(np.random.default_rng(0), 2, 2)])
+    run = subprocess.run([str(env / "bin" / "mofeas-label"), str(shard), "--out", str(tmp_path / "out"), "--quiet"],
+                         capture_output=True, text=True, env=clean, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "out" / "s.labels.h5").exists()
+
+
+def test_one_asset_variable_with_one_meaning(tmp_path):
+    """MOFEAS_ASSET_DIR and --asset-dir both name the folder holding panda_description/; a panda_description
+    folder itself is refused with what to pass instead."""
+    import os
+
+    import mofeas
+
+    parent = mofeas.asset_dir().parent
+    ok = subprocess.run([str(label_binary()), "--version"], capture_output=True, text=True,
+                        env={**os.environ, "MOFEAS_ASSET_DIR": str(parent)})
+    assert f"(Panda assets: {parent})" in ok.stdout
+    wrong = subprocess.run([str(label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"),
+                            "--asset-dir", str(mofeas.asset_dir())], capture_output=True, text=True)
+    assert wrong.returncode == 2 and "holds no panda_description/ folder (it is one: pass its parent" in wrong.stderr
+    bad_env = subprocess.run([str(label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o")],
+                             capture_output=True, text=True, env={**os.environ, "MOFEAS_ASSET_DIR": str(mofeas.asset_dir())})
+    assert bad_env.returncode == 1 and "it is one: set it to its parent" in bad_env.stderr

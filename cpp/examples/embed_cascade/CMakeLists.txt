@@ -10,6 +10,5 @@ find_package(mofeas 0.1 REQUIRED COMPONENTS cascade)
 
 add_executable(embed_cascade embed_cascade.cpp)
 target_link_libraries(embed_cascade PRIVATE mofeas::cascade)
-target_compile_definitions(embed_cascade PRIVATE EMBED_ASSET_DIR="${mofeas_ASSET_DIR}")
 # libtorch lives in the pip torch package: point the binary's RUNPATH at it (and nothing else).
 set_target_properties(embed_cascade PROPERTIES BUILD_WITH_INSTALL_RPATH ON INSTALL_RPATH "${mofeas_TORCH_LIB_DIR}")

@@ -25,10 +25,8 @@ int main(int argc, char** argv) {
     settings.mode = mofeas::cascade::parse_mode(argc > 4 ? argv[4] : "both");
     const int k = argc > 5 ? std::stoi(argv[5]) : 1;
 
-    // The robot from the installed package's assets; Cascade::load would default to the same Panda.
-    auto panda = std::make_shared<const mofeas::robot::RobotModel>(
-        mofeas::robot::load_panda(std::string(EMBED_ASSET_DIR) + "/panda_description"));
-    auto cascade = mofeas::cascade::Cascade::load(argv[1], settings, mofeas::collision::RobotGeometry::build(panda));
+    // Cascade::load finds the Panda in the installed package by itself (robot::asset_dir()).
+    auto cascade = mofeas::cascade::Cascade::load(argv[1], settings);
 
     const mofeas::io::Shard shard = mofeas::io::read_shard(argv[2]);
     if (scene_index >= shard.scenes.size()) {

@@ -229,7 +229,7 @@ void verify_tensor_digests(const torch::jit::Module& module, const Json& meta, c
 Cascade::~Cascade() = default;
 
 Cascade Cascade::load(const std::string& path, CascadeSettings settings,
-                      std::shared_ptr<const collision::RobotGeometry> robot) {
+                      std::shared_ptr<const collision::RobotGeometry> robot, const std::string& asset_dir) {
   settings.validate();
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) throw FileError(path + ": no such exported model file");
@@ -304,7 +304,8 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
       info->sample_points = static_cast<int>(pre.attr("num_points").toInt());
   }
   if (!robot) {
-    robot = collision::RobotGeometry::build(std::make_shared<const robot::RobotModel>(robot::load_panda()));
+    robot = collision::RobotGeometry::build(
+        std::make_shared<const robot::RobotModel>(robot::load_panda(robot::panda_description_dir(asset_dir))));
   }
   return Cascade(std::move(impl), std::move(info), std::move(settings), std::move(robot));
 }

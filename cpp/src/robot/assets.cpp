@@ -3,6 +3,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <vector>
 
 #include "mofeas/common/error.hpp"
 
@@ -10,17 +11,47 @@ namespace fs = std::filesystem;
 
 namespace mofeas::robot {
 
-std::string panda_description_dir() {
+namespace {
+
+bool holds_panda(const fs::path& dir) {
   std::error_code ec;
+  return !dir.empty() && fs::is_regular_file(dir / "panda_description" / "urdf" / "panda.urdf", ec);
+}
+
+// The folder of the running program (Linux: /proc/self/exe), empty if unknown.
+fs::path program_dir() {
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? fs::path() : exe.parent_path();
+}
+
+}  // namespace
+
+std::string asset_dir(const std::string& package_dir) {
   if (const char* env = std::getenv("MOFEAS_ASSET_DIR")) {
-    const fs::path dir = fs::path(env) / "panda_description";
-    if (fs::is_directory(dir, ec)) return dir.string();
-    throw FileError("MOFEAS_ASSET_DIR=" + std::string(env) + " has no panda_description/ folder");
+    if (holds_panda(env)) return env;
+    const fs::path given(env);
+    throw FileError("MOFEAS_ASSET_DIR=" + std::string(env) + " holds no panda_description/ folder" +
+                    (fs::exists(given / "urdf" / "panda.urdf") ? " (it is one: set it to its parent, " +
+                                                                  given.parent_path().string() + ")"
+                                                            : std::string()));
   }
-  const fs::path source = fs::path(MOFEAS_SOURCE_ASSET_DIR) / "panda_description";
-  if (fs::is_directory(source, ec)) return source.string();
-  throw FileError("panda_description not found: set MOFEAS_ASSET_DIR to the folder holding it (" +
-                  source.string() + " does not exist)");
+  std::vector<fs::path> tried;
+  if (!package_dir.empty()) tried.push_back(package_dir);
+#ifdef MOFEAS_PROGRAM_TO_ASSETS
+  if (const fs::path here = program_dir(); !here.empty()) tried.push_back((here / MOFEAS_PROGRAM_TO_ASSETS).lexically_normal());
+#endif
+  tried.push_back(fs::path(MOFEAS_SOURCE_ASSET_DIR));
+  for (const fs::path& dir : tried)
+    if (holds_panda(dir)) return dir.string();
+  std::string list;
+  for (const fs::path& dir : tried) list += (list.empty() ? "" : ", ") + dir.string();
+  throw FileError("panda_description not found (looked in " + list +
+                  "): set MOFEAS_ASSET_DIR to the folder holding panda_description/");
+}
+
+std::string panda_description_dir(const std::string& package_dir) {
+  return (fs::path(asset_dir(package_dir)) / "panda_description").string();
 }
 
 RobotModel load_panda(const std::string& description_dir) {

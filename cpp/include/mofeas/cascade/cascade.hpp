@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "mofeas/robot/assets.hpp"
 #include "mofeas/collision/checker.hpp"
 #include "mofeas/io/shard_io.hpp"
 #include "mofeas/labelling/labeller.hpp"
@@ -133,8 +134,11 @@ class Cascade {
   /// Loads and checks a model file. Throws mofeas::FileError for a missing, truncated or
   /// non-TorchScript file, a file without mofeas metadata, another format, descriptor version or
   /// input spec, or an unknown family. `robot` defaults to the shipped Panda.
+  /// `asset_dir` (the folder holding panda_description/, robot::asset_dir's meaning) is used when `robot` is
+  /// null; its default is the installed package's, so an application linked against it finds the Panda.
   static Cascade load(const std::string& path, CascadeSettings settings = {},
-                      std::shared_ptr<const collision::RobotGeometry> robot = nullptr);
+                      std::shared_ptr<const collision::RobotGeometry> robot = nullptr,
+                      const std::string& asset_dir = MOFEAS_PACKAGE_ASSET_DIR);
 
   /// Logits [B] of grasps (base frame) in one scene. Scored in batches of settings.batch_size, the
   /// scene encoded once when amortized. Throws mofeas::InvalidInput for an empty cloud, bad
