@@ -40,7 +40,11 @@ if(MOFEAS_WITH_TORCH)
   if(Torch_FOUND)
     set(MOFEAS_HAVE_TORCH ON)
   else()
-    message(STATUS "mofeas: Torch not found; the cascade is not built and its tests skip")
+    # No silent feature loss: a build without the cascade is asked for by name, never fallen into.
+    message(FATAL_ERROR "mofeas: libtorch not found, so the TorchScript cascade cannot be built. Install the "
+            "pinned CPU torch into the build's Python (pip install torch==2.13.0; pip install . does this itself, "
+            "torch is a build requirement), or build without the cascade on purpose: "
+            "pip install . -C cmake.define.MOFEAS_WITH_TORCH=OFF (CMake: -DMOFEAS_WITH_TORCH=OFF).")
   endif()
 endif()
 

@@ -26,8 +26,8 @@ MODES = ("prefilter", "rank", "both")
 def _require() -> None:
     if not HAVE_CASCADE:
         raise ImportError(
-            "mofeas was built without libtorch (MOFEAS_WITH_TORCH=OFF or torch not found): the cascade is "
-            "not available; rebuild with torch installed"
+            "mofeas was built without the C++ cascade (MOFEAS_WITH_TORCH=OFF): reinstall with torch present "
+            "(pip install torch==2.13.0 && pip install .)"
         )
 
 

@@ -32,10 +32,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
     import torch
 
     import mofeas
-    from mofeas.cascade import Cascade
+    from mofeas.cascade import HAVE_CASCADE, Cascade
+
+    if not HAVE_CASCADE:
+        print("mofeas eval-cascade: error: this mofeas was built without the C++ cascade (MOFEAS_WITH_TORCH=OFF); "
+              "reinstall with torch present: pip install torch==2.13.0 && pip install .", file=sys.stderr)
+        return 1
     from mofeas.cascade_eval import evaluate
 
     torch.set_num_threads(args.threads)

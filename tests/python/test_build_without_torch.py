@@ -62,3 +62,18 @@ def test_label_refuses_cascade_without_torch(torchless_build, tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 1
     assert "--cascade needs a build with libtorch" in r.stderr
+
+
+def test_a_build_without_torch_must_be_asked_for(tmp_path):
+    """Issue 16, item 2: with the cascade on (the default) and no libtorch to be found, configuring fails and
+    says how to get torch or how to build without it on purpose; it never quietly drops the cascade."""
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake is not on PATH")
+    configure = subprocess.run(
+        ["cmake", "-S", str(REPO), "-B", str(tmp_path / "b"), "-DMOFEAS_BUILD_PYTHON=OFF", "-DMOFEAS_BUILD_TESTS=OFF",
+         "-DTorch_DIR=/nonexistent", "-DPython3_EXECUTABLE=/bin/false"],
+        capture_output=True, text=True, timeout=600,
+    )
+    text = configure.stdout + configure.stderr
+    assert configure.returncode != 0, text[-2000:]
+    assert "libtorch not found" in text and "MOFEAS_WITH_TORCH=OFF" in text and "torch==2.13.0" in text
