@@ -1,6 +1,13 @@
 # SPDX-License-Identifier: Apache-2.0
 cmake_minimum_required(VERSION 3.22)
-project(mofeas VERSION 0.1.0 LANGUAGES C CXX)
+# The version's one home is pyproject.toml: scikit-build-core passes it; a plain CMake build reads the file.
+if(DEFINED SKBUILD_PROJECT_VERSION)
+  set(_mofeas_version "${SKBUILD_PROJECT_VERSION}")
+else()
+  file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml" _mofeas_version_line REGEX "^version = ")
+  string(REGEX REPLACE "^version = \"([^\"]+)\".*" "\\1" _mofeas_version "${_mofeas_version_line}")
+endif()
+project(mofeas VERSION ${_mofeas_version} LANGUAGES C CXX)
 
 option(MOFEAS_BUILD_PYTHON "Build the pybind11 extension mofeas._core" ON)
 option(MOFEAS_BUILD_TESTS "Build the C++ unit tests (gtest, ctest)" ON)

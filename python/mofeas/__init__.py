@@ -4,13 +4,17 @@
 The C++ core lives in the private extension ``mofeas._core``; this package re-exports its public API.
 """
 
+import importlib.metadata as _metadata
+
+from mofeas import io
 from mofeas._core import FileFormatError, IkResult, IkSettings, InvalidInputError, MofeasError, RobotModel
 from mofeas._core import LabelSettings, RrtConnectSettings
 from mofeas.collision import CollisionChecker, RobotGeometry, Scene
 from mofeas.labelling import label
 from mofeas.robot import HOME, asset_dir, load_panda
 
-__version__ = "0.1.0"
+#: The installed distribution's version (pyproject.toml; CMake reads the same file): one home.
+__version__ = _metadata.version("mofeas")
 
 __all__ = [
     "HOME",
@@ -26,6 +30,7 @@ __all__ = [
     "RrtConnectSettings",
     "Scene",
     "asset_dir",
+    "io",
     "label",
     "load_panda",
     "__version__",

@@ -109,13 +109,14 @@ class DefaultsHelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: %(default)s)"
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse(argv: list[str]) -> argparse.Namespace:
+    """Parses a mofeas command line exactly as :func:`main` does, without running it (the docs tests check
+    every documented command with it). Raises SystemExit on a bad command line, as argparse does."""
     from mofeas import __version__
 
     parser = argparse.ArgumentParser(prog="mofeas", description="motion-feasibility benchmark and classifiers")
     parser.add_argument("--version", action="version", version=f"mofeas {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    argv = sys.argv[1:] if argv is None else argv
     chosen = next((a for a in argv if not a.startswith("-")), None)
     for name, (module_name, help_text) in COMMANDS.items():
         command_parser = sub.add_parser(
@@ -125,7 +126,11 @@ def main(argv: list[str] | None = None) -> int:
             module = importlib.import_module(module_name)
             module.add_arguments(command_parser)
             command_parser.set_defaults(_run=module.run)
-    args = parser.parse_args(argv)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else list(argv))
     return run_command(args.command, args)
 
 

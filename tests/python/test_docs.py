@@ -1,0 +1,96 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Docs that run as written (issue 16, item 6). Every command in a code block of README.md and docs/*.md is
+checked against the real thing: ``mofeas ...`` lines parse with the real command-line parser (``cli.parse``,
+nothing runs), every flag of a ``mofeas-label ...`` line is one of mofeas-label's options, every ``python
+tools/...`` script exists and answers ``--help``, every ``make`` target exists, and README's Python snippet
+runs. README's C++ snippet is cpp/examples/embed_cascade, which tests/python/test_cascade_embed.py builds
+against an install prefix and runs."""
+
+from __future__ import annotations
+
+import pathlib
+import re
+import shlex
+import subprocess
+import sys
+
+import pytest
+
+from mofeas import cli, labelling_cli
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+
+
+def code_lines(prefixes: tuple[str, ...]) -> list[tuple[str, str]]:
+    out = []
+    for doc in DOCS:
+        for _, body in re.findall(r"```(\w*)\n(.*?)```", doc.read_text(), re.S):
+            for line in body.replace("\\\n", " ").splitlines():
+                if line.strip().startswith(prefixes):
+                    out.append((doc.name, line.strip()))
+    return out
+
+
+def tokens(line: str) -> list[str]:
+    """The command's words: comments dropped, optional [--flag] kept as --flag, <placeholders> and ... as one
+    placeholder value."""
+    line = re.sub(r"<[^>]*>", "PLACEHOLDER", line)
+    return [t.strip("[]") for t in shlex.split(line, comments=True) if t != "..."]
+
+
+MOFEAS_LINES = code_lines(("mofeas ",))
+LABEL_LINES = code_lines(("mofeas-label ",))
+TOOL_LINES = code_lines(("python tools/",))
+MAKE_LINES = code_lines(("make ",))
+
+
+def test_the_docs_have_commands_to_check():
+    assert len(MOFEAS_LINES) >= 15 and LABEL_LINES and TOOL_LINES and MAKE_LINES
+
+
+@pytest.mark.parametrize("doc,line", MOFEAS_LINES, ids=[f"{d}:{line[:60]}" for d, line in MOFEAS_LINES])
+def test_documented_mofeas_commands_parse(doc, line):
+    words = tokens(line)
+    assert words[0] == "mofeas"
+    try:
+        args = cli.parse(words[1:])
+    except SystemExit as e:  # argparse has printed why
+        pytest.fail(f"{doc}: `{line}` does not parse (exit {e.code})")
+    assert args.command == words[1]
+
+
+@pytest.mark.parametrize("doc,line", LABEL_LINES)
+def test_documented_mofeas_label_flags_exist(doc, line):
+    known = {o["name"] for o in labelling_cli.labeller_options()} | {"--out", "--help", "--version"}
+    flags = [w for w in tokens(line) if w.startswith("--")]
+    assert flags and not set(flags) - known, f"{doc}: unknown {sorted(set(flags) - known)}"
+
+
+@pytest.mark.parametrize("doc,line", TOOL_LINES)
+def test_documented_tools_exist_and_answer_help(doc, line):
+    script = REPO / tokens(line)[1]
+    assert script.is_file(), f"{doc}: {script} does not exist"
+    r = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert r.returncode == 0, r.stderr[-1000:]
+
+
+def test_documented_make_targets_exist():
+    makefile = (REPO / "Makefile").read_text()
+    for doc, line in MAKE_LINES:
+        target = tokens(line)[1]
+        assert re.search(rf"^{re.escape(target)}:", makefile, re.M), f"{doc}: make {target}"
+
+
+def test_readme_python_snippet_runs(tmp_path):
+    readme = (REPO / "README.md").read_text()
+    snippet = re.findall(r"```python\n(.*?)```", readme, re.S)[0]
+    r = subprocess.run([sys.executable, "-c", snippet], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip(), "the snippet prints its result"
+
+
+def test_mofeas_io_is_there_after_a_bare_import():
+    r = subprocess.run([sys.executable, "-c", "import mofeas; print(mofeas.io.read_labels.__name__)"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "read_labels", r.stderr
