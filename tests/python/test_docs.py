@@ -94,3 +94,11 @@ def test_mofeas_io_is_there_after_a_bare_import():
     r = subprocess.run([sys.executable, "-c", "import mofeas; print(mofeas.io.read_labels.__name__)"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "read_labels", r.stderr
+
+
+def test_readme_apt_line_lists_what_setup_installs():
+    """The README's pip route names the same Debian packages tools/setup.sh installs (gtest is for the tests)."""
+    setup = (REPO / "tools" / "setup.sh").read_text()
+    debs = set(re.search(r"debs=\((.*?)\)", setup, re.S).group(1).split()) - {"libgtest-dev"}
+    line = next(line for _, line in code_lines(("sudo apt-get install",)))
+    assert debs <= set(line.split()), sorted(debs - set(line.split()))

@@ -86,7 +86,9 @@ def approach_angle_to_rotation(approach: np.ndarray, angle: np.ndarray) -> np.nd
 def _decode_object_grasps(points, offsets, friction, collision, friction_max: float):
     """Object-frame grasps kept by ``loadGrasp``'s rule (0 < friction <= max, not colliding), minus those wider
     than the Panda's 8 cm opening: (R [G,3,3], t [G,3], width, depth, score)."""
-    keep = (friction > 0) & (friction <= friction_max) & ~collision
+    # in the labels' own float32: mu == 0.4 is kept for friction_max 0.4 whether it came as a Python float or
+    # a numpy float64 (a float64 comparison would drop float32(0.4) = 0.4000000059)
+    keep = (friction > 0) & (friction <= np.float32(friction_max)) & ~collision
     keep &= offsets[..., 2] <= shards.PANDA_MAX_OPENING_M
     ip, iv, ia, idp = np.nonzero(keep)
     views = generate_views(offsets.shape[1])
@@ -120,7 +122,11 @@ class GraspNetDataset:
 
     # ---- paths and raw files
     def scene_dir(self, scene_id: int) -> pathlib.Path:
-        return self.root / "scenes" / f"scene_{scene_id:04d}"
+        """``<root>/scenes/scene_NNNN``; a scene this root does not have is named as such."""
+        path = self.root / "scenes" / f"scene_{scene_id:04d}"
+        if not path.is_dir():
+            raise GraspNetError(f"{path}: no scene {scene_id} in this GraspNet root (no such folder)")
+        return path
 
     def camera_dir(self, scene_id: int, camera: str) -> pathlib.Path:
         if camera not in CAMERAS:
@@ -190,7 +196,7 @@ class GraspNetDataset:
         """Raw depth image (uint16, millimetres for factor_depth 1000)."""
         path = self.camera_dir(scene_id, camera) / "depth" / f"{ann_id:04d}.png"
         d = self._png(path)
-        if d.ndim != 2 or d.dtype.kind not in "iu":
+        if d.ndim != 2 or d.dtype.kind not in "iu" or d.dtype.itemsize < 2:
             raise GraspNetError(
                 f"{path}: expected a single-channel 16-bit depth PNG, got {d.dtype} {d.shape}"
             )
@@ -315,12 +321,14 @@ class GraspNetDataset:
         listed = self.object_id_list(scene_id)
         collisions = self.collision_labels(scene_id)
         coll_path = self.root / "collision_label" / f"scene_{scene_id:04d}" / "collision_labels.npz"
-        if len(collisions) != len(listed):
+        meta_path = self.camera_dir(scene_id, camera) / "meta" / f"{ann_id:04d}.mat"
+        if len(collisions) != len(meta["object_ids"]):
             raise GraspNetError(
-                f"{coll_path}: {len(collisions)} arrays for {len(listed)} objects in object_id_list"
+                f"{coll_path}: {len(collisions)} arrays for the {len(meta['object_ids'])} objects of {meta_path}"
             )
         out = {}
-        for oid, P_cam in zip(meta["object_ids"], meta["poses"]):
+        # arr_i belongs to the annotation's i-th object, as graspnetAPI's loadGrasp pairs them
+        for i, (oid, P_cam) in enumerate(zip(meta["object_ids"], meta["poses"])):
             oid = int(oid)
             if oid not in listed:
                 raise GraspNetError(
@@ -328,13 +336,13 @@ class GraspNetDataset:
                     f"is not in object_id_list.txt {listed}"
                 )
             points, offsets, friction = self.grasp_labels(oid)
-            collision = collisions[listed.index(oid)]
+            collision = collisions[i]
             if collision.shape != friction.shape:
                 raise GraspNetError(
-                    f"{coll_path}: arr_{listed.index(oid)} has shape {collision.shape}, grasp labels "
-                    f"of object {oid} have {friction.shape}"
+                    f"{coll_path}: arr_{i} has shape {collision.shape}, grasp labels "
+                    f"of object {oid} (the annotation's object {i}) have {friction.shape}"
                 )
-            key = (scene_id, oid, friction_max)
+            key = (scene_id, i, oid, float(friction_max))
             if key not in self._decoded:  # the same for every annotation of the scene: decode once
                 if len(self._decoded) >= 32:
                     self._decoded.pop(next(iter(self._decoded)))
@@ -459,16 +467,24 @@ def write_scene_shard(
     split: str,
     settings: GraspNetShardSettings = GraspNetShardSettings(),
     seed: int = 0,
+    ann_ids: list[int] | None = None,
 ) -> pathlib.Path:
-    """Writes ``<out>/<split>/graspnet_scene_NNNN_<camera>.h5`` unless it exists; returns its path."""
+    """Writes ``<out>/<split>/graspnet_scene_NNNN_<camera>.h5`` unless it exists; returns its path.
+    ``ann_ids``: exactly these annotations (default: ``settings.frames`` spread over the views)."""
     path = pathlib.Path(out_dir) / split / f"graspnet_scene_{scene_id:04d}_{camera}.h5"
     if path.exists():
         return path
     ds = GraspNetDataset(root)
     total = len(ds.camera_poses(scene_id, camera))
-    clouds = build_scene_clouds(
-        ds, scene_id, camera, sample_annotations(min(settings.frames, total), total), settings, seed
-    )
+    if ann_ids is not None:
+        bad = [a for a in ann_ids if not 0 <= a < total]
+        if bad or not ann_ids:
+            raise GraspNetError(f"{ds.camera_dir(scene_id, camera) / 'camera_poses.npy'}: annotation ids {bad or ann_ids} "
+                                f"outside [0, {total})")
+        chosen = sorted(set(ann_ids))
+    else:
+        chosen = sample_annotations(min(settings.frames, total), total)
+    clouds = build_scene_clouds(ds, scene_id, camera, chosen, settings, seed)
     from mofeas import __version__
 
     return shards.write_shard(
@@ -476,5 +492,7 @@ def write_scene_shard(
         clouds,
         split=split,
         source="graspnet",
-        generator=f"mofeas {__version__} graspnet frames={settings.frames} seed={seed}",
+        generator=f"mofeas {__version__} graspnet "
+        + (f"anns={','.join(map(str, chosen))}" if ann_ids is not None else f"frames={settings.frames}")
+        + f" seed={seed}",
     )
