@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 
-EXIT_BAD_INPUT = 2
+EXIT_BAD_INPUT = 3  # label files or shards that do not fit (docs/cli.md)
 
 
 def _factors(text: str) -> list[int]:

@@ -311,7 +311,7 @@ def _assert_refused(tmp_path, label_files, message, capsys):
     rc = main(["audit", *map(str, label_files), "--shards", str(tmp_path / "shards"), "--out", str(out),
                "--max-replans", "0", "--no-progress"])
     err = capsys.readouterr().err
-    assert rc == 2 and "mofeas audit: error:" in err and not out.exists(), err
+    assert rc == 3 and "mofeas audit: error:" in err and not out.exists(), err  # a bad input file (docs/cli.md)
 
 
 def test_bad_input_is_refused_and_nothing_written(tmp_path, truth, capsys):

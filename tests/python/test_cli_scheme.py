@@ -140,3 +140,35 @@ def test_ray_missing_is_one_line_not_a_traceback(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     assert cli.main(["label", str(tmp_path / "a.h5"), "--out", str(tmp_path / "o"), "--ray"]) == 1
     assert "--ray needs Ray" in capsys.readouterr().err
+
+
+MISSING_INPUT = {  # each command pointed at a file or folder that does not exist
+    "graspnet": ["--root", "{m}", "--split", "seen", "--scenes", "1", "--out", "{t}/o1"],
+    "subset": ["{m}", "--out", "{t}/o2.h5"],
+    "show": ["{m}/s.h5", "--out", "{t}/o3.png"],
+    "stats": ["{m}"],
+    "label": ["{m}/s.h5", "--out", "{t}/o4"],
+    "audit": ["{m}/s.labels.h5", "--shards", "{m}", "--out", "{t}/o5"],
+    "train": ["{m}", "--family", "nnet", "--out", "{t}/o6"],
+    "eval": ["--models", "{m}/m.pt", "--shards", "{m}/s.h5", "--out", "{t}/o7"],
+    "export": ["{m}/m.pt", "--out", "{t}/o8.ts"],
+    "eval-cascade": ["--models", "{m}/m.ts", "--shards", "{m}/s.h5", "--out", "{t}/o9"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(MISSING_INPUT))
+def test_every_command_names_a_missing_input_and_a_bad_flag(command, tmp_path):
+    """Issue 16's bad-input walk: a missing input file exits 3 naming it, a bad flag exits 2 naming it, and
+    neither shows a traceback (synth takes no input file: its bad flag only)."""
+    missing = tmp_path / "missing"
+    args = [a.format(m=missing, t=tmp_path) for a in MISSING_INPUT[command]]
+    r = _mofeas(command, *args)
+    assert r.returncode == 3, (r.returncode, r.stderr[-800:])
+    assert str(missing) in r.stderr and "Traceback" not in r.stderr, r.stderr[-800:]
+    bad = _mofeas(command, *args, "--no-such-flag")
+    assert bad.returncode == 2 and "--no-such-flag" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_synth_names_a_bad_flag():
+    bad = _mofeas("synth", "--no-such-flag")
+    assert bad.returncode == 2 and "--no-such-flag" in bad.stderr

@@ -150,7 +150,7 @@ def test_invalid_input_grasps_are_never_samples(tmp_path):
     assert not {("000000", g) for g in range(3)} & {(s.scene, s.grasp) for s in samples}
 
 
-def test_train_cli_subsets_and_the_recorded_rows(tmp_path, toy_shard):
+def test_train_cli_subsets_and_the_recorded_rows(tmp_path, toy_shard, capsys):
     from mofeas.cli import main
 
     folder = toy_shard.parent
@@ -189,13 +189,13 @@ def test_train_cli_subsets_and_the_recorded_rows(tmp_path, toy_shard):
     lf.scenes[key].feasible[g] ^= 1
     lf.scenes[key].failure_stage[g] = 0 if lf.scenes[key].feasible[g] else 3
     io.write_labels(lf_path, toy_shard, lf.scenes)
-    try:
-        with pytest.raises(SystemExit, match="relabelled"):
-            main(["train", "--subset", str(sub), str(folder), "--out", str(tmp_path / "c"), *quick])
+    try:  # one line on stderr and the scheme's exit code (docs/cli.md), no traceback
+        assert main(["train", "--subset", str(sub), str(folder), "--out", str(tmp_path / "c"), *quick]) in (2, 3)
+        assert "relabelled" in capsys.readouterr().err
     finally:
         lf_path.write_bytes(saved)
-    with pytest.raises(SystemExit, match="shard train.h5 not found"):
-        main(["train", "--subset", str(sub), "--out", str(tmp_path / "d"), *quick])  # looked up next to it
+    assert main(["train", "--subset", str(sub), "--out", str(tmp_path / "d"), *quick]) in (2, 3)  # looked up next to it
+    assert "shard train.h5 not found" in capsys.readouterr().err
 
 
 def test_split_by_scene_holds_out_whole_scenes(toy_shard):

@@ -123,15 +123,17 @@ def save_model_file(path: pathlib.Path, payload: dict[str, Any]) -> None:
 
 def load_model_file(path: str | pathlib.Path, map_location: str = "cpu"):
     """A trained model file -> ``(model, preprocessor, metadata)``; the model is in eval mode."""
+    from mofeas import FileFormatError  # a ValueError: a missing or malformed model file (exit 3, docs/cli.md)
+
     path = pathlib.Path(path)
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # noqa: BLE001 - re-raised with the file name
-        raise ValueError(f"{path}: not a readable mofeas model file ({exc})") from exc
+        raise FileFormatError(f"{path}: not a readable mofeas model file ({exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != MODEL_FORMAT:
-        raise ValueError(f"{path}: not a mofeas model file (expected format {MODEL_FORMAT!r})")
+        raise FileFormatError(f"{path}: not a mofeas model file (expected format {MODEL_FORMAT!r})")
     if payload.get("descriptor_version") != DESCRIPTOR_VERSION:
-        raise ValueError(
+        raise FileFormatError(
             f"{path}: descriptor version {payload.get('descriptor_version')} != "
             f"supported {DESCRIPTOR_VERSION}"
         )

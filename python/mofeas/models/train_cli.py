@@ -117,7 +117,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         pool, kind, subset = select(args)
     except (ValueError, FileNotFoundError) as e:
-        raise SystemExit(f"mofeas train: {e}") from e
+        from mofeas.cli import report_error
+
+        return report_error("train", e)
     samples = samples_from_pool(pool)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
