@@ -388,31 +388,37 @@ bool valid_utf8(const std::string& s) {
 
 std::string object_name(const std::string& where) { return where.empty() ? "/" : where; }
 
-// A required UTF-8 string attribute of `object` (named `where`: "/" or "/scenes/<key>").
+// A required attribute of `object` (named `where`: "/" or "/scenes/<key>"), opened with its type; `label`
+// names it in messages.
+struct Attribute {
+  std::string label;
+  Handle attr, type;
+};
+Attribute open_attribute(const Context& ctx, hid_t object, const std::string& where, const char* name) {
+  Attribute a{object_name(where) + " attribute '" + name + "'", {}, {}};
+  if (!has_attribute(object, name)) ctx.fail(a.label, "missing");
+  a.attr = Handle(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
+  a.type = Handle(a.attr.valid() ? H5Aget_type(a.attr.get()) : -1, H5Tclose);
+  if (!a.type.valid()) ctx.fail(a.label, "unreadable");
+  return a;
+}
+
 std::string strict_string_attribute(const Context& ctx, hid_t object, const std::string& where, const char* name) {
-  const std::string label = object_name(where) + " attribute '" + name + "'";
-  if (!has_attribute(object, name)) ctx.fail(label, "missing");
-  Handle attr(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
-  Handle type(attr.valid() ? H5Aget_type(attr.get()) : -1, H5Tclose);
-  if (!type.valid()) ctx.fail(label, "unreadable");
-  if (H5Tget_class(type.get()) != H5T_STRING) ctx.fail(label, "expected a string, got " + attribute_kind(type.get()));
+  const Attribute a = open_attribute(ctx, object, where, name);
+  if (H5Tget_class(a.type.get()) != H5T_STRING) ctx.fail(a.label, "expected a string, got " + attribute_kind(a.type.get()));
   const std::string value = read_string_attribute(ctx, object, where, name);
-  if (!valid_utf8(value)) ctx.fail(label, "not UTF-8: " + py_repr(value, true));
+  if (!valid_utf8(value)) ctx.fail(a.label, "not UTF-8: " + py_repr(value, true));
   return value;
 }
 
 std::int64_t strict_int_attribute(const Context& ctx, hid_t object, const std::string& where, const char* name) {
-  const std::string label = object_name(where) + " attribute '" + name + "'";
-  if (!has_attribute(object, name)) ctx.fail(label, "missing");
-  Handle attr(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
-  Handle type(attr.valid() ? H5Aget_type(attr.get()) : -1, H5Tclose);
-  if (!type.valid()) ctx.fail(label, "unreadable");
-  Handle space(H5Aget_space(attr.get()), H5Sclose);
-  if (H5Tget_class(type.get()) != H5T_INTEGER || !space.valid() || H5Sget_simple_extent_npoints(space.get()) != 1 ||
+  const Attribute a = open_attribute(ctx, object, where, name);
+  Handle space(H5Aget_space(a.attr.get()), H5Sclose);
+  if (H5Tget_class(a.type.get()) != H5T_INTEGER || !space.valid() || H5Sget_simple_extent_npoints(space.get()) != 1 ||
       H5Sget_simple_extent_ndims(space.get()) > 1)
-    ctx.fail(label, "expected an integer, got " + attribute_kind(type.get()));
+    ctx.fail(a.label, "expected an integer, got " + attribute_kind(a.type.get()));
   std::int64_t value = 0;
-  if (H5Aread(attr.get(), H5T_NATIVE_INT64, &value) < 0) ctx.fail(label, "out of range for a 64-bit integer");
+  if (H5Aread(a.attr.get(), H5T_NATIVE_INT64, &value) < 0) ctx.fail(a.label, "out of range for a 64-bit integer");
   return value;
 }
 
