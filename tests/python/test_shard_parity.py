@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from mofeas import io, labelling
-from test_shards import make_scene, make_truth
+from test_shards import make_scene
 
 
 def _template(path):
