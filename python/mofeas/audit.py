@@ -542,6 +542,12 @@ def _target_blocks(inputs: list[_Input], progress: bool, meshes_of: Callable) ->
         bar.close()
     checked = real + spurious
     available = checked_scenes > 0
+    if not jobs:  # nothing blamed on the target: the check holds (0 spurious) wherever the truth is stored
+        available = any(
+            meshes_of(io.read_scene(inp.shard_path, key)) is not None
+            for inp in inputs
+            for key in list(inp.labels.scenes)[:1]
+        )
     return {
         "available": available,
         "clearance_m": SPURIOUS_CLEARANCE_M,

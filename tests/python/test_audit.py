@@ -194,6 +194,23 @@ def test_without_truth_target_blocks_are_not_checked(tmp_path, monkeypatch):
     assert "Not checked" in audit.render_markdown(audit.audit([lp], tmp_path / "shards", max_replans=0))
 
 
+@pytest.mark.parametrize("with_truth", [True, False])
+def test_no_label_blamed_on_the_target_is_zero_spurious_where_the_truth_is_stored(tmp_path, monkeypatch, with_truth):
+    # (was: "Not checked" on any split without target blames, shards with truth included)
+    box = _truth_box()
+    monkeypatch.setattr(audit, "truth_object_meshes", lambda scene: {TARGET: box} if with_truth else None)
+    rows = [r for r in ROWS if r[2] != Cause.TARGET]
+    _, lp = _write(tmp_path, rows=rows)
+    report = audit.audit([lp], tmp_path / "shards", max_replans=0)
+    t = report["splits"]["novel"]["target_blocks"]
+    assert t["target_blamed"] == 0 and t["available"] is with_truth
+    if with_truth:
+        assert t["spurious"] == 0 and t["spurious_fraction_of_labels"] == 0.0 and t["within_bound"] is True
+        assert "within the 1% bound" in audit.render_markdown(report)
+    else:
+        assert t["within_bound"] is None and "Not checked" in audit.render_markdown(report)
+
+
 def test_cli_writes_markdown_json_and_png(tmp_path, truth, capsys):
     _, lp = _write(tmp_path)
     out = tmp_path / "out"

@@ -414,6 +414,47 @@ def _object_point_errors_mm(clouds):
     return np.array(out)
 
 
+def _surface_distances_m(mesh, pts):
+    import open3d as o3d
+
+    rs = o3d.t.geometry.RaycastingScene()
+    rs.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces))))
+    return rs.compute_distance(o3d.core.Tensor(np.asarray(pts, np.float32))).numpy()
+
+
+def test_cluttered_tiles_one_ordinary_capture():
+    # The paper tiles one captured scene three times. Captured whole, the 1.3 m-wide tiling put the cameras 2.6x
+    # further away than on any other split, with 4x the depth noise (90th percentile of object points 4-5 mm off
+    # their surface, against 1.3-1.5 mm; issue 12's 3.4% spurious target blocks). Now the copy at offset 0 is
+    # captured like an ordinary scene and its cloud is tiled.
+    settings = synth.SynthSettings.preset("small", objects_per_scene=3)
+    res = synth.generate_scene("cluttered", 1000, 4, settings)
+    placed = res.scene.objects
+    assert res.scene.tile_offsets_y == (-0.45, 0.0, 0.45)
+    assert len(scenes.observed_tile(res.scene).objects) * 3 == len(placed) == 9
+    for name, frames in res.frames.items():  # the ordinary range, not 2.6x it
+        cam = synth.camera_model(name, settings.sensing.image_width)
+        for f in frames:
+            assert np.linalg.norm(f.true_pose[:3, 3] - (0.0, 0.0, 0.04)) == pytest.approx(cam.distance_m)
+    n = len(placed) // 3
+    for cloud in res.clouds:
+        near, off = [], []
+        for o in placed:
+            d = _surface_distances_m(o.mesh, cloud.points[cloud.object_ids == o.object_id])
+            near.append(int((d < 0.005).sum()))
+            off.append(d[d < 0.02])
+        # every copy is seen exactly as the captured one (an exact translation of its points)
+        assert near[:n] == near[n : 2 * n] == near[2 * n :] and min(near) > 50, near
+        off = np.concatenate(off)
+        assert len(off) == int((cloud.object_ids >= 0).sum())  # every object point is on its own copy
+        assert np.percentile(off, 90) < 0.0025
+    # the table is one plane across the three stretches, at the table voxel size
+    table = res.clouds[0].points[res.clouds[0].object_ids == -1]
+    assert np.ptp(table[:, 1]) > 1.2
+    assert len(np.unique(np.floor(table / settings.sensing.table_voxel_m).astype(int), axis=0)) == len(table)
+
+
 def test_failed_registrations_are_left_out_of_the_clouds():
     # Seen scene 105 with seed 2 (tools/run_table1.py's Seen split): two of its four frames register 5-20 cm
     # off. Without the gate their ghost is in the clouds; with it (the default) every cloud stays on its meshes.

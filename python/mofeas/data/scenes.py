@@ -80,6 +80,9 @@ class Scene:
     view_centre: np.ndarray | None = None
     view_distance_m: float | None = None
     view_elevation_rad: tuple[float, float] | None = None
+    #: a tiled scene (Cluttered): the y offsets of its copies; the cameras capture the copy at offset 0
+    #: (``observed_tile``) and the captured cloud is tiled, as the paper tiles a captured scene
+    tile_offsets_y: tuple[float, ...] = (0.0,)
 
     @property
     def object_ids(self) -> list[int]:
@@ -91,6 +94,31 @@ class Scene:
         )
         box.apply_translation((0.0, 0.0, -self.table_thickness_m / 2))
         return box
+
+
+def observed_tile(scene: Scene) -> Scene:
+    """What the cameras capture of ``scene``: the scene itself, or for a tiled scene its copy at offset 0 on
+    its own stretch of table (the others are the captured cloud tiled, ``sensing.tile_cloud``).
+
+    The paper's Cluttered set tiles one captured scene three times, so every copy carries the sensing noise of
+    an ordinary capture. Capturing the whole 1.3 m-wide tiling at once would need the cameras 2.6x further
+    away, with 4x the depth noise of every other split (issue 12: 3.4% spurious target blocks from it).
+    """
+    offsets = tuple(float(d) for d in scene.tile_offsets_y)
+    if len(offsets) == 1:
+        return scene
+    if 0.0 not in offsets or len(scene.objects) % len(offsets):
+        raise ValueError(f"scene {scene.scene_id}: tile offsets {offsets} do not describe its objects")
+    per_tile = len(scene.objects) // len(offsets)
+    k = offsets.index(0.0)
+    spread = max(abs(d) for d in offsets)
+    return dataclasses.replace(
+        scene,
+        objects=scene.objects[k * per_tile : (k + 1) * per_tile],
+        table_half_y_m=scene.table_half_y_m - spread,
+        region_centres=np.zeros((1, 2)),
+        tile_offsets_y=(0.0,),
+    )
 
 
 def robot_base_pose(settings: SceneSettings) -> np.ndarray:
@@ -242,6 +270,7 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
             settings.table_thickness_m,
             base,
             centres,
+            tile_offsets_y=offsets,
         )
     if split == "unseen":
         # The objects of three Novel scenes (disjoint object sets), fused onto one wider table.

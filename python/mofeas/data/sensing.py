@@ -501,6 +501,25 @@ def sense_camera(
     return frames
 
 
+def tile_cloud(
+    points: np.ndarray, object_ids: np.ndarray, offsets_y, table_voxel_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A captured cloud repeated at each y offset (a tiled scene, ``scenes.observed_tile``). Object points are
+    copied as they are (the copies do not overlap); the table, whose stretches overlap, is voxel-downsampled
+    again. Returns (points float32 [P, 3], object_ids int32 [P]); one offset of 0 returns the input."""
+    offsets = [float(d) for d in offsets_y]
+    if offsets == [0.0]:
+        return points, object_ids
+    P = np.concatenate([points.astype(np.float64) + np.array([0.0, dy, 0.0]) for dy in offsets])
+    ids = np.tile(object_ids, len(offsets))
+    table = ids == -1
+    tp, ti = voxel_downsample(P[table], ids[table], table_voxel_m)
+    return (
+        np.concatenate([tp, P[~table]]).astype(np.float32),
+        np.concatenate([ti, ids[~table]]).astype(np.int32),
+    )
+
+
 def fuse_window(
     frames: list[SensedFrame],
     start: int,

@@ -125,7 +125,8 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
     truth = truth_mod.scene_truth(scene)  # checked: the posed library meshes are the layout's meshes
     timings.layout_s += time.perf_counter() - t0
 
-    renderer = sensing.SceneRenderer(scene)
+    view = scene_mod.observed_tile(scene)  # the scene itself, or the captured copy of a tiled one
+    renderer = sensing.SceneRenderer(view)
     frames: dict[str, list[sensing.SensedFrame]] = {}
     for ci, cam_name in enumerate(settings.cameras):
         rng = scene_mod.scene_seed(seed, split, scene_id, f"sensing-{cam_name}")
@@ -163,9 +164,10 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
                 f,
                 settings.sensing.frames_per_cloud,
                 settings.sensing.voxel_m,
-                scene,
+                view,
                 settings.sensing.table_voxel_m,
             )
+            pts, ids = sensing.tile_cloud(pts, ids, scene.tile_offsets_y, settings.sensing.table_voxel_m)
             grasp_arrays = _grasps_for_cloud(pts, ids, scene, candidates, settings)
             clouds.append(
                 shards.ShardScene(
