@@ -276,16 +276,19 @@ def exhaustion(scene: dict, queries: int, motion_resolution_rad: float | None = 
     return np.array(times)
 
 
-NARROW_CONFIGS = (  # (name, leaf_test, certified_edges); the first is the baseline of every ratio
-    ("before: FCL's octree traversal", False, False),
-    ("after: leaf test (default)", True, False),
-    ("after + certified edges", True, True),
+NARROW_CONFIGS = (  # (name, leaf_test, certified_edges, remember_valid_states); the first is every ratio's baseline
+    ("before: FCL's octree traversal", False, False, False),
+    ("leaf test, no memo", True, False, False),
+    ("after: leaf test + memo (default)", True, False, True),
+    ("after + certified edges", True, True, True),
 )
+DEFAULT_CONFIG = 2  # the index of the defaults in NARROW_CONFIGS
 
 
-def _plan(robot, q, seed, leaf_test, certified, goal=None, profile=False):
+def _plan(robot, q, seed, leaf_test, certified, memo=True, goal=None, profile=False):
     settings = _core.RrtConnectSettings()
     settings.certified_edges = certified
+    settings.remember_valid_states = memo
     settings.profile = profile
     return _core.plan_rrt_connect(robot, q["points"], mofeas.HOME, q["goal"] if goal is None else goal, seed, settings,
                                   q["opening_m"], q["table_plane"], 0.01, leaf_test=leaf_test)
@@ -298,38 +301,42 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
     time budget."""
     narrow = _load_tool("narrow_passages")
     robot = mofeas.load_panda()
-    queries = narrow.queries(per_family)
-    cpu = {name: {} for name, _, _ in NARROW_CONFIGS}
+    with tempfile.TemporaryDirectory() as tmp:  # the structured families' scenes, generated and labelled here
+        structured = narrow.structured_queries(tmp, per_family, seeds)
+    queries = narrow.queries(per_family) + structured
+    print("narrow-passage queries from the structured families (path-stage failures of tools/run_families.py's "
+          "scenes, target removed): " + ", ".join(f"{q['name']}: {q['source']}" for q in structured))
+    cpu = {name: {} for name, *_ in NARROW_CONFIGS}
     profiled = {}
     for q in queries:
         for seed in range(seeds):
-            for name, leaf, certified in NARROW_CONFIGS:
-                out = _plan(robot, q, seed, leaf, certified)
+            for name, leaf, certified, memo in NARROW_CONFIGS:
+                out = _plan(robot, q, seed, leaf, certified, memo)
                 if out["status"] != "budget_exhausted":
                     raise RuntimeError(f"{q['name']} seed {seed}: {out['status']}, not an exhaustion")
                 cpu[name].setdefault(q["family"], []).append(out["cpu_time_s"])
         profiled[q["name"]] = _plan(robot, q, 0, True, False, profile=True)
-    print(f"10k-iteration exhaustions on narrow passages: {len(queries)} queries ({per_family} per family, "
+    print(f"10k-iteration exhaustions on narrow passages: {len(queries)} queries (up to {per_family} per family, "
           f"tools/narrow_passages.py) x {seeds} seeds, one thread, CPU time of plan() (thread clock), "
           f"configurations interleaved per query")
     base_name = NARROW_CONFIGS[0][0]
-    for name, _, _ in NARROW_CONFIGS:
+    for name, *_ in NARROW_CONFIGS:
         every = np.concatenate(list(cpu[name].values()))
         base = np.concatenate(list(cpu[base_name].values()))
         per_family = "  ".join(f"{f} {1e3 * np.median(v):.0f}" for f, v in cpu[name].items())
         print(f"    {name:32s} median {1e3 * np.median(every):6.0f} ms  p95 {1e3 * np.percentile(every, 95):6.0f} ms"
               f"  ({np.median(base) / np.median(every):.2f}x)   per family (median ms): {per_family}")
-    print("    where the time goes (leaf test, seed 0, profiled run):")
+    print("    where the time goes (defaults: leaf test + memo, seed 0, profiled run):")
     for name, out in profiled.items():
         t = out["time_s"]
         checks = out["validity_queries"] + out["certificate_queries"]
         print(f"      {name:11s} {out['iterations'] / t:8.0f} iterations/s  {checks / t:8.0f} collision queries/s  "
-              f"{out['exact_tests'] / t:7.0f} exact tests/s  collision {100 * out['collision_time_s'] / t:4.1f}%  "
+              f"{out['exact_tests'] / t:7.0f} exact tests/s  {out['memo_hits'] / out['iterations']:4.2f} memo hits/iteration  collision {100 * out['collision_time_s'] / t:4.1f}%  "
               f"nearest-neighbour {100 * out['nn_time_s'] / t:4.1f}%  rest "
               f"{100 * (1 - (out['collision_time_s'] + out['nn_time_s']) / t):4.1f}%  trees {out['start_tree']} + "
               f"{out['goal_tree']}")
     # Feasible queries in the same scenes: random collision-free goals, each configuration on the same goals.
-    feasible = {name: [] for name, _, _ in NARROW_CONFIGS}
+    feasible = {name: [] for name, *_ in NARROW_CONFIGS}
     for index, q in enumerate(queries):
         scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
         checker = _core.CollisionChecker(robot, scene)
@@ -340,8 +347,8 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
             if checker.is_valid(g, q["opening_m"]):
                 goals.append(g)
         for g in goals:
-            for name, leaf, certified in NARROW_CONFIGS:
-                out = _plan(robot, q, 5, leaf, certified, goal=g)
+            for name, leaf, certified, memo in NARROW_CONFIGS:
+                out = _plan(robot, q, 5, leaf, certified, memo, goal=g)
                 if out["success"]:
                     feasible[name].append(out["cpu_time_s"])
     base = np.median(feasible[base_name])
@@ -350,7 +357,7 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
                                         f" median {1e3 * np.median(v):.1f} ms ({base / np.median(v):.2f}x)"
                                         for name, v in feasible.items()))
     if mplib_time_s is None:
-        mplib_time_s = float(np.median(np.concatenate(list(cpu[NARROW_CONFIGS[1][0]].values()))))
+        mplib_time_s = float(np.median(np.concatenate(list(cpu[NARROW_CONFIGS[DEFAULT_CONFIG][0]].values()))))
     if mplib_time_s > 0:
         mplib_narrow(queries, mplib_time_s)
 
@@ -400,9 +407,12 @@ def fixture_labelling(seeds: int) -> None:
     for kind, extra in kinds.items():
         c = dict(probe.DEFAULTS, kind=kind, **extra)
         rates = {}
-        for name, leaf, certified in NARROW_CONFIGS[:2]:
+        for name, leaf, certified, memo in (NARROW_CONFIGS[0], NARROW_CONFIGS[DEFAULT_CONFIG]):
             settings = labelling.default_settings()
             settings.leaf_test = leaf
+            planner = settings.planner
+            planner.remember_valid_states = memo
+            settings.planner = planner
             start = time.process_time()
             stages, seconds, iterations, _ = probe.label_config(c, range(seeds), settings)
             spent = time.process_time() - start
@@ -412,7 +422,7 @@ def fixture_labelling(seeds: int) -> None:
                   f"{1e6 / (2 * rates[name]) / 3600:6.1f} h per 1M labels on 2 cores; path failures "
                   f"{100 * path.mean():.1f}% of labels, {100 * seconds[path].sum() / max(seconds.sum(), 1e-12):.0f}% "
                   f"of the planner's time")
-        print(f"    {kind:6s} after / before labels/s: {rates[NARROW_CONFIGS[1][0]] / rates[NARROW_CONFIGS[0][0]]:.2f}")
+        print(f"    {kind:6s} after / before labels/s: {rates[NARROW_CONFIGS[DEFAULT_CONFIG][0]] / rates[NARROW_CONFIGS[0][0]]:.2f}")
 
 
 def synth_throughput(preset: str, scenes: int) -> None:

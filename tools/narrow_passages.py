@@ -144,3 +144,75 @@ def queries(per_family: int = 2, seed: int = 0, families=None) -> list[dict]:
                         "opening_m": opening, "table_plane": TABLE_PLANE})
             made += 1
     return out
+
+
+#: Scenes of tools/run_families.py's documented run (seed 0, preset small; docs/benchmark.md) whose labels have
+#: path-stage failures: (family, split, scene id). A trapped pre-grasp in a shelf level and in a cabinet's cubby.
+STRUCTURED_SCENES = (
+    ("shelf", "train", 0),
+    ("shelf", "seen", 100),
+    ("shelf", "seen", 101),
+    ("shelf", "seen", 102),
+    ("shelf", "train", 1),
+    ("cabinet", "novel", 164),
+    ("cabinet", "novel", 179),
+    ("cabinet", "novel", 161),
+    ("cabinet", "novel", 178),
+)
+
+
+def structured_queries(work_dir, per_family: int = 2, seeds: int = 3) -> list[dict]:
+    """Queries taken from the structured families (``mofeas synth --env``): each listed scene is generated as
+    the documented run made it, its clouds are labelled with the defaults (``mofeas.label``), and each
+    path-stage failure becomes a query: start at home, the labelled pre-grasp configuration (``cause_q``) as the
+    goal, the cloud without the grasp's target (every other object and the fixtures as 1 cm voxels, the table as
+    the labeller's half-space) in the robot base frame. Removing the target only frees space, so the goal stays
+    valid; a query is kept only if it still spends the whole budget with each of ``seeds`` planner seeds.
+    One query per scene (its clouds see the same scene), ``per_family`` per family at most, in the listed order."""
+    import pathlib
+
+    from mofeas import io
+    from mofeas.data import synth
+
+    work_dir = pathlib.Path(work_dir)
+    robot = mofeas.load_panda()
+    clearance = _core.LabelSettings().table_clearance_m
+    out, made = [], {}
+    for family, split, scene_id in STRUCTURED_SCENES:
+        if made.get(family, 0) >= per_family:
+            continue
+        root = work_dir / family
+        synth.generate_split(split, [scene_id], 0, root, "small", workers=1, overrides={"env": family},
+                             progress=False)
+        shard = root / split / f"scene_{scene_id:04d}.h5"
+        found = False
+        for key in io.shard_keys(shard):
+            if found:
+                break
+            s = io.read_scene(shard, key)
+            labels = mofeas.label(s.points, s.object_ids, s.grasps, s.robot_base_pose, table_plane=s.table_plane,
+                                  seed=0, shard_name=shard.name, scene_key=key)
+            R, t = s.robot_base_pose[:3, :3], s.robot_base_pose[:3, 3]
+            n, d = np.asarray(s.table_plane[:3], float), float(s.table_plane[3])
+            n_base = R.T @ n
+            plane = np.array([*(n_base / np.linalg.norm(n)), (n @ t + d) / np.linalg.norm(n) + clearance])
+            for i in np.flatnonzero(labels["failure_stage"] == io.FAILURE_STAGES.index("path")):
+                if found:
+                    break
+                target = round(float(s.grasps[i, 16]))
+                keep = (s.object_ids != target) & (s.object_ids != -1)
+                points = (np.asarray(s.points[keep], float) - t) @ R
+                q = {"name": f"{family}_scene{scene_id}", "family": f"{family} (synth)", "points": points,
+                     "goal": np.asarray(labels["cause_q"][i], float), "opening_m": float(s.grasps[i, 1]),
+                     "table_plane": plane, "source": f"{family} {split} scene {scene_id} cloud {key} grasp {i}"}
+                scene = _core.Scene.from_points(points, 0.01, plane)
+                checker = _core.CollisionChecker(robot, scene)
+                if not (checker.is_valid(q["goal"], q["opening_m"]) and checker.is_valid(np.asarray(mofeas.HOME), q["opening_m"])):
+                    continue
+                settings = _core.RrtConnectSettings()
+                if all(_core.plan_rrt_connect(robot, points, mofeas.HOME, q["goal"], seed, settings, q["opening_m"],
+                                              plane, 0.01)["status"] == "budget_exhausted" for seed in range(seeds)):
+                    out.append(q)
+                    made[family] = made.get(family, 0) + 1
+                    found = True
+    return out

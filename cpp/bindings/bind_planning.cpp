@@ -49,6 +49,7 @@ void bind_planning(py::module_& m) {
       .def_readwrite("path_check_resolution_rad", &RrtConnectSettings::path_check_resolution_rad)
       .def_readwrite("simplify", &RrtConnectSettings::simplify)
       .def_readwrite("certified_edges", &RrtConnectSettings::certified_edges)
+      .def_readwrite("remember_valid_states", &RrtConnectSettings::remember_valid_states)
       .def_readwrite("profile", &RrtConnectSettings::profile)
       .def_readwrite("keep_trees", &RrtConnectSettings::keep_trees);
 
@@ -120,6 +121,7 @@ void bind_planning(py::module_& m) {
         out["time_s"] = result.time_s;
         out["cpu_time_s"] = result.cpu_time_s;
         out["validity_queries"] = result.stats.validity_queries;
+        out["memo_hits"] = result.stats.memo_hits;
         out["certificate_queries"] = result.stats.certificate_queries;
         out["certified_states"] = result.stats.certified_states;
         out["exact_tests"] = exact_tests;
@@ -133,7 +135,7 @@ void bind_planning(py::module_& m) {
       py::arg("settings") = RrtConnectSettings{}, py::arg("opening_m") = 0.0, py::arg("table_plane") = py::none(),
       py::arg("resolution_m") = 0.01, py::arg("blocked_joint") = py::none(), py::arg("leaf_test") = true,
       "RRT-Connect from start to goal among the points (robot base frame). Returns a dict: status, success, "
-      "iterations, path [N, dof], time_s, and the work counters (validity_queries, certificate_queries, "
+      "iterations, path [N, dof], time_s, and the work counters (validity_queries, memo_hits, certificate_queries, "
       "certified_states, exact_tests; with settings.profile collision_time_s, nn_time_s, start_tree, goal_tree). "
       "The GIL is released while planning.");
 }

@@ -79,6 +79,10 @@ class Cascade:
         settings.seed = int(seed)
         if robot is not None and not isinstance(robot, _core.RobotModel):
             raise TypeError(f"robot must be a mofeas.RobotModel (mofeas.load_panda()), got {type(robot).__name__}")
+        if robot is None:  # this package's Panda (the C++ default is the build's idea of where it installs)
+            from mofeas.robot import load_panda
+
+            robot = load_panda()
         self._impl = _core.Cascade.load(str(path), settings, robot)
 
     @property

@@ -113,3 +113,30 @@ def test_installed_example_reports_bad_model_clearly(example, inputs, tmp_path):
     r = subprocess.run([str(example), str(junk), str(shard)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1
     assert "junk.ts: not a mofeas exported model" in r.stderr
+
+
+def test_installed_example_runs_with_the_source_tree_hidden(example, inputs, tmp_path):
+    """Issue 16, item 1: the example finds the Panda in the install prefix (share/mofeas/assets), not in the
+    source tree, which is out of reach here (hidden_tree); libtorch comes from the user's torch, as for any
+    application that links it (LD_LIBRARY_PATH on a bind mount of this venv's torch)."""
+    import hidden_tree
+    import torch
+
+    why_not = hidden_tree.available()
+    if why_not:
+        pytest.skip(f"the source tree cannot be hidden: {why_not}")
+    model, shard = inputs
+    args = [str(model), str(shard), "1", "both", "1"]
+    seen = subprocess.run([str(example), *args], capture_output=True, text=True, timeout=300)
+    assert seen.returncode == 0, seen.stderr
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "torch").mkdir()
+    env = {"PATH": "/usr/bin:/bin", "LD_LIBRARY_PATH": str(tmp_path / "torch" / "lib")}
+    r = hidden_tree.run([str(example), *args], tmp_path / "empty",
+                        {pathlib.Path(torch.__file__).resolve().parent: tmp_path / "torch"}, env=env)
+    assert r.returncode == 0, r.stderr
+    hidden_out, seen_out = (json.loads(x.stdout.strip().splitlines()[-1]) for x in (r, seen))
+    for out in (hidden_out, seen_out):
+        out.pop("classifier_ms")
+        out.pop("planner_ms")
+    assert hidden_out == seen_out

@@ -124,6 +124,10 @@ def test_planner_results_do_not_depend_on_the_levers(robot, queries):
             s.max_iterations = 1500
             s.certified_edges = certified
             settings.append((leaf_test, s))
+    no_memo = _core.RrtConnectSettings()  # every validity query made (the memo of valid states off)
+    no_memo.max_iterations = 1500
+    no_memo.remember_valid_states = False
+    settings.append((True, no_memo))
     for q in queries:
         scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
         checker = _core.CollisionChecker(robot, scene, early_out=False)
@@ -141,6 +145,11 @@ def test_planner_results_do_not_depend_on_the_levers(robot, queries):
                 assert out["iterations"] == outs[0]["iterations"]
                 assert np.array_equal(out["path"], outs[0]["path"])
             assert outs[0]["validity_queries"] > 0 and outs[3]["certificate_queries"] > 0
+            # the memo answers only repeats: with it off those become queries, one for one
+            assert outs[4]["memo_hits"] == 0
+            assert outs[2]["validity_queries"] + outs[2]["memo_hits"] == outs[4]["validity_queries"]
+            if outs[0]["status"] == "budget_exhausted" and goal is q["goal"]:
+                assert outs[2]["memo_hits"] > 0  # a failure re-checks its goal tree's states
 
 
 @pytest.fixture(scope="module")
@@ -160,12 +169,14 @@ def synthetic_scene(tmp_path_factory):
 def test_labels_do_not_depend_on_the_levers(rule, synthetic_scene):
     scene = synthetic_scene
     results = []
-    for leaf_test, certified in ((False, False), (True, False), (True, True)):
+    for leaf_test, certified, memo in ((False, False, True), (True, False, True), (True, True, True),
+                                       (True, False, False)):
         settings = labelling.default_settings()
         settings.target_exclusion = rule
         settings.leaf_test = leaf_test
         planner = settings.planner
         planner.certified_edges = certified
+        planner.remember_valid_states = memo
         planner.max_iterations = 2000
         settings.planner = planner
         results.append(labelling.label(scene.points, scene.object_ids, scene.grasps, scene.robot_base_pose,

@@ -16,6 +16,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <mutex>
 #include <queue>
 #include <ompl/util/Exception.h>
@@ -95,15 +96,81 @@ bool interrupted() {
   return current_interrupt_fired;
 }
 
+// The states the current plan() has found valid, by their exact bits: a direct-mapped table (a later state
+// whose hash lands in the same slot replaces the earlier one). RRT-Connect asks again about states whose
+// validity it already knows: OMPL's growTree checks a goal-tree motion as isValid(new state) and then
+// checkMotion(new state, tree state), whose first step is isValid(tree state). In a failure whose goal is
+// trapped, that is the goal (or one of a few goal-tree states) once per iteration, each a free configuration
+// near obstacles, so an exact test that must look at every leaf near the arm. A hit returns the verdict the
+// validity function gave for the same configuration bit for bit, so trees, paths and labels are unchanged.
+class ValidStateMemo {
+ public:
+  static constexpr std::size_t kSlots = 4096;  // a power of two
+  void reset(int dof) {
+    if (dof != dof_) {
+      dof_ = dof;
+      states_.assign(kSlots * static_cast<std::size_t>(dof), 0.0);
+      stamps_.assign(kSlots, 0);
+      generation_ = 0;
+    }
+    if (++generation_ == 0) {  // wrapped: forget every stamp
+      std::fill(stamps_.begin(), stamps_.end(), 0u);
+      generation_ = 1;
+    }
+  }
+  bool known_valid(const double* q) const {
+    const std::size_t slot = slot_of(q);
+    if (stamps_[slot] != generation_) return false;
+    const double* kept = &states_[slot * static_cast<std::size_t>(dof_)];
+    for (int j = 0; j < dof_; ++j) {  // the same bits (not ==, which equates 0.0 and -0.0)
+      std::uint64_t a, b;
+      std::memcpy(&a, &kept[j], sizeof a);
+      std::memcpy(&b, &q[j], sizeof b);
+      if (a != b) return false;
+    }
+    return true;
+  }
+  void remember(const double* q) {
+    const std::size_t slot = slot_of(q);
+    std::memcpy(&states_[slot * static_cast<std::size_t>(dof_)], q, sizeof(double) * dof_);
+    stamps_[slot] = generation_;
+  }
+
+ private:
+  std::size_t slot_of(const double* q) const {
+    std::uint64_t h = 0x9E3779B97F4A7C15ull;
+    for (int j = 0; j < dof_; ++j) {
+      std::uint64_t bits;
+      std::memcpy(&bits, &q[j], sizeof bits);
+      h = (h ^ bits) * 0xBF58476D1CE4E5B9ull;
+      h ^= h >> 29;
+    }
+    return static_cast<std::size_t>(h & (kSlots - 1));
+  }
+  int dof_ = 0;
+  std::uint32_t generation_ = 0;
+  std::vector<double> states_;
+  std::vector<std::uint32_t> stamps_;
+};
+thread_local ValidStateMemo* current_memo = nullptr;  // the running plan()'s, null outside plan()
+thread_local ValidStateMemo thread_memo;  // one per thread (a plan() runs on one thread), allocated once
+
 class CallbackValidityChecker : public ob::StateValidityChecker {
  public:
   CallbackValidityChecker(const ob::SpaceInformationPtr& si, const StateValidityFn* fn)
       : ob::StateValidityChecker(si), fn_(fn) {}
   bool isValid(const ob::State* state) const override {
     if (interrupted()) return false;  // the search is being stopped: no edge is accepted from here on
+    const double* q = state->as<ob::RealVectorStateSpace::StateType>()->values;
+    if (current_memo != nullptr && current_memo->known_valid(q)) {
+      if (current_stats) ++current_stats->memo_hits;
+      return true;
+    }
     if (current_stats) ++current_stats->validity_queries;
     ScopedTimer timer(collision_sink());
-    return (*fn_)(state->as<ob::RealVectorStateSpace::StateType>()->values);
+    const bool valid = (*fn_)(q);
+    if (valid && current_memo != nullptr) current_memo->remember(q);
+    return valid;
   }
 
  private:
@@ -521,6 +588,14 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
       current_interrupt_fired = false;
     }
   } interrupt_scope(interrupt);
+  struct MemoScope {  // this plan()'s memo of valid states, on this thread, on every way out
+    MemoScope(ValidStateMemo* memo, int dof) {
+      if (memo == nullptr) return;
+      memo->reset(dof);
+      current_memo = memo;
+    }
+    ~MemoScope() { current_memo = nullptr; }
+  } memo_scope(p.settings.remember_valid_states ? &thread_memo : nullptr, n);
   // A fired interrupt leaves no verdict: a stop request is kInterrupted, a passed deadline kTimeout.
   auto interrupted_result = [&]() -> PlanResult& {
     result.status = interrupt->stop_requested() ? PlanStatus::kInterrupted : PlanStatus::kTimeout;

@@ -46,6 +46,11 @@ struct RrtConnectSettings {
   /// are judged, so the same verdicts, trees and paths result, with fewer collision queries. False: every
   /// state is queried (the baseline of tools/bench_labeller.py).
   bool certified_edges = false;
+  /// Answer a repeated validity query for a configuration found valid earlier in the same plan() (the same
+  /// bits) from a memo instead of the validity function: RRT-Connect re-checks tree states (a goal-tree edge
+  /// begins by re-checking its tree state). Same verdicts, trees and paths; false: every query is made (the
+  /// baseline of tools/bench_labeller.py's lever).
+  bool remember_valid_states = true;
   /// Collect PlanResult::stats timings (time in collision queries and nearest-neighbour search, tree
   /// sizes). Counters are always collected. Costs a clock read per query.
   bool profile = false;
@@ -65,6 +70,7 @@ struct RrtConnectSettings {
 /// What one plan() spent its work on (both searches together).
 struct PlanStats {
   long validity_queries = 0;     ///< StateValidityFn calls.
+  long memo_hits = 0;            ///< validity queries answered by the plan's memo of valid states (no call).
   long certificate_queries = 0;  ///< MotionCertificateFn calls.
   long certified_states = 0;     ///< Edge states proven valid by a certificate without a query.
   double collision_time_s = 0.0;  ///< profile: time inside both callbacks.
