@@ -69,9 +69,11 @@ def main() -> int:
         stored = label_file.scenes[key]
         # relabel exactly as the stored labels were made: same run seed, same settings (else planner randomness
         # or another configuration would count as "labels changed"; the yaw-0 row is the control)
-        settings = default_settings()
-        settings.planner.max_iterations = label_file.max_iterations
-        if json.loads(settings.to_json()) != label_file.settings:
+        label_settings = default_settings()
+        planner = label_settings.planner  # (a copy: set it back)
+        planner.max_iterations = label_file.max_iterations
+        label_settings.planner = planner
+        if json.loads(label_settings.to_json()) != label_file.settings:
             raise SystemExit(f"{label_file.path}: labelled with other settings than the defaults; relabel those first")
         keep = stored.failure_stage != 5  # invalid_input rows have no verdict to compare
         t_tb = scene.robot_base_pose
@@ -96,7 +98,7 @@ def main() -> int:
                 t_tb,
                 table_plane=scene.table_plane,
                 seed=label_file.seed,
-                settings=settings,
+                settings=label_settings,
                 shard_name=pathlib.Path(shard).name,
                 scene_key=key,
                 threads=args.threads,
