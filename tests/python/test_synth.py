@@ -469,3 +469,30 @@ def test_failed_registrations_are_left_out_of_the_clouds():
     off = dataclasses.replace(settings, sensing=dataclasses.replace(settings.sensing, max_registration_error_m=0.0))
     ungated = synth.generate_scene("seen", 105, 2, off)
     assert _object_point_errors_mm(ungated.clouds).max() > 20.0
+
+
+def test_show_figure_has_units_legends_and_equal_aspect(tmp_path):
+    # issue 16, item 7: a picture a user reads without help
+    from mofeas import io
+    from mofeas.data import show_cli
+    from mofeas.io import FAILURE_STAGES
+    from mofeas.models.toydata import write_toy_shard
+
+    scene = io.read_scene(write_toy_shard(tmp_path / "toy.h5", scenes=1, seed=3, grasps_per_object=4), 0)
+    stages = np.arange(len(scene.grasps)) % 5
+    fig, shown = show_cli.figure(scene, stages=stages)
+    ax1, ax2, ax3, ax4 = fig.axes[:4]
+    for ax in (ax1, ax2, ax3):
+        assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == ("x (m)", "y (m)", "z (m)")
+        spans = [np.ptp(lim) for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
+        assert np.allclose(spans, spans[0]) and np.allclose(ax.get_box_aspect(), ax.get_box_aspect()[0])
+        assert all(len(axis.get_major_ticks()) <= 6 for axis in (ax.xaxis, ax.yaxis, ax.zaxis))
+    assert (ax4.get_xlabel(), ax4.get_ylabel()) == ("x (m)", "y (m)")
+    cloud_legend = [t.get_text() for t in ax1.get_legend().get_texts()]
+    assert {"table", "grasp target", "robot base"} <= set(cloud_legend)
+    stage_legend = [t.get_text() for t in ax4.get_legend().get_texts()]
+    assert stage_legend == [FAILURE_STAGES[k] for k in sorted(set(stages.tolist()))]
+    assert FAILURE_STAGES[int(stages[shown])] in ax3.get_title()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

@@ -87,7 +87,19 @@ def render(
     scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "",
     stages=None, trees=None,
 ) -> int:
-    """Draws the four panels for one ``ShardScene``; returns the grasp index shown in the close-up."""
+    """Draws the four panels for one ``ShardScene`` into ``out_path``; returns the grasp index shown in the
+    close-up."""
+    import matplotlib.pyplot as plt
+
+    fig, grasp_index = figure(scene, grasp_index, feasible, max_points, title, stages, trees)
+    fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+    return grasp_index
+
+
+def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "", stages=None,
+           trees=None):
+    """The figure of :func:`render` (matplotlib, Agg) and the grasp index of its close-up."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -133,7 +145,17 @@ def render(
         ax3.quiver(*start, *(0.08 * x), color="k", lw=1.5, arrow_length_ratio=0.25)
         for ax_set, c in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), t):
             ax_set(c - 0.09, c + 0.09)
-        ax3.set_title(f"grasp {grasp_index} (score {g[grasp_index, 0]:.2f})")
+        verdict = ""
+        if stages is not None:
+            verdict = f": {FAILURE_STAGES[int(stages[grasp_index])]}"
+        elif feasible is not None:
+            verdict = ": feasible" if feasible[grasp_index] else ": infeasible"
+        ax3.set_title(f"grasp {grasp_index}{verdict} (score {g[grasp_index, 0]:.2f})")
+        from matplotlib.lines import Line2D
+
+        ax3.legend(handles=[Line2D([], [], color=grasp_colour(grasp_index), lw=2.5, label="gripper at the grasp"),
+                            Line2D([], [], color="k", lw=1.5, label="approach, from the pre-grasp")],
+                   fontsize=6, loc="upper left")
     else:
         ax3.set_title("no grasps")
     ax4 = fig.add_subplot(1, panels, 4)
@@ -152,10 +174,20 @@ def render(
         present = [FAILURE_STAGES[int(k)] for k in np.unique(stages)]
         ax4.legend(
             handles=[Line2D([], [], marker="x", ls="", color=STAGE_COLOURS.get(n, PURPLE), label=n) for n in present],
-            fontsize=6, loc="lower right",
+            fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="grasps: deciding stage",
+            title_fontsize=6,
         )
     ax4.set_aspect("equal")
-    ax4.set_title("top view")
+    ax4.set_xlabel("x (m)")
+    ax4.set_ylabel("y (m)")
+    ax4.set_title("top view (table frame)")
+    from matplotlib.lines import Line2D
+
+    classes = [("table", GREY, (i < 0).any()), ("grasp target", TEAL, (i == target).any()),
+               ("other objects", ORANGE, ((i >= 0) & (i != target) & (i < FIXTURE_ID_BEGIN)).any()),
+               ("fixtures", BROWN, (i >= FIXTURE_ID_BEGIN).any())]
+    ax1.legend(handles=[Line2D([], [], marker="o", ls="", color=c, label=n) for n, c, on in classes if on]
+               + [Line2D([], [], marker="^", ls="", color="k", label="robot base")], fontsize=6, loc="upper left")
     axes3d = [ax1, ax2, ax3]
     if trees is not None:
         tcp, parent, tag = trees
@@ -171,18 +203,27 @@ def render(
         ax5.legend(fontsize=6, loc="upper left")
         ax5.set_title(f"RRT-Connect trees, grasp {grasp_index}")
         axes3d.append(ax5)
+    from matplotlib.ticker import FormatStrFormatter, MaxNLocator
+
     for ax in axes3d:
-        ax.set_xlabel("x")
-        ax.set_ylabel("y")
+        # equal aspect: one cube of data around what is drawn, every axis at the same scale
         lo, hi = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()]).T
-        span = np.maximum(hi - lo, 1e-3)
-        span[2] = max(span[2], 0.25 * span[:2].max())  # true proportions, but keep height readable
-        ax.set_box_aspect(span)
+        half = 0.5 * max(float(np.max(hi - lo)), 1e-3)
+        centre = 0.5 * (lo + hi)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(max(lo[2], centre[2] - half), max(lo[2], centre[2] - half) + 2 * half)
+        ax.set_box_aspect((1.0, 1.0, 1.0))
+        for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y"), (ax.zaxis, "z")):
+            axis.set_major_locator(MaxNLocator(4))
+            axis.set_major_formatter(FormatStrFormatter("%.2f"))
+            axis.set_tick_params(labelsize=6)
+        ax.set_xlabel("x (m)", fontsize=7)
+        ax.set_ylabel("y (m)", fontsize=7)
+        ax.set_zlabel("z (m)", fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out_path, dpi=110)
-    plt.close(fig)
-    return grasp_index
+    return fig, grasp_index
 
 
 def run(args: argparse.Namespace) -> int:
