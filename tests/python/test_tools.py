@@ -5,6 +5,7 @@ its output checked for what must hold whatever the model (a control row that can
 from __future__ import annotations
 
 import json
+import math
 import pathlib
 import subprocess
 import sys
@@ -13,7 +14,7 @@ import pytest
 
 pytest.importorskip("torch")
 
-from mofeas import labelling  # noqa: E402
+from mofeas import labelling
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
@@ -41,4 +42,4 @@ def test_relabel_ablation_control_row_changes_no_label(tmp_path):
     control = rows[("yaw", 0.0)]
     assert control["grasps"] > 0 and control["labels_changed"] == 0.0
     stored, relabelled = control["auroc_stored_labels"], control["auroc_relabelled"]
-    assert stored == relabelled or (stored != stored and relabelled != relabelled)  # NaN: one class only
+    assert stored == relabelled or (math.isnan(stored) and math.isnan(relabelled))  # NaN: one class only
