@@ -92,7 +92,7 @@ def report_error(command: str, exc: BaseException) -> int:
 
 class DefaultsHelpFormatter(argparse.HelpFormatter):
     """Appends ``(default: X)`` to an option's help unless the help already names its default, or the
-    option has none worth showing (None, a flag's False, an empty list)."""
+    option has none worth showing (None, a flag's False, an empty list); a --no-X flag shows 'not given'."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
@@ -106,6 +106,8 @@ class DefaultsHelpFormatter(argparse.HelpFormatter):
             or not action.option_strings
         ):
             return text
+        if isinstance(action, argparse._StoreFalseAction):  # a --no-X flag: its True means "not given"
+            return f"{text} (default: not given)"
         return f"{text} (default: %(default)s)"
 
 
