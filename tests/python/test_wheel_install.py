@@ -75,15 +75,16 @@ def test_the_source_tree_is_out_of_reach(env):
 
 
 def test_import_mofeas_uses_the_installed_package(env):
-    code = ("import json, mofeas; from mofeas import _core; r = mofeas.load_panda(); "
+    # _core.RobotModel.panda() with no folder: the C++ lookup (the extension's own folder, not the interpreter's)
+    code = ("import json, mofeas; from mofeas import _core; r = mofeas.load_panda(); c = _core.RobotModel.panda(); "
             "print(json.dumps({'file': mofeas.__file__, 'core': _core.__file__, 'assets': str(mofeas.asset_dir()), "
-            "'dof': r.dof, 'cascade': _core.HAVE_CASCADE}))")
+            "'dof': r.dof, 'cpp_dof': c.dof, 'cascade': _core.HAVE_CASCADE}))")
     r = hidden(env, env["venv"] / "bin" / "python", "-c", code)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     for key in ("file", "core", "assets"):
         assert out[key].startswith(str(env["site"] / "mofeas")), (key, out[key])
-    assert out["dof"] == 7 and out["cascade"] == _core.HAVE_CASCADE
+    assert out["dof"] == out["cpp_dof"] == 7 and out["cascade"] == _core.HAVE_CASCADE
 
 
 def test_mofeas_label_and_mofeas_label_command_label_the_same(env):

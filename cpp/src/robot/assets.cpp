@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/robot/assets.hpp"
 
+#include <dlfcn.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <vector>
@@ -25,6 +27,20 @@ fs::path program_dir() {
   return ec ? fs::path() : exe.parent_path();
 }
 
+// The folder of the binary that holds this code when it is a shared library loaded by another program (the
+// Python extension, loaded by the interpreter), empty otherwise. Its assets sit beside it (mofeas/_core*.so and
+// mofeas/assets/ in the installed package), wherever the interpreter itself lives.
+fs::path library_dir() {
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<const void*>(&holds_panda), &info) == 0 || info.dli_fname == nullptr) return {};
+  std::error_code ec;
+  const fs::path library = fs::canonical(info.dli_fname, ec);
+  if (ec) return {};
+  const fs::path program = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec && fs::equivalent(library, program, ec)) return {};
+  return library.parent_path();
+}
+
 }  // namespace
 
 std::string asset_dir(const std::string& package_dir) {
@@ -38,6 +54,7 @@ std::string asset_dir(const std::string& package_dir) {
   }
   std::vector<fs::path> tried;
   if (!package_dir.empty()) tried.push_back(package_dir);
+  if (const fs::path beside = library_dir(); !beside.empty()) tried.push_back(beside / "assets");
 #ifdef MOFEAS_PROGRAM_TO_ASSETS
   if (const fs::path here = program_dir(); !here.empty()) tried.push_back((here / MOFEAS_PROGRAM_TO_ASSETS).lexically_normal());
 #endif

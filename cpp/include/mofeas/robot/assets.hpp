@@ -17,9 +17,11 @@ namespace mofeas::robot {
 /// of MOFEAS_ASSET_DIR and of `mofeas-label --asset-dir`. Looked up in order:
 ///  1. the MOFEAS_ASSET_DIR environment variable (it must hold panda_description/, else FileError);
 ///  2. `package_dir`: an installed package's assets (the default is the find_package(mofeas) package's);
-///  3. next to the running program, where a pip install puts them (`<venv>/bin/mofeas-label` ->
+///  3. beside the shared library holding this code, when it is one (the Python extension
+///     `<site-packages>/mofeas/_core*.so` -> `<site-packages>/mofeas/assets`, whichever interpreter loads it);
+///  4. next to the running program, where a pip install puts them (`<venv>/bin/mofeas-label` ->
 ///     `<venv>/lib/pythonX.Y/site-packages/mofeas/assets`);
-///  4. the source tree this library was built from.
+///  5. the source tree this library was built from.
 /// Throws mofeas::FileError naming every place tried if none holds panda_description/.
 std::string asset_dir(const std::string& package_dir = MOFEAS_PACKAGE_ASSET_DIR);
 
