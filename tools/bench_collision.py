@@ -37,7 +37,9 @@ RESOLUTION = 0.01
 class PybulletChecker:
     """The shipped Panda in pybullet (DIRECT), against a voxel box mesh and an optional table plane."""
 
-    def __init__(self, points: np.ndarray, table_plane):
+    def __init__(self, points: np.ndarray, table_plane, point_obstacles: tuple[np.ndarray, float] | None = None):
+        """``points``: the scene cloud, as 1 cm voxel boxes. ``point_obstacles``: (points [N, 3], radius) judged
+        as points, each a sphere of that radius (the jaw rule's target points; tools/reference_labeller.py)."""
         import pybullet
 
         self.p = pybullet
@@ -66,7 +68,7 @@ class PybulletChecker:
             for b in links[i + 1 :]
             if frozenset((a, b)) not in allowed
         ]
-        voxels = np.unique(np.floor(points * (1.0 / RESOLUTION)).astype(np.int64), axis=0)
+        voxels = np.unique(np.floor(np.asarray(points).reshape(-1, 3) * (1.0 / RESOLUTION)).astype(np.int64), axis=0)
         corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
         vertices = (voxels[:, None, :] + corners[None]).reshape(-1, 3) * RESOLUTION
         faces = np.array(
@@ -74,11 +76,13 @@ class PybulletChecker:
              [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
         )
         indices = (faces[None] + 8 * np.arange(len(voxels))[:, None, None]).reshape(-1)
-        shape = pybullet.createCollisionShape(
-            pybullet.GEOM_MESH, vertices=vertices.tolist(), indices=indices.tolist(),
-            flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self.client,
-        )
-        self.scene = pybullet.createMultiBody(0, shape, physicsClientId=self.client)
+        self.scene = None  # no voxel (a scene of the target alone)
+        if len(voxels):
+            shape = pybullet.createCollisionShape(
+                pybullet.GEOM_MESH, vertices=vertices.tolist(), indices=indices.tolist(),
+                flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self.client,
+            )
+            self.scene = pybullet.createMultiBody(0, shape, physicsClientId=self.client)
         self.table = None
         if table_plane is not None:
             # Only a horizontal table is needed here: solid below z = -d.
@@ -86,6 +90,14 @@ class PybulletChecker:
             plane = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=self.client)
             self.table = pybullet.createMultiBody(0, plane, basePosition=[0, 0, -table_plane[3]], physicsClientId=self.client)
         self.voxel_count = len(voxels)
+        self.points_body = None
+        if point_obstacles is not None and len(point_obstacles[0]) > 0:
+            centres, radius = np.asarray(point_obstacles[0], float), float(point_obstacles[1])
+            shapes = pybullet.createCollisionShapeArray(
+                shapeTypes=[pybullet.GEOM_SPHERE] * len(centres), radii=[radius] * len(centres),
+                collisionFramePositions=centres.tolist(), physicsClientId=self.client,
+            )
+            self.points_body = pybullet.createMultiBody(0, shapes, physicsClientId=self.client)
 
     def is_valid(self, q: np.ndarray, opening: float) -> bool:
         p, c = self.p, self.client
@@ -93,9 +105,11 @@ class PybulletChecker:
             p.resetJointState(self.robot, j, value, physicsClientId=c)
         for j in self.fingers:
             p.resetJointState(self.robot, j, opening / 2, physicsClientId=c)
-        if p.getClosestPoints(self.robot, self.scene, 0.0, physicsClientId=c):
+        if self.scene is not None and p.getClosestPoints(self.robot, self.scene, 0.0, physicsClientId=c):
             return False
         if self.table is not None and p.getClosestPoints(self.robot, self.table, 0.0, physicsClientId=c):
+            return False
+        if self.points_body is not None and p.getClosestPoints(self.robot, self.points_body, 0.0, physicsClientId=c):
             return False
         for a, b in self.pairs:
             if p.getClosestPoints(self.robot, self.robot, 0.0, a, b, physicsClientId=c):

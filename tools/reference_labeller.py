@@ -12,13 +12,23 @@ Stages in the paper's order, like mofeas (docs/labeller.md), with its own choice
   seeded numpy generator, extensions interpolated every ``edge_resolution_rad`` (no step range, as in
   pybullet-planning), collision by pybullet with the SRDF pairs passed explicitly (tools/bench_collision.py);
 * approach: 21 poses, each the analytic solution closest to the previous one, joint jump <= 0.25 rad,
-  collision-free. The pybullet scene is rebuilt per grasp without the points within ``epsilon_m`` of t.
+  collision-free.
+
+The pybullet scene is rebuilt per grasp under the target-exclusion rule (docs/labeller.md):
+* ``rule="ball"`` (the paper's): without the points within ``epsilon_m`` of t, every other point a 1 cm voxel;
+* ``rule="jaw"`` (mofeas' default): the grasp's target's points inside the jaw region are dropped, its other
+  points are spheres of radius ``target_clearance_m``, and every other object's points 1 cm voxels. The jaw
+  region is computed here from the URDF's finger and hand collision geometry (ElementTree + trimesh) posed by
+  pybullet's forward kinematics at the grasp's opening, in the TCP frame (pybullet's ``panda_hand_tcp``):
+  |x| <= the fingers' largest |x|, |y| < the fingers' smallest |y| (the pads' inner faces), the hand's
+  largest z < z <= the fingers' largest z.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import pathlib
+import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -151,25 +161,114 @@ def rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int, edge
     return None, max_iterations
 
 
-class ReferenceLabeller:
-    """Independent labels for the grasps of one scene (table frame = robot base frame here)."""
+def _urdf_collision_vertices(description: pathlib.Path) -> dict[str, np.ndarray]:
+    """Collision vertices of the hand and the two fingers, each in its URDF link frame: box corners from the
+    ``<box>`` elements (with their ``<origin>``), mesh vertices from the ``<mesh>`` STL files (trimesh)."""
+    import trimesh
 
-    def __init__(self, points, object_ids, *, epsilon_m=0.03, table_z=-0.002, edge_resolution_rad=0.05,
-                 planner: str = "pybullet_planning"):
+    def rotation(rpy):
+        r, p, y = rpy
+        rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+        ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+        rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+        return rz @ ry @ rx
+
+    root = ET.parse(description / "urdf" / "panda.urdf").getroot()
+    out = {}
+    for link in root.findall("link"):
+        name = link.get("name")
+        if name not in ("panda_hand", "panda_leftfinger", "panda_rightfinger"):
+            continue
+        vertices = []
+        for collision in link.findall("collision"):
+            origin = collision.find("origin")
+            xyz = np.array([float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
+            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            geometry = collision.find("geometry")[0]
+            if geometry.tag == "box":
+                half = np.array([float(v) for v in geometry.get("size").split()]) / 2
+                local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+            elif geometry.tag == "mesh":
+                path = geometry.get("filename").replace("package://panda_description/", str(description) + "/")
+                local = np.asarray(trimesh.load(path).vertices)
+            else:
+                raise ValueError(f"{name}: unexpected collision geometry {geometry.tag}")
+            vertices.append(local @ rotation(rpy).T + xyz)
+        out[name] = np.concatenate(vertices)
+    return out
+
+
+def jaw_region(checker, opening: float) -> dict[str, float]:
+    """The jaw region at ``opening`` (module docstring), from pybullet's link frames of ``checker``'s robot."""
+    p, c = checker.p, checker.client
+    for j in checker.fingers:
+        p.resetJointState(checker.robot, j, opening / 2, physicsClientId=c)
+
+    def frame(name):  # the URDF link frame (not the inertial frame) in the world
+        if checker.link[name] == -1:
+            raise ValueError(name)
+        state = p.getLinkState(checker.robot, checker.link[name], computeForwardKinematics=True, physicsClientId=c)
+        T = np.eye(4)
+        T[:3, :3] = np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        T[:3, 3] = state[4]
+        return T
+
+    tcp_inv = np.linalg.inv(frame("panda_hand_tcp"))
+    in_tcp = {}
+    for name, vertices in _urdf_collision_vertices(mofeas.asset_dir()).items():
+        T = tcp_inv @ frame(name)
+        in_tcp[name] = vertices @ T[:3, :3].T + T[:3, 3]
+    fingers = np.concatenate([in_tcp["panda_leftfinger"], in_tcp["panda_rightfinger"]])
+    return {"half_breadth_m": float(np.abs(fingers[:, 0]).max()), "half_gap_m": float(np.abs(fingers[:, 1]).min()),
+            "palm_z_m": float(in_tcp["panda_hand"][:, 2].max()), "tip_z_m": float(fingers[:, 2].max())}
+
+
+class ReferenceLabeller:
+    """Independent labels for the grasps of one scene (table frame = robot base frame here), under the paper's
+    ``rule="ball"`` or mofeas' default ``rule="jaw"`` (module docstring)."""
+
+    def __init__(self, points, object_ids, *, rule: str = "ball", epsilon_m=0.03, target_clearance_m=0.001,
+                 table_z=-0.002, edge_resolution_rad=0.05, planner: str = "pybullet_planning"):
         if planner not in ("pybullet_planning", "numpy"):
             raise ValueError(f"planner must be 'pybullet_planning' or 'numpy', got {planner!r}")
+        if rule not in ("ball", "jaw"):
+            raise ValueError(f"rule must be 'ball' or 'jaw', got {rule!r}")
         self.plan = pybullet_planning_rrt_connect if planner == "pybullet_planning" else rrt_connect
         self.robot = mofeas.load_panda()
         self.ik = AnalyticIk(self.robot)
-        self.objects = np.asarray(points)[np.asarray(object_ids) >= 0]
+        ids = np.asarray(object_ids)
+        self.points, self.ids = np.asarray(points)[ids >= 0], ids[ids >= 0]
+        self.objects = self.points
+        self.rule, self.target_clearance_m = rule, target_clearance_m
         self.epsilon_m, self.table_z, self.edge_resolution_rad = epsilon_m, table_z, edge_resolution_rad
         self.checker_class = _pybullet_checker_class()
         self.home = np.asarray(mofeas.HOME)
 
+    def obstacles(self, grasp) -> tuple[np.ndarray, np.ndarray]:
+        """(points judged as 1 cm voxels, points judged as spheres of ``target_clearance_m``) for ``grasp``."""
+        if self.rule == "ball":
+            kept = self.points[np.linalg.norm(self.points - grasp[13:16], axis=1) > self.epsilon_m]
+            return kept, np.zeros((0, 3))
+        target = self.ids == int(round(float(grasp[16])))
+        probe = self.checker_class(np.zeros((0, 3)), None)
+        try:
+            region = jaw_region(probe, min(float(grasp[1]), self.robot.max_opening))
+        finally:
+            probe.close()
+        tcp = labelling.grasp_tcp_pose(np.asarray(grasp, dtype=np.float64))
+        local = (self.points[target] - tcp[:3, 3]) @ tcp[:3, :3]
+        inside = ((np.abs(local[:, 0]) <= region["half_breadth_m"]) & (np.abs(local[:, 1]) < region["half_gap_m"])
+                  & (local[:, 2] > region["palm_z_m"]) & (local[:, 2] <= region["tip_z_m"]))
+        return self.points[~target], self.points[target][~inside]
+
+    def checker(self, grasp):
+        voxels, spheres = self.obstacles(grasp)
+        return self.checker_class(voxels, np.array([0.0, 0.0, 1.0, -self.table_z]),
+                                  point_obstacles=(spheres, self.target_clearance_m))
+
     def label(self, grasp, *, max_iterations=10000, seed=0, max_time_s=float("inf")) -> dict:
         width = float(grasp[1])
-        kept = self.objects[np.linalg.norm(self.objects - grasp[13:16], axis=1) > self.epsilon_m]
-        checker = self.checker_class(kept, np.array([0.0, 0.0, 1.0, -self.table_z]))
+        checker = self.checker(grasp)
         try:
             return self._label(checker, grasp, width, max_iterations, seed, max_time_s)
         finally:

@@ -245,6 +245,22 @@ void bind_collision(py::module_& m) {
             c.scene = scene;
           },
           py::arg("scene"))
+      .def(
+          "set_point_obstacles",
+          [](PyChecker& c, const py::handle& points_in, double clearance_m) {
+            auto points = as_float64(points_in, "points", {-1, 3});
+            PointMatrix matrix(points.shape(0), 3);
+            auto view = points.unchecked<2>();
+            for (py::ssize_t i = 0; i < points.shape(0); ++i)
+              for (int k = 0; k < 3; ++k) matrix(i, k) = view(i, k);
+            auto obstacles = collision::PointObstacles::make(std::move(matrix), clearance_m);
+            std::lock_guard<std::mutex> lock(c.mutex);
+            c.checker.set_point_obstacles(points.shape(0) > 0 ? obstacles : nullptr);
+          },
+          py::arg("points"), py::arg("clearance_m"),
+          "Obstacles judged as points (scene frame) with a clearance, beside the scene's voxels: a link within "
+          "clearance_m of a point touches it (the jaw rule's target points; docs/labeller.md). An empty array "
+          "removes them.")
       .def_property_readonly("scene", [](PyChecker& c) { return c.scene; })
       .def_property_readonly("self_collision", [](PyChecker& c) { return c.checker.settings().self_collision; })
       .def_property_readonly("early_out", [](PyChecker& c) { return c.checker.settings().early_out; })

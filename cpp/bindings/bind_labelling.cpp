@@ -8,6 +8,7 @@
 #include "mofeas/common/error.hpp"
 #include "mofeas/labelling/batch.hpp"
 #include "mofeas/labelling/labeller.hpp"
+#include <algorithm>
 #include <cmath>
 
 #include "numpy_convert.hpp"
@@ -58,6 +59,36 @@ void bind_labelling(py::module_& m) {
       py::arg("robot"), py::arg("opening_m"),
       "The region the open jaw closes over, in the TCP frame (the jaw rule's exclusion; docs/labeller.md): "
       "|x| <= half_breadth_m, |y| < half_gap_m, palm_z_m < z <= tip_z_m.");
+
+  m.def(
+      "jaw_region_contains",
+      [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& grasps_in, const py::handle& points_in) {
+        auto grasps = as_float64(grasps_in, "grasps", {-1, 17});
+        auto points = as_float64(points_in, "points", {-1, 3});
+        const py::ssize_t g = grasps.shape(0), p = points.shape(0);
+        py::array_t<bool> out({g, p});
+        auto geometry = geometry_for(model);
+        auto dst = out.mutable_unchecked<2>();
+        auto pts = points.unchecked<2>();
+        for (py::ssize_t i = 0; i < g; ++i) {
+          float row[17];
+          for (int k = 0; k < 17; ++k) row[k] = static_cast<float>(grasps.at(i, k));
+          const labelling::Grasp grasp = labelling::Grasp::from_row(row);
+          const std::string error = grasp.validation_error(model->max_opening());
+          if (!error.empty()) throw InvalidInput("grasps[" + std::to_string(i) + "]: " + error);
+          // As the labeller does (Labeller::label): the opening is the width capped at the hand's maximum.
+          const collision::JawRegion jaw =
+              collision::jaw_region(*geometry, std::min(grasp.width, model->max_opening()));
+          const Eigen::Isometry3d tcp_from_table = labelling::grasp_tcp_pose(grasp).inverse();
+          for (py::ssize_t j = 0; j < p; ++j)
+            dst(i, j) = jaw.contains(tcp_from_table * Eigen::Vector3d(pts(j, 0), pts(j, 1), pts(j, 2)));
+        }
+        return out;
+      },
+      py::arg("robot"), py::arg("grasps"), py::arg("points"),
+      "Which points [P, 3] (table frame) lie in each grasp's [G, 17] jaw region: the labeller's own grasp -> TCP "
+      "rule, opening and JawRegion::contains, as the jaw rule removes a target's points. Returns bool [G, P]. "
+      "The grasp rows go through float32, as a shard stores them.");
 
   m.def(
       "cheap_checks",

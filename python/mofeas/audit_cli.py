@@ -6,7 +6,7 @@
 
 Writes ``audit.md``, ``audit.json`` and ``causes.png`` into ``--out`` and prints the Markdown (``--json``:
 the JSON). Bad input (a v1 label file, a missing shard or one with another SHA-256, label files of different
-rules or settings) exits 2 with the reason and writes nothing.
+rules or settings) exits 3 (a bad input file, docs/cli.md) with the reason and writes nothing.
 """
 
 from __future__ import annotations

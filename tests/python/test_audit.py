@@ -2,7 +2,7 @@
 """``mofeas audit`` on hand-made shards and schema-v2 label files: the independent python-fcl distance with
 known answers (1 mm / 3 mm gaps, a part wholly inside the target), spurious vs real target blocks, the causes
 table, the JSON keys and written files, budget noise (scripted, and one real re-plan that must reproduce the
-labeller's own label with the file's seed), and bad input (exit 2, nothing written)."""
+labeller's own label with the file's seed), and bad input (exit 3, nothing written)."""
 
 from __future__ import annotations
 

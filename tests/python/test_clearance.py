@@ -291,7 +291,45 @@ def test_new_models_mirror_the_jaw_rule_and_old_files_the_ball():
 
     assert make_config("nnet").clearance_rule == "jaw"
     pre = build_preprocessor("nnet", make_config("nnet"))
-    assert pre.clearance_rule == "jaw" and len(pre.clearance_jaw) == 4
+    assert pre.clearance_rule == "jaw" and len(pre.clearance_jaw) == 6
     assert build_preprocessor("nnet", make_config("nnet", {"clearance_rule": "ball"})).clearance_jaw == []
     with pytest.raises(ValueError, match="clearance_rule"):
         pp.Preprocessor(clearance=True, clearance_rule="box")
+
+
+def test_jaw_region_mask_is_the_labellers_jaw_region():
+    """One rule: the stream's jaw region (TorchScript, :func:`preprocess.jaw_region_mask`) is the labeller's
+    (``_core.jaw_region_contains``: the C++ grasp -> TCP rule, the opening capped at the hand's maximum and
+    ``JawRegion::contains``), on points scattered around every face of the region, widths 0 to the maximum."""
+    from mofeas import _core
+    from mofeas.io.shards import pack_grasps
+
+    robot = load_panda()
+    jaw = pp.jaw_parameters()
+    rng = np.random.default_rng(11)
+    n = 40
+    rotation = np.stack([random_rotation(rng) for _ in range(n)])
+    translation = rng.uniform(-0.3, 0.3, (n, 3))
+    width = rng.uniform(0.0, robot.max_opening, n)
+    width[:6] = (0.0, *[robot.max_opening] * 5)  # the cap at the maximum opening exercised too
+    depth = rng.uniform(0.0, 0.04, n)
+    grasps = pack_grasps(rotation, translation, width, depth, np.ones(n), np.ones(n), 0.02).astype(np.float32)
+    # points in a box 1.5 cm larger than the widest region on every side, around each grasp's TCP
+    wide = _core.jaw_region(robot, robot.max_opening)
+    lo = np.array([-wide["half_breadth_m"], -wide["half_gap_m"], wide["palm_z_m"]]) - 0.015
+    hi = np.array([wide["half_breadth_m"], wide["half_gap_m"], wide["tip_z_m"]]) + 0.015
+    tcp = np.stack([grasp_tcp_pose(row.astype(np.float64)) for row in grasps])
+    local = rng.uniform(lo, hi, (n, 300, 3))
+    points = (np.einsum("gij,gpj->gpi", tcp[:, :3, :3], local) + tcp[:, None, :3, 3]).reshape(-1, 3)
+    reference = _core.jaw_region_contains(robot, grasps.astype(np.float64), points)
+    g = torch.from_numpy(grasps.astype(np.float64))
+    r = pp.grasp_rotation(g)
+    p = torch.from_numpy(points)
+    in_grasp_frame = torch.einsum("pj,gjk->gpk", p, r) - torch.einsum("gj,gjk->gk", pp.grasp_translation(g), r)[:, None]
+    ours = pp.jaw_region_mask(in_grasp_frame, g, jaw).numpy()
+    assert reference.shape == ours.shape == (n, len(points))
+    assert reference.sum() > 500 and (~reference).sum() > 500  # both sides of every face exercised
+    assert np.array_equal(ours, reference)
+    # and scripted, as the exported models run it
+    scripted = torch.jit.script(pp.jaw_region_mask)
+    assert np.array_equal(scripted(in_grasp_frame, g, jaw).numpy(), reference)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import shutil
 import signal
 import subprocess
 import time
@@ -245,6 +246,37 @@ def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp
     damaged.write_bytes(damaged.read_bytes()[:200])
     _run(binary, shards, tmp_path, "--trajectories")
     assert _bytes(tmp_path) == _bytes(reference)
+
+
+def test_another_rule_is_other_work_and_the_paper_rule_is_deterministic_too(binary, shards, reference, tmp_path):
+    """Resume compares the rule: the default (jaw) run's --out given the paper's rule redoes every shard, and
+    its files record that rule. The paper's rule gives byte-identical files with 1 or 2 threads and after
+    kill -9 + resume, as the default does (the tests above)."""
+    ball = ["--trajectories", "--target-exclusion", "ball", "--epsilon", "0.03"]
+    redone = tmp_path / "redone"
+    shutil.copytree(reference, redone)
+    command = labelling.label_command(shards, redone, threads=1, seed=7, max_iterations=2000, extra_args=ball,
+                                      binary=binary)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0 and "done already" not in result.stderr, result.stderr
+    for shard in shards:
+        settings = io.read_labels(io.label_file_path(shard, redone)).settings
+        assert settings["target_exclusion"] == "ball" and settings["epsilon_m"] == 0.03
+        assert io.read_labels(io.label_file_path(shard, reference)).settings["target_exclusion"] == "jaw"
+    two = tmp_path / "two"
+    _run(binary, shards, two, *ball, threads=2)
+    assert _bytes(two) == _bytes(redone) and len(_bytes(two)) == 3
+    killed = tmp_path / "killed"
+    process = subprocess.Popen(labelling.label_command(shards, killed, threads=1, seed=7, max_iterations=2000,
+                                                       extra_args=["--quiet", *ball], binary=binary),
+                               stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not list(killed.glob("*.labels.h5")) and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.01)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    _run(binary, shards, killed, *ball)
+    assert _bytes(killed) == _bytes(redone)
 
 
 def test_sigterm_keeps_finished_shards_and_exits_nonzero(binary, tmp_path):

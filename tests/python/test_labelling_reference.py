@@ -4,7 +4,8 @@
 The reference is tools/reference_labeller.py: frankik's analytic IK (all branches) instead of our damped
 least squares, pybullet with the URDF meshes against the 1 cm voxels (SRDF pairs passed explicitly) instead
 of FCL + OctoMap, and pybullet-planning 0.6.1's ``rrt_connect`` (the paper's oracle) for the path stage,
-with the same 10,000-iteration budget as mofeas. mplib needs numpy<2 (its own venv) and is only compared
+with the same 10,000-iteration budget as mofeas, under both target-exclusion rules (the jaw rule with the
+reference's own jaw region and its target points as pybullet spheres). mplib needs numpy<2 (its own venv) and is only compared
 in tools/bench_labeller.py.
 
 Runtime: a 10k-iteration *failure* in pybullet-planning (Python linear nearest-neighbour scan) takes
@@ -46,7 +47,8 @@ def _dense(path: np.ndarray, step: float = 0.02) -> np.ndarray:
 
 
 def _pybullet_contacts(checker, q, width) -> list[tuple[str, float]]:
-    """(link name, penetration mm) of every robot contact with the scene voxels or the table in pybullet."""
+    """(link name, penetration mm) of every robot contact with the scene voxels, the target's points (jaw rule)
+    or the table in pybullet."""
     p, c = checker.p, checker.client
     names = {index: name for name, index in checker.link.items()}
     for j, value in zip(checker.arm, q):
@@ -54,14 +56,16 @@ def _pybullet_contacts(checker, q, width) -> list[tuple[str, float]]:
     for j in checker.fingers:
         p.resetJointState(checker.robot, j, width / 2, physicsClientId=c)
     out = []
-    for body in [checker.scene] + ([checker.table] if checker.table is not None else []):
+    for body in [b for b in (checker.scene, checker.table, checker.points_body) if b is not None]:
         out += [(names.get(x[3], "?"), -1e3 * x[8]) for x in p.getClosestPoints(checker.robot, body, 0.0, physicsClientId=c)]
     return out
 
 
-def _exact_clearance_mm(robot, q, width, link: str, voxels: np.ndarray) -> float | None:
-    """Exact distance (python-fcl, the link's URDF collision mesh) from a link to the 1 cm voxel boxes
-    within 20 cm; None if the link has no mesh (the fingers are boxes) or python-fcl is missing."""
+def _exact_clearance_mm(robot, q, width, link: str, voxels: np.ndarray, spheres: np.ndarray = np.zeros((0, 3)),
+                        radius: float = 0.0) -> float | None:
+    """Exact distance (python-fcl, the link's URDF collision mesh) from a link to the 1 cm voxel boxes and the
+    spheres of ``radius`` at ``spheres`` (the jaw rule's target points) within 20 cm; None if the link has no
+    mesh (the fingers are boxes) or python-fcl is missing."""
     try:
         import fcl
         import trimesh
@@ -84,10 +88,17 @@ def _exact_clearance_mm(robot, q, width, link: str, voxels: np.ndarray) -> float
         if np.linalg.norm(center - pose[:3, 3]) < 0.2:
             box = fcl.CollisionObject(fcl.Box(0.01, 0.01, 0.01), fcl.Transform(center))
             best = min(best, fcl.distance(body, box, fcl.DistanceRequest(), fcl.DistanceResult()))
+    for centre in spheres:
+        if np.linalg.norm(centre - pose[:3, 3]) < 0.2:
+            ball = fcl.CollisionObject(fcl.Sphere(radius), fcl.Transform(centre))
+            best = min(best, fcl.distance(body, ball, fcl.DistanceRequest(), fcl.DistanceResult()))
     return 1e3 * best
 
 
-def test_labeller_agrees_with_an_independent_reference(capsys):
+@pytest.mark.parametrize("rule", ["jaw", "ball"])
+def test_labeller_agrees_with_an_independent_reference(rule, capsys):
+    """Under each target-exclusion rule: the jaw rule (the default) with the reference's own jaw region (URDF
+    geometry posed by pybullet) and its target points as pybullet spheres, and the paper's ball."""
     bench = _load_tool("bench_labeller")
     reference = _load_tool("reference_labeller")
     robot = mofeas.load_panda()
@@ -96,11 +107,12 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
     points, ids, grasps = scene["points"], scene["object_ids"], scene["grasps"]
     settings = labelling.default_settings()
     settings.keep_trajectory = True
-    settings.target_exclusion = "ball"  # the reference implements the paper's epsilon-ball rule
+    settings.target_exclusion = rule
     ours = labelling.label(points, ids, grasps, np.eye(4), table_plane=(0.0, 0.0, 1.0, 0.0), seed=3,
                            settings=settings)
-    ref = reference.ReferenceLabeller(points, ids, epsilon_m=settings.epsilon_m, table_z=-settings.table_clearance_m)
-    objects = points[ids >= 0]
+    ref = reference.ReferenceLabeller(points, ids, rule=rule, epsilon_m=settings.epsilon_m,
+                                      target_clearance_m=settings.target_clearance_m,
+                                      table_z=-settings.table_clearance_m)
     rows, unexplained = [], []
     planned = 0
     for i, grasp in enumerate(grasps):
@@ -111,7 +123,7 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
         if our_stage == theirs["stage"]:
             continue
         explanation = None
-        kept = objects[np.linalg.norm(objects - grasp[13:16], axis=1) > settings.epsilon_m]
+        kept, spheres = ref.obstacles(grasp)  # the voxels' points, and the jaw rule's target points
         if our_stage == "ik":
             explanation = f"mofeas' numerical IK missed the {theirs['solutions']} analytic solutions"
         elif theirs["stage"] == "ik":
@@ -119,7 +131,8 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
         elif our_stage == "none":
             # Check mofeas' trajectory in pybullet.
             lo, hi = ours["trajectory_offsets"][i], ours["trajectory_offsets"][i + 1]
-            checker = ref.checker_class(kept, np.array([0.0, 0.0, 1.0, settings.table_clearance_m]))
+            checker = ref.checker_class(kept, np.array([0.0, 0.0, 1.0, settings.table_clearance_m]),
+                                        point_obstacles=(spheres, settings.target_clearance_m))
             try:
                 touching = [(q, contacts) for q in _dense(ours["trajectory"][lo:hi])
                             if (contacts := _pybullet_contacts(checker, q, width))]
@@ -131,7 +144,7 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
             else:
                 deepest = max(depth for _, contacts in touching for _, depth in contacts)
                 voxels = np.unique(np.floor(kept / 0.01).astype(np.int64), axis=0)
-                clearances = [_exact_clearance_mm(robot, q, width, link, voxels)
+                clearances = [_exact_clearance_mm(robot, q, width, link, voxels, spheres, settings.target_clearance_m)
                               for q, contacts in touching for link in {l for l, _ in contacts}]
                 if clearances and all(c is not None and c >= 0.0 for c in clearances):
                     explanation = (f"pybullet reports up to {deepest:.2f} mm penetration, but the exact mesh distance "
@@ -142,7 +155,9 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
         elif theirs["stage"] == "none":
             # Check the reference's trajectory with mofeas' checker.
             scene_m = mofeas.Scene.from_points(kept, table_plane=(0.0, 0.0, 1.0, settings.table_clearance_m))
-            free = mofeas.CollisionChecker(robot, scene_m).is_valid_batch(_dense(theirs["trajectory"]), width)
+            checker_m = mofeas.CollisionChecker(robot, scene_m)
+            checker_m.set_point_obstacles(spheres, settings.target_clearance_m)  # empty under the ball rule
+            free = checker_m.is_valid_batch(_dense(theirs["trajectory"]), width)
             if free.all():
                 explanation = (f"the reference's trajectory is free for mofeas' checker too; mofeas' {our_stage} "
                                "stage missed it (3 grasp IK candidates / randomised RRT-Connect)")
@@ -153,7 +168,7 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
         if explanation is None:
             unexplained.append(i)
     with capsys.disabled():
-        print(f"\nlabeller vs independent reference (pybullet-planning RRT-Connect on {planned} path queries): "
+        print(f"\nlabeller vs independent reference, {rule} rule (pybullet-planning RRT-Connect on {planned} path queries): "
               f"{len(grasps) - len(rows)}/{len(grasps)} stages agree")
         for i, our_stage, their_stage, explanation in rows:
             print(f"  grasp {i:2d}: mofeas {our_stage:18s} reference {their_stage:18s} {explanation}")
@@ -161,3 +176,20 @@ def test_labeller_agrees_with_an_independent_reference(capsys):
     assert planned >= 10, "too few queries exercised pybullet-planning's RRT-Connect"
     assert len(rows) <= 0.25 * len(grasps)
     assert not unexplained, f"unexplained disagreements: {unexplained}"
+
+
+def test_the_references_jaw_region_is_the_labellers():
+    """The reference's jaw region (URDF collision geometry posed by pybullet, its own code) equals the
+    labeller's (``_core.jaw_region``, the C++ gripper geometry) at every opening."""
+    from mofeas import _core
+
+    reference = _load_tool("reference_labeller")
+    robot = mofeas.load_panda()
+    probe = reference._pybullet_checker_class()(np.zeros((0, 3)), None)
+    try:
+        for opening in np.linspace(0.0, robot.max_opening, 5):
+            ours, theirs = _core.jaw_region(robot, float(opening)), reference.jaw_region(probe, float(opening))
+            for key in ("half_breadth_m", "half_gap_m", "palm_z_m", "tip_z_m"):
+                assert abs(ours[key] - theirs[key]) < 1e-6, (opening, key, ours[key], theirs[key])
+    finally:
+        probe.close()

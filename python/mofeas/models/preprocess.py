@@ -348,15 +348,33 @@ TABLE_CLEARANCE_M = 0.002  # the labeller lowers its table plane by this much (L
 
 
 def jaw_parameters() -> List[float]:
-    """``[half_breadth, half_gap at width 0, palm_z, tip_z]`` of the labeller's jaw region (TCP frame), taken
-    from ``mofeas._core.jaw_region`` (one home: the C++ gripper geometry); the half gap grows by width / 2."""
+    """``[half_breadth, half_gap at width 0, palm_z, tip_z, max_opening, tcp_to_pad_end]`` of the labeller's jaw
+    region (TCP frame), taken from ``mofeas._core.jaw_region`` (one home: the C++ gripper geometry); the half gap
+    grows by width / 2, the width is capped at the hand's ``max_opening``, and the TCP sits ``tcp_to_pad_end``
+    short of the grasp depth (``mofeas.io.shards.grasp_to_tcp``). :func:`jaw_region_mask` reads them;
+    ``tests/python/test_target_exclusion.py`` checks it against the labeller's ``_core.jaw_region_contains``."""
     from mofeas import _core
+    from mofeas.io.shards import TCP_TO_PAD_END_M
     from mofeas.robot import load_panda
 
     robot = load_panda()
     wide = _core.jaw_region(robot, robot.max_opening)  # the pads' faces move by width / 2 each
     return [float(wide["half_breadth_m"]), float(wide["half_gap_m"]) - 0.5 * robot.max_opening,
-            float(wide["palm_z_m"]), float(wide["tip_z_m"])]
+            float(wide["palm_z_m"]), float(wide["tip_z_m"]), float(robot.max_opening), float(TCP_TO_PAD_END_M)]
+
+
+def jaw_region_mask(points_grasp: Tensor, grasps: Tensor, jaw: List[float]) -> Tensor:
+    """``[B, P]``: which points, given in each grasp's frame (``[B, P, 3]``), lie in that grasp's jaw region,
+    the labeller's jaw rule (``JawRegion::contains`` at the grasp's opening; ``jaw`` from
+    :func:`jaw_parameters`). TCP frame: x_tcp = -z_g, y_tcp = y_g, z_tcp = x_g - (depth - tcp_to_pad_end)."""
+    z_tcp = points_grasp[:, :, 0] - (grasps[:, 3:4] - jaw[5])
+    half_gap = jaw[1] + 0.5 * grasps[:, 1:2].clamp(0.0, jaw[4])
+    return (
+        (points_grasp[:, :, 2].abs() <= jaw[0])
+        & (points_grasp[:, :, 1].abs() < half_gap)
+        & (z_tcp > jaw[2])
+        & (z_tcp <= jaw[3])
+    )
 
 
 def hand_hull() -> List[Tensor]:
@@ -593,10 +611,9 @@ def gripper_gaps_cells(
     """:func:`gripper_gaps` over the voxels of :func:`clearance_cells` (the per-grasp half).
 
     ``jaw`` selects the labeller's target-exclusion rule (docs/labeller.md). None: the paper's ball, every
-    point within ``epsilon`` of the grasp point removed. ``[half_breadth, half_gap_at_0, palm_z, tip_z]``
-    (``jaw_parameters()``, from ``mofeas._core.jaw_region``): the jaw rule; the target's points inside the jaw
-    region (TCP frame at the grasp width: |x| <= half_breadth, |y| < half_gap_at_0 + width / 2,
-    palm_z < z <= tip_z) are removed and nothing else is. (The labeller then judges the target's remaining
+    point within ``epsilon`` of the grasp point removed. ``jaw_parameters()`` (from
+    ``mofeas._core.jaw_region``): the jaw rule; the target's points inside the jaw
+    region (:func:`jaw_region_mask`) are removed and nothing else is. (The labeller then judges the target's remaining
     points with a 1 mm clearance; here they still count as their 1 cm voxels, a conservative stand-in.)"""
     centres_c = cells[0]
     cseg = cells[1]
@@ -620,11 +637,7 @@ def gripper_gaps_cells(
         # Points in every grasp frame; TCP frame: x_tcp = -z_g, y_tcp = y_g, z_tcp = x_g - (depth - 0.0095).
         pl = torch.mm(pts, r.transpose(0, 1).reshape(3, 3 * b)).reshape(pts.shape[0], b, 3).transpose(0, 1)
         pl = pl - torch.bmm(t.unsqueeze(1), r)  # [B, P, 3]
-        z_tcp = pl[:, :, 0] - (grasps[:, 3:4] - 0.0095)
-        half_gap = jaw[1] + 0.5 * grasps[:, 1:2].clamp(0.0, 0.08)
-        inside = (
-            (pl[:, :, 2].abs() <= jaw[0]) & (pl[:, :, 1].abs() < half_gap) & (z_tcp > jaw[2]) & (z_tcp <= jaw[3])
-        )
+        inside = jaw_region_mask(pl, grasps, jaw)
         point_is_target = cseg[inverse] == 1  # [P]
         alive = (~(inside & point_is_target.unsqueeze(0))).to(local.dtype)
     cell_alive = torch.zeros(b, n, dtype=local.dtype, device=local.device).scatter_reduce(
@@ -902,7 +915,7 @@ class Preprocessor(torch.nn.Module):
                 self.clearance_pregrasp_points,
                 self.clearance_epsilon,
                 self.clearance_standoff,
-                self.clearance_jaw if len(self.clearance_jaw) == 4 else None,
+                self.clearance_jaw if len(self.clearance_jaw) > 0 else None,
             )
             out["clearance"] = encode_clearance(gaps)
         if self.crop_points > 0:
