@@ -6,7 +6,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
-debs=(build-essential cmake ninja-build pkg-config
+debs=(build-essential cmake ninja-build pkg-config python3-dev python3-venv
       libompl-dev libfcl-dev liboctomap-dev liburdfdom-dev libeigen3-dev libcli11-dev
       libhdf5-dev libssl-dev libgtest-dev libqhull-dev nlohmann-json3-dev libusb-1.0-0 libgl1 libgomp1
       libboost-serialization-dev libboost-filesystem-dev libboost-system-dev)

@@ -9,7 +9,8 @@
 // <stem>.cascade.h5 (docs/shard-format.md) with the same progress, resume and atomic-write rules.
 //
 // Exit codes: 0 all shards labelled (or already done); 1 error (robot assets, output directory);
-// 3 at least one shard was corrupt, truncated or schema-mismatched (reported by name, skipped);
+// 3 at least one shard was corrupt, truncated or schema-mismatched (reported by name, skipped), or the
+// --cascade model does not load (named; nothing labelled);
 // 128 + signal number after SIGINT/SIGTERM, within milliseconds (grasps in flight abandoned, their shard
 // left unfinished for the resume; finished shards kept).
 #include <CLI/CLI.hpp>
@@ -56,6 +57,7 @@ using Clock = std::chrono::steady_clock;
 constexpr int kExitError = 1;
 constexpr int kExitUsage = 2;  // a flag's value outside its range (named), before any work
 constexpr int kExitCorruptShard = 3;
+constexpr int kExitBadInput = 3;  // a malformed or missing input file: a shard (kExitCorruptShard) or a model
 
 std::atomic<int> g_signal{0};
 std::atomic<bool> g_stop{false};
@@ -386,10 +388,10 @@ int main(int argc, char** argv) {
   bool no_out_lock = false;
   app.add_flag("--no-out-lock", no_out_lock,
                "do not take --out's lock (.mofeas-label.lock): for a caller that holds it and gives each worker its "
-               "own shards, as `mofeas label --ray` does");
+               "own shards, as `mofeas label --ray` does (default: off)");
   bool wait_for_lock = false;
   app.add_flag("--wait", wait_for_lock,
-               "if another run holds --out's lock, wait for it to finish instead of exiting 1 (SIGINT/SIGTERM still stop)");
+               "if another run holds --out's lock, wait for it to finish instead of exiting 1 (SIGINT/SIGTERM still stop) (default: off)");
   std::string seed_text = "0";
   app.add_option("--seed", seed_text, "run seed in [0, 2^64); per-grasp seeds derive from (seed, shard, scene, grasp index)")
       ->capture_default_str();
@@ -419,19 +421,19 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"leaves", "traversal"}))
       ->capture_default_str();
   app.add_flag("--certified-edges", settings.planner.certified_edges,
-               "skip the edge states a checked state's clearance certificate covers (same labels; docs/labeller.md)");
+               "skip the edge states a checked state's clearance certificate covers (same labels; docs/labeller.md) (default: off)");
   app.add_option("--resolution", settings.scene_resolution_m, "OctoMap voxel size (m)");
   app.add_option("--distance-field-margin", settings.scene_distance_field_margin_m,
                  "padding of the checker's distance field (m; speed only, not verdicts)");
   app.add_option("--standoff", settings.pregrasp_standoff_m, "pre-grasp standoff (m)");
   app.add_option("--approach-steps", settings.approach_steps, "approach poses, pre-grasp to grasp inclusive");
   app.add_option("--ik-candidates", settings.ik_candidates, "grasp IK solutions tried");
-  app.add_flag("--trajectories", trajectories, "store home -> pre-grasp -> grasp joint trajectories");
-  app.add_flag("--no-table", no_table, "ignore the shards' table planes");
+  app.add_flag("--trajectories", trajectories, "store home -> pre-grasp -> grasp joint trajectories (default: off)");
+  app.add_flag("--no-table", no_table, "ignore the shards' table planes (default: off)");
   app.add_option("--asset-dir", asset_dir,
                  "the folder holding panda_description/, as MOFEAS_ASSET_DIR (default: MOFEAS_ASSET_DIR, else the "
                  "installed package's)");
-  app.add_flag("--quiet", quiet, "no progress line");
+  app.add_flag("--quiet", quiet, "no progress line (default: off)");
   app.add_option("--probe-timeout", probe_timeout_s,
                  "seconds allowed to read and validate one shard before it is reported corrupt (libhdf5 can hang on corrupt files)")
       ->check(CLI::Range(0.1, 86400.0))
@@ -440,7 +442,7 @@ int main(int argc, char** argv) {
   std::optional<double> cascade_tau;
   int cascade_k = 1, cascade_batch = 64;
   app.add_option("--cascade", cascade_model,
-                 "exported classifier (mofeas export): score, then verify in --mode order until --k feasible");
+                 "exported classifier (mofeas export): score, then verify in --mode order until --k feasible (default: not given: label every grasp)");
   app.add_option("--mode", cascade_mode, "cascade mode: prefilter, rank or both")
       ->check(CLI::IsMember({"prefilter", "rank", "both"}));
   app.add_option("--tau", cascade_tau, "cascade pre-filter logit threshold (default: the model's)");
@@ -617,13 +619,15 @@ int main(int argc, char** argv) {
                       ", \"mode\": \"" + cascade_mode + "\", \"model_sha256\": \"" + io::sha256_file(cascade_model) +
                       "\", \"tau\": " + tau_text + "}, \"labeller\": " + settings_json + "}";
     } catch (const std::exception& e) {
+      // A model that does not load is a bad input file (docs/cli.md), as in the Python commands.
       std::fprintf(stderr, "mofeas-label: --cascade %s: %s\n", cascade_model.c_str(), e.what());
-      return kExitError;
+      return kExitBadInput;
     }
   }
 #else
   if (g_cascade_mode) {
-    std::fprintf(stderr, "mofeas-label: --cascade needs a build with libtorch (MOFEAS_WITH_TORCH=ON); this one has none\n");
+    std::fprintf(stderr, "mofeas-label: --cascade needs a build with libtorch (MOFEAS_WITH_TORCH=ON); this one has none: "
+                 "reinstall with torch present (pip install torch==2.13.0 && pip install .)\n");
     return kExitError;
   }
 #endif

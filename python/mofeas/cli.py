@@ -91,22 +91,25 @@ def report_error(command: str, exc: BaseException) -> int:
 
 
 class DefaultsHelpFormatter(argparse.HelpFormatter):
-    """Appends ``(default: X)`` to an option's help unless the help already names its default, or the
-    option has none worth showing (None, a flag's False, an empty list); a --no-X flag shows 'not given'."""
+    """Appends ``(default: X)`` to every option's help unless the help already names its default: a flag's
+    False reads 'off', a --no-X flag's True and a None or empty default read 'not given' (the help says what
+    that means). Required options and positional arguments show none."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         default = action.default
         if (
             "default" in text.lower()
-            or default is None
-            or default is False
             or default is argparse.SUPPRESS
-            or (isinstance(default, list) and not default)
             or not action.option_strings
+            or action.required
         ):
             return text
         if isinstance(action, argparse._StoreFalseAction):  # a --no-X flag: its True means "not given"
+            return f"{text} (default: not given)"
+        if default is False:
+            return f"{text} (default: off)"
+        if default is None or (isinstance(default, list) and not default):
             return f"{text} (default: not given)"
         return f"{text} (default: %(default)s)"
 
@@ -155,6 +158,13 @@ def run_command(name: str, args: argparse.Namespace) -> int:
         if os.environ.get("MOFEAS_DEBUG"):
             raise
         return report_error(name, e)
+    except ModuleNotFoundError as e:  # a dependency missing from this environment: exit 1, one line
+        if os.environ.get("MOFEAS_DEBUG") or not e.name or e.name.split(".")[0] == "mofeas":
+            raise
+        package = e.name.split(".")[0]
+        print(f"mofeas {name}: error: needs the Python package {package!r}, which this environment cannot import "
+              f"({e}); install it (pip install {package}) or reinstall mofeas with its dependencies", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -173,6 +173,6 @@ def test_bad_model_fails_clearly(setup, tmp_path):
     junk = tmp_path / "junk.ts"
     junk.write_bytes(b"nope")
     r = run(binary, shard, tmp_path / "o", junk, "both", 1)
-    assert r.returncode == 1 and "junk.ts: not a mofeas exported model" in r.stderr
+    assert r.returncode == 3 and "junk.ts: not a mofeas exported model" in r.stderr
     r = run(binary, shard, tmp_path / "o", tmp_path / "missing.ts", "both", 1)
-    assert r.returncode == 1 and "no such exported model file" in r.stderr
+    assert r.returncode == 3 and "no such exported model file" in r.stderr

@@ -44,8 +44,7 @@ def test_every_mofeas_option_has_help_with_its_default(command):
             continue
         name = action.option_strings[0] if action.option_strings else action.dest
         assert action.help, f"mofeas {command} {name}: no help text"
-        shown = action.default is not None and action.default is not False and action.default != []
-        if action.option_strings and shown:
+        if action.option_strings and not action.required:  # every option, flags and unset ones included
             helpline = parser._get_formatter()._get_help_string(action)
             assert "default" in helpline.lower(), (
                 f"mofeas {command} {name}: default {action.default!r} not shown"
@@ -70,9 +69,14 @@ def test_every_mofeas_label_option_has_help_and_shows_its_default():
         )
         assert has_text, f"mofeas-label {name}: no help text"
         takes_value = len(words) > 1 and re.match(r"^(TEXT|INT|FLOAT|UINT)", words[1])
-        if takes_value and "REQUIRED" not in line and name not in ("--asset-dir", "--cascade", "--tau"):
-            spec = re.split(r"\s{2,}", line.strip())[0]  # e.g. "--k INT:INT in [0 - 1000000]=1"
-            assert "=" in spec, f"mofeas-label {name}: default not shown ({line.strip()})"
+        if name in ("--help", "--version") or "REQUIRED" in line:
+            continue
+        block = " ".join([line, *[x for x in lines[i + 1 : i + 4] if x.startswith(" " * 20)]])
+        spec = re.split(r"\s{2,}", line.strip())[0]  # e.g. "--k INT:INT in [0 - 1000000]=1"
+        if takes_value:
+            assert "=" in spec or "(default:" in block, f"mofeas-label {name}: default not shown ({line.strip()})"
+        else:  # a flag
+            assert "(default: off)" in block, f"mofeas-label {name}: flag's default not shown ({line.strip()})"
 
 
 def _mofeas(*args, cwd=None):
@@ -140,6 +144,21 @@ def test_ray_missing_is_one_line_not_a_traceback(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     assert cli.main(["label", str(tmp_path / "a.h5"), "--out", str(tmp_path / "o"), "--ray"]) == 1
     assert "--ray needs Ray" in capsys.readouterr().err
+
+
+def test_a_missing_dependency_is_one_line_not_a_traceback(monkeypatch, tmp_path, capsys):
+    """Any command whose dependency cannot be imported (here matplotlib, for `mofeas show`) exits 1 naming the
+    package, without a traceback."""
+    from mofeas import cli
+    from mofeas.models.toydata import write_toy_shard
+
+    shard = write_toy_shard(tmp_path / "toy.h5", scenes=1, seed=0)
+    for module in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
+        monkeypatch.setitem(sys.modules, module, None)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ModuleNotFoundError
+    assert cli.main(["show", str(shard), "--out", str(tmp_path / "show.png")]) == 1
+    err = capsys.readouterr().err
+    assert "mofeas show: error: needs the Python package 'matplotlib'" in err and "Traceback" not in err, err
 
 
 MISSING_INPUT = {  # each command pointed at a file or folder that does not exist

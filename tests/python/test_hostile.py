@@ -154,7 +154,7 @@ def model_outcomes(binary, shard, tmp):
         command = [binary, str(shard), "--out", str(target), "--cascade", str(path), "--quiet"]
         out.append(classify(
             "corrupted models", name, lambda: subprocess.run(command, capture_output=True, text=True, errors="replace", timeout=120),
-            1, [str(path)], written=lambda: target.exists() and any(target.glob("*.cascade.h5"))))
+            3, [str(path)], written=lambda: target.exists() and any(target.glob("*.cascade.h5"))))
     return out
 
 
