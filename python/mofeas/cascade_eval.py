@@ -457,7 +457,10 @@ def histogram(report: dict[str, Any], planner_feasible: np.ndarray, planner_infe
     for m in report["models"]:
         ax.hist(m["latency_samples_s"], bins=bins, alpha=0.6, histtype="step", linewidth=2,
                 label=f"{FAMILY_NAMES.get(m['family'], m['family'])} batch 1")
+    from matplotlib.ticker import MaxNLocator
+
     ax.set_xscale("log")
+    ax.yaxis.set_major_locator(MaxNLocator(6, integer=True))
     ax.set_xlabel("latency per query (s)")
     ax.set_ylabel("queries")
     ax.set_title("Per-query decision time (Table 2)")

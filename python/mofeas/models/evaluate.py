@@ -284,7 +284,15 @@ def plot_roc(results: Sequence[dict[str, Any]], path: str | pathlib.Path) -> Non
 
 
 def _finish_panel(ax, title: str, xlabel: str, ylabel: str, legend_loc: str, fontsize: int) -> None:
-    ax.plot([0, 1], [0, 1], "k:", lw=0.8)  # chance (ROC) / perfect calibration (reliability)
+    """A unit-square panel (both axes are rates in [0, 1]): equal aspect, at most 6 ticks an axis, a legend."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.plot([0, 1], [0, 1], "k:", lw=0.8, label="chance / perfect calibration")
+    ax.set_xlim(0.0, 1.0)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_aspect("equal")
+    ax.xaxis.set_major_locator(MaxNLocator(5))
+    ax.yaxis.set_major_locator(MaxNLocator(5))
     ax.set_title(title)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
