@@ -1,7 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
 """Embedding: `cmake --install --component dev` into a temporary prefix, build cpp/examples/embed_cascade
 against it with find_package(mofeas) only, run it and its Python twin on a held-out toy scene; both must
-report the same cascade run."""
+report the same cascade run.
+
+Docs this mirrors (issue 16, item 6): docs/cascade.md "Embedding in another CMake project" (its `cmake
+--install ... --component dev --prefix` and `cmake -S cpp/examples/embed_cascade -B ... -DCMAKE_PREFIX_PATH`
+lines, with a temporary prefix and build folder) and the README's C++ embedding snippet (the example's
+source)."""
 
 from __future__ import annotations
 
