@@ -205,17 +205,21 @@ def test_bad_family_input_is_named_before_anything_is_written(tmp_path, args, me
 
 
 def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
-    """One shelf scene at the documented 10,000-iteration budget: at least one grasp passes both IK stages
+    """Three shelf scenes at the documented 10,000-iteration budget: at least one grasp passes both IK stages
     and then exhausts RRT-Connect's budget (failure stage ``path``, cause ``budget``), which no tabletop split
-    ever shows. Fails if the family's geometry stops producing planner-decided labels."""
+    ever shows. Fails if the family's geometry stops producing planner-decided labels. (Path failures are
+    about 0.5% of shelf labels, 0-2 per scene: one scene alone is too few, and scene 100 made none with the
+    December 2026 dependency versions.)"""
     from mofeas import labelling
 
-    (r,) = _synth(tmp_path / "data", "shelf")
-    assert labelling.run_label_binary([r["path"]], tmp_path / "labels", threads=2) == 0
-    lf = io.read_labels(io.label_file_path(r["path"], tmp_path / "labels"))
-    stages = np.concatenate([sc.failure_stage for sc in lf.scenes.values()])
-    causes = np.concatenate([sc.cause_class for sc in lf.scenes.values()])
-    iterations = np.concatenate([sc.iterations for sc in lf.scenes.values()])
+    results = _synth(tmp_path / "data", "shelf", ids=(100, 101, 102))
+    assert labelling.run_label_binary([r["path"] for r in results], tmp_path / "labels", threads=2) == 0
+    files = [io.read_labels(io.label_file_path(r["path"], tmp_path / "labels")) for r in results]
+    lf = files[0]
+    scenes = [sc for f in files for sc in f.scenes.values()]
+    stages = np.concatenate([sc.failure_stage for sc in scenes])
+    causes = np.concatenate([sc.cause_class for sc in scenes])
+    iterations = np.concatenate([sc.iterations for sc in scenes])
     path = stages == io.FAILURE_STAGES.index("path")
     assert path.sum() >= 1, np.bincount(stages, minlength=len(io.FAILURE_STAGES))
     assert (causes[path] == io.Cause.BUDGET).all()
@@ -228,7 +232,8 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     import mofeas
     from mofeas.data import show_cli
 
-    key, scene_labels = next((k, sl) for k, sl in lf.scenes.items() if (sl.failure_stage == 3).any())
+    r, lf, key, scene_labels = next((r, f, k, sl) for r, f in zip(results, files) for k, sl in f.scenes.items()
+                                    if (sl.failure_stage == 3).any())
     g = int(np.flatnonzero(scene_labels.failure_stage == 3)[0])
     scene = io.read_scene(r["path"], key)
     tcp, parent, tag = show_cli.planner_trees(r["path"], key, scene, lf, g)
@@ -242,7 +247,7 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     assert np.linalg.norm(goal_root - pre) < 1e-3  # the goal tree grows from the pre-grasp
     assert np.linalg.norm(tcp[roots[tag[roots] == 1][0]] - home_tcp[:3, 3]) < 1e-6
     out = tmp_path / "trees.png"
-    args = ["show", r["path"], "--scene", key, "--labels", str(tmp_path / "labels" / "scene_0100.labels.h5"),
+    args = ["show", r["path"], "--scene", key, "--labels", str(io.label_file_path(r["path"], tmp_path / "labels")),
             "--trees", "--out", str(out)]
     res = subprocess.run(
         [sys.executable, "-m", "mofeas.cli", *args], capture_output=True, text=True, check=False
