@@ -26,6 +26,7 @@ The pybullet scene is rebuilt per grasp under the target-exclusion rule (docs/la
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import pathlib
 import xml.etree.ElementTree as ET
@@ -161,6 +162,7 @@ def rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int, edge
     return None, max_iterations
 
 
+@functools.lru_cache(maxsize=4)
 def _urdf_collision_vertices(description: pathlib.Path) -> dict[str, np.ndarray]:
     """Collision vertices of the hand and the two fingers, each in its URDF link frame: box corners from the
     ``<box>`` elements (with their ``<origin>``), mesh vertices from the ``<mesh>`` STL files (trimesh)."""
@@ -238,7 +240,7 @@ class ReferenceLabeller:
         self.ik = AnalyticIk(self.robot)
         ids = np.asarray(object_ids)
         self.points, self.ids = np.asarray(points)[ids >= 0], ids[ids >= 0]
-        self.objects = self.points
+        self._probe = None  # a robot-only pybullet scene for the jaw region (rule "jaw"), made once
         self.rule, self.target_clearance_m = rule, target_clearance_m
         self.epsilon_m, self.table_z, self.edge_resolution_rad = epsilon_m, table_z, edge_resolution_rad
         self.checker_class = _pybullet_checker_class()
@@ -250,16 +252,19 @@ class ReferenceLabeller:
             kept = self.points[np.linalg.norm(self.points - grasp[13:16], axis=1) > self.epsilon_m]
             return kept, np.zeros((0, 3))
         target = self.ids == int(round(float(grasp[16])))
-        probe = self.checker_class(np.zeros((0, 3)), None)
-        try:
-            region = jaw_region(probe, min(float(grasp[1]), self.robot.max_opening))
-        finally:
-            probe.close()
+        if self._probe is None:
+            self._probe = self.checker_class(np.zeros((0, 3)), None)
+        region = jaw_region(self._probe, min(float(grasp[1]), self.robot.max_opening))
         tcp = labelling.grasp_tcp_pose(np.asarray(grasp, dtype=np.float64))
         local = (self.points[target] - tcp[:3, 3]) @ tcp[:3, :3]
         inside = ((np.abs(local[:, 0]) <= region["half_breadth_m"]) & (np.abs(local[:, 1]) < region["half_gap_m"])
                   & (local[:, 2] > region["palm_z_m"]) & (local[:, 2] <= region["tip_z_m"]))
         return self.points[~target], self.points[target][~inside]
+
+    def close(self) -> None:
+        if self._probe is not None:
+            self._probe.close()
+            self._probe = None
 
     def checker(self, grasp):
         voxels, spheres = self.obstacles(grasp)

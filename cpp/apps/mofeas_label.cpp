@@ -56,8 +56,7 @@ using Clock = std::chrono::steady_clock;
 
 constexpr int kExitError = 1;
 constexpr int kExitUsage = 2;  // a flag's value outside its range (named), before any work
-constexpr int kExitCorruptShard = 3;
-constexpr int kExitBadInput = 3;  // a malformed or missing input file: a shard (kExitCorruptShard) or a model
+constexpr int kExitBadInput = 3;  // a malformed or missing input file: a corrupt shard (skipped) or a model
 
 std::atomic<int> g_signal{0};
 std::atomic<bool> g_stop{false};
@@ -813,5 +812,5 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "mofeas-label: interrupted by signal %d\n", g_signal.load());
     return 128 + g_signal.load();
   }
-  return summary.shards_corrupt > 0 ? kExitCorruptShard : 0;
+  return summary.shards_corrupt > 0 ? kExitBadInput : 0;
 }

@@ -446,6 +446,7 @@ def histogram(report: dict[str, Any], planner_feasible: np.ndarray, planner_infe
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(7, 4))
     allv = np.concatenate([planner_feasible, planner_infeasible, *[np.asarray(m["latency_samples_s"]) for m in report["models"]]])
@@ -457,8 +458,6 @@ def histogram(report: dict[str, Any], planner_feasible: np.ndarray, planner_infe
     for m in report["models"]:
         ax.hist(m["latency_samples_s"], bins=bins, alpha=0.6, histtype="step", linewidth=2,
                 label=f"{FAMILY_NAMES.get(m['family'], m['family'])} batch 1")
-    from matplotlib.ticker import MaxNLocator
-
     ax.set_xscale("log")
     ax.yaxis.set_major_locator(MaxNLocator(6, integer=True))
     ax.set_xlabel("latency per query (s)")

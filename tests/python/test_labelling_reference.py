@@ -167,6 +167,7 @@ def test_labeller_agrees_with_an_independent_reference(rule, capsys):
         rows.append((i, our_stage, theirs["stage"], explanation))
         if explanation is None:
             unexplained.append(i)
+    ref.close()
     with capsys.disabled():
         print(f"\nlabeller vs independent reference, {rule} rule (pybullet-planning RRT-Connect on {planned} path queries): "
               f"{len(grasps) - len(rows)}/{len(grasps)} stages agree")

@@ -104,6 +104,8 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
     pts, ids = scene.points, scene.object_ids
     g = scene.grasps
@@ -151,8 +153,6 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
         elif feasible is not None:
             verdict = ": feasible" if feasible[grasp_index] else ": infeasible"
         ax3.set_title(f"grasp {grasp_index}{verdict} (score {g[grasp_index, 0]:.2f})")
-        from matplotlib.lines import Line2D
-
         ax3.legend(handles=[Line2D([], [], color=grasp_colour(grasp_index), lw=2.5, label="gripper at the grasp"),
                             Line2D([], [], color="k", lw=1.5, label="approach, from the pre-grasp")],
                    fontsize=6, loc="upper left")
@@ -169,8 +169,6 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
     ax4.annotate("base", (base[0, 3], base[1, 3]), textcoords="offset points", xytext=(6, 6), fontsize=7)
     ax1.scatter([base[0, 3]], [base[1, 3]], [base[2, 3]], marker="^", s=60, c="k", depthshade=False)
     if stages is not None and len(g):
-        from matplotlib.lines import Line2D
-
         present = [FAILURE_STAGES[int(k)] for k in np.unique(stages)]
         ax4.legend(
             handles=[Line2D([], [], marker="x", ls="", color=STAGE_COLOURS.get(n, PURPLE), label=n) for n in present],
@@ -181,8 +179,6 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
     ax4.set_xlabel("x (m)")
     ax4.set_ylabel("y (m)")
     ax4.set_title("top view (table frame)")
-    from matplotlib.lines import Line2D
-
     classes = [("table", GREY, (i < 0).any()), ("grasp target", TEAL, (i == target).any()),
                ("other objects", ORANGE, ((i >= 0) & (i != target) & (i < FIXTURE_ID_BEGIN)).any()),
                ("fixtures", BROWN, (i >= FIXTURE_ID_BEGIN).any())]
@@ -203,8 +199,6 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
         ax5.legend(fontsize=6, loc="upper left")
         ax5.set_title(f"RRT-Connect trees, grasp {grasp_index}")
         axes3d.append(ax5)
-    from matplotlib.ticker import FormatStrFormatter, MaxNLocator
-
     for ax in axes3d:
         # equal aspect: one cube of data around what is drawn, every axis at the same scale
         lo, hi = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()]).T
@@ -214,7 +208,7 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(max(lo[2], centre[2] - half), max(lo[2], centre[2] - half) + 2 * half)
         ax.set_box_aspect((1.0, 1.0, 1.0))
-        for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y"), (ax.zaxis, "z")):
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
             axis.set_major_locator(MaxNLocator(4))
             axis.set_major_formatter(FormatStrFormatter("%.2f"))
             axis.set_tick_params(labelsize=6)

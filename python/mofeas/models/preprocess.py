@@ -352,7 +352,7 @@ def jaw_parameters() -> List[float]:
     region (TCP frame), taken from ``mofeas._core.jaw_region`` (one home: the C++ gripper geometry); the half gap
     grows by width / 2, the width is capped at the hand's ``max_opening``, and the TCP sits ``tcp_to_pad_end``
     short of the grasp depth (``mofeas.io.shards.grasp_to_tcp``). :func:`jaw_region_mask` reads them;
-    ``tests/python/test_target_exclusion.py`` checks it against the labeller's ``_core.jaw_region_contains``."""
+    ``tests/python/test_clearance.py`` checks it against the labeller's ``_core.jaw_region_contains``."""
     from mofeas import _core
     from mofeas.io.shards import TCP_TO_PAD_END_M
     from mofeas.robot import load_panda
@@ -634,7 +634,7 @@ def gripper_gaps_cells(
         d_t = pts.pow(2).sum(1).unsqueeze(0) - 2.0 * torch.mm(t, pts.t()) + t.pow(2).sum(1, keepdim=True)
         alive = (d_t > epsilon * epsilon).to(local.dtype)  # [B, P]
     else:
-        # Points in every grasp frame; TCP frame: x_tcp = -z_g, y_tcp = y_g, z_tcp = x_g - (depth - 0.0095).
+        # Points in every grasp frame (jaw_region_mask goes on to the TCP frame).
         pl = torch.mm(pts, r.transpose(0, 1).reshape(3, 3 * b)).reshape(pts.shape[0], b, 3).transpose(0, 1)
         pl = pl - torch.bmm(t.unsqueeze(1), r)  # [B, P, 3]
         inside = jaw_region_mask(pl, grasps, jaw)
