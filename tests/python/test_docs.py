@@ -102,3 +102,16 @@ def test_readme_apt_line_lists_what_setup_installs():
     debs = set(re.search(r"debs=\((.*?)\)", setup, re.S).group(1).split()) - {"libgtest-dev"}
     line = next(line for _, line in code_lines(("sudo apt-get install",)))
     assert debs <= set(line.split()), sorted(debs - set(line.split()))
+
+
+def test_readme_pip_route_takes_the_pinned_cpu_torch():
+    """The README's pip command names PyTorch's CPU index, and the torch pin is one exact version, the same for the
+    isolated build and at run time, so that index serves the build the cascade links against."""
+    import tomllib
+
+    meta = tomllib.loads((REPO / "pyproject.toml").read_text())
+    build = [r for r in meta["build-system"]["requires"] if r.startswith("torch")]
+    run = [r for r in meta["project"]["dependencies"] if r.startswith("torch")]
+    assert len(build) == 1 and build == run and re.fullmatch(r"torch==\d+\.\d+\.\d+", build[0]), (build, run)
+    line = next(line for _, line in code_lines(("python3 -m venv",)))
+    assert "pip install --extra-index-url https://download.pytorch.org/whl/cpu ." in line, line

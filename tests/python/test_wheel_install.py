@@ -60,7 +60,7 @@ def env(tmp_path_factory):
     model = export_untrained("nnet", data / "nnet.ts", seed=1)
     shard = write_toy_shard(data / "toy.h5", scenes=2, seed=31, split="novel", grasps_per_object=4)
     clean = {"PATH": f"{venv / 'bin'}:/usr/bin:/bin", "HOME": str(root), "LANG": "C.UTF-8"}
-    return {"root": root, "venv": venv, "site": site, "model": model, "shard": shard, "env": clean,
+    return {"root": root, "venv": venv, "site": site, "model": model, "shard": shard, "env": clean, "wheel": wheel,
             "keep": {pathlib.Path(torch.__file__).resolve().parents[1]: deps}}
 
 
@@ -113,3 +113,20 @@ def test_eval_cascade_runs_from_the_installed_package(env):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     results = json.loads((out / "results.json").read_text())
     assert results  # a report was written from the hidden-source run
+
+
+def test_auditwheel_show_says_what_docs_packaging_says(env):
+    """docs/packaging.md's `auditwheel show` figures are this wheel's: the platform tag it is consistent with and
+    the manylinux tag its versioned symbols constrain it to (both read from the doc, not hard-coded here)."""
+    import re
+
+    pytest.importorskip("auditwheel")
+    doc = (REPO / "docs" / "packaging.md").read_text()
+    consistent = re.search(r'consistent with\s+the platform tag `([\w.]+)`', doc).group(1)
+    constrained = re.search(r"constrain the platform tag to (manylinux_\d+_\d+_\w+)", doc).group(1)
+    r = subprocess.run([sys.executable, "-m", "auditwheel", "show", str(env["wheel"])], capture_output=True,
+                       text=True, timeout=300, check=False)
+    assert r.returncode == 0, r.stderr[-2000:]
+    text = " ".join(r.stdout.split())
+    assert f'consistent with the following platform tag: "{consistent}"' in text, text[:600]
+    assert f'constrains the platform tag to "{constrained}"' in text, text[-1500:]
