@@ -31,8 +31,6 @@ import platform
 import tempfile
 import time
 
-import numpy as np
-
 
 def timed(fn, repeats: int, cpu: list[float] | None = None) -> list[float]:
     """Wall seconds per call; process CPU seconds per call appended to ``cpu`` (on a shared machine the
@@ -67,7 +65,9 @@ def parse_variant(spec: str) -> tuple[str, dict]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument(
-        "--families", default="nnet", help="comma list of nnet, conv3d, ptx, each optionally FAMILY:KEY=VALUE..."
+        "--families",
+        default="nnet",
+        help="comma list of nnet, conv3d, ptx, each optionally FAMILY:KEY=VALUE...",
     )
     ap.add_argument("--model", default="", help="an exported model file instead of a random paper-size one")
     ap.add_argument("--points", type=int, default=12000)
@@ -80,7 +80,6 @@ def main() -> int:
     args = ap.parse_args()
 
     import torch
-
     from mofeas.cascade import Cascade
     from mofeas.models.toymodels import base_frame_inputs, export_untrained
 
@@ -99,14 +98,22 @@ def main() -> int:
             path = (
                 pathlib.Path(spec)
                 if args.model
-                else export_untrained(family, pathlib.Path(tmp) / f"{family}_{number}.ts", overrides=overrides)
+                else export_untrained(
+                    family, pathlib.Path(tmp) / f"{family}_{number}.ts", overrides=overrides
+                )
             )
             label = f"{family} {overrides}" if overrides else family
             row: dict = {"model": str(path) if args.model else f"{label} (paper size, random weights)"}
             row["overrides"] = overrides
-            paths = (("one_call", False, False), ("amortised_module_fps", True, False), ("amortised", True, True))
+            paths = (
+                ("one_call", False, False),
+                ("amortised_module_fps", True, False),
+                ("amortised", True, True),
+            )
             for name, amortize, native in paths:
-                cascade = Cascade(path, batch_size=args.batch, amortize_scene=amortize, native_sampling=native)
+                cascade = Cascade(
+                    path, batch_size=args.batch, amortize_scene=amortize, native_sampling=native
+                )
                 row["family"] = cascade.info["family"]
                 for _ in range(args.warmup):
                     cascade.score(points, seg, grasps[: args.batch])
@@ -148,7 +155,9 @@ def main() -> int:
             base = first_of.setdefault(row["family"], row["amortised"]["candidates_per_s"])
             row["amortised_relative_to_first_of_family"] = row["amortised"]["candidates_per_s"] / base
             results.append(row)
-            print(f"{row['model']}: amortised x{row['amortised_relative_to_first_of_family']:.2f} of the first {row['family']} row")
+            print(
+                f"{row['model']}: amortised x{row['amortised_relative_to_first_of_family']:.2f} of the first {row['family']} row"
+            )
             print(
                 f"{row['family']:7s} [idle-core estimate from CPU time: one-call "
                 f"{row['one_call']['candidates_per_s_idle_estimate']:.0f}, amortised "
@@ -164,7 +173,11 @@ def main() -> int:
             )
     report = {
         "settings": vars(args),
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "load_average": os.getloadavg()},
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "load_average": os.getloadavg(),
+        },
         "torch": torch.__version__,
         "results": results,
     }

@@ -26,9 +26,8 @@ import tempfile
 import time
 import xml.etree.ElementTree as ET
 
-import numpy as np
-
 import mofeas
+import numpy as np
 from mofeas.collision import tabletop_cloud
 
 RESOLUTION = 0.01
@@ -37,9 +36,11 @@ RESOLUTION = 0.01
 class PybulletChecker:
     """The shipped Panda in pybullet (DIRECT), against a voxel box mesh and an optional table plane."""
 
-    def __init__(self, points: np.ndarray, table_plane, point_obstacles: tuple[np.ndarray, float] | None = None):
+    def __init__(
+        self, points: np.ndarray, table_plane, point_obstacles: tuple[np.ndarray, float] | None = None
+    ):
         """``points``: the scene cloud, as 1 cm voxel boxes. ``point_obstacles``: (points [N, 3], radius) judged
-        as points, each a sphere of that radius (the jaw rule's target points; tools/reference_labeller.py)."""
+        as points, each a sphere of that radius (the jaw rule's target points; tests/python/oracles/reference_labeller.py)."""
         import pybullet
 
         self.p = pybullet
@@ -61,26 +62,49 @@ class PybulletChecker:
         self.fingers = [self.joint["panda_finger_joint1"], self.joint["panda_finger_joint2"]]
         srdf = ET.parse(description / "srdf" / "panda.srdf").getroot()
         allowed = {frozenset((d.get("link1"), d.get("link2"))) for d in srdf.findall("disable_collisions")}
-        links = ["panda_link0", *[f"panda_link{i}" for i in range(1, 8)], "panda_hand", "panda_leftfinger", "panda_rightfinger"]
+        links = [
+            "panda_link0",
+            *[f"panda_link{i}" for i in range(1, 8)],
+            "panda_hand",
+            "panda_leftfinger",
+            "panda_rightfinger",
+        ]
         self.pairs = [
             (self.link[a], self.link[b])
             for i, a in enumerate(links)
             for b in links[i + 1 :]
             if frozenset((a, b)) not in allowed
         ]
-        voxels = np.unique(np.floor(np.asarray(points).reshape(-1, 3) * (1.0 / RESOLUTION)).astype(np.int64), axis=0)
+        voxels = np.unique(
+            np.floor(np.asarray(points).reshape(-1, 3) * (1.0 / RESOLUTION)).astype(np.int64), axis=0
+        )
         corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
         vertices = (voxels[:, None, :] + corners[None]).reshape(-1, 3) * RESOLUTION
         faces = np.array(
-            [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-             [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+            [
+                [0, 1, 3],
+                [0, 3, 2],
+                [4, 6, 7],
+                [4, 7, 5],
+                [0, 4, 5],
+                [0, 5, 1],
+                [2, 3, 7],
+                [2, 7, 6],
+                [0, 2, 6],
+                [0, 6, 4],
+                [1, 5, 7],
+                [1, 7, 3],
+            ]
         )
         indices = (faces[None] + 8 * np.arange(len(voxels))[:, None, None]).reshape(-1)
         self.scene = None  # no voxel (a scene of the target alone)
         if len(voxels):
             shape = pybullet.createCollisionShape(
-                pybullet.GEOM_MESH, vertices=vertices.tolist(), indices=indices.tolist(),
-                flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self.client,
+                pybullet.GEOM_MESH,
+                vertices=vertices.tolist(),
+                indices=indices.tolist(),
+                flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH,
+                physicsClientId=self.client,
             )
             self.scene = pybullet.createMultiBody(0, shape, physicsClientId=self.client)
         self.table = None
@@ -88,14 +112,18 @@ class PybulletChecker:
             # Only a horizontal table is needed here: solid below z = -d.
             assert np.allclose(table_plane[:3], [0, 0, 1])
             plane = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=self.client)
-            self.table = pybullet.createMultiBody(0, plane, basePosition=[0, 0, -table_plane[3]], physicsClientId=self.client)
+            self.table = pybullet.createMultiBody(
+                0, plane, basePosition=[0, 0, -table_plane[3]], physicsClientId=self.client
+            )
         self.voxel_count = len(voxels)
         self.points_body = None
         if point_obstacles is not None and len(point_obstacles[0]) > 0:
             centres, radius = np.asarray(point_obstacles[0], float), float(point_obstacles[1])
             shapes = pybullet.createCollisionShapeArray(
-                shapeTypes=[pybullet.GEOM_SPHERE] * len(centres), radii=[radius] * len(centres),
-                collisionFramePositions=centres.tolist(), physicsClientId=self.client,
+                shapeTypes=[pybullet.GEOM_SPHERE] * len(centres),
+                radii=[radius] * len(centres),
+                collisionFramePositions=centres.tolist(),
+                physicsClientId=self.client,
             )
             self.points_body = pybullet.createMultiBody(0, shapes, physicsClientId=self.client)
 
@@ -109,7 +137,9 @@ class PybulletChecker:
             return False
         if self.table is not None and p.getClosestPoints(self.robot, self.table, 0.0, physicsClientId=c):
             return False
-        if self.points_body is not None and p.getClosestPoints(self.robot, self.points_body, 0.0, physicsClientId=c):
+        if self.points_body is not None and p.getClosestPoints(
+            self.robot, self.points_body, 0.0, physicsClientId=c
+        ):
             return False
         for a, b in self.pairs:
             if p.getClosestPoints(self.robot, self.robot, 0.0, a, b, physicsClientId=c):
@@ -142,8 +172,12 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
     q_low = pool[over][:configs]
     surface = mofeas.RobotGeometry(panda, solid_links=False)
     rows = []
-    for label, plane, q in (("cloud + table", table_plane, q), ("cloud only", None, q),
-                            ("TCP low over table", table_plane, q_low)):
+    q_all = q
+    for label, plane, q in (
+        ("cloud + table", table_plane, q_all),
+        ("cloud only", None, q_all),
+        ("TCP low over table", table_plane, q_low),
+    ):
         start = time.perf_counter()
         scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=plane)
         build_s = time.perf_counter() - start
@@ -162,7 +196,9 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
         wide = rng.uniform(panda.lower_limits, panda.upper_limits, (100000, 7))
         wide_rate, wide_verdict = _rate(lambda: fast.is_valid_batch(wide, opening), len(wide))
         bullet = PybulletChecker(points, plane)
-        bullet_rate, bullet_verdict = _rate(lambda: np.array([bullet.is_valid(x, opening) for x in q]), len(q))
+        bullet_rate, bullet_verdict = _rate(
+            lambda: np.array([bullet.is_valid(x, opening) for x in q]), len(q)
+        )
         bullet.close()
         row = {
             "scene": label,
@@ -182,54 +218,75 @@ def run(report: list | None = None, configs: int = 1000, repeat: int = 40, seed:
             "agreement_with_pybullet": float((verdict == bullet_verdict).mean()),
         }
         rows.append(row)
-    print(f"\nPanda vs a {len(points)}-point tabletop cloud at {RESOLUTION * 100:.0f} cm, checks per CPU-second "
-          f"on one thread, "
-          f"{configs} random in-limit configurations (opening {opening} m), the same ones for all checkers;\n"
-          f"'TCP low over table': {len(q_low)} random configurations with the TCP over the table below z = 0.25 m")
-    header = f"{'scene':<19} {'mix (coll.)':>11} {'early-out/s':>12} {'exact FCL/s':>12} {'pybullet/s':>11} " \
-             f"{'early/exact':>11} {'early/pyb':>10} {'exact/pyb':>10} {'agree pyb':>9}"
+    print(
+        f"\nPanda vs a {len(points)}-point tabletop cloud at {RESOLUTION * 100:.0f} cm, checks per CPU-second "
+        f"on one thread, "
+        f"{configs} random in-limit configurations (opening {opening} m), the same ones for all checkers;\n"
+        f"'TCP low over table': {len(q_low)} random configurations with the TCP over the table below z = 0.25 m"
+    )
+    header = (
+        f"{'scene':<19} {'mix (coll.)':>11} {'early-out/s':>12} {'exact FCL/s':>12} {'pybullet/s':>11} "
+        f"{'early/exact':>11} {'early/pyb':>10} {'exact/pyb':>10} {'agree pyb':>9}"
+    )
     print(header)
     print("-" * len(header))
     for r in rows[:3]:
-        print(f"{r['scene']:<19} {100 * r['colliding_fraction']:>10.1f}% {r['mofeas_early_out_checks_per_s']:>12,.0f} "
-              f"{r['mofeas_exact_checks_per_s']:>12,.0f} {r['pybullet_checks_per_s']:>11,.0f} "
-              f"{r['mofeas_early_out_checks_per_s'] / r['mofeas_exact_checks_per_s']:>10.0f}x "
-              f"{r['mofeas_early_out_checks_per_s'] / r['pybullet_checks_per_s']:>9.0f}x "
-              f"{r['mofeas_exact_checks_per_s'] / r['pybullet_checks_per_s']:>9.1f}x "
-              f"{100 * r['agreement_with_pybullet']:>8.1f}%")
+        print(
+            f"{r['scene']:<19} {100 * r['colliding_fraction']:>10.1f}% {r['mofeas_early_out_checks_per_s']:>12,.0f} "
+            f"{r['mofeas_exact_checks_per_s']:>12,.0f} {r['pybullet_checks_per_s']:>11,.0f} "
+            f"{r['mofeas_early_out_checks_per_s'] / r['mofeas_exact_checks_per_s']:>10.0f}x "
+            f"{r['mofeas_early_out_checks_per_s'] / r['pybullet_checks_per_s']:>9.0f}x "
+            f"{r['mofeas_exact_checks_per_s'] / r['pybullet_checks_per_s']:>9.1f}x "
+            f"{100 * r['agreement_with_pybullet']:>8.1f}%"
+        )
     print("solid convex links (the default) vs triangle-surface links (solid_links=False), same run:")
     for r in rows[:3]:
-        print(f"  {r['scene']:<19} early-out {r['mofeas_early_out_checks_per_s']:>10,.0f}/s solid, "
-              f"{r['surface_early_out_checks_per_s']:>10,.0f}/s surface; exact {r['mofeas_exact_checks_per_s']:>8,.0f}/s "
-              f"solid, {r['surface_exact_checks_per_s']:>8,.0f}/s surface; verdicts differ on "
-              f"{r['solid_vs_surface_disagreements']}/{r['configurations']}")
+        print(
+            f"  {r['scene']:<19} early-out {r['mofeas_early_out_checks_per_s']:>10,.0f}/s solid, "
+            f"{r['surface_early_out_checks_per_s']:>10,.0f}/s surface; exact {r['mofeas_exact_checks_per_s']:>8,.0f}/s "
+            f"solid, {r['surface_exact_checks_per_s']:>8,.0f}/s surface; verdicts differ on "
+            f"{r['solid_vs_surface_disagreements']}/{r['configurations']}"
+        )
     for r in rows[:2]:
-        print(f"{r['scene']}: {r['voxels']} voxels, scene built in {r['scene_build_ms']:.1f} ms; early-out on 100k "
-              f"other configurations: {r['mofeas_early_out_100k_checks_per_s']:,.0f}/s "
-              f"({100 * r['colliding_fraction_100k']:.1f}% colliding)")
+        print(
+            f"{r['scene']}: {r['voxels']} voxels, scene built in {r['scene_build_ms']:.1f} ms; early-out on 100k "
+            f"other configurations: {r['mofeas_early_out_100k_checks_per_s']:,.0f}/s "
+            f"({100 * r['colliding_fraction_100k']:.1f}% colliding)"
+        )
     # The labeller's other query: the gripper alone at TCP poses close to the table and its objects.
     scene = mofeas.Scene.from_points(points, resolution_m=RESOLUTION, table_plane=table_plane)
     poses = np.tile(panda.fk(q_low), (repeat // 4 or 1, 1, 1))
     fast = mofeas.CollisionChecker(panda, scene)
     exact = mofeas.CollisionChecker(panda, scene, early_out=False)
     gripper_fast, hits = _rate(lambda: fast.gripper_in_collision_batch(poses, opening), len(poses))
-    gripper_exact, exact_hits = _rate(lambda: exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low))
+    gripper_exact, exact_hits = _rate(
+        lambda: exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low)
+    )
     assert np.array_equal(hits[: len(q_low)], exact_hits)
     surface_fast = mofeas.CollisionChecker(surface, scene)
     surface_exact = mofeas.CollisionChecker(surface, scene, early_out=False)
-    surface_gripper_fast, _ = _rate(lambda: surface_fast.gripper_in_collision_batch(poses, opening), len(poses))
+    surface_gripper_fast, _ = _rate(
+        lambda: surface_fast.gripper_in_collision_batch(poses, opening), len(poses)
+    )
     surface_gripper_exact, _ = _rate(
-        lambda: surface_exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low))
-    gripper_row = {"scene": "gripper alone, TCP low over table", "configurations": len(q_low),
-                   "colliding_fraction": float(hits[: len(q_low)].mean()),
-                   "mofeas_early_out_checks_per_s": gripper_fast, "mofeas_exact_checks_per_s": gripper_exact,
-                   "surface_early_out_checks_per_s": surface_gripper_fast,
-                   "surface_exact_checks_per_s": surface_gripper_exact}
+        lambda: surface_exact.gripper_in_collision_batch(poses[: len(q_low)], opening), len(q_low)
+    )
+    gripper_row = {
+        "scene": "gripper alone, TCP low over table",
+        "configurations": len(q_low),
+        "colliding_fraction": float(hits[: len(q_low)].mean()),
+        "mofeas_early_out_checks_per_s": gripper_fast,
+        "mofeas_exact_checks_per_s": gripper_exact,
+        "surface_early_out_checks_per_s": surface_gripper_fast,
+        "surface_exact_checks_per_s": surface_gripper_exact,
+    }
     rows.append(gripper_row)
-    print(f"gripper alone at those {len(q_low)} TCP poses ({100 * gripper_row['colliding_fraction']:.1f}% colliding): "
-          f"{gripper_fast:,.0f}/s with the early-out, {gripper_exact:,.0f}/s exact FCL "
-          f"({gripper_fast / gripper_exact:.0f}x); surface links: {surface_gripper_fast:,.0f}/s early-out, "
-          f"{surface_gripper_exact:,.0f}/s exact")
+    print(
+        f"gripper alone at those {len(q_low)} TCP poses ({100 * gripper_row['colliding_fraction']:.1f}% colliding): "
+        f"{gripper_fast:,.0f}/s with the early-out, {gripper_exact:,.0f}/s exact FCL "
+        f"({gripper_fast / gripper_exact:.0f}x); surface links: {surface_gripper_fast:,.0f}/s early-out, "
+        f"{surface_gripper_exact:,.0f}/s exact"
+    )
     if report is not None:
         report.extend(rows)
     return rows

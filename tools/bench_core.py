@@ -11,9 +11,8 @@ import pathlib
 import sys
 import time
 
-import numpy as np
-
 import mofeas
+import numpy as np
 
 
 def _rate(count: int, seconds: float) -> float:
@@ -34,7 +33,12 @@ def bench_fk(panda, configurations) -> list[tuple[str, float]]:
     n = len(configurations)
     rows.append(("mofeas fk (batch, C++)", _rate(n, _best_of(lambda: panda.fk(configurations)))))
     loop = configurations[: n // 10]
-    rows.append(("mofeas tcp_pose (Python loop)", _rate(len(loop), _best_of(lambda: [panda.tcp_pose(q) for q in loop]))))
+    rows.append(
+        (
+            "mofeas tcp_pose (Python loop)",
+            _rate(len(loop), _best_of(lambda: [panda.tcp_pose(q) for q in loop])),
+        )
+    )
     try:
         import pinocchio as pin
 
@@ -61,7 +65,9 @@ def bench_ik(panda, configurations) -> list[tuple[str, float, float]]:
     start = time.perf_counter()
     result = panda.ik_batch(targets, seed=0)
     seconds = time.perf_counter() - start
-    rows.append(("mofeas ik_batch (LM, restarts)", _rate(len(targets), seconds), float(result["success"].mean())))
+    rows.append(
+        ("mofeas ik_batch (LM, restarts)", _rate(len(targets), seconds), float(result["success"].mean()))
+    )
     try:
         import frankik
 
@@ -74,7 +80,9 @@ def bench_ik(panda, configurations) -> list[tuple[str, float, float]]:
             solutions = frankik.ik_full(flange, q, q[6], is_fr3=False)
             solved += bool(np.any(~np.isnan(np.asarray(solutions)).any(axis=1)))
         seconds = time.perf_counter() - start
-        rows.append(("frankik ik_full (analytical, q7 given)", _rate(len(flanges), seconds), solved / len(flanges)))
+        rows.append(
+            ("frankik ik_full (analytical, q7 given)", _rate(len(flanges), seconds), solved / len(flanges))
+        )
     except ImportError:
         rows.append(("frankik (not installed)", float("nan"), float("nan")))
     return rows

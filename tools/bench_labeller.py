@@ -6,7 +6,7 @@
   random grasps around them, table half-space), with the default settings;
 * the same run with the collision module's default distance-field margin (0.15 m) as a baseline
   measured in the same process run: the labels are identical, only the speed differs;
-* label agreement with tools/reference_labeller.py (frankik IK + pybullet collision + pybullet-planning's
+* label agreement with tests/python/oracles/reference_labeller.py (frankik IK + pybullet collision + pybullet-planning's
   ``rrt_connect``, the paper's oracle, with the same 10,000-iteration budget) on the first
   ``--reference-queries`` grasps, and its time per query;
 * mplib 0.2.1 (OMPL RRTConnect on FCL + OctoMap, budgeted by time only) on the path stage of those queries,
@@ -20,7 +20,7 @@
   and shelf queries, CPU time per failure before (FCL's octree traversal) and after (the leaf test), interleaved in
   one run, with iterations/s, collision queries/s, exact tests/s, the time shares (collision, nearest-neighbour
   search, the rest) and tree sizes; feasible queries in the same scenes; mplib with mofeas's median as its budget;
-* labelling cost with fixtures (tools/probe_fixture_paths.py's shelf, cubby, bin) before and after.
+* labelling cost with fixtures (experiments/probe_fixture_paths.py's shelf, cubby, bin) before and after.
 
 Targets: issue 3: >= 100 labels/s per core, <= 50 ms median per 10k-iteration exhaustion (joint-space wall);
 issue 13: <= 0.3 s CPU median per 10k-iteration narrow-passage failure. This is a measurement, not a test. Usage: ``python tools/bench_labeller.py [--scenes 8] [--grasps-per-object 6]``.
@@ -36,9 +36,8 @@ import tempfile
 import time
 
 import h5py
-import numpy as np
-
 import mofeas
+import numpy as np
 from mofeas import _core, io, labelling
 from mofeas.io.shards import approach_rotation
 
@@ -92,13 +91,22 @@ def tabletop(rng, n_objects: int, grasps_per_object: int) -> dict:
     table = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
     points.append(table)
     ids.append(np.full(len(table), -1, dtype=np.int32))
-    return {"points": np.concatenate(points), "object_ids": np.concatenate(ids), "grasps": np.concatenate(grasps)}
+    return {
+        "points": np.concatenate(points),
+        "object_ids": np.concatenate(ids),
+        "grasps": np.concatenate(grasps),
+    }
 
 
 def write_shard(path: pathlib.Path, scenes: list[dict]) -> None:
     with h5py.File(path, "w") as f:
-        f.attrs.update(format="mofeas-shard", schema_version=1, split="bench", source="synthetic",
-                       generator="tools/bench_labeller.py")
+        f.attrs.update(
+            format="mofeas-shard",
+            schema_version=1,
+            split="bench",
+            source="synthetic",
+            generator="tools/bench_labeller.py",
+        )
         for i, s in enumerate(scenes):
             g = f.create_group(f"scenes/{i:06d}")
             g.attrs.update(scene_id=i, camera="synthetic", frame=0)
@@ -112,8 +120,9 @@ def write_shard(path: pathlib.Path, scenes: list[dict]) -> None:
 
 
 def run_labeller(shard: pathlib.Path, out: pathlib.Path, extra: list[str]) -> dict:
-    command = labelling.label_command([shard], out, threads=1, seed=0, max_iterations=10000,
-                                      extra_args=["--quiet", *extra])
+    command = labelling.label_command(
+        [shard], out, threads=1, seed=0, max_iterations=10000, extra_args=["--quiet", *extra]
+    )
     start = time.perf_counter()
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - start
@@ -123,27 +132,46 @@ def run_labeller(shard: pathlib.Path, out: pathlib.Path, extra: list[str]) -> di
     feasible = labels.concatenated("feasible").astype(bool)
     seconds = np.concatenate([labels.scenes[k].stage_seconds.sum(axis=1) for k in sorted(labels.scenes)])
     stages = labels.concatenated("failure_stage")
-    return {"n": labels.num_labels, "wall_s": wall, "feasible": feasible, "seconds": seconds, "stages": stages,
-            "iterations": labels.concatenated("iterations")}
+    return {
+        "n": labels.num_labels,
+        "wall_s": wall,
+        "feasible": feasible,
+        "seconds": seconds,
+        "stages": stages,
+        "iterations": labels.concatenated("iterations"),
+    }
 
 
 def describe(name: str, r: dict) -> None:
     n, f = r["n"], r["feasible"]
-    print(f"{name}: {n} labels in {r['wall_s']:.2f} s wall (process start, shard read, writes included) "
-          f"= {n / r['wall_s']:.1f} labels/s/core; {100 * f.mean():.1f}% feasible")
+    print(
+        f"{name}: {n} labels in {r['wall_s']:.2f} s wall (process start, shard read, writes included) "
+        f"= {n / r['wall_s']:.1f} labels/s/core; {100 * f.mean():.1f}% feasible"
+    )
     for label, mask in (("feasible", f), ("infeasible", ~f)):
         if mask.any():
             t = 1e3 * r["seconds"][mask]
-            print(f"    {label:10s} median {np.median(t):6.1f} ms  p95 {np.percentile(t, 95):6.1f} ms  "
-                  f"mean {t.mean():6.1f} ms  (n={mask.sum()})")
+            print(
+                f"    {label:10s} median {np.median(t):6.1f} ms  p95 {np.percentile(t, 95):6.1f} ms  "
+                f"mean {t.mean():6.1f} ms  (n={mask.sum()})"
+            )
     counts = {io.FAILURE_STAGES[s]: int((r["stages"] == s).sum()) for s in np.unique(r["stages"])}
     print(f"    stages: {counts}")
+
+
+#: the scripts this benchmark reuses that live outside tools/: the test oracle and an experiment's scenes
+_ROOT = pathlib.Path(__file__).resolve().parents[1]
+_ELSEWHERE = {
+    "reference_labeller": _ROOT / "tests" / "python" / "oracles",
+    "probe_fixture_paths": _ROOT / "experiments",
+}
 
 
 def _load_tool(name: str):
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location(name, pathlib.Path(__file__).with_name(f"{name}.py"))
+    folder = _ELSEWHERE.get(name, pathlib.Path(__file__).resolve().parent)
+    spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -178,16 +206,20 @@ def agreement(scenes: list[dict], ours: dict, queries: int, cap_s: float) -> lis
     n = len(done)
     seconds = np.array([d["seconds"] for d in done])
     capped = sum(d["stage"] == "path" and 0 < d["iterations"] < 10000 for d in done)
-    print(f"reference (frankik IK + pybullet collision + pybullet-planning rrt_connect, 10k budget) on {n} grasps: "
-          f"verdicts agree {100 * same_verdict / n:.1f}%, stages agree {100 * same_stage / n:.1f}%; reference median "
-          f"{1e3 * np.median(seconds):.0f} ms, p95 {1e3 * np.percentile(seconds, 95):.0f} ms per grasp "
-          f"({n / seconds.sum():.2f} labels/s); {capped} path queries stopped by the {cap_s:.0f} s safety cap")
+    print(
+        f"reference (frankik IK + pybullet collision + pybullet-planning rrt_connect, 10k budget) on {n} grasps: "
+        f"verdicts agree {100 * same_verdict / n:.1f}%, stages agree {100 * same_stage / n:.1f}%; reference median "
+        f"{1e3 * np.median(seconds):.0f} ms, p95 {1e3 * np.percentile(seconds, 95):.0f} ms per grasp "
+        f"({n / seconds.sum():.2f} labels/s); {capped} path queries stopped by the {cap_s:.0f} s safety cap"
+    )
     feasible = np.array([d["stage"] == "none" for d in done])
     for label, mask in (("feasible", feasible), ("infeasible", ~feasible)):
         if mask.any():
             t = 1e3 * seconds[mask]
-            print(f"    reference {label:10s} median {np.median(t):6.1f} ms  p95 {np.percentile(t, 95):6.1f} ms  "
-                  f"(n={mask.sum()})")
+            print(
+                f"    reference {label:10s} median {np.median(t):6.1f} ms  p95 {np.percentile(t, 95):6.1f} ms  "
+                f"(n={mask.sum()})"
+            )
     for (mine, theirs), count in sorted(pairs.items()):
         print(f"    mofeas {mine:18s} reference {theirs:18s} x{count}")
     return done
@@ -202,7 +234,9 @@ def mplib_python() -> pathlib.Path | None:
     if not python.exists():
         try:
             subprocess.run(["python3", "-m", "venv", str(MPLIB_VENV)], check=True)
-            subprocess.run([str(MPLIB_VENV / "bin" / "pip"), "install", "-q", "mplib==0.2.1", "numpy<2"], check=True)
+            subprocess.run(
+                [str(MPLIB_VENV / "bin" / "pip"), "install", "-q", "mplib==0.2.1", "numpy<2"], check=True
+            )
         except (subprocess.CalledProcessError, OSError) as error:
             print(f"mplib: no venv ({error}); skipped")
             return None
@@ -224,22 +258,42 @@ def mplib_agreement(done: list[dict], time_s: float, tmp: pathlib.Path) -> None:
     for d in rows:
         points, ids, grasp = d["scene"]["points"], d["scene"]["object_ids"], d["grasp"]
         objects = points[ids >= 0]
-        kept = objects[np.linalg.norm(objects - grasp[13:16], axis=1) > labelling.default_settings().epsilon_m]
+        kept = objects[
+            np.linalg.norm(objects - grasp[13:16], axis=1) > labelling.default_settings().epsilon_m
+        ]
         table = points[ids < 0] - np.array([0.0, 0.0, 0.005])
         clouds.append(np.concatenate([kept, table]))
     import shutil
 
     # mplib writes a processed URDF (``*_mplib.urdf``) beside the one it loads: give it a copy.
     assets = shutil.copytree(mofeas.asset_dir(), tmp / "panda_description")
-    np.savez(tmp / "mplib_in.npz", urdf=str(assets / "urdf" / "panda.urdf"), srdf=str(assets / "srdf" / "panda.srdf"),
-             home=np.asarray(mofeas.HOME), goals=np.stack([d["q_pre"] for d in rows]),
-             widths=np.array([float(d["grasp"][1]) for d in rows]), points=np.concatenate(clouds),
-             offsets=np.concatenate([[0], np.cumsum([len(c) for c in clouds])]), time_s=time_s, resolution_m=0.01,
-             range_rad=0.2 * float(np.linalg.norm(np.subtract(mofeas.load_panda().upper_limits,
-                                                               mofeas.load_panda().lower_limits))))
-    result = subprocess.run([str(python), str(pathlib.Path(__file__).with_name("mplib_worker.py")),
-                             str(tmp / "mplib_in.npz"), str(tmp / "mplib_out.npz")],
-                            capture_output=True, text=True, check=False)
+    np.savez(
+        tmp / "mplib_in.npz",
+        urdf=str(assets / "urdf" / "panda.urdf"),
+        srdf=str(assets / "srdf" / "panda.srdf"),
+        home=np.asarray(mofeas.HOME),
+        goals=np.stack([d["q_pre"] for d in rows]),
+        widths=np.array([float(d["grasp"][1]) for d in rows]),
+        points=np.concatenate(clouds),
+        offsets=np.concatenate([[0], np.cumsum([len(c) for c in clouds])]),
+        time_s=time_s,
+        resolution_m=0.01,
+        range_rad=0.2
+        * float(
+            np.linalg.norm(np.subtract(mofeas.load_panda().upper_limits, mofeas.load_panda().lower_limits))
+        ),
+    )
+    result = subprocess.run(
+        [
+            str(python),
+            str(pathlib.Path(__file__).with_name("mplib_worker.py")),
+            str(tmp / "mplib_in.npz"),
+            str(tmp / "mplib_out.npz"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if result.returncode != 0:
         print(f"mplib worker failed: {result.stderr.strip().splitlines()[-1:]}")
         return
@@ -248,11 +302,13 @@ def mplib_agreement(done: list[dict], time_s: float, tmp: pathlib.Path) -> None:
     reference_solved = np.array([d["stage"] not in ("path",) for d in rows])
     ours_reached = np.array([d["ours"] not in ("ik", "pregrasp_ik") for d in rows])
     ours_solved = np.array([d["ours"] != "path" for d in rows])
-    print(f"mplib 0.2.1 RRTConnect ({time_s:.1f} s time budget, no iteration cap) on the {len(rows)} path queries "
-          f"of the reference: path verdict agrees with pybullet-planning on {100 * np.mean(solved == reference_solved):.1f}%, "
-          f"with mofeas on {100 * np.mean((solved == ours_solved)[ours_reached]):.1f}% of the {ours_reached.sum()} "
-          f"mofeas also planned; {100 * solved.mean():.1f}% solved; median {1e3 * np.median(seconds):.1f} ms, "
-          f"p95 {1e3 * np.percentile(seconds, 95):.1f} ms per query (octree update excluded)")
+    print(
+        f"mplib 0.2.1 RRTConnect ({time_s:.1f} s time budget, no iteration cap) on the {len(rows)} path queries "
+        f"of the reference: path verdict agrees with pybullet-planning on {100 * np.mean(solved == reference_solved):.1f}%, "
+        f"with mofeas on {100 * np.mean((solved == ours_solved)[ours_reached]):.1f}% of the {ours_reached.sum()} "
+        f"mofeas also planned; {100 * solved.mean():.1f}% solved; median {1e3 * np.median(seconds):.1f} ms, "
+        f"p95 {1e3 * np.percentile(seconds, 95):.1f} ms per query (octree update excluded)"
+    )
     for d, s, status in zip(rows, solved, out["status"]):
         if s != (d["stage"] != "path"):
             print(f"    mplib {status!s:16s} pybullet-planning {d['stage']:18s} mofeas {d['ours']}")
@@ -269,8 +325,18 @@ def exhaustion(scene: dict, queries: int, motion_resolution_rad: float | None = 
     goal[0] += 1.0  # beyond the wall at q0 in (0.4, 0.6)
     times = []
     for seed in range(queries):
-        out = _core.plan_rrt_connect(robot, points, mofeas.HOME, goal, seed, settings, 0.04,
-                                     np.array([0.0, 0.0, 1.0, 0.002]), 0.01, (0, 0.4, 0.6))
+        out = _core.plan_rrt_connect(
+            robot,
+            points,
+            mofeas.HOME,
+            goal,
+            seed,
+            settings,
+            0.04,
+            np.array([0.0, 0.0, 1.0, 0.002]),
+            0.01,
+            (0, 0.4, 0.6),
+        )
         assert out["status"] == "budget_exhausted" and out["iterations"] == 10000, out["status"]
         times.append(out["time_s"])
     return np.array(times)
@@ -290,8 +356,18 @@ def _plan(robot, q, seed, leaf_test, certified, memo=True, goal=None, profile=Fa
     settings.certified_edges = certified
     settings.remember_valid_states = memo
     settings.profile = profile
-    return _core.plan_rrt_connect(robot, q["points"], mofeas.HOME, q["goal"] if goal is None else goal, seed, settings,
-                                  q["opening_m"], q["table_plane"], 0.01, leaf_test=leaf_test)
+    return _core.plan_rrt_connect(
+        robot,
+        q["points"],
+        mofeas.HOME,
+        q["goal"] if goal is None else goal,
+        seed,
+        settings,
+        q["opening_m"],
+        q["table_plane"],
+        0.01,
+        leaf_test=leaf_test,
+    )
 
 
 def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> None:
@@ -304,8 +380,10 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
     with tempfile.TemporaryDirectory() as tmp:  # the structured families' scenes, generated and labelled here
         structured = narrow.structured_queries(tmp, per_family, seeds)
     queries = narrow.queries(per_family) + structured
-    print("narrow-passage queries from the structured families (path-stage failures of tools/run_families.py's "
-          "scenes, target removed): " + ", ".join(f"{q['name']}: {q['source']}" for q in structured))
+    print(
+        "narrow-passage queries from the structured families (path-stage failures of experiments/run_families.py's "
+        "scenes, target removed): " + ", ".join(f"{q['name']}: {q['source']}" for q in structured)
+    )
     cpu = {name: {} for name, *_ in NARROW_CONFIGS}
     profiled = {}
     for q in queries:
@@ -316,25 +394,31 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
                     raise RuntimeError(f"{q['name']} seed {seed}: {out['status']}, not an exhaustion")
                 cpu[name].setdefault(q["family"], []).append(out["cpu_time_s"])
         profiled[q["name"]] = _plan(robot, q, 0, True, False, profile=True)
-    print(f"10k-iteration exhaustions on narrow passages: {len(queries)} queries (up to {per_family} per family, "
-          f"tools/narrow_passages.py) x {seeds} seeds, one thread, CPU time of plan() (thread clock), "
-          f"configurations interleaved per query")
+    print(
+        f"10k-iteration exhaustions on narrow passages: {len(queries)} queries (up to {per_family} per family, "
+        f"tools/narrow_passages.py) x {seeds} seeds, one thread, CPU time of plan() (thread clock), "
+        f"configurations interleaved per query"
+    )
     base_name = NARROW_CONFIGS[0][0]
     for name, *_ in NARROW_CONFIGS:
         every = np.concatenate(list(cpu[name].values()))
         base = np.concatenate(list(cpu[base_name].values()))
         per_family = "  ".join(f"{f} {1e3 * np.median(v):.0f}" for f, v in cpu[name].items())
-        print(f"    {name:32s} median {1e3 * np.median(every):6.0f} ms  p95 {1e3 * np.percentile(every, 95):6.0f} ms"
-              f"  ({np.median(base) / np.median(every):.2f}x)   per family (median ms): {per_family}")
+        print(
+            f"    {name:32s} median {1e3 * np.median(every):6.0f} ms  p95 {1e3 * np.percentile(every, 95):6.0f} ms"
+            f"  ({np.median(base) / np.median(every):.2f}x)   per family (median ms): {per_family}"
+        )
     print("    where the time goes (defaults: leaf test + memo, seed 0, profiled run):")
     for name, out in profiled.items():
         t = out["time_s"]
         checks = out["validity_queries"] + out["certificate_queries"]
-        print(f"      {name:11s} {out['iterations'] / t:8.0f} iterations/s  {checks / t:8.0f} collision queries/s  "
-              f"{out['exact_tests'] / t:7.0f} exact tests/s  {out['memo_hits'] / out['iterations']:4.2f} memo hits/iteration  collision {100 * out['collision_time_s'] / t:4.1f}%  "
-              f"nearest-neighbour {100 * out['nn_time_s'] / t:4.1f}%  rest "
-              f"{100 * (1 - (out['collision_time_s'] + out['nn_time_s']) / t):4.1f}%  trees {out['start_tree']} + "
-              f"{out['goal_tree']}")
+        print(
+            f"      {name:11s} {out['iterations'] / t:8.0f} iterations/s  {checks / t:8.0f} collision queries/s  "
+            f"{out['exact_tests'] / t:7.0f} exact tests/s  {out['memo_hits'] / out['iterations']:4.2f} memo hits/iteration  collision {100 * out['collision_time_s'] / t:4.1f}%  "
+            f"nearest-neighbour {100 * out['nn_time_s'] / t:4.1f}%  rest "
+            f"{100 * (1 - (out['collision_time_s'] + out['nn_time_s']) / t):4.1f}%  trees {out['start_tree']} + "
+            f"{out['goal_tree']}"
+        )
     # Feasible queries in the same scenes: random collision-free goals, each configuration on the same goals.
     feasible = {name: [] for name, *_ in NARROW_CONFIGS}
     for index, q in enumerate(queries):
@@ -352,10 +436,15 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
                 if out["success"]:
                     feasible[name].append(out["cpu_time_s"])
     base = np.median(feasible[base_name])
-    print(f"    feasible queries in the same scenes ({len(feasible[base_name])} solved of {4 * len(queries)} random "
-          f"free goals): " + "  ".join(f"{name.split(':')[0]} {'(' + name.split(':')[1].strip() + ')' if ':' in name else ''}"
-                                        f" median {1e3 * np.median(v):.1f} ms ({base / np.median(v):.2f}x)"
-                                        for name, v in feasible.items()))
+    print(
+        f"    feasible queries in the same scenes ({len(feasible[base_name])} solved of {4 * len(queries)} random "
+        f"free goals): "
+        + "  ".join(
+            f"{name.split(':')[0]} {'(' + name.split(':')[1].strip() + ')' if ':' in name else ''}"
+            f" median {1e3 * np.median(v):.1f} ms ({base / np.median(v):.2f}x)"
+            for name, v in feasible.items()
+        )
+    )
     if mplib_time_s is None:
         mplib_time_s = float(np.median(np.concatenate(list(cpu[NARROW_CONFIGS[DEFAULT_CONFIG][0]].values()))))
     if mplib_time_s > 0:
@@ -378,36 +467,61 @@ def mplib_narrow(queries: list[dict], time_s: float) -> None:
         tmp = pathlib.Path(tmp)
         assets = shutil.copytree(mofeas.asset_dir(), tmp / "panda_description")
         robot = mofeas.load_panda()
-        np.savez(tmp / "in.npz", urdf=str(assets / "urdf" / "panda.urdf"), srdf=str(assets / "srdf" / "panda.srdf"),
-                 home=np.asarray(mofeas.HOME), goals=np.stack([q["goal"] for q in queries]),
-                 widths=np.array([q["opening_m"] for q in queries]), points=np.concatenate(clouds),
-                 offsets=np.concatenate([[0], np.cumsum([len(c) for c in clouds])]), time_s=time_s, resolution_m=0.01,
-                 range_rad=0.2 * float(np.linalg.norm(np.subtract(robot.upper_limits, robot.lower_limits))))
-        result = subprocess.run([str(python), str(pathlib.Path(__file__).with_name("mplib_worker.py")),
-                                 str(tmp / "in.npz"), str(tmp / "out.npz")], capture_output=True, text=True, check=False)
+        np.savez(
+            tmp / "in.npz",
+            urdf=str(assets / "urdf" / "panda.urdf"),
+            srdf=str(assets / "srdf" / "panda.srdf"),
+            home=np.asarray(mofeas.HOME),
+            goals=np.stack([q["goal"] for q in queries]),
+            widths=np.array([q["opening_m"] for q in queries]),
+            points=np.concatenate(clouds),
+            offsets=np.concatenate([[0], np.cumsum([len(c) for c in clouds])]),
+            time_s=time_s,
+            resolution_m=0.01,
+            range_rad=0.2 * float(np.linalg.norm(np.subtract(robot.upper_limits, robot.lower_limits))),
+        )
+        result = subprocess.run(
+            [
+                str(python),
+                str(pathlib.Path(__file__).with_name("mplib_worker.py")),
+                str(tmp / "in.npz"),
+                str(tmp / "out.npz"),
+            ],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
         if result.returncode != 0:
             print(f"    mplib worker failed: {result.stderr.strip().splitlines()[-1:]}")
             return
         out = np.load(tmp / "out.npz")
     planned = np.array([str(s) != "invalid goal" and str(s) != "invalid start" for s in out["status"]])
-    print(f"    mplib 0.2.1 RRTConnect, time budget {1e3 * time_s:.0f} ms (mofeas's median): "
-          f"{int(out['solved'].sum())} of {len(queries)} solved; "
-          + ", ".join(f"{q['name']} {out['status'][i]} {1e3 * out['seconds'][i]:.0f} ms" for i, q in enumerate(queries)))
+    print(
+        f"    mplib 0.2.1 RRTConnect, time budget {1e3 * time_s:.0f} ms (mofeas's median): "
+        f"{int(out['solved'].sum())} of {len(queries)} solved; "
+        + ", ".join(
+            f"{q['name']} {out['status'][i]} {1e3 * out['seconds'][i]:.0f} ms" for i, q in enumerate(queries)
+        )
+    )
     if planned.any():
-        print(f"      median {1e3 * np.median(out['seconds'][planned]):.0f} ms over the {planned.sum()} queries it planned "
-              f"(the others: mplib finds the goal in collision under its own model of the robot and cloud)")
+        print(
+            f"      median {1e3 * np.median(out['seconds'][planned]):.0f} ms over the {planned.sum()} queries it planned "
+            f"(the others: mplib finds the goal in collision under its own model of the robot and cloud)"
+        )
 
 
 def fixture_labelling(seeds: int) -> None:
-    """Labelling cost with fixtures (tools/probe_fixture_paths.py's shelf, cubby and bin; the structured families
+    """Labelling cost with fixtures (experiments/probe_fixture_paths.py's shelf, cubby and bin; the structured families
     of issue 14 do not exist yet), before and after, in labels/s/core and hours per 1M labels on 2 cores."""
     probe = _load_tool("probe_fixture_paths")
     kinds = {"shelf": {}, "cubby": {"floor": 0.12, "height": 0.4}, "bin": {"height": 0.2}}
-    print(f"labelling with fixtures (tools/probe_fixture_paths.py, {seeds} scenes per kind, one thread):")
+    print(
+        f"labelling with fixtures (experiments/probe_fixture_paths.py, {seeds} scenes per kind, one thread):"
+    )
     for kind, extra in kinds.items():
         c = dict(probe.DEFAULTS, kind=kind, **extra)
         rates = {}
-        for name, leaf, certified, memo in (NARROW_CONFIGS[0], NARROW_CONFIGS[DEFAULT_CONFIG]):
+        for name, leaf, _certified, memo in (NARROW_CONFIGS[0], NARROW_CONFIGS[DEFAULT_CONFIG]):
             settings = labelling.default_settings()
             settings.leaf_test = leaf
             planner = settings.planner
@@ -418,11 +532,15 @@ def fixture_labelling(seeds: int) -> None:
             spent = time.process_time() - start
             path = stages == io.FAILURE_STAGES.index("path")
             rates[name] = len(stages) / spent
-            print(f"    {kind:6s} {name:32s} {len(stages)} labels, {rates[name]:6.1f} labels/s/core, "
-                  f"{1e6 / (2 * rates[name]) / 3600:6.1f} h per 1M labels on 2 cores; path failures "
-                  f"{100 * path.mean():.1f}% of labels, {100 * seconds[path].sum() / max(seconds.sum(), 1e-12):.0f}% "
-                  f"of the planner's time")
-        print(f"    {kind:6s} after / before labels/s: {rates[NARROW_CONFIGS[DEFAULT_CONFIG][0]] / rates[NARROW_CONFIGS[0][0]]:.2f}")
+            print(
+                f"    {kind:6s} {name:32s} {len(stages)} labels, {rates[name]:6.1f} labels/s/core, "
+                f"{1e6 / (2 * rates[name]) / 3600:6.1f} h per 1M labels on 2 cores; path failures "
+                f"{100 * path.mean():.1f}% of labels, {100 * seconds[path].sum() / max(seconds.sum(), 1e-12):.0f}% "
+                f"of the planner's time"
+            )
+        print(
+            f"    {kind:6s} after / before labels/s: {rates[NARROW_CONFIGS[DEFAULT_CONFIG][0]] / rates[NARROW_CONFIGS[0][0]]:.2f}"
+        )
 
 
 def synth_throughput(preset: str, scenes: int) -> None:
@@ -436,7 +554,9 @@ def synth_throughput(preset: str, scenes: int) -> None:
         shards = sorted((tmp / "shards").rglob("*.h5"))
         rates = {}
         for rule in ("ball", "jaw"):
-            command = labelling.label_command(shards, tmp / rule, threads=1, extra_args=["--quiet", "--target-exclusion", rule])
+            command = labelling.label_command(
+                shards, tmp / rule, threads=1, extra_args=["--quiet", "--target-exclusion", rule]
+            )
             start = time.perf_counter()
             subprocess.run(command, capture_output=True, check=True)
             wall = time.perf_counter() - start
@@ -444,8 +564,10 @@ def synth_throughput(preset: str, scenes: int) -> None:
             n = sum(f.num_labels for f in files)
             feasible = np.concatenate([f.concatenated("feasible") for f in files]).mean()
             rates[rule] = n / wall
-            print(f"synthetic {preset} preset, {scenes} Novel scenes, {rule} rule: {n} labels in {wall:.2f} s "
-                  f"= {rates[rule]:.1f} labels/s/core, {100 * feasible:.1f}% feasible")
+            print(
+                f"synthetic {preset} preset, {scenes} Novel scenes, {rule} rule: {n} labels in {wall:.2f} s "
+                f"= {rates[rule]:.1f} labels/s/core, {100 * feasible:.1f}% feasible"
+            )
         print(f"    jaw / ball labels/s ({preset}): {rates['jaw'] / rates['ball']:.2f}")
 
 
@@ -456,16 +578,30 @@ def main(argv=None) -> int:
     parser.add_argument("--grasps-per-object", type=int, default=8)
     parser.add_argument("--exhaustions", type=int, default=10)
     parser.add_argument("--reference-queries", type=int, default=300)
-    parser.add_argument("--reference-cap-s", type=float, default=60.0,
-                        help="wall-clock safety cap per pybullet-planning query (its 10k budget can take minutes)")
+    parser.add_argument(
+        "--reference-cap-s",
+        type=float,
+        default=60.0,
+        help="wall-clock safety cap per pybullet-planning query (its 10k budget can take minutes)",
+    )
     parser.add_argument("--mplib-time-s", type=float, default=1.0, help="mplib's time budget; 0 skips mplib")
-    parser.add_argument("--synth-presets", type=lambda v: [p for p in v.split(",") if p], default=["small", "full"],
-                        help="synthetic presets whose Novel scenes are labelled with both rules ('' skips)")
+    parser.add_argument(
+        "--synth-presets",
+        type=lambda v: [p for p in v.split(",") if p],
+        default=["small", "full"],
+        help="synthetic presets whose Novel scenes are labelled with both rules ('' skips)",
+    )
     parser.add_argument("--synth-scenes", type=int, default=2)
-    parser.add_argument("--narrow-per-family", type=int, default=2, help="narrow-passage queries per family (0 skips)")
+    parser.add_argument(
+        "--narrow-per-family", type=int, default=2, help="narrow-passage queries per family (0 skips)"
+    )
     parser.add_argument("--narrow-seeds", type=int, default=3, help="planner seeds per narrow-passage query")
-    parser.add_argument("--fixture-seeds", type=int, default=2, help="fixture scenes per kind to label (0 skips)")
-    parser.add_argument("--only-narrow", action="store_true", help="run only the narrow-passage and fixture parts")
+    parser.add_argument(
+        "--fixture-seeds", type=int, default=2, help="fixture scenes per kind to label (0 skips)"
+    )
+    parser.add_argument(
+        "--only-narrow", action="store_true", help="run only the narrow-passage and fixture parts"
+    )
     args = parser.parse_args(argv)
     if args.narrow_per_family > 0:
         narrow_passages(args.narrow_per_family, args.narrow_seeds, None if args.mplib_time_s > 0 else 0.0)
@@ -476,15 +612,19 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
     scenes = [tabletop(rng, args.objects, args.grasps_per_object) for _ in range(args.scenes)]
     print(f"mofeas-label: {labelling.label_binary()}")
-    print(f"{args.scenes} tabletop scenes, {sum(len(s['grasps']) for s in scenes)} grasps, "
-          f"{np.mean([len(s['points']) for s in scenes]):.0f} points per scene (table points replaced by the plane)")
+    print(
+        f"{args.scenes} tabletop scenes, {sum(len(s['grasps']) for s in scenes)} grasps, "
+        f"{np.mean([len(s['points']) for s in scenes]):.0f} points per scene (table points replaced by the plane)"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
         shard = tmp / "bench.h5"
         write_shard(shard, scenes)
         jaw = run_labeller(shard, tmp / "ours", [])
         ours = run_labeller(shard, tmp / "ball", ["--target-exclusion", "ball"])
-        base = run_labeller(shard, tmp / "baseline", ["--target-exclusion", "ball", "--distance-field-margin", "0.15"])
+        base = run_labeller(
+            shard, tmp / "baseline", ["--target-exclusion", "ball", "--distance-field-margin", "0.15"]
+        )
     describe("mofeas-label (defaults: jaw rule)", jaw)
     describe("mofeas-label --target-exclusion ball (the paper rule; the reference's rule)", ours)
     print(f"    jaw / ball labels/s: {(jaw['n'] / jaw['wall_s']) / (ours['n'] / ours['wall_s']):.2f}")
@@ -498,10 +638,15 @@ def main(argv=None) -> int:
         if args.mplib_time_s > 0:
             with tempfile.TemporaryDirectory() as tmp:
                 mplib_agreement(done, args.mplib_time_s, pathlib.Path(tmp))
-    for name, resolution in (("defaults (edges every 0.05 rad)", None), ("baseline: edges every 0.02 rad", 0.02)):
+    for name, resolution in (
+        ("defaults (edges every 0.05 rad)", None),
+        ("baseline: edges every 0.02 rad", 0.02),
+    ):
         times = 1e3 * exhaustion(scenes[0], args.exhaustions, resolution)
-        print(f"10k-iteration exhaustion, {name} ({args.exhaustions} queries, all iterations used): "
-              f"median {np.median(times):.1f} ms, p95 {np.percentile(times, 95):.1f} ms")
+        print(
+            f"10k-iteration exhaustion, {name} ({args.exhaustions} queries, all iterations used): "
+            f"median {np.median(times):.1f} ms, p95 {np.percentile(times, 95):.1f} ms"
+        )
     return 0
 
 

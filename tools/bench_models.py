@@ -24,11 +24,9 @@ import tempfile
 import time
 
 import torch
-
-
-from mofeas.models import build_model, build_preprocessor, make_config  # noqa: E402
-from mofeas.models.common import count_parameters  # noqa: E402
-from mofeas.models.dataset import (  # noqa: E402
+from mofeas.models import build_model, build_preprocessor, make_config
+from mofeas.models.common import count_parameters
+from mofeas.models.dataset import (
     GraspDataset,
     collate_samples,
     grasp_segmentation,
@@ -36,8 +34,8 @@ from mofeas.models.dataset import (  # noqa: E402
     load_samples,
     load_scene,
 )
-from mofeas.models.export import ExportedGraspFC, quiet_jit  # noqa: E402
-from mofeas.models.toydata import write_toy_shard  # noqa: E402
+from mofeas.models.export import ExportedGraspFC, quiet_jit
+from mofeas.models.toydata import write_toy_shard
 
 
 def timeit(fn, repeats: int, warmup: int = 1) -> float:

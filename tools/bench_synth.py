@@ -16,7 +16,6 @@ import tempfile
 import time
 
 
-
 def accuracy(args, overrides) -> dict:
     """RMS distance of every fused cloud to the true surfaces, and frame alignment errors before/after
     registration (mean displacement of each frame's object points)."""
@@ -58,7 +57,7 @@ def accuracy(args, overrides) -> dict:
         "frame_error_after_m_max": float(np.max(after)) if after else 0.0,
     }
     print(
-        "accuracy (scene %d): cloud RMS to true surfaces %.2f mm mean / %.2f mm max (object points %.2f mm); "
+        "accuracy (scene %d): cloud RMS to true surfaces %.2f mm mean / %.2f mm max (object points %.2f mm); "  # noqa: UP031
         "frame misalignment %.1f mm before -> %.2f mm after registration (max %.2f mm)"
         % (
             sid,

@@ -21,18 +21,26 @@ def main(argv: list[str]) -> int:
     import mplib
 
     data = np.load(argv[0])
-    planner = mplib.Planner(urdf=str(data["urdf"]), srdf=str(data["srdf"]), move_group="panda_hand_tcp",
-                            new_package_keyword="../../")
+    planner = mplib.Planner(
+        urdf=str(data["urdf"]),
+        srdf=str(data["srdf"]),
+        move_group="panda_hand_tcp",
+        new_package_keyword="../../",
+    )
     solved, status, seconds = [], [], []
     for q, goal in enumerate(data["goals"]):
         width = float(data["widths"][q])
-        planner.update_point_cloud(data["points"][data["offsets"][q]:data["offsets"][q + 1]],
-                                   resolution=float(data["resolution_m"]))
+        planner.update_point_cloud(
+            data["points"][data["offsets"][q] : data["offsets"][q + 1]],
+            resolution=float(data["resolution_m"]),
+        )
         start = time.perf_counter()
 
         def collides(q7):
             state = np.concatenate([q7, [width / 2, width / 2]])
-            return bool(planner.check_for_env_collision(state=state) or planner.check_for_self_collision(state=state))
+            return bool(
+                planner.check_for_env_collision(state=state) or planner.check_for_self_collision(state=state)
+            )
 
         if collides(goal):
             solved.append(False)
@@ -42,9 +50,13 @@ def main(argv: list[str]) -> int:
             status.append("invalid start")
         else:
             planner.robot.set_qpos(np.concatenate([data["home"], [width / 2, width / 2]]), True)
-            result, _ = planner.planner.plan(np.asarray(data["home"], float), [np.asarray(goal, float)],
-                                             time=float(data["time_s"]), range=float(data["range_rad"]),
-                                             simplify=False)
+            result, _ = planner.planner.plan(
+                np.asarray(data["home"], float),
+                [np.asarray(goal, float)],
+                time=float(data["time_s"]),
+                range=float(data["range_rad"]),
+                simplify=False,
+            )
             solved.append(result == "Exact solution")
             status.append(str(result))
         seconds.append(time.perf_counter() - start)

@@ -17,9 +17,8 @@ Every goal is found by IK and checked collision-free here; the caller checks tha
 
 from __future__ import annotations
 
-import numpy as np
-
 import mofeas
+import numpy as np
 from mofeas import _core
 
 TABLE_PLANE = np.array([0.0, 0.0, 1.0, 0.002])
@@ -79,7 +78,12 @@ def solve_goal(robot, checker, position, rot, opening_m, seeds=64):
 
 
 def box_hole(rng):
-    centre, half, height, hole_r = np.array([0.55, 0.0]), 0.17, 0.30, 0.10  # a 20 cm hole: link 7 is 18 cm across
+    centre, half, height, hole_r = (
+        np.array([0.55, 0.0]),
+        0.17,
+        0.30,
+        0.10,
+    )  # a 20 cm hole: link 7 is 18 cm across
     lo, hi = np.array([*(centre - half), 0.0]), np.array([*(centre + half), height])
     walls = box_surface(lo, hi)
     radial = np.linalg.norm(walls[:, :2] - centre, axis=1)
@@ -92,15 +96,23 @@ def cubby(rng):
     """A cubby open at the front but for a door closed over 20 of its 40 cm; the hand deep inside, 3 cm
     behind the door's edge."""
     x0, depth, half_w, z0, z1, opening = 0.40, 0.30, 0.20, 0.12, 0.40, 0.20
-    boards = [plate([x0, -half_w, z0 - 0.02], [x0 + depth, half_w, z0]),  # floor
-              plate([x0, -half_w, z1], [x0 + depth, half_w, z1 + 0.02]),  # top
-              plate([x0 + depth, -half_w, z0], [x0 + depth + 0.02, half_w, z1]),  # back
-              plate([x0, -half_w - 0.02, z0], [x0 + depth, -half_w, z1]),  # sides
-              plate([x0, half_w, z0], [x0 + depth, half_w + 0.02, z1]),
-              plate([x0 - 0.02, -half_w, z0], [x0, half_w - opening, z1])]  # the door
-    keep = [(np.array([x0 - 0.05, -half_w - 0.05, 0.0]), np.array([x0 + depth + 0.05, half_w + 0.05, z1 + 0.05]))]
+    boards = [
+        plate([x0, -half_w, z0 - 0.02], [x0 + depth, half_w, z0]),  # floor
+        plate([x0, -half_w, z1], [x0 + depth, half_w, z1 + 0.02]),  # top
+        plate([x0 + depth, -half_w, z0], [x0 + depth + 0.02, half_w, z1]),  # back
+        plate([x0, -half_w - 0.02, z0], [x0 + depth, -half_w, z1]),  # sides
+        plate([x0, half_w, z0], [x0 + depth, half_w + 0.02, z1]),
+        plate([x0 - 0.02, -half_w, z0], [x0, half_w - opening, z1]),
+    ]  # the door
+    keep = [
+        (np.array([x0 - 0.05, -half_w - 0.05, 0.0]), np.array([x0 + depth + 0.05, half_w + 0.05, z1 + 0.05]))
+    ]
     parts = boards + clutter(rng, 2, keep)
-    return parts, np.array([x0 + depth - 0.14, half_w - opening / 2 - 0.03, (z0 + z1) / 2]), rotation([1, 0, 0], [0, 1, 0])
+    return (
+        parts,
+        np.array([x0 + depth - 0.14, half_w - opening / 2 - 0.03, (z0 + z1) / 2]),
+        rotation([1, 0, 0], [0, 1, 0]),
+    )
 
 
 def shelf(rng):
@@ -109,12 +121,16 @@ def shelf(rng):
     x0, depth, half_w, gap, lip, posts, yc = 0.45, 0.34, 0.30, 0.17, 0.06, 0.27, 0.05
     levels = [0.15, 0.15 + gap + 0.02, 0.15 + 2 * (gap + 0.02)]
     boards = [plate([x0, -half_w, z - 0.02], [x0 + depth, half_w, z]) for z in levels]
-    boards += [plate([x0 + depth, -half_w, 0.0], [x0 + depth + 0.02, half_w, levels[-1]]),
-               plate([x0, -half_w - 0.02, 0.0], [x0 + depth, -half_w, levels[-1]]),
-               plate([x0, half_w, 0.0], [x0 + depth, half_w + 0.02, levels[-1]])]
+    boards += [
+        plate([x0 + depth, -half_w, 0.0], [x0 + depth + 0.02, half_w, levels[-1]]),
+        plate([x0, -half_w - 0.02, 0.0], [x0 + depth, -half_w, levels[-1]]),
+        plate([x0, half_w, 0.0], [x0 + depth, half_w + 0.02, levels[-1]]),
+    ]
     boards += [plate([x0, -half_w, z], [x0 + 0.02, half_w, z + lip]) for z in levels[:-1]]
-    boards += [box_surface([x0 + 0.03, yc + posts / 2, 0.15], [x0 + 0.09, yc + posts / 2 + 0.06, 0.15 + gap - 0.01]),
-               box_surface([x0 + 0.03, yc - posts / 2 - 0.06, 0.15], [x0 + 0.09, yc - posts / 2, 0.15 + gap - 0.01])]
+    boards += [
+        box_surface([x0 + 0.03, yc + posts / 2, 0.15], [x0 + 0.09, yc + posts / 2 + 0.06, 0.15 + gap - 0.01]),
+        box_surface([x0 + 0.03, yc - posts / 2 - 0.06, 0.15], [x0 + 0.09, yc - posts / 2, 0.15 + gap - 0.01]),
+    ]
     keep = [(np.array([x0 - 0.05, -half_w - 0.05, 0.0]), np.array([x0 + depth + 0.05, half_w + 0.05, 0.65]))]
     parts = boards + clutter(rng, 2, keep)
     return parts, np.array([x0 + 0.15, yc, 0.15 + lip / 2 + gap / 2]), rotation([1, 0, 0], [0, 1, 0])
@@ -140,13 +156,21 @@ def queries(per_family: int = 2, seed: int = 0, families=None) -> list[dict]:
             goal = solve_goal(robot, checker, position, rot, opening)
             if goal is None or not checker.is_valid(np.asarray(mofeas.HOME), opening):
                 continue
-            out.append({"name": f"{name}_{made}", "family": name, "points": points, "goal": goal,
-                        "opening_m": opening, "table_plane": TABLE_PLANE})
+            out.append(
+                {
+                    "name": f"{name}_{made}",
+                    "family": name,
+                    "points": points,
+                    "goal": goal,
+                    "opening_m": opening,
+                    "table_plane": TABLE_PLANE,
+                }
+            )
             made += 1
     return out
 
 
-#: Scenes of tools/run_families.py's documented run (seed 0, preset small; docs/benchmark.md) whose labels have
+#: Scenes of experiments/run_families.py's documented run (seed 0, preset small; docs/benchmark.md) whose labels have
 #: path-stage failures: (family, split, scene id). A trapped pre-grasp in a shelf level and in a cabinet's cubby.
 STRUCTURED_SCENES = (
     ("shelf", "train", 0),
@@ -182,16 +206,25 @@ def structured_queries(work_dir, per_family: int = 2, seeds: int = 3) -> list[di
         if made.get(family, 0) >= per_family:
             continue
         root = work_dir / family
-        synth.generate_split(split, [scene_id], 0, root, "small", workers=1, overrides={"env": family},
-                             progress=False)
+        synth.generate_split(
+            split, [scene_id], 0, root, "small", workers=1, overrides={"env": family}, progress=False
+        )
         shard = root / split / f"scene_{scene_id:04d}.h5"
         found = False
         for key in io.shard_keys(shard):
             if found:
                 break
             s = io.read_scene(shard, key)
-            labels = mofeas.label(s.points, s.object_ids, s.grasps, s.robot_base_pose, table_plane=s.table_plane,
-                                  seed=0, shard_name=shard.name, scene_key=key)
+            labels = mofeas.label(
+                s.points,
+                s.object_ids,
+                s.grasps,
+                s.robot_base_pose,
+                table_plane=s.table_plane,
+                seed=0,
+                shard_name=shard.name,
+                scene_key=key,
+            )
             R, t = s.robot_base_pose[:3, :3], s.robot_base_pose[:3, 3]
             n, d = np.asarray(s.table_plane[:3], float), float(s.table_plane[3])
             n_base = R.T @ n
@@ -202,16 +235,30 @@ def structured_queries(work_dir, per_family: int = 2, seeds: int = 3) -> list[di
                 target = round(float(s.grasps[i, 16]))
                 keep = (s.object_ids != target) & (s.object_ids != -1)
                 points = (np.asarray(s.points[keep], float) - t) @ R
-                q = {"name": f"{family}_scene{scene_id}", "family": f"{family} (synth)", "points": points,
-                     "goal": np.asarray(labels["cause_q"][i], float), "opening_m": float(s.grasps[i, 1]),
-                     "table_plane": plane, "source": f"{family} {split} scene {scene_id} cloud {key} grasp {i}"}
+                q = {
+                    "name": f"{family}_scene{scene_id}",
+                    "family": f"{family} (synth)",
+                    "points": points,
+                    "goal": np.asarray(labels["cause_q"][i], float),
+                    "opening_m": float(s.grasps[i, 1]),
+                    "table_plane": plane,
+                    "source": f"{family} {split} scene {scene_id} cloud {key} grasp {i}",
+                }
                 scene = _core.Scene.from_points(points, 0.01, plane)
                 checker = _core.CollisionChecker(robot, scene)
-                if not (checker.is_valid(q["goal"], q["opening_m"]) and checker.is_valid(np.asarray(mofeas.HOME), q["opening_m"])):
+                if not (
+                    checker.is_valid(q["goal"], q["opening_m"])
+                    and checker.is_valid(np.asarray(mofeas.HOME), q["opening_m"])
+                ):
                     continue
                 settings = _core.RrtConnectSettings()
-                if all(_core.plan_rrt_connect(robot, points, mofeas.HOME, q["goal"], seed, settings, q["opening_m"],
-                                              plane, 0.01)["status"] == "budget_exhausted" for seed in range(seeds)):
+                if all(
+                    _core.plan_rrt_connect(
+                        robot, points, mofeas.HOME, q["goal"], seed, settings, q["opening_m"], plane, 0.01
+                    )["status"]
+                    == "budget_exhausted"
+                    for seed in range(seeds)
+                ):
                     out.append(q)
                     made[family] = made.get(family, 0) + 1
                     found = True

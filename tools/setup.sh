@@ -30,23 +30,20 @@ pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
 # This machine's pip config lists extra local indexes that do not all exist; drop those warnings only.
 quiet() { "$@" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2); }
 
-# Python dependencies: reinstalled only when pyproject.toml changes.
-dep_hash=$(sha256sum pyproject.toml | cut -c1-16)
-if [ "$(cat .venv/.mofeas-deps 2>/dev/null)" != "$dep_hash" ]; then
-  echo "[setup] installing Python dependencies (torch==2.13.0 CPU, open3d, test references)"
+# The build's own requirements (torch: the C++ cascade links its libtorch); the rest comes with the project.
+if ! .venv/bin/python -c "import torch, scikit_build_core, pybind11" 2>/dev/null; then
+  echo "[setup] installing the build requirements (torch==2.13.0 CPU, scikit-build-core, pybind11)"
   quiet "${pip[@]}" install "torch==2.13.0" "scikit-build-core>=0.10" "pybind11>=2.12" numpy
-  quiet "${pip[@]}" install $(.venv/bin/python tools/deps.py --extras test,ray)
-  echo "$dep_hash" > .venv/.mofeas-deps
 fi
 
-# The project: rebuilt only when a tracked build input changes (the CMake build dir is kept, so
-# a rebuild is incremental).
+# The project with its dependencies and the test and ray extras: rebuilt only when a tracked build input
+# changes (the CMake build dir is kept, so a rebuild is incremental).
 src_hash=$( (git ls-files -co --exclude-standard -- CMakeLists.txt cmake cpp python tests/cpp pyproject.toml 2>/dev/null \
             || find CMakeLists.txt cmake cpp python tests/cpp pyproject.toml -type f) | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -c1-16)
 if [ "$(cat .venv/.mofeas-build 2>/dev/null)" != "$src_hash" ] || ! .venv/bin/python -c "import mofeas._core" 2>/dev/null; then
-  echo "[setup] building and installing mofeas (incremental, build/wheel)"
+  echo "[setup] building and installing mofeas with its test dependencies (incremental, build/wheel)"
   # -C ...TESTS=ON: this build also compiles the C++ tests that `make test` runs (wheels leave them out)
-  quiet "${pip[@]}" install --no-build-isolation --no-deps -C cmake.define.MOFEAS_BUILD_TESTS=ON .
+  quiet "${pip[@]}" install --no-build-isolation -C cmake.define.MOFEAS_BUILD_TESTS=ON ".[test,ray]"
   echo "$src_hash" > .venv/.mofeas-build
 fi
 echo "[setup] ready: $(.venv/bin/python -c 'import mofeas; print("mofeas", mofeas.__version__)')"

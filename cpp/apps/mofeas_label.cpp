@@ -13,7 +13,6 @@
 // --cascade model does not load (named; nothing labelled);
 // 128 + signal number after SIGINT/SIGTERM, within milliseconds (grasps in flight abandoned, their shard
 // left unfinished for the resume; finished shards kept).
-#include <CLI/CLI.hpp>
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -22,6 +21,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
@@ -55,7 +55,7 @@ using namespace mofeas;
 using Clock = std::chrono::steady_clock;
 
 constexpr int kExitError = 1;
-constexpr int kExitUsage = 2;  // a flag's value outside its range (named), before any work
+constexpr int kExitUsage = 2;     // a flag's value outside its range (named), before any work
 constexpr int kExitBadInput = 3;  // a malformed or missing input file: a corrupt shard (skipped) or a model
 
 std::atomic<int> g_signal{0};
@@ -67,7 +67,7 @@ extern "C" void on_signal(int signo) {
 }
 
 void install_signal_handlers() {
-  struct sigaction action {};
+  struct sigaction action{};
   action.sa_handler = on_signal;
   sigemptyset(&action.sa_mask);
   sigaction(SIGINT, &action, nullptr);
@@ -121,8 +121,9 @@ struct Summary {
                    "stage they had reached: those labels depend on this machine's speed; raise --time-limit\n",
                    capped);
     for (const auto& [stage, count] : stages)
-      std::fprintf(stderr, "    %-20s %8zu (%.1f%%)\n", labelling::to_string(static_cast<labelling::FailureStage>(stage)).c_str(),
-                   count, 100.0 * count / std::max<std::size_t>(1, labels));
+      std::fprintf(stderr, "    %-20s %8zu (%.1f%%)\n",
+                   labelling::to_string(static_cast<labelling::FailureStage>(stage)).c_str(), count,
+                   100.0 * count / std::max<std::size_t>(1, labels));
     auto times = [](const char* name, const std::vector<double>& v) {
       if (v.empty()) return;
       double mean = 0;
@@ -250,7 +251,8 @@ void run_cascade(const cascade::Cascade& cascade, int k, const std::vector<label
     next.store(scenes.size());  // the workers already started end their scene in flight
     for (std::thread& t : pool) t.join();
     throw ResourceError("cannot start worker thread " + std::to_string(pool.size() + 2) + " of " +
-                        std::to_string(threads) + ": " + e.what() + " (a memory or process limit? try fewer --threads)");
+                        std::to_string(threads) + ": " + e.what() +
+                        " (a memory or process limit? try fewer --threads)");
   }
   worker();
   for (std::thread& t : pool) t.join();
@@ -259,8 +261,8 @@ void run_cascade(const cascade::Cascade& cascade, int k, const std::vector<label
 }
 #endif
 
-Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint64_t seed,
-                  std::int64_t max_iterations, double timeout_s) {
+Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint64_t seed, std::int64_t max_iterations,
+                  double timeout_s) {
   int pipe_fds[2];
   if (::pipe(pipe_fds) != 0) return {};  // cannot isolate: the parent reads in-process
   const pid_t child = ::fork();
@@ -300,7 +302,8 @@ Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
   bool stopped = false;
   for (;;) {
-    const auto left_ms = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+    const auto left_ms =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
     if (g_stop.load()) {  // a signal: do not wait out a slow probe
       stopped = true;
       break;
@@ -371,7 +374,8 @@ int main(int argc, char** argv) {
   } catch (const std::exception& e) {
     robot_from = std::string("not found: ") + e.what();
   }
-  app.set_version_flag("--version", std::string("mofeas-label ") + MOFEAS_VERSION + " (Panda assets: " + robot_from + ")");
+  app.set_version_flag("--version",
+                       std::string("mofeas-label ") + MOFEAS_VERSION + " (Panda assets: " + robot_from + ")");
   app.option_defaults()->always_capture_default();  // --help shows every option's default
   std::vector<std::string> shard_paths;
   std::string out_dir, asset_dir;
@@ -390,14 +394,17 @@ int main(int argc, char** argv) {
                "own shards, as `mofeas label --ray` does (default: off)");
   bool wait_for_lock = false;
   app.add_flag("--wait", wait_for_lock,
-               "if another run holds --out's lock, wait for it to finish instead of exiting 1 (SIGINT/SIGTERM still stop) (default: off)");
+               "if another run holds --out's lock, wait for it to finish instead of exiting 1 (SIGINT/SIGTERM still "
+               "stop) (default: off)");
   std::string seed_text = "0";
-  app.add_option("--seed", seed_text, "run seed in [0, 2^64); per-grasp seeds derive from (seed, shard, scene, grasp index)")
+  app.add_option("--seed", seed_text,
+                 "run seed in [0, 2^64); per-grasp seeds derive from (seed, shard, scene, grasp index)")
       ->capture_default_str();
   app.add_option("--max-iterations", settings.planner.max_iterations, "RRT-Connect iteration budget, in [1, 1e8]")
       ->capture_default_str();
-  app.add_option("--time-limit", settings.planner.time_limit_s,
-                 "wall-clock safety cap per grasp, all four stages (s; a capped grasp is infeasible, counted in the summary)");
+  app.add_option(
+      "--time-limit", settings.planner.time_limit_s,
+      "wall-clock safety cap per grasp, all four stages (s; a capped grasp is infeasible, counted in the summary)");
   app.add_option("--range", settings.planner.range_rad, "RRT-Connect range (rad, 0: OMPL default)");
   app.add_option("--motion-resolution", settings.planner.motion_check_resolution_rad,
                  "edge collision-check spacing while planning (rad)");
@@ -409,7 +416,8 @@ int main(int argc, char** argv) {
                  "the rest of the target judged as points with --target-clearance) or ball (the paper's "
                  "--epsilon ball, every point)")
       ->check(CLI::IsMember({"jaw", "ball"}));
-  app.add_option("--epsilon", settings.epsilon_m, "ball rule: radius around the grasp point removed from the obstacles (m)");
+  app.add_option("--epsilon", settings.epsilon_m,
+                 "ball rule: radius around the grasp point removed from the obstacles (m)");
   app.add_option("--target-clearance", settings.target_clearance_m,
                  "jaw rule: a link within this distance of a target point touches it (m, 0..0.05)")
       ->check(CLI::Range(0.0, 0.05));
@@ -420,7 +428,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"leaves", "traversal"}))
       ->capture_default_str();
   app.add_flag("--certified-edges", settings.planner.certified_edges,
-               "skip the edge states a checked state's clearance certificate covers (same labels; docs/labeller.md) (default: off)");
+               "skip the edge states a checked state's clearance certificate covers (same labels; docs/labeller.md) "
+               "(default: off)");
   app.add_option("--resolution", settings.scene_resolution_m, "OctoMap voxel size (m)");
   app.add_option("--distance-field-margin", settings.scene_distance_field_margin_m,
                  "padding of the checker's distance field (m; speed only, not verdicts)");
@@ -434,20 +443,23 @@ int main(int argc, char** argv) {
                  "installed package's)");
   app.add_flag("--quiet", quiet, "no progress line (default: off)");
   app.add_option("--probe-timeout", probe_timeout_s,
-                 "seconds allowed to read and validate one shard before it is reported corrupt (libhdf5 can hang on corrupt files)")
+                 "seconds allowed to read and validate one shard before it is reported corrupt (libhdf5 can hang on "
+                 "corrupt files)")
       ->check(CLI::Range(0.1, 86400.0))
       ->capture_default_str();
   std::string cascade_model, cascade_mode = "both";
   std::optional<double> cascade_tau;
   int cascade_k = 1, cascade_batch = 64;
   app.add_option("--cascade", cascade_model,
-                 "exported classifier (mofeas export): score, then verify in --mode order until --k feasible (default: not given: label every grasp)");
+                 "exported classifier (mofeas export): score, then verify in --mode order until --k feasible (default: "
+                 "not given: label every grasp)");
   app.add_option("--mode", cascade_mode, "cascade mode: prefilter, rank or both")
       ->check(CLI::IsMember({"prefilter", "rank", "both"}));
   app.add_option("--tau", cascade_tau, "cascade pre-filter logit threshold (default: the model's)");
   app.add_option("--k", cascade_k, "cascade: feasible grasps wanted per scene (0: verify every retained one)")
       ->check(CLI::Range(0, 1000000));
-  app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call (CascadeSettings::kMaxBatchSize)")->check(CLI::Range(1, 65536));
+  app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call (CascadeSettings::kMaxBatchSize)")
+      ->check(CLI::Range(1, 65536));
   // The option table as JSON (name, whether it takes a value, default, help), for `mofeas label`, which
   // offers exactly these options with these defaults by reading them from here: one home.
   app.add_flag_callback(
@@ -469,8 +481,9 @@ int main(int argc, char** argv) {
              };
              out += (first ? "" : ", ") + std::string("{\"name\": ") + quote(name) +
                     ", \"takes_value\": " + (o->get_items_expected_max() != 0 ? "true" : "false") +
-                    ", \"required\": " + (o->get_required() ? "true" : "false") + ", \"default\": " +
-                    quote(o->get_default_str()) + ", \"help\": " + quote(o->get_description()) + "}";
+                    ", \"required\": " + (o->get_required() ? "true" : "false") +
+                    ", \"default\": " + quote(o->get_default_str()) + ", \"help\": " + quote(o->get_description()) +
+                    "}";
              first = false;
            }
            std::printf("%s]\n", out.c_str());
@@ -517,12 +530,18 @@ int main(int argc, char** argv) {
   } catch (const InvalidInput& e) {
     // Name the flag that set the field.
     static const std::pair<const char*, const char*> flags[] = {
-        {"planner.max_iterations", "--max-iterations"}, {"planner.time_limit_s", "--time-limit"},
-        {"planner.range_rad", "--range"}, {"planner.motion_check_resolution_rad", "--motion-resolution"},
-        {"planner.path_check_resolution_rad", "--path-resolution"}, {"epsilon_m", "--epsilon"},
-        {"target_clearance_m", "--target-clearance"}, {"scene_resolution_m", "--resolution"},
-        {"scene_distance_field_margin_m", "--distance-field-margin"}, {"pregrasp_standoff_m", "--standoff"},
-        {"approach_steps", "--approach-steps"}, {"ik_candidates", "--ik-candidates"}};
+        {"planner.max_iterations", "--max-iterations"},
+        {"planner.time_limit_s", "--time-limit"},
+        {"planner.range_rad", "--range"},
+        {"planner.motion_check_resolution_rad", "--motion-resolution"},
+        {"planner.path_check_resolution_rad", "--path-resolution"},
+        {"epsilon_m", "--epsilon"},
+        {"target_clearance_m", "--target-clearance"},
+        {"scene_resolution_m", "--resolution"},
+        {"scene_distance_field_margin_m", "--distance-field-margin"},
+        {"pregrasp_standoff_m", "--standoff"},
+        {"approach_steps", "--approach-steps"},
+        {"ik_candidates", "--ik-candidates"}};
     const std::string what = e.what();
     std::string flag;
     for (const auto& [field, name] : flags)
@@ -538,8 +557,8 @@ int main(int argc, char** argv) {
                    is_one ? " (it is one: pass its parent folder)" : "");
       return kExitUsage;
     }
-    const std::string dir = asset_dir.empty() ? robot::panda_description_dir()
-                                              : (fs::path(asset_dir) / "panda_description").string();
+    const std::string dir =
+        asset_dir.empty() ? robot::panda_description_dir() : (fs::path(asset_dir) / "panda_description").string();
     auto model = std::make_shared<const robot::RobotModel>(robot::load_panda(dir));
     geometry = collision::RobotGeometry::build(model);
     fs::create_directories(out_dir);
@@ -577,7 +596,8 @@ int main(int argc, char** argv) {
     while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
     const std::string who = pid.empty() ? std::string("another run") : "another run (pid " + pid + ")";
     if (!wait_for_lock) {
-      std::fprintf(stderr, "mofeas-label: %s is writing to %s (it holds %s); wait for it (--wait) or use another --out\n",
+      std::fprintf(stderr,
+                   "mofeas-label: %s is writing to %s (it holds %s); wait for it (--wait) or use another --out\n",
                    who.c_str(), out_dir.c_str(), lock_path.c_str());
       return kExitError;
     }
@@ -608,14 +628,15 @@ int main(int argc, char** argv) {
       cs.label = settings;
       cs.seed = seed;
       // Workers score scenes in parallel; one torch thread each keeps the cores from being oversubscribed.
-      cascade::Cascade::set_torch_threads(threads > 1 ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+      cascade::Cascade::set_torch_threads(
+          threads > 1 ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
       cascade_engine.emplace(cascade::Cascade::load(cascade_model, cs, geometry));
       char tau_text[64];
       std::snprintf(tau_text, sizeof tau_text, "%.9g", cascade_engine->threshold());
       // The header names the model by content, so a resumed run with another model redoes the shards.
       settings_json = "{\"cascade\": {\"batch_size\": " + std::to_string(cascade_batch) + ", \"family\": \"" +
-                      cascade_engine->info().family + "\", \"k\": " + std::to_string(cascade_k) +
-                      ", \"mode\": \"" + cascade_mode + "\", \"model_sha256\": \"" + io::sha256_file(cascade_model) +
+                      cascade_engine->info().family + "\", \"k\": " + std::to_string(cascade_k) + ", \"mode\": \"" +
+                      cascade_mode + "\", \"model_sha256\": \"" + io::sha256_file(cascade_model) +
                       "\", \"tau\": " + tau_text + "}, \"labeller\": " + settings_json + "}";
     } catch (const std::exception& e) {
       // A model that does not load is a bad input file (docs/cli.md), as in the Python commands.
@@ -625,7 +646,8 @@ int main(int argc, char** argv) {
   }
 #else
   if (g_cascade_mode) {
-    std::fprintf(stderr, "mofeas-label: --cascade needs a build with libtorch (MOFEAS_WITH_TORCH=ON); this one has none: "
+    std::fprintf(stderr,
+                 "mofeas-label: --cascade needs a build with libtorch (MOFEAS_WITH_TORCH=ON); this one has none: "
                  "reinstall with torch present (pip install torch==2.13.0 && pip install .)\n");
     return kExitError;
   }
@@ -651,14 +673,16 @@ int main(int argc, char** argv) {
       continue;
     }
     if (probe.kind == Probe::kDone) {
-      if (!quiet) std::fprintf(stderr, "mofeas-label: [%zu/%zu] %s: done already, skipped\n", index + 1,
-                               shard_paths.size(), fs::path(path).filename().c_str());
+      if (!quiet)
+        std::fprintf(stderr, "mofeas-label: [%zu/%zu] %s: done already, skipped\n", index + 1, shard_paths.size(),
+                     fs::path(path).filename().c_str());
       ++summary.shards_skipped;
       continue;
     }
     try {
       shard = io::read_shard(path);
-      header = {shard.name, io::sha256_file(path), seed, settings.planner.max_iterations, settings_json, link_names_json};
+      header = {shard.name,    io::sha256_file(path), seed, settings.planner.max_iterations,
+                settings_json, link_names_json};
       for (const io::ShardScene& s : shard.scenes) {
         labelling::SceneInput input;
         input.points = s.points.cast<double>();
@@ -694,21 +718,22 @@ int main(int argc, char** argv) {
     std::thread progress;
     try {
       progress = std::thread([&] {
-      if (quiet) return;
-      std::unique_lock<std::mutex> lock(mutex);
-      while (!finished.load()) {
-        wake.wait_for(lock, std::chrono::milliseconds(tty ? 500 : 10000));
-        const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-        const std::size_t n = done.load();
-        const double rate = elapsed > 0 ? n / elapsed : 0.0;
-        std::fprintf(stderr, "%s[%zu/%zu] %s: %zu/%zu labels, %.1f labels/s, ETA %s%s", tty ? "\r" : "", index + 1,
-                     shard_paths.size(), shard.name.c_str(), n, total, rate,
-                     format_duration(rate > 0 ? (total - n) / rate : NAN).c_str(), tty ? "   " : "\n");
-      }
-      if (tty) std::fprintf(stderr, "\n");
+        if (quiet) return;
+        std::unique_lock<std::mutex> lock(mutex);
+        while (!finished.load()) {
+          wake.wait_for(lock, std::chrono::milliseconds(tty ? 500 : 10000));
+          const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+          const std::size_t n = done.load();
+          const double rate = elapsed > 0 ? n / elapsed : 0.0;
+          std::fprintf(stderr, "%s[%zu/%zu] %s: %zu/%zu labels, %.1f labels/s, ETA %s%s", tty ? "\r" : "", index + 1,
+                       shard_paths.size(), shard.name.c_str(), n, total, rate,
+                       format_duration(rate > 0 ? (total - n) / rate : NAN).c_str(), tty ? "   " : "\n");
+        }
+        if (tty) std::fprintf(stderr, "\n");
       });
     } catch (const std::system_error& e) {
-      std::fprintf(stderr, "mofeas-label: cannot start the progress thread: %s (a memory or process limit?)\n", e.what());
+      std::fprintf(stderr, "mofeas-label: cannot start the progress thread: %s (a memory or process limit?)\n",
+                   e.what());
       return kExitError;
     }
     std::vector<std::vector<labelling::GraspLabel>> labels;
@@ -747,7 +772,8 @@ int main(int argc, char** argv) {
       continue;
     }
     if (g_stop.load() && unfinished > 0) {
-      std::fprintf(stderr, "mofeas-label: stopped; %s is unfinished and will be redone on resume\n", shard.name.c_str());
+      std::fprintf(stderr, "mofeas-label: stopped; %s is unfinished and will be redone on resume\n",
+                   shard.name.c_str());
       break;
     }
 

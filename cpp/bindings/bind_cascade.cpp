@@ -45,7 +45,6 @@ cascade::GraspRows grasp_rows(const py::handle& grasps) {
   return rows;
 }
 
-
 py::array_t<float> to_numpy(const std::vector<float>& v) {
   py::array_t<float> out(static_cast<py::ssize_t>(v.size()));
   std::copy(v.begin(), v.end(), out.mutable_data());
@@ -97,8 +96,7 @@ void bind_cascade(py::module_& m) {
       .def(py::init<>())
       .def_property(
           "mode", [](const CascadeSettings& s) { return cascade::to_string(s.mode); },
-          [](CascadeSettings& s, const std::string& v) { s.mode = cascade::parse_mode(v); },
-          "prefilter, rank or both")
+          [](CascadeSettings& s, const std::string& v) { s.mode = cascade::parse_mode(v); }, "prefilter, rank or both")
       .def_readwrite("threshold", &CascadeSettings::threshold, "tau on the logit; None = the model's threshold")
       .def_readwrite("batch_size", &CascadeSettings::batch_size)
       .def_readwrite("amortize_scene", &CascadeSettings::amortize_scene)
@@ -158,7 +156,8 @@ void bind_cascade(py::module_& m) {
           "score_scene",
           [](const Cascade& c, const py::handle& cloud_points, const py::handle& object_ids, const py::handle& grasps,
              const py::handle& base_pose) {
-            auto input = scene_input(cloud_points, object_ids, grasps, base_pose, py::none(), /*require_finite_points=*/false);
+            auto input =
+                scene_input(cloud_points, object_ids, grasps, base_pose, py::none(), /*require_finite_points=*/false);
             std::vector<float> logits;
             {
               py::gil_scoped_release release;
@@ -176,7 +175,8 @@ void bind_cascade(py::module_& m) {
           "find_feasible",
           [](const Cascade& c, const py::handle& cloud_points, const py::handle& object_ids, const py::handle& grasps,
              const py::handle& base_pose, const py::handle& table_plane, int k, const py::object& seeds) {
-            auto input = scene_input(cloud_points, object_ids, grasps, base_pose, table_plane, /*require_finite_points=*/false);
+            auto input =
+                scene_input(cloud_points, object_ids, grasps, base_pose, table_plane, /*require_finite_points=*/false);
             std::vector<std::uint64_t> seed_list;
             if (!seeds.is_none()) seed_list = seeds.cast<std::vector<std::uint64_t>>();
             cascade::CascadeResult result;

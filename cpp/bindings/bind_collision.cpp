@@ -99,11 +99,11 @@ void bind_collision(py::module_& m) {
                                if (!s.settings().table_plane) return py::none();
                                return py::cast(Eigen::Vector4d(*s.settings().table_plane));
                              })
-      .def_property_readonly("occupied_leaf_count", &Scene::occupied_leaf_count,
-                             "Number of occupied octree voxels.")
+      .def_property_readonly("occupied_leaf_count", &Scene::occupied_leaf_count, "Number of occupied octree voxels.")
       .def("__repr__", [](const Scene& s) {
-        return "Scene(points=" + std::to_string(s.points().rows()) + ", voxels=" +
-               std::to_string(s.occupied_leaf_count()) + ", resolution_m=" + std::to_string(s.settings().resolution_m) +
+        return "Scene(points=" + std::to_string(s.points().rows()) +
+               ", voxels=" + std::to_string(s.occupied_leaf_count()) +
+               ", resolution_m=" + std::to_string(s.settings().resolution_m) +
                (s.settings().table_plane ? ", table)" : ")");
       });
 
@@ -119,17 +119,19 @@ void bind_collision(py::module_& m) {
   py::class_<PyChecker>(m, "CollisionChecker",
                         "Collision queries of a robot against a Scene (FCL exact verdicts; the early-out only "
                         "skips FCL tests that conservative bounds prove free). One per thread is fastest.")
-      .def(py::init([](const py::object& robot, const ScenePtr& scene, bool self_collision, bool early_out,
-                       bool leaf_test) {
-             GeometryPtr geometry;
-             if (py::isinstance<RobotGeometry>(robot)) geometry = robot.cast<GeometryPtr>();
-             else geometry = geometry_for(robot.cast<std::shared_ptr<RobotModel>>());
-             CheckerSettings settings;
-             settings.self_collision = self_collision;
-             settings.early_out = early_out;
-             settings.leaf_test = leaf_test;
-             return std::make_unique<PyChecker>(geometry, scene, settings);
-           }),
+      .def(py::init(
+               [](const py::object& robot, const ScenePtr& scene, bool self_collision, bool early_out, bool leaf_test) {
+                 GeometryPtr geometry;
+                 if (py::isinstance<RobotGeometry>(robot))
+                   geometry = robot.cast<GeometryPtr>();
+                 else
+                   geometry = geometry_for(robot.cast<std::shared_ptr<RobotModel>>());
+                 CheckerSettings settings;
+                 settings.self_collision = self_collision;
+                 settings.early_out = early_out;
+                 settings.leaf_test = leaf_test;
+                 return std::make_unique<PyChecker>(geometry, scene, settings);
+               }),
            py::arg("robot_model"), py::arg("scene"), py::arg("self_collision") = true, py::arg("early_out") = true,
            py::arg("leaf_test") = true)
       .def(
@@ -207,7 +209,8 @@ void bind_collision(py::module_& m) {
             const py::ssize_t n = poses.shape(0);
             std::vector<Eigen::Isometry3d> tcp(n);
             for (py::ssize_t i = 0; i < n; ++i) {
-              const Eigen::Matrix4d m = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(poses.data(i, 0, 0));
+              const Eigen::Matrix4d m =
+                  Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(poses.data(i, 0, 0));
               if ((m.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
                 throw InvalidInput("tcp_poses[" + std::to_string(i) + "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
               tcp[i].matrix() = m;
@@ -264,8 +267,8 @@ void bind_collision(py::module_& m) {
       .def_property_readonly("scene", [](PyChecker& c) { return c.scene; })
       .def_property_readonly("self_collision", [](PyChecker& c) { return c.checker.settings().self_collision; })
       .def_property_readonly("early_out", [](PyChecker& c) { return c.checker.settings().early_out; })
-      .def_property_readonly("exact_tests", [](PyChecker& c) { return c.checker.exact_tests(); },
-                             "FCL narrow-phase tests run so far.");
+      .def_property_readonly(
+          "exact_tests", [](PyChecker& c) { return c.checker.exact_tests(); }, "FCL narrow-phase tests run so far.");
 }
 
 }  // namespace mofeas::bindings

@@ -26,8 +26,8 @@ void bind_geometry(py::module_& m) {
         auto xyz = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(arr);
         if (!xyz) {
           PyErr_Clear();  // ensure() leaves the failed conversion's error set
-          throw InvalidInput("farthest_point_sample: points of dtype " +
-                             py::str(arr.dtype()).cast<std::string>() + " do not convert to float32");
+          throw InvalidInput("farthest_point_sample: points of dtype " + py::str(arr.dtype()).cast<std::string>() +
+                             " do not convert to float32");
         }
         std::vector<std::int64_t> idx;
         {

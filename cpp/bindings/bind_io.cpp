@@ -72,7 +72,8 @@ void bind_io(py::module_& m) {
       "The shard schema's one check (the C++ reader's): raises FileFormatError naming the file, object and value "
       "for anything the schema refuses. `key`: check only that scene (and the root).");
   m.def(
-      "validate_shard_scene", [](const py::handle& scene, const std::string& where) { io::validate_scene(scene_from(scene), where); },
+      "validate_shard_scene",
+      [](const py::handle& scene, const std::string& where) { io::validate_scene(scene_from(scene), where); },
       py::arg("scene"), py::arg("where"),
       "mofeas.io.validate_scene's check of an in-memory ShardScene (the reader's value checks): raises "
       "InvalidInputError (a ValueError) naming `where`/<dataset> and the value.");

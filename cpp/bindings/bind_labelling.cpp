@@ -5,12 +5,12 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
-#include "mofeas/common/error.hpp"
-#include "mofeas/labelling/batch.hpp"
-#include "mofeas/labelling/labeller.hpp"
 #include <algorithm>
 #include <cmath>
 
+#include "mofeas/common/error.hpp"
+#include "mofeas/labelling/batch.hpp"
+#include "mofeas/labelling/labeller.hpp"
 #include "numpy_convert.hpp"
 #include "scene_convert.hpp"
 
@@ -31,7 +31,9 @@ void bind_labelling(py::module_& m) {
       .def_readwrite("epsilon_m", &LabelSettings::epsilon_m)
       .def_property(
           "target_exclusion", [](const LabelSettings& s) { return labelling::to_string(s.target_exclusion); },
-          [](LabelSettings& s, const std::string& name) { s.target_exclusion = labelling::target_exclusion_from_string(name); },
+          [](LabelSettings& s, const std::string& name) {
+            s.target_exclusion = labelling::target_exclusion_from_string(name);
+          },
           "'jaw' (default) or 'ball' (the paper's epsilon-ball); docs/labeller.md")
       .def_readwrite("target_clearance_m", &LabelSettings::target_clearance_m)
       .def_readwrite("ik_candidates", &LabelSettings::ik_candidates)
@@ -106,12 +108,13 @@ void bind_labelling(py::module_& m) {
           auto geometry = geometry_for(model);
           collision::CheckerSettings checker_settings;
           checker_settings.self_collision = settings.self_collision;
-  checker_settings.leaf_test = settings.leaf_test;
+          checker_settings.leaf_test = settings.leaf_test;
           labelling::CheckerValidity validity(geometry, labelling::build_obstacles(input, settings), checker_settings);
           labelling::Labeller labeller(model, settings);
           for (py::ssize_t i = 0; i < g; ++i)
-            checks[i] = labeller.cheap_checks(input.grasps[i], input.base_pose, validity,
-                                              labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
+            checks[i] = labeller.cheap_checks(
+                input.grasps[i], input.base_pose, validity,
+                labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
         }
         for (py::ssize_t i = 0; i < g; ++i) {
           valid.mutable_at(i) = checks[i].valid;
@@ -127,8 +130,8 @@ void bind_labelling(py::module_& m) {
         return out;
       },
       py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
-      py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "",
-      py::arg("scene_key") = "", py::arg("settings") = LabelSettings{},
+      py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "", py::arg("scene_key") = "",
+      py::arg("settings") = LabelSettings{},
       "The non-learned baseline's checks per grasp [G, 17] (table frame): grasp IK from home, and the gripper "
       "alone at the grasp and at the pre-grasp under the settings' target exclusion. No planning.");
 
@@ -226,8 +229,8 @@ void bind_labelling(py::module_& m) {
         return out;
       },
       py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
-      py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "",
-      py::arg("scene_key") = "", py::arg("settings") = LabelSettings{}, py::arg("threads") = 1,
+      py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "", py::arg("scene_key") = "",
+      py::arg("settings") = LabelSettings{}, py::arg("threads") = 1,
       "Labels grasps [G, 17] (table frame) in one scene. Returns a dict of arrays. The GIL is released.");
 }
 

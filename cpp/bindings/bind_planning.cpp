@@ -24,8 +24,9 @@ using planning::RrtConnectSettings;
 /// One RobotGeometry per model, built on first use (meshes are loaded once per process).
 std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_ptr<robot::RobotModel>& model) {
   static std::mutex mutex;
-  static std::map<const robot::RobotModel*, std::pair<std::weak_ptr<robot::RobotModel>,
-                                                      std::shared_ptr<const collision::RobotGeometry>>> cache;
+  static std::map<const robot::RobotModel*,
+                  std::pair<std::weak_ptr<robot::RobotModel>, std::shared_ptr<const collision::RobotGeometry>>>
+      cache;
   std::lock_guard<std::mutex> lock(mutex);
   auto it = cache.find(model.get());
   if (it != cache.end() && !it->second.first.expired()) return it->second.second;
@@ -110,7 +111,8 @@ void bind_planning(py::module_& m) {
           result = planner.plan(q0, q1, seed);
           exact_tests = checker.exact_tests() - exact_before;
         }
-        py::array_t<double> path({static_cast<py::ssize_t>(result.path.size()), static_cast<py::ssize_t>(model->dof())});
+        py::array_t<double> path(
+            {static_cast<py::ssize_t>(result.path.size()), static_cast<py::ssize_t>(model->dof())});
         for (std::size_t i = 0; i < result.path.size(); ++i)
           for (int j = 0; j < model->dof(); ++j) path.mutable_at(i, j) = result.path[i][j];
         py::dict out;

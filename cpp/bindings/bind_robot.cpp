@@ -4,6 +4,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "mofeas/common/random.hpp"
 #include "mofeas/robot/assets.hpp"
 #include "mofeas/robot/ik.hpp"
 #include "mofeas/robot/kinematics.hpp"
@@ -19,12 +20,7 @@ using robot::Kinematics;
 using robot::RobotModel;
 
 // Per-item seeds for batch IK: a splitmix64 step keeps neighbouring items decorrelated.
-std::uint64_t item_seed(std::uint64_t seed, std::uint64_t index) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * (index + 1);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
+using common::item_seed;
 
 }  // namespace
 
@@ -160,8 +156,7 @@ void bind_robot(py::module_& m) {
             py::gil_scoped_release release;
             return robot::solve_ik(Kinematics(r), pose, settings, seed, initial.is_none() ? nullptr : &init);
           },
-          py::arg("target"), py::arg("seed") = 0, py::arg("initial") = py::none(),
-          py::arg("settings") = IkSettings{})
+          py::arg("target"), py::arg("seed") = 0, py::arg("initial") = py::none(), py::arg("settings") = IkSettings{})
       .def(
           "ik_batch",
           [](const RobotModel& r, const py::handle& targets_in, std::uint64_t seed, const IkSettings& settings) {
@@ -171,7 +166,8 @@ void bind_robot(py::module_& m) {
             for (py::ssize_t i = 0; i < n; ++i) {
               poses[i].matrix() = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(targets.data(i, 0, 0));
               if ((poses[i].matrix().row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
-                throw py::value_error("targets[" + std::to_string(i) + "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
+                throw py::value_error("targets[" + std::to_string(i) +
+                                      "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
             }
             settings.validate();
             py::array_t<double> q_out({n, static_cast<py::ssize_t>(r.dof())});

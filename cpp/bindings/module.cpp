@@ -16,7 +16,7 @@ void bind_io(py::module_& m);
 #ifdef MOFEAS_HAVE_TORCH
 void bind_cascade(py::module_& m);
 #endif
-}
+}  // namespace mofeas::bindings
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "mofeas C++ core (private; import mofeas instead)";

@@ -17,19 +17,19 @@ std::string shape_string(const py::array& array) {
 py::array_t<double, py::array::c_style> as_float64(const py::handle& object, const char* name,
                                                    const std::vector<py::ssize_t>& shape, bool require_finite) {
   py::array array = py::array::ensure(object);
-  if (!array) throw py::value_error(std::string(name) + ": expected an array, got " +
-                                    std::string(py::str(py::type::of(object))));
+  if (!array)
+    throw py::value_error(std::string(name) + ": expected an array, got " + std::string(py::str(py::type::of(object))));
   const char kind = array.dtype().kind();
   if (kind != 'f' && kind != 'i' && kind != 'u')
     throw py::value_error(std::string(name) + ": expected a real numeric array, got dtype " +
                           std::string(py::str(array.dtype())));
   bool shape_ok = array.ndim() == static_cast<py::ssize_t>(shape.size());
-  for (size_t i = 0; shape_ok && i < shape.size(); ++i)
-    shape_ok = shape[i] < 0 || array.shape(i) == shape[i];
+  for (size_t i = 0; shape_ok && i < shape.size(); ++i) shape_ok = shape[i] < 0 || array.shape(i) == shape[i];
   if (!shape_ok) {
     std::ostringstream expected;
     expected << "(";
-    for (size_t i = 0; i < shape.size(); ++i) expected << (i ? ", " : "") << (shape[i] < 0 ? "N" : std::to_string(shape[i]));
+    for (size_t i = 0; i < shape.size(); ++i)
+      expected << (i ? ", " : "") << (shape[i] < 0 ? "N" : std::to_string(shape[i]));
     expected << (shape.size() == 1 ? ",)" : ")");
     throw py::value_error(std::string(name) + ": expected shape " + expected.str() + ", got " + shape_string(array));
   }

@@ -20,8 +20,7 @@ std::string shape_string(const py::array& array);
 /// Converts a real-valued array to float64, checking its shape. `shape` entries of -1 match any size.
 /// Raises ValueError naming `name` on a wrong dtype, shape, or (if `require_finite`) a NaN/inf entry.
 py::array_t<double, py::array::c_style> as_float64(const py::handle& object, const char* name,
-                                                   const std::vector<py::ssize_t>& shape,
-                                                   bool require_finite = true);
+                                                   const std::vector<py::ssize_t>& shape, bool require_finite = true);
 
 Eigen::VectorXd as_vector(const py::handle& object, const char* name, py::ssize_t size);
 Eigen::Isometry3d as_pose(const py::handle& object, const char* name);

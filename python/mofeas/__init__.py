@@ -7,8 +7,16 @@ The C++ core lives in the private extension ``mofeas._core``; this package re-ex
 import importlib.metadata as _metadata
 
 from mofeas import io
-from mofeas._core import FileFormatError, IkResult, IkSettings, InvalidInputError, MofeasError, RobotModel
-from mofeas._core import LabelSettings, RrtConnectSettings
+from mofeas._core import (
+    FileFormatError,
+    IkResult,
+    IkSettings,
+    InvalidInputError,
+    LabelSettings,
+    MofeasError,
+    RobotModel,
+    RrtConnectSettings,
+)
 from mofeas.collision import CollisionChecker, RobotGeometry, Scene
 from mofeas.labelling import label
 from mofeas.robot import HOME, asset_dir, load_panda

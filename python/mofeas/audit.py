@@ -156,10 +156,14 @@ def settings_from_json(settings: str | dict):
                 continue
             got = back[key]
             same = got == want or (
-                isinstance(got, float) and isinstance(want, (int, float)) and math.isclose(got, want, rel_tol=1e-12)
+                isinstance(got, float)
+                and isinstance(want, (int, float))
+                and math.isclose(got, want, rel_tol=1e-12)
             )
             if not same and str(_json_value(got)).lower() != str(want).lower():
-                raise AuditError(f"settings: {key} = {want!r} in the file, but the labeller's settings give {got!r}")
+                raise AuditError(
+                    f"settings: {key} = {want!r} in the file, but the labeller's settings give {got!r}"
+                )
     return obj
 
 
@@ -244,12 +248,22 @@ class RobotMeshes:
                 elif box is not None:
                     size = np.array([float(v) for v in box.get("size").split()])
                     shape = fcl.Box(*size)
-                    vertices = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size / 2
+                    vertices = (
+                        np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+                        * size
+                        / 2
+                    )
                 else:
                     continue
                 self.parts.append(
-                    _Part(name, names.index(name), _origin(collision.find("origin")), shape, vertices,
-                          float(np.linalg.norm(vertices, axis=1).max()))
+                    _Part(
+                        name,
+                        names.index(name),
+                        _origin(collision.find("origin")),
+                        shape,
+                        vertices,
+                        float(np.linalg.norm(vertices, axis=1).max()),
+                    )
                 )
         self.max_opening = float(self.robot.max_opening)
 
@@ -261,8 +275,9 @@ class RobotMeshes:
         links = np.asarray(self.robot.link_poses(q, opening))
         return [base_pose @ links[p.link_index] @ p.origin for p in self.parts]
 
-    def clearance(self, q, opening_m: float, base_pose: np.ndarray, target: "TargetMesh",
-                  stop_below: float | None = None) -> tuple[float, str]:
+    def clearance(
+        self, q, opening_m: float, base_pose: np.ndarray, target: TargetMesh, stop_below: float | None = None
+    ) -> tuple[float, str]:
         """Smallest distance (m, 0 when touching, intersecting or inside) from the robot's meshes to the
         target's mesh, and the link it is measured from. ``stop_below``: return as soon as a part is at
         most that close."""
@@ -317,8 +332,12 @@ class TargetMesh:
             a, b, c = (tri[:, k] - p for k in range(3))
             la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
             numerator = np.einsum("ij,ij->i", a, np.cross(b, c))
-            denominator = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", a, c) * lb
-                           + np.einsum("ij,ij->i", b, c) * la)
+            denominator = (
+                la * lb * lc
+                + np.einsum("ij,ij->i", a, b) * lc
+                + np.einsum("ij,ij->i", a, c) * lb
+                + np.einsum("ij,ij->i", b, c) * la
+            )
             winding = np.arctan2(numerator, denominator).sum() / (2 * np.pi)  # sum of solid angles / 4 pi
             if abs(winding) > 0.5:
                 return True
@@ -355,7 +374,9 @@ def _find_shard(shards_dir: pathlib.Path, labels: io.LabelFile) -> pathlib.Path:
     candidates = [shards_dir / name] if (shards_dir / name).is_file() else []
     candidates += sorted(p for p in shards_dir.rglob(name) if p.is_file() and p not in candidates)
     if not candidates:
-        raise AuditError(f"{labels.path}: its shard {name!r} is missing from {shards_dir} (searched recursively)")
+        raise AuditError(
+            f"{labels.path}: its shard {name!r} is missing from {shards_dir} (searched recursively)"
+        )
     for candidate in candidates:
         if _sha256(candidate) == labels.shard_sha256:
             return candidate
@@ -367,8 +388,11 @@ def _find_shard(shards_dir: pathlib.Path, labels: io.LabelFile) -> pathlib.Path:
 
 def _settings_difference(a: dict, b: dict) -> list[str]:
     fa, fb = _flatten(a), _flatten(b)
-    return [f"{k}: {fa.get(k, '(absent)')!r} vs {fb.get(k, '(absent)')!r}" for k in sorted(set(fa) | set(fb))
-            if fa.get(k, None) != fb.get(k, None) or (k in fa) != (k in fb)]
+    return [
+        f"{k}: {fa.get(k, '(absent)')!r} vs {fb.get(k, '(absent)')!r}"
+        for k in sorted(set(fa) | set(fb))
+        if fa.get(k, None) != fb.get(k, None) or (k in fa) != (k in fb)
+    ]
 
 
 def _load_inputs(label_files: Sequence[os.PathLike | str], shards_dir: pathlib.Path) -> list[_Input]:
@@ -450,7 +474,9 @@ def _causes(inputs: list[_Input]) -> dict:
     return {
         "labels": total,
         "by_stage": {
-            FAILURE_STAGES[s]: {CAUSE_CLASSES[c]: int(table[s, c]) for c in range(len(CAUSE_CLASSES)) if table[s, c]}
+            FAILURE_STAGES[s]: {
+                CAUSE_CLASSES[c]: int(table[s, c]) for c in range(len(CAUSE_CLASSES)) if table[s, c]
+            }
             for s in range(len(FAILURE_STAGES))
             if table[s].any()
         },
@@ -524,21 +550,31 @@ def _target_blocks(inputs: list[_Input], progress: bool, meshes_of: Callable) ->
                     no_q += 1
                     continue
                 if target_id not in truth:
-                    raise AuditError(f"{inp.shard_path}: scene {key}: the ground truth has no object {target_id}")
+                    raise AuditError(
+                        f"{inp.shard_path}: scene {key}: the ground truth has no object {target_id}"
+                    )
                 if target_id not in targets:
                     targets[target_id] = TargetMesh(truth[target_id])
-                distance, link = robot.clearance(q, float(scene.grasps[i, 1]), scene.robot_base_pose,
-                                                 targets[target_id])
+                distance, link = robot.clearance(
+                    q, float(scene.grasps[i, 1]), scene.robot_base_pose, targets[target_id]
+                )
                 kind = "real" if distance <= SPURIOUS_CLEARANCE_M else "spurious"
                 real += kind == "real"
                 spurious += kind == "spurious"
                 if len(examples[kind]) < MAX_EXAMPLES:
-                    examples[kind].append({
-                        "label_file": inp.labels.path.name, "scene": key, "grasp": int(i),
-                        "stage": FAILURE_STAGES[lab.failure_stage[i]],
-                        "cause_link": (inp.labels.link_names or [])[lab.cause_link[i]] if lab.cause_link[i] >= 0 else None,
-                        "closest_link": link, "distance_m": distance,
-                    })
+                    examples[kind].append(
+                        {
+                            "label_file": inp.labels.path.name,
+                            "scene": key,
+                            "grasp": int(i),
+                            "stage": FAILURE_STAGES[lab.failure_stage[i]],
+                            "cause_link": (inp.labels.link_names or [])[lab.cause_link[i]]
+                            if lab.cause_link[i] >= 0
+                            else None,
+                            "closest_link": link,
+                            "distance_m": distance,
+                        }
+                    )
         bar.close()
     checked = real + spurious
     available = checked_scenes > 0
@@ -602,13 +638,25 @@ def relabel_grasp(scene: io.ShardScene, labels: io.LabelFile, key: str, i: int, 
 
     rows = np.full((i + 1, io.GRASP_ARRAY_LEN), np.nan)
     rows[i] = scene.grasps[i]
-    out = label(scene.points, scene.object_ids, rows, scene.robot_base_pose, table_plane=scene.table_plane,
-                seed=labels.seed, shard_name=labels.shard, scene_key=key, settings=settings,
-                threads=1, robot=robot)
+    out = label(
+        scene.points,
+        scene.object_ids,
+        rows,
+        scene.robot_base_pose,
+        table_plane=scene.table_plane,
+        seed=labels.seed,
+        shard_name=labels.shard,
+        scene_key=key,
+        settings=settings,
+        threads=1,
+        robot=robot,
+    )
     seed = int(out["seed"][i])
     if seed != int(labels.scenes[key].seed[i]):
-        raise AuditError(f"{labels.path}: scene {key} grasp {i}: the re-plan drew seed {seed}, the file has "
-                         f"{int(labels.scenes[key].seed[i])}")
+        raise AuditError(
+            f"{labels.path}: scene {key} grasp {i}: the re-plan drew seed {seed}, the file has "
+            f"{int(labels.scenes[key].seed[i])}"
+        )
     return out
 
 
@@ -616,8 +664,12 @@ def _replan_one(job, settings, robot) -> dict:
     """Re-plans one path failure (``relabel_grasp``) and summarises the outcome."""
     inp, key, i = job
     out = relabel_grasp(io.read_scene(inp.shard_path, key), inp.labels, key, i, settings, robot)
-    return {"feasible": bool(out["feasible"][i]), "stage": FAILURE_STAGES[int(out["failure_stage"][i])],
-            "iterations": int(out["iterations"][i]), "seed": int(out["seed"][i])}
+    return {
+        "feasible": bool(out["feasible"][i]),
+        "stage": FAILURE_STAGES[int(out["failure_stage"][i])],
+        "iterations": int(out["iterations"][i]),
+        "seed": int(out["seed"][i]),
+    }
 
 
 def _select(failures: list, cap: int | None) -> list:
@@ -629,8 +681,15 @@ def _select(failures: list, cap: int | None) -> list:
     return [failures[k] for k in picks]
 
 
-def _budget_noise(chosen: list, total_failures: int, settings_json: str, max_iterations: int,
-                  factors: Sequence[int], threads: int, progress: bool) -> dict:
+def _budget_noise(
+    chosen: list,
+    total_failures: int,
+    settings_json: str,
+    max_iterations: int,
+    factors: Sequence[int],
+    threads: int,
+    progress: bool,
+) -> dict:
     """Re-plans ``chosen`` path failures with each factor's budget. Budgets are nested: a grasp the planner
     solves with a budget is counted solved at the larger ones too (same seed, iterations counted exactly)."""
     from tqdm import tqdm
@@ -648,34 +707,48 @@ def _budget_noise(chosen: list, total_failures: int, settings_json: str, max_ite
         settings.planner.time_limit_s = time_limit_s
         outcomes: list[dict] = []
         if pending:
-            bar = tqdm(total=len(pending), desc=f"re-plan x{factor}", unit="grasp", disable=not progress, leave=False)
+            bar = tqdm(
+                total=len(pending), desc=f"re-plan x{factor}", unit="grasp", disable=not progress, leave=False
+            )
             with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
-                for outcome in pool.map(functools.partial(_replan_one, settings=settings, robot=robot), pending):
+                for outcome in pool.map(
+                    functools.partial(_replan_one, settings=settings, robot=robot), pending
+                ):
                     outcomes.append(outcome)
                     bar.update(1)
             bar.close()
         newly_feasible = sum(o["feasible"] for o in outcomes)
         # a path found: feasible, or failing at a stage after the path (the approach)
         newly_solved = sum(o["feasible"] or FAILURE_STAGES.index(o["stage"]) > PATH_STAGE for o in outcomes)
-        later = [o["stage"] for o in outcomes if not o["feasible"] and FAILURE_STAGES.index(o["stage"]) > PATH_STAGE]
+        later = [
+            o["stage"]
+            for o in outcomes
+            if not o["feasible"] and FAILURE_STAGES.index(o["stage"]) > PATH_STAGE
+        ]
         # failing before the path stage: the file's settings or seeds did not reproduce the label
-        earlier = [o["stage"] for o in outcomes if not o["feasible"] and FAILURE_STAGES.index(o["stage"]) < PATH_STAGE]
+        earlier = [
+            o["stage"]
+            for o in outcomes
+            if not o["feasible"] and FAILURE_STAGES.index(o["stage"]) < PATH_STAGE
+        ]
         feasible_so_far += newly_feasible
         solved_so_far += newly_solved
         not_reproduced += len(earlier)
-        results.append({
-            "factor": int(factor),
-            "max_iterations": int(max_iterations * factor),
-            "time_limit_s": time_limit_s,
-            "replanned": len(chosen),
-            "run_now": len(pending),
-            "flipped_to_feasible": feasible_so_far,
-            "fraction_flipped": _fraction(feasible_so_far, len(chosen)),
-            "path_found": solved_so_far,
-            "fraction_path_found": _fraction(solved_so_far, len(chosen)),
-            "path_found_then_failed": {st: later.count(st) for st in sorted(set(later))},
-            "did_not_reach_the_path_stage": {st: earlier.count(st) for st in sorted(set(earlier))},
-        })
+        results.append(
+            {
+                "factor": int(factor),
+                "max_iterations": int(max_iterations * factor),
+                "time_limit_s": time_limit_s,
+                "replanned": len(chosen),
+                "run_now": len(pending),
+                "flipped_to_feasible": feasible_so_far,
+                "fraction_flipped": _fraction(feasible_so_far, len(chosen)),
+                "path_found": solved_so_far,
+                "fraction_path_found": _fraction(solved_so_far, len(chosen)),
+                "path_found_then_failed": {st: later.count(st) for st in sorted(set(later))},
+                "did_not_reach_the_path_stage": {st: earlier.count(st) for st in sorted(set(earlier))},
+            }
+        )
         pending = [job for job, o in zip(pending, outcomes) if o["stage"] == "path"]
     return {
         "path_failures": total_failures,
@@ -757,8 +830,9 @@ def audit(
             **_failure_modes(group),
             "causes": _causes(group),
             "target_blocks": _target_blocks(group, progress, truth_object_meshes),
-            "budget_noise": _budget_noise(chosen, len(failures), first.settings_json, first.max_iterations,
-                                          factors, threads, progress),
+            "budget_noise": _budget_noise(
+                chosen, len(failures), first.settings_json, first.max_iterations, factors, threads, progress
+            ),
         }
         report["splits"][split] = entry
     return report
@@ -779,18 +853,26 @@ def render_markdown(report: dict) -> str:
     w = functools.partial(print, file=out)
     params = ", ".join(f"`{k}` = {v}" for k, v in rule.items())
     w("# mofeas label audit\n")
-    w(f"Rule: {params}; RRT-Connect budget {report['max_iterations']} iterations; "
-      f"{len(report['label_files'])} label file(s) (schema v{report['label_schema_version']}).\n")
+    w(
+        f"Rule: {params}; RRT-Connect budget {report['max_iterations']} iterations; "
+        f"{len(report['label_files'])} label file(s) (schema v{report['label_schema_version']}).\n"
+    )
     for split, s in report["splits"].items():
-        w(f"## Split `{split}` ({s['labels']} labels, {s['scenes']} clouds, {s['label_files']} shard(s), "
-          f"source {', '.join(s['sources'])})\n")
+        w(
+            f"## Split `{split}` ({s['labels']} labels, {s['scenes']} clouds, {s['label_files']} shard(s), "
+            f"source {', '.join(s['sources'])})\n"
+        )
         w("### Positive rate and failure modes\n")
         w("| | this labelling | paper |\n|---|---|---|")
-        w(f"| positive rate | {_pct(s['positive_rate'])} ({s['feasible']}) | {_pct(s['paper_positive_rate'])} |")
+        w(
+            f"| positive rate | {_pct(s['positive_rate'])} ({s['feasible']}) | {_pct(s['paper_positive_rate'])} |"
+        )
         for stage, m in s["failure_modes"].items():
             paper = "failure mode" if m["paper_mode"] else "(not a paper mode)"
-            w(f"| {stage} | {_pct(m['fraction_of_labels'])} ({m['count']}; {_pct(m['fraction_of_failures'])} of "
-              f"failures) | {paper} |")
+            w(
+                f"| {stage} | {_pct(m['fraction_of_labels'])} ({m['count']}; {_pct(m['fraction_of_failures'])} of "
+                f"failures) | {paper} |"
+            )
         w("")
         c = s["causes"]
         classes = [name for name in CAUSE_CLASSES if c["by_class"].get(name)]
@@ -798,30 +880,47 @@ def render_markdown(report: dict) -> str:
         w("| stage | " + " | ".join(classes) + " | total |")
         w("|---|" + "---|" * (len(classes) + 1))
         for stage, row in c["by_stage"].items():
-            w(f"| {stage} | " + " | ".join(str(row.get(name, 0)) for name in classes) + f" | {sum(row.values())} |")
+            w(
+                f"| {stage} | "
+                + " | ".join(str(row.get(name, 0)) for name in classes)
+                + f" | {sum(row.values())} |"
+            )
         w("| total | " + " | ".join(str(c["by_class"][name]) for name in classes) + f" | {c['labels']} |\n")
         if c["top_links"]:
-            w(f"Robot links in the deciding contact ({c['labels_with_link']} labels): "
-              + ", ".join(f"{t['link']} {t['count']} ({_pct(t['share'])})" for t in c["top_links"]) + "\n")
+            w(
+                f"Robot links in the deciding contact ({c['labels_with_link']} labels): "
+                + ", ".join(f"{t['link']} {t['count']} ({_pct(t['share'])})" for t in c["top_links"])
+                + "\n"
+            )
         t = s["target_blocks"]
         w("### Target blocks (python-fcl, true meshes, clearance 2 mm)\n")
         if not t["available"]:
-            w(f"Not checked: no ground truth in these shards ({t['target_blamed']} labels blamed on the target).\n")
+            w(
+                f"Not checked: no ground truth in these shards ({t['target_blamed']} labels blamed on the target).\n"
+            )
         else:
             verdict = "within" if t["within_bound"] else "ABOVE"
             w("| | labels | of all labels |\n|---|---|---|")
-            w(f"| blamed on the target | {t['target_blamed']} | {_pct(_fraction(t['target_blamed'], t['labels']), 2)} |")
+            w(
+                f"| blamed on the target | {t['target_blamed']} | {_pct(_fraction(t['target_blamed'], t['labels']), 2)} |"
+            )
             w(f"| real (a robot mesh within 2 mm) | {t['real']} | {_pct(t['real_fraction_of_labels'], 2)} |")
-            w(f"| **spurious** (all meshes > 2 mm clear) | **{t['spurious']}** | "
-              f"**{_pct(t['spurious_fraction_of_labels'], 2)}** ({verdict} the {_pct(t['bound'], 0)} bound) |")
+            w(
+                f"| **spurious** (all meshes > 2 mm clear) | **{t['spurious']}** | "
+                f"**{_pct(t['spurious_fraction_of_labels'], 2)}** ({verdict} the {_pct(t['bound'], 0)} bound) |"
+            )
             unchecked = t["unchecked_no_truth"] + t["unchecked_no_configuration"]
             if unchecked:
-                w(f"| not checked (no truth / no cause_q) | {t['unchecked_no_truth']} / "
-                  f"{t['unchecked_no_configuration']} | |")
+                w(
+                    f"| not checked (no truth / no cause_q) | {t['unchecked_no_truth']} / "
+                    f"{t['unchecked_no_configuration']} | |"
+                )
             w("")
             if t["cause_object_not_the_grasp_target"]:
-                w(f"{t['cause_object_not_the_grasp_target']} target-blamed labels name another cause_object than "
-                  "the grasp's object.\n")
+                w(
+                    f"{t['cause_object_not_the_grasp_target']} target-blamed labels name another cause_object than "
+                    "the grasp's object.\n"
+                )
         b = s["budget_noise"]
         w("### Budget noise (path failures re-planned)\n")
         if b["path_failures"] == 0:
@@ -831,13 +930,19 @@ def render_markdown(report: dict) -> str:
             w(f"{b['replanned']} of {b['path_failures']} path failures re-planned{cap}.\n")
             w("| budget | iterations | flipped to feasible | path found |\n|---|---|---|---|")
             for f in b["factors"]:
-                w(f"| {f['factor']}x | {f['max_iterations']} | {f['flipped_to_feasible']} of {f['replanned']} "
-                  f"({_pct(f['fraction_flipped'])}) | {f['path_found']} ({_pct(f['fraction_path_found'])}) |")
-            w("\nA path found but the label still infeasible failed at the approach; budgets are nested (a grasp "
-              "solved with a budget counts as solved with the larger ones).")
+                w(
+                    f"| {f['factor']}x | {f['max_iterations']} | {f['flipped_to_feasible']} of {f['replanned']} "
+                    f"({_pct(f['fraction_flipped'])}) | {f['path_found']} ({_pct(f['fraction_path_found'])}) |"
+                )
+            w(
+                "\nA path found but the label still infeasible failed at the approach; budgets are nested (a grasp "
+                "solved with a budget counts as solved with the larger ones)."
+            )
             if b["not_reproduced"]:
-                w(f"\n{b['not_reproduced']} re-plans failed before the path stage: those labels did not reproduce "
-                  "with the file's settings and seeds.")
+                w(
+                    f"\n{b['not_reproduced']} re-plans failed before the path stage: those labels did not reproduce "
+                    "with the file's settings and seeds."
+                )
             w("")
     return out.getvalue()
 
@@ -859,7 +964,9 @@ def render_png(report: dict, path: os.PathLike | str) -> pathlib.Path:
         total = max(1, s["labels"])
         bottom = np.zeros(len(stages))
         for name in classes:
-            heights = np.array([100 * s["causes"]["by_stage"].get(st, {}).get(name, 0) / total for st in stages])
+            heights = np.array(
+                [100 * s["causes"]["by_stage"].get(st, {}).get(name, 0) / total for st in stages]
+            )
             if heights.any():
                 ax.bar(range(len(stages)), heights, bottom=bottom, label=name, color=colours[name])
                 bottom += heights

@@ -22,7 +22,9 @@ def _factors(text: str) -> list[int]:
     try:
         factors = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated integers such as 10,100") from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected comma-separated integers such as 10,100"
+        ) from None
     if not factors or any(f < 2 for f in factors) or factors != sorted(set(factors)):
         raise argparse.ArgumentTypeError(f"{text!r}: factors must be increasing integers above 1")
     return factors
@@ -47,10 +49,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shards", required=True, help="folder of their shards (searched recursively)")
     parser.add_argument("--out", required=True, help="output folder for audit.md, audit.json, causes.png")
     parser.add_argument("--json", action="store_true", help="print the JSON report instead of the Markdown")
-    parser.add_argument("--budget-factors", type=_factors, default=[10, 100],
-                        help="iteration-budget multiples for re-planning path failures (default 10,100)")
-    parser.add_argument("--max-replans", type=_non_negative, default=None,
-                        help="re-plan at most N path failures per split (default: all)")
+    parser.add_argument(
+        "--budget-factors",
+        type=_factors,
+        default=[10, 100],
+        help="iteration-budget multiples for re-planning path failures (default 10,100)",
+    )
+    parser.add_argument(
+        "--max-replans",
+        type=_non_negative,
+        default=None,
+        help="re-plan at most N path failures per split (default: all)",
+    )
     parser.add_argument("--threads", type=_positive, default=1, help="concurrent re-plans")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -59,8 +69,14 @@ def run(args: argparse.Namespace) -> int:
     from mofeas.audit import AuditError, audit, render_markdown, write_report
 
     try:
-        report = audit(args.labels, args.shards, budget_factors=args.budget_factors, max_replans=args.max_replans,
-                       threads=args.threads, progress=not args.no_progress)
+        report = audit(
+            args.labels,
+            args.shards,
+            budget_factors=args.budget_factors,
+            max_replans=args.max_replans,
+            threads=args.threads,
+            progress=not args.no_progress,
+        )
     except AuditError as e:
         print(f"mofeas audit: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

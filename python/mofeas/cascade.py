@@ -78,7 +78,9 @@ class Cascade:
             raise ValueError(f"seed = {seed!r}: must be an integer in [0, 2**64)")
         settings.seed = int(seed)
         if robot is not None and not isinstance(robot, _core.RobotModel):
-            raise TypeError(f"robot must be a mofeas.RobotModel (mofeas.load_panda()), got {type(robot).__name__}")
+            raise TypeError(
+                f"robot must be a mofeas.RobotModel (mofeas.load_panda()), got {type(robot).__name__}"
+            )
         if robot is None:  # this package's Panda (the C++ default is the build's idea of where it installs)
             from mofeas.robot import load_panda
 

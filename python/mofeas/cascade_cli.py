@@ -17,17 +17,27 @@ import pathlib
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--models", nargs="+", required=True, help="exported model files (mofeas export)")
     parser.add_argument("--shards", nargs="+", required=True, help="shards of the evaluation split (Novel)")
-    parser.add_argument("--labels", default=None, help="folder of label + timings files (default: next to shards)")
+    parser.add_argument(
+        "--labels", default=None, help="folder of label + timings files (default: next to shards)"
+    )
     parser.add_argument("--out", default="out/cascade", help="output folder")
-    parser.add_argument("--tau", type=float, default=None, help="pre-filter logit threshold (default: the model's)")
-    parser.add_argument("--random-scans", type=int, default=50, help="random orders averaged for the baseline")
+    parser.add_argument(
+        "--tau", type=float, default=None, help="pre-filter logit threshold (default: the model's)"
+    )
+    parser.add_argument(
+        "--random-scans", type=int, default=50, help="random orders averaged for the baseline"
+    )
     parser.add_argument("--latency-samples", type=int, default=50, help="queries timed at batch 1")
     parser.add_argument("--seed", type=int, default=0, help="run seed of the per-grasp planner seeds")
     parser.add_argument("--threads", type=int, default=2, help="labeller threads and torch threads")
-    parser.add_argument("--max-iterations", type=int, default=None, help="RRT-Connect budget when labelling here")
+    parser.add_argument(
+        "--max-iterations", type=int, default=None, help="RRT-Connect budget when labelling here"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument(
-        "--no-live", action="store_true", help="skip the live check (the cascade's own find_feasible on every scene)"
+        "--no-live",
+        action="store_true",
+        help="skip the live check (the cascade's own find_feasible on every scene)",
     )
 
 
@@ -40,8 +50,11 @@ def run(args: argparse.Namespace) -> int:
     from mofeas.cascade import HAVE_CASCADE, Cascade
 
     if not HAVE_CASCADE:
-        print("mofeas eval-cascade: error: this mofeas was built without the C++ cascade (MOFEAS_WITH_TORCH=OFF); "
-              "reinstall with torch present: pip install torch==2.13.0 && pip install .", file=sys.stderr)
+        print(
+            "mofeas eval-cascade: error: this mofeas was built without the C++ cascade (MOFEAS_WITH_TORCH=OFF); "
+            "reinstall with torch present: pip install torch==2.13.0 && pip install .",
+            file=sys.stderr,
+        )
         return 1
     from mofeas.cascade_eval import evaluate
 

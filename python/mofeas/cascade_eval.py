@@ -20,7 +20,8 @@ import dataclasses
 import json
 import pathlib
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import h5py
 import numpy as np
@@ -88,7 +89,9 @@ def load_or_label(
         if progress:
             from tqdm import tqdm
 
-            it = tqdm(raw, desc=f"label {shard.name}" if labels is None else f"read {shard.name}", leave=False)
+            it = tqdm(
+                raw, desc=f"label {shard.name}" if labels is None else f"read {shard.name}", leave=False
+            )
         for sc in it:
             if labels is not None:
                 sl = labels.scenes[sc["key"]]
@@ -183,7 +186,9 @@ def batch1_latency(cascade, scenes: Sequence[SceneData], samples: int, seed: int
     out = []
     # One untimed call: TorchScript optimises a method on its first runs.
     s0, i0 = pool[int(pick[0])]
-    cascade.score_scene(scenes[s0].points, scenes[s0].object_ids, scenes[s0].grasps[i0 : i0 + 1], scenes[s0].base_pose)
+    cascade.score_scene(
+        scenes[s0].points, scenes[s0].object_ids, scenes[s0].grasps[i0 : i0 + 1], scenes[s0].base_pose
+    )
     for p in pick:
         s, i = pool[int(p)]
         sc = scenes[s]
@@ -218,7 +223,11 @@ def evaluate_model(
     classifier_total = float(np.sum(score_seconds))
     prefilter = {
         "tau": tau_used,
-        "baseline": {"planner_calls": int(valid.sum()), "planner_seconds": base_time, "feasible_retained": 1.0},
+        "baseline": {
+            "planner_calls": int(valid.sum()),
+            "planner_seconds": base_time,
+            "feasible_retained": 1.0,
+        },
         "prefilter": {
             "planner_calls": int(keep.sum()),
             "planner_seconds": pre_time,
@@ -265,7 +274,10 @@ def evaluate_model(
         if len(idx) == 0 or not sc.feasible[idx].any():
             continue  # no feasible grasp: time to first feasible is undefined
         n_q += 1
-        scans = [time_to_first(rng.permutation(idx), sc.feasible, sc.planner_seconds)[0] for _ in range(random_scans)]
+        scans = [
+            time_to_first(rng.permutation(idx), sc.feasible, sc.planner_seconds)[0]
+            for _ in range(random_scans)
+        ]
         rand_t.append(float(np.mean(scans)))
         perfect_t.append(float(sc.planner_seconds[idx][sc.feasible[idx]].mean()))  # a feasible grasp first
         ranked = idx[np.argsort(-lgs[idx], kind="stable")]
@@ -285,10 +297,14 @@ def evaluate_model(
         "ranked_seconds": mean(rank_t),
         "ranked_with_classifier_seconds": mean(rank_tc),
         "speedup": mean(rand_t) / mean(rank_t) if rank_t and mean(rank_t) > 0 else float("nan"),
-        "speedup_with_classifier": mean(rand_t) / mean(rank_tc) if rank_tc and mean(rank_tc) > 0 else float("nan"),
+        "speedup_with_classifier": mean(rand_t) / mean(rank_tc)
+        if rank_tc and mean(rank_tc) > 0
+        else float("nan"),
         "top1_accuracy": top1 / n_q if n_q else float("nan"),
         "perfect_seconds": mean(perfect_t),
-        "perfect_speedup": mean(rand_t) / mean(perfect_t) if perfect_t and mean(perfect_t) > 0 else float("nan"),
+        "perfect_speedup": mean(rand_t) / mean(perfect_t)
+        if perfect_t and mean(perfect_t) > 0
+        else float("nan"),
         "both": {
             "seconds": mean(both_t),
             "with_classifier_seconds": mean(both_tc),
@@ -303,14 +319,18 @@ def evaluate_model(
         "threshold": cascade.info["threshold"],
         "batch1_latency": _stats(lat),
         "batch1_speedup_vs_infeasible_planner": inf_mean / float(np.mean(lat)) if len(lat) else float("nan"),
-        "throughput_candidates_per_s": float(valid.sum() / classifier_total) if classifier_total > 0 else float("nan"),
+        "throughput_candidates_per_s": float(valid.sum() / classifier_total)
+        if classifier_total > 0
+        else float("nan"),
         "latency_samples_s": lat.tolist(),
         "prefilter": prefilter,
         "ranking": ranking,
     }
 
 
-def live_check(model: str, scenes: Sequence[SceneData], tau: float | None, settings, batch_size: int = 64) -> dict:
+def live_check(
+    model: str, scenes: Sequence[SceneData], tau: float | None, settings, batch_size: int = 64
+) -> dict:
     """The tables replay stored verdicts and timings. This runs the cascade itself (``find_feasible``, mode
     ``both``, k = 1, the labeller's own per-grasp seeds) on every scene with a valid grasp and compares: the
     planner calls it makes against the replay's, its verdicts against the stored ones, and its measured
@@ -326,8 +346,15 @@ def live_check(model: str, scenes: Sequence[SceneData], tau: float | None, setti
         if len(idx) == 0:
             continue
         n += 1
-        r = cascade.find_feasible(sc.points, sc.object_ids, sc.grasps[idx], sc.base_pose,
-                                  table_plane=sc.table_plane, k=1, seeds=[int(x) for x in sc.seeds[idx]])
+        r = cascade.find_feasible(
+            sc.points,
+            sc.object_ids,
+            sc.grasps[idx],
+            sc.base_pose,
+            table_plane=sc.table_plane,
+            k=1,
+            seeds=[int(x) for x in sc.seeds[idx]],
+        )
         st = r["stats"]
         calls += st["planner_calls"]
         planner += st["planner_seconds"]
@@ -381,6 +408,7 @@ def markdown(report: dict[str, Any]) -> str:
         "|---|---|---|---|",
     ]
     inf = p["infeasible"]["mean"]
+
     def latency(stats: dict[str, float]) -> str:
         return f"{ms(stats['mean'])} (mean), {ms(stats['median'])} (median), {ms(stats['p95'])} (p95)"
 
@@ -441,7 +469,9 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def histogram(report: dict[str, Any], planner_feasible: np.ndarray, planner_infeasible: np.ndarray, path) -> None:
+def histogram(
+    report: dict[str, Any], planner_feasible: np.ndarray, planner_infeasible: np.ndarray, path
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -449,15 +479,29 @@ def histogram(report: dict[str, Any], planner_feasible: np.ndarray, planner_infe
     from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    allv = np.concatenate([planner_feasible, planner_infeasible, *[np.asarray(m["latency_samples_s"]) for m in report["models"]]])
+    allv = np.concatenate(
+        [
+            planner_feasible,
+            planner_infeasible,
+            *[np.asarray(m["latency_samples_s"]) for m in report["models"]],
+        ]
+    )
     allv = allv[allv > 0]
     lo, hi = (allv.min(), allv.max()) if len(allv) else (1e-4, 1.0)
     bins = np.logspace(np.log10(lo * 0.8), np.log10(hi * 1.25), 40)
     ax.hist(planner_feasible, bins=bins, alpha=0.6, label=f"planner, feasible (n={len(planner_feasible)})")
-    ax.hist(planner_infeasible, bins=bins, alpha=0.6, label=f"planner, infeasible (n={len(planner_infeasible)})")
+    ax.hist(
+        planner_infeasible, bins=bins, alpha=0.6, label=f"planner, infeasible (n={len(planner_infeasible)})"
+    )
     for m in report["models"]:
-        ax.hist(m["latency_samples_s"], bins=bins, alpha=0.6, histtype="step", linewidth=2,
-                label=f"{FAMILY_NAMES.get(m['family'], m['family'])} batch 1")
+        ax.hist(
+            m["latency_samples_s"],
+            bins=bins,
+            alpha=0.6,
+            histtype="step",
+            linewidth=2,
+            label=f"{FAMILY_NAMES.get(m['family'], m['family'])} batch 1",
+        )
     ax.set_xscale("log")
     ax.yaxis.set_major_locator(MaxNLocator(6, integer=True))
     ax.set_xlabel("latency per query (s)")

@@ -18,9 +18,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "label": ("mofeas.labelling_cli", "label shards with the C++ labeller, locally or on Ray"),
     "audit": ("mofeas.audit_cli", "audit label files: deciding causes, spurious target blocks, budget noise"),
     "train": ("mofeas.models.train_cli", "train a GraspFC feasibility classifier (nnet, conv3d, ptx)"),
-    "eval": ("mofeas.models.eval_cli", "evaluate trained classifiers: Table 1, OOD, rotation, robustness, ROC"),
+    "eval": (
+        "mofeas.models.eval_cli",
+        "evaluate trained classifiers: Table 1, OOD, rotation, robustness, ROC",
+    ),
     "export": ("mofeas.models.export_cli", "export a trained classifier to TorchScript for the C++ cascade"),
-    "eval-cascade": ("mofeas.cascade_cli", "cascade tables (latency, pre-filtering, ranking) with the labeller as planner"),
+    "eval-cascade": (
+        "mofeas.cascade_cli",
+        "cascade tables (latency, pre-filtering, ranking) with the labeller as planner",
+    ),
 }
 
 
@@ -119,7 +125,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
     every documented command with it). Raises SystemExit on a bad command line, as argparse does."""
     from mofeas import __version__
 
-    parser = argparse.ArgumentParser(prog="mofeas", description="motion-feasibility benchmark and classifiers")
+    parser = argparse.ArgumentParser(
+        prog="mofeas", description="motion-feasibility benchmark and classifiers"
+    )
     parser.add_argument("--version", action="version", version=f"mofeas {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     chosen = next((a for a in argv if not a.startswith("-")), None)
@@ -162,8 +170,11 @@ def run_command(name: str, args: argparse.Namespace) -> int:
         if os.environ.get("MOFEAS_DEBUG") or not e.name or e.name.split(".")[0] == "mofeas":
             raise
         package = e.name.split(".")[0]
-        print(f"mofeas {name}: error: needs the Python package {package!r}, which this environment cannot import "
-              f"({e}); install it (pip install {package}) or reinstall mofeas with its dependencies", file=sys.stderr)
+        print(
+            f"mofeas {name}: error: needs the Python package {package!r}, which this environment cannot import "
+            f"({e}); install it (pip install {package}) or reinstall mofeas with its dependencies",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -41,8 +41,9 @@ def grasp_tcp_pose(grasp_row, standoff_m: float = 0.0) -> np.ndarray:
     return pose
 
 
-def _scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed, shard_name, scene_key,
-                settings) -> tuple:
+def _scene_args(
+    robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed, shard_name, scene_key, settings
+) -> tuple:
     """The positional arguments of the scene-level bindings (label, cheap_checks), with defaults filled in."""
     from mofeas.robot import load_panda
 
@@ -60,7 +61,7 @@ def _scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane,
     )
 
 
-def default_settings() -> "_core.LabelSettings":
+def default_settings() -> _core.LabelSettings:
     """The labeller's default settings (10,000 RRT-Connect iterations, 10 cm standoff, 21 steps)."""
     return _core.LabelSettings()
 
@@ -104,8 +105,21 @@ def label(
         wall-clock cap (``settings.planner.time_limit_s``, all four stages) and is labelled infeasible at
         the stage it had reached, cause ``budget`` (a label that depends on the machine's speed).
     """
-    return _core.label(*_scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed,
-                                     shard_name, scene_key, settings), int(threads))
+    return _core.label(
+        *_scene_args(
+            robot,
+            cloud_points,
+            object_ids,
+            grasps,
+            base_pose,
+            table_plane,
+            seed,
+            shard_name,
+            scene_key,
+            settings,
+        ),
+        int(threads),
+    )
 
 
 def cheap_checks(
@@ -125,13 +139,27 @@ def cheap_checks(
     ``valid``, ``ik`` (grasp IK from home, as the labeller's first candidate), ``gripper_at_grasp`` and
     ``gripper_at_pregrasp`` (the gripper alone, free under the settings' target exclusion), bool [G] each.
     The baseline predicts feasible when all four hold (``baseline_score``)."""
-    return _core.cheap_checks(*_scene_args(robot, cloud_points, object_ids, grasps, base_pose, table_plane, seed,
-                                           shard_name, scene_key, settings))
+    return _core.cheap_checks(
+        *_scene_args(
+            robot,
+            cloud_points,
+            object_ids,
+            grasps,
+            base_pose,
+            table_plane,
+            seed,
+            shard_name,
+            scene_key,
+            settings,
+        )
+    )
 
 
 def baseline_score(checks: dict[str, np.ndarray]) -> np.ndarray:
     """1.0 where every cheap check passes, else 0.0 (a score for AUROC; ties are exact)."""
-    return (checks["valid"] & checks["ik"] & checks["gripper_at_grasp"] & checks["gripper_at_pregrasp"]).astype(float)
+    return (
+        checks["valid"] & checks["ik"] & checks["gripper_at_grasp"] & checks["gripper_at_pregrasp"]
+    ).astype(float)
 
 
 def label_binary() -> pathlib.Path:
@@ -205,7 +233,7 @@ def run_command(command: Sequence[str]) -> int:
     and returns its exit code."""
     process = subprocess.Popen(list(command), start_new_session=True)
 
-    def forward(signum, frame):  # noqa: ARG001 - signal handler signature
+    def forward(signum, frame):
         if process.poll() is None:
             process.send_signal(signum)
 

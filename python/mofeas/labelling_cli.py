@@ -25,8 +25,13 @@ def labeller_options() -> list[dict]:
     import json
     import subprocess
 
-    out = subprocess.run([str(labelling.label_binary()), "--options-json"], capture_output=True, text=True,
-                         check=True, timeout=60)
+    out = subprocess.run(
+        [str(labelling.label_binary()), "--options-json"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    )
     return [o for o in json.loads(out.stdout) if o["name"] not in _OWN]
 
 
@@ -42,19 +47,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-retries", type=int, default=3, help="Ray retries per failed shard task")
     parser.add_argument("--num-cpus", type=int, default=None, help="CPUs of a locally started Ray")
     group = parser.add_argument_group(
-        "labeller options", "mofeas-label's own options, passed to it unchanged; an option left out takes "
-        "mofeas-label's default (shown). With --ray, --threads is also each task's CPU count.")
+        "labeller options",
+        "mofeas-label's own options, passed to it unchanged; an option left out takes "
+        "mofeas-label's default (shown). With --ray, --threads is also each task's CPU count.",
+    )
     try:
         options = labeller_options()
-    except Exception as exc:  # noqa: BLE001 - help still works without the binary
+    except Exception as exc:
         parser.epilog = f"(mofeas-label's options could not be listed: {exc})"
         return
     parser.set_defaults(_labeller_options=options)
     for o in options:
         default = f" (default: {o['default']})" if o["default"] else ""
         if o["takes_value"]:
-            group.add_argument(o["name"], dest=_dest(o["name"]), default=None, metavar="VALUE",
-                               help=f"{o['help']}{default}")
+            group.add_argument(
+                o["name"], dest=_dest(o["name"]), default=None, metavar="VALUE", help=f"{o['help']}{default}"
+            )
         else:
             group.add_argument(o["name"], dest=_dest(o["name"]), action="store_true", help=o["help"])
 
@@ -85,8 +93,10 @@ def run_ray(args: argparse.Namespace) -> int:
     try:
         import ray
     except ImportError:
-        print("mofeas label: error: --ray needs Ray, an optional dependency: pip install 'ray[default]'",
-              file=sys.stderr)
+        print(
+            "mofeas label: error: --ray needs Ray, an optional dependency: pip install 'ray[default]'",
+            file=sys.stderr,
+        )
         return labelling.EXIT_ERROR
 
     binary = str(labelling.label_binary())
@@ -96,13 +106,16 @@ def run_ray(args: argparse.Namespace) -> int:
     # The driver holds --out's lock for the whole run (as mofeas-label does), and each task labels its own
     # shard without it.
     pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
-    lock = open(pathlib.Path(out_dir) / ".mofeas-label.lock", "a")  # noqa: SIM115 - held until the run ends
+    lock = open(pathlib.Path(out_dir) / ".mofeas-label.lock", "a")
     try:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         lock.close()
-        print(f"mofeas label: another run is writing to {out_dir} (it holds {lock.name}); wait for it or use "
-              "another --out", file=sys.stderr)
+        print(
+            f"mofeas label: another run is writing to {out_dir} (it holds {lock.name}); wait for it or use "
+            "another --out",
+            file=sys.stderr,
+        )
         return labelling.EXIT_ERROR
     started_here = not ray.is_initialized()
     if started_here:
@@ -120,7 +133,9 @@ def run_ray(args: argparse.Namespace) -> int:
         if result.returncode == labelling.EXIT_CORRUPT_SHARD:
             return result.returncode  # deterministic: retrying cannot help
         if result.returncode != 0:
-            raise RuntimeError(f"mofeas-label failed on {shard} (exit {result.returncode}): {result.stderr[-2000:]}")
+            raise RuntimeError(
+                f"mofeas-label failed on {shard} (exit {result.returncode}): {result.stderr[-2000:]}"
+            )
         return 0
 
     try:
@@ -141,7 +156,7 @@ def run_ray(args: argparse.Namespace) -> int:
                 shard = futures[done[0]]
                 try:
                     code = ray.get(done[0])
-                except Exception as exc:  # noqa: BLE001 - reported per shard, the run goes on
+                except Exception as exc:
                     print(f"mofeas label: {shard}: {exc}", file=sys.stderr)
                     code = labelling.EXIT_ERROR
                 if code == labelling.EXIT_CORRUPT_SHARD:
@@ -153,7 +168,9 @@ def run_ray(args: argparse.Namespace) -> int:
                     except (OSError, ValueError):
                         pass  # a cascade file, or one another run replaced: progress only
                 worst = max(worst, code)
-                bar.set_postfix_str(f"{labels} labels, {labels / max(time.monotonic() - t0, 1e-9):.1f} labels/s")
+                bar.set_postfix_str(
+                    f"{labels} labels, {labels / max(time.monotonic() - t0, 1e-9):.1f} labels/s"
+                )
                 bar.update(1)
         print(f"mofeas label: {len(shards)} shard task(s) finished on Ray, {labels} labels", file=sys.stderr)
         return worst
@@ -166,5 +183,11 @@ def run_ray(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.ray:
         return run_ray(args)
-    command = [str(labelling.label_binary()), *map(str, args.shards), "--out", str(args.out), *forwarded(args)]
+    command = [
+        str(labelling.label_binary()),
+        *map(str, args.shards),
+        "--out",
+        str(args.out),
+        *forwarded(args),
+    ]
     return labelling.run_command(command)

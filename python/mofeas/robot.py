@@ -19,7 +19,7 @@ def asset_dir() -> pathlib.Path:
     return pathlib.Path(__file__).resolve().parent / "assets" / "panda_description"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_panda() -> _core.RobotModel:
     """Loads the shipped Panda (URDF + SRDF, TCP ``panda_hand_tcp``). Cached; the model is immutable."""
     return _core.RobotModel.panda(str(asset_dir()))

@@ -49,10 +49,11 @@ std::string fixture_model(const std::string& family) {
   return "";
 }
 
-#define REQUIRE_MODEL(var, family)                                                                        \
-  const std::string var = fixture_model(family);                                                         \
-  if (var.empty())                                                                                        \
-  GTEST_SKIP() << "no " family ".ts from the cascade_test_models fixture (needs Python with mofeas and " \
+#define REQUIRE_MODEL(var, family)                                                          \
+  const std::string var = fixture_model(family);                                            \
+  if (var.empty())                                                                          \
+  GTEST_SKIP() << "no " family                                                              \
+                  ".ts from the cascade_test_models fixture (needs Python with mofeas and " \
                   "torch; run through ctest)"
 
 // A table, a target blob and a distractor blob in the base frame, and top-down grasps at the target.

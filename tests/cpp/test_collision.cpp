@@ -2,7 +2,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -103,9 +102,12 @@ PointMatrix tabletop_cloud(int count, std::uint64_t seed) {
     const Box& box = boxes[i % boxes.size()];
     Eigen::Vector3d p = box.lo + (box.hi - box.lo).cwiseProduct(Eigen::Vector3d(unit(rng), unit(rng), unit(rng)));
     const int face = static_cast<int>(unit(rng) * 5);  // 4 sides and the top.
-    if (face == 4) p.z() = box.hi.z();
-    else if (face < 2) p[0] = face == 0 ? box.lo.x() : box.hi.x();
-    else p[1] = face == 2 ? box.lo.y() : box.hi.y();
+    if (face == 4)
+      p.z() = box.hi.z();
+    else if (face < 2)
+      p[0] = face == 0 ? box.lo.x() : box.hi.x();
+    else
+      p[1] = face == 2 ? box.lo.y() : box.hi.y();
     points.row(i) = p.transpose();
   }
   return points;
@@ -237,8 +239,9 @@ TEST(RobotGeometry, SphereCoversContainEveryLinkSurfacePoint) {
       } else if (shape.type == robot::CollisionShape::Type::kBox) {
         // Sample the solid box: the cover must hold the solid, since FCL treats boxes as solids.
         for (int s = 0; s < 2000; ++s) {
-          const Eigen::Vector3d local = (Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) - Eigen::Vector3d::Constant(0.5))
-                                            .cwiseProduct(shape.box_size);
+          const Eigen::Vector3d local =
+              (Eigen::Vector3d(unit(rng), unit(rng), unit(rng)) - Eigen::Vector3d::Constant(0.5))
+                  .cwiseProduct(shape.box_size);
           const Eigen::Vector3d p = shape.origin * local;
           bool inside = false;
           for (const auto& sphere : link.spheres) inside |= (p - sphere.center).norm() <= sphere.radius;
@@ -283,7 +286,7 @@ TEST(RobotGeometry, ConvexHullOfACubeCloudIsTheCube) {
   }
   for (const auto& v : hull.vertices) EXPECT_NEAR(std::min(v.minCoeff(), 1 - v.maxCoeff()), 0.0, 1e-15);
   EXPECT_EQ(hull.vertices.size() - hull.faces.size() / 2, 2u);  // Euler, closed triangulated surface
-  double volume = 0;  // Divergence theorem with outward faces.
+  double volume = 0;                                            // Divergence theorem with outward faces.
   for (const auto& f : hull.faces)
     volume += hull.vertices[f[0]].dot(hull.vertices[f[1]].cross(hull.vertices[f[2]])) / 6.0;
   EXPECT_NEAR(volume, 1.0, 1e-12);
@@ -486,8 +489,10 @@ TEST(CollisionChecker, SolidAndSurfaceLinksAgreeWhereNothingIsEngulfed) {
 TEST(RobotGeometry, ReadsAsciiAndBinaryStlAlike) {
   const std::string ascii =
       "solid tetra\n"
-      " facet normal 0 0 -1\n  outer loop\n   vertex 0 0 0\n   vertex 0.1 0 0\n   vertex 0 0.1 0\n  endloop\n endfacet\n"
-      " facet normal 0 -1 0\n  outer loop\n   vertex 0 0 0\n   vertex 0 0 0.1\n   vertex 0.1 0 0\n  endloop\n endfacet\n"
+      " facet normal 0 0 -1\n  outer loop\n   vertex 0 0 0\n   vertex 0.1 0 0\n   vertex 0 0.1 0\n  endloop\n "
+      "endfacet\n"
+      " facet normal 0 -1 0\n  outer loop\n   vertex 0 0 0\n   vertex 0 0 0.1\n   vertex 0.1 0 0\n  endloop\n "
+      "endfacet\n"
       "endsolid tetra\n";
   const auto a = read_stl(write_temp("tetra_ascii.stl", ascii));
   std::string binary(80, ' ');
@@ -650,7 +655,8 @@ TEST(CollisionChecker, GripperQueryMatchesTheArmsGripperLinks) {
     const double opening = 0.08 * unit(rng);
     bool arm_gripper_hits = false;
     for (const auto& c : checker.contacts(q, opening))
-      if (c.other == "scene" && (c.link == "panda_hand" || c.link == "panda_leftfinger" || c.link == "panda_rightfinger"))
+      if (c.other == "scene" &&
+          (c.link == "panda_hand" || c.link == "panda_leftfinger" || c.link == "panda_rightfinger"))
         arm_gripper_hits = true;
     EXPECT_EQ(checker.gripper_in_collision(kinematics.tcp_pose(q), opening), arm_gripper_hits) << q.transpose();
     touching += arm_gripper_hits;
@@ -745,9 +751,11 @@ TEST(CollisionChecker, EarlyOutMatchesOnACarvedSceneSharingItsParentsField) {
   for (int i = 0; i < n; ++i) {
     // Gripper poses around the carved point: random orientation, TCP up to ~15 cm from it.
     Eigen::Isometry3d tcp = Eigen::Isometry3d::Identity();
-    tcp.linear() = Eigen::Quaterniond(unit(rng), unit(rng) - 0.5, unit(rng) - 0.5, unit(rng) - 0.5).normalized()
+    tcp.linear() = Eigen::Quaterniond(unit(rng), unit(rng) - 0.5, unit(rng) - 0.5, unit(rng) - 0.5)
+                       .normalized()
                        .toRotationMatrix();
-    tcp.translation() = grasp_point + Eigen::Vector3d(0.2 * (unit(rng) - 0.5), 0.2 * (unit(rng) - 0.5), 0.12 * unit(rng));
+    tcp.translation() =
+        grasp_point + Eigen::Vector3d(0.2 * (unit(rng) - 0.5), 0.2 * (unit(rng) - 0.5), 0.12 * unit(rng));
     const double opening = 0.08 * unit(rng);
     const bool verdict = exact.gripper_in_collision(tcp, opening);
     ASSERT_EQ(fast.gripper_in_collision(tcp, opening), verdict) << i;
@@ -885,20 +893,4 @@ TEST(CollisionChecker, BadInputIsRejectedWithNamedErrors) {
   EXPECT_THROW(scene->without_ball(Eigen::Vector3d(std::nan(""), 0, 0), 0.1), InvalidInput);
   EXPECT_THROW(scene->without_ball(Eigen::Vector3d::Zero(), -1.0), InvalidInput);
   EXPECT_THROW(CollisionChecker(geometry(), nullptr), InvalidInput);
-}
-
-TEST(CollisionChecker, ThroughputIsReported) {
-  // Not a timed assertion: prints checks/s so regressions are visible in the test log.
-  const auto scene = Scene::from_points(tabletop_cloud(20000, 1));
-  CollisionChecker checker(geometry(), scene);
-  std::mt19937_64 rng(3);
-  std::vector<Eigen::VectorXd> qs;
-  for (int i = 0; i < 20000; ++i) qs.push_back(random_configuration(*panda(), rng));
-  const auto start = std::chrono::steady_clock::now();
-  int valid = 0;
-  for (const auto& q : qs) valid += checker.is_valid_unchecked(q.data(), 0.0);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("%zu checks in %.3f s: %.0f checks/s, %.1f%% valid, %.3f FCL tests per check\n", qs.size(), seconds,
-              qs.size() / seconds, 100.0 * valid / qs.size(), double(checker.exact_tests()) / qs.size());
-  EXPECT_GT(valid, 0);
 }

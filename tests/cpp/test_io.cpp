@@ -1,9 +1,9 @@
 // SPDX-License-Identifier: Apache-2.0
-#include <cmath>
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -211,12 +211,13 @@ TEST(Io, CorruptAndMismatchedShardsAreNamedErrors) {
     return path;
   };
   expect_file_error(variant("noformat.h5", [](hid_t f) { H5Adelete(f, "format"); }), "format");
-  expect_file_error(variant("v3.h5", [](hid_t f) {
-                      const std::int64_t two = 3;
-                      hid_t a = H5Aopen(f, "schema_version", H5P_DEFAULT);
-                      H5Awrite(a, H5T_NATIVE_INT64, &two);
-                      H5Aclose(a);
-                    }),
+  expect_file_error(variant("v3.h5",
+                            [](hid_t f) {
+                              const std::int64_t two = 3;
+                              hid_t a = H5Aopen(f, "schema_version", H5P_DEFAULT);
+                              H5Awrite(a, H5T_NATIVE_INT64, &two);
+                              H5Aclose(a);
+                            }),
                     "attribute 'schema_version': 3, this reader supports 1 and 2");
   expect_file_error(variant("nograsps.h5", [](hid_t f) { H5Ldelete(f, "/scenes/000001/grasps", H5P_DEFAULT); }),
                     "/scenes/000001/grasps: missing dataset");

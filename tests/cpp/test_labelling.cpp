@@ -236,7 +236,7 @@ TEST(Labelling, BasePoseMapsTableFrameGrasps) {
   Labeller labeller(panda(), test_settings());
   SphereValidity validity({});
   Eigen::Isometry3d base = Eigen::Isometry3d::Identity();
-  base.translation() << -0.5, 0.2, 0.0;  // T_table_base
+  base.translation() << -0.5, 0.2, 0.0;        // T_table_base
   const Grasp g = top_grasp({0.0, 0.2, 0.1});  // = (0.5, 0, 0.1) in the base frame
   const GraspLabel label = labeller.label(g, base, validity, 17);
   ASSERT_TRUE(label.feasible);
@@ -283,8 +283,11 @@ TEST(Labelling, SameSeedSameLabel) {
 TEST(Labelling, GraspSeedIsStableAndSpreads) {
   const std::uint64_t s = grasp_seed(7, "a.h5", "000001", 3);
   EXPECT_EQ(s, grasp_seed(7, "a.h5", "000001", 3));
-  std::set<std::uint64_t> seen{s, grasp_seed(8, "a.h5", "000001", 3), grasp_seed(7, "b.h5", "000001", 3),
-                               grasp_seed(7, "a.h5", "000002", 3), grasp_seed(7, "a.h5", "000001", 4),
+  std::set<std::uint64_t> seen{s,
+                               grasp_seed(8, "a.h5", "000001", 3),
+                               grasp_seed(7, "b.h5", "000001", 3),
+                               grasp_seed(7, "a.h5", "000002", 3),
+                               grasp_seed(7, "a.h5", "000001", 4),
                                grasp_seed(7, "a.h50", "00001", 3)};
   EXPECT_EQ(seen.size(), 6u);
 }
@@ -299,8 +302,7 @@ TEST(Labelling, SettingsJsonIsDeterministicAndValidated) {
 
 // ---- the same known answers with the real collision checker ----------------------------------
 struct RealScene {
-  std::shared_ptr<const mofeas::collision::RobotGeometry> geometry =
-      mofeas::collision::RobotGeometry::build(panda());
+  std::shared_ptr<const mofeas::collision::RobotGeometry> geometry = mofeas::collision::RobotGeometry::build(panda());
   GraspLabel label(const std::vector<Eigen::Vector3d>& points, const Grasp& grasp, std::uint64_t seed,
                    bool table = true) {
     SceneInput input;
@@ -409,7 +411,7 @@ TEST(LabellingRealChecker, JawRuleEqualsTheSceneWithoutTheTargetPlusItsPointsOut
   grasp.target_object_id = 7;
   grasp.opening_m = 0.06;
   grasp.tcp_pose.linear() << 1, 0, 0, 0, -1, 0, 0, 0, -1;  // approach -z
-  grasp.tcp_pose.translation() << 0.5, -0.05, 0.16;  // just above the surface (z = 0.25 + 0.1 sin(10 x))
+  grasp.tcp_pose.translation() << 0.5, -0.05, 0.16;        // just above the surface (z = 0.25 + 0.1 sin(10 x))
   grasp.target_clearance_m = settings.target_clearance_m;
   CheckerValidity jaw(geometry, obstacles);
   jaw.begin_grasp(grasp);

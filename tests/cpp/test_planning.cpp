@@ -8,8 +8,6 @@
 #include <limits>
 #include <thread>
 
-#include <cmath>
-
 #include "mofeas/common/error.hpp"
 #include "mofeas/planning/rrt_connect.hpp"
 #include "mofeas/robot/assets.hpp"
@@ -306,8 +304,8 @@ TEST(Planning, SimplifiedPathStaysValid) {
 TEST(Planning, RejectsBadSettings) {
   RrtConnectSettings settings;
   settings.max_iterations = 0;
-  EXPECT_THROW(RrtConnectPlanner(panda().lower_limits(), panda().upper_limits(), [](const double*) { return true; },
-                                 settings),
+  EXPECT_THROW(RrtConnectPlanner(
+                   panda().lower_limits(), panda().upper_limits(), [](const double*) { return true; }, settings),
                mofeas::InvalidInput);
   EXPECT_THROW(RrtConnectPlanner(panda().lower_limits(), panda().upper_limits(), nullptr), mofeas::InvalidInput);
 }

@@ -7,7 +7,6 @@ import pathlib
 
 import h5py
 import numpy as np
-
 from mofeas.io.shards import approach_rotation
 
 
@@ -68,9 +67,12 @@ def write_shard(path, scenes: list[dict], split: str = "train") -> pathlib.Path:
             g.create_dataset("points", data=points)
             g.create_dataset("object_ids", data=ids)
             g.create_dataset("segmentation", data=(ids >= 0).astype(np.uint8))
-            g.create_dataset("robot_base_pose", data=np.asarray(scene.get("base_pose", np.eye(4)), dtype=np.float64))
             g.create_dataset(
-                "table_plane", data=np.asarray(scene.get("table_plane", (0.0, 0.0, 1.0, 0.0)), dtype=np.float64)
+                "robot_base_pose", data=np.asarray(scene.get("base_pose", np.eye(4)), dtype=np.float64)
+            )
+            g.create_dataset(
+                "table_plane",
+                data=np.asarray(scene.get("table_plane", (0.0, 0.0, 1.0, 0.0)), dtype=np.float64),
             )
             g.create_dataset("grasps", data=grasps)
             g.create_dataset("grasp_object_ids", data=np.round(grasps[:, 16]).astype(np.int32))
@@ -150,5 +152,9 @@ def enclosed_goal_scene() -> dict:
     row[4:13] = rotation.reshape(-1)
     row[13:16] = pregrasp[:3, 3] + (standoff - depth + labelling.PAD_END_OFFSET_M) * approach
     points = query["points"]
-    return {"points": points, "object_ids": np.ones(len(points), np.int32), "grasps": row[None],
-            "table_plane": query["table_plane"]}
+    return {
+        "points": points,
+        "object_ids": np.ones(len(points), np.int32),
+        "grasps": row[None],
+        "table_plane": query["table_plane"],
+    }

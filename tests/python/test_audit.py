@@ -8,15 +8,14 @@ from __future__ import annotations
 
 import json
 
+import mofeas
 import numpy as np
 import pytest
 import trimesh
-
-import mofeas
+from labelling_scenes import box_shell, plate, top_grasp
 from mofeas import _core, audit, io
 from mofeas.cli import main
 from mofeas.io import Cause
-from labelling_scenes import box_shell, plate, top_grasp
 
 TARGET = 5
 DISTRACTOR = 7
@@ -62,12 +61,16 @@ def _scene(n_grasps: int = 6) -> io.ShardScene:
     distractor = box_shell(box.bounds[0] + [0.2, 0, 0], box.bounds[1] + [0.2, 0, 0], 0.01)
     table = plate((0.2, 0.8), (-0.3, 0.3), 0.0, 0.05)
     points = np.concatenate([target, distractor, table])
-    ids = np.concatenate([np.full(len(target), TARGET), np.full(len(distractor), DISTRACTOR),
-                          np.full(len(table), -1)])
+    ids = np.concatenate(
+        [np.full(len(target), TARGET), np.full(len(distractor), DISTRACTOR), np.full(len(table), -1)]
+    )
     centre = box.bounds.mean(axis=0)
-    grasps = np.stack([top_grasp(centre + [0.0, 0.005 * k, 0.03], width=WIDTH, object_id=TARGET) for k in range(n_grasps)])
-    return io.ShardScene(1000, "realsense", 0, points, ids, (ids >= 0).astype(np.uint8), _base_pose(),
-                         [0, 0, 1, 0], grasps)
+    grasps = np.stack(
+        [top_grasp(centre + [0.0, 0.005 * k, 0.03], width=WIDTH, object_id=TARGET) for k in range(n_grasps)]
+    )
+    return io.ShardScene(
+        1000, "realsense", 0, points, ids, (ids >= 0).astype(np.uint8), _base_pose(), [0, 0, 1, 0], grasps
+    )
 
 
 def _settings(**changes) -> str:
@@ -86,7 +89,15 @@ NAN_Q = [np.nan] * 7
 #: (feasible, failure_stage, cause, link, object, step, q) per grasp of the fixture scene.
 ROWS = [
     (1, 0, Cause.NONE, -1, -1, -1, NAN_Q),
-    (0, 4, Cause.TARGET, LINKS.index("panda_leftfinger"), TARGET, 20, mofeas.HOME),  # real: tip inside the box
+    (
+        0,
+        4,
+        Cause.TARGET,
+        LINKS.index("panda_leftfinger"),
+        TARGET,
+        20,
+        mofeas.HOME,
+    ),  # real: tip inside the box
     (0, 4, Cause.TARGET, LINKS.index("panda_rightfinger"), TARGET, 12, FAR_Q),  # spurious: arm far away
     (0, 3, Cause.BUDGET, -1, -1, -1, NAN_Q),
     (0, 1, Cause.KINEMATICS, -1, -1, -1, NAN_Q),
@@ -97,15 +108,29 @@ ROWS = [
 def _scene_labels(rows, shard_name: str, key: str, run_seed: int = 0) -> io.SceneLabels:
     f, st, cls, link, obj, step, q = zip(*rows)
     seeds = [_core.grasp_seed(run_seed, shard_name, key, i) for i in range(len(rows))]
-    return io.SceneLabels(f, st, np.zeros(len(rows)), seeds, cause_class=cls, cause_link=link, cause_object=obj,
-                          cause_step=step, cause_q=np.array(q, dtype=np.float64))
+    return io.SceneLabels(
+        f,
+        st,
+        np.zeros(len(rows)),
+        seeds,
+        cause_class=cls,
+        cause_link=link,
+        cause_object=obj,
+        cause_step=step,
+        cause_q=np.array(q, dtype=np.float64),
+    )
 
 
 def _write(tmp_path, name="shard_a.h5", split="novel", settings=None, rows=ROWS, scene=None):
     shard = io.write_shard(tmp_path / "shards" / name, [scene or _scene(len(rows))], split)
     labels = {"000000": _scene_labels(rows, shard.name, "000000")}
-    lp = io.write_labels(io.label_file_path(shard, tmp_path / "labels"), shard, labels,
-                         max_iterations=10000, settings=settings or _settings())
+    lp = io.write_labels(
+        io.label_file_path(shard, tmp_path / "labels"),
+        shard,
+        labels,
+        max_iterations=10000,
+        settings=settings or _settings(),
+    )
     return shard, lp
 
 
@@ -124,7 +149,9 @@ def truth(monkeypatch):
 def test_fcl_clearance_known_answers():
     robot = audit.RobotMeshes()
     tip = _link_pose(mofeas.HOME, "panda_leftfinger")
-    tip_end = TIP_CENTRE[2] + TIP_SIZE[2] / 2  # the pads' end along the finger's z (nothing of the robot beyond)
+    tip_end = (
+        TIP_CENTRE[2] + TIP_SIZE[2] / 2
+    )  # the pads' end along the finger's z (nothing of the robot beyond)
     for gap in (0.001, 0.003):
         box = _box_at(tip, [0.0, TIP_CENTRE[1], tip_end + gap + 0.01], [0.02, 0.02, 0.02])
         distance, link = robot.clearance(mofeas.HOME, WIDTH, _base_pose(), audit.TargetMesh(box))
@@ -134,7 +161,9 @@ def test_fcl_clearance_known_answers():
     # the fingertip alone, wholly inside a 4 cm box: no surface meets, yet it is inside (distance 0)
     enclosing = audit.TargetMesh(_box_at(tip, TIP_CENTRE, [0.04, 0.04, 0.04]))
     tip_only = audit.RobotMeshes()
-    tip_only.parts = [p for p in tip_only.parts if p.link == "panda_leftfinger" and np.allclose(p.origin[:3, 3], TIP_CENTRE)]
+    tip_only.parts = [
+        p for p in tip_only.parts if p.link == "panda_leftfinger" and np.allclose(p.origin[:3, 3], TIP_CENTRE)
+    ]
     assert len(tip_only.parts) == 1
     assert tip_only.clearance(mofeas.HOME, WIDTH, _base_pose(), enclosing)[0] == 0.0
     assert enclosing.contains((tip @ np.r_[TIP_CENTRE, 1.0])[None, :3])
@@ -149,7 +178,10 @@ def test_spurious_target_blocks_causes_and_rates(tmp_path, truth):
     shard, lp = _write(tmp_path)
     report = audit.audit([lp], tmp_path / "shards", max_replans=0)
     assert set(report) >= {"rule", "max_iterations", "settings", "label_files", "shards", "paper", "splits"}
-    assert report["rule"] == {"target_exclusion": "jaw", "target_clearance_m": json.loads(_settings())["target_clearance_m"]}
+    assert report["rule"] == {
+        "target_exclusion": "jaw",
+        "target_clearance_m": json.loads(_settings())["target_clearance_m"],
+    }
     s = report["splits"]["novel"]
     assert set(s) >= {"labels", "positive_rate", "failure_modes", "causes", "target_blocks", "budget_noise"}
     t = s["target_blocks"]
@@ -160,11 +192,19 @@ def test_spurious_target_blocks_causes_and_rates(tmp_path, truth):
     assert t["examples"]["spurious"][0]["grasp"] == 2 and t["examples"]["real"][0]["grasp"] == 1
     assert t["examples"]["spurious"][0]["distance_m"] > audit.SPURIOUS_CLEARANCE_M
     c = s["causes"]
-    assert c["by_stage"] == {"none": {"none": 1}, "ik": {"kinematics": 1}, "pregrasp_ik": {"distractor": 1},
-                             "path": {"budget": 1}, "approach_collision": {"target": 2}}
+    assert c["by_stage"] == {
+        "none": {"none": 1},
+        "ik": {"kinematics": 1},
+        "pregrasp_ik": {"distractor": 1},
+        "path": {"budget": 1},
+        "approach_collision": {"target": 2},
+    }
     assert c["by_class"]["target"] == 2 and sum(c["by_class"].values()) == 6
     assert {t["link"]: t["count"] for t in c["top_links"]} == {
-        "panda_leftfinger": 1, "panda_rightfinger": 1, "panda_hand": 1}
+        "panda_leftfinger": 1,
+        "panda_rightfinger": 1,
+        "panda_hand": 1,
+    }
     assert s["positive_rate"] == pytest.approx(1 / 6) and s["paper_positive_rate"] == 0.241
     assert s["failure_modes"]["approach_collision"]["count"] == 2
     assert s["failure_modes"]["path"]["fraction_of_failures"] == pytest.approx(1 / 5)
@@ -195,7 +235,9 @@ def test_without_truth_target_blocks_are_not_checked(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("with_truth", [True, False])
-def test_no_label_blamed_on_the_target_is_zero_spurious_where_the_truth_is_stored(tmp_path, monkeypatch, with_truth):
+def test_no_label_blamed_on_the_target_is_zero_spurious_where_the_truth_is_stored(
+    tmp_path, monkeypatch, with_truth
+):
     # (was: "Not checked" on any split without target blames, shards with truth included)
     box = _truth_box()
     monkeypatch.setattr(audit, "truth_object_meshes", lambda scene: {TARGET: box} if with_truth else None)
@@ -214,8 +256,23 @@ def test_no_label_blamed_on_the_target_is_zero_spurious_where_the_truth_is_store
 def test_cli_writes_markdown_json_and_png(tmp_path, truth, capsys):
     _, lp = _write(tmp_path)
     out = tmp_path / "out"
-    assert main(["audit", str(lp), "--shards", str(tmp_path / "shards"), "--out", str(out), "--json",
-                 "--max-replans", "0", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "audit",
+                str(lp),
+                "--shards",
+                str(tmp_path / "shards"),
+                "--out",
+                str(out),
+                "--json",
+                "--max-replans",
+                "0",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     written = json.loads((out / "audit.json").read_text())
     assert printed == written and written["splits"]["novel"]["target_blocks"]["spurious"] == 1
@@ -232,7 +289,9 @@ def test_budget_noise_is_nested_capped_and_zero_of_zero(tmp_path, truth, monkeyp
     _, lp = _write(tmp_path, rows=rows)
     calls = []
 
-    def scripted(job, settings, robot):  # grasp 1 solves at 10x, grasp 2 at 100x, grasp 3 finds a path then collides
+    def scripted(
+        job, settings, robot
+    ):  # grasp 1 solves at 10x, grasp 2 at 100x, grasp 3 finds a path then collides
         calls.append((job[2], settings.planner.max_iterations, settings.planner.time_limit_s))
         i, budget = job[2], settings.planner.max_iterations
         if i == 1 or (i == 2 and budget >= 1_000_000):
@@ -245,7 +304,12 @@ def test_budget_noise_is_nested_capped_and_zero_of_zero(tmp_path, truth, monkeyp
     b = audit.audit([lp], tmp_path / "shards")["splits"]["novel"]["budget_noise"]
     assert (b["path_failures"], b["replanned"], b["capped"]) == (5, 5, False)
     ten, hundred = b["factors"]
-    assert (ten["max_iterations"], ten["flipped_to_feasible"], ten["path_found"], ten["run_now"]) == (100000, 1, 2, 5)
+    assert (ten["max_iterations"], ten["flipped_to_feasible"], ten["path_found"], ten["run_now"]) == (
+        100000,
+        1,
+        2,
+        5,
+    )
     assert ten["fraction_flipped"] == pytest.approx(0.2) and ten["time_limit_s"] == pytest.approx(300)
     assert (hundred["flipped_to_feasible"], hundred["path_found"], hundred["run_now"]) == (2, 3, 3)
     assert hundred["fraction_flipped"] == pytest.approx(0.4)
@@ -266,33 +330,60 @@ def test_replan_reproduces_the_labeller_with_the_file_seed(tmp_path, monkeypatch
     from labelling_scenes import reachable_toy_scene
 
     points, ids, base, grasps = reachable_toy_scene()
-    scene = io.ShardScene(7, "realsense", 0, points, ids, (ids >= 0).astype(np.uint8), base, [0, 0, 1, 0], grasps)
+    scene = io.ShardScene(
+        7, "realsense", 0, points, ids, (ids >= 0).astype(np.uint8), base, [0, 0, 1, 0], grasps
+    )
     settings = _settings(**{"planner.max_iterations": 20, "ik.max_restarts": 3})
     shard = io.write_shard(tmp_path / "shards" / "toy.h5", [scene], "train")
     small = audit.settings_from_json(settings)
-    out = mofeas.label(points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=small)
+    out = mofeas.label(
+        points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=small
+    )
     k = int(np.flatnonzero(out["failure_stage"] != 5)[-1])  # the last valid grasp: index > 0
     assert k > 0
     stage = np.where(np.arange(len(grasps)) == k, 3, out["failure_stage"])
     feasible = np.where(np.arange(len(grasps)) == k, 0, out["feasible"])
-    cls = np.select([feasible == 1, stage == 5, stage == 3], [Cause.NONE, Cause.INVALID_INPUT, Cause.BUDGET],
-                    Cause.KINEMATICS)
+    cls = np.select(
+        [feasible == 1, stage == 5, stage == 3],
+        [Cause.NONE, Cause.INVALID_INPUT, Cause.BUDGET],
+        Cause.KINEMATICS,
+    )
     g = len(grasps)
-    labels = io.SceneLabels(feasible, stage, out["iterations"], out["seed"], cause_class=cls, cause_link=np.full(g, -1),
-                            cause_object=np.full(g, -1), cause_step=np.full(g, -1), cause_q=np.full((g, 7), np.nan))
-    lp = io.write_labels(tmp_path / "labels" / "toy.labels.h5", shard, {"000000": labels}, seed=3,
-                         max_iterations=20, settings=settings)
+    labels = io.SceneLabels(
+        feasible,
+        stage,
+        out["iterations"],
+        out["seed"],
+        cause_class=cls,
+        cause_link=np.full(g, -1),
+        cause_object=np.full(g, -1),
+        cause_step=np.full(g, -1),
+        cause_q=np.full((g, 7), np.nan),
+    )
+    lp = io.write_labels(
+        tmp_path / "labels" / "toy.labels.h5",
+        shard,
+        {"000000": labels},
+        seed=3,
+        max_iterations=20,
+        settings=settings,
+    )
     b = audit.audit([lp], tmp_path / "shards", budget_factors=[10])["splits"]["train"]["budget_noise"]
     big = audit.settings_from_json(settings)
     big.planner.max_iterations = 200
     big.planner.time_limit_s *= 10
-    want = mofeas.label(points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=big)
+    want = mofeas.label(
+        points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=big
+    )
     assert b["replanned"] == 1 and b["not_reproduced"] == (1 if want["failure_stage"][k] in (1, 2) else 0)
     assert b["factors"][0]["flipped_to_feasible"] == int(want["feasible"][k])
     job = (audit._load_inputs([lp], tmp_path / "shards")[0], "000000", k)
     one = audit._replan_one(job, big, mofeas.load_panda())
     assert (one["seed"], one["stage"], one["iterations"]) == (
-        int(labels.seed[k]), io.FAILURE_STAGES[want["failure_stage"][k]], int(want["iterations"][k]))
+        int(labels.seed[k]),
+        io.FAILURE_STAGES[want["failure_stage"][k]],
+        int(want["iterations"][k]),
+    )
     # a label file whose seeds are not the labeller's is refused before any re-plan
     labels.seed[k] += 1
     io.write_labels(lp, shard, {"000000": labels}, seed=3, max_iterations=20, settings=settings)
@@ -305,18 +396,34 @@ def test_replan_reproduces_the_labeller_with_the_file_seed(tmp_path, monkeypatch
 
 
 def test_settings_from_json_covers_every_field():
-    text = _settings(**{"target_exclusion": "ball", "epsilon_m": 0.05, "planner.max_iterations": 123,
-                        "ik.max_restarts": 4, "approach_steps": 11, "use_table_plane": False})
+    text = _settings(
+        **{
+            "target_exclusion": "ball",
+            "epsilon_m": 0.05,
+            "planner.max_iterations": 123,
+            "ik.max_restarts": 4,
+            "approach_steps": 11,
+            "use_table_plane": False,
+        }
+    )
     s = audit.settings_from_json(text)
-    assert (s.target_exclusion, s.epsilon_m, s.planner.max_iterations, s.ik.max_restarts, s.approach_steps,
-            s.use_table_plane) == ("ball", 0.05, 123, 4, 11, False)
+    assert (
+        s.target_exclusion,
+        s.epsilon_m,
+        s.planner.max_iterations,
+        s.ik.max_restarts,
+        s.approach_steps,
+        s.use_table_plane,
+    ) == ("ball", 0.05, 123, 4, 11, False)
     back = json.loads(s.to_json())
     want = json.loads(text)
     for key in set(want) - audit.SPEED_ONLY_SETTINGS:
         assert back[key] == want[key], key
-    for bad, message in [({"nope": 1}, "'nope' is not a LabelSettings field"),
-                         ({"planner": {"max_iterations": "x"}}, "expected an integer"),
-                         ({"target_exclusion": "cube"}, "target_exclusion")]:
+    for bad, message in [
+        ({"nope": 1}, "'nope' is not a LabelSettings field"),
+        ({"planner": {"max_iterations": "x"}}, "expected an integer"),
+        ({"target_exclusion": "cube"}, "target_exclusion"),
+    ]:
         with pytest.raises(audit.AuditError, match=message):
             audit.settings_from_json(bad)
 
@@ -325,10 +432,23 @@ def _assert_refused(tmp_path, label_files, message, capsys):
     out = tmp_path / "refused"
     with pytest.raises(audit.AuditError, match=message):
         audit.audit(label_files, tmp_path / "shards", max_replans=0)
-    rc = main(["audit", *map(str, label_files), "--shards", str(tmp_path / "shards"), "--out", str(out),
-               "--max-replans", "0", "--no-progress"])
+    rc = main(
+        [
+            "audit",
+            *map(str, label_files),
+            "--shards",
+            str(tmp_path / "shards"),
+            "--out",
+            str(out),
+            "--max-replans",
+            "0",
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
-    assert rc == 3 and "mofeas audit: error:" in err and not out.exists(), err  # a bad input file (docs/cli.md)
+    assert rc == 3 and "mofeas audit: error:" in err and not out.exists(), (
+        err
+    )  # a bad input file (docs/cli.md)
 
 
 def test_bad_input_is_refused_and_nothing_written(tmp_path, truth, capsys):
@@ -336,7 +456,9 @@ def test_bad_input_is_refused_and_nothing_written(tmp_path, truth, capsys):
     # v1 label file: no causes
     v1 = io.SceneLabels(*(np.array([r[k] for r in ROWS]) for k in range(2)), np.zeros(6), np.zeros(6))
     shard_v1 = io.write_shard(tmp_path / "shards" / "old.h5", [_scene()], "novel")
-    lp_v1 = io.write_labels(tmp_path / "labels" / "old.labels.h5", shard_v1, {"000000": v1}, settings=_settings())
+    lp_v1 = io.write_labels(
+        tmp_path / "labels" / "old.labels.h5", shard_v1, {"000000": v1}, settings=_settings()
+    )
     _assert_refused(tmp_path, [lp_v1], "schema v1 label file.*relabel with this version", capsys)
     # another rule mixed in
     _, lp_ball = _write(tmp_path, name="shard_b.h5", settings=_settings(target_exclusion="ball"))

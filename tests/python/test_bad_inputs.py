@@ -7,10 +7,9 @@ from __future__ import annotations
 import json
 import pathlib
 
+import mofeas
 import numpy as np
 import pytest
-
-import mofeas
 from labelling_scenes import reachable_toy_scene, small_label_settings
 from mofeas import _core
 
@@ -74,13 +73,18 @@ def test_opening_is_range_checked():
         with pytest.raises(ValueError, match="opening_m"):
             panda.link_poses(mofeas.HOME, bad)
         with pytest.raises(ValueError, match="opening_m"):
-            _core.plan_rrt_connect(panda, np.zeros((1, 3)) + 2.0, mofeas.HOME, mofeas.HOME, 0,
-                                   mofeas.RrtConnectSettings(), bad)
+            _core.plan_rrt_connect(
+                panda, np.zeros((1, 3)) + 2.0, mofeas.HOME, mofeas.HOME, 0, mofeas.RrtConnectSettings(), bad
+            )
 
 
 @pytest.mark.parametrize(
     "shift,message",
-    [(2**32, r"object_ids\[\d+\] = 4294967\d+"), (0.4, r"object_ids\[\d+\] = .*must be integers"), (-5, "object_ids")],
+    [
+        (2**32, r"object_ids\[\d+\] = 4294967\d+"),
+        (0.4, r"object_ids\[\d+\] = .*must be integers"),
+        (-5, "object_ids"),
+    ],
 )
 def test_object_ids_must_be_integers_in_range(scene, shift, message):
     points, ids, base, grasps = scene
@@ -98,7 +102,7 @@ def test_base_pose_rotation_is_checked(scene):
         mofeas.label(points, ids, grasps, b, settings=small_settings())
 
 
-torch = pytest.importorskip("torch")
+import torch  # noqa: E402
 from mofeas import cascade as mc  # noqa: E402
 
 needs_cascade = pytest.mark.skipif(not mc.HAVE_CASCADE, reason="mofeas._core was built without libtorch")

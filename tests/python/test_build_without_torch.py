@@ -12,6 +12,8 @@ import subprocess
 
 import pytest
 
+pytestmark = pytest.mark.slow  # a from-scratch CMake build
+
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
 
@@ -23,16 +25,41 @@ def torchless_build(tmp_path_factory):
     generator = ["-G", "Ninja"] if shutil.which("ninja") else []
     # Debug: the fastest compile; this build checks that it builds and what it says, not speed.
     configure = subprocess.run(
-        ["cmake", "-S", str(REPO), "-B", str(build), *generator, "-DCMAKE_BUILD_TYPE=Debug",
-         "-DMOFEAS_WITH_TORCH=OFF", "-DMOFEAS_BUILD_PYTHON=OFF", "-DMOFEAS_BUILD_APPS=ON", "-DMOFEAS_BUILD_TESTS=ON"],
-        capture_output=True, text=True, timeout=600,
+        [
+            "cmake",
+            "-S",
+            str(REPO),
+            "-B",
+            str(build),
+            *generator,
+            "-DCMAKE_BUILD_TYPE=Debug",
+            "-DMOFEAS_WITH_TORCH=OFF",
+            "-DMOFEAS_BUILD_PYTHON=OFF",
+            "-DMOFEAS_BUILD_APPS=ON",
+            "-DMOFEAS_BUILD_TESTS=ON",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert configure.returncode == 0, configure.stdout + configure.stderr
     jobs = str(os.cpu_count() or 2)
     compiled = subprocess.run(
-        ["cmake", "--build", str(build), "-j", jobs, "--target", "mofeas_core", "mofeas-label", "test_cascade",
-         "test_geometry"],
-        capture_output=True, text=True, timeout=1800,
+        [
+            "cmake",
+            "--build",
+            str(build),
+            "-j",
+            jobs,
+            "--target",
+            "mofeas_core",
+            "mofeas-label",
+            "test_cascade",
+            "test_geometry",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1800,
     )
     assert compiled.returncode == 0, compiled.stdout[-4000:] + compiled.stderr[-4000:]
     return build, configure.stdout
@@ -58,8 +85,12 @@ def test_label_refuses_cascade_without_torch(torchless_build, tmp_path):
     build, _ = torchless_build
     binary = find(build, "mofeas-label")
     (tmp_path / "x.h5").write_bytes(b"")  # the cascade is refused before any shard is read
-    r = subprocess.run([str(binary), str(tmp_path / "x.h5"), "--out", str(tmp_path / "o"), "--cascade", "m.ts"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [str(binary), str(tmp_path / "x.h5"), "--out", str(tmp_path / "o"), "--cascade", "m.ts"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 1
     assert "--cascade needs a build with libtorch" in r.stderr
 
@@ -70,9 +101,20 @@ def test_a_build_without_torch_must_be_asked_for(tmp_path):
     if shutil.which("cmake") is None:
         pytest.skip("cmake is not on PATH")
     configure = subprocess.run(
-        ["cmake", "-S", str(REPO), "-B", str(tmp_path / "b"), "-DMOFEAS_BUILD_PYTHON=OFF", "-DMOFEAS_BUILD_TESTS=OFF",
-         "-DTorch_DIR=/nonexistent", "-DPython3_EXECUTABLE=/bin/false"],
-        capture_output=True, text=True, timeout=600,
+        [
+            "cmake",
+            "-S",
+            str(REPO),
+            "-B",
+            str(tmp_path / "b"),
+            "-DMOFEAS_BUILD_PYTHON=OFF",
+            "-DMOFEAS_BUILD_TESTS=OFF",
+            "-DTorch_DIR=/nonexistent",
+            "-DPython3_EXECUTABLE=/bin/false",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     text = configure.stdout + configure.stderr
     assert configure.returncode != 0, text[-2000:]

@@ -7,14 +7,12 @@ from __future__ import annotations
 import json
 import zipfile
 
+import mofeas
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-
-import mofeas  # noqa: E402
-from labelling_scenes import reachable_toy_scene, small_label_settings  # noqa: E402
-from mofeas import cascade as mc  # noqa: E402
+import torch
+from labelling_scenes import reachable_toy_scene, small_label_settings
+from mofeas import cascade as mc
 
 if not mc.HAVE_CASCADE:
     pytest.skip(
@@ -22,10 +20,9 @@ if not mc.HAVE_CASCADE:
         allow_module_level=True,
     )
 
-from mofeas.models.dataset import grasp_segmentation, table_to_base  # noqa: E402
-from mofeas.models.export import INPUT_SPEC, METADATA_FILE, quiet_jit  # noqa: E402
-from mofeas.models.toymodels import base_frame_inputs, export_untrained, load_scripted  # noqa: E402
-
+from mofeas.models.dataset import grasp_segmentation, table_to_base
+from mofeas.models.export import INPUT_SPEC, METADATA_FILE, quiet_jit
+from mofeas.models.toymodels import base_frame_inputs, export_untrained, load_scripted
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +33,7 @@ def models(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # TorchScript round trips of every family, ptx included
 @pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx", "ptx_canon"])
 @pytest.mark.parametrize("amortize,native", [(True, True), (True, False), (False, False)])
 def test_cpp_scores_equal_python_scores(models, family, amortize, native):
@@ -48,7 +46,9 @@ def test_cpp_scores_equal_python_scores(models, family, amortize, native):
     for seed, b in [(0, 7), (1, 1), (2, 4)]:
         points, seg, grasps = base_frame_inputs(seed, b)
         with torch.no_grad():
-            expected = module(torch.from_numpy(points), torch.from_numpy(seg), torch.from_numpy(grasps)).numpy()
+            expected = module(
+                torch.from_numpy(points), torch.from_numpy(seg), torch.from_numpy(grasps)
+            ).numpy()
         got = cascade.score(points, seg, grasps)
         assert got.shape == (b,) and got.dtype == np.float32
         # The logits must vary with the grasp, or parity would prove little.
@@ -71,6 +71,7 @@ def test_input_spec_matches_python():
     assert json.loads(mofeas._core.cascade_input_spec_json()) == json.loads(json.dumps(INPUT_SPEC))
 
 
+@pytest.mark.slow  # TorchScript round trips of every family, ptx included
 @pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx", "ptx_canon"])
 def test_score_scene_maps_table_frame_like_the_training_data(models, family):
     """score_scene (table frame, object ids, grouped by target) == Python on dataset.table_to_base inputs.
@@ -114,7 +115,8 @@ def test_encode_scene_indexed_checks_its_index(models):
     idx = module.sample_points(points)
     with torch.no_grad():
         torch.testing.assert_close(
-            module.score_encoded(module.encode_scene_indexed(points, seg, idx), grasps), module(points, seg, grasps)
+            module.score_encoded(module.encode_scene_indexed(points, seg, idx), grasps),
+            module(points, seg, grasps),
         )
     with pytest.raises(Exception, match="fps_index out of range"):
         module.encode_scene_indexed(points, seg, idx + points.shape[0])
@@ -159,7 +161,9 @@ def rewrite_metadata(src, dst, **changes):
 def test_mismatched_metadata_and_wrong_family_fail_clearly(models, tmp_path):
     with pytest.raises(mofeas.FileFormatError, match="wrong model family.*'conv3d'.*expected 'nnet'"):
         mc.Cascade(models["conv3d"], expected_family="nnet")
-    with pytest.raises(mofeas.FileFormatError, match="says family 'conv3d' but the module holds a GraspFCNNet"):
+    with pytest.raises(
+        mofeas.FileFormatError, match="says family 'conv3d' but the module holds a GraspFCNNet"
+    ):
         mc.Cascade(rewrite_metadata(models["nnet"], tmp_path / "lie.ts", family="conv3d"))
     with pytest.raises(mofeas.FileFormatError, match="unknown model family 'mlp'"):
         mc.Cascade(rewrite_metadata(models["nnet"], tmp_path / "mlp.ts", family="mlp"))
@@ -190,9 +194,18 @@ def test_mismatched_metadata_and_wrong_family_fail_clearly(models, tmp_path):
     "mutate,message",
     [
         (lambda p, s, g: (p[:0], s[:0], g), "scene cloud is empty"),
-        (lambda p, s, g: (p, s, np.where(np.arange(17) == 5, np.nan, g).astype(np.float32)), "field R01 is NaN"),
-        (lambda p, s, g: (p, s, np.where(np.arange(17) == 13, np.inf, g).astype(np.float32)), "field tx is inf"),
-        (lambda p, s, g: (np.where(np.arange(3) == 1, np.nan, p).astype(np.float32), s, g), "point 0 is not finite"),
+        (
+            lambda p, s, g: (p, s, np.where(np.arange(17) == 5, np.nan, g).astype(np.float32)),
+            "field R01 is NaN",
+        ),
+        (
+            lambda p, s, g: (p, s, np.where(np.arange(17) == 13, np.inf, g).astype(np.float32)),
+            "field tx is inf",
+        ),
+        (
+            lambda p, s, g: (np.where(np.arange(3) == 1, np.nan, p).astype(np.float32), s, g),
+            "point 0 is not finite",
+        ),
         (lambda p, s, g: (p, np.where(s == 1, 2, s), g), "no target points"),
         (lambda p, s, g: (p, s * 0 + 3, g), r"segmentation\[0\] = 3"),
         (lambda p, s, g: (p, s, g[:0]), "no grasps"),

@@ -1,10 +1,10 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Embedding: `cmake --install --component dev` into a temporary prefix, build cpp/examples/embed_cascade
+"""Embedding: `cmake --install --component dev` into a temporary prefix, build examples/embed_cascade
 against it with find_package(mofeas) only, run it and its Python twin on a held-out toy scene; both must
 report the same cascade run.
 
 Docs this mirrors (issue 16, item 6): docs/cascade.md "Embedding in another CMake project" (its `cmake
---install ... --component dev --prefix` and `cmake -S cpp/examples/embed_cascade -B ... -DCMAKE_PREFIX_PATH`
+--install ... --component dev --prefix` and `cmake -S examples/embed_cascade -B ... -DCMAKE_PREFIX_PATH`
 lines, with a temporary prefix and build folder) and the README's C++ embedding snippet (the example's
 source)."""
 
@@ -18,11 +18,11 @@ import subprocess
 import sys
 
 import pytest
+import torch
+from mofeas import _core
+from mofeas import cascade as mc
 
-pytest.importorskip("torch")
-
-from mofeas import _core  # noqa: E402
-from mofeas import cascade as mc  # noqa: E402
+pytestmark = pytest.mark.slow  # cmake --install and a from-scratch build of the example
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
@@ -32,7 +32,11 @@ if not mc.HAVE_CASCADE:
 
 def build_dir() -> pathlib.Path | None:
     """The CMake build tree this mofeas._core came from (dev symlink), else build/wheel."""
-    candidates = [pathlib.Path(_core.__file__).resolve().parents[1], REPO / "build" / "wheel", REPO / "build" / "dev"]
+    candidates = [
+        pathlib.Path(_core.__file__).resolve().parents[1],
+        REPO / "build" / "wheel",
+        REPO / "build" / "dev",
+    ]
     for c in candidates:
         if (c / "cpp" / "mofeasConfig.cmake").is_file() and (c / "cmake_install.cmake").is_file():
             return c
@@ -64,8 +68,16 @@ def example(installed, tmp_path_factory):
     env = {k: v for k, v in os.environ.items() if k not in ("CMAKE_PREFIX_PATH", "mofeas_DIR")}
     gen = ["-G", "Ninja"] if shutil.which("ninja") else []
     for cmd in (
-        ["cmake", "-S", str(REPO / "cpp" / "examples" / "embed_cascade"), "-B", str(out), *gen,
-         "-DCMAKE_BUILD_TYPE=Release", f"-DCMAKE_PREFIX_PATH={installed}"],
+        [
+            "cmake",
+            "-S",
+            str(REPO / "examples" / "embed_cascade"),
+            "-B",
+            str(out),
+            *gen,
+            "-DCMAKE_BUILD_TYPE=Release",
+            f"-DCMAKE_PREFIX_PATH={installed}",
+        ],
         ["cmake", "--build", str(out), "-j", "2"],
     ):
         r = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -95,7 +107,7 @@ def test_installed_example_and_python_twin_agree(example, inputs):
     # The Python twin runs against the same installed mofeas as the tests (not the source tree, which has no
     # compiled extension).
     r = subprocess.run(
-        [sys.executable, str(REPO / "tools" / "examples" / "embed_cascade.py"), *args],
+        [sys.executable, str(REPO / "examples" / "embed_cascade" / "embed_cascade.py"), *args],
         capture_output=True,
         text=True,
         timeout=300,
@@ -125,7 +137,6 @@ def test_installed_example_runs_with_the_source_tree_hidden(example, inputs, tmp
     source tree, which is out of reach here (hidden_tree); libtorch comes from the user's torch, as for any
     application that links it (LD_LIBRARY_PATH on a bind mount of this venv's torch)."""
     import hidden_tree
-    import torch
 
     why_not = hidden_tree.available()
     if why_not:
@@ -137,8 +148,12 @@ def test_installed_example_runs_with_the_source_tree_hidden(example, inputs, tmp
     (tmp_path / "empty").mkdir()
     (tmp_path / "torch").mkdir()
     env = {"PATH": "/usr/bin:/bin", "LD_LIBRARY_PATH": str(tmp_path / "torch" / "lib")}
-    r = hidden_tree.run([str(example), *args], tmp_path / "empty",
-                        {pathlib.Path(torch.__file__).resolve().parent: tmp_path / "torch"}, env=env)
+    r = hidden_tree.run(
+        [str(example), *args],
+        tmp_path / "empty",
+        {pathlib.Path(torch.__file__).resolve().parent: tmp_path / "torch"},
+        env=env,
+    )
     assert r.returncode == 0, r.stderr
     hidden_out, seen_out = (json.loads(x.stdout.strip().splitlines()[-1]) for x in (r, seen))
     for out in (hidden_out, seen_out):

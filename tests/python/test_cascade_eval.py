@@ -8,19 +8,17 @@ import json
 
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-
-from mofeas import cascade as mc  # noqa: E402
+import torch
+from mofeas import cascade as mc
 
 if not mc.HAVE_CASCADE:
     pytest.skip("mofeas._core was built without libtorch: no cascade to evaluate", allow_module_level=True)
 
-import mofeas  # noqa: E402
-from mofeas.cascade_eval import read_scenes, time_to_first  # noqa: E402
-from mofeas.models.dataset import grasp_segmentation, table_to_base  # noqa: E402
-from mofeas.models.toydata import write_toy_shard  # noqa: E402
-from mofeas.models.toymodels import export_untrained, load_scripted  # noqa: E402
+import mofeas
+from mofeas.cascade_eval import read_scenes, time_to_first
+from mofeas.models.dataset import grasp_segmentation, table_to_base
+from mofeas.models.toydata import write_toy_shard
+from mofeas.models.toymodels import export_untrained, load_scripted
 
 
 def test_time_to_first():
@@ -39,9 +37,26 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     per_scene = 2 * 5 + 2
     (tmp_path / "novel.labels.h5").unlink()  # toy labels carry no timings: eval-cascade labels it itself
     model = export_untrained("nnet", tmp_path / "nnet.ts", seed=2)
-    args = ["eval-cascade", "--models", str(model), "--shards", str(shard), "--out", str(tmp_path / "ev"),
-            "--max-iterations", "300", "--latency-samples", "4", "--random-scans", "5", "--no-progress",
-            "--threads", "1", "--tau", "0.05"]
+    args = [
+        "eval-cascade",
+        "--models",
+        str(model),
+        "--shards",
+        str(shard),
+        "--out",
+        str(tmp_path / "ev"),
+        "--max-iterations",
+        "300",
+        "--latency-samples",
+        "4",
+        "--random-scans",
+        "5",
+        "--no-progress",
+        "--threads",
+        "1",
+        "--tau",
+        "0.05",
+    ]
     assert main(args) == 0
     report = json.loads((tmp_path / "ev" / "results.json").read_text())
     assert (tmp_path / "ev" / "latency_hist.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -56,9 +71,17 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     module = load_scripted(model)
     feasible, logits = [], []
     for sc in read_scenes(shard):
-        out = mofeas.label(sc["points"], sc["object_ids"], sc["grasps"], sc["base_pose"],
-                           table_plane=sc["table_plane"], seed=0, shard_name=shard.name, scene_key=sc["key"],
-                           settings=settings)
+        out = mofeas.label(
+            sc["points"],
+            sc["object_ids"],
+            sc["grasps"],
+            sc["base_pose"],
+            table_plane=sc["table_plane"],
+            seed=0,
+            shard_name=shard.name,
+            scene_key=sc["key"],
+            settings=settings,
+        )
         feasible.append(out["feasible"])
         pts, g = table_to_base(sc["points"], sc["grasps"], sc["base_pose"])
         ids = torch.from_numpy(sc["object_ids"].astype(np.int64))
@@ -66,7 +89,9 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
         for obj in np.unique(g[:, 16]):
             sel = g[:, 16] == obj
             with torch.no_grad():
-                lg[sel] = module(torch.from_numpy(pts), grasp_segmentation(ids, int(obj)), torch.from_numpy(g[sel])).numpy()
+                lg[sel] = module(
+                    torch.from_numpy(pts), grasp_segmentation(ids, int(obj)), torch.from_numpy(g[sel])
+                ).numpy()
         logits.append(lg)
     feasible, logits = np.concatenate(feasible), np.concatenate(logits)
     m = report["models"][0]
@@ -76,7 +101,9 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     assert pre["tau"] == pytest.approx(0.05)
     assert pre["prefilter"]["planner_calls"] == int((logits >= 0.05).sum())
     assert feasible.any(), "the fixture needs feasible grasps for the retained / ceiling checks"
-    assert pre["prefilter"]["feasible_retained"] == pytest.approx(feasible[logits >= 0.05].sum() / feasible.sum())
+    assert pre["prefilter"]["feasible_retained"] == pytest.approx(
+        feasible[logits >= 0.05].sum() / feasible.sum()
+    )
     assert pre["prefilter"]["planner_seconds"] <= pre["baseline"]["planner_seconds"]
     assert m["batch1_latency"]["n"] == 4 and m["batch1_latency"]["mean"] > 0
     r = m["ranking"]
@@ -84,7 +111,11 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     assert r["queries"] == sum(scene_feasible)
     assert r["queries"] > 0
     # Top-1: the best-scored grasp of each scene with a feasible grasp.
-    tops = [bool(f[np.argmax(lg)]) for f, lg in zip(np.split(feasible, [per_scene]), np.split(logits, [per_scene])) if f.any()]
+    tops = [
+        bool(f[np.argmax(lg)])
+        for f, lg in zip(np.split(feasible, [per_scene]), np.split(logits, [per_scene]))
+        if f.any()
+    ]
     assert r["top1_accuracy"] == pytest.approx(np.mean(tops))
     # The perfect-classifier ceiling keeps exactly the feasible grasps, and no threshold does better.
     assert pre["perfect"]["planner_calls"] == int(feasible.sum())

@@ -11,19 +11,17 @@ import subprocess
 import h5py
 import numpy as np
 import pytest
-
-pytest.importorskip("torch")
-
-from mofeas import _core  # noqa: E402
-from mofeas import cascade as mc  # noqa: E402
+import torch  # noqa: F401  (a declared dependency)
+from mofeas import _core
+from mofeas import cascade as mc
 
 if not mc.HAVE_CASCADE:
     pytest.skip("mofeas._core was built without libtorch: no --cascade to test", allow_module_level=True)
 
-import mofeas  # noqa: E402
-from mofeas.labelling import label_binary  # noqa: E402
-from mofeas.models.toydata import write_toy_shard  # noqa: E402
-from mofeas.models.toymodels import export_untrained  # noqa: E402
+import mofeas
+from mofeas.labelling import label_binary
+from mofeas.models.toydata import write_toy_shard
+from mofeas.models.toymodels import export_untrained
 
 
 def cascade_binary() -> pathlib.Path:
@@ -47,8 +45,25 @@ def setup(tmp_path_factory):
 
 
 def run(binary, shard, out, model, mode, k, tau=None):
-    cmd = [str(binary), str(shard), "--out", str(out), "--cascade", str(model), "--mode", mode, "--k", str(k),
-           "--threads", "2", "--max-iterations", "300", "--seed", "3", "--quiet"]
+    cmd = [
+        str(binary),
+        str(shard),
+        "--out",
+        str(out),
+        "--cascade",
+        str(model),
+        "--mode",
+        mode,
+        "--k",
+        str(k),
+        "--threads",
+        "2",
+        "--max-iterations",
+        "300",
+        "--seed",
+        "3",
+        "--quiet",
+    ]
     if tau is not None:
         cmd += ["--tau", str(tau)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
@@ -71,9 +86,17 @@ def test_cascade_file_matches_the_labeller_and_the_mode(setup):
     with h5py.File(shard, "r") as f:
         for key, sc in out.items():
             g = f["scenes"][key]
-            ref = mofeas.label(g["points"][()], g["object_ids"][()], g["grasps"][()], g["robot_base_pose"][()],
-                               table_plane=g["table_plane"][()], seed=3, shard_name=shard.name, scene_key=key,
-                               settings=settings)
+            ref = mofeas.label(
+                g["points"][()],
+                g["object_ids"][()],
+                g["grasps"][()],
+                g["robot_base_pose"][()],
+                table_plane=g["table_plane"][()],
+                seed=3,
+                shard_name=shard.name,
+                scene_key=key,
+                settings=settings,
+            )
             valid = ref["failure_stage"] != 5
             # rank with k = 0 verifies every valid grasp: verdicts equal the plain labeller's.
             assert sc["verified"].all()

@@ -8,15 +8,13 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-trimesh = pytest.importorskip("trimesh")
-
-from mofeas.collision import CollisionChecker, Scene, tabletop_cloud  # noqa: E402
-from mofeas.labelling import default_settings, grasp_tcp_pose  # noqa: E402
-from mofeas.models import preprocess as pp  # noqa: E402
-from mofeas.models.toydata import random_rotation  # noqa: E402
-from mofeas.robot import asset_dir, load_panda  # noqa: E402
+import torch
+import trimesh
+from mofeas.collision import CollisionChecker, Scene, tabletop_cloud
+from mofeas.labelling import default_settings, grasp_tcp_pose
+from mofeas.models import preprocess as pp
+from mofeas.models.toydata import random_rotation
+from mofeas.robot import asset_dir, load_panda
 
 RES, K, KP, EPS, STANDOFF = 0.01, pp.CLEARANCE_POINTS, pp.CLEARANCE_PREGRASP_POINTS, 0.03, 0.10
 HULL = pp.hand_hull()
@@ -55,7 +53,9 @@ def test_finger_boxes_match_the_urdf_and_the_scripted_literals():
         assert left_out[6] == 0.0
         for opening in (0.0, 0.08):
             centre = left_out[0:3] + [0.0, side * opening / 2, 0.0]
-            corners = centre + left_out[3:6] * np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+            corners = (
+                centre + left_out[3:6] * np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+            )
             assert np.all(corners @ normals.numpy().T <= offsets.numpy() + 1e-6)
     # the scripted function carries the same numbers as literals (TorchScript reads no globals)
     g = torch.zeros(1, 17)
@@ -265,8 +265,12 @@ def test_jaw_rule_features_agree_with_fcl_on_the_jaw_rules_voxels():
             region = _core.jaw_region(robot, float(np.clip(row[1], 0.0, 0.08)))
             tcp = grasp_tcp_pose(row)
             local = (pts - tcp[:3, 3]) @ tcp[:3, :3]
-            inside = ((np.abs(local[:, 0]) <= region["half_breadth_m"]) & (np.abs(local[:, 1]) < region["half_gap_m"])
-                      & (local[:, 2] > region["palm_z_m"]) & (local[:, 2] <= region["tip_z_m"]))
+            inside = (
+                (np.abs(local[:, 0]) <= region["half_breadth_m"])
+                & (np.abs(local[:, 1]) < region["half_gap_m"])
+                & (local[:, 2] > region["palm_z_m"])
+                & (local[:, 2] <= region["tip_z_m"])
+            )
             drop = inside & (seg.numpy() == 1)
             removed += int(drop.any())
             checker = CollisionChecker(robot, Scene.from_points(pts[~drop], RES, None))
@@ -325,7 +329,9 @@ def test_jaw_region_mask_is_the_labellers_jaw_region():
     g = torch.from_numpy(grasps.astype(np.float64))
     r = pp.grasp_rotation(g)
     p = torch.from_numpy(points)
-    in_grasp_frame = torch.einsum("pj,gjk->gpk", p, r) - torch.einsum("gj,gjk->gk", pp.grasp_translation(g), r)[:, None]
+    in_grasp_frame = (
+        torch.einsum("pj,gjk->gpk", p, r) - torch.einsum("gj,gjk->gk", pp.grasp_translation(g), r)[:, None]
+    )
     ours = pp.jaw_region_mask(in_grasp_frame, g, jaw).numpy()
     assert reference.shape == ours.shape == (n, len(points))
     assert reference.sum() > 500 and (~reference).sum() > 500  # both sides of every face exercised

@@ -74,20 +74,31 @@ def test_every_mofeas_label_option_has_help_and_shows_its_default():
         block = " ".join([line, *[x for x in lines[i + 1 : i + 4] if x.startswith(" " * 20)]])
         spec = re.split(r"\s{2,}", line.strip())[0]  # e.g. "--k INT:INT in [0 - 1000000]=1"
         if takes_value:
-            assert "=" in spec or "(default:" in block, f"mofeas-label {name}: default not shown ({line.strip()})"
+            assert "=" in spec or "(default:" in block, (
+                f"mofeas-label {name}: default not shown ({line.strip()})"
+            )
         else:  # a flag
-            assert "(default: off)" in block, f"mofeas-label {name}: flag's default not shown ({line.strip()})"
+            assert "(default: off)" in block, (
+                f"mofeas-label {name}: flag's default not shown ({line.strip()})"
+            )
 
 
 def _mofeas(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "mofeas.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=300, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "mofeas.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
 
 
 def test_an_unwritable_out_is_refused_before_any_work(tmp_path):
     """Every writing command checks --out first: /proc/sys takes no file, even for root."""
-    for command in (["synth", "--split", "seen", "--scenes", "1", "--preset", "small", "--no-progress"],
-                    ["eval-cascade", "--models", str(tmp_path / "none.ts"), "--shards", str(tmp_path / "none.h5")]):
+    for command in (
+        ["synth", "--split", "seen", "--scenes", "1", "--preset", "small", "--no-progress"],
+        ["eval-cascade", "--models", str(tmp_path / "none.ts"), "--shards", str(tmp_path / "none.h5")],
+    ):
         r = _mofeas(*command, "--out", "/proc/sys/mofeas")
         assert r.returncode == 1, r.stderr
         assert f"mofeas {command[0]}: error: cannot write to --out /proc/sys/mofeas" in r.stderr
@@ -114,11 +125,13 @@ def test_mofeas_label_offers_every_labeller_option_with_its_default(capsys):
     from mofeas import cli, labelling_cli
 
     options = labelling_cli.labeller_options()
-    assert {"--threads", "--seed", "--max-iterations", "--resolution", "--wait", "--cascade"} <= {o["name"] for o in options}
+    assert {"--threads", "--seed", "--max-iterations", "--resolution", "--wait", "--cascade"} <= {
+        o["name"] for o in options
+    }
     with pytest.raises(SystemExit):
         cli.main(["label", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    text = text[text.index("labeller options"):]
+    text = text[text.index("labeller options") :]
     starts = [text.index(f"{o['name']} VALUE" if o["takes_value"] else f"{o['name']} ") for o in options]
     assert starts == sorted(starts)  # listed in the labeller's order
     for o, begin, end in zip(options, starts, [*starts[1:], len(text)]):
@@ -133,7 +146,9 @@ def test_mofeas_label_forwards_only_what_was_given():
 
     parser = argparse.ArgumentParser()
     labelling_cli.add_arguments(parser)
-    args = parser.parse_args(["a.h5", "--out", "o", "--threads", "1", "--resolution", "0.02", "--trajectories"])
+    args = parser.parse_args(
+        ["a.h5", "--out", "o", "--threads", "1", "--resolution", "0.02", "--trajectories"]
+    )
     assert labelling_cli.forwarded(args) == ["--threads", "1", "--resolution", "0.02", "--trajectories"]
     assert labelling_cli.forwarded(parser.parse_args(["a.h5", "--out", "o"])) == []
 
@@ -175,6 +190,7 @@ MISSING_INPUT = {  # each command pointed at a file or folder that does not exis
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", sorted(MISSING_INPUT))
 def test_every_command_names_a_missing_input_and_a_bad_flag(command, tmp_path):
     """Issue 16's bad-input walk: a missing input file exits 3 naming it, a bad flag exits 2 naming it, and

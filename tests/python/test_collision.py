@@ -14,15 +14,13 @@ import math
 import pathlib
 import xml.etree.ElementTree as ET
 
-import numpy as np
-import pytest
-
+import fcl
 import mofeas
+import numpy as np
+import pinocchio as pin
+import pytest
+import trimesh
 from mofeas.collision import tabletop_cloud
-
-fcl = pytest.importorskip("fcl")
-pin = pytest.importorskip("pinocchio")
-trimesh = pytest.importorskip("trimesh")
 
 RESOLUTION = 0.01
 
@@ -33,7 +31,14 @@ def _origin(element) -> np.ndarray:
         return pose
     xyz = [float(v) for v in element.get("xyz", "0 0 0").split()]
     roll, pitch, yaw = (float(v) for v in element.get("rpy", "0 0 0").split())
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     pose[:3, :3] = np.array(
         [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -97,7 +102,9 @@ class ReferenceChecker:
                     # the fingers' boxes are convex too, so every reference shape is a convex solid.
                     tm = trimesh.load(description / relative, force="mesh").convex_hull
                     faces = np.hstack([np.full((len(tm.faces), 1), 3), tm.faces]).ravel().astype(np.int32)
-                    items.append((fcl.Convex(np.asarray(tm.vertices, float), len(tm.faces), faces), origin, tm))
+                    items.append(
+                        (fcl.Convex(np.asarray(tm.vertices, float), len(tm.faces), faces), origin, tm)
+                    )
                 elif box is not None:
                     size = [float(v) for v in box.get("size").split()]
                     items.append((fcl.Box(*size), origin, trimesh.creation.box(extents=size)))
@@ -106,11 +113,16 @@ class ReferenceChecker:
         srdf = ET.parse(description / "srdf" / "panda.srdf").getroot()
         allowed = {frozenset((d.get("link1"), d.get("link2"))) for d in srdf.findall("disable_collisions")}
         names = sorted(self.shapes)
-        self.pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :] if frozenset((a, b)) not in allowed]
+        self.pairs = [
+            (a, b) for i, a in enumerate(names) for b in names[i + 1 :] if frozenset((a, b)) not in allowed
+        ]
         self.model = pin.buildModelFromUrdf(str(urdf_path))
         self.data = self.model.createData()
         self.frames = {name: self.model.getFrameId(name) for name in self.shapes}
-        self.objects = {name: [fcl.CollisionObject(g, fcl.Transform()) for g, _, _ in items] for name, items in self.shapes.items()}
+        self.objects = {
+            name: [fcl.CollisionObject(g, fcl.Transform()) for g, _, _ in items]
+            for name, items in self.shapes.items()
+        }
         self.robot_manager = fcl.DynamicAABBTreeCollisionManager()
         self.robot_manager.registerObjects([o for objs in self.objects.values() for o in objs])
         self.robot_manager.setup()
@@ -232,7 +244,11 @@ def test_contacts_name_the_same_links_as_the_reference(panda, reference):
                 if fcl.collide(obj, reference.table, request, fcl.CollisionResult()):
                     theirs.add((name, "table"))
         for a, b in reference.pairs:
-            if any(fcl.collide(oa, ob, request, fcl.CollisionResult()) for oa in reference.objects[a] for ob in reference.objects[b]):
+            if any(
+                fcl.collide(oa, ob, request, fcl.CollisionResult())
+                for oa in reference.objects[a]
+                for ob in reference.objects[b]
+            ):
                 theirs.add((a, b))
         ours = {tuple(sorted(c)) if c[1] not in ("scene", "table") else c for c in ours}
         theirs = {tuple(sorted(c)) if c[1] not in ("scene", "table") else c for c in theirs}
@@ -243,10 +259,12 @@ def test_contacts_name_the_same_links_as_the_reference(panda, reference):
     assert with_contacts > 20
 
 
-def _inside_voxels(reference, link: str, q: np.ndarray, opening: float, clearance: float = 0.002) -> np.ndarray:
+def _inside_voxels(
+    reference, link: str, q: np.ndarray, opening: float, clearance: float = 0.002
+) -> np.ndarray:
     """Centres of the voxels around ``link``'s hull centre whose boxes lie inside it, > clearance from its surface."""
     reference.place(q, opening)
-    (_, origin, tm), = reference.shapes[link]
+    ((_, origin, tm),) = reference.shapes[link]
     mesh = tm.copy()
     mesh.apply_transform(reference.poses[link] @ origin)
     base = np.floor(mesh.vertices.mean(axis=0) / RESOLUTION)
@@ -279,10 +297,15 @@ def test_a_cluster_engulfed_by_the_hand_collides(panda, reference):
         assert checker.gripper_in_collision_batch(tcp[None], opening)[0]
         assert checker.gripper_contacts(tcp, opening) == [("panda_hand", "scene")]
         # The triangle-surface representation misses it: the cluster touches no triangle.
-        surface = mofeas.CollisionChecker(mofeas.RobotGeometry(panda, solid_links=False), scene, early_out=early_out)
+        surface = mofeas.CollisionChecker(
+            mofeas.RobotGeometry(panda, solid_links=False), scene, early_out=early_out
+        )
         assert surface.is_valid(q, opening)
         assert not surface.gripper_in_collision(tcp, opening)
-    assert mofeas.RobotGeometry(panda).solid_links and not mofeas.RobotGeometry(panda, solid_links=False).solid_links
+    assert (
+        mofeas.RobotGeometry(panda).solid_links
+        and not mofeas.RobotGeometry(panda, solid_links=False).solid_links
+    )
 
 
 def test_a_cluster_engulfed_by_an_arm_link_collides(panda, reference):
@@ -312,7 +335,9 @@ def test_early_out_and_batch_match_the_exact_path(panda):
 
 
 def test_gripper_query_and_ball_removal(panda):
-    grid = np.stack(np.meshgrid(np.arange(0.3, 0.9, 0.01), np.arange(-0.3, 0.3, 0.01), [0.0]), -1).reshape(-1, 3)
+    grid = np.stack(np.meshgrid(np.arange(0.3, 0.9, 0.01), np.arange(-0.3, 0.3, 0.01), [0.0]), -1).reshape(
+        -1, 3
+    )
     scene = mofeas.Scene.from_points(grid)
     checker = mofeas.CollisionChecker(panda, scene)
     tcp = np.diag([1.0, -1.0, -1.0, 1.0])  # pointing down
@@ -342,7 +367,9 @@ def test_gripper_batch_matches_single_queries_and_the_arm(panda):
     np.testing.assert_array_equal(batch[:100], [checker.gripper_in_collision(p, 0.05) for p in poses[:100]])
     gripper = {"panda_hand", "panda_leftfinger", "panda_rightfinger"}
     for q, hit in zip(configs[:300], batch[:300]):
-        arm = any(link in gripper and other in ("scene", "table") for link, other in checker.contacts(q, 0.05))
+        arm = any(
+            link in gripper and other in ("scene", "table") for link, other in checker.contacts(q, 0.05)
+        )
         assert arm == hit
     bad = poses[:3].copy()
     bad[1, 3, 3] = 2.0

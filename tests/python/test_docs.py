@@ -3,7 +3,7 @@
 checked against the real thing: ``mofeas ...`` lines parse with the real command-line parser (``cli.parse``,
 nothing runs), every flag of a ``mofeas-label ...`` line is one of mofeas-label's options, every ``python
 tools/...`` script exists and answers ``--help``, every ``make`` target exists, and README's Python snippet
-runs. README's C++ snippet is cpp/examples/embed_cascade, which tests/python/test_cascade_embed.py builds
+runs. README's C++ snippet is examples/embed_cascade, which tests/python/test_cascade_embed.py builds
 against an install prefix and runs."""
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import subprocess
 import sys
 
 import pytest
-
 from mofeas import cli, labelling_cli
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -41,7 +40,7 @@ def tokens(line: str) -> list[str]:
 
 MOFEAS_LINES = code_lines(("mofeas ",))
 LABEL_LINES = code_lines(("mofeas-label ",))
-TOOL_LINES = code_lines(("python tools/",))
+TOOL_LINES = code_lines(("python tools/", "python experiments/", "python examples/"))
 MAKE_LINES = code_lines(("make ",))
 
 
@@ -71,7 +70,9 @@ def test_documented_mofeas_label_flags_exist(doc, line):
 def test_documented_tools_exist_and_answer_help(doc, line):
     script = REPO / tokens(line)[1]
     assert script.is_file(), f"{doc}: {script} does not exist"
-    r = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=REPO)
+    r = subprocess.run(
+        [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=REPO
+    )
     assert r.returncode == 0, r.stderr[-1000:]
 
 
@@ -85,14 +86,20 @@ def test_documented_make_targets_exist():
 def test_readme_python_snippet_runs(tmp_path):
     readme = (REPO / "README.md").read_text()
     snippet = re.findall(r"```python\n(.*?)```", readme, re.S)[0]
-    r = subprocess.run([sys.executable, "-c", snippet], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    r = subprocess.run(
+        [sys.executable, "-c", snippet], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.strip(), "the snippet prints its result"
 
 
 def test_mofeas_io_is_there_after_a_bare_import():
-    r = subprocess.run([sys.executable, "-c", "import mofeas; print(mofeas.io.read_labels.__name__)"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", "import mofeas; print(mofeas.io.read_labels.__name__)"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0 and r.stdout.strip() == "read_labels", r.stderr
 
 

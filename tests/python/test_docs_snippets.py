@@ -14,14 +14,18 @@ import subprocess
 import sys
 
 import pytest
-
 from mofeas import labelling
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
-BLOCKS = [(doc.name, i, body) for doc in sorted((REPO / "docs").glob("*.md"))
-          for i, body in enumerate(re.findall(r"```python\n(.*?)```", doc.read_text(), re.S))]
+pytestmark = pytest.mark.slow  # runs every docs block end to end
 
-PREAMBLE = '''
+REPO = pathlib.Path(__file__).resolve().parents[2]
+BLOCKS = [
+    (doc.name, i, body)
+    for doc in sorted((REPO / "docs").glob("*.md"))
+    for i, body in enumerate(re.findall(r"```python\n(.*?)```", doc.read_text(), re.S))
+]
+
+PREAMBLE = """
 import h5py, numpy as np
 with h5py.File("shard0.h5", "r") as f:
     g = f["scenes"][sorted(f["scenes"])[0]]
@@ -35,20 +39,52 @@ grasps_base = grasps[grasps[:, 16] == target].copy()
 R = grasps_base[:, 4:13].reshape(-1, 3, 3)
 grasps_base[:, 4:13] = (inv[:3, :3] @ R).reshape(-1, 9)
 grasps_base[:, 13:16] = grasps_base[:, 13:16] @ inv[:3, :3].T + inv[:3, 3]
-'''
+"""
 
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     root = tmp_path_factory.mktemp("docs_snippets")
-    subprocess.run([sys.executable, "-m", "mofeas.cli", "synth", "--split", "novel", "--preset", "small", "--scenes",
-                    "1", "--seed", "3", "--out", str(root / "data"), "--workers", "1", "--no-progress"], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mofeas.cli",
+            "synth",
+            "--split",
+            "novel",
+            "--preset",
+            "small",
+            "--scenes",
+            "1",
+            "--seed",
+            "3",
+            "--out",
+            str(root / "data"),
+            "--workers",
+            "1",
+            "--no-progress",
+        ],
+        check=True,
+        capture_output=True,
+    )
     (shard,) = (root / "data" / "novel").glob("*.h5")
     shard = shard.rename(shard.with_name("scene_0160.h5"))
     shutil.copy(shard, root / "shard0.h5")
-    subprocess.run([str(labelling.label_binary()), str(shard), str(root / "shard0.h5"), "--out", str(root / "labels"),
-                    "--threads", "1", "--quiet"], check=True, capture_output=True)
+    subprocess.run(
+        [
+            str(labelling.label_binary()),
+            str(shard),
+            str(root / "shard0.h5"),
+            "--out",
+            str(root / "labels"),
+            "--threads",
+            "1",
+            "--quiet",
+        ],
+        check=True,
+        capture_output=True,
+    )
     from mofeas import _core
 
     if _core.HAVE_CASCADE:
@@ -68,6 +104,7 @@ def test_docs_python_block_runs_as_written(name, index, body, folder):
 
     if "Cascade(" in body and not _core.HAVE_CASCADE:
         pytest.skip("this build has no cascade")
-    r = subprocess.run([sys.executable, "-c", PREAMBLE + body], capture_output=True, text=True, timeout=600,
-                       cwd=folder)
+    r = subprocess.run(
+        [sys.executable, "-c", PREAMBLE + body], capture_output=True, text=True, timeout=600, cwd=folder
+    )
     assert r.returncode == 0, f"docs/{name}, Python block {index}:\n{r.stderr[-3000:]}"

@@ -62,6 +62,7 @@ def test_no_object_intersects_a_fixture_or_another_object(env, split, scene_id):
         assert (np.abs(hi[:2]) <= [scene.table_half_x_m, scene.table_half_y_m]).all()
 
 
+@pytest.mark.slow
 def test_family_contents():
     """What each family promises: shelf levels with objects on every level (the inner ones included), cabinet
     doors partly closed, bin walls that matter with objects inside, an overhang with objects under it, and a
@@ -123,6 +124,7 @@ def test_base_pose_is_drawn_in_range_and_home_is_clear(env):
         assert p[2, 3] == 0.0
 
 
+@pytest.mark.slow
 def test_clouds_and_truth_carry_the_fixtures(tmp_path):
     (r,) = _synth(tmp_path, "shelf", seed=2)
     shard = io.read_shard(r["path"])  # the reader validates ids and segmentation against the truth
@@ -163,6 +165,7 @@ def test_validator_refuses_fixture_ids_the_truth_lacks(tmp_path):
         io.validate_scene(wrong_seg)
 
 
+@pytest.mark.slow
 def test_structured_family_same_bytes_whatever_the_worker_count(tmp_path):
     one = _synth(tmp_path / "one", "cabinet", "novel", (160, 161), seed=4, workers=1)
     two = _synth(tmp_path / "two", "cabinet", "novel", (160, 161), seed=4, workers=2)
@@ -204,6 +207,7 @@ def test_bad_family_input_is_named_before_anything_is_written(tmp_path, args, me
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     """Three shelf scenes at the documented 10,000-iteration budget: at least one grasp passes both IK stages
     and then exhausts RRT-Connect's budget (failure stage ``path``, cause ``budget``), which no tabletop split
@@ -232,8 +236,12 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     import mofeas
     from mofeas.data import show_cli
 
-    r, lf, key, scene_labels = next((r, f, k, sl) for r, f in zip(results, files) for k, sl in f.scenes.items()
-                                    if (sl.failure_stage == 3).any())
+    r, lf, key, scene_labels = next(
+        (r, f, k, sl)
+        for r, f in zip(results, files)
+        for k, sl in f.scenes.items()
+        if (sl.failure_stage == 3).any()
+    )
     g = int(np.flatnonzero(scene_labels.failure_stage == 3)[0])
     scene = io.read_scene(r["path"], key)
     tcp, parent, tag = show_cli.planner_trees(r["path"], key, scene, lf, g)
@@ -247,8 +255,17 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     assert np.linalg.norm(goal_root - pre) < 1e-3  # the goal tree grows from the pre-grasp
     assert np.linalg.norm(tcp[roots[tag[roots] == 1][0]] - home_tcp[:3, 3]) < 1e-6
     out = tmp_path / "trees.png"
-    args = ["show", r["path"], "--scene", key, "--labels", str(io.label_file_path(r["path"], tmp_path / "labels")),
-            "--trees", "--out", str(out)]
+    args = [
+        "show",
+        r["path"],
+        "--scene",
+        key,
+        "--labels",
+        str(io.label_file_path(r["path"], tmp_path / "labels")),
+        "--trees",
+        "--out",
+        str(out),
+    ]
     res = subprocess.run(
         [sys.executable, "-m", "mofeas.cli", *args], capture_output=True, text=True, check=False
     )

@@ -9,14 +9,12 @@ import pathlib
 import warnings
 
 import pytest
-
-torch = pytest.importorskip("torch")
-
-from mofeas.models.dataset import grasp_segmentation, load_samples, load_scene  # noqa: E402
-from mofeas.models.export import INPUT_SPEC, export_model, load_exported, quiet_jit  # noqa: E402
-from mofeas.models.toydata import write_toy_shard  # noqa: E402
-from mofeas.models.train import TrainSettings, load_model_file, train  # noqa: E402
-from test_models import SMALL  # noqa: E402
+import torch
+from mofeas.models.dataset import grasp_segmentation, load_samples, load_scene
+from mofeas.models.export import INPUT_SPEC, export_model, load_exported, quiet_jit
+from mofeas.models.toydata import write_toy_shard
+from mofeas.models.train import TrainSettings, load_model_file, train
+from test_models import SMALL
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +168,7 @@ def test_jit_deprecation_filter_is_narrow():
         warnings.simplefilter("always")
         with quiet_jit():
             torch.jit.script(M())
-            warnings.warn("`torch.foo` is deprecated", DeprecationWarning)
+            warnings.warn("`torch.foo` is deprecated", DeprecationWarning, stacklevel=1)
     assert [str(w.message) for w in seen] == ["`torch.foo` is deprecated"]
     # pyproject's filter (pytest -W error) lets the bare jit call through: it matches torch 2.13's text.
     torch.jit.script(M())

@@ -6,11 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-
-from mofeas import _core  # noqa: E402
-from mofeas.models import preprocess as pp  # noqa: E402
+import torch
+from mofeas import _core
+from mofeas.models import preprocess as pp
 
 scripted_fps = torch.jit.script(pp.farthest_point_sample)
 
@@ -19,8 +17,11 @@ def scene_like(seed: int, n: int) -> np.ndarray:
     """A table plane with two object blobs, the shape of a benchmark cloud."""
     rng = np.random.default_rng(seed)
     n_obj = n // 6
-    table = np.c_[rng.uniform(0.2, 0.9, n - 2 * n_obj), rng.uniform(-0.4, 0.4, n - 2 * n_obj),
-                  rng.normal(0.0, 1e-3, n - 2 * n_obj)]
+    table = np.c_[
+        rng.uniform(0.2, 0.9, n - 2 * n_obj),
+        rng.uniform(-0.4, 0.4, n - 2 * n_obj),
+        rng.normal(0.0, 1e-3, n - 2 * n_obj),
+    ]
     a = np.array([0.5, 0.1, 0.05]) + rng.normal(0, 0.02, (n_obj, 3))
     b = np.array([0.6, -0.1, 0.04]) + rng.normal(0, 0.03, (n_obj, 3))
     return np.r_[table, a, b].astype(np.float32)
@@ -32,7 +33,10 @@ def clouds():
     yield "scene_3000", scene_like(1, 3000), 1024
     yield "uniform", rng.uniform(-1, 1, (4000, 3)).astype(np.float32), 512
     # exact distance ties everywhere: an integer lattice (lowest index must win, as in torch.argmax)
-    g = np.stack(np.meshgrid(*[np.arange(12)] * 3, indexing="ij"), -1).reshape(-1, 3).astype(np.float32) * 0.01
+    g = (
+        np.stack(np.meshgrid(*[np.arange(12)] * 3, indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+        * 0.01
+    )
     yield "lattice", g, 700
     yield "lattice_shuffled", g[rng.permutation(len(g))], 700
     # duplicated points (zero distances, repeated maxima)

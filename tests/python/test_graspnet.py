@@ -203,16 +203,51 @@ def test_cli_selects_exactly_the_given_scenes_and_annotations(fixture, tmp_path,
 
     root = fixture[0]
     out = tmp_path / "out"
-    assert cli.main(["graspnet", "--root", str(root), "--split", "seen", "--scene-ids", str(SCENE),
-                     "--ann-ids", "0,2", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "graspnet",
+                "--root",
+                str(root),
+                "--split",
+                "seen",
+                "--scene-ids",
+                str(SCENE),
+                "--ann-ids",
+                "0,2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     shard = shards.read_shard(out / "seen" / f"graspnet_scene_{SCENE:04d}_realsense.h5")
     assert sorted(s.frame for s in shard.scenes.values()) == [0, 2]
     assert "anns=0,2" in shard.generator
-    assert cli.main(["graspnet", "--root", str(root), "--split", "seen", "--scene-ids", "7", "--out", str(out)]) == 3
+    assert (
+        cli.main(["graspnet", "--root", str(root), "--split", "seen", "--scene-ids", "7", "--out", str(out)])
+        == 3
+    )
     err = capsys.readouterr().err
     assert "scene_0007: no scene 7 in this GraspNet root" in err
-    assert cli.main(["graspnet", "--root", str(root), "--split", "seen", "--scene-ids", str(SCENE),
-                     "--ann-ids", "0,9", "--out", str(tmp_path / "o2")]) == 3
+    assert (
+        cli.main(
+            [
+                "graspnet",
+                "--root",
+                str(root),
+                "--split",
+                "seen",
+                "--scene-ids",
+                str(SCENE),
+                "--ann-ids",
+                "0,9",
+                "--out",
+                str(tmp_path / "o2"),
+            ]
+        )
+        == 3
+    )
     assert "annotation ids [9] outside [0, 3)" in capsys.readouterr().err
 
 
@@ -220,7 +255,9 @@ def test_an_8_bit_depth_png_is_refused(fixture, tmp_path):
     root = _copy(fixture, tmp_path)
     path = root / "scenes" / f"scene_{SCENE:04d}" / "realsense" / "depth" / "0000.png"
     Image.fromarray(np.zeros((8, 8), np.uint8)).save(path)
-    with pytest.raises(graspnet.GraspNetError, match=r"0000\.png: expected a single-channel 16-bit depth PNG, got uint8"):
+    with pytest.raises(
+        graspnet.GraspNetError, match=r"0000\.png: expected a single-channel 16-bit depth PNG, got uint8"
+    ):
         graspnet.GraspNetDataset(root).depth(SCENE, "realsense", 0)
 
 
@@ -231,8 +268,15 @@ def test_collision_arrays_follow_the_annotations_object_order(fixture, tmp_path)
     root = _copy(fixture, tmp_path)
     meta = root / "scenes" / f"scene_{SCENE:04d}" / "realsense" / "meta" / "0000.mat"
     m = scipy.io.loadmat(meta)
-    scipy.io.savemat(meta, {"poses": m["poses"][:, :, ::-1], "cls_indexes": m["cls_indexes"][:, ::-1],
-                            "intrinsic_matrix": m["intrinsic_matrix"], "factor_depth": m["factor_depth"]})
+    scipy.io.savemat(
+        meta,
+        {
+            "poses": m["poses"][:, :, ::-1],
+            "cls_indexes": m["cls_indexes"][:, ::-1],
+            "intrinsic_matrix": m["intrinsic_matrix"],
+            "factor_depth": m["factor_depth"],
+        },
+    )
     grasps = graspnet.GraspNetDataset(root).object_grasps(SCENE, "realsense", 0)
     for i, oid in enumerate(OBJECTS[::-1]):  # the annotation's order
         pts, offsets, fric = labels[oid]
@@ -243,7 +287,9 @@ def test_collision_arrays_follow_the_annotations_object_order(fixture, tmp_path)
 def test_a_numpy_friction_threshold_keeps_mu_at_the_threshold(fixture):
     ds = graspnet.GraspNetDataset(fixture[0])
     as_float = ds.object_grasps(SCENE, "realsense", 0, friction_max=0.4)
-    as_numpy = graspnet.GraspNetDataset(fixture[0]).object_grasps(SCENE, "realsense", 0, friction_max=np.float64(0.4))
+    as_numpy = graspnet.GraspNetDataset(fixture[0]).object_grasps(
+        SCENE, "realsense", 0, friction_max=np.float64(0.4)
+    )
     below = graspnet.GraspNetDataset(fixture[0]).object_grasps(SCENE, "realsense", 0, friction_max=0.39)
     for oid in OBJECTS:
         np.testing.assert_array_equal(as_numpy[oid], as_float[oid])

@@ -23,14 +23,19 @@ import time
 import h5py
 import numpy as np
 import pytest
-
-from mofeas import _core, labelling
 from labelling_scenes import enclosed_goal_scene, tabletop_scene, write_shard
+from mofeas import _core, labelling
 from test_shard_parity import CORPUS, _template
 
 pytestmark = pytest.mark.slow
 
-CRASH_MARKS = ("terminate called", "Segmentation fault", "Aborted", "core dumped", "Traceback (most recent call")
+CRASH_MARKS = (
+    "terminate called",
+    "Segmentation fault",
+    "Aborted",
+    "core dumped",
+    "Traceback (most recent call",
+)
 
 
 @dataclasses.dataclass
@@ -55,7 +60,9 @@ def classify(group, name, run, expect_rc, fragments, written=lambda: False) -> O
     if r.returncode == 0 or written():
         return Outcome(group, name, "silent", f"rc {r.returncode}: {text[-300:]}")
     if r.returncode != expect_rc or not all(f in text for f in fragments):
-        return Outcome(group, name, "unnamed", f"rc {r.returncode}, wanted {expect_rc} naming {fragments}: {text[-300:]}")
+        return Outcome(
+            group, name, "unnamed", f"rc {r.returncode}, wanted {expect_rc} naming {fragments}: {text[-300:]}"
+        )
     return Outcome(group, name, "named")
 
 
@@ -93,10 +100,16 @@ def parameter_outcomes(binary, shard, tmp):
     for i, (flag, value) in enumerate(PARAMETERS):
         target = tmp / f"param{i}"
         command = [binary, str(shard), "--out", str(target), flag, value]
-        out.append(classify(
-            "parameters", f"{flag} {value}",
-            lambda: subprocess.run(command, capture_output=True, text=True, errors="replace", timeout=60),
-            2, [flag], written=lambda: target.exists() and any(target.glob("*.h5"))))
+        out.append(
+            classify(
+                "parameters",
+                f"{flag} {value}",
+                lambda: subprocess.run(command, capture_output=True, text=True, errors="replace", timeout=60),
+                2,
+                [flag],
+                written=lambda: target.exists() and any(target.glob("*.h5")),
+            )
+        )
     return out
 
 
@@ -115,16 +128,28 @@ def shard_outcomes(binary, tmp):
         paths[name] = path
     out_dir = tmp / "corpus_out"
     try:
-        r = subprocess.run([binary, *map(str, paths.values()), "--out", str(out_dir), "--quiet", "--threads", "2"],
-                           capture_output=True, text=True, errors="replace", timeout=600)
+        r = subprocess.run(
+            [binary, *map(str, paths.values()), "--out", str(out_dir), "--quiet", "--threads", "2"],
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=600,
+        )
     except subprocess.TimeoutExpired:
         return [Outcome("damaged shards", name, "hang") for name in paths]
     outcomes = []
     for name, path in paths.items():
         labelled = (out_dir / f"{name}.labels.h5").exists()
-        outcomes.append(classify(
-            "damaged shards", name, lambda: r, 3, [f"corrupt shard {path}, skipped: {path}: "],
-            written=lambda labelled=labelled: labelled))
+        outcomes.append(
+            classify(
+                "damaged shards",
+                name,
+                lambda: r,
+                3,
+                [f"corrupt shard {path}, skipped: {path}: "],
+                written=lambda labelled=labelled: labelled,
+            )
+        )
     return outcomes
 
 
@@ -132,7 +157,6 @@ def model_outcomes(binary, shard, tmp):
     if not _core.HAVE_CASCADE:
         return []
     from mofeas.models.toymodels import export_untrained
-
     from test_export import _patch_largest_tensor
 
     good = export_untrained("nnet", tmp / "good.ts", seed=3)
@@ -152,9 +176,18 @@ def model_outcomes(binary, shard, tmp):
         make(path)
         target = tmp / f"model_out{len(out)}"
         command = [binary, str(shard), "--out", str(target), "--cascade", str(path), "--quiet"]
-        out.append(classify(
-            "corrupted models", name, lambda: subprocess.run(command, capture_output=True, text=True, errors="replace", timeout=120),
-            3, [str(path)], written=lambda: target.exists() and any(target.glob("*.cascade.h5"))))
+        out.append(
+            classify(
+                "corrupted models",
+                name,
+                lambda: subprocess.run(
+                    command, capture_output=True, text=True, errors="replace", timeout=120
+                ),
+                3,
+                [str(path)],
+                written=lambda: target.exists() and any(target.glob("*.cascade.h5")),
+            )
+        )
     return out
 
 
@@ -165,32 +198,71 @@ def write_failure_outcomes(binary, shard, tmp):
 
     def limited():
         # 8 KiB per file: the label file's write fails (SIGXFSZ ignored, so write() returns EFBIG)
-        return subprocess.run(["bash", "-c", f"trap '' XFSZ; ulimit -f 8 && exec {command}"],
-                              capture_output=True, text=True, errors="replace", timeout=120)
+        return subprocess.run(
+            ["bash", "-c", f"trap '' XFSZ; ulimit -f 8 && exec {command}"],
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=120,
+        )
 
-    out.append(classify("write failures", "file size limit (ulimit -f 8)", limited, 1, ["File too large"],
-                        written=lambda: any(target.glob("*.labels.h5")) or any(target.glob("*.tmp-*"))))
+    out.append(
+        classify(
+            "write failures",
+            "file size limit (ulimit -f 8)",
+            limited,
+            1,
+            ["File too large"],
+            written=lambda: any(target.glob("*.labels.h5")) or any(target.glob("*.tmp-*")),
+        )
+    )
     command2 = [binary, str(shard), "--out", "/proc/sys", "--no-out-lock"]
-    out.append(classify("write failures", "unwritable --out (/proc/sys)",
-                        lambda: subprocess.run(command2, capture_output=True, text=True, errors="replace", timeout=60),
-                        1, ["cannot write to --out /proc/sys"]))
+    out.append(
+        classify(
+            "write failures",
+            "unwritable --out (/proc/sys)",
+            lambda: subprocess.run(command2, capture_output=True, text=True, errors="replace", timeout=60),
+            1,
+            ["cannot write to --out /proc/sys"],
+        )
+    )
     return out
 
 
 def concurrency_outcomes(binary, tmp):
     slow = write_shard(tmp / "slow.h5", [enclosed_goal_scene()])
     out_dir = tmp / "shared_out"
-    first = subprocess.Popen([binary, str(slow), "--out", str(out_dir), "--max-iterations", "100000000",
-                              "--time-limit", "1e9", "--threads", "1"], stderr=subprocess.PIPE, text=True, errors="replace")
+    first = subprocess.Popen(
+        [
+            binary,
+            str(slow),
+            "--out",
+            str(out_dir),
+            "--max-iterations",
+            "100000000",
+            "--time-limit",
+            "1e9",
+            "--threads",
+            "1",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+        errors="replace",
+    )
     try:
         deadline = time.monotonic() + 60
         while not (out_dir / ".mofeas-label.lock").exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(1.0)
-        second = classify("concurrency", "a second run on the same --out",
-                          lambda: subprocess.run([binary, str(slow), "--out", str(out_dir)], capture_output=True,
-                                                 text=True, timeout=60),
-                          1, ["another run (pid", "is writing to", str(out_dir)])
+        second = classify(
+            "concurrency",
+            "a second run on the same --out",
+            lambda: subprocess.run(
+                [binary, str(slow), "--out", str(out_dir)], capture_output=True, text=True, timeout=60
+            ),
+            1,
+            ["another run (pid", "is writing to", str(out_dir)],
+        )
         first.send_signal(signal.SIGTERM)
         sent = time.monotonic()
 
@@ -198,10 +270,18 @@ def concurrency_outcomes(binary, tmp):
             _, err = first.communicate(timeout=5)
             return subprocess.CompletedProcess(first.args, first.returncode, "", err)
 
-        outcome = classify("concurrency", "SIGTERM during a 10^8-iteration query (5 s)", wait_first,
-                           128 + signal.SIGTERM, ["interrupted"], written=lambda: (out_dir / "slow.labels.h5").exists())
+        outcome = classify(
+            "concurrency",
+            "SIGTERM during a 10^8-iteration query (5 s)",
+            wait_first,
+            128 + signal.SIGTERM,
+            ["interrupted"],
+            written=lambda: (out_dir / "slow.labels.h5").exists(),
+        )
         if outcome.verdict == "crash" and first.returncode == -signal.SIGTERM:
-            outcome = Outcome(outcome.group, outcome.name, "unnamed", "killed by the signal without handling it")
+            outcome = Outcome(
+                outcome.group, outcome.name, "unnamed", "killed by the signal without handling it"
+            )
         outcome.detail += f" (exit after {time.monotonic() - sent:.1f} s)"
     finally:
         if first.poll() is None:
@@ -212,8 +292,10 @@ def concurrency_outcomes(binary, tmp):
 
 def report(outcomes) -> str:
     groups = list(dict.fromkeys(o.group for o in outcomes))
-    lines = ["| group | inputs tried | named errors | unnamed errors | crashes | hangs | silent wrong results |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| group | inputs tried | named errors | unnamed errors | crashes | hangs | silent wrong results |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for g in [*groups, "all"]:
         sel = [o for o in outcomes if g in ("all", o.group)]
         counts = [sum(o.verdict == v for o in sel) for v in ("named", "unnamed", "crash", "hang", "silent")]

@@ -12,12 +12,19 @@ import subprocess
 import time
 
 import h5py
+import mofeas
 import numpy as np
 import pytest
-
-import mofeas
+from labelling_scenes import (
+    blob,
+    box_shell,
+    enclosed_goal_scene,
+    plate,
+    tabletop_scene,
+    top_grasp,
+    write_shard,
+)
 from mofeas import io, labelling
-from labelling_scenes import blob, box_shell, enclosed_goal_scene, plate, tabletop_scene, top_grasp, write_shard
 
 STAGE = {name: code for code, name in enumerate(io.FAILURE_STAGES)}
 
@@ -76,10 +83,14 @@ def test_blocked_approach_corridor_fails_at_approach():
 
 
 def test_empty_scenes_and_zero_grasps(binary, tmp_path):
-    path = write_shard(tmp_path / "empty.h5", [{"grasps": np.zeros((0, 17))},
-                                               {"points": blob([0.5, 0.2, 0.03], 0.03), "grasps": np.zeros((0, 17))},
-                                               {"points": blob([0.5, 0.3, 0.03], 0.02),
-                                                "grasps": top_grasp([0.5, 0.0, 0.1])[None]}])
+    path = write_shard(
+        tmp_path / "empty.h5",
+        [
+            {"grasps": np.zeros((0, 17))},
+            {"points": blob([0.5, 0.2, 0.03], 0.03), "grasps": np.zeros((0, 17))},
+            {"points": blob([0.5, 0.3, 0.03], 0.02), "grasps": top_grasp([0.5, 0.0, 0.1])[None]},
+        ],
+    )
     _run(binary, [path], tmp_path / "out")
     labels = io.read_labels(tmp_path / "out" / "empty.labels.h5")
     assert [len(labels.scenes[k].feasible) for k in sorted(labels.scenes)] == [0, 0, 1]
@@ -87,7 +98,10 @@ def test_empty_scenes_and_zero_grasps(binary, tmp_path):
     # Grasps with an empty cloud break the schema ("P may be 0 only if the scene has no objects").
     bad = write_shard(tmp_path / "bad.h5", [{"grasps": top_grasp([0.5, 0.0, 0.1])[None]}])
     result = _run(binary, [bad], tmp_path / "out", check=False)
-    assert result.returncode == labelling.EXIT_CORRUPT_SHARD and "empty cloud in a scene with grasps" in result.stderr
+    assert (
+        result.returncode == labelling.EXIT_CORRUPT_SHARD
+        and "empty cloud in a scene with grasps" in result.stderr
+    )
 
 
 def _transform_grasp(T, row):
@@ -98,7 +112,9 @@ def _transform_grasp(T, row):
     return out
 
 
-@pytest.mark.parametrize("yaw, shift", [(0.0, (0.0, 0.0, 0.0)), (np.pi / 2, (0.3, -0.2, 0.0)), (-2.0, (-0.4, 0.1, 0.0))])
+@pytest.mark.parametrize(
+    "yaw, shift", [(0.0, (0.0, 0.0, 0.0)), (np.pi / 2, (0.3, -0.2, 0.0)), (-2.0, (-0.4, 0.1, 0.0))]
+)
 def test_known_answers_hold_in_any_table_frame(yaw, shift):
     # The same scenes with the robot base placed anywhere on the table (T_table_base): points, grasps
     # and the table plane must all be mapped by inv(base_pose).
@@ -107,15 +123,19 @@ def test_known_answers_hold_in_any_table_frame(yaw, shift):
     T[:3, 3] = shift
     lid = plate((0.42, 0.58), (-0.12, 0.12), 0.145)
     table = plate((0.2, 0.8), (-0.4, 0.4), 0.0, 0.02)  # table points: replaced by the plane
-    cases = [(np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.1]), "none"),
-             (np.zeros((0, 3)), top_grasp([1.4, 0.0, 0.1]), "ik"),
-             (lid, top_grasp([0.5, 0.0, 0.1]), "approach_collision"),
-             (np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.005]), "approach_collision")]  # fingertips in the table
+    cases = [
+        (np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.1]), "none"),
+        (np.zeros((0, 3)), top_grasp([1.4, 0.0, 0.1]), "ik"),
+        (lid, top_grasp([0.5, 0.0, 0.1]), "approach_collision"),
+        (np.zeros((0, 3)), top_grasp([0.5, 0.0, 0.005]), "approach_collision"),
+    ]  # fingertips in the table
     for points, grasp, expected in cases:
         cloud = np.concatenate([points, table])
         ids = np.concatenate([np.full(len(points), 3), np.full(len(table), -1)])
         cloud_t = cloud @ T[:3, :3].T + T[:3, 3]
-        out = labelling.label(cloud_t, ids, _transform_grasp(T, grasp)[None], T, table_plane=(0.0, 0.0, 1.0, 0.0))
+        out = labelling.label(
+            cloud_t, ids, _transform_grasp(T, grasp)[None], T, table_plane=(0.0, 0.0, 1.0, 0.0)
+        )
         assert io.FAILURE_STAGES[int(out["failure_stage"][0])] == expected, (yaw, expected)
 
 
@@ -150,8 +170,15 @@ def shards(tmp_path_factory):
 
 
 def _run(binary, shards, out, *extra, threads=1, check=True):
-    command = labelling.label_command(shards, out, threads=threads, seed=7, max_iterations=2000,
-                                      extra_args=["--quiet", *extra], binary=binary)
+    command = labelling.label_command(
+        shards,
+        out,
+        threads=threads,
+        seed=7,
+        max_iterations=2000,
+        extra_args=["--quiet", *extra],
+        binary=binary,
+    )
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
     if check:
         assert result.returncode == 0, result.stderr
@@ -188,9 +215,17 @@ def test_label_files_read_back_and_match_the_bindings(shards, reference):
     with h5py.File(shards[0], "r") as f:
         for key in sorted(f["scenes"]):
             g = f["scenes"][key]
-            out = labelling.label(g["points"][()], g["object_ids"][()], g["grasps"][()], g["robot_base_pose"][()],
-                                  table_plane=g["table_plane"][()], seed=7, shard_name="shard0.h5", scene_key=key,
-                                  settings=settings)
+            out = labelling.label(
+                g["points"][()],
+                g["object_ids"][()],
+                g["grasps"][()],
+                g["robot_base_pose"][()],
+                table_plane=g["table_plane"][()],
+                seed=7,
+                shard_name="shard0.h5",
+                scene_key=key,
+                settings=settings,
+            )
             scene = labels.scenes[key]
             np.testing.assert_array_equal(out["feasible"].astype(np.uint8), scene.feasible)
             np.testing.assert_array_equal(out["failure_stage"], scene.failure_stage)
@@ -198,31 +233,55 @@ def test_label_files_read_back_and_match_the_bindings(shards, reference):
             np.testing.assert_array_equal(out["seed"], scene.seed)
             assert scene.stage_seconds.shape == (len(scene.feasible), 4)
             for i in np.flatnonzero(scene.feasible):
-                np.testing.assert_allclose(scene.trajectory(i), out["trajectory"][out["trajectory_offsets"][i]:
-                                                                                    out["trajectory_offsets"][i + 1]],
-                                           atol=1e-6)
+                np.testing.assert_allclose(
+                    scene.trajectory(i),
+                    out["trajectory"][out["trajectory_offsets"][i] : out["trajectory_offsets"][i + 1]],
+                    atol=1e-6,
+                )
 
 
 def test_label_files_written_from_python_are_accepted_by_mofeas_label(binary, shards, reference, tmp_path):
     theirs = io.read_labels(io.label_file_path(shards[0], reference), shards[0])
-    ours = io.write_labels(io.label_file_path(shards[0], tmp_path), shards[0], theirs.scenes, seed=theirs.seed,
-                           max_iterations=theirs.max_iterations, settings=theirs.settings_json)
+    ours = io.write_labels(
+        io.label_file_path(shards[0], tmp_path),
+        shards[0],
+        theirs.scenes,
+        seed=theirs.seed,
+        max_iterations=theirs.max_iterations,
+        settings=theirs.settings_json,
+    )
     written = ours.read_bytes()
-    command = labelling.label_command([shards[0]], tmp_path, threads=1, seed=7, max_iterations=2000,
-                                      extra_args=["--trajectories"], binary=binary)
+    command = labelling.label_command(
+        [shards[0]],
+        tmp_path,
+        threads=1,
+        seed=7,
+        max_iterations=2000,
+        extra_args=["--trajectories"],
+        binary=binary,
+    )
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0 and "done already" in result.stderr, result.stderr
     assert ours.read_bytes() == written  # skipped, not relabelled
     # A different seed is not the same work: the labeller redoes the shard.
-    io.write_labels(ours, shards[0], theirs.scenes, seed=8, max_iterations=2000, settings=theirs.settings_json)
+    io.write_labels(
+        ours, shards[0], theirs.scenes, seed=8, max_iterations=2000, settings=theirs.settings_json
+    )
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0 and "done already" not in result.stderr, result.stderr
     assert ours.read_bytes() == io.label_file_path(shards[0], reference).read_bytes()
 
 
 def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp_path):
-    command = labelling.label_command(shards, tmp_path, threads=1, seed=7, max_iterations=2000,
-                                      extra_args=["--quiet", "--trajectories"], binary=binary)
+    command = labelling.label_command(
+        shards,
+        tmp_path,
+        threads=1,
+        seed=7,
+        max_iterations=2000,
+        extra_args=["--quiet", "--trajectories"],
+        binary=binary,
+    )
     process = subprocess.Popen(command, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while not list(tmp_path.glob("*.labels.h5")) and time.monotonic() < deadline and process.poll() is None:
@@ -238,9 +297,20 @@ def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp
     assert _bytes(tmp_path) == _bytes(reference)
     assert not stale.exists()  # a dead writer's temporary file is cleaned up
     # A third run verifies and skips every shard; a damaged output is redone.
-    result = subprocess.run(labelling.label_command(shards, tmp_path, threads=1, seed=7, max_iterations=2000,
-                                                    extra_args=["--trajectories"], binary=binary),
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        labelling.label_command(
+            shards,
+            tmp_path,
+            threads=1,
+            seed=7,
+            max_iterations=2000,
+            extra_args=["--trajectories"],
+            binary=binary,
+        ),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0 and result.stderr.count("done already") == 3
     damaged = tmp_path / "shard1.labels.h5"
     damaged.write_bytes(damaged.read_bytes()[:200])
@@ -248,15 +318,18 @@ def test_kill_9_then_resume_gives_identical_files(binary, shards, reference, tmp
     assert _bytes(tmp_path) == _bytes(reference)
 
 
-def test_another_rule_is_other_work_and_the_paper_rule_is_deterministic_too(binary, shards, reference, tmp_path):
+def test_another_rule_is_other_work_and_the_paper_rule_is_deterministic_too(
+    binary, shards, reference, tmp_path
+):
     """Resume compares the rule: the default (jaw) run's --out given the paper's rule redoes every shard, and
     its files record that rule. The paper's rule gives byte-identical files with 1 or 2 threads and after
     kill -9 + resume, as the default does (the tests above)."""
     ball = ["--trajectories", "--target-exclusion", "ball", "--epsilon", "0.03"]
     redone = tmp_path / "redone"
     shutil.copytree(reference, redone)
-    command = labelling.label_command(shards, redone, threads=1, seed=7, max_iterations=2000, extra_args=ball,
-                                      binary=binary)
+    command = labelling.label_command(
+        shards, redone, threads=1, seed=7, max_iterations=2000, extra_args=ball, binary=binary
+    )
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0 and "done already" not in result.stderr, result.stderr
     for shard in shards:
@@ -267,9 +340,18 @@ def test_another_rule_is_other_work_and_the_paper_rule_is_deterministic_too(bina
     _run(binary, shards, two, *ball, threads=2)
     assert _bytes(two) == _bytes(redone) and len(_bytes(two)) == 3
     killed = tmp_path / "killed"
-    process = subprocess.Popen(labelling.label_command(shards, killed, threads=1, seed=7, max_iterations=2000,
-                                                       extra_args=["--quiet", *ball], binary=binary),
-                               stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        labelling.label_command(
+            shards,
+            killed,
+            threads=1,
+            seed=7,
+            max_iterations=2000,
+            extra_args=["--quiet", *ball],
+            binary=binary,
+        ),
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + 120
     while not list(killed.glob("*.labels.h5")) and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.01)
@@ -281,10 +363,14 @@ def test_another_rule_is_other_work_and_the_paper_rule_is_deterministic_too(bina
 
 def test_sigterm_keeps_finished_shards_and_exits_nonzero(binary, tmp_path):
     rng = np.random.default_rng(11)
-    big = write_shard(tmp_path / "big.h5", [tabletop_scene(rng, n_objects=4, grasps_per_object=25) for _ in range(3)])
+    big = write_shard(
+        tmp_path / "big.h5", [tabletop_scene(rng, n_objects=4, grasps_per_object=25) for _ in range(3)]
+    )
     small = write_shard(tmp_path / "small.h5", [tabletop_scene(rng, n_objects=1, grasps_per_object=2)])
     out = tmp_path / "out"
-    command = labelling.label_command([small, big], out, threads=1, seed=1, max_iterations=10000, binary=binary)
+    command = labelling.label_command(
+        [small, big], out, threads=1, seed=1, max_iterations=10000, binary=binary
+    )
     process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (out / "small.labels.h5").exists() and time.monotonic() < deadline:
@@ -313,8 +399,9 @@ def test_a_signal_ends_the_run_within_5_s_whatever_is_in_flight(binary, tmp_path
     label file for the unfinished shard, so a resume redoes it."""
     shard = write_shard(tmp_path / "slow.h5", [enclosed_goal_scene()])
     out = tmp_path / "out"
-    command = labelling.label_command([shard], out, threads=1, max_iterations=100_000_000, binary=binary,
-                                      extra_args=["--time-limit", "1e9"])
+    command = labelling.label_command(
+        [shard], out, threads=1, max_iterations=100_000_000, binary=binary, extra_args=["--time-limit", "1e9"]
+    )
     process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
@@ -360,9 +447,17 @@ def test_the_wall_clock_cap_bounds_the_whole_grasp(binary, tmp_path):
 
     shard = write_shard(tmp_path / "slow.h5", [scene])
     result = subprocess.run(
-        labelling.label_command([shard], tmp_path / "out", max_iterations=100_000_000, binary=binary,
-                                extra_args=["--time-limit", "0.5"]),
-        capture_output=True, text=True, timeout=120)
+        labelling.label_command(
+            [shard],
+            tmp_path / "out",
+            max_iterations=100_000_000,
+            binary=binary,
+            extra_args=["--time-limit", "0.5"],
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr
     assert "1 grasps hit the per-grasp wall-clock cap" in result.stderr
 
@@ -373,8 +468,12 @@ def test_a_thread_the_os_refuses_is_a_named_error_exit_1(binary, tmp_path):
     exits 1; it does not abort (rc 134) and writes no label file."""
     shard = write_shard(tmp_path / "s.h5", [tabletop_scene(np.random.default_rng(0), 2, 2)])
     command = " ".join(labelling.label_command([shard], tmp_path / "out", threads=2, binary=binary))
-    result = subprocess.run(["bash", "-c", f"ulimit -s 4000000 && ulimit -v 6000000 && exec {command}"],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        ["bash", "-c", f"ulimit -s 4000000 && ulimit -v 6000000 && exec {command}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 1, result.stderr
     assert "cannot start" in result.stderr and "a memory or process limit" in result.stderr
     assert "terminate" not in result.stderr
@@ -399,26 +498,58 @@ def test_corrupt_shard_is_reported_by_name_and_skipped(binary, shards, reference
 def test_python_cli_local_mode_matches(shards, reference, tmp_path):
     from mofeas import cli
 
-    code = cli.main(["label", *[str(s) for s in shards], "--out", str(tmp_path), "--threads", "2", "--seed", "7",
-                     "--max-iterations", "2000", "--trajectories"])
+    code = cli.main(
+        [
+            "label",
+            *[str(s) for s in shards],
+            "--out",
+            str(tmp_path),
+            "--threads",
+            "2",
+            "--seed",
+            "7",
+            "--max-iterations",
+            "2000",
+            "--trajectories",
+        ]
+    )
     assert code == 0
     assert _bytes(tmp_path) == _bytes(reference)
 
 
+@pytest.mark.slow
 def test_ray_tasks_match_the_local_run(shards, reference, tmp_path, capsys):
-    ray = pytest.importorskip("ray")
+    import ray
     from mofeas import cli
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        code = cli.main(["label", *map(str, shards), "--out", str(tmp_path), "--ray", "--threads", "1", "--seed",
-                         "7", "--max-iterations", "2000", "--trajectories", "--max-retries", "2"])
+        code = cli.main(
+            [
+                "label",
+                *map(str, shards),
+                "--out",
+                str(tmp_path),
+                "--ray",
+                "--threads",
+                "1",
+                "--seed",
+                "7",
+                "--max-iterations",
+                "2000",
+                "--trajectories",
+                "--max-retries",
+                "2",
+            ]
+        )
         assert code == 0
     finally:
         ray.shutdown()
     assert _bytes(tmp_path) == _bytes(reference)
     err = capsys.readouterr().err
-    assert "3 shard task(s) finished on Ray, 72 labels" in err and "labels/s" in err  # progress: shards, labels/s
+    assert (
+        "3 shard task(s) finished on Ray, 72 labels" in err and "labels/s" in err
+    )  # progress: shards, labels/s
 
 
 def test_a_shard_that_crashes_libhdf5_is_reported_not_fatal(binary, shards, tmp_path):
@@ -429,8 +560,11 @@ def test_a_shard_that_crashes_libhdf5_is_reported_not_fatal(binary, shards, tmp_
 
     data = bytearray(shards[1].read_bytes())
     heap = data.find(b"GCOL")
-    reference = next(i for i in range(len(data) - 16)
-                     if struct.unpack_from("<Q", data, i + 4)[0] == heap and 0 < struct.unpack_from("<I", data, i)[0] < 64)
+    reference = next(
+        i
+        for i in range(len(data) - 16)
+        if struct.unpack_from("<Q", data, i + 4)[0] == heap and 0 < struct.unpack_from("<I", data, i)[0] < 64
+    )
     struct.pack_into("<I", data, reference + 12, struct.unpack_from("<I", data, reference + 12)[0] + 0x10000)
     broken = tmp_path / "heap.h5"
     broken.write_bytes(bytes(data))
@@ -441,12 +575,18 @@ def test_a_shard_that_crashes_libhdf5_is_reported_not_fatal(binary, shards, tmp_
 
 
 # ---- fuzzed shards through the C++ reader ---------------------------------------------------------
-hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
+from hypothesis import HealthCheck, given  # noqa: E402
+from hypothesis import settings as hsettings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
-@hsettings(max_examples=25, deadline=None, derandomize=True,
-           suppress_health_check=[HealthCheck.function_scoped_fixture])
+@hsettings(
+    max_examples=25,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@pytest.mark.slow
 @given(data=st.data())
 def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path_factory, data):
     original = shards[2].read_bytes()
@@ -455,8 +595,9 @@ def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path
         mutated = original[: data.draw(st.integers(0, len(original) - 1))]
     else:
         buffer = bytearray(original)
-        for offset, bit in data.draw(st.lists(st.tuples(st.integers(0, len(buffer) - 1), st.integers(0, 7)),
-                                              min_size=1, max_size=8)):
+        for offset, bit in data.draw(
+            st.lists(st.tuples(st.integers(0, len(buffer) - 1), st.integers(0, 7)), min_size=1, max_size=8)
+        ):
             buffer[offset] ^= 1 << bit
         mutated = bytes(buffer)
     root = tmp_path_factory.mktemp("fuzz")
@@ -466,7 +607,9 @@ def test_fuzzed_shards_are_rejected_by_name_never_crash(binary, shards, tmp_path
     result = _run(binary, [path], root / "out", "--probe-timeout", "5", check=False)
     assert result.returncode in (0, labelling.EXIT_CORRUPT_SHARD), result.stderr  # never a crash (< 0)
     if result.returncode == labelling.EXIT_CORRUPT_SHARD:
-        assert f"corrupt shard {path}" in result.stderr or f"shard {path} could not be labelled" in result.stderr
+        assert (
+            f"corrupt shard {path}" in result.stderr or f"shard {path} could not be labelled" in result.stderr
+        )
         assert not (root / "out" / "fuzzed.labels.h5").exists()
     else:
         io.read_labels(root / "out" / "fuzzed.labels.h5")
@@ -481,12 +624,17 @@ def test_mofeas_label_cli_passes_signals_to_the_labeller_and_leaves_no_orphan(tm
     rng = np.random.default_rng(12)
     small = write_shard(tmp_path / "small.h5", [tabletop_scene(rng, n_objects=1, grasps_per_object=2)])
     # ~4,000 grasps: seconds of work after the small shard, so the signal always lands mid-run.
-    big = write_shard(tmp_path / "big.h5", [tabletop_scene(rng, n_objects=4, grasps_per_object=25) for _ in range(40)])
+    big = write_shard(
+        tmp_path / "big.h5", [tabletop_scene(rng, n_objects=4, grasps_per_object=25) for _ in range(40)]
+    )
     out = tmp_path / "out_cli"
     cli = pathlib.Path(sys.executable).parent / "mofeas"  # the console script of this environment
     assert cli.exists(), cli
-    process = subprocess.Popen([str(cli), "label", str(small), str(big), "--out", str(out), "--threads", "1",
-                                "--seed", "1"], stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [str(cli), "label", str(small), str(big), "--out", str(out), "--threads", "1", "--seed", "1"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     while not (out / "small.labels.h5").exists() and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.01)
@@ -508,15 +656,18 @@ def test_a_failed_label_write_exits_1_naming_the_file_and_never_crashes(binary, 
     import resource
 
     rng = np.random.default_rng(13)
-    shard = write_shard(tmp_path / "shard.h5", [tabletop_scene(rng, n_objects=3, grasps_per_object=20) for _ in range(3)])
+    shard = write_shard(
+        tmp_path / "shard.h5", [tabletop_scene(rng, n_objects=3, grasps_per_object=20) for _ in range(3)]
+    )
     out = tmp_path / "out"
 
     def limit_file_size():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a failed write, not a killed process
         resource.setrlimit(resource.RLIMIT_FSIZE, (12000, 12000))
 
-    command = labelling.label_command([shard], out, threads=1, seed=1, max_iterations=2000, binary=binary,
-                                      extra_args=["--trajectories"])
+    command = labelling.label_command(
+        [shard], out, threads=1, seed=1, max_iterations=2000, binary=binary, extra_args=["--trajectories"]
+    )
     result = subprocess.run(command, capture_output=True, text=True, check=False, preexec_fn=limit_file_size)
     assert result.returncode == labelling.EXIT_ERROR, (result.returncode, result.stderr)
     assert "shard.labels.h5" in result.stderr and "File too large" in result.stderr, result.stderr

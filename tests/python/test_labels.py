@@ -45,8 +45,14 @@ def _labels(scenes, with_extras: bool):
 def test_round_trip_with_trajectories_and_timings(shard, tmp_path):
     path, scenes = shard
     labels = _labels(scenes, with_extras=True)
-    lp = io.write_labels(io.label_file_path(path), path, labels, seed=7, max_iterations=2000,
-                         settings={"planner": {"max_iterations": 2000}})
+    lp = io.write_labels(
+        io.label_file_path(path),
+        path,
+        labels,
+        seed=7,
+        max_iterations=2000,
+        settings={"planner": {"max_iterations": 2000}},
+    )
     assert io.find_label_file(path) == lp and io.timings_file_path(lp).is_file()
     back = io.read_labels(lp, path)
     assert (back.shard, back.seed, back.max_iterations) == ("s.h5", 7, 2000)
@@ -134,27 +140,47 @@ def _with_causes(labels: dict, num_links: int = len(LINKS)) -> dict:
         q = np.full((g, 7), np.nan)
         q[::2] = np.arange(7) * 0.1
         out[key] = io.SceneLabels(
-            lab.feasible, lab.failure_stage, lab.iterations, lab.seed,
-            trajectory_offsets=lab.trajectory_offsets, trajectories=lab.trajectories,
+            lab.feasible,
+            lab.failure_stage,
+            lab.iterations,
+            lab.seed,
+            trajectory_offsets=lab.trajectory_offsets,
+            trajectories=lab.trajectories,
             stage_seconds=lab.stage_seconds,
             cause_class=np.where(path, io.Cause.BUDGET, io.Cause.NONE),
-            cause_link=np.where(path, num_links - 1, -1), cause_object=np.where(path, 4, -1),
-            cause_step=np.full(g, -1), cause_q=q,
+            cause_link=np.where(path, num_links - 1, -1),
+            cause_object=np.where(path, 4, -1),
+            cause_step=np.full(g, -1),
+            cause_q=q,
         )
     return out
 
 
 def test_cause_codes_have_one_home():
     assert [int(c) for c in io.Cause] == list(range(9))
-    assert io.CAUSE_CLASSES == ("none", "target", "distractor", "fixture", "table", "self", "kinematics", "budget",
-                                "invalid_input")
+    assert io.CAUSE_CLASSES == (
+        "none",
+        "target",
+        "distractor",
+        "fixture",
+        "table",
+        "self",
+        "kinematics",
+        "budget",
+        "invalid_input",
+    )
     assert io.Cause(1).label == "target" and io.LABELS_SCHEMA_VERSION == 2
 
 
 def test_v2_round_trip_with_causes_and_link_names(shard, tmp_path):
     path, scenes = shard
     labels = _with_causes(_labels(scenes, with_extras=True))
-    settings = {"approach_steps": 21, "target_exclusion": "jaw", "target_clearance_m": 0.002, "epsilon_m": 0.03}
+    settings = {
+        "approach_steps": 21,
+        "target_exclusion": "jaw",
+        "target_clearance_m": 0.002,
+        "epsilon_m": 0.03,
+    }
     lp = io.write_labels(io.label_file_path(path), path, labels, settings=settings, link_names=LINKS)
     back = io.read_labels(lp, path)
     assert back.schema_version == 2 and back.has_causes and back.link_names == LINKS
@@ -162,8 +188,13 @@ def test_v2_round_trip_with_causes_and_link_names(shard, tmp_path):
     for key, lab in labels.items():
         got = back.scenes[key]
         assert got.has_causes
-        for name, dtype in [("cause_class", np.uint8), ("cause_link", np.int16), ("cause_object", np.int32),
-                            ("cause_step", np.int16), ("cause_q", np.float32)]:
+        for name, dtype in [
+            ("cause_class", np.uint8),
+            ("cause_link", np.int16),
+            ("cause_object", np.int32),
+            ("cause_step", np.int16),
+            ("cause_q", np.float32),
+        ]:
             assert getattr(got, name).dtype == dtype, name
             np.testing.assert_array_equal(getattr(got, name), getattr(lab, name))
     assert back.scenes["000000"].cause_q.shape == (6, 7) and back.scenes["000001"].cause_q.shape == (0, 7)
@@ -171,10 +202,16 @@ def test_v2_round_trip_with_causes_and_link_names(shard, tmp_path):
         assert f.attrs["schema_version"] == 2 and json.loads(f.attrs["link_names"]) == LINKS
         assert f["scenes/000000/cause_q"].fletcher32
     again = io.write_labels(tmp_path / "again.labels.h5", path, labels, settings=settings, link_names=LINKS)
-    assert again.read_bytes() == io.write_labels(tmp_path / "x.labels.h5", path, labels, settings=settings,
-                                                 link_names=LINKS).read_bytes()
+    assert (
+        again.read_bytes()
+        == io.write_labels(
+            tmp_path / "x.labels.h5", path, labels, settings=settings, link_names=LINKS
+        ).read_bytes()
+    )
     # the default link names are the shipped Panda's
-    default = io.read_labels(io.write_labels(tmp_path / "d.labels.h5", path, _with_causes(_labels(scenes, False), 13)))
+    default = io.read_labels(
+        io.write_labels(tmp_path / "d.labels.h5", path, _with_causes(_labels(scenes, False), 13))
+    )
     import mofeas
 
     assert default.link_names == list(mofeas.load_panda().link_names)
@@ -208,9 +245,20 @@ def test_v2_cause_columns_are_validated(shard, tmp_path):
         """Scene 0 (rows: 0 path failure / budget, 1 feasible, 2 path failure, ...) with rows changed:
         ``name={row: value}``, or a whole column."""
         lab = labels["000000"]
-        fields = {name: np.array(getattr(lab, name)) for name in (
-            "feasible", "failure_stage", "iterations", "seed", "cause_class", "cause_link", "cause_object",
-            "cause_step", "cause_q")}
+        fields = {
+            name: np.array(getattr(lab, name))
+            for name in (
+                "feasible",
+                "failure_stage",
+                "iterations",
+                "seed",
+                "cause_class",
+                "cause_link",
+                "cause_object",
+                "cause_step",
+                "cause_q",
+            )
+        }
         for name, change in changes.items():
             if isinstance(change, dict):
                 for row, value in change.items():
@@ -235,13 +283,21 @@ def test_v2_cause_columns_are_validated(shard, tmp_path):
     ]:
         with pytest.raises(ValueError, match=message):
             io.write_labels(lp, path, edited(**changes), settings=settings, link_names=LINKS)
-    io.write_labels(tmp_path / "ok.labels.h5", path, edited(failure_stage={0: 4}, cause_step={0: 20}),
-                    settings=settings, link_names=LINKS)  # the grasp itself is step 20 of 21
+    io.write_labels(
+        tmp_path / "ok.labels.h5",
+        path,
+        edited(failure_stage={0: 4}, cause_step={0: 20}),
+        settings=settings,
+        link_names=LINKS,
+    )  # the grasp itself is step 20 of 21
     io.read_labels(lp, path)  # refused writes leave the old file
     # the reader applies the same checks to a file written elsewhere
     for edit, message in [
         (lambda f: f["scenes/000000/cause_class"].__setitem__(0, 9), "cause_class: value 9"),
-        (lambda f: f["scenes/000000/cause_link"].__setitem__(0, 4), r"cause_link: value 4 of row 0 outside \[-1, 4\)"),
+        (
+            lambda f: f["scenes/000000/cause_link"].__setitem__(0, 4),
+            r"cause_link: value 4 of row 0 outside \[-1, 4\)",
+        ),
         (lambda f: f["scenes/000000"].__delitem__("cause_step"), "000000/cause_step: missing"),
         (lambda f: f.attrs.__setitem__("link_names", "[1, 2]"), "link_names.*list of link names"),
         (lambda f: f.attrs.__setitem__("link_names", "panda"), "link_names.*not JSON"),

@@ -11,7 +11,6 @@ import shutil
 import subprocess
 
 import pytest
-
 from mofeas import _core
 from mofeas import cascade as mc
 from mofeas.labelling import label_binary
@@ -70,9 +69,8 @@ def test_the_installed_labeller_runs_from_any_environment(tmp_path):
     import numpy as np
 
     sys.path.insert(0, str(pathlib.Path(__file__).parent))
-    from labelling_scenes import tabletop_scene, write_shard
-
     import mofeas
+    from labelling_scenes import tabletop_scene, write_shard
 
     installed = label_binary()
     rel = os.path.relpath(sysconfig.get_path("platlib"), sysconfig.get_path("scripts"))
@@ -85,15 +83,25 @@ def test_the_installed_labeller_runs_from_any_environment(tmp_path):
     (site / "torch").symlink_to(torch_lib().parent)
     shutil.copytree(mofeas.asset_dir().parent, site / "mofeas" / "assets")
     clean = {k: v for k, v in os.environ.items() if k not in ("MOFEAS_ASSET_DIR", "LD_LIBRARY_PATH")}
-    r = subprocess.run([str(env / "bin" / "mofeas-label"), "--version"], capture_output=True, text=True,
-                       env={**clean, "LD_DEBUG": "libs"}, timeout=120)
+    r = subprocess.run(
+        [str(env / "bin" / "mofeas-label"), "--version"],
+        capture_output=True,
+        text=True,
+        env={**clean, "LD_DEBUG": "libs"},
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert f"(Panda assets: {site / 'mofeas' / 'assets'})" in r.stdout, r.stdout
     loaded = [line for line in r.stderr.splitlines() if "calling init:" in line and "libtorch_cpu.so" in line]
     assert loaded and str(env / "bin") in loaded[0], loaded  # via $ORIGIN, not the build's absolute entry
     shard = write_shard(tmp_path / "s.h5", [tabletop_scene(np.random.default_rng(0), 2, 2)])
-    run = subprocess.run([str(env / "bin" / "mofeas-label"), str(shard), "--out", str(tmp_path / "out"), "--quiet"],
-                         capture_output=True, text=True, env=clean, timeout=300)
+    run = subprocess.run(
+        [str(env / "bin" / "mofeas-label"), str(shard), "--out", str(tmp_path / "out"), "--quiet"],
+        capture_output=True,
+        text=True,
+        env=clean,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "out" / "s.labels.h5").exists()
 
@@ -106,12 +114,33 @@ def test_one_asset_variable_with_one_meaning(tmp_path):
     import mofeas
 
     parent = mofeas.asset_dir().parent
-    ok = subprocess.run([str(label_binary()), "--version"], capture_output=True, text=True,
-                        env={**os.environ, "MOFEAS_ASSET_DIR": str(parent)})
+    ok = subprocess.run(
+        [str(label_binary()), "--version"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MOFEAS_ASSET_DIR": str(parent)},
+    )
     assert f"(Panda assets: {parent})" in ok.stdout
-    wrong = subprocess.run([str(label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"),
-                            "--asset-dir", str(mofeas.asset_dir())], capture_output=True, text=True)
-    assert wrong.returncode == 2 and "holds no panda_description/ folder (it is one: pass its parent" in wrong.stderr
-    bad_env = subprocess.run([str(label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o")],
-                             capture_output=True, text=True, env={**os.environ, "MOFEAS_ASSET_DIR": str(mofeas.asset_dir())})
+    wrong = subprocess.run(
+        [
+            str(label_binary()),
+            str(tmp_path / "none.h5"),
+            "--out",
+            str(tmp_path / "o"),
+            "--asset-dir",
+            str(mofeas.asset_dir()),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert (
+        wrong.returncode == 2
+        and "holds no panda_description/ folder (it is one: pass its parent" in wrong.stderr
+    )
+    bad_env = subprocess.run(
+        [str(label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MOFEAS_ASSET_DIR": str(mofeas.asset_dir())},
+    )
     assert bad_env.returncode == 1 and "it is one: set it to its parent" in bad_env.stderr

@@ -7,18 +7,16 @@ import itertools
 
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-
-from mofeas.models import PAPER_PARAMETERS, build_model, build_preprocessor, make_config  # noqa: E402
-from mofeas.models import preprocess as pp  # noqa: E402
-from mofeas.models.common import count_parameters  # noqa: E402
-from mofeas.models.preprocess import collate  # noqa: E402
-from mofeas.models.ptx import SerializedPooling, hilbert_encode, zorder_encode  # noqa: E402
-from mofeas.models.toydata import random_rotation  # noqa: E402
+import torch
+from mofeas.models import PAPER_PARAMETERS, build_model, build_preprocessor, make_config
+from mofeas.models import preprocess as pp
+from mofeas.models.common import count_parameters
+from mofeas.models.preprocess import collate
+from mofeas.models.ptx import SerializedPooling, hilbert_encode, zorder_encode
+from mofeas.models.toydata import random_rotation
 
 # Small configurations: the same code as the paper-size models, fewer points / channels for 2-core CI.
-from mofeas.models.toymodels import TINY as SMALL  # noqa: E402
+from mofeas.models.toymodels import TINY as SMALL
 
 
 def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):
@@ -347,7 +345,9 @@ def test_bf16_autocast_forward_and_backward(family, overrides):
     try:
         with torch.autocast("cpu", dtype=torch.bfloat16):
             out = model(batch)
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(out.float(), torch.tensor([1.0, 0.0, 1.0]))
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(
+            out.float(), torch.tensor([1.0, 0.0, 1.0])
+        )
         loss.backward()
     finally:
         torch.backends.mkldnn.enabled = onednn

@@ -16,10 +16,9 @@ from __future__ import annotations
 import importlib.util
 import pathlib
 
+import mofeas
 import numpy as np
 import pytest
-
-import mofeas
 from mofeas import _core, labelling
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -62,6 +61,7 @@ def near_contact(exact, rng, lo, hi, count, bisections=10, per_boundary=20, scal
     return np.asarray(out[:count])
 
 
+@pytest.mark.slow
 def test_leaf_test_and_early_out_agree_with_fcl_near_obstacles(robot, queries):
     lo, hi = robot.lower_limits, robot.upper_limits
     total = collisions = 0
@@ -74,8 +74,12 @@ def test_leaf_test_and_early_out_agree_with_fcl_near_obstacles(robot, queries):
         truth = np.array([exact.is_valid(c, OPENING) for c in configs])
         got_leaf = np.array([leaf.is_valid(c, OPENING) for c in configs])
         got_traversal = np.array([traversal.is_valid(c, OPENING) for c in configs])
-        assert np.array_equal(got_leaf, truth), f"{q['name']}: {np.sum(got_leaf != truth)} disagreements (leaf test)"
-        assert np.array_equal(got_traversal, truth), f"{q['name']}: {np.sum(got_traversal != truth)} (traversal)"
+        assert np.array_equal(got_leaf, truth), (
+            f"{q['name']}: {np.sum(got_leaf != truth)} disagreements (leaf test)"
+        )
+        assert np.array_equal(got_traversal, truth), (
+            f"{q['name']}: {np.sum(got_traversal != truth)} (traversal)"
+        )
         total += len(configs)
         collisions += int((~truth).sum())
     assert total >= 100000
@@ -138,8 +142,21 @@ def test_planner_results_do_not_depend_on_the_levers(robot, queries):
             if checker.is_valid(g, OPENING):
                 goals.append(g)
         for goal in goals:
-            outs = [_core.plan_rrt_connect(robot, q["points"], mofeas.HOME, goal, 11, s, OPENING, q["table_plane"],
-                                           0.01, leaf_test=leaf) for leaf, s in settings]
+            outs = [
+                _core.plan_rrt_connect(
+                    robot,
+                    q["points"],
+                    mofeas.HOME,
+                    goal,
+                    11,
+                    s,
+                    OPENING,
+                    q["table_plane"],
+                    0.01,
+                    leaf_test=leaf,
+                )
+                for leaf, s in settings
+            ]
             for out in outs[1:]:
                 assert out["status"] == outs[0]["status"]
                 assert out["iterations"] == outs[0]["iterations"]
@@ -169,8 +186,12 @@ def synthetic_scene(tmp_path_factory):
 def test_labels_do_not_depend_on_the_levers(rule, synthetic_scene):
     scene = synthetic_scene
     results = []
-    for leaf_test, certified, memo in ((False, False, True), (True, False, True), (True, True, True),
-                                       (True, False, False)):
+    for leaf_test, certified, memo in (
+        (False, False, True),
+        (True, False, True),
+        (True, True, True),
+        (True, False, False),
+    ):
         settings = labelling.default_settings()
         settings.target_exclusion = rule
         settings.leaf_test = leaf_test
@@ -179,8 +200,17 @@ def test_labels_do_not_depend_on_the_levers(rule, synthetic_scene):
         planner.remember_valid_states = memo
         planner.max_iterations = 2000
         settings.planner = planner
-        results.append(labelling.label(scene.points, scene.object_ids, scene.grasps, scene.robot_base_pose,
-                                       table_plane=scene.table_plane, settings=settings, seed=3))
+        results.append(
+            labelling.label(
+                scene.points,
+                scene.object_ids,
+                scene.grasps,
+                scene.robot_base_pose,
+                table_plane=scene.table_plane,
+                settings=settings,
+                seed=3,
+            )
+        )
     assert len(results[0]["feasible"]) == len(scene.grasps) >= 20
     assert 0 < np.mean(results[0]["feasible"]) < 1  # both verdicts present
     for other in results[1:]:
@@ -196,26 +226,38 @@ def test_mofeas_label_exact_test_and_certified_edges_flags_keep_the_labels(tmp_p
     synth.write_scene("novel", scene_id, 77, tmp_path / "shards", preset="small")
     shards = sorted((tmp_path / "shards").rglob("*.h5"))
     runs = {}
-    for name, extra in (("default", []), ("traversal", ["--exact-test", "traversal"]),
-                        ("certified", ["--certified-edges"])):
-        assert labelling.run_label_binary(shards, tmp_path / name, threads=2, extra_args=["--quiet", *extra]) == 0
+    for name, extra in (
+        ("default", []),
+        ("traversal", ["--exact-test", "traversal"]),
+        ("certified", ["--certified-edges"]),
+    ):
+        assert (
+            labelling.run_label_binary(shards, tmp_path / name, threads=2, extra_args=["--quiet", *extra])
+            == 0
+        )
         runs[name] = io.read_labels(io.label_file_path(shards[0], tmp_path / name))
     for name in ("traversal", "certified"):
         for key in ("feasible", "failure_stage", "iterations", "seed", "cause_class"):
-            assert np.array_equal(runs[name].concatenated(key), runs["default"].concatenated(key)), (name, key)
+            assert np.array_equal(runs[name].concatenated(key), runs["default"].concatenated(key)), (
+                name,
+                key,
+            )
     bad = labelling.run_label_binary(shards, tmp_path / "bad", threads=1, extra_args=["--exact-test", "nope"])
     assert bad != 0
 
 
-@pytest.mark.parametrize("flag, value, field", [
-    ("--path-resolution", "5e-10", "path_check_resolution_rad"),
-    ("--motion-resolution", "1e-12", "motion_check_resolution_rad"),
-    ("--range", "1e-12", "range_rad"),
-    ("--resolution", "inf", "scene_resolution_m"),
-    ("--resolution", "100", "scene_resolution_m"),
-    ("--epsilon", "1e9", "epsilon_m"),
-    ("--ik-candidates", "1000000000", "ik_candidates"),
-])
+@pytest.mark.parametrize(
+    "flag, value, field",
+    [
+        ("--path-resolution", "5e-10", "path_check_resolution_rad"),
+        ("--motion-resolution", "1e-12", "motion_check_resolution_rad"),
+        ("--range", "1e-12", "range_rad"),
+        ("--resolution", "inf", "scene_resolution_m"),
+        ("--resolution", "100", "scene_resolution_m"),
+        ("--epsilon", "1e9", "epsilon_m"),
+        ("--ik-candidates", "1000000000", "ik_candidates"),
+    ],
+)
 def test_mofeas_label_refuses_settings_outside_their_ranges_before_any_work(tmp_path, flag, value, field):
     import subprocess
 
@@ -224,25 +266,36 @@ def test_mofeas_label_refuses_settings_outside_their_ranges_before_any_work(tmp_
     scene_id = synth.scene_ids_for("novel", 1, "small")[0]
     synth.write_scene("novel", scene_id, 77, tmp_path / "shards", preset="small")
     shards = sorted((tmp_path / "shards").rglob("*.h5"))
-    result = subprocess.run(labelling.label_command(shards, tmp_path / "out", threads=1, extra_args=[flag, value]),
-                            capture_output=True, text=True, check=False)
+    result = subprocess.run(
+        labelling.label_command(shards, tmp_path / "out", threads=1, extra_args=[flag, value]),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert result.returncode == labelling.EXIT_USAGE, result.stderr
     assert flag in result.stderr and field in result.stderr and "must be" in result.stderr, result.stderr
     assert not list((tmp_path / "out").glob("*.labels.h5")) if (tmp_path / "out").exists() else True
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--seed", "-1"], "--seed -1"),
-    (["--seed", str(2**64)], f"--seed {2**64}"),
-    (["--seed", "1" * 30], "--seed " + "1" * 30),
-    (["--threads", "100000"], "--threads 100000"),
-    (["--threads", "0"], "--threads 0"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--seed", "-1"], "--seed -1"),
+        (["--seed", str(2**64)], f"--seed {2**64}"),
+        (["--seed", "1" * 30], "--seed " + "1" * 30),
+        (["--threads", "100000"], "--threads 100000"),
+        (["--threads", "0"], "--threads 0"),
+    ],
+)
 def test_mofeas_label_refuses_seeds_and_thread_counts_it_would_wrap(tmp_path, args, needle):
     import subprocess
 
-    result = subprocess.run([str(labelling.label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"),
-                             *args], capture_output=True, text=True, check=False)
+    result = subprocess.run(
+        [str(labelling.label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert result.returncode == labelling.EXIT_USAGE, result.stderr
     assert needle in result.stderr and "must be" in result.stderr
 
@@ -260,13 +313,22 @@ def test_one_mofeas_label_run_per_output_directory(tmp_path):
     out.mkdir()
     with open(out / ".mofeas-label.lock", "w") as held:  # another run holds the directory
         fcntl.flock(held, fcntl.LOCK_EX)
-        busy = subprocess.run(labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
-                              capture_output=True, text=True, check=False)
-        assert busy.returncode == labelling.EXIT_ERROR and "another run is writing to" in busy.stderr, busy.stderr
+        busy = subprocess.run(
+            labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        assert busy.returncode == labelling.EXIT_ERROR and "another run is writing to" in busy.stderr, (
+            busy.stderr
+        )
         assert "--wait" in busy.stderr
         # --wait: the run blocks on the lock (nothing written) until the holder lets go, then labels
-        waiting = subprocess.Popen(labelling.label_command(shards, out, threads=1, extra_args=["--quiet", "--wait"]),
-                                   stderr=subprocess.PIPE, text=True)
+        waiting = subprocess.Popen(
+            labelling.label_command(shards, out, threads=1, extra_args=["--quiet", "--wait"]),
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         import time
 
         time.sleep(1.5)
@@ -276,23 +338,34 @@ def test_one_mofeas_label_run_per_output_directory(tmp_path):
     assert list(out.glob("*.labels.h5"))
     for f in out.glob("*.labels.h5"):
         f.unlink()
-    done = subprocess.run(labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
-                          capture_output=True, text=True, check=False)
+    done = subprocess.run(
+        labelling.label_command(shards, out, threads=1, extra_args=["--quiet"]),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr  # released: the next run proceeds
     assert list(out.glob("*.labels.h5"))
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--bogus"], "--bogus"),
-    (["--max-iterations", "0"], "[1, 100000000]"),
-    (["--probe-timeout", "1e-9"], "--probe-timeout"),
-    (["--target-exclusion", "nope"], "--target-exclusion"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--bogus"], "--bogus"),
+        (["--max-iterations", "0"], "[1, 100000000]"),
+        (["--probe-timeout", "1e-9"], "--probe-timeout"),
+        (["--target-exclusion", "nope"], "--target-exclusion"),
+    ],
+)
 def test_mofeas_label_command_line_errors_exit_2(tmp_path, args, needle):
     import subprocess
 
-    result = subprocess.run([str(labelling.label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"),
-                             *args], capture_output=True, text=True, check=False)
+    result = subprocess.run(
+        [str(labelling.label_binary()), str(tmp_path / "none.h5"), "--out", str(tmp_path / "o"), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert result.returncode == labelling.EXIT_USAGE, (result.returncode, result.stderr)
     assert needle in result.stderr, result.stderr
     assert "309" not in result.stderr and "1797693" not in result.stderr  # no DBL_MAX in a range

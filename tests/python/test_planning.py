@@ -3,13 +3,11 @@
 
 from __future__ import annotations
 
+import mofeas
 import numpy as np
 import pytest
-
-import mofeas
-from mofeas import _core
-
 from labelling_scenes import blob
+from mofeas import _core
 
 
 def _goal():
@@ -32,8 +30,12 @@ def test_plan_around_a_blob_is_valid_at_fine_resolution(panda):
     path = out["path"]
     np.testing.assert_allclose(path[0], mofeas.HOME)
     np.testing.assert_allclose(path[-1], _goal())
-    dense = np.concatenate([np.linspace(a, b, int(np.ceil(np.abs(b - a).max() / 0.005)) + 1)
-                            for a, b in zip(path[:-1], path[1:])])
+    dense = np.concatenate(
+        [
+            np.linspace(a, b, int(np.ceil(np.abs(b - a).max() / 0.005)) + 1)
+            for a, b in zip(path[:-1], path[1:])
+        ]
+    )
     assert checker.is_valid_batch(dense, 0.0).all()
     again = _core.plan_rrt_connect(panda, points, mofeas.HOME, _goal(), 4)
     np.testing.assert_array_equal(again["path"], path)  # per-query seed
@@ -43,7 +45,9 @@ def test_budget_is_exact_and_invalid_goal_is_caught(panda):
     settings = mofeas.RrtConnectSettings()
     settings.max_iterations = 123
     points = np.array([[2.0, 2.0, 2.0]])
-    out = _core.plan_rrt_connect(panda, points, mofeas.HOME, _goal(), 1, settings, 0.0, None, 0.01, (0, 0.4, 0.6))
+    out = _core.plan_rrt_connect(
+        panda, points, mofeas.HOME, _goal(), 1, settings, 0.0, None, 0.01, (0, 0.4, 0.6)
+    )
     assert out["status"] == "budget_exhausted" and out["iterations"] == 123
     goal_points = panda.fk(_goal()[None])[0][:3, 3][None]
     out = _core.plan_rrt_connect(panda, goal_points, mofeas.HOME, _goal(), 1)

@@ -3,11 +3,10 @@
 
 from __future__ import annotations
 
+import mofeas
 import numpy as np
 import pinocchio as pin
 import pytest
-
-import mofeas
 from conftest import random_configurations
 
 
@@ -70,7 +69,9 @@ def test_ik_round_trip_solves_99_percent_within_tolerance_and_limits(panda):
     reached = panda.fk(q)  # independent re-evaluation of the solutions
     position_error = np.linalg.norm(reached[:, :3, 3] - targets[solved, :3, 3], axis=1)
     assert position_error.max() <= settings.position_tolerance_m
-    rotation_error = [np.linalg.norm(pin.log3(r @ t.T)) for r, t in zip(reached[:, :3, :3], targets[solved, :3, :3])]
+    rotation_error = [
+        np.linalg.norm(pin.log3(r @ t.T)) for r, t in zip(reached[:, :3, :3], targets[solved, :3, :3])
+    ]
     assert max(rotation_error) <= settings.orientation_tolerance_rad
     print(f"IK solved {solved.sum()}/{len(solved)}; mean iterations {result['iterations'].mean():.1f}")
 

@@ -13,14 +13,15 @@ import subprocess
 import h5py
 import numpy as np
 import pytest
-
 from mofeas import io, labelling
 from test_shards import make_scene
 
 
 def _template(path):
     rng = np.random.default_rng(0)
-    return io.write_shard(path, [make_scene(rng, truth=True), make_scene(rng, 20, 5, 4)], "train", "synthetic", "t")
+    return io.write_shard(
+        path, [make_scene(rng, truth=True), make_scene(rng, 20, 5, 4)], "train", "synthetic", "t"
+    )
 
 
 def _replace(name, data, scene="000000"):
@@ -106,8 +107,11 @@ def _corpus():
 
         def retype(f, name=name, dtype=dtype):
             data = f[f"scenes/000000/{name}"][()]
-            other = np.float64 if np.dtype(dtype).kind == "f" and dtype != np.float64 else (
-                np.float32 if dtype == np.float64 else np.int64)
+            other = (
+                np.float64
+                if np.dtype(dtype).kind == "f" and dtype != np.float64
+                else (np.float32 if dtype == np.float64 else np.int64)
+            )
             _replace(name, data.astype(other))(f)
 
         out[f"{name}-dtype"] = retype
@@ -126,7 +130,9 @@ def _corpus():
         "object_ids-1000": _value("object_ids", 4, 1000),
         "object_ids-1002": _value("object_ids", 4, 1002),
         "segmentation-7": _value("segmentation", 2, 7),
-        "segmentation-mismatch": lambda f: _value("segmentation", int(np.argmax(f["scenes/000000/object_ids"][()] == -1)), 1)(f),
+        "segmentation-mismatch": lambda f: _value(
+            "segmentation", int(np.argmax(f["scenes/000000/object_ids"][()] == -1)), 1
+        )(f),
         "base-last-row": _value("robot_base_pose", (3, 0), 1.0),
         "base-reflection": _reflect_base,
         "base-shear": _value("robot_base_pose", (0, 1), 0.3),
@@ -136,8 +142,12 @@ def _corpus():
         "grasp-score-5": _value("grasps", (1, 0), 5.0),
         "grasp-width": _value("grasps", (2, 1), 0.2),
         "grasp-width-negative": _value("grasps", (2, 1), -0.01),
-        "grasp-rotation-scaled": lambda f: _grasp_rows(f, lambda r: r.__setitem__((3, slice(4, 13)), 2 * r[3, 4:13])),
-        "grasp-rotation-reflected": lambda f: _grasp_rows(f, lambda r: r.__setitem__((3, slice(4, 7)), -r[3, 4:7])),
+        "grasp-rotation-scaled": lambda f: _grasp_rows(
+            f, lambda r: r.__setitem__((3, slice(4, 13)), 2 * r[3, 4:13])
+        ),
+        "grasp-rotation-reflected": lambda f: _grasp_rows(
+            f, lambda r: r.__setitem__((3, slice(4, 7)), -r[3, 4:7])
+        ),
         "grasp-object-60": _value("grasps", (0, 16), 60.0),
         "grasp-object-ids-mismatch": _value("grasp_object_ids", 0, 3),
         "grasp-inf": _value("grasps", (4, 13), -np.inf),
@@ -200,9 +210,17 @@ def _python_verdict(path):
 def test_python_and_the_labeller_refuse_the_same_files_with_the_same_messages(corpus_files, tmp_path):
     python = {name: _python_verdict(path) for name, path in corpus_files.items()}
     result = subprocess.run(
-        labelling.label_command(list(corpus_files.values()), tmp_path / "out", threads=2, max_iterations=20,
-                                extra_args=["--quiet"]),
-        capture_output=True, text=True, timeout=600)
+        labelling.label_command(
+            list(corpus_files.values()),
+            tmp_path / "out",
+            threads=2,
+            max_iterations=20,
+            extra_args=["--quiet"],
+        ),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == labelling.EXIT_CORRUPT_SHARD, result.stderr
     by_path = {str(p): name for name, p in corpus_files.items()}
     binary = dict.fromkeys(corpus_files)
@@ -229,7 +247,10 @@ def test_python_and_the_labeller_refuse_the_same_files_with_the_same_messages(co
         ("points-dtype", r"/scenes/000000/points: dtype float64, expected float32"),
         ("points-big-endian", r"/scenes/000000/points: dtype >f4, expected float32"),
         ("object_ids-88", r"/scenes/000000/object_ids: value 88 at point 4 outside \[-1, 87\]"),
-        ("grasps-declared-unwritten", r"/scenes/000001/grasps: declares shape \(2000000, 17\) but its data was never written"),
+        (
+            "grasps-declared-unwritten",
+            r"/scenes/000001/grasps: declares shape \(2000000, 17\) but its data was never written",
+        ),
         ("truth-kind-not-utf8", r"/scenes/000000/truth/fixture_kinds: row 1 is not UTF-8: b'\\xff\\xfe'"),
         ("base-reflection", r"/scenes/000000/robot_base_pose: not a rigid transform"),
         ("root-schema-3", r"attribute 'schema_version': 3, this reader supports 1 and 2"),
@@ -255,6 +276,11 @@ def test_declared_sizes_are_checked_before_allocating(corpus_files):
         "    assert 'never written' in str(e), e\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code, str(corpus_files["grasps-declared-unwritten"])],
-                         capture_output=True, text=True, timeout=120, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(corpus_files["grasps-declared-unwritten"])],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
     assert int(out.stdout.strip()) < 40_000, out.stdout  # KiB

@@ -89,6 +89,7 @@ def test_objects_rest_on_table_without_interpenetration(split, scene_id):
             assert d > 0.002, f"objects {i} and {j} of scene {scene_id} are {d} m apart"
 
 
+@pytest.mark.slow
 def test_crowded_layouts_are_redrawn_not_fatal():
     # Nine large Novel objects with 3 tries each: one layout attempt fails, many attempts find a layout.
     import dataclasses
@@ -371,6 +372,7 @@ def test_cli_synth_and_stats(tmp_path, capsys):
     assert png.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_same_bytes_whatever_the_worker_count(tmp_path):
     one = synth.generate_split(
         "similar", [130, 131], 5, tmp_path / "one", preset="small", workers=1, progress=False
@@ -396,7 +398,6 @@ def test_data_modules_do_not_import_torch():
 def _object_point_errors_mm(clouds):
     """Per cloud: the 99th percentile distance (mm) of object points to their object's true mesh (open3d)."""
     import open3d as o3d
-
     from mofeas.data import truth
 
     out = []
@@ -407,8 +408,13 @@ def _object_point_errors_mm(clouds):
             if not len(pts):
                 continue
             rs = o3d.t.geometry.RaycastingScene()
-            rs.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.geometry.TriangleMesh(
-                o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces))))
+            rs.add_triangles(
+                o3d.t.geometry.TriangleMesh.from_legacy(
+                    o3d.geometry.TriangleMesh(
+                        o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces)
+                    )
+                )
+            )
             d.append(rs.compute_distance(o3d.core.Tensor(pts)).numpy())
         out.append(1e3 * np.percentile(np.concatenate(d), 99))
     return np.array(out)
@@ -418,8 +424,13 @@ def _surface_distances_m(mesh, pts):
     import open3d as o3d
 
     rs = o3d.t.geometry.RaycastingScene()
-    rs.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces))))
+    rs.add_triangles(
+        o3d.t.geometry.TriangleMesh.from_legacy(
+            o3d.geometry.TriangleMesh(
+                o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces)
+            )
+        )
+    )
     return rs.compute_distance(o3d.core.Tensor(np.asarray(pts, np.float32))).numpy()
 
 
@@ -456,7 +467,7 @@ def test_cluttered_tiles_one_ordinary_capture():
 
 
 def test_failed_registrations_are_left_out_of_the_clouds():
-    # Seen scene 105 with seed 2 (tools/run_table1.py's Seen split): two of its four frames register 5-20 cm
+    # Seen scene 105 with seed 2 (experiments/run_table1.py's Seen split): two of its four frames register 5-20 cm
     # off. Without the gate their ghost is in the clouds; with it (the default) every cloud stays on its meshes.
     from mofeas.data import synth
 
@@ -464,9 +475,13 @@ def test_failed_registrations_are_left_out_of_the_clouds():
     gated = synth.generate_scene("seen", 105, 2, settings)
     rejected = [f for frames in gated.frames.values() for f in frames if not f.registered]
     assert rejected and all(f.registration_error_m > 0.005 for f in rejected)
-    assert all(f.registration_error_m <= 0.005 for frames in gated.frames.values() for f in frames if f.registered)
+    assert all(
+        f.registration_error_m <= 0.005 for frames in gated.frames.values() for f in frames if f.registered
+    )
     assert _object_point_errors_mm(gated.clouds).max() < 8.0
-    off = dataclasses.replace(settings, sensing=dataclasses.replace(settings.sensing, max_registration_error_m=0.0))
+    off = dataclasses.replace(
+        settings, sensing=dataclasses.replace(settings.sensing, max_registration_error_m=0.0)
+    )
     ungated = synth.generate_scene("seen", 105, 2, off)
     assert _object_point_errors_mm(ungated.clouds).max() > 20.0
 

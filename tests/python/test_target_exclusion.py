@@ -10,15 +10,23 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import trimesh
-
+from labelling_scenes import top_grasp
 from mofeas import io, labelling
 from mofeas.robot import load_panda
-from labelling_scenes import top_grasp
 
 STAGE = {name: code for code, name in enumerate(io.FAILURE_STAGES)}
 TARGET, DISTRACTOR = 3, 5
-CAUSE = {"none": 0, "target": 1, "distractor": 2, "fixture": 3, "table": 4, "self": 5, "kinematics": 6,
-         "budget": 7, "invalid_input": 8}
+CAUSE = {
+    "none": 0,
+    "target": 1,
+    "distractor": 2,
+    "fixture": 3,
+    "table": 4,
+    "self": 5,
+    "kinematics": 6,
+    "budget": 7,
+    "invalid_input": 8,
+}
 
 
 def _settings(rule: str = "jaw", **kwargs):
@@ -33,8 +41,15 @@ def _label(parts, grasp, rule="jaw", **kwargs):
     """parts: list of (points [n, 3], object id). Table plane z = 0, base at the table origin."""
     points = np.concatenate([p for p, _ in parts]) if parts else np.zeros((0, 3))
     ids = np.concatenate([np.full(len(p), i) for p, i in parts]) if parts else np.zeros(0, int)
-    out = labelling.label(points, ids, grasp[None], np.eye(4), table_plane=(0.0, 0.0, 1.0, 0.0),
-                          settings=_settings(rule, **kwargs), seed=2)
+    out = labelling.label(
+        points,
+        ids,
+        grasp[None],
+        np.eye(4),
+        table_plane=(0.0, 0.0, 1.0, 0.0),
+        settings=_settings(rule, **kwargs),
+        seed=2,
+    )
     return {k: (v[0] if hasattr(v, "__len__") and len(v) == 1 else v) for k, v in out.items()}
 
 
@@ -131,10 +146,18 @@ def test_jaw_region_matches_the_urdf_geometry():
     from mofeas.robot import asset_dir
 
     root = ET.parse(asset_dir() / "urdf" / "panda.urdf").getroot()
-    finger_z = float(next(j for j in root.iter("joint") if j.get("name") == "panda_finger_joint1")
-                     .find("origin").get("xyz").split()[2])
-    tcp_z = float(next(j for j in root.iter("joint") if j.get("name") == "panda_hand_tcp_joint")
-                  .find("origin").get("xyz").split()[2])
+    finger_z = float(
+        next(j for j in root.iter("joint") if j.get("name") == "panda_finger_joint1")
+        .find("origin")
+        .get("xyz")
+        .split()[2]
+    )
+    tcp_z = float(
+        next(j for j in root.iter("joint") if j.get("name") == "panda_hand_tcp_joint")
+        .find("origin")
+        .get("xyz")
+        .split()[2]
+    )
     boxes = []
     link = next(li for li in root.iter("link") if li.get("name") == "panda_leftfinger")
     for c in link.iter("collision"):
@@ -145,8 +168,12 @@ def test_jaw_region_matches_the_urdf_geometry():
         rot = np.array([[1, 0, 0], [0, np.cos(roll), -np.sin(roll)], [0, np.sin(roll), np.cos(roll)]])
         boxes.append(corners @ rot.T + xyz)
     finger = np.concatenate(boxes)
-    hand_mesh = next(li for li in root.iter("link") if li.get("name") == "panda_hand").find(
-        "collision/geometry/mesh").get("filename").split("panda_description/")[1]
+    hand_mesh = (
+        next(li for li in root.iter("link") if li.get("name") == "panda_hand")
+        .find("collision/geometry/mesh")
+        .get("filename")
+        .split("panda_description/")[1]
+    )
     hand = trimesh.load(asset_dir() / hand_mesh, force="mesh")
     for width in (0.0, 0.03, 0.08):
         jaw = core.jaw_region(load_panda(), width)
@@ -187,13 +214,18 @@ def novel_split(tmp_path_factory):
     out = {}
     for rule, extra in (("jaw", []), ("ball", ["--epsilon", "0.03"])):
         dest = root / rule
-        rc = labelling.run_label_binary(shards, dest, threads=2, extra_args=["--target-exclusion", rule, *extra])
+        rc = labelling.run_label_binary(
+            shards, dest, threads=2, extra_args=["--target-exclusion", rule, *extra]
+        )
         assert rc == 0
         out[rule] = sorted(dest.glob("*.labels.h5"))
     return root / "shards", out
 
 
-def test_audit_spurious_target_blocks_are_under_1pct_with_the_jaw_rule_and_not_with_the_paper_rule(novel_split):
+@pytest.mark.slow
+def test_audit_spurious_target_blocks_are_under_1pct_with_the_jaw_rule_and_not_with_the_paper_rule(
+    novel_split,
+):
     from mofeas import audit
 
     shards, labels = novel_split
@@ -214,8 +246,12 @@ def test_cheap_checks_on_known_scenes():
         out = labelling.cheap_checks(points, ids, grasp[None], np.eye(4), settings=_settings())
         return {k: bool(v[0]) for k, v in out.items()}
 
-    assert checks([(BOX, TARGET)], BOX_GRASP) == {"valid": True, "ik": True, "gripper_at_grasp": True,
-                                                  "gripper_at_pregrasp": True}
+    assert checks([(BOX, TARGET)], BOX_GRASP) == {
+        "valid": True,
+        "ik": True,
+        "gripper_at_grasp": True,
+        "gripper_at_pregrasp": True,
+    }
     outer = 0.07 / 2 + 0.00758 + 0.0076
     wall = _box_solid([0.48, outer + 0.005, 0.06], [0.52, outer + 0.005, 0.08], step=0.004)
     blocked = checks([(BOX, TARGET), (wall, DISTRACTOR)], BOX_GRASP)

@@ -11,31 +11,57 @@ import subprocess
 import sys
 
 import pytest
-
-pytest.importorskip("torch")
-
+import torch  # noqa: F401  (a declared dependency)
 from mofeas import labelling
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_relabel_ablation_control_row_changes_no_label(tmp_path):
-    """tools/relabel_ablation.py relabels perturbed clouds with the settings the stored labels were made with; its
+    """experiments/relabel_ablation.py relabels perturbed clouds with the settings the stored labels were made with; its
     yaw-0 row is the control: the same cloud relabelled gives the stored labels back."""
     from mofeas.models.toydata import write_toy_shard
     from mofeas.models.toymodels import export_untrained
 
-    shard = write_toy_shard(tmp_path / "data" / "toy.h5", scenes=2, seed=5, split="novel", grasps_per_object=4,
-                            reachable_grasps=4)
+    shard = write_toy_shard(
+        tmp_path / "data" / "toy.h5", scenes=2, seed=5, split="novel", grasps_per_object=4, reachable_grasps=4
+    )
     labels = tmp_path / "labels"
-    r = subprocess.run([str(labelling.label_binary()), str(shard), "--out", str(labels), "--threads", "1", "--quiet"],
-                       capture_output=True, text=True, check=False)
+    r = subprocess.run(
+        [str(labelling.label_binary()), str(shard), "--out", str(labels), "--threads", "1", "--quiet"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert r.returncode == 0, r.stderr
     model = export_untrained("nnet", tmp_path / "nnet.ts", seed=1)
     out = tmp_path / "relabel.json"
-    r = subprocess.run([sys.executable, str(REPO / "tools" / "relabel_ablation.py"), "--model", str(model),
-                        "--shards", str(shard), "--labels", str(labels), "--yaw", "0", "30", "--jitter-mm", "5",
-                        "--threads", "1", "--out", str(out)], capture_output=True, text=True, check=False, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "experiments" / "relabel_ablation.py"),
+            "--model",
+            str(model),
+            "--shards",
+            str(shard),
+            "--labels",
+            str(labels),
+            "--yaw",
+            "0",
+            "30",
+            "--jitter-mm",
+            "5",
+            "--threads",
+            "1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     rows = {(row["setting"], row["value"]): row for row in json.loads(out.read_text())["results"]}
     assert set(rows) == {("yaw", 0.0), ("yaw", 30.0), ("jitter_mm", 5.0)}

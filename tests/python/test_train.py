@@ -6,15 +6,13 @@ from __future__ import annotations
 import csv
 import json
 
+import h5py
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-h5py = pytest.importorskip("h5py")
-
-from mofeas.data import subsets  # noqa: E402
-from mofeas.models import build_model, build_preprocessor, make_config  # noqa: E402
-from mofeas.models.dataset import (  # noqa: E402
+import torch
+from mofeas.data import subsets
+from mofeas.models import build_model, build_preprocessor, make_config
+from mofeas.models.dataset import (
     GraspDataset,
     collate_samples,
     grasp_segmentation,
@@ -24,7 +22,7 @@ from mofeas.models.dataset import (  # noqa: E402
     split_by_scene,
     table_to_base,
 )
-from mofeas.models.metrics import (  # noqa: E402
+from mofeas.models.metrics import (
     auroc,
     best_threshold,
     calibration,
@@ -33,15 +31,14 @@ from mofeas.models.metrics import (  # noqa: E402
     roc_curve,
     top_k_success,
 )
-from mofeas.models.toydata import random_rotation, write_toy_shard  # noqa: E402
-from mofeas.models.train import TrainSettings, load_model_file, predict, train  # noqa: E402
-from test_models import SMALL  # noqa: E402
+from mofeas.models.toydata import random_rotation, write_toy_shard
+from mofeas.models.train import TrainSettings, load_model_file, predict, train
+from test_models import SMALL
 
 
 def read_log(path):
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
-
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +154,10 @@ def test_train_cli_subsets_and_the_recorded_rows(tmp_path, toy_shard, capsys):
     quick = ["--family", "nnet", "--epochs", "1", "--batch-size", "8", "--val-fraction", "0", "--no-progress"]
     quick += [f"--set={k}={json.dumps(v)}" for k, v in SMALL["nnet"].items()]
     sub = tmp_path / "bal.h5"
-    assert main(["subset", str(folder), "--size", "16", "--min-score", "0.3", "--seed", "2", "--out", str(sub)]) == 0
+    assert (
+        main(["subset", str(folder), "--size", "16", "--min-score", "0.3", "--seed", "2", "--out", str(sub)])
+        == 0
+    )
     _, rows = subsets.read_subset(sub)
     assert main(["train", "--subset", str(sub), str(folder), "--out", str(tmp_path / "a"), *quick]) == 0
     attrs, used = subsets.read_subset(tmp_path / "a" / "train_subset.h5")
@@ -168,13 +168,28 @@ def test_train_cli_subsets_and_the_recorded_rows(tmp_path, toy_shard, capsys):
     meta = load_model_file(tmp_path / "a" / "model.pt")[2]
     assert meta["settings"]["subset"] == "bal"
     # The record is itself a subset file that trains again (its shards named by absolute path).
-    assert main(["train", "--subset", str(tmp_path / "a" / "train_subset.h5"), "--out", str(tmp_path / "b"),
-                 *quick]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--subset",
+                str(tmp_path / "a" / "train_subset.h5"),
+                "--out",
+                str(tmp_path / "b"),
+                *quick,
+            ]
+        )
+        == 0
+    )
     # --balanced and --natural draw through mofeas.data.subsets, seeded.
     pool = subsets.collect_pool([toy_shard])
-    for flags, kind, size in ((["--balanced", "12", "--min-score", "0.3"], "balanced", 12),
-                              (["--natural", "20"], "natural", 20)):
-        assert main(["train", str(toy_shard), *flags, "--seed", "3", "--out", str(tmp_path / kind), *quick]) == 0
+    for flags, kind, size in (
+        (["--balanced", "12", "--min-score", "0.3"], "balanced", 12),
+        (["--natural", "20"], "natural", 20),
+    ):
+        assert (
+            main(["train", str(toy_shard), *flags, "--seed", "3", "--out", str(tmp_path / kind), *quick]) == 0
+        )
         _, used = subsets.read_subset(tmp_path / kind / "train_subset.h5")
         expect = subsets.make_subset(pool, kind, size, 3, 0.3 if kind == "balanced" else 0.0)
         np.testing.assert_array_equal(used.grasp_index, expect.grasp_index)
@@ -190,11 +205,17 @@ def test_train_cli_subsets_and_the_recorded_rows(tmp_path, toy_shard, capsys):
     lf.scenes[key].failure_stage[g] = 0 if lf.scenes[key].feasible[g] else 3
     io.write_labels(lf_path, toy_shard, lf.scenes)
     try:  # one line on stderr and the scheme's exit code (docs/cli.md), no traceback
-        assert main(["train", "--subset", str(sub), str(folder), "--out", str(tmp_path / "c"), *quick]) in (2, 3)
+        assert main(["train", "--subset", str(sub), str(folder), "--out", str(tmp_path / "c"), *quick]) in (
+            2,
+            3,
+        )
         assert "relabelled" in capsys.readouterr().err
     finally:
         lf_path.write_bytes(saved)
-    assert main(["train", "--subset", str(sub), "--out", str(tmp_path / "d"), *quick]) in (2, 3)  # looked up next to it
+    assert main(["train", "--subset", str(sub), "--out", str(tmp_path / "d"), *quick]) in (
+        2,
+        3,
+    )  # looked up next to it
     assert "shard train.h5 not found" in capsys.readouterr().err
 
 
@@ -285,8 +306,16 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path, toy_shard):
 
 def test_keep_best_selects_the_best_validation_epoch_and_survives_resume(tmp_path, toy_shard):
     samples = load_samples([toy_shard])
-    base = dict(family="nnet", model=SMALL["nnet"], batch_size=8, val_fraction=0.34, progress=False, seed=1,
-                lr=3e-2, keep_best=True)  # a high lr makes validation AUROC move between epochs
+    base = dict(
+        family="nnet",
+        model=SMALL["nnet"],
+        batch_size=8,
+        val_fraction=0.34,
+        progress=False,
+        seed=1,
+        lr=3e-2,
+        keep_best=True,
+    )  # a high lr makes validation AUROC move between epochs
     part = TrainSettings(epochs=6, out_dir=str(tmp_path), stop_after_epochs=3, **base)
     train(part, samples)
     part.stop_after_epochs = 0
@@ -361,6 +390,7 @@ def test_single_class_training_set_is_rejected(tmp_path, toy_shard):
         )
 
 
+@pytest.mark.slow
 def test_learned_rule_transfers_to_held_out_scenes(tmp_path):
     # The toy label is a geometric rule (approach direction, distance to the base); a model trained on some
     # scenes must rank grasps of unseen scenes far better than chance.
@@ -449,6 +479,9 @@ def test_table1_names_the_branches_a_model_was_built_with():
         "MLP",
         "Pose + clearance",
     )
-    assert encoder_and_inputs("nnet", {"use_global": False, "use_clearance": False}) == ("PointNet", "Pose + Crop")
+    assert encoder_and_inputs("nnet", {"use_global": False, "use_clearance": False}) == (
+        "PointNet",
+        "Pose + Crop",
+    )
     assert encoder_and_inputs("ptx", {"use_clearance": True}) == ("PTv3", "Pose + Cloud + clearance")
     assert encoder_and_inputs("conv3d", None) == ("VGN + GIGA", "Pose + Voxel")

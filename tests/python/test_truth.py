@@ -43,8 +43,16 @@ def _cloud(scene: scenes.Scene, t: shards.SceneTruth) -> shards.ShardScene:
     ids = np.concatenate(ids)
     base = scene.robot_base_pose
     return shards.ShardScene(
-        scene.scene_id, "realsense", 0, np.concatenate(pts), ids, ids >= 0, base, [0, 0, 1, 0],
-        np.zeros((0, 17)), truth=t,
+        scene.scene_id,
+        "realsense",
+        0,
+        np.concatenate(pts),
+        ids,
+        ids >= 0,
+        base,
+        [0, 0, 1, 0],
+        np.zeros((0, 17)),
+        truth=t,
     )
 
 

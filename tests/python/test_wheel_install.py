@@ -16,9 +16,10 @@ import sys
 
 import hidden_tree
 import pytest
-
-pytest.importorskip("torch")
+import torch
 from mofeas import _core
+
+pytestmark = pytest.mark.slow  # builds and installs a wheel
 
 REPO = hidden_tree.REPO
 
@@ -29,22 +30,54 @@ if _why_not:
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    import torch
 
     root = tmp_path_factory.mktemp("wheel_install")
     wheels = root / "wheels"
     # The build tree of `make test`'s install is kept (build/wheel), so an unchanged wheel build takes seconds.
-    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--disable-pip-version-check", "-q",
-                        "--no-build-isolation", "--no-deps", "-C", "cmake.define.MOFEAS_BUILD_TESTS=ON",
-                        str(REPO), "-w", str(wheels)], capture_output=True, text=True, timeout=1800, check=False)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--disable-pip-version-check",
+            "-q",
+            "--no-build-isolation",
+            "--no-deps",
+            "-C",
+            "cmake.define.MOFEAS_BUILD_TESTS=ON",
+            str(REPO),
+            "-w",
+            str(wheels),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        check=False,
+    )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     (wheel,) = wheels.glob("mofeas-*.whl")
     venv = root / "venv"
     base = getattr(sys, "_base_executable", sys.executable)
     subprocess.run([base, "-m", "venv", "--without-pip", str(venv)], check=True)
-    r = subprocess.run([sys.executable, "-m", "pip", "--disable-pip-version-check", "-q", "--python",
-                        str(venv / "bin" / "python"), "install", "--no-deps", "--no-index", str(wheel)],
-                       capture_output=True, text=True, check=False)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--disable-pip-version-check",
+            "-q",
+            "--python",
+            str(venv / "bin" / "python"),
+            "install",
+            "--no-deps",
+            "--no-index",
+            str(wheel),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     site = next((venv / "lib").glob("python3*/site-packages"))
     deps = root / "deps"  # mount point of the test venv's site-packages (the dependencies only are used)
@@ -60,8 +93,16 @@ def env(tmp_path_factory):
     model = export_untrained("nnet", data / "nnet.ts", seed=1)
     shard = write_toy_shard(data / "toy.h5", scenes=2, seed=31, split="novel", grasps_per_object=4)
     clean = {"PATH": f"{venv / 'bin'}:/usr/bin:/bin", "HOME": str(root), "LANG": "C.UTF-8"}
-    return {"root": root, "venv": venv, "site": site, "model": model, "shard": shard, "env": clean, "wheel": wheel,
-            "keep": {pathlib.Path(torch.__file__).resolve().parents[1]: deps}}
+    return {
+        "root": root,
+        "venv": venv,
+        "site": site,
+        "model": model,
+        "shard": shard,
+        "env": clean,
+        "wheel": wheel,
+        "keep": {pathlib.Path(torch.__file__).resolve().parents[1]: deps},
+    }
 
 
 def hidden(e, *cmd, **kw):
@@ -76,9 +117,11 @@ def test_the_source_tree_is_out_of_reach(env):
 
 def test_import_mofeas_uses_the_installed_package(env):
     # _core.RobotModel.panda() with no folder: the C++ lookup (the extension's own folder, not the interpreter's)
-    code = ("import json, mofeas; from mofeas import _core; r = mofeas.load_panda(); c = _core.RobotModel.panda(); "
-            "print(json.dumps({'file': mofeas.__file__, 'core': _core.__file__, 'assets': str(mofeas.asset_dir()), "
-            "'dof': r.dof, 'cpp_dof': c.dof, 'cascade': _core.HAVE_CASCADE}))")
+    code = (
+        "import json, mofeas; from mofeas import _core; r = mofeas.load_panda(); c = _core.RobotModel.panda(); "
+        "print(json.dumps({'file': mofeas.__file__, 'core': _core.__file__, 'assets': str(mofeas.asset_dir()), "
+        "'dof': r.dof, 'cpp_dof': c.dof, 'cascade': _core.HAVE_CASCADE}))"
+    )
     r = hidden(env, env["venv"] / "bin" / "python", "-c", code)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
@@ -108,8 +151,21 @@ def test_eval_cascade_runs_from_the_installed_package(env):
     r = hidden(env, bin_ / "mofeas-label", env["shard"], "--out", labels, "--threads", "1", "--quiet")
     assert r.returncode == 0, r.stderr
     out = env["root"] / "cascade"
-    r = hidden(env, bin_ / "mofeas", "eval-cascade", "--models", env["model"], "--shards", env["shard"], "--labels",
-               labels, "--out", out, "--no-live", timeout=600)
+    r = hidden(
+        env,
+        bin_ / "mofeas",
+        "eval-cascade",
+        "--models",
+        env["model"],
+        "--shards",
+        env["shard"],
+        "--labels",
+        labels,
+        "--out",
+        out,
+        "--no-live",
+        timeout=600,
+    )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     results = json.loads((out / "results.json").read_text())
     assert results  # a report was written from the hidden-source run
@@ -120,12 +176,18 @@ def test_auditwheel_show_says_what_docs_packaging_says(env):
     the manylinux tag its versioned symbols constrain it to (both read from the doc, not hard-coded here)."""
     import re
 
-    pytest.importorskip("auditwheel")
+    import auditwheel  # noqa: F401  (a declared dependency)
+
     doc = (REPO / "docs" / "packaging.md").read_text()
-    consistent = re.search(r'consistent with\s+the platform tag `([\w.]+)`', doc).group(1)
+    consistent = re.search(r"consistent with\s+the platform tag `([\w.]+)`", doc).group(1)
     constrained = re.search(r"constrain the platform tag to (manylinux_\d+_\d+_\w+)", doc).group(1)
-    r = subprocess.run([sys.executable, "-m", "auditwheel", "show", str(env["wheel"])], capture_output=True,
-                       text=True, timeout=300, check=False)
+    r = subprocess.run(
+        [sys.executable, "-m", "auditwheel", "show", str(env["wheel"])],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     text = " ".join(r.stdout.split())
     assert f'consistent with the following platform tag: "{consistent}"' in text, text[:600]

@@ -1,11 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/cascade/cascade.hpp"
-#include "mofeas/io/shard_io.hpp"
-#include "mofeas/geometry/farthest_point_sampling.hpp"
-
-#include <torch/script.h>
 
 #include <ATen/Parallel.h>
+#include <torch/script.h>
 
 #include <algorithm>
 #include <chrono>
@@ -13,12 +10,14 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <thread>
 
-#include <nlohmann/json.hpp>
 #include "mofeas/common/error.hpp"
+#include "mofeas/geometry/farthest_point_sampling.hpp"
+#include "mofeas/io/shard_io.hpp"
 #include "mofeas/robot/assets.hpp"
 
 namespace mofeas::cascade {
@@ -37,9 +36,11 @@ constexpr const char* kInputSpecJson =
 // Family -> the TorchScript class of the exported module's `model` submodule.
 const std::map<std::string, std::string> kFamilyClass = {
     {"nnet", "GraspFCNNet"}, {"conv3d", "GraspFCConv3D"}, {"ptx", "GraspFCPTX"}};
-constexpr const char* kGraspFields[17] = {"score", "width", "height", "depth", "R00", "R01",
-                                          "R02",   "R10",   "R11",    "R12",   "R20", "R21",
-                                          "R22",   "tx",    "ty",     "tz",    "object_id"};
+// clang-format off
+constexpr const char* kGraspFields[17] = {"score", "width", "height", "depth",
+                                          "R00", "R01", "R02", "R10", "R11", "R12", "R20", "R21", "R22",
+                                          "tx", "ty", "tz", "object_id"};
+// clang-format on
 
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
@@ -62,7 +63,8 @@ constexpr float kMaxCoordinateM = 1000.0f;
 
 void validate_scene(const ClassifierScene& scene) {
   const Eigen::Index n = scene.points.rows();
-  if (n == 0) throw InvalidInput("cascade: the scene cloud is empty (0 points); the classifier needs the target's points");
+  if (n == 0)
+    throw InvalidInput("cascade: the scene cloud is empty (0 points); the classifier needs the target's points");
   if (static_cast<Eigen::Index>(scene.segmentation.size()) != n)
     throw InvalidInput("cascade: segmentation has " + std::to_string(scene.segmentation.size()) +
                        " entries but the cloud has " + std::to_string(n) + " points");
@@ -100,8 +102,8 @@ void validate_grasps(const GraspRows& grasps) {
       for (int b = 0; b < 3; ++b) r(a, b) = grasps(i, 4 + 3 * a + b);
     const float err = (r.transpose() * r - Eigen::Matrix3f::Identity()).cwiseAbs().maxCoeff();
     if (err > 1e-3f)
-      throw InvalidInput("cascade: grasp " + std::to_string(i) + " R (fields R00..R22) is not a rotation (|R^T R - I| = " +
-                         std::to_string(err) + ")");
+      throw InvalidInput("cascade: grasp " + std::to_string(i) +
+                         " R (fields R00..R22) is not a rotation (|R^T R - I| = " + std::to_string(err) + ")");
   }
 }
 
@@ -111,9 +113,12 @@ std::string expected_input_spec_json() { return kInputSpecJson; }
 
 std::string to_string(Mode mode) {
   switch (mode) {
-    case Mode::kPrefilter: return "prefilter";
-    case Mode::kRank: return "rank";
-    case Mode::kBoth: return "both";
+    case Mode::kPrefilter:
+      return "prefilter";
+    case Mode::kRank:
+      return "rank";
+    case Mode::kBoth:
+      return "both";
   }
   return "?";
 }
@@ -131,7 +136,8 @@ void CascadeSettings::validate() const {
                        std::to_string(kMaxBatchSize) + "]");
   if (threshold && !std::isfinite(*threshold)) throw InvalidInput("CascadeSettings.threshold must be finite");
   if (!expected_family.empty() && expected_family != "nnet" && expected_family != "conv3d" && expected_family != "ptx")
-    throw InvalidInput("CascadeSettings.expected_family must be nnet, conv3d, ptx or empty, got '" + expected_family + "'");
+    throw InvalidInput("CascadeSettings.expected_family must be nnet, conv3d, ptx or empty, got '" + expected_family +
+                       "'");
   label.validate();
 }
 
@@ -213,15 +219,18 @@ void verify_tensor_digests(const torch::jit::Module& module, const Json& meta, c
     const torch::Tensor t = value.detach().to(torch::kCPU).contiguous();
     const std::string got = io::sha256_bytes(t.data_ptr(), t.nbytes());
     if (got != want->get<std::string>())
-      throw FileError(path + ": tensor '" + name + "' does not match its recorded digest: the weights changed after "
+      throw FileError(path + ": tensor '" + name +
+                      "' does not match its recorded digest: the weights changed after "
                       "export (corrupted or edited file)");
     seen.insert(name);
   };
   for (const auto& p : module.named_parameters(/*recurse=*/true)) check(p.name, p.value);
   for (const auto& b : module.named_buffers(/*recurse=*/true)) check(b.name, b.value);
   if (seen.size() != recorded->size())
-    throw FileError(path + ": the metadata records " + std::to_string(recorded->size()) + " tensor digests but the "
-                    "module holds " + std::to_string(seen.size()) + " tensors; the file was changed after export");
+    throw FileError(path + ": the metadata records " + std::to_string(recorded->size()) +
+                    " tensor digests but the "
+                    "module holds " +
+                    std::to_string(seen.size()) + " tensors; the file was changed after export");
 }
 
 }  // namespace
@@ -294,8 +303,8 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
   info->training_data_hash = metadata_string(meta, "training_data_hash");
   info->torch_version = metadata_string(meta, "torch_version");
   info->mofeas_version = metadata_string(meta, "mofeas_version");
-  info->amortized = impl->module.find_method("encode_scene").has_value() &&
-                    impl->module.find_method("score_encoded").has_value();
+  info->amortized =
+      impl->module.find_method("encode_scene").has_value() && impl->module.find_method("score_encoded").has_value();
   info->shared_sampling = info->amortized && impl->module.find_method("sample_points").has_value() &&
                           impl->module.find_method("encode_scene_indexed").has_value();
   if (info->shared_sampling && impl->module.hasattr("preprocessor")) {
@@ -324,15 +333,13 @@ void Cascade::set_torch_threads(int threads) {
 namespace {
 
 torch::Tensor points_tensor(const ClassifierScene& scene) {
-  return torch::from_blob(const_cast<float*>(scene.points.data()), {scene.points.rows(), 3}, torch::kFloat32)
-      .clone();
+  return torch::from_blob(const_cast<float*>(scene.points.data()), {scene.points.rows(), 3}, torch::kFloat32).clone();
 }
 
 // The module's sample_points, computed natively (index for index the same; tests/python/test_fps.py).
 torch::Tensor native_sample(const ClassifierScene& scene, int k) {
   const auto idx = geometry::farthest_point_sample(scene.points.data(), scene.points.rows(), k);
-  return torch::from_blob(const_cast<std::int64_t*>(idx.data()), {static_cast<std::int64_t>(idx.size())},
-                          torch::kInt64)
+  return torch::from_blob(const_cast<std::int64_t*>(idx.data()), {static_cast<std::int64_t>(idx.size())}, torch::kInt64)
       .clone();
 }
 
@@ -366,8 +373,8 @@ std::vector<float> Cascade::score_sampled(const ClassifierScene& scene, const Gr
     }
     c10::IValue encoded;
     if (amortized && sample != nullptr)
-      encoded = module.get_method("encode_scene_indexed")(
-          {points, segmentation, *static_cast<const torch::Tensor*>(sample)});
+      encoded =
+          module.get_method("encode_scene_indexed")({points, segmentation, *static_cast<const torch::Tensor*>(sample)});
     else if (amortized)
       encoded = module.get_method("encode_scene")({points, segmentation});
     for (std::int64_t start = 0; start < b; start += settings_.batch_size) {
@@ -425,8 +432,8 @@ std::vector<float> Cascade::score_scene(const labelling::SceneInput& scene) cons
         try {
           sample = module.get_method("sample_points")({points_tensor(view)}).toTensor();
         } catch (const c10::Error& e) {
-          throw InvalidInput("cascade: " + info_->path + " rejected the inputs: " +
-                             first_line(e.what_without_backtrace()));
+          throw InvalidInput("cascade: " + info_->path +
+                             " rejected the inputs: " + first_line(e.what_without_backtrace()));
         }
       }
     }
@@ -461,8 +468,7 @@ std::vector<std::size_t> Cascade::candidate_order(const std::vector<float>& logi
   return order;
 }
 
-CascadeResult Cascade::find_feasible(const labelling::SceneInput& scene, int k,
-                                     const std::vector<std::uint64_t>* seeds,
+CascadeResult Cascade::find_feasible(const labelling::SceneInput& scene, int k, const std::vector<std::uint64_t>* seeds,
                                      const std::atomic<bool>* stop) const {
   const auto t0 = Clock::now();
   if (seeds && seeds->size() != scene.grasps.size())

@@ -3,14 +3,14 @@
 // the optional early-out only skips FCL tests that conservative sphere covers prove cannot touch.
 #include "mofeas/collision/checker.hpp"
 
-#include <cstdio>
-#include <algorithm>
-#include <cmath>
-#include <limits>
-#include <sstream>
-
 #include <fcl/geometry/shape/utility.h>
 #include <fcl/math/bv/utility.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
 
 #include "internal.hpp"
 #include "mofeas/common/error.hpp"
@@ -97,8 +97,7 @@ struct CollisionChecker::Impl {
           c = std::min(c, plane.head<3>().dot(centre) + plane[3] - radius);
         }
         if (has_points) {
-          const Eigen::Vector3d outside =
-              (points->lower() - centre).cwiseMax(centre - points->upper()).cwiseMax(0.0);
+          const Eigen::Vector3d outside = (points->lower() - centre).cwiseMax(centre - points->upper()).cwiseMax(0.0);
           c = std::min(c, outside.norm() - radius - point_reach);
         }
         return c;
@@ -248,8 +247,7 @@ struct CollisionChecker::Impl {
   }
 
   // FCL's leaf test of one shape against leaf_candidates[from...].
-  bool shape_vs_candidates(size_t l, size_t k, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb,
-                           size_t from) {
+  bool shape_vs_candidates(size_t l, size_t k, const Eigen::Isometry3d& tf, const fcl::OBB<double>& obb, size_t from) {
     const LinkShape& shape = robot->links[l].shapes[k];
     const size_t index = shape_slot[l] + k;
     prepare_planes(l, k);
@@ -320,7 +318,8 @@ struct CollisionChecker::Impl {
       bool empty = false;
       for (int a = 0; a < 3; ++a) {
         from[a] = std::max(0L, static_cast<long>(std::floor((c[a] - reach - index.origin[a]) / block_m - 1e-6)));
-        to[a] = std::min(bdims[a] - 1, static_cast<long>(std::floor((c[a] + reach - index.origin[a]) / block_m + 1e-6)));
+        to[a] =
+            std::min(bdims[a] - 1, static_cast<long>(std::floor((c[a] + reach - index.origin[a]) / block_m + 1e-6)));
         empty |= from[a] > to[a];
       }
       if (empty) continue;
@@ -510,9 +509,9 @@ struct CollisionChecker::Impl {
       for (size_t l = 0; l < robot->links.size(); ++l) {
         if (!active[l]) continue;
         const bool use_static = robot->links[l].is_static && !offset_mode && settings.early_out;
-        const bool touches = use_static ? static_table[l]
-                                        : settings.early_out ? (may_touch_table(l) && link_vs_table(l))
-                                                             : link_vs(l, world->table.get());
+        const bool touches = use_static           ? static_table[l]
+                             : settings.early_out ? (may_touch_table(l) && link_vs_table(l))
+                                                  : link_vs(l, world->table.get());
         if (!touches) continue;
         {
           if (!all) return true;
@@ -534,8 +533,9 @@ struct CollisionChecker::Impl {
       for (size_t l = 0; l < robot->links.size(); ++l) {
         if (!active[l]) continue;
         const bool use_static = robot->links[l].is_static && !offset_mode && settings.early_out;
-        if (use_static ? !static_scene[l]
-                       : (!may_touch_scene(l) || !(settings.early_out ? link_vs_scene(l) : link_vs(l, world->octree.get()))))
+        if (use_static
+                ? !static_scene[l]
+                : (!may_touch_scene(l) || !(settings.early_out ? link_vs_scene(l) : link_vs(l, world->octree.get()))))
           continue;
         {
           if (!all) return true;
@@ -604,8 +604,8 @@ struct CollisionChecker::Impl {
   std::vector<Eigen::Isometry3d> poses, link_world;
   mutable std::vector<Eigen::Vector3d> centres;
   std::vector<Eigen::Vector3d> bound_centres;
-  mutable std::vector<char> centres_ready;  ///< Per link: centres placed for the current pose.
-  mutable std::vector<double> sphere_overlaps;   ///< Per cover sphere: scene_overlap's value ...
+  mutable std::vector<char> centres_ready;         ///< Per link: centres placed for the current pose.
+  mutable std::vector<double> sphere_overlaps;     ///< Per cover sphere: scene_overlap's value ...
   mutable std::vector<std::uint32_t> overlaps_at;  ///< ... valid for the link while this equals pose_stamp.
   std::uint32_t pose_stamp = 0;
   std::vector<int> sphere_begin;
@@ -625,20 +625,20 @@ struct CollisionChecker::Impl {
   std::shared_ptr<fcl::Sphere<double>> point_sphere;
   std::vector<std::vector<double>> reach;  ///< [link][joint], see the constructor.
   std::vector<double> speed;               ///< Per link: sum_j reach * |direction_j| of the current query.
-  const LeafIndex* leaves = nullptr;         ///< The scene's leaf index (early-out only).
-  std::vector<std::uint32_t> leaf_seen;      ///< Per leaf: the stamp of the last query that took it.
+  const LeafIndex* leaves = nullptr;       ///< The scene's leaf index (early-out only).
+  std::vector<std::uint32_t> leaf_seen;    ///< Per leaf: the stamp of the last query that took it.
   std::uint32_t leaf_stamp = 0;
   std::vector<int> leaf_candidates;
   std::vector<std::pair<double, int>> sphere_order;
   std::vector<fcl::OBB<double>> shape_obbs;
-  std::vector<std::vector<Eigen::Vector4d>> world_planes;  ///< Per shape: face planes in the world ...
-  std::vector<std::vector<std::uint32_t>> plane_placed;     ///< ... each for the exact test of this stamp.
-  std::vector<Eigen::Vector4d>* shape_planes = nullptr;     ///< The shape under test: its world planes,
+  std::vector<std::vector<Eigen::Vector4d>> world_planes;     ///< Per shape: face planes in the world ...
+  std::vector<std::vector<std::uint32_t>> plane_placed;       ///< ... each for the exact test of this stamp.
+  std::vector<Eigen::Vector4d>* shape_planes = nullptr;       ///< The shape under test: its world planes,
   std::vector<std::uint32_t>* shape_planes_placed = nullptr;  ///< their stamps,
   const LinkShape* current_shape = nullptr;                   ///< the shape
   const Eigen::Isometry3d* current_pose = nullptr;            ///< and its link's pose.
-  std::vector<size_t> shape_slot;             ///< Per link: index of its first shape in last_separating.
-  std::vector<size_t> last_separating;        ///< Per shape: the plane that last separated a leaf.
+  std::vector<size_t> shape_slot;       ///< Per link: index of its first shape in last_separating.
+  std::vector<size_t> last_separating;  ///< Per shape: the plane that last separated a leaf.
   std::vector<Eigen::Isometry3d> shape_tfs;
   fcl::detail::GJKSolver_libccd<double> gjk = [] {
     fcl::detail::GJKSolver_libccd<double> solver;  // as fcl::collide sets it up for our request

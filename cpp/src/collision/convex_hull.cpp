@@ -13,8 +13,7 @@ extern "C" {
 namespace mofeas::collision {
 
 ConvexHull convex_hull(const std::vector<Eigen::Vector3d>& points, const std::string& what) {
-  if (points.size() < 4)
-    throw FileError(what + ": cannot build a solid convex hull: fewer than 4 vertices");
+  if (points.size() < 4) throw FileError(what + ": cannot build a solid convex hull: fewer than 4 vertices");
   std::vector<coordT> coordinates;
   coordinates.reserve(points.size() * 3);
   for (const auto& p : points) coordinates.insert(coordinates.end(), {p.x(), p.y(), p.z()});
@@ -27,8 +26,8 @@ ConvexHull convex_hull(const std::vector<Eigen::Vector3d>& points, const std::st
   FILE* errors = open_memstream(&error_text, &error_size);
   qh_zero(qh, errors);
   char options[] = "qhull Qt";  // triangulated output
-  const int status = qh_new_qhull(qh, 3, static_cast<int>(points.size()), coordinates.data(), False, options,
-                                  nullptr, errors);
+  const int status =
+      qh_new_qhull(qh, 3, static_cast<int>(points.size()), coordinates.data(), False, options, nullptr, errors);
   ConvexHull hull;
   if (status == 0) {
     std::vector<int> index(points.size(), -1);

@@ -71,8 +71,8 @@ std::vector<Triangle> read_stl(const std::string& path);
 class DistanceField {
  public:
   /// Builds from the octree's occupied leaf boxes (min corner, size). `margin_m` pads the grid.
-  DistanceField(const std::vector<std::pair<Eigen::Vector3d, double>>& leaves, double resolution_m,
-                double margin_m, std::size_t max_cells);
+  DistanceField(const std::vector<std::pair<Eigen::Vector3d, double>>& leaves, double resolution_m, double margin_m,
+                std::size_t max_cells);
 
   /// Never larger than the true distance from p to the nearest occupied leaf box.
   double lower_bound(const Eigen::Vector3d& p) const {

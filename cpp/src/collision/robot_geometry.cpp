@@ -2,6 +2,8 @@
 // FCL geometry of the robot's links (STL meshes as solid convex hulls, fcl::Convex, or optionally as
 // OBBRSS triangle-surface BVHs; URDF primitives as FCL shapes) and the conservative sphere covers the
 // checker's early-out tests first.
+#include <fcl/geometry/shape/utility.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -11,10 +13,9 @@
 #include <set>
 #include <sstream>
 
-#include <fcl/geometry/shape/utility.h>
-
 #include "internal.hpp"
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/random.hpp"
 
 namespace mofeas::collision {
 namespace {
@@ -161,7 +162,6 @@ std::vector<Sphere> slab_cover(const std::vector<Triangle>& triangles, const Eig
 
 }  // namespace
 
-
 std::vector<Triangle> read_stl(const std::string& path) {
   std::ifstream file(path, std::ios::binary);
   if (!file) throw FileError(path + ": cannot open mesh file");
@@ -260,7 +260,7 @@ double union_volume(const std::vector<Sphere>& spheres) {
   std::uint64_t state = 0x9E3779B97F4A7C15ull;
   auto next = [&state] {
     state ^= state << 13, state ^= state >> 7, state ^= state << 17;
-    return (state >> 11) * (1.0 / 9007199254740992.0);
+    return common::unit_uniform(state);
   };
   const int samples = 8000;
   int inside = 0;

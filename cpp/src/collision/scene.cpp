@@ -1,9 +1,9 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/collision/scene.hpp"
 
-#include <cstdio>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <sstream>
 
@@ -148,9 +148,12 @@ DistanceField::DistanceField(const std::vector<std::pair<Eigen::Vector3d, double
   for (std::size_t i = 0; i < total; ++i) {
     const double k = grid[i];
     double d;
-    if (!std::isfinite(k)) d = std::numeric_limits<float>::max();
-    else if (k <= static_cast<double>(table_size)) d = box_bound[static_cast<long>(k + 0.5)] * cell_;
-    else d = std::max(0.0, std::sqrt(k) - 0.5 * std::sqrt(3.0)) * cell_;
+    if (!std::isfinite(k))
+      d = std::numeric_limits<float>::max();
+    else if (k <= static_cast<double>(table_size))
+      d = box_bound[static_cast<long>(k + 0.5)] * cell_;
+    else
+      d = std::max(0.0, std::sqrt(k) - 0.5 * std::sqrt(3.0)) * cell_;
     // Round down so the stored float never exceeds the bound.
     float stored = static_cast<float>(d);
     if (static_cast<double>(stored) > d) stored = std::nextafter(stored, 0.0f);
@@ -233,7 +236,8 @@ const LeafIndex* Scene::Impl::leaf_index() const {
 std::shared_ptr<const DistanceField> Scene::Impl::shared_distance_field() const {
   std::call_once(field_once_, [this] {
     if (leaves.empty()) return;
-    if (inherited_field) field_ = inherited_field;
+    if (inherited_field)
+      field_ = inherited_field;
     else
       field_ = std::make_shared<const DistanceField>(leaves, settings.resolution_m, settings.distance_field_margin_m,
                                                      settings.distance_field_max_cells);
@@ -259,8 +263,7 @@ std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings sett
     const double norm = plane.head<3>().norm();
     if (!plane.allFinite() || !(norm > 1e-9)) {
       std::ostringstream msg;
-      msg << "table_plane: expected (nx, ny, nz, d) with a finite non-zero normal, got (" << plane.transpose()
-          << ")";
+      msg << "table_plane: expected (nx, ny, nz, d) with a finite non-zero normal, got (" << plane.transpose() << ")";
       throw InvalidInput(msg.str());
     }
     settings.table_plane = plane / norm;  // Same half-space, unit normal.
@@ -356,8 +359,8 @@ std::shared_ptr<const Scene> Scene::without_ball(const Eigen::Vector3d& center, 
 std::shared_ptr<const Scene> Scene::without_rows(const std::vector<bool>& remove) const {
   const PointMatrix& all = impl_->points;
   if (remove.size() != static_cast<std::size_t>(all.rows()))
-    throw InvalidInput("remove: has " + std::to_string(remove.size()) + " entries for " +
-                       std::to_string(all.rows()) + " points");
+    throw InvalidInput("remove: has " + std::to_string(remove.size()) + " entries for " + std::to_string(all.rows()) +
+                       " points");
   PointMatrix kept(all.rows(), 3);
   Eigen::Index count = 0;
   for (Eigen::Index i = 0; i < all.rows(); ++i)

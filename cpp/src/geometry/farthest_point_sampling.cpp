@@ -66,8 +66,8 @@ std::vector<std::int64_t> farthest_point_sample(const float* xyz, std::int64_t n
   for (std::int64_t i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a)
       if (!std::isfinite(xyz[3 * i + a]))
-        throw InvalidInput("farthest_point_sample: point " + std::to_string(i) + " coordinate " +
-                           std::to_string(a) + " is not finite");
+        throw InvalidInput("farthest_point_sample: point " + std::to_string(i) + " coordinate " + std::to_string(a) +
+                           " is not finite");
   const std::int64_t m = std::min(n, k);
   std::vector<std::int64_t> chosen(static_cast<std::size_t>(m));
   if (m == 0) return chosen;

@@ -116,8 +116,7 @@ T read_int_attribute(const Context& ctx, hid_t object, const std::string& where,
   if (!space.valid() || H5Sget_simple_extent_npoints(space.get()) != 1)
     ctx.fail(where, std::string("attribute '") + name + "' is not a scalar");
   T value = 0;
-  if (H5Aread(attr.get(), memtype, &value) < 0)
-    ctx.fail(where, std::string("cannot read attribute '") + name + "'");
+  if (H5Aread(attr.get(), memtype, &value) < 0) ctx.fail(where, std::string("cannot read attribute '") + name + "'");
   return value;
 }
 
@@ -223,8 +222,7 @@ struct Writer {
     H5Tset_cset(type.get(), H5T_CSET_UTF8);
     Handle space(H5Screate(H5S_SCALAR), H5Sclose);
     Handle attr(H5Acreate2(object, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-    if (!attr.valid() || H5Awrite(attr.get(), type.get(), value.c_str()) < 0)
-      ctx.fail(name, "cannot write attribute");
+    if (!attr.valid() || H5Awrite(attr.get(), type.get(), value.c_str()) < 0) ctx.fail(name, "cannot write attribute");
   }
   template <typename T>
   void scalar_attribute(hid_t object, const char* name, hid_t file_type, hid_t mem_type, T value) {
@@ -256,8 +254,7 @@ struct Writer {
     string_attribute(file.get(), "shard", h.shard);
     string_attribute(file.get(), "shard_sha256", h.shard_sha256);
     scalar_attribute<std::uint64_t>(file.get(), "seed", H5T_STD_U64LE, H5T_NATIVE_UINT64, h.seed);
-    scalar_attribute<std::int64_t>(file.get(), "max_iterations", H5T_STD_I64LE, H5T_NATIVE_INT64,
-                                   h.max_iterations);
+    scalar_attribute<std::int64_t>(file.get(), "max_iterations", H5T_STD_I64LE, H5T_NATIVE_INT64, h.max_iterations);
     string_attribute(file.get(), "settings", h.settings);
     if (version >= 2) string_attribute(file.get(), "link_names", h.link_names);
   }
@@ -405,7 +402,8 @@ Attribute open_attribute(const Context& ctx, hid_t object, const std::string& wh
 
 std::string strict_string_attribute(const Context& ctx, hid_t object, const std::string& where, const char* name) {
   const Attribute a = open_attribute(ctx, object, where, name);
-  if (H5Tget_class(a.type.get()) != H5T_STRING) ctx.fail(a.label, "expected a string, got " + attribute_kind(a.type.get()));
+  if (H5Tget_class(a.type.get()) != H5T_STRING)
+    ctx.fail(a.label, "expected a string, got " + attribute_kind(a.type.get()));
   const std::string value = read_string_attribute(ctx, object, where, name);
   if (!valid_utf8(value)) ctx.fail(a.label, "not UTF-8: " + py_repr(value, true));
   return value;
@@ -450,10 +448,12 @@ OpenDataset open_strict(const Context& ctx, hid_t group, const std::string& wher
   if (got_rank > 0) H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
   out.shape.assign(dims.begin(), dims.end());
   if (got_rank != rank)
-    ctx.fail(object, "shape " + py_shape(out.shape) + ", expected " + std::to_string(rank) + (rank == 1 ? " dimension" : " dimensions"));
+    ctx.fail(object, "shape " + py_shape(out.shape) + ", expected " + std::to_string(rank) +
+                         (rank == 1 ? " dimension" : " dimensions"));
   long double count = 1;
   for (hsize_t d : dims) count *= static_cast<long double>(d);
-  if (count > static_cast<long double>(kMaxDatasetElements)) ctx.fail(object, "implausibly large (" + py_shape(out.shape) + ")");
+  if (count > static_cast<long double>(kMaxDatasetElements))
+    ctx.fail(object, "implausibly large (" + py_shape(out.shape) + ")");
   out.count = static_cast<std::size_t>(count);
   if (out.count > 0) {
     // Data never written: a chunked dataset lacks chunks (HDF5 allocates one when it is written), a
@@ -486,9 +486,9 @@ OpenDataset open_strict(const Context& ctx, hid_t group, const std::string& wher
     const auto file_bytes = static_cast<long double>(fs::file_size(ctx.file, ec));
     const long double bytes = count * static_cast<long double>(H5Tget_size(type.get()));
     if (!ec && bytes > 1100.0L * file_bytes + 1e6L)
-      ctx.fail(object, "declares shape " + py_shape(out.shape) + " (" + std::to_string(static_cast<unsigned long long>(bytes)) +
-                           " bytes), more than the " + std::to_string(static_cast<unsigned long long>(file_bytes)) +
-                           "-byte file can hold");
+      ctx.fail(object, "declares shape " + py_shape(out.shape) + " (" +
+                           std::to_string(static_cast<unsigned long long>(bytes)) + " bytes), more than the " +
+                           std::to_string(static_cast<unsigned long long>(file_bytes)) + "-byte file can hold");
   }
   return out;
 }
@@ -504,8 +504,8 @@ std::vector<T> read_strict(const Context& ctx, hid_t group, const std::string& w
   return data;
 }
 
-std::vector<std::string> read_strict_strings(const Context& ctx, hid_t group, const std::string& where, const char* name,
-                                             std::vector<std::size_t>* shape) {
+std::vector<std::string> read_strict_strings(const Context& ctx, hid_t group, const std::string& where,
+                                             const char* name, std::vector<std::size_t>* shape) {
   OpenDataset d = open_strict(ctx, group, where, name, H5T_C_S1, "strings", 1, /*strings=*/true);
   const std::string object = where + "/" + name;
   Handle type(H5Dget_type(d.dataset.get()), H5Tclose);
@@ -549,15 +549,17 @@ SceneTruth read_truth(const Context& ctx, hid_t scene_group, const std::string& 
   Handle g(H5Gopen2(scene_group, "truth", H5P_DEFAULT), H5Gclose);
   if (!g.valid()) ctx.fail(truth_where, "not a group");
   SceneTruth t;
-  t.object_ids = read_strict<std::int32_t>(ctx, g.get(), truth_where, "object_ids", H5T_NATIVE_INT32, "int32", 1, &t.object_ids_shape);
-  t.mesh_ids = read_strict<std::int32_t>(ctx, g.get(), truth_where, "mesh_ids", H5T_NATIVE_INT32, "int32", 1, &t.mesh_ids_shape);
+  t.object_ids = read_strict<std::int32_t>(ctx, g.get(), truth_where, "object_ids", H5T_NATIVE_INT32, "int32", 1,
+                                           &t.object_ids_shape);
+  t.mesh_ids =
+      read_strict<std::int32_t>(ctx, g.get(), truth_where, "mesh_ids", H5T_NATIVE_INT32, "int32", 1, &t.mesh_ids_shape);
   t.scales = read_strict<double>(ctx, g.get(), truth_where, "scales", H5T_NATIVE_DOUBLE, "float64", 2, &t.scales_shape);
   t.poses = read_strict<double>(ctx, g.get(), truth_where, "poses", H5T_NATIVE_DOUBLE, "float64", 3, &t.poses_shape);
   t.fixture_kinds = read_strict_strings(ctx, g.get(), truth_where, "fixture_kinds", &t.fixture_kinds_shape);
-  t.fixture_poses =
-      read_strict<double>(ctx, g.get(), truth_where, "fixture_poses", H5T_NATIVE_DOUBLE, "float64", 3, &t.fixture_poses_shape);
-  t.fixture_extents =
-      read_strict<double>(ctx, g.get(), truth_where, "fixture_extents", H5T_NATIVE_DOUBLE, "float64", 2, &t.fixture_extents_shape);
+  t.fixture_poses = read_strict<double>(ctx, g.get(), truth_where, "fixture_poses", H5T_NATIVE_DOUBLE, "float64", 3,
+                                        &t.fixture_poses_shape);
+  t.fixture_extents = read_strict<double>(ctx, g.get(), truth_where, "fixture_extents", H5T_NATIVE_DOUBLE, "float64", 2,
+                                          &t.fixture_extents_shape);
   return t;
 }
 
@@ -571,14 +573,17 @@ ShardScene read_scene_group(const Context& ctx, hid_t scenes, const std::string&
   const hid_t g = group.get();
   SceneArrays a;
   a.points = read_strict<float>(ctx, g, where, "points", H5T_NATIVE_FLOAT, "float32", 2, &a.points_shape);
-  a.object_ids = read_strict<std::int32_t>(ctx, g, where, "object_ids", H5T_NATIVE_INT32, "int32", 1, &a.object_ids_shape);
-  a.segmentation = read_strict<std::uint8_t>(ctx, g, where, "segmentation", H5T_NATIVE_UINT8, "uint8", 1, &a.segmentation_shape);
+  a.object_ids =
+      read_strict<std::int32_t>(ctx, g, where, "object_ids", H5T_NATIVE_INT32, "int32", 1, &a.object_ids_shape);
+  a.segmentation =
+      read_strict<std::uint8_t>(ctx, g, where, "segmentation", H5T_NATIVE_UINT8, "uint8", 1, &a.segmentation_shape);
   a.robot_base_pose =
       read_strict<double>(ctx, g, where, "robot_base_pose", H5T_NATIVE_DOUBLE, "float64", 2, &a.robot_base_pose_shape);
-  a.table_plane = read_strict<double>(ctx, g, where, "table_plane", H5T_NATIVE_DOUBLE, "float64", 1, &a.table_plane_shape);
+  a.table_plane =
+      read_strict<double>(ctx, g, where, "table_plane", H5T_NATIVE_DOUBLE, "float64", 1, &a.table_plane_shape);
   a.grasps = read_strict<float>(ctx, g, where, "grasps", H5T_NATIVE_FLOAT, "float32", 2, &a.grasps_shape);
-  a.grasp_object_ids =
-      read_strict<std::int32_t>(ctx, g, where, "grasp_object_ids", H5T_NATIVE_INT32, "int32", 1, &a.grasp_object_ids_shape);
+  a.grasp_object_ids = read_strict<std::int32_t>(ctx, g, where, "grasp_object_ids", H5T_NATIVE_INT32, "int32", 1,
+                                                 &a.grasp_object_ids_shape);
   ShardScene scene;
   scene.key = key;
   scene.scene_id = strict_int_attribute(ctx, g, where, "scene_id");
@@ -612,8 +617,7 @@ Shard read_shard(const std::string& path, const std::string* only_key) {
   shard.path = path;
   shard.name = fs::path(path).filename().string();
   const std::string format = strict_string_attribute(ctx, file.get(), "", "format");
-  if (format != "mofeas-shard")
-    ctx.fail("attribute 'format'", "'" + printable(format) + "', expected 'mofeas-shard'");
+  if (format != "mofeas-shard") ctx.fail("attribute 'format'", "'" + printable(format) + "', expected 'mofeas-shard'");
   shard.schema_version = strict_int_attribute(ctx, file.get(), "", "schema_version");
   // Version 2 adds the optional per-scene `truth` group (synthetic ground truth).
   if (shard.schema_version != 1 && shard.schema_version != 2)
@@ -630,7 +634,8 @@ Shard read_shard(const std::string& path, const std::string* only_key) {
   const std::vector<std::string> keys = list_groups(ctx, scenes.get(), "/scenes");
   if (only_key != nullptr) {
     if (std::find(keys.begin(), keys.end(), *only_key) == keys.end())
-      throw FileError(path + ": no scene '" + printable(*only_key) + "' (has " + std::to_string(keys.size()) + " scenes)");
+      throw FileError(path + ": no scene '" + printable(*only_key) + "' (has " + std::to_string(keys.size()) +
+                      " scenes)");
     shard.scenes.push_back(read_scene_group(ctx, scenes.get(), *only_key));
     return shard;
   }
@@ -639,31 +644,34 @@ Shard read_shard(const std::string& path, const std::string* only_key) {
 }
 
 void write_shard(const std::string& path, const Shard& shard) {
-  write_atomically(path, [&](Writer& w) {
-    w.string_attribute(w.file.get(), "format", "mofeas-shard");
-    w.scalar_attribute<std::int64_t>(w.file.get(), "schema_version", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
-    w.string_attribute(w.file.get(), "split", shard.split);
-    w.string_attribute(w.file.get(), "source", shard.source);
-    w.string_attribute(w.file.get(), "generator", shard.generator);
-    Handle root = w.group(w.file.get(), "scenes");
-    for (const ShardScene& s : shard.scenes) {
-      Handle g = w.group(root.get(), s.key);
-      w.scalar_attribute<std::int64_t>(g.get(), "scene_id", H5T_STD_I64LE, H5T_NATIVE_INT64, s.scene_id);
-      w.string_attribute(g.get(), "camera", s.camera);
-      w.scalar_attribute<std::int64_t>(g.get(), "frame", H5T_STD_I64LE, H5T_NATIVE_INT64, s.frame);
-      const hsize_t p = static_cast<hsize_t>(s.points.rows()), n = static_cast<hsize_t>(s.grasps.rows());
-      if (s.object_ids.size() != p || s.segmentation.size() != p || s.grasp_object_ids.size() != n)
-        throw FileError(path + ": scene " + s.key + ": per-point / per-grasp arrays differ in length");
-      w.dataset(g.get(), "points", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {p, 3}, s.points.data());
-      w.dataset(g.get(), "object_ids", H5T_STD_I32LE, H5T_NATIVE_INT32, {p}, s.object_ids.data());
-      w.dataset(g.get(), "segmentation", H5T_STD_U8LE, H5T_NATIVE_UINT8, {p}, s.segmentation.data());
-      const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> pose = s.robot_base_pose;
-      w.dataset(g.get(), "robot_base_pose", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {4, 4}, pose.data());
-      w.dataset(g.get(), "table_plane", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {4}, s.table_plane.data());
-      w.dataset(g.get(), "grasps", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n, 17}, s.grasps.data());
-      w.dataset(g.get(), "grasp_object_ids", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.grasp_object_ids.data());
-    }
-  }, /*mark_complete=*/false);
+  write_atomically(
+      path,
+      [&](Writer& w) {
+        w.string_attribute(w.file.get(), "format", "mofeas-shard");
+        w.scalar_attribute<std::int64_t>(w.file.get(), "schema_version", H5T_STD_I64LE, H5T_NATIVE_INT64, 1);
+        w.string_attribute(w.file.get(), "split", shard.split);
+        w.string_attribute(w.file.get(), "source", shard.source);
+        w.string_attribute(w.file.get(), "generator", shard.generator);
+        Handle root = w.group(w.file.get(), "scenes");
+        for (const ShardScene& s : shard.scenes) {
+          Handle g = w.group(root.get(), s.key);
+          w.scalar_attribute<std::int64_t>(g.get(), "scene_id", H5T_STD_I64LE, H5T_NATIVE_INT64, s.scene_id);
+          w.string_attribute(g.get(), "camera", s.camera);
+          w.scalar_attribute<std::int64_t>(g.get(), "frame", H5T_STD_I64LE, H5T_NATIVE_INT64, s.frame);
+          const hsize_t p = static_cast<hsize_t>(s.points.rows()), n = static_cast<hsize_t>(s.grasps.rows());
+          if (s.object_ids.size() != p || s.segmentation.size() != p || s.grasp_object_ids.size() != n)
+            throw FileError(path + ": scene " + s.key + ": per-point / per-grasp arrays differ in length");
+          w.dataset(g.get(), "points", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {p, 3}, s.points.data());
+          w.dataset(g.get(), "object_ids", H5T_STD_I32LE, H5T_NATIVE_INT32, {p}, s.object_ids.data());
+          w.dataset(g.get(), "segmentation", H5T_STD_U8LE, H5T_NATIVE_UINT8, {p}, s.segmentation.data());
+          const Eigen::Matrix<double, 4, 4, Eigen::RowMajor> pose = s.robot_base_pose;
+          w.dataset(g.get(), "robot_base_pose", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {4, 4}, pose.data());
+          w.dataset(g.get(), "table_plane", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {4}, s.table_plane.data());
+          w.dataset(g.get(), "grasps", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {n, 17}, s.grasps.data());
+          w.dataset(g.get(), "grasp_object_ids", H5T_STD_I32LE, H5T_NATIVE_INT32, {n}, s.grasp_object_ids.data());
+        }
+      },
+      /*mark_complete=*/false);
 }
 
 // The label columns of one scene (docs/shard-format.md, label file), shared by label and cascade files.
@@ -743,22 +751,30 @@ LabelFile read_label_like(const std::string& path, const std::string& expected_f
     SceneLabels s;
     s.key = key;
     std::vector<hsize_t> dims;
-    s.feasible = read_dataset<std::uint8_t>(ctx, group.get(), where, "feasible", H5T_INTEGER, H5T_NATIVE_UINT8, {-1}, &dims);
+    s.feasible =
+        read_dataset<std::uint8_t>(ctx, group.get(), where, "feasible", H5T_INTEGER, H5T_NATIVE_UINT8, {-1}, &dims);
     const long long g = static_cast<long long>(dims[0]);
-    s.failure_stage = read_dataset<std::uint8_t>(ctx, group.get(), where, "failure_stage", H5T_INTEGER, H5T_NATIVE_UINT8, {g});
-    s.iterations = read_dataset<std::int32_t>(ctx, group.get(), where, "iterations", H5T_INTEGER, H5T_NATIVE_INT32, {g});
+    s.failure_stage =
+        read_dataset<std::uint8_t>(ctx, group.get(), where, "failure_stage", H5T_INTEGER, H5T_NATIVE_UINT8, {g});
+    s.iterations =
+        read_dataset<std::int32_t>(ctx, group.get(), where, "iterations", H5T_INTEGER, H5T_NATIVE_INT32, {g});
     s.seed = read_dataset<std::uint64_t>(ctx, group.get(), where, "seed", H5T_INTEGER, H5T_NATIVE_UINT64, {g});
     if (H5Lexists(group.get(), "trajectory_offsets", H5P_DEFAULT) > 0) {
-      s.trajectory_offsets = read_dataset<std::int64_t>(ctx, group.get(), where, "trajectory_offsets", H5T_INTEGER, H5T_NATIVE_INT64, {g + 1});
+      s.trajectory_offsets = read_dataset<std::int64_t>(ctx, group.get(), where, "trajectory_offsets", H5T_INTEGER,
+                                                        H5T_NATIVE_INT64, {g + 1});
       s.trajectory = read_dataset<float>(ctx, group.get(), where, "trajectory", H5T_FLOAT, H5T_NATIVE_FLOAT, {-1, 7});
     }
     for (std::uint8_t stage : s.failure_stage)
       if (stage > 5) ctx.fail(where + "/failure_stage", "value " + std::to_string(stage) + " is not a stage code");
     if (labels_v2) {
-      s.cause_class = read_dataset<std::uint8_t>(ctx, group.get(), where, "cause_class", H5T_INTEGER, H5T_NATIVE_UINT8, {g});
-      s.cause_link = read_dataset<std::int16_t>(ctx, group.get(), where, "cause_link", H5T_INTEGER, H5T_NATIVE_INT16, {g});
-      s.cause_object = read_dataset<std::int32_t>(ctx, group.get(), where, "cause_object", H5T_INTEGER, H5T_NATIVE_INT32, {g});
-      s.cause_step = read_dataset<std::int16_t>(ctx, group.get(), where, "cause_step", H5T_INTEGER, H5T_NATIVE_INT16, {g});
+      s.cause_class =
+          read_dataset<std::uint8_t>(ctx, group.get(), where, "cause_class", H5T_INTEGER, H5T_NATIVE_UINT8, {g});
+      s.cause_link =
+          read_dataset<std::int16_t>(ctx, group.get(), where, "cause_link", H5T_INTEGER, H5T_NATIVE_INT16, {g});
+      s.cause_object =
+          read_dataset<std::int32_t>(ctx, group.get(), where, "cause_object", H5T_INTEGER, H5T_NATIVE_INT32, {g});
+      s.cause_step =
+          read_dataset<std::int16_t>(ctx, group.get(), where, "cause_step", H5T_INTEGER, H5T_NATIVE_INT16, {g});
       s.cause_q = read_dataset<float>(ctx, group.get(), where, "cause_q", H5T_FLOAT, H5T_NATIVE_FLOAT, {g, 7});
       for (std::uint8_t c : s.cause_class)
         if (c > 8) ctx.fail(where + "/cause_class", "value " + std::to_string(c) + " is not a cause code");

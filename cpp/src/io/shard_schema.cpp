@@ -65,7 +65,8 @@ template <typename T>
 void check_finite(const std::vector<T>& values, const std::vector<std::size_t>& shape, const std::string& where) {
   for (std::size_t i = 0; i < values.size(); ++i)
     if (!std::isfinite(values[i]))
-      fail(where, "non-finite value " + (sizeof(T) == 4 ? py_float32(static_cast<float>(values[i])) : py_float(values[i])) +
+      fail(where, "non-finite value " +
+                      (sizeof(T) == 4 ? py_float32(static_cast<float>(values[i])) : py_float(values[i])) +
                       " at index " + index_text(i, shape));
 }
 
@@ -79,7 +80,8 @@ long first_not_rigid(const std::vector<double>& poses, std::size_t count, std::s
     const double det = r.determinant();
     if (last > 1e-9 || err > 1e-5 || det < 0) {
       *why = "last row " + vector_list(poses.data() + 16 * i + 12, 4) + ", rotation orthogonality error " +
-             fmt("%.2g", err) + ", det " + fmt("%.3g", det) + " (pose " + matrix_list(poses.data() + 16 * i, 4, 4) + ")";
+             fmt("%.2g", err) + ", det " + fmt("%.3g", det) + " (pose " + matrix_list(poses.data() + 16 * i, 4, 4) +
+             ")";
       return static_cast<long>(i);
     }
   }
@@ -115,7 +117,8 @@ std::string py_shape(const std::vector<std::size_t>& shape) {
 }
 
 void validate_truth(const SceneTruth& t, const std::string& where, const SceneArrays* scene) {
-  if (t.object_ids_shape.size() != 1) fail(where + "/object_ids", "shape " + py_shape(t.object_ids_shape) + ", expected [O]");
+  if (t.object_ids_shape.size() != 1)
+    fail(where + "/object_ids", "shape " + py_shape(t.object_ids_shape) + ", expected [O]");
   if (t.fixture_kinds_shape.size() != 1)
     fail(where + "/fixture_kinds", "shape " + py_shape(t.fixture_kinds_shape) + ", expected [F]");
   const std::size_t o = t.object_ids_shape[0], f = t.fixture_kinds_shape[0];
@@ -134,8 +137,8 @@ void validate_truth(const SceneTruth& t, const std::string& where, const SceneAr
   };
   for (const Expected& e : expected)
     if (*e.shape != e.want)
-      fail(where + "/" + e.name, "shape " + py_shape(*e.shape) + ", expected " + py_shape(e.want) + " (as many rows as " +
-                                     e.rows + ")");
+      fail(where + "/" + e.name,
+           "shape " + py_shape(*e.shape) + ", expected " + py_shape(e.want) + " (as many rows as " + e.rows + ")");
   check_finite(t.scales, t.scales_shape, where + "/scales");
   check_finite(t.poses, t.poses_shape, where + "/poses");
   check_finite(t.fixture_poses, t.fixture_poses_shape, where + "/fixture_poses");
@@ -144,14 +147,16 @@ void validate_truth(const SceneTruth& t, const std::string& where, const SceneAr
                                   {"mesh_ids", &t.mesh_ids}})
     for (std::size_t i = 0; i < ids->size(); ++i)
       if ((*ids)[i] < 0 || (*ids)[i] > kMaxObjectId)
-        fail(where + "/" + name, "value " + std::to_string((*ids)[i]) + " of row " + std::to_string(i) + " outside [0, " +
-                                     std::to_string(kMaxObjectId) + "]");
+        fail(where + "/" + name, "value " + std::to_string((*ids)[i]) + " of row " + std::to_string(i) +
+                                     " outside [0, " + std::to_string(kMaxObjectId) + "]");
   for (const auto& [name, values, shape] :
-       {std::tuple<const char*, const std::vector<double>*, const std::vector<std::size_t>*>{"scales", &t.scales, &t.scales_shape},
+       {std::tuple<const char*, const std::vector<double>*, const std::vector<std::size_t>*>{"scales", &t.scales,
+                                                                                             &t.scales_shape},
         {"fixture_extents", &t.fixture_extents, &t.fixture_extents_shape}})
     for (std::size_t i = 0; i < values->size(); ++i)
       if (!((*values)[i] > 0))
-        fail(where + "/" + name, "value " + py_float((*values)[i]) + " at index " + index_text(i, *shape) + " is not positive");
+        fail(where + "/" + name,
+             "value " + py_float((*values)[i]) + " at index " + index_text(i, *shape) + " is not positive");
   std::string why;
   long bad = first_not_rigid(t.poses, o, &why);
   if (bad >= 0) fail(where + "/poses", "row " + std::to_string(bad) + " is not a rigid transform: " + why);
@@ -162,37 +167,44 @@ void validate_truth(const SceneTruth& t, const std::string& where, const SceneAr
     const bool padded = !kind.empty() && (std::isspace(static_cast<unsigned char>(kind.front())) ||
                                           std::isspace(static_cast<unsigned char>(kind.back())));
     if (kind.empty() || padded || kind.find('\0') != std::string::npos)
-      fail(where + "/fixture_kinds", "row " + std::to_string(j) + " is " + py_repr(kind) + ", expected a non-empty name");
+      fail(where + "/fixture_kinds",
+           "row " + std::to_string(j) + " is " + py_repr(kind) + ", expected a non-empty name");
   }
   if (scene != nullptr) {
     const std::set<std::int32_t> known(t.object_ids.begin(), t.object_ids.end());
-    for (const auto& [name, ids] : {std::pair<const char*, const std::vector<std::int32_t>*>{"object_ids", &scene->object_ids},
-                                    {"grasp_object_ids", &scene->grasp_object_ids}}) {
+    for (const auto& [name, ids] :
+         {std::pair<const char*, const std::vector<std::int32_t>*>{"object_ids", &scene->object_ids},
+          {"grasp_object_ids", &scene->grasp_object_ids}}) {
       std::set<std::int32_t> missing;
       for (std::int32_t id : *ids)
         if (id >= 0 && id < kFixtureIdBegin && !known.count(id)) missing.insert(id);
       if (!missing.empty()) {
         std::string list = "[";
-        for (auto it = known.begin(); it != known.end(); ++it) list += (it == known.begin() ? "" : ", ") + std::to_string(*it);
-        fail(where + "/object_ids", list + "] lacks object id " + std::to_string(*missing.begin()) + ", which the scene's " +
-                                        name + " use");
+        for (auto it = known.begin(); it != known.end(); ++it)
+          list += (it == known.begin() ? "" : ", ") + std::to_string(*it);
+        fail(where + "/object_ids",
+             list + "] lacks object id " + std::to_string(*missing.begin()) + ", which the scene's " + name + " use");
       }
     }
   }
 }
 
 void validate_scene(const SceneArrays& s, const std::string& where) {
-  auto shape_is = [](const std::vector<std::size_t>& shape, const std::vector<std::size_t>& want) { return shape == want; };
+  auto shape_is = [](const std::vector<std::size_t>& shape, const std::vector<std::size_t>& want) {
+    return shape == want;
+  };
   const bool points_ok = s.points_shape.size() == 2 && s.points_shape[1] == 3;
   if (!points_ok) fail(where + "/points", "bad shape " + py_shape(s.points_shape));
   const std::size_t p = s.points_shape[0];
   if (!shape_is(s.object_ids_shape, {p}))
     fail(where + "/object_ids", "bad shape " + py_shape(s.object_ids_shape) + ", expected " + py_shape({p}));
-  if (!shape_is(s.segmentation_shape, {p})) fail(where + "/segmentation", "bad shape " + py_shape(s.segmentation_shape));
+  if (!shape_is(s.segmentation_shape, {p}))
+    fail(where + "/segmentation", "bad shape " + py_shape(s.segmentation_shape));
   if (!shape_is(s.robot_base_pose_shape, {4, 4}))
     fail(where + "/robot_base_pose", "bad shape " + py_shape(s.robot_base_pose_shape));
   if (!shape_is(s.table_plane_shape, {4})) fail(where + "/table_plane", "bad shape " + py_shape(s.table_plane_shape));
-  if (!(s.grasps_shape.size() == 2 && s.grasps_shape[1] == 17)) fail(where + "/grasps", "bad shape " + py_shape(s.grasps_shape));
+  if (!(s.grasps_shape.size() == 2 && s.grasps_shape[1] == 17))
+    fail(where + "/grasps", "bad shape " + py_shape(s.grasps_shape));
   const std::size_t g = s.grasps_shape[0];
   if (!shape_is(s.grasp_object_ids_shape, {g}))
     fail(where + "/grasp_object_ids", "shape " + py_shape(s.grasp_object_ids_shape) + ", expected " + py_shape({g}));
@@ -204,37 +216,39 @@ void validate_scene(const SceneArrays& s, const std::string& where) {
   check_finite(s.grasps, s.grasps_shape, where + "/grasps");
 
   // Object ids: -1 table, 0..87 objects, 1001.. fixtures of the truth group (1000 is the table's own slot).
-  const long last_fixture = s.truth ? kFixtureIdBegin + static_cast<long>(s.truth->fixture_kinds.size()) - 1 : kMaxFixtureId;
+  const long last_fixture =
+      s.truth ? kFixtureIdBegin + static_cast<long>(s.truth->fixture_kinds.size()) - 1 : kMaxFixtureId;
   for (std::size_t i = 0; i < p; ++i) {
     const long id = s.object_ids[i];
     if (id < -1 || (id > kMaxObjectId && (id <= kFixtureIdBegin || id > last_fixture))) {
-      const std::string fixtures =
-          last_fixture > kFixtureIdBegin
-              ? "[" + std::to_string(kFixtureIdBegin + 1) + ", " + std::to_string(last_fixture) + "] (" +
-                    (s.truth ? "the truth group's fixtures)" : "fixture ids)")
-              : std::string("no fixture ids (the truth group has only the table)");
+      const std::string fixtures = last_fixture > kFixtureIdBegin
+                                       ? "[" + std::to_string(kFixtureIdBegin + 1) + ", " +
+                                             std::to_string(last_fixture) + "] (" +
+                                             (s.truth ? "the truth group's fixtures)" : "fixture ids)")
+                                       : std::string("no fixture ids (the truth group has only the table)");
       fail(where + "/object_ids", "value " + std::to_string(id) + " at point " + std::to_string(i) + " outside [-1, " +
                                       std::to_string(kMaxObjectId) + "] and " + fixtures);
     }
   }
   for (std::size_t i = 0; i < p; ++i)
     if (s.segmentation[i] > kSegFixture)
-      fail(where + "/segmentation", "value " + std::to_string(s.segmentation[i]) + " at point " + std::to_string(i) +
-                                        " outside {0, 1, 2}");
+      fail(where + "/segmentation",
+           "value " + std::to_string(s.segmentation[i]) + " at point " + std::to_string(i) + " outside {0, 1, 2}");
   for (std::size_t i = 0; i < p; ++i) {
     const std::int32_t id = s.object_ids[i];
     const std::uint8_t implied = id >= kFixtureIdBegin ? kSegFixture : (id >= 0 ? kSegObject : kSegTable);
     if (s.segmentation[i] != implied)
-      fail(where + "/segmentation", "point " + std::to_string(i) + " has segmentation " + std::to_string(s.segmentation[i]) +
-                                        " but object id " + std::to_string(id) + " (0 table = -1, 1 object = 0-" +
-                                        std::to_string(kMaxObjectId) + ", 2 fixture = " + std::to_string(kFixtureIdBegin + 1) +
-                                        "+)");
+      fail(where + "/segmentation", "point " + std::to_string(i) + " has segmentation " +
+                                        std::to_string(s.segmentation[i]) + " but object id " + std::to_string(id) +
+                                        " (0 table = -1, 1 object = 0-" + std::to_string(kMaxObjectId) +
+                                        ", 2 fixture = " + std::to_string(kFixtureIdBegin + 1) + "+)");
   }
   {
     const Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> pose(s.robot_base_pose.data());
     const Eigen::Matrix3d r = pose.topLeftCorner<3, 3>();
     const bool last_ok = (pose.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() <= 1e-8;
-    const bool rotation_ok = (r * r.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() <= 1e-5 && r.determinant() > 0;
+    const bool rotation_ok =
+        (r * r.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() <= 1e-5 && r.determinant() > 0;
     if (!last_ok || !rotation_ok)
       fail(where + "/robot_base_pose", "not a rigid transform: " + matrix_list(s.robot_base_pose.data(), 4, 4));
   }

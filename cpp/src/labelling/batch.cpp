@@ -22,9 +22,8 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
   std::vector<std::vector<GraspLabel>> labels(scenes.size());
   for (std::size_t s = 0; s < scenes.size(); ++s) {
     if (seeds[s].size() != scenes[s].grasps.size())
-      throw InvalidInput("label_batch: scene " + std::to_string(s) + " has " +
-                         std::to_string(scenes[s].grasps.size()) + " grasps but " + std::to_string(seeds[s].size()) +
-                         " seeds");
+      throw InvalidInput("label_batch: scene " + std::to_string(s) + " has " + std::to_string(scenes[s].grasps.size()) +
+                         " grasps but " + std::to_string(seeds[s].size()) + " seeds");
     labels[s].resize(scenes[s].grasps.size());
     for (std::size_t g = 0; g < scenes[s].grasps.size(); ++g) tasks.emplace_back(s, g);
   }
@@ -107,7 +106,8 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
       next.store(tasks.size());
       for (std::thread& t : pool) t.join();
       throw ResourceError("cannot start worker thread " + std::to_string(pool.size() + 1) + " of " +
-                          std::to_string(threads) + ": " + e.what() + " (a memory or process limit? try fewer --threads)");
+                          std::to_string(threads) + ": " + e.what() +
+                          " (a memory or process limit? try fewer --threads)");
     }
     for (std::thread& t : pool) t.join();
   }

@@ -236,7 +236,8 @@ std::shared_ptr<const Obstacles> build_obstacles(const SceneInput& input, const 
     throw InvalidInput("object_ids has " + std::to_string(input.object_ids.size()) + " entries for " +
                        std::to_string(input.points.rows()) + " points");
   Eigen::Index kept = 0;
-  for (Eigen::Index i = 0; i < input.points.rows(); ++i) kept += !(drop && !input.object_ids.empty() && input.object_ids[i] < 0);
+  for (Eigen::Index i = 0; i < input.points.rows(); ++i)
+    kept += !(drop && !input.object_ids.empty() && input.object_ids[i] < 0);
   collision::PointMatrix points(kept, 3);
   std::vector<int> ids;
   if (!input.object_ids.empty()) ids.reserve(kept);

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/random.hpp"
 
 namespace mofeas::labelling {
 namespace {
@@ -15,15 +16,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-std::uint64_t splitmix64(std::uint64_t z) {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-
-// Sub-seeds of one grasp seed for its independent random streams (IK attempts, planner).
-std::uint64_t sub_seed(std::uint64_t seed, std::uint64_t stream) { return splitmix64(seed ^ splitmix64(stream)); }
+using common::splitmix64;
+using common::sub_seed;  // sub-seeds of one grasp seed for its independent streams (IK attempts, planner)
 
 std::string fmt(double value) {
   char buffer[64];
@@ -173,7 +167,8 @@ void LabelSettings::validate() const {
     bad("scene_resolution_m", scene_resolution_m, "in [0.002, 0.1] m");
   if (!(scene_distance_field_margin_m >= 0 && scene_distance_field_margin_m <= 1.0))
     bad("scene_distance_field_margin_m", scene_distance_field_margin_m, "in [0, 1] m");
-  if (!(table_clearance_m >= 0 && table_clearance_m <= 0.1)) bad("table_clearance_m", table_clearance_m, "in [0, 0.1] m");
+  if (!(table_clearance_m >= 0 && table_clearance_m <= 0.1))
+    bad("table_clearance_m", table_clearance_m, "in [0, 0.1] m");
   planner.validate("LabelSettings.planner.");
   ik.validate("LabelSettings.ik.");
   collision::SceneSettings scene;
@@ -202,8 +197,8 @@ std::string LabelSettings::to_json() const {
     << ", \"scene_resolution_m\": " << fmt(scene_resolution_m)
     << ", \"self_collision\": " << (self_collision ? "true" : "false")
     << ", \"drop_table_points\": " << (drop_table_points ? "true" : "false")
-    << ", \"table_clearance_m\": " << fmt(table_clearance_m)
-    << ", \"target_clearance_m\": " << fmt(target_clearance_m) << ", \"target_exclusion\": \"" << to_string(target_exclusion)
+    << ", \"table_clearance_m\": " << fmt(table_clearance_m) << ", \"target_clearance_m\": " << fmt(target_clearance_m)
+    << ", \"target_exclusion\": \"" << to_string(target_exclusion)
     << "\", \"use_table_plane\": " << (use_table_plane ? "true" : "false") << "}";
   return s.str();
 }
@@ -309,7 +304,7 @@ GraspLabel Labeller::label(const Grasp& grasp, const Eigen::Isometry3d& base_pos
     Eigen::VectorXd initial = model_->home();
     if (candidate > 0)
       for (int j = 0; j < dof; ++j) {
-        const double u = static_cast<double>(rng() >> 11) * 0x1.0p-53;
+        const double u = common::unit_uniform(rng);
         initial[j] = model_->lower_limits()[j] + u * (model_->upper_limits()[j] - model_->lower_limits()[j]);
       }
     const robot::IkResult ik =

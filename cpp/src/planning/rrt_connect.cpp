@@ -7,22 +7,23 @@
 #include <ompl/base/ProblemDefinition.h>
 #include <ompl/base/SpaceInformation.h>
 #include <ompl/base/spaces/RealVectorStateSpace.h>
+#include <ompl/datastructures/NearestNeighborsGNATNoThreadSafety.h>
 #include <ompl/geometric/PathGeometric.h>
 #include <ompl/geometric/planners/rrt/RRTConnect.h>
-#include <ompl/datastructures/NearestNeighborsGNATNoThreadSafety.h>
 #include <ompl/util/Console.h>
+#include <ompl/util/Exception.h>
 
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <mutex>
 #include <queue>
-#include <ompl/util/Exception.h>
-#include <ctime>
 
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/random.hpp"
 
 namespace ob = ompl::base;
 namespace og = ompl::geometric;
@@ -90,8 +91,7 @@ thread_local unsigned current_interrupt_polls = 0;
 bool interrupted() {
   if (current_interrupt_fired) return true;
   if (current_interrupt == nullptr) return false;
-  if (current_interrupt->stop_requested() ||
-      ((++current_interrupt_polls & 15u) == 0 && current_interrupt->expired()))
+  if (current_interrupt->stop_requested() || ((++current_interrupt_polls & 15u) == 0 && current_interrupt->expired()))
     current_interrupt_fired = true;
   return current_interrupt_fired;
 }
@@ -153,7 +153,7 @@ class ValidStateMemo {
   std::vector<std::uint32_t> stamps_;
 };
 thread_local ValidStateMemo* current_memo = nullptr;  // the running plan()'s, null outside plan()
-thread_local ValidStateMemo thread_memo;  // one per thread (a plan() runs on one thread), allocated once
+thread_local ValidStateMemo thread_memo;              // one per thread (a plan() runs on one thread), allocated once
 
 class CallbackValidityChecker : public ob::StateValidityChecker {
  public:
@@ -204,8 +204,10 @@ class ScanThenGnat : public ompl::NearestNeighbors<T> {
     items_.push_back(data);
     const double* x = values(data);
     for (std::size_t j = 0; j < columns_.size(); ++j) columns_[j].push_back(x[j]);
-    if (gnat_) gnat_->add(data);
-    else if (items_.size() > kScanLimit) to_gnat();
+    if (gnat_)
+      gnat_->add(data);
+    else if (items_.size() > kScanLimit)
+      to_gnat();
   }
   bool remove(const T& data) override {
     const auto it = std::find(items_.begin(), items_.end(), data);
@@ -292,8 +294,10 @@ class CertifiedMotionValidator : public ob::MotionValidator {
     if (tau_end < 0) return invalid();
     const int k_end = covered(tau_end, n);
     std::queue<std::pair<int, int>> open;
-    if (1 <= n - 1 - k_end) open.emplace(1, n - 1 - k_end);
-    else if (current_stats) current_stats->certified_states += std::max(0, n - 1);
+    if (1 <= n - 1 - k_end)
+      open.emplace(1, n - 1 - k_end);
+    else if (current_stats)
+      current_stats->certified_states += std::max(0, n - 1);
     ob::State* test = si_->allocState();
     bool ok = true;
     long judged = 1;
@@ -377,15 +381,6 @@ class CertifiedMotionValidator : public ob::MotionValidator {
   mutable std::vector<double> direction_;
 };
 
-// 64 -> 32 bit fold, so seeds differing only in high bits still give different sampler streams.
-std::uint_fast32_t fold_seed(std::uint64_t seed) {
-  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  z ^= z >> 31;
-  return static_cast<std::uint_fast32_t>((z ^ (z >> 32)) & 0xFFFFFFFFull);
-}
-
 }  // namespace
 
 std::string to_string(PlanStatus status) {
@@ -442,8 +437,7 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
   const int dof = static_cast<int>(lower_limits.size());
   if (dof <= 0 || upper_limits.size() != dof)
     throw InvalidInput("RrtConnectPlanner: limits must be non-empty and of equal size (lower " +
-                       std::to_string(lower_limits.size()) + ", upper " + std::to_string(upper_limits.size()) +
-                       ")");
+                       std::to_string(lower_limits.size()) + ", upper " + std::to_string(upper_limits.size()) + ")");
   for (int j = 0; j < dof; ++j)
     if (!std::isfinite(lower_limits[j]) || !std::isfinite(upper_limits[j]) || !(lower_limits[j] < upper_limits[j]))
       throw InvalidInput("RrtConnectPlanner: joint " + std::to_string(j) + " limits [" +
@@ -669,11 +663,11 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
   // The caller's interrupt, polled once per iteration (evaluated on this thread: no period).
   const ob::PlannerTerminationCondition ptc =
       interrupt == nullptr ? by_budget
-                           : ob::plannerOrTerminationCondition(
-                                 by_budget, ob::PlannerTerminationCondition([interrupt] {
-                                   if (!current_interrupt_fired && interrupt->requested()) current_interrupt_fired = true;
-                                   return current_interrupt_fired;
-                                 }));
+                           : ob::plannerOrTerminationCondition(by_budget, ob::PlannerTerminationCondition([interrupt] {
+                                                                 if (!current_interrupt_fired && interrupt->requested())
+                                                                   current_interrupt_fired = true;
+                                                                 return current_interrupt_fired;
+                                                               }));
 
   // Plan with coarse edge checks; a path that then fails the fine re-validation is not a failure yet:
   // the rest of the budget goes to a planner whose edges are checked at the fine resolution.
@@ -682,7 +676,7 @@ PlanResult RrtConnectPlanner::plan(const Eigen::VectorXd& start, const Eigen::Ve
     Tier& tier = attempt == 0 ? p.coarse : p.fine;
     if (samples->load() >= budget) break;
     tier.planner->clear();  // drops trees and sampler; solve() allocates a fresh sampler, seeded below
-    p.current_seed = fold_seed(seed + static_cast<std::uint64_t>(attempt) * 0x632BE59BD9B4E019ull);
+    p.current_seed = common::fold_seed32(seed + static_cast<std::uint64_t>(attempt) * 0x632BE59BD9B4E019ull);
     auto pdef = std::make_shared<ob::ProblemDefinition>(tier.si);
     ob::ScopedState<ob::RealVectorStateSpace> s(tier.space), g(tier.space);
     for (int j = 0; j < n; ++j) {

@@ -48,15 +48,16 @@ std::string asset_dir(const std::string& package_dir) {
     if (holds_panda(env)) return env;
     const fs::path given(env);
     throw FileError("MOFEAS_ASSET_DIR=" + std::string(env) + " holds no panda_description/ folder" +
-                    (fs::exists(given / "urdf" / "panda.urdf") ? " (it is one: set it to its parent, " +
-                                                                  given.parent_path().string() + ")"
-                                                            : std::string()));
+                    (fs::exists(given / "urdf" / "panda.urdf")
+                         ? " (it is one: set it to its parent, " + given.parent_path().string() + ")"
+                         : std::string()));
   }
   std::vector<fs::path> tried;
   if (!package_dir.empty()) tried.push_back(package_dir);
   if (const fs::path beside = library_dir(); !beside.empty()) tried.push_back(beside / "assets");
 #ifdef MOFEAS_PROGRAM_TO_ASSETS
-  if (const fs::path here = program_dir(); !here.empty()) tried.push_back((here / MOFEAS_PROGRAM_TO_ASSETS).lexically_normal());
+  if (const fs::path here = program_dir(); !here.empty())
+    tried.push_back((here / MOFEAS_PROGRAM_TO_ASSETS).lexically_normal());
 #endif
   tried.push_back(fs::path(MOFEAS_SOURCE_ASSET_DIR));
   for (const fs::path& dir : tried)

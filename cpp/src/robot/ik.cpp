@@ -1,11 +1,12 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/robot/ik.hpp"
 
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/random.hpp"
 
 namespace mofeas::robot {
 namespace {
@@ -21,7 +22,7 @@ Eigen::Matrix<double, 6, 1> pose_error(const Eigen::Isometry3d& target, const Ei
 }
 
 // Uniform double in [0, 1) from the top 53 bits, independent of the standard library's distributions.
-inline double unit_uniform(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+using common::unit_uniform;
 
 }  // namespace
 
@@ -45,7 +46,8 @@ void IkSettings::validate(const std::string& prefix) const {
     bad("position_tolerance_m", position_tolerance_m, "finite and > 0");
   if (!(orientation_tolerance_rad > 0) || !std::isfinite(orientation_tolerance_rad))
     bad("orientation_tolerance_rad", orientation_tolerance_rad, "finite and > 0");
-  if (max_iterations < 1 || max_iterations > kMaxIterations) bad("max_iterations", max_iterations, "an integer in [1, 100000]");
+  if (max_iterations < 1 || max_iterations > kMaxIterations)
+    bad("max_iterations", max_iterations, "an integer in [1, 100000]");
   if (max_restarts < 0 || max_restarts > kMaxRestarts) bad("max_restarts", max_restarts, "an integer in [0, 10000]");
   if (!(damping >= 0) || !std::isfinite(damping)) bad("damping", damping, "finite and >= 0");
   if (!(max_step_rad > 0) || !std::isfinite(max_step_rad)) bad("max_step_rad", max_step_rad, "finite and > 0");

@@ -50,7 +50,8 @@ void Kinematics::link_poses_unchecked(const double* q, double opening_m, std::ve
         r.col(2) = a.col(2) * d;
         local.linear() = r;
       } else {
-        local.linear() = link.joint_origin.linear() * Eigen::AngleAxisd(q[link.joint_index], link.axis).toRotationMatrix();
+        local.linear() =
+            link.joint_origin.linear() * Eigen::AngleAxisd(q[link.joint_index], link.axis).toRotationMatrix();
       }
       local.translation() = link.joint_origin.translation();
       local.makeAffine();

@@ -197,11 +197,9 @@ RobotModel RobotModel::load(const std::string& urdf_path, const RobotLoadOptions
         case urdf::Joint::REVOLUTE:
         case urdf::Joint::CONTINUOUS: {
           if (!chain_joint)
-            throw FileError(urdf_path + ": not a serial chain: revolute joint '" + joint->name +
-                            "' (child link '" + ulink->name + "') branches off the chain to '" +
-                            options.tip_link + "'");
-          if (link.axis.norm() < 1e-9)
-            throw FileError(urdf_path + ": joint '" + joint->name + "' has a zero axis");
+            throw FileError(urdf_path + ": not a serial chain: revolute joint '" + joint->name + "' (child link '" +
+                            ulink->name + "') branches off the chain to '" + options.tip_link + "'");
+          if (link.axis.norm() < 1e-9) throw FileError(urdf_path + ": joint '" + joint->name + "' has a zero axis");
           link.axis.normalize();
           link.joint_type = JointType::kArm;
           link.joint_index = static_cast<int>(model.joint_names_.size());
@@ -225,8 +223,7 @@ RobotModel RobotModel::load(const std::string& urdf_path, const RobotLoadOptions
           if (chain_joint)
             throw FileError(urdf_path + ": prismatic joint '" + joint->name +
                             "' on the arm chain is not supported (only as a gripper finger)");
-          if (link.axis.norm() < 1e-9)
-            throw FileError(urdf_path + ": joint '" + joint->name + "' has a zero axis");
+          if (link.axis.norm() < 1e-9) throw FileError(urdf_path + ": joint '" + joint->name + "' has a zero axis");
           link.axis.normalize();
           link.joint_type = JointType::kFinger;
           if (joint->limits) {
@@ -246,7 +243,8 @@ RobotModel RobotModel::load(const std::string& urdf_path, const RobotLoadOptions
     model.links_.push_back(std::move(link));
     for (const auto& child : ulink->child_links) queue.push_back(child);
   }
-  for (auto it = chain_names.rbegin(); it != chain_names.rend(); ++it) model.chain_.push_back(model.link_lookup_.at(*it));
+  for (auto it = chain_names.rbegin(); it != chain_names.rend(); ++it)
+    model.chain_.push_back(model.link_lookup_.at(*it));
   model.tip_index_ = model.link_lookup_.at(options.tip_link);
   if (model.joint_names_.empty()) throw FileError(urdf_path + ": no revolute joints between base and tip");
 
@@ -262,8 +260,8 @@ RobotModel RobotModel::load(const std::string& urdf_path, const RobotLoadOptions
     doc.Parse(srdf_xml.c_str());
     if (doc.Error()) {
       std::ostringstream msg;
-      msg << options.srdf_path << ": malformed XML at line " << doc.ErrorRow() << ", column " << doc.ErrorCol()
-          << ": " << doc.ErrorDesc();
+      msg << options.srdf_path << ": malformed XML at line " << doc.ErrorRow() << ", column " << doc.ErrorCol() << ": "
+          << doc.ErrorDesc();
       throw FileError(msg.str());
     }
     const TiXmlElement* robot = doc.FirstChildElement("robot");

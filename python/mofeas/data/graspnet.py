@@ -479,8 +479,10 @@ def write_scene_shard(
     if ann_ids is not None:
         bad = [a for a in ann_ids if not 0 <= a < total]
         if bad or not ann_ids:
-            raise GraspNetError(f"{ds.camera_dir(scene_id, camera) / 'camera_poses.npy'}: annotation ids {bad or ann_ids} "
-                                f"outside [0, {total})")
+            raise GraspNetError(
+                f"{ds.camera_dir(scene_id, camera) / 'camera_poses.npy'}: annotation ids {bad or ann_ids} "
+                f"outside [0, {total})"
+            )
         chosen = sorted(set(ann_ids))
     else:
         chosen = sample_annotations(min(settings.frames, total), total)

@@ -14,15 +14,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--root", required=True, help="GraspNet-1Billion root (holds scenes/, grasp_label/, ...)"
     )
     parser.add_argument("--split", default="train", help="train (0-99), seen, similar, novel")
-    parser.add_argument("--camera", default="realsense", choices=["realsense", "kinect", "both"], help="which camera folders to read")
+    parser.add_argument(
+        "--camera",
+        default="realsense",
+        choices=["realsense", "kinect", "both"],
+        help="which camera folders to read",
+    )
     parser.add_argument("--scenes", type=int, default=None, help="only the first N scenes of the split")
-    parser.add_argument("--scene-ids", type=_id_list, default=None,
-                        help="exactly these scene ids, comma-separated (e.g. 3,165); the shards still go to --split")
-    parser.add_argument("--ann-ids", type=_id_list, default=None,
-                        help="exactly these annotation ids per scene and camera, comma-separated (e.g. 0,128); "
-                        "replaces --frames")
+    parser.add_argument(
+        "--scene-ids",
+        type=_id_list,
+        default=None,
+        help="exactly these scene ids, comma-separated (e.g. 3,165); the shards still go to --split",
+    )
+    parser.add_argument(
+        "--ann-ids",
+        type=_id_list,
+        default=None,
+        help="exactly these annotation ids per scene and camera, comma-separated (e.g. 0,128); "
+        "replaces --frames",
+    )
     parser.add_argument("--frames", type=int, default=40, help="annotations sampled per (scene, camera)")
-    parser.add_argument("--frames-per-cloud", type=int, default=3, help="consecutive registered annotations fused into one cloud")
+    parser.add_argument(
+        "--frames-per-cloud",
+        type=int,
+        default=3,
+        help="consecutive registered annotations fused into one cloud",
+    )
     parser.add_argument(
         "--no-register", action="store_true", help="trust the calibrated poses (no RANSAC/ICP)"
     )
@@ -34,7 +52,9 @@ def _id_list(text: str) -> list[int]:
     try:
         ids = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated integers such as 3,165") from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected comma-separated integers such as 3,165"
+        ) from None
     if not ids or any(i < 0 for i in ids):
         raise argparse.ArgumentTypeError(f"{text!r}: expected non-negative integers")
     return ids
@@ -55,8 +75,9 @@ def run(args: argparse.Namespace) -> int:
         cameras = list(graspnet.CAMERAS) if args.camera == "both" else [args.camera]
         for sid in tqdm(ids, desc=f"graspnet {args.split}", unit="scene"):
             for cam in cameras:
-                graspnet.write_scene_shard(args.root, sid, cam, args.out, args.split, settings, args.seed,
-                                           ann_ids=args.ann_ids)
+                graspnet.write_scene_shard(
+                    args.root, sid, cam, args.out, args.split, settings, args.seed, ann_ids=args.ann_ids
+                )
     except ValueError as e:
         from mofeas.cli import report_error
 

@@ -367,7 +367,9 @@ def place_on_supports(
                 half = (hi - lo) / 2
                 if half[0] > hx or half[1] > hy:
                     continue
-                c = np.array([rng.uniform(-hx + half[0], hx - half[0]), rng.uniform(-hy + half[1], hy - half[1])])
+                c = np.array(
+                    [rng.uniform(-hx + half[0], hx - half[0]), rng.uniform(-hy + half[1], hy - half[1])]
+                )
                 if s.wall_bias > 0 and rng.random() < s.wall_bias:
                     # against a wall (one axis snapped to the region's edge) or into a corner (both)
                     gap = settings.min_clearance_m + 0.0005
@@ -438,9 +440,7 @@ def build_structured_scene(split: str, scene_id: int, seed: int, settings: Scene
     for _ in range(settings.max_layout_attempts):
         layout = env_mod.build_layout(env, rng, count, settings.table_half_x_m, settings.table_half_y_m)
         lowest = min(s.max_height_m for s in layout.supports)
-        pool = [
-            i for i in objects.object_ids_for_split(split) if _resting(int(i), lowest)[0] is not None
-        ]
+        pool = [i for i in objects.object_ids_for_split(split) if _resting(int(i), lowest)[0] is not None]
         if len(pool) < count:
             continue
         ids = [int(i) for i in rng.choice(pool, size=count, replace=False)]
@@ -458,7 +458,9 @@ def build_structured_scene(split: str, scene_id: int, seed: int, settings: Scene
         if _home_is_clear(layout.fixtures, base):
             break
     else:
-        raise ValueError(f"{env} scene {scene_id} of split {split!r}: no base pose in 50 draws leaves home clear")
+        raise ValueError(
+            f"{env} scene {scene_id} of split {split!r}: no base pose in 50 draws leaves home clear"
+        )
     centres = np.array([s.frame[:2, 3] for s in layout.supports])
     return Scene(
         scene_id,

@@ -234,7 +234,9 @@ class SceneRenderer:
             )
         # fixture j of the truth group (the table top is 0) is labelled FIXTURE_ID_BEGIN + j
         self.geometry_labels = np.array(
-            [-1] + [o.object_id for o in scene.objects] + [FIXTURE_ID_BEGIN + 1 + j for j in range(len(fixtures))],
+            [-1]
+            + [o.object_id for o in scene.objects]
+            + [FIXTURE_ID_BEGIN + 1 + j for j in range(len(fixtures))],
             dtype=np.int32,
         )
 
@@ -494,8 +496,17 @@ def sense_camera(
         timings.registration_s += time.perf_counter() - t0
         frames.append(
             SensedFrame(
-                camera.name, j, T_true, T_init, T_aligned, pts, labels.astype(np.int32), depth_mm, label_png,
-                error, registered,
+                camera.name,
+                j,
+                T_true,
+                T_init,
+                T_aligned,
+                pts,
+                labels.astype(np.int32),
+                depth_mm,
+                label_png,
+                error,
+                registered,
             )
         )
     return frames
@@ -553,7 +564,9 @@ def fuse_window(
     tp, ti = voxel_downsample(pts[table], ids[table], table_voxel_m or voxel_m)
     op, oi = voxel_downsample(pts[~table & ~fixture], ids[~table & ~fixture], voxel_m)
     parts_p, parts_i = [tp, op], [ti, oi]
-    if fixture.any():  # fixtures are planes like the table: 1 cm keeps them solid in the labeller's 1 cm octree
+    if (
+        fixture.any()
+    ):  # fixtures are planes like the table: 1 cm keeps them solid in the labeller's 1 cm octree
         fp, fi = voxel_downsample(pts[fixture], ids[fixture], fixture_voxel_m)
         parts_p.append(fp)
         parts_i.append(fi)

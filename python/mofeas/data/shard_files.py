@@ -38,4 +38,3 @@ def _is_shard(path: pathlib.Path) -> bool:
         return True  # let the reader report the broken file
     fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
     return fmt == shards.SHARD_FORMAT
-

@@ -17,8 +17,14 @@ import numpy as np
 TEAL, ORANGE, GREY, GREEN, RED, PURPLE = "#159a9c", "#f28e2b", "#b0b0b0", "#2ca02c", "#d62728", "#7b4fa0"
 BROWN = "#8c6d31"
 #: grasp colour per failure stage (mofeas.io.FAILURE_STAGES order; invalid input purple)
-STAGE_COLOURS = {"none": GREEN, "ik": RED, "pregrasp_ik": "#e377c2", "path": "#1f77b4",
-                 "approach_collision": "#000000", "invalid_input": PURPLE}
+STAGE_COLOURS = {
+    "none": GREEN,
+    "ik": RED,
+    "pregrasp_ik": "#e377c2",
+    "path": "#1f77b4",
+    "approach_collision": "#000000",
+    "invalid_input": PURPLE,
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,7 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="for a path failure (the --grasp, or the scene's first one): re-plan it with the label file's "
         "settings and seed and draw RRT-Connect's two trees (end-effector traces) in a fifth panel",
     )
-    parser.add_argument("--max-points", type=int, default=20000, help="points drawn at most (a seeded random sample)")
+    parser.add_argument(
+        "--max-points", type=int, default=20000, help="points drawn at most (a seeded random sample)"
+    )
 
 
 def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
@@ -84,8 +92,14 @@ def planner_trees(shard_path, key: str, scene, labels_file, grasp_index: int):
 
 
 def render(
-    scene, out_path: str, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "",
-    stages=None, trees=None,
+    scene,
+    out_path: str,
+    grasp_index=None,
+    feasible=None,
+    max_points: int = 20000,
+    title: str = "",
+    stages=None,
+    trees=None,
 ) -> int:
     """Draws the four panels for one ``ShardScene`` into ``out_path``; returns the grasp index shown in the
     close-up."""
@@ -97,8 +111,9 @@ def render(
     return grasp_index
 
 
-def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "", stages=None,
-           trees=None):
+def figure(
+    scene, grasp_index=None, feasible=None, max_points: int = 20000, title: str = "", stages=None, trees=None
+):
     """The figure of :func:`render` (matplotlib, Agg) and the grasp index of its close-up."""
     import matplotlib
 
@@ -117,7 +132,9 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
     p, i = pts[sub], ids[sub]
     from mofeas.io import FAILURE_STAGES, FIXTURE_ID_BEGIN
 
-    colours = np.where(i < 0, GREY, np.where(i == target, TEAL, np.where(i >= FIXTURE_ID_BEGIN, BROWN, ORANGE)))
+    colours = np.where(
+        i < 0, GREY, np.where(i == target, TEAL, np.where(i >= FIXTURE_ID_BEGIN, BROWN, ORANGE))
+    )
 
     def grasp_colour(k):
         if stages is not None:
@@ -153,9 +170,14 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
         elif feasible is not None:
             verdict = ": feasible" if feasible[grasp_index] else ": infeasible"
         ax3.set_title(f"grasp {grasp_index}{verdict} (score {g[grasp_index, 0]:.2f})")
-        ax3.legend(handles=[Line2D([], [], color=grasp_colour(grasp_index), lw=2.5, label="gripper at the grasp"),
-                            Line2D([], [], color="k", lw=1.5, label="approach, from the pre-grasp")],
-                   fontsize=6, loc="upper left")
+        ax3.legend(
+            handles=[
+                Line2D([], [], color=grasp_colour(grasp_index), lw=2.5, label="gripper at the grasp"),
+                Line2D([], [], color="k", lw=1.5, label="approach, from the pre-grasp"),
+            ],
+            fontsize=6,
+            loc="upper left",
+        )
     else:
         ax3.set_title("no grasps")
     ax4 = fig.add_subplot(1, panels, 4)
@@ -171,26 +193,42 @@ def figure(scene, grasp_index=None, feasible=None, max_points: int = 20000, titl
     if stages is not None and len(g):
         present = [FAILURE_STAGES[int(k)] for k in np.unique(stages)]
         ax4.legend(
-            handles=[Line2D([], [], marker="x", ls="", color=STAGE_COLOURS.get(n, PURPLE), label=n) for n in present],
-            fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="grasps: deciding stage",
+            handles=[
+                Line2D([], [], marker="x", ls="", color=STAGE_COLOURS.get(n, PURPLE), label=n)
+                for n in present
+            ],
+            fontsize=6,
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            title="grasps: deciding stage",
             title_fontsize=6,
         )
     ax4.set_aspect("equal")
     ax4.set_xlabel("x (m)")
     ax4.set_ylabel("y (m)")
     ax4.set_title("top view (table frame)")
-    classes = [("table", GREY, (i < 0).any()), ("grasp target", TEAL, (i == target).any()),
-               ("other objects", ORANGE, ((i >= 0) & (i != target) & (i < FIXTURE_ID_BEGIN)).any()),
-               ("fixtures", BROWN, (i >= FIXTURE_ID_BEGIN).any())]
-    ax1.legend(handles=[Line2D([], [], marker="o", ls="", color=c, label=n) for n, c, on in classes if on]
-               + [Line2D([], [], marker="^", ls="", color="k", label="robot base")], fontsize=6, loc="upper left")
+    classes = [
+        ("table", GREY, (i < 0).any()),
+        ("grasp target", TEAL, (i == target).any()),
+        ("other objects", ORANGE, ((i >= 0) & (i != target) & (i < FIXTURE_ID_BEGIN)).any()),
+        ("fixtures", BROWN, (i >= FIXTURE_ID_BEGIN).any()),
+    ]
+    ax1.legend(
+        handles=[Line2D([], [], marker="o", ls="", color=c, label=n) for n, c, on in classes if on]
+        + [Line2D([], [], marker="^", ls="", color="k", label="robot base")],
+        fontsize=6,
+        loc="upper left",
+    )
     axes3d = [ax1, ax2, ax3]
     if trees is not None:
         tcp, parent, tag = trees
         ax5 = fig.add_subplot(1, panels, 5, projection="3d")
         keep = i >= 0
         ax5.scatter(p[keep, 0], p[keep, 1], p[keep, 2], c=colours[keep], s=0.3, alpha=0.3, depthshade=False)
-        for which, colour, name in ((1, "#1f77b4", "start tree (home)"), (2, "#d62728", "goal tree (pre-grasp)")):
+        for which, colour, name in (
+            (1, "#1f77b4", "start tree (home)"),
+            (2, "#d62728", "goal tree (pre-grasp)"),
+        ):
             sel = np.flatnonzero((tag == which) & (parent >= 0))
             segs = np.stack([tcp[parent[sel]], tcp[sel]], axis=1) if len(sel) else np.zeros((0, 2, 3))
             for seg in segs:

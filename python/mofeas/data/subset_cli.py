@@ -11,7 +11,12 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("paths", nargs="+", help="labelled shard files or folders")
-    parser.add_argument("--kind", default="balanced", choices=["balanced", "natural"], help="half feasible / half infeasible, or at the natural positive rate")
+    parser.add_argument(
+        "--kind",
+        default="balanced",
+        choices=["balanced", "natural"],
+        help="half feasible / half infeasible, or at the natural positive rate",
+    )
     parser.add_argument(
         "--size", type=int, default=None, help="rows (default: balanced 5000, natural 200000)"
     )

@@ -138,7 +138,9 @@ def check_labels(pool: GraspPool, labels_dir=None) -> None:
             if scene is None or (pool.grasp_index[at] >= len(scene)).any():
                 raise ValueError(f"subset rows name grasps of {path} scene {key.decode()} that do not exist")
             if (scene.feasible[pool.grasp_index[at]] != pool.feasible[at]).any():
-                raise ValueError(f"{path} scene {key.decode()}: labels differ from the subset's (relabelled?)")
+                raise ValueError(
+                    f"{path} scene {key.decode()}: labels differ from the subset's (relabelled?)"
+                )
 
 
 def make_subset(

@@ -30,20 +30,53 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="environment family: tabletop (default), shelf, cabinet, bin, overhang, dense; the structured "
         "families offer train, seen, similar and novel",
     )
-    parser.add_argument("--base-x", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
-                        help="robot base x range in the table frame, m (structured families; default -0.58 -0.47)")
-    parser.add_argument("--base-y", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
-                        help="robot base y range, m (default -0.1 0.1)")
-    parser.add_argument("--base-yaw", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
-                        help="robot base yaw range, rad (default -0.25 0.25)")
+    parser.add_argument(
+        "--base-x",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        default=None,
+        help="robot base x range in the table frame, m (structured families; default -0.58 -0.47)",
+    )
+    parser.add_argument(
+        "--base-y",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        default=None,
+        help="robot base y range, m (default -0.1 0.1)",
+    )
+    parser.add_argument(
+        "--base-yaw",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        default=None,
+        help="robot base yaw range, rad (default -0.25 0.25)",
+    )
     parser.add_argument(
         "--out", default="data", help="output folder; shards go to <out>/<split>/scene_NNNN.h5"
     )
-    parser.add_argument("--preset", default="full", choices=["full", "small"], help="sizes: full (paper) or small (demo, tests)")
+    parser.add_argument(
+        "--preset",
+        default="full",
+        choices=["full", "small"],
+        help="sizes: full (paper) or small (demo, tests)",
+    )
     parser.add_argument("--workers", type=int, default=2, help="parallel worker processes (default 2)")
     parser.add_argument("--frames", type=int, default=None, help="frames per camera (full: 40, small: 2)")
-    parser.add_argument("--objects-per-scene", type=int, default=None, help="objects per scene (default: the preset's, or the family's)")
-    parser.add_argument("--image-width", type=int, default=None, help="rendered depth image width in pixels (default: the preset's)")
+    parser.add_argument(
+        "--objects-per-scene",
+        type=int,
+        default=None,
+        help="objects per scene (default: the preset's, or the family's)",
+    )
+    parser.add_argument(
+        "--image-width",
+        type=int,
+        default=None,
+        help="rendered depth image width in pixels (default: the preset's)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -68,10 +101,13 @@ def run(args: argparse.Namespace) -> int:
         base = [args.base_x, args.base_y, args.base_yaw]
         if any(b is not None for b in base):
             if not structured:
-                raise ValueError("--base-x/--base-y/--base-yaw apply to the structured families (--env), not tabletop")
+                raise ValueError(
+                    "--base-x/--base-y/--base-yaw apply to the structured families (--env), not tabletop"
+                )
             default = environments.BaseRange()
             overrides["base_range"] = environments.BaseRange(
-                tuple(args.base_x or default.x_m), tuple(args.base_y or default.y_m),
+                tuple(args.base_x or default.x_m),
+                tuple(args.base_y or default.y_m),
                 tuple(args.base_yaw or default.yaw_rad),
             )
         if structured:

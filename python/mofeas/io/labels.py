@@ -194,8 +194,10 @@ class SceneLabels:
         bad = (self.failure_stage == INVALID_INPUT_STAGE) != (cls == Cause.INVALID_INPUT)
         if bad.any():
             i = first(bad)
-            return (f"cause_class: row {i} has cause {CAUSE_CLASSES[cls[i]]} but failure_stage "
-                    f"{FAILURE_STAGES[self.failure_stage[i]]}")
+            return (
+                f"cause_class: row {i} has cause {CAUSE_CLASSES[cls[i]]} but failure_stage "
+                f"{FAILURE_STAGES[self.failure_stage[i]]}"
+            )
         bad = (link < -1) | (link >= num_links if num_links is not None else False)
         if bad.any():
             i = first(bad)
@@ -298,8 +300,9 @@ def _check_root(path, f: h5py.File, expected_format: str) -> int:
     return version
 
 
-def _read_scene(path, grp: h5py.Group, version: int, num_links: int | None,
-                approach_steps: int | None) -> SceneLabels:
+def _read_scene(
+    path, grp: h5py.Group, version: int, num_links: int | None, approach_steps: int | None
+) -> SceneLabels:
     if not isinstance(grp, h5py.Group):
         raise _fail(path, grp.name, "not a group")
     columns = {name: _read_column(path, grp, name, dtype, 1) for name, dtype in _COLUMNS.items()}
@@ -329,7 +332,9 @@ def _read_link_names(path, f: h5py.File) -> list[str]:
     except json.JSONDecodeError as e:
         raise _fail(path, "attribute 'link_names'", f"not JSON ({e})") from e
     if not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names):
-        raise _fail(path, "attribute 'link_names'", f"expected a non-empty JSON list of link names, got {raw!r}")
+        raise _fail(
+            path, "attribute 'link_names'", f"expected a non-empty JSON list of link names, got {raw!r}"
+        )
     if len(set(names)) != len(names):
         raise _fail(path, "attribute 'link_names'", f"repeated link names in {names}")
     return names
@@ -431,8 +436,17 @@ def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> None:
     group.create_dataset(name, data=data, track_times=False, **kwargs)
 
 
-def _write_header(f: h5py.File, file_format: str, version: int, shard: str, digest: str, seed: int,
-                  max_iterations: int, settings_json: str, link_names: list[str] | None) -> None:
+def _write_header(
+    f: h5py.File,
+    file_format: str,
+    version: int,
+    shard: str,
+    digest: str,
+    seed: int,
+    max_iterations: int,
+    settings_json: str,
+    link_names: list[str] | None,
+) -> None:
     _str_attr(f, "format", file_format)
     f.attrs["schema_version"] = np.int64(version)
     _str_attr(f, "shard", shard)
@@ -503,8 +517,13 @@ def write_labels(
         if problem:
             raise ValueError(f"{path}: scene {key}: {problem}")
     shard_path = pathlib.Path(shard_path)
-    header = (shard_path.name, hashlib.sha256(shard_path.read_bytes()).hexdigest(), seed, max_iterations,
-              settings_json)
+    header = (
+        shard_path.name,
+        hashlib.sha256(shard_path.read_bytes()).hexdigest(),
+        seed,
+        max_iterations,
+        settings_json,
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output(path) as tmp, h5py.File(tmp, "w", libver=LIBVER, track_times=False) as f:
         _write_header(f, LABELS_FORMAT, schema_version, *header, link_names)
@@ -522,9 +541,10 @@ def write_labels(
                     _dataset(grp, name, getattr(labels, name))
         f.attrs["complete"] = np.int64(1)  # last: a file without it was cut short
     if scenes and all(s.stage_seconds is not None for s in scenes.values()):
-        with atomic_output(timings_file_path(path)) as tmp, h5py.File(
-            tmp, "w", libver=LIBVER, track_times=False
-        ) as f:
+        with (
+            atomic_output(timings_file_path(path)) as tmp,
+            h5py.File(tmp, "w", libver=LIBVER, track_times=False) as f,
+        ):
             _write_header(f, TIMINGS_FORMAT, TIMINGS_SCHEMA_VERSION, *header, None)
             root = f.create_group("scenes", track_times=False)
             for key in sorted(scenes):

@@ -40,9 +40,15 @@ def evaluate_baseline(
     by_split: dict[str, list] = {}
     for shard in shards:
         by_split.setdefault(io.read_shard_header(shard).split, []).append(shard)
-    result: dict[str, Any] = {"model": NAME, "family": FAMILY, "threshold": 0.5, "encoder_and_inputs":
-                              ["none (IK + gripper-alone collision)", "Pose + Cloud"], "train_set": "-",
-                              "splits": {}, "roc": {}}
+    result: dict[str, Any] = {
+        "model": NAME,
+        "family": FAMILY,
+        "threshold": 0.5,
+        "encoder_and_inputs": ["none (IK + gripper-alone collision)", "Pose + Cloud"],
+        "train_set": "-",
+        "splits": {},
+        "roc": {},
+    }
     rules = set()
     for split, split_shards in sorted(by_split.items()):
         pool = collect_pool(split_shards, labels_dir)
@@ -61,18 +67,28 @@ def evaluate_baseline(
                 if (shard_path, key) not in wanted:
                     continue
                 checks = labelling.cheap_checks(
-                    scene.points, scene.object_ids, scene.grasps, scene.robot_base_pose,
-                    table_plane=scene.table_plane, seed=run_seed,
-                    shard_name=pathlib.Path(shard_path).name, scene_key=key, settings=settings,
+                    scene.points,
+                    scene.object_ids,
+                    scene.grasps,
+                    scene.robot_base_pose,
+                    table_plane=scene.table_plane,
+                    seed=run_seed,
+                    shard_name=pathlib.Path(shard_path).name,
+                    scene_key=key,
+                    settings=settings,
                 )
                 score = labelling.baseline_score(checks)
                 for g in wanted[(shard_path, key)]:
                     scores[(shard_path, key, g)] = float(score[g])
         labels = np.array([s.label for s in samples], dtype=float)
-        logits = np.array([scores[(s.shard, s.scene, s.grasp)] for s in samples]) * 2.0 - 1.0  # pass: +1, fail: -1
+        logits = (
+            np.array([scores[(s.shard, s.scene, s.grasp)] for s in samples]) * 2.0 - 1.0
+        )  # pass: +1, fail: -1
         scene_ids = np.array([f"{s.shard}/{s.scene}" for s in samples])
         metrics = split_metrics(labels, logits, 0.0, scene_ids, top_k)
-        for key in [k for k in metrics if k.startswith(("ece", "brier", "nll", "mean_probability", "reliability"))]:
+        for key in [
+            k for k in metrics if k.startswith(("ece", "brier", "nll", "mean_probability", "reliability"))
+        ]:
             del metrics[key]  # a pass/fail score is not a probability: no calibration row
         result["splits"][split] = {**metrics, "ood": True} if split in OOD_SPLITS else metrics
     result["target_exclusion"] = sorted(rules)
@@ -81,7 +97,11 @@ def evaluate_baseline(
 
 def margins(results: Sequence[dict[str, Any]], baseline: dict[str, Any]) -> list[str]:
     """Markdown lines: each model's AUROC minus the baseline's, per split ("earns its row" where > 0)."""
-    lines = ["", "AUROC margin over the non-learned baseline (model - baseline; a model earns its row where > 0):", ""]
+    lines = [
+        "",
+        "AUROC margin over the non-learned baseline (model - baseline; a model earns its row where > 0):",
+        "",
+    ]
     splits = sorted(baseline["splits"])
     lines += ["| Model | " + " | ".join(splits) + " |", "|---|" + "---|" * len(splits)]
     for r in results:

@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-from typing import Dict
-
 import torch
 from torch import Tensor, nn
 
@@ -72,5 +70,5 @@ def count_parameters(model: nn.Module) -> int:
 class FamilyBase(nn.Module):
     """Interface: ``forward(batch) -> logits [B]`` over a collated preprocessor batch."""
 
-    def forward(self, batch: Dict[str, Tensor]) -> Tensor:  # pragma: no cover - interface
+    def forward(self, batch: dict[str, Tensor]) -> Tensor:  # pragma: no cover - interface
         raise NotImplementedError

@@ -11,7 +11,6 @@ the query by a global average pool (the paper's ablation).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, List
 
 import torch
 import torch.nn.functional as F
@@ -55,7 +54,7 @@ class CropCNN(nn.Module):
 
     def __init__(self, c_in: int, channels: tuple, out: int) -> None:
         super().__init__()
-        layers: List[nn.Module] = []
+        layers: list[nn.Module] = []
         c = c_in
         for c_out in channels:
             layers.append(conv_block(c, c_out, 2))
@@ -102,9 +101,9 @@ class GraspFCConv3D(nn.Module):
             raise ValueError(f"Conv3DConfig.pooling must be 'query' or 'global', got {config.pooling!r}")
         self.grid_extent = config.grid_size * config.grid_resolution
         c_in = GRID_CHANNELS + (1 if config.swept else 0)
-        levels: List[nn.Module] = []
+        levels: list[nn.Module] = []
         for c_out, refine in zip(config.channels, config.refine):
-            block: List[nn.Module] = [conv_block(c_in, c_out, 2)]
+            block: list[nn.Module] = [conv_block(c_in, c_out, 2)]
             if refine:
                 block.append(conv_block(c_out, c_out, 1))
             levels.append(nn.Sequential(*block))
@@ -122,12 +121,12 @@ class GraspFCConv3D(nn.Module):
         fused += config.clearance_width if config.use_clearance else 0
         self.head = MLP([fused] + list(config.head) + [1])
 
-    def forward(self, batch: Dict[str, Tensor]) -> Tensor:
+    def forward(self, batch: dict[str, Tensor]) -> Tensor:
         return self.forward_cached(batch, self.scene_cache(batch))
 
-    def scene_cache(self, batch: Dict[str, Tensor]) -> Dict[str, Tensor]:
+    def scene_cache(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """The trunk's feature volumes ``conv3d_level<i>`` (grasp independent unless ``swept``)."""
-        out: Dict[str, Tensor] = {}
+        out: dict[str, Tensor] = {}
         if not self.swept:
             h = batch["grid"]
             i = 0
@@ -137,7 +136,7 @@ class GraspFCConv3D(nn.Module):
                 i += 1
         return out
 
-    def forward_cached(self, batch: Dict[str, Tensor], cache: Dict[str, Tensor]) -> Tensor:
+    def forward_cached(self, batch: dict[str, Tensor], cache: dict[str, Tensor]) -> Tensor:
         """Logits ``[B]`` from a batch and its scenes' :meth:`scene_cache`."""
         scene_index = batch["scene_index"]
         grid = batch["grid"]
@@ -152,7 +151,7 @@ class GraspFCConv3D(nn.Module):
         # grid_sample wants (x, y, z) = (W, H, D) = our (k, j, i) axes, normalised to [-1, 1].
         rel = (t - gather_scene(center, scene_index)) / (0.5 * self.grid_extent)
         q = rel.flip(1).reshape(-1, 1, 1, 1, 3)
-        feats: List[Tensor] = [self.pose(pose)]
+        feats: list[Tensor] = [self.pose(pose)]
         h = grid
         i = 0
         for level in self.levels:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import pathlib
-from typing import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 import torch
@@ -23,13 +23,17 @@ from mofeas.models.preprocess import SCENE_KEYS, Preprocessor, collate
 
 
 def _samplable(points: torch.Tensor) -> bool:
-    return points.dim() == 2 and points.shape[0] > 0 and points.shape[1] == 3 and bool(points.isfinite().all())
+    return (
+        points.dim() == 2 and points.shape[0] > 0 and points.shape[1] == 3 and bool(points.isfinite().all())
+    )
 
 
 def native_farthest_point_sample(points: torch.Tensor, k: int) -> torch.Tensor:
     """:func:`mofeas.models.preprocess.farthest_point_sample` of ``points.float()`` in C++ (the same indices,
     ~14x faster; tests/python/test_fps.py), as the C++ cascade samples."""
-    return torch.from_numpy(_core.farthest_point_sample(points.detach().cpu().float().numpy(), k)).to(points.device)
+    return torch.from_numpy(_core.farthest_point_sample(points.detach().cpu().float().numpy(), k)).to(
+        points.device
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -225,9 +229,7 @@ class GraspDataset(Dataset):
         return out, labels
 
 
-def grouped_batches(
-    dataset: GraspDataset, batch_size: int, generator: torch.Generator
-) -> list[list[int]]:
+def grouped_batches(dataset: GraspDataset, batch_size: int, generator: torch.Generator) -> list[list[int]]:
     """One epoch of shuffled batches in which the samples of a (scene, target) group sit together.
 
     Groups are visited in random order and their samples (shuffled) laid end to end, then cut into batches of

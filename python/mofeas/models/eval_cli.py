@@ -19,7 +19,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top-k", default="1,5", help="comma-separated K of the top-K ranking metrics")
     parser.add_argument("--max-samples", type=int, default=0, help="per split, 0 = all (paper: 50000)")
     parser.add_argument("--no-rotation", action="store_true", help="skip the yaw-rotation ablation")
-    parser.add_argument("--rotation-split", default=None, help="split of the rotation ablation (default: novel, else similar, else seen)")
+    parser.add_argument(
+        "--rotation-split",
+        default=None,
+        help="split of the rotation ablation (default: novel, else similar, else seen)",
+    )
     parser.add_argument(
         "--yaws", default="0,30,90,180", help="yaw angles (deg) of scene+pose for the ablation"
     )
@@ -31,10 +35,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="force inference-time yaw canonicalisation",
     )
-    canon.add_argument("--no-canonicalize", dest="canonicalize", action="store_false", help="force it off (default: as each model was trained)")
+    canon.add_argument(
+        "--no-canonicalize",
+        dest="canonicalize",
+        action="store_false",
+        help="force it off (default: as each model was trained)",
+    )
     parser.add_argument("--no-robustness", action="store_true", help="skip the sensor-noise robustness study")
-    parser.add_argument("--no-baseline", dest="baseline", action="store_false",
-                        help="skip the non-learned baseline row (grasp IK + gripper-alone collision checks)")
+    parser.add_argument(
+        "--no-baseline",
+        dest="baseline",
+        action="store_false",
+        help="skip the non-learned baseline row (grasp IK + gripper-alone collision checks)",
+    )
     parser.add_argument("--batch-size", type=int, default=64, help="grasps per classifier call")
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed of the test grasps")
@@ -67,9 +80,15 @@ def run(args: argparse.Namespace) -> int:
     if args.baseline:
         from mofeas.models.baseline import evaluate_baseline
 
-        results.append(evaluate_baseline(args.shards, labels_dir=args.labels,
-                                         top_k=[int(k) for k in args.top_k.split(",") if k],
-                                         max_samples=args.max_samples, seed=args.seed))
+        results.append(
+            evaluate_baseline(
+                args.shards,
+                labels_dir=args.labels,
+                top_k=[int(k) for k in args.top_k.split(",") if k],
+                max_samples=args.max_samples,
+                seed=args.seed,
+            )
+        )
     paths = write_report(results, args.out)
     print(table1_markdown(results))
     print(f"wrote {paths['json']}, {paths['markdown']}, {paths['roc']}, {paths['reliability']}")

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import json
 import pathlib
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -27,8 +28,12 @@ ENCODERS = {
     "conv3d": ("VGN + GIGA", "Pose + Voxel"),
     "ptx": ("PTv3", "Pose + Cloud"),
 }
-DISPLAY = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX",
-           "baseline": "Cheap checks (non-learned baseline)"}
+DISPLAY = {
+    "nnet": "GraspFC-NNet",
+    "conv3d": "GraspFC-Conv3D",
+    "ptx": "GraspFC-PTX",
+    "baseline": "Cheap checks (non-learned baseline)",
+}
 
 
 def encoder_and_inputs(family: str, model_config: dict[str, Any] | None) -> tuple[str, str]:
@@ -42,7 +47,11 @@ def encoder_and_inputs(family: str, model_config: dict[str, Any] | None) -> tupl
             parts.append("Crop")
         if cfg.get("use_global", True):
             parts.append("Cloud")
-        enc = "PointNeXt-S" if cfg.get("use_global", True) else ("PointNet" if cfg.get("use_local", True) else "MLP")
+        enc = (
+            "PointNeXt-S"
+            if cfg.get("use_global", True)
+            else ("PointNet" if cfg.get("use_local", True) else "MLP")
+        )
         inp = " + ".join(parts)
     if cfg.get("use_clearance", False):
         inp += " + clearance"
@@ -215,11 +224,24 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
     lines += _per_split_table(
         [(r, s) for r in results for s in OOD_SPLITS if s in r["splits"]],
         ["Setting", "AUROC", "TPR (%)", "TNR (%)", "Top-5 (%)"],
-        lambda d: [_fmt(d.get("auroc")), _fmt(d.get("tpr"), True), _fmt(d.get("tnr"), True), _fmt(d.get("top5"), True)],
+        lambda d: [
+            _fmt(d.get("auroc")),
+            _fmt(d.get("tpr"), True),
+            _fmt(d.get("tnr"), True),
+            _fmt(d.get("top5"), True),
+        ],
     )
     lines += _per_split_table(
         [(r, s) for r in results for s in sorted(r["splits"]) if "ece" in r["splits"][s]],
-        ["Split", "Positive rate (%)", "Mean p (%)", "ECE", "Brier", "ECE, prior-shifted", "Brier, prior-shifted"],
+        [
+            "Split",
+            "Positive rate (%)",
+            "Mean p (%)",
+            "ECE",
+            "Brier",
+            "ECE, prior-shifted",
+            "Brier, prior-shifted",
+        ],
         lambda d: [
             _fmt(d.get("positive_rate"), True),
             _fmt(d.get("mean_probability"), True),
@@ -326,11 +348,19 @@ def plot_reliability(results: Sequence[dict[str, Any]], path: str | pathlib.Path
             if split not in r["splits"]:
                 continue
             name = DISPLAY.get(r["family"], r["family"])
-            for key, style, tag in (("reliability", "-o", "as trained"), ("reliability_prior", "--s", "prior-shifted")):
+            for key, style, tag in (
+                ("reliability", "-o", "as trained"),
+                ("reliability_prior", "--s", "prior-shifted"),
+            ):
                 table = bins_of(r, split, key)
                 if table:
-                    ax.plot([b["mean_probability"] for b in table], [b["positive_rate"] for b in table], style,
-                            ms=3, label=f"{name}, {tag}")
+                    ax.plot(
+                        [b["mean_probability"] for b in table],
+                        [b["positive_rate"] for b in table],
+                        style,
+                        ms=3,
+                        label=f"{name}, {tag}",
+                    )
         _finish_panel(ax, split, "mean predicted p (bin)", "positive rate (bin)", "upper left", 7)
     _save(fig, path)
 

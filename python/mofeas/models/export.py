@@ -20,7 +20,7 @@ import hashlib
 import json
 import pathlib
 import warnings
-from typing import Any, Dict
+from typing import Any
 
 import torch
 from torch import Tensor, nn
@@ -72,7 +72,7 @@ class ExportedGraspFC(nn.Module):
         return self.score_encoded(self.encode_scene(points, segmentation), grasps)
 
     @torch.jit.export
-    def encode_scene(self, points: Tensor, segmentation: Tensor) -> Dict[str, Tensor]:
+    def encode_scene(self, points: Tensor, segmentation: Tensor) -> dict[str, Tensor]:
         """Everything about one scene and target that does not depend on the grasps (FPS, grids, the
         family's scene encoder). Score any number of grasp batches against it with :meth:`score_encoded`;
         the result equals :meth:`forward` on the same inputs."""
@@ -82,19 +82,26 @@ class ExportedGraspFC(nn.Module):
     def sample_points(self, points: Tensor) -> Tensor:
         """The FPS indices ``encode_scene`` uses (empty for a family without a point cloud). They depend on
         the points only, not on the target, so one call can serve every target object of a scene."""
-        if self.preprocessor.num_points > 0 and points.dim() == 2 and points.shape[0] > 0 and points.shape[1] == 3:
+        if (
+            self.preprocessor.num_points > 0
+            and points.dim() == 2
+            and points.shape[0] > 0
+            and points.shape[1] == 3
+        ):
             return farthest_point_sample(points.float(), self.preprocessor.num_points)
         return torch.zeros(0, dtype=torch.long, device=points.device)  # bad clouds: encode_scene* reports
 
     @torch.jit.export
-    def encode_scene_indexed(self, points: Tensor, segmentation: Tensor, fps_index: Tensor) -> Dict[str, Tensor]:
+    def encode_scene_indexed(
+        self, points: Tensor, segmentation: Tensor, fps_index: Tensor
+    ) -> dict[str, Tensor]:
         """:meth:`encode_scene` with the FPS indices of :meth:`sample_points` passed in (shared across the
         target objects of one scene by the C++ cascade); the preprocessor checks the index."""
         scene = self.preprocessor.encode_scene(
             points, segmentation, fps_index if self.preprocessor.num_points > 0 else None
         )
         cache = self.model.scene_cache(scene)
-        out: Dict[str, Tensor] = {}
+        out: dict[str, Tensor] = {}
         for key, value in scene.items():
             out[key] = value
         for key, value in cache.items():
@@ -102,7 +109,7 @@ class ExportedGraspFC(nn.Module):
         return out
 
     @torch.jit.export
-    def score_encoded(self, scene: Dict[str, Tensor], grasps: Tensor) -> Tensor:
+    def score_encoded(self, scene: dict[str, Tensor], grasps: Tensor) -> Tensor:
         """Logits ``[B]`` of ``grasps`` against an :meth:`encode_scene` result (which is left unchanged)."""
         batch = self.preprocessor.encode_grasps(scene, grasps)
         batch["scene_index"] = torch.zeros(grasps.shape[0], dtype=torch.long, device=grasps.device)
@@ -228,7 +235,7 @@ def load_exported(path: str | pathlib.Path, expected_spec: dict[str, Any] | None
             module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
     except UnicodeDecodeError as exc:  # torch decodes the extra file as UTF-8
         raise FileFormatError(f"{path}: {METADATA_FILE} metadata is not UTF-8 text ({exc.reason})") from exc
-    except Exception as exc:  # noqa: BLE001 - torch raises RuntimeError subclasses for bad archives
+    except Exception as exc:
         raise FileFormatError(
             f"{path}: not a mofeas exported model (not a TorchScript archive: {str(exc).splitlines()[0]})"
         ) from exc

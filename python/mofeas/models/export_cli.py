@@ -14,7 +14,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="shard whose scenes are used to check scripted == eager (two scenes, varying N and B)",
     )
-    parser.add_argument("--atol", type=float, default=1e-5, help="largest scripted-vs-eager logit difference accepted")
+    parser.add_argument(
+        "--atol", type=float, default=1e-5, help="largest scripted-vs-eager logit difference accepted"
+    )
 
 
 def check_inputs_from_shard(shard: str, scenes: int = 2):

@@ -100,8 +100,14 @@ def calibration(
     z = np.asarray(logits, dtype=np.float64) + logit_shift
     if y.size == 0:
         nan = float("nan")
-        return {"ece": nan, "brier": nan, "nll": nan, "mean_probability": nan, "positive_rate": nan,
-                "reliability": []}
+        return {
+            "ece": nan,
+            "brier": nan,
+            "nll": nan,
+            "mean_probability": nan,
+            "positive_rate": nan,
+            "reliability": [],
+        }
     p = 1.0 / (1.0 + np.exp(-z))
     # log(1 + e^-z) for positives, log(1 + e^z) for negatives, without overflow
     nll = np.where(y > 0.5, np.logaddexp(0.0, -z), np.logaddexp(0.0, z))

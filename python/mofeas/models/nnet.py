@@ -10,7 +10,6 @@ off for the paper's branch ablation (Pose + local 0.42M, Pose + global 1.41M, fu
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, List
 
 import torch
 from torch import Tensor, nn
@@ -52,7 +51,7 @@ class PointNetLocal(nn.Module):
     def __init__(self, widths: tuple, post: tuple, out: int) -> None:
         super().__init__()
         self.mlp = MLP([6] + list(widths))
-        layers: List[nn.Module] = []
+        layers: list[nn.Module] = []
         c = widths[-1]
         for w in list(post) + [out]:
             layers += [nn.LayerNorm(c), nn.GELU(), nn.Linear(c, w)]
@@ -85,12 +84,12 @@ class SetAbstraction(nn.Module):
         self.stride = stride
         self.neighbors = neighbors
         self.radius = radius
-        mods: List[nn.Module] = [nn.Linear(c_in + 3, c_out), nn.LayerNorm(c_out), nn.GELU()]
+        mods: list[nn.Module] = [nn.Linear(c_in + 3, c_out), nn.LayerNorm(c_out), nn.GELU()]
         for _ in range(layers - 1):
             mods += [nn.Linear(c_out, c_out), nn.LayerNorm(c_out), nn.GELU()]
         self.mlp = nn.Sequential(*mods)
 
-    def forward(self, xyz: Tensor, feat: Tensor) -> List[Tensor]:
+    def forward(self, xyz: Tensor, feat: Tensor) -> list[Tensor]:
         s, m, c = feat.shape
         m_out = max(1, m // self.stride)
         centers = xyz[:, :m_out]
@@ -113,7 +112,7 @@ class PointNeXtS(nn.Module):
     def __init__(self, width: int, stages: int, neighbors: int, radius: float, out: int, layers: int) -> None:
         super().__init__()
         self.stem = nn.Sequential(nn.Linear(3 + 3, width), nn.LayerNorm(width), nn.GELU())
-        blocks: List[nn.Module] = []
+        blocks: list[nn.Module] = []
         c = width
         r = radius
         for _ in range(stages):
@@ -168,17 +167,17 @@ class GraspFCNNet(nn.Module):
             nn.Linear(config.fusion_width, 1),
         )
 
-    def forward(self, batch: Dict[str, Tensor]) -> Tensor:
+    def forward(self, batch: dict[str, Tensor]) -> Tensor:
         return self.forward_cached(batch, self.scene_cache(batch))
 
-    def scene_cache(self, batch: Dict[str, Tensor]) -> Dict[str, Tensor]:
+    def scene_cache(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """The grasp-independent encodings (the PointNeXt feature ``[S, C]``), reusable across grasp batches."""
-        out: Dict[str, Tensor] = {}
+        out: dict[str, Tensor] = {}
         if self.use_global:
             out["nnet_global"] = self.globl(batch["cloud_xyz"], batch["cloud_feat"], batch["centroid"])
         return out
 
-    def forward_cached(self, batch: Dict[str, Tensor], cache: Dict[str, Tensor]) -> Tensor:
+    def forward_cached(self, batch: dict[str, Tensor], cache: dict[str, Tensor]) -> Tensor:
         """Logits ``[B]`` from a batch and its scenes' :meth:`scene_cache`."""
         feats = [self.pose(batch["pose"])]
         if self.use_clearance:

@@ -34,7 +34,6 @@ Derived representations:
 from __future__ import annotations
 
 import functools
-from typing import Dict, List, Optional
 
 import torch
 import torch.nn.functional as F
@@ -139,7 +138,7 @@ def yaw_rotation(yaw: Tensor) -> Tensor:
     return torch.stack([torch.stack([c, -s, z]), torch.stack([s, c, z]), torch.stack([z, z, o])])
 
 
-def rotate_scene(points: Tensor, grasps: Tensor, rot: Tensor) -> List[Tensor]:
+def rotate_scene(points: Tensor, grasps: Tensor, rot: Tensor) -> list[Tensor]:
     """Apply a base-frame rotation ``rot [3, 3]`` to points and grasps (pose and target point)."""
     new_points = points @ rot.t()
     r = grasp_rotation(grasps)
@@ -149,7 +148,7 @@ def rotate_scene(points: Tensor, grasps: Tensor, rot: Tensor) -> List[Tensor]:
     return [new_points, new_grasps]
 
 
-def canonicalize_yaw(points: Tensor, segmentation: Tensor, grasps: Tensor) -> List[Tensor]:
+def canonicalize_yaw(points: Tensor, segmentation: Tensor, grasps: Tensor) -> list[Tensor]:
     """Rotate scene and grasps about the base z axis so the target centroid has azimuth 0."""
     c = target_centroid(points, segmentation)
     yaw = -torch.atan2(c[1], c[0])
@@ -214,7 +213,7 @@ def to_grasp_frame(points: Tensor, grasps: Tensor) -> Tensor:
     return torch.bmm(rel, r)
 
 
-def local_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, radius: float) -> List[Tensor]:
+def local_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, radius: float) -> list[Tensor]:
     """The ``k`` nearest points within ``radius`` of each grasp point, in the grasp frame.
 
     Returns ``features [B, k, 6]`` (xyz / radius, one-hot) and ``mask [B, k]`` (True where the point lies
@@ -230,7 +229,9 @@ def local_crop(points: Tensor, segmentation: Tensor, grasps: Tensor, k: int, rad
     lo = t.amin(0)
     hi = t.amax(0)
     gap = points - torch.minimum(torch.maximum(points, lo), hi)
-    reach = radius + 1.0e-4  # a point on the ball's boundary must not be lost to rounding; the mask below decides
+    reach = (
+        radius + 1.0e-4
+    )  # a point on the ball's boundary must not be lost to rounding; the mask below decides
     cand = (gap.pow(2).sum(1) <= reach * reach).nonzero().squeeze(1)
     points = points[cand]
     segmentation = segmentation[cand]
@@ -344,10 +345,12 @@ GRIPPER_BOX_TABLE = [
 CLEARANCE_POINTS = 128  # voxels nearest the grasp-pose gripper that its clearance is measured against
 CLEARANCE_PREGRASP_POINTS = 64  # and for the pre-grasp gripper
 CLEARANCE_FEATURES = 20
-TABLE_CLEARANCE_M = 0.002  # the labeller lowers its table plane by this much (LabelSettings.table_clearance_m)
+TABLE_CLEARANCE_M = (
+    0.002  # the labeller lowers its table plane by this much (LabelSettings.table_clearance_m)
+)
 
 
-def jaw_parameters() -> List[float]:
+def jaw_parameters() -> list[float]:
     """``[half_breadth, half_gap at width 0, palm_z, tip_z, max_opening, tcp_to_pad_end]`` of the labeller's jaw
     region (TCP frame), taken from ``mofeas._core.jaw_region`` (one home: the C++ gripper geometry); the half gap
     grows by width / 2, the width is capped at the hand's ``max_opening``, and the TCP sits ``tcp_to_pad_end``
@@ -359,11 +362,17 @@ def jaw_parameters() -> List[float]:
 
     robot = load_panda()
     wide = _core.jaw_region(robot, robot.max_opening)  # the pads' faces move by width / 2 each
-    return [float(wide["half_breadth_m"]), float(wide["half_gap_m"]) - 0.5 * robot.max_opening,
-            float(wide["palm_z_m"]), float(wide["tip_z_m"]), float(robot.max_opening), float(TCP_TO_PAD_END_M)]
+    return [
+        float(wide["half_breadth_m"]),
+        float(wide["half_gap_m"]) - 0.5 * robot.max_opening,
+        float(wide["palm_z_m"]),
+        float(wide["tip_z_m"]),
+        float(robot.max_opening),
+        float(TCP_TO_PAD_END_M),
+    ]
 
 
-def jaw_region_mask(points_grasp: Tensor, grasps: Tensor, jaw: List[float]) -> Tensor:
+def jaw_region_mask(points_grasp: Tensor, grasps: Tensor, jaw: list[float]) -> Tensor:
     """``[B, P]``: which points, given in each grasp's frame (``[B, P, 3]``), lie in that grasp's jaw region,
     the labeller's jaw rule (``JawRegion::contains`` at the grasp's opening; ``jaw`` from
     :func:`jaw_parameters`). TCP frame: x_tcp = -z_g, y_tcp = y_g, z_tcp = x_g - (depth - tcp_to_pad_end)."""
@@ -377,7 +386,7 @@ def jaw_region_mask(points_grasp: Tensor, grasps: Tensor, jaw: List[float]) -> T
     )
 
 
-def hand_hull() -> List[Tensor]:
+def hand_hull() -> list[Tensor]:
     """The convex hull of the shipped ``hand.stl`` in the hand frame, as the labeller builds it (``fcl.Convex``
     of the mesh's vertices): ``[normals [F, 3], offsets [F], vertices [V, 3]]`` (outward planes ``n.x <= d``,
     coplanar faces merged). Python only (trimesh, read once per process); the Preprocessor stores the result
@@ -400,7 +409,7 @@ def _hand_hull_arrays():
     return planes[:, :3].copy(), planes[:, 3].copy(), np.asarray(hull.vertices, dtype=np.float32)
 
 
-def gripper_boxes(grasps: Tensor) -> List[Tensor]:
+def gripper_boxes(grasps: Tensor) -> list[Tensor]:
     """The fingers' collision boxes in each grasp frame at the grasp's width: ``centres [B, 6, 3]``, ``axes
     [6, 3, 3]`` (columns: box axes in grasp coordinates) and ``halves [6, 3]``."""
     table = torch.tensor(
@@ -528,13 +537,13 @@ def gripper_gaps(
     segmentation: Tensor,
     grasps: Tensor,
     grid_rotation: Tensor,
-    hull: List[Tensor],
+    hull: list[Tensor],
     resolution: float,
     k: int,
     k_pregrasp: int,
     epsilon: float,
     standoff: float,
-    jaw: Optional[List[float]] = None,
+    jaw: list[float] | None = None,
 ) -> Tensor:
     """How close each grasp's gripper comes to the scene, as the labeller's collision model sees it.
 
@@ -557,7 +566,9 @@ def gripper_gaps(
     )
 
 
-def clearance_cells(points: Tensor, segmentation: Tensor, grid_rotation: Tensor, resolution: float) -> List[Tensor]:
+def clearance_cells(
+    points: Tensor, segmentation: Tensor, grid_rotation: Tensor, resolution: float
+) -> list[Tensor]:
     """The scene half of :func:`gripper_gaps`: the voxels the labeller's octree would hold (once per scene).
 
     Returns ``[centres [C, 3], seg [C], points [P, 3], cell [P], table_z [1]]``: the unique (voxel, class)
@@ -572,7 +583,9 @@ def clearance_cells(points: Tensor, segmentation: Tensor, grid_rotation: Tensor,
     pseg = seg[keep]
     ijk = torch.floor((pts @ grid_rotation) / resolution).long()
     if pts.shape[0] > 0 and int(ijk.abs().max()) >= 524288:
-        raise ValueError("mofeas: cloud coordinates beyond 2^19 voxels of the origin; is the cloud in metres?")
+        raise ValueError(
+            "mofeas: cloud coordinates beyond 2^19 voxels of the origin; is the cloud in metres?"
+        )
     off = 524288  # 2^19: the key (3 x 20 bits and the class bit) fits an int64
     span = 1048576  # 2^20
     key = (((ijk[:, 0] + off) * span + (ijk[:, 1] + off)) * span + (ijk[:, 2] + off)) * 2 + (pseg == 2).long()
@@ -597,16 +610,16 @@ def clearance_cells(points: Tensor, segmentation: Tensor, grid_rotation: Tensor,
 
 
 def gripper_gaps_cells(
-    cells: List[Tensor],
+    cells: list[Tensor],
     grasps: Tensor,
     grid_rotation: Tensor,
-    hull: List[Tensor],
+    hull: list[Tensor],
     resolution: float,
     k: int,
     k_pregrasp: int,
     epsilon: float,
     standoff: float,
-    jaw: Optional[List[float]] = None,
+    jaw: list[float] | None = None,
 ) -> Tensor:
     """:func:`gripper_gaps` over the voxels of :func:`clearance_cells` (the per-grasp half).
 
@@ -656,7 +669,7 @@ def gripper_gaps_cells(
     vertices = hull[2]
     shifts = [0.0, standoff]
     budgets = [k, k_pregrasp]
-    feats: List[Tensor] = []
+    feats: list[Tensor] = []
     for i in range(2):
         shift = shifts[i]
         # rank the voxels by their distance to the gripper's bounding box at this pose, then (a small tie
@@ -702,15 +715,21 @@ def gripper_gaps_cells(
     # the lowest gripper point above the labeller's table: hull vertices and finger box corners
     signs = torch.tensor(
         [
-            [-1.0, -1.0, -1.0], [-1.0, -1.0, 1.0], [-1.0, 1.0, -1.0], [-1.0, 1.0, 1.0],
-            [1.0, -1.0, -1.0], [1.0, -1.0, 1.0], [1.0, 1.0, -1.0], [1.0, 1.0, 1.0],
+            [-1.0, -1.0, -1.0],
+            [-1.0, -1.0, 1.0],
+            [-1.0, 1.0, -1.0],
+            [-1.0, 1.0, 1.0],
+            [1.0, -1.0, -1.0],
+            [1.0, -1.0, 1.0],
+            [1.0, 1.0, -1.0],
+            [1.0, 1.0, 1.0],
         ],
         dtype=grasps.dtype,
         device=grasps.device,
     )  # [8, 3]
     corner_off = torch.einsum("mci,mni->mnc", axes, halves.unsqueeze(1) * signs.unsqueeze(0))  # [6, 8, 3]
     hull_v = hand_to_grasp(vertices.to(grasps.dtype))  # [V, 3], hand origin at 0
-    lows: List[Tensor] = []
+    lows: list[Tensor] = []
     for i in range(2):
         shift = shifts[i]
         c = centres.clone()
@@ -729,13 +748,13 @@ def gripper_clearance(
     segmentation: Tensor,
     grasps: Tensor,
     grid_rotation: Tensor,
-    hull: List[Tensor],
+    hull: list[Tensor],
     resolution: float,
     k: int,
     k_pregrasp: int,
     epsilon: float,
     standoff: float,
-    jaw: Optional[List[float]] = None,
+    jaw: list[float] | None = None,
 ) -> Tensor:
     """The network's encoding of :func:`gripper_gaps`: ``[B, 20]``.
 
@@ -745,8 +764,19 @@ def gripper_clearance(
     (9); the two table heights are divided by 5 cm and clamped to [-1, 1] (2).
     """
     return encode_clearance(
-        gripper_gaps(points, segmentation, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff,
-                     jaw)
+        gripper_gaps(
+            points,
+            segmentation,
+            grasps,
+            grid_rotation,
+            hull,
+            resolution,
+            k,
+            k_pregrasp,
+            epsilon,
+            standoff,
+            jaw,
+        )
     )
 
 
@@ -757,6 +787,7 @@ def encode_clearance(raw: Tensor) -> Tensor:
     scaled = torch.log1p(gaps.clamp(max=0.05) / 0.001) / 3.9318256327243257  # log1p(50)
     heights = (raw[:, 9:11] / 0.05).clamp(-1.0, 1.0)
     return torch.cat([contact, scaled, heights], dim=1)
+
 
 # Keys whose leading dimension is the scene (S), not the grasp (B).
 SCENE_KEYS = ("centroid", "cloud_xyz", "cloud_feat", "grid", "grid_center")
@@ -798,7 +829,7 @@ class Preprocessor(torch.nn.Module):
             raise ValueError(f"clearance_rule {clearance_rule!r}: must be 'jaw' or 'ball'")
         self.clearance_rule = clearance_rule
         #: the jaw region's constants ([] for the ball rule), from the C++ labeller's own geometry
-        self.clearance_jaw: List[float] = jaw_parameters() if clearance_rule == "jaw" else []
+        self.clearance_jaw: list[float] = jaw_parameters() if clearance_rule == "jaw" else []
         self.clearance = clearance
         self.clearance_points = clearance_points
         self.clearance_pregrasp_points = clearance_pregrasp_points
@@ -820,14 +851,14 @@ class Preprocessor(torch.nn.Module):
         self.canonicalize = canonicalize
 
     def forward(
-        self, points: Tensor, segmentation: Tensor, grasps: Tensor, fps_index: Optional[Tensor] = None
-    ) -> Dict[str, Tensor]:
+        self, points: Tensor, segmentation: Tensor, grasps: Tensor, fps_index: Tensor | None = None
+    ) -> dict[str, Tensor]:
         return self.encode_grasps(self.encode_scene(points, segmentation, fps_index), grasps)
 
     @torch.jit.export
     def encode_scene(
-        self, points: Tensor, segmentation: Tensor, fps_index: Optional[Tensor] = None
-    ) -> Dict[str, Tensor]:
+        self, points: Tensor, segmentation: Tensor, fps_index: Tensor | None = None
+    ) -> dict[str, Tensor]:
         """The grasp-independent half: validated cloud, FPS, canonicalisation, scene-level keys.
 
         Besides the scene keys of :data:`SCENE_KEYS` it holds ``points`` / ``segmentation`` (canonicalised)
@@ -854,7 +885,7 @@ class Preprocessor(torch.nn.Module):
             rot = yaw_rotation(-torch.atan2(c[1], c[0])).to(points.dtype)
             points = points @ rot.t()
         centroid = target_centroid(points, segmentation)
-        out: Dict[str, Tensor] = {}
+        out: dict[str, Tensor] = {}
         out["points"] = points
         out["segmentation"] = segmentation
         out["rotation"] = rot
@@ -877,7 +908,7 @@ class Preprocessor(torch.nn.Module):
         return out
 
     @torch.jit.export
-    def encode_grasps(self, scene: Dict[str, Tensor], grasps: Tensor) -> Dict[str, Tensor]:
+    def encode_grasps(self, scene: dict[str, Tensor], grasps: Tensor) -> dict[str, Tensor]:
         """The per-grasp half over a :meth:`encode_scene` result; returns the family's full batch.
 
         ``scene`` is not modified, so one encoding can serve many grasp batches (the C++ cascade).
@@ -889,7 +920,7 @@ class Preprocessor(torch.nn.Module):
         if self.canonicalize:
             grasps = rotate_scene(points[:0], grasps, scene["rotation"])[1]
         centroid = scene["centroid"][0]
-        out: Dict[str, Tensor] = {}
+        out: dict[str, Tensor] = {}
         for key in ["centroid", "cloud_xyz", "cloud_feat", "grid", "grid_center"]:  # SCENE_KEYS
             if key in scene:
                 out[key] = scene[key]
@@ -931,18 +962,16 @@ class Preprocessor(torch.nn.Module):
         return out
 
 
-
-
-def collate(items: List[Dict[str, Tensor]]) -> Dict[str, Tensor]:
+def collate(items: list[dict[str, Tensor]]) -> dict[str, Tensor]:
     """Concatenate per-sample preprocessor outputs into a batch with a ``scene_index [B]`` entry.
 
     Each item is the output of :class:`Preprocessor` for one scene (S = 1) and its grasps.
     """
-    out: Dict[str, Tensor] = {}
+    out: dict[str, Tensor] = {}
     keys = list(items[0].keys())
     for key in keys:
         out[key] = torch.cat([it[key] for it in items], dim=0)
-    scene_index: List[Tensor] = []
+    scene_index: list[Tensor] = []
     for i, it in enumerate(items):
         scene_index.append(torch.full((it["pose"].shape[0],), i, dtype=torch.long))
     out["scene_index"] = torch.cat(scene_index)

@@ -23,7 +23,6 @@ Scenes are batched densely: ``[S, M, C]`` token tensors with a ``valid [S, M]`` 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, List
 
 import torch
 import torch.nn.functional as F
@@ -83,7 +82,7 @@ def zorder_encode(grid: Tensor, bits: int) -> Tensor:
 
 def hilbert_encode(grid: Tensor, bits: int) -> Tensor:
     """3-D Hilbert index of integer cells ``grid [..., 3]`` (Skilling's transpose algorithm, vectorised)."""
-    xs: List[Tensor] = [grid[..., 0].clone(), grid[..., 1].clone(), grid[..., 2].clone()]
+    xs: list[Tensor] = [grid[..., 0].clone(), grid[..., 1].clone(), grid[..., 2].clone()]
     n = 3
     q = 1 << (bits - 1)
     # Inverse undo excess work.
@@ -234,7 +233,7 @@ class SerializedPooling(nn.Module):
         self.norm = nn.LayerNorm(c_out)
         self.act = nn.GELU()
 
-    def forward(self, x: Tensor, xyz: Tensor, grid: Tensor, valid: Tensor, tfrac: Tensor) -> List[Tensor]:
+    def forward(self, x: Tensor, xyz: Tensor, grid: Tensor, valid: Tensor, tfrac: Tensor) -> list[Tensor]:
         s = x.shape[0]
         nz = torch.nonzero(valid)
         si = nz[:, 0]
@@ -319,8 +318,8 @@ class PTv3Encoder(nn.Module):
         self.shuffle_orders = config.shuffle_orders
         c0 = config.channels[0]
         self.embed = nn.Sequential(nn.Linear(in_channels, c0), nn.LayerNorm(c0), nn.GELU())
-        pools: List[nn.Module] = []
-        stages: List[nn.Module] = []
+        pools: list[nn.Module] = []
+        stages: list[nn.Module] = []
         for i, (c, d, h) in enumerate(zip(config.channels, config.depths, config.heads)):
             if i > 0:
                 pools.append(SerializedPooling(config.channels[i - 1], c, config.code_bits))
@@ -332,7 +331,7 @@ class PTv3Encoder(nn.Module):
         self.stages = nn.ModuleList(stages)
         self.out_channels = config.channels[-1]
 
-    def forward(self, xyz: Tensor, feat: Tensor) -> List[Tensor]:
+    def forward(self, xyz: Tensor, feat: Tensor) -> list[Tensor]:
         """``xyz [S, M, 3]``, ``feat [S, M, F]`` -> tokens, valid mask, target fraction of the last stage."""
         x = self.embed(feat)
         lo = xyz.amin(1, keepdim=True)
@@ -446,12 +445,12 @@ class GraspFCPTX(nn.Module):
         extra = config.clearance_width if config.use_clearance else 0
         self.head = MLP([dim + config.pose_width + extra] + list(config.head) + [1])
 
-    def forward(self, batch: Dict[str, Tensor]) -> Tensor:
+    def forward(self, batch: dict[str, Tensor]) -> Tensor:
         return self.forward_cached(batch, self.scene_cache(batch))
 
-    def scene_cache(self, batch: Dict[str, Tensor]) -> Dict[str, Tensor]:
+    def scene_cache(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """The encoder's tokens (grasp independent unless ``swept``), reusable across grasp batches."""
-        out: Dict[str, Tensor] = {}
+        out: dict[str, Tensor] = {}
         if not self.swept:
             xyz = batch["cloud_xyz"]
             feat = torch.cat([xyz - batch["centroid"].unsqueeze(1), batch["cloud_feat"]], dim=2)
@@ -461,7 +460,7 @@ class GraspFCPTX(nn.Module):
             out["ptx_tfrac"] = enc[2]
         return out
 
-    def forward_cached(self, batch: Dict[str, Tensor], cache: Dict[str, Tensor]) -> Tensor:
+    def forward_cached(self, batch: dict[str, Tensor], cache: dict[str, Tensor]) -> Tensor:
         """Logits ``[B]`` from a batch and its scenes' :meth:`scene_cache`."""
         scene_index = batch["scene_index"]
         if self.swept:

@@ -134,8 +134,18 @@ def write_toy_shard(
             rng, table_points, object_points, objects, grasps_per_object, reachable_grasps
         )
         shard_scenes.append(
-            io.ShardScene(i, "toy", 0, points, ids, (ids >= 0).astype(np.uint8), base, [0.0, 0.0, 1.0, 0.0],
-                          grasps, gids)
+            io.ShardScene(
+                i,
+                "toy",
+                0,
+                points,
+                ids,
+                (ids >= 0).astype(np.uint8),
+                base,
+                [0.0, 0.0, 1.0, 0.0],
+                grasps,
+                gids,
+            )
         )
         feasible = toy_label(grasps, base)
         labels[io.scene_key(i)] = io.SceneLabels(

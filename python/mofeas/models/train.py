@@ -15,7 +15,8 @@ import math
 import pathlib
 import random
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -123,12 +124,14 @@ def save_model_file(path: pathlib.Path, payload: dict[str, Any]) -> None:
 
 def load_model_file(path: str | pathlib.Path, map_location: str = "cpu"):
     """A trained model file -> ``(model, preprocessor, metadata)``; the model is in eval mode."""
-    from mofeas import FileFormatError  # a ValueError: a missing or malformed model file (exit 3, docs/cli.md)
+    from mofeas import (
+        FileFormatError,  # a ValueError: a missing or malformed model file (exit 3, docs/cli.md)
+    )
 
     path = pathlib.Path(path)
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - re-raised with the file name
+    except Exception as exc:
         raise FileFormatError(f"{path}: not a readable mofeas model file ({exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != MODEL_FORMAT:
         raise FileFormatError(f"{path}: not a mofeas model file (expected format {MODEL_FORMAT!r})")
@@ -252,7 +255,9 @@ def train(settings: TrainSettings, samples: Sequence[Sample]) -> dict[str, Any]:
                 batches = grouped_batches(ds_train, settings.batch_size, gen)
             else:  # the order a shuffled DataLoader would draw
                 order = torch.randperm(len(ds_train), generator=gen).tolist()
-                batches = [order[i : i + settings.batch_size] for i in range(0, len(order), settings.batch_size)]
+                batches = [
+                    order[i : i + settings.batch_size] for i in range(0, len(order), settings.batch_size)
+                ]
             loader = DataLoader(
                 ds_train, batch_sampler=batches, collate_fn=collate_samples, num_workers=settings.num_workers
             )

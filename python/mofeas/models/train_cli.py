@@ -26,7 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "shards", nargs="*", help="training shards (their label files sit next to them or in --labels)"
     )
-    parser.add_argument("--family", choices=["nnet", "conv3d", "ptx"], default="nnet", help="classifier family")
+    parser.add_argument(
+        "--family", choices=["nnet", "conv3d", "ptx"], default="nnet", help="classifier family"
+    )
     parser.add_argument(
         "--labels", default=None, help="folder of <shard stem>.labels.h5 files (default: shard folder)"
     )
@@ -48,12 +50,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--epochs", type=int, default=40, help="training epochs")
     parser.add_argument("--batch-size", type=int, default=64, help="grasps per optimiser step")
-    parser.add_argument("--lr", type=float, default=1.5e-3, help="peak learning rate (AdamW, cosine schedule)")
+    parser.add_argument(
+        "--lr", type=float, default=1.5e-3, help="peak learning rate (AdamW, cosine schedule)"
+    )
     parser.add_argument("--weight-decay", type=float, default=0.05, help="AdamW weight decay")
     parser.add_argument(
         "--val-fraction", type=float, default=0.1, help="fraction of scenes held out for the threshold"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of initialisation, batching and augmentation")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of initialisation, batching and augmentation"
+    )
     parser.add_argument("--yaw-augment", action="store_true", help="random yaw of scene+pose during training")
     parser.add_argument(
         "--canonicalize", action="store_true", help="yaw-canonicalise scenes (train and inference)"
@@ -61,9 +67,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="model config override"
     )
-    parser.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (0: load in the main process)")
-    parser.add_argument("--device", default="auto", help="auto (CUDA with bf16 autocast if present, else CPU), cpu or cuda")
-    parser.add_argument("--max-steps-per-epoch", type=int, default=0, help="cap on optimiser steps per epoch (0: all)")
+    parser.add_argument(
+        "--workers", type=int, default=0, help="DataLoader worker processes (0: load in the main process)"
+    )
+    parser.add_argument(
+        "--device", default="auto", help="auto (CUDA with bf16 autocast if present, else CPU), cpu or cuda"
+    )
+    parser.add_argument(
+        "--max-steps-per-epoch", type=int, default=0, help="cap on optimiser steps per epoch (0: all)"
+    )
     parser.add_argument(
         "--keep-best",
         action="store_true",

@@ -1,18 +1,18 @@
 // SPDX-License-Identifier: Apache-2.0
 #pragma once
 
-#include <atomic>
 #include <Eigen/Dense>
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include "mofeas/robot/assets.hpp"
 #include "mofeas/collision/checker.hpp"
 #include "mofeas/io/shard_io.hpp"
 #include "mofeas/labelling/labeller.hpp"
+#include "mofeas/robot/assets.hpp"
 
 namespace mofeas::cascade {
 
@@ -32,14 +32,14 @@ std::string expected_input_spec_json();
 /// The export metadata of a model file (`_extra_files["mofeas.json"]`, docs/models.md).
 struct ModelInfo {
   std::string path;
-  std::string family;            ///< nnet, conv3d or ptx.
+  std::string family;  ///< nnet, conv3d or ptx.
   int descriptor_version = 0;
   double threshold = 0.0;        ///< The frozen logit threshold (balanced accuracy on validation scenes).
   std::string canonicalization;  ///< none or target_azimuth.
   std::string training_data_hash;
   std::string torch_version;
   std::string mofeas_version;
-  bool amortized = false;        ///< The module has encode_scene/score_encoded (scene encoded once).
+  bool amortized = false;  ///< The module has encode_scene/score_encoded (scene encoded once).
   /// The module also has sample_points/encode_scene_indexed: score_scene() samples the cloud once per
   /// scene and shares it across target objects (FPS does not depend on the target).
   bool shared_sampling = false;
@@ -47,7 +47,7 @@ struct ModelInfo {
   /// shared_sampling the cascade samples them itself (mofeas::geometry::farthest_point_sample: the module's
   /// own sample_points, index for index, in a fraction of the time) and passes them to encode_scene_indexed.
   int sample_points = 0;
-  std::string metadata_json;     ///< The raw metadata.
+  std::string metadata_json;  ///< The raw metadata.
 };
 
 /// Cascade knobs. The same names are used by the Python binding and the CLI flags.
@@ -55,7 +55,7 @@ struct CascadeSettings {
   Mode mode = Mode::kBoth;
   /// Pre-filter threshold tau on the logit; unset = the model's frozen threshold.
   std::optional<double> threshold;
-  int batch_size = 64;     ///< Grasps per classifier call.
+  int batch_size = 64;  ///< Grasps per classifier call.
   /// Encode each scene once and score grasp batches against it (if the model supports it).
   bool amortize_scene = true;
   /// With amortize_scene, run the model's farthest-point sampling natively (ModelInfo::sample_points; the
@@ -105,17 +105,17 @@ struct CascadeStats {
   std::size_t candidates_dropped = 0;  ///< Below tau (prefilter / both).
   std::size_t planner_calls = 0;
   std::size_t feasible_found = 0;
-  double classifier_seconds = 0.0;     ///< Scoring, preprocessing included.
-  double planner_seconds = 0.0;        ///< The labeller's four stages over all planner calls.
-  double total_seconds = 0.0;          ///< Wall clock of the whole call (scene building included).
+  double classifier_seconds = 0.0;  ///< Scoring, preprocessing included.
+  double planner_seconds = 0.0;     ///< The labeller's four stages over all planner calls.
+  double total_seconds = 0.0;       ///< Wall clock of the whole call (scene building included).
 };
 
 /// The result of find_feasible.
 struct CascadeResult {
-  std::vector<float> logits;            ///< One per input grasp.
-  std::vector<std::size_t> order;       ///< The retained candidates, in verification order.
-  std::vector<PlannerCall> calls;       ///< Planner calls made (a prefix of `order`).
-  std::vector<std::size_t> feasible;    ///< Indices into `calls` of the verified feasible grasps.
+  std::vector<float> logits;          ///< One per input grasp.
+  std::vector<std::size_t> order;     ///< The retained candidates, in verification order.
+  std::vector<PlannerCall> calls;     ///< Planner calls made (a prefix of `order`).
+  std::vector<std::size_t> feasible;  ///< Indices into `calls` of the verified feasible grasps.
   CascadeStats stats;
   /// The caller's stop flag ended verification mid-way: `calls` holds the verdicts made before it (the
   /// grasp in flight is dropped), so the result is incomplete.

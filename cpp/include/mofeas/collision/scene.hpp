@@ -53,8 +53,8 @@ class Scene {
 
   /// The same scene with every point within `radius_m` of `center` removed (the labeller's epsilon-ball
   /// around the grasp point). The original is unchanged. The result may be empty (then octree() is null).
-  /// Throws InvalidInput on a non-finite centre or a negative/non-finite radius. Cheap (no distance-field rebuild: the new scene
-  /// shares this one's conservative field, still a valid bound after removing points).
+  /// Throws InvalidInput on a non-finite centre or a negative/non-finite radius. Cheap (no distance-field rebuild: the
+  /// new scene shares this one's conservative field, still a valid bound after removing points).
   std::shared_ptr<const Scene> without_ball(const Eigen::Vector3d& center, double radius_m) const;
 
   /// The same scene without the points whose entry in `remove` is true (one entry per point; throws

@@ -22,12 +22,12 @@ struct ShardScene {
   std::int64_t scene_id = 0;
   std::string camera;
   std::int64_t frame = 0;
-  FloatPoints points;                     ///< [P, 3]
-  std::vector<std::int32_t> object_ids;   ///< [P]
-  std::vector<std::uint8_t> segmentation; ///< [P]
+  FloatPoints points;                                             ///< [P, 3]
+  std::vector<std::int32_t> object_ids;                           ///< [P]
+  std::vector<std::uint8_t> segmentation;                         ///< [P]
   Eigen::Matrix4d robot_base_pose = Eigen::Matrix4d::Identity();  ///< T_table_base
   Eigen::Vector4d table_plane = Eigen::Vector4d(0, 0, 1, 0);
-  GraspRows grasps;                          ///< [G, 17]
+  GraspRows grasps;                            ///< [G, 17]
   std::vector<std::int32_t> grasp_object_ids;  ///< [G]
 };
 
@@ -83,12 +83,12 @@ struct SceneLabels {
 
 /// Root attributes of a label file.
 struct LabelHeader {
-  std::string shard;         ///< Shard file name.
+  std::string shard;  ///< Shard file name.
   std::string shard_sha256;
   std::uint64_t seed = 0;
   std::int64_t max_iterations = 0;
-  std::string settings;      ///< JSON of every labeller setting.
-  std::string link_names;    ///< Label files: JSON list of the robot's link names (cause_link indexes it).
+  std::string settings;    ///< JSON of every labeller setting.
+  std::string link_names;  ///< Label files: JSON list of the robot's link names (cause_link indexes it).
 };
 
 /// Label-file schema version written (2: cause columns); 1 still reads.

@@ -11,23 +11,23 @@ namespace mofeas::io {
 
 /// The shard schema's value ranges (docs/shard-format.md). One home: the C++ reader checks them, and the
 /// Python package's `mofeas.io.validate_scene` calls the same check through the bindings.
-inline constexpr int kMaxObjectId = 87;            ///< Object ids 0..87 (GraspNet-1Billion's 88 models).
-inline constexpr int kFixtureIdBegin = 1000;       ///< Fixture j of the truth group has id 1000 + j (j >= 1).
+inline constexpr int kMaxObjectId = 87;       ///< Object ids 0..87 (GraspNet-1Billion's 88 models).
+inline constexpr int kFixtureIdBegin = 1000;  ///< Fixture j of the truth group has id 1000 + j (j >= 1).
 inline constexpr int kMaxFixtureId = 1999;
 inline constexpr std::uint8_t kSegTable = 0, kSegObject = 1, kSegFixture = 2;
-inline constexpr double kMaxOpeningM = 0.08;       ///< The Panda's largest finger opening.
+inline constexpr double kMaxOpeningM = 0.08;  ///< The Panda's largest finger opening.
 inline constexpr double kMaxScore = 1.1;
 inline constexpr std::size_t kMaxDatasetElements = 50000000;  ///< More is "implausibly large".
 
 /// What made a synthetic scene (`/scenes/<key>/truth`, schema 2): objects and fixtures.
 struct SceneTruth {
-  std::vector<std::int32_t> object_ids;   ///< [O]
-  std::vector<std::int32_t> mesh_ids;     ///< [O]
-  std::vector<double> scales;             ///< [O, 3] row-major
-  std::vector<double> poses;              ///< [O, 4, 4] row-major
-  std::vector<std::string> fixture_kinds; ///< [F] (fixture 0 is the table)
-  std::vector<double> fixture_poses;      ///< [F, 4, 4]
-  std::vector<double> fixture_extents;    ///< [F, 3]
+  std::vector<std::int32_t> object_ids;    ///< [O]
+  std::vector<std::int32_t> mesh_ids;      ///< [O]
+  std::vector<double> scales;              ///< [O, 3] row-major
+  std::vector<double> poses;               ///< [O, 4, 4] row-major
+  std::vector<std::string> fixture_kinds;  ///< [F] (fixture 0 is the table)
+  std::vector<double> fixture_poses;       ///< [F, 4, 4]
+  std::vector<double> fixture_extents;     ///< [F, 3]
   /// The shapes as stored (the validator checks them against O and F).
   std::vector<std::size_t> object_ids_shape, mesh_ids_shape, scales_shape, poses_shape, fixture_kinds_shape,
       fixture_poses_shape, fixture_extents_shape;
@@ -35,15 +35,15 @@ struct SceneTruth {
 
 /// A scene's arrays as stored, with their shapes, before any check: what validate_scene judges.
 struct SceneArrays {
-  std::vector<float> points;                ///< [P, 3] float32
-  std::vector<std::int32_t> object_ids;     ///< [P]
-  std::vector<std::uint8_t> segmentation;   ///< [P]
-  std::vector<double> robot_base_pose;      ///< [4, 4] row-major
-  std::vector<double> table_plane;          ///< [4]
-  std::vector<float> grasps;                ///< [G, 17]
+  std::vector<float> points;                   ///< [P, 3] float32
+  std::vector<std::int32_t> object_ids;        ///< [P]
+  std::vector<std::uint8_t> segmentation;      ///< [P]
+  std::vector<double> robot_base_pose;         ///< [4, 4] row-major
+  std::vector<double> table_plane;             ///< [4]
+  std::vector<float> grasps;                   ///< [G, 17]
   std::vector<std::int32_t> grasp_object_ids;  ///< [G]
-  std::vector<std::size_t> points_shape, object_ids_shape, segmentation_shape, robot_base_pose_shape,
-      table_plane_shape, grasps_shape, grasp_object_ids_shape;
+  std::vector<std::size_t> points_shape, object_ids_shape, segmentation_shape, robot_base_pose_shape, table_plane_shape,
+      grasps_shape, grasp_object_ids_shape;
   std::optional<SceneTruth> truth;
 };
 

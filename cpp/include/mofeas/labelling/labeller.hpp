@@ -13,10 +13,9 @@
 #include <string>
 #include <vector>
 
-#include "mofeas/io/shard_schema.hpp"
-
 #include "mofeas/collision/checker.hpp"
 #include "mofeas/collision/scene.hpp"
+#include "mofeas/io/shard_schema.hpp"
 #include "mofeas/planning/rrt_connect.hpp"
 #include "mofeas/robot/ik.hpp"
 #include "mofeas/robot/kinematics.hpp"
@@ -111,7 +110,7 @@ struct LabelSettings {
   /// Padding of the collision checker's distance field (its early-out; verdicts do not depend on it).
   /// Each grasp rebuilds its scene without the epsilon ball, so a small field is faster overall.
   double scene_distance_field_margin_m = 0.05;
-  bool use_table_plane = true;       ///< Treat the shard's table plane as a solid half-space.
+  bool use_table_plane = true;  ///< Treat the shard's table plane as a solid half-space.
   /// The solid table starts this far below the table plane, so a robot base standing on the table
   /// surface (the usual T_table_base) does not touch it.
   double table_clearance_m = 0.002;
@@ -139,8 +138,8 @@ struct GraspLabel {
   /// ik, pregrasp_ik, path, approach; 0 if not reached. Building the grasp's epsilon-ball scene counts
   /// towards the stage whose collision query first needs it.
   std::array<double, kStageCount> stage_seconds{};
-  std::vector<Eigen::VectorXd> trajectory;           ///< If keep_trajectory and feasible.
-  std::string message;                               ///< Why invalid input (empty otherwise).
+  std::vector<Eigen::VectorXd> trajectory;  ///< If keep_trajectory and feasible.
+  std::string message;                      ///< Why invalid input (empty otherwise).
   /// The deciding cause (kNone when feasible). For a contact: the robot link (model link index, -1 if
   /// none), the obstacle's object id (-1 if not an object), the configuration that collided and, for
   /// the approach, its step (0 = pre-grasp .. approach_steps - 1 = the grasp; -1 otherwise).
@@ -167,7 +166,7 @@ struct GraspLabel {
 /// One grasp as the validity model needs it (robot base frame).
 struct GraspContext {
   TargetExclusion rule = TargetExclusion::kJaw;
-  Eigen::Vector3d grasp_point = Eigen::Vector3d::Zero();  ///< t.
+  Eigen::Vector3d grasp_point = Eigen::Vector3d::Zero();       ///< t.
   Eigen::Isometry3d tcp_pose = Eigen::Isometry3d::Identity();  ///< The TCP at the grasp.
   double opening_m = 0.0;
   int target_object_id = -1;
@@ -207,8 +206,8 @@ class ValidityModel {
 
 /// The labeller's own cheap checks of one grasp (the non-learned baseline of Table 1).
 struct CheapChecks {
-  bool valid = false;          ///< The grasp row is well formed.
-  bool ik = false;             ///< Grasp IK succeeds (from home, with the IK settings' restarts).
+  bool valid = false;                ///< The grasp row is well formed.
+  bool ik = false;                   ///< Grasp IK succeeds (from home, with the IK settings' restarts).
   bool gripper_at_grasp = false;     ///< The gripper alone at the grasp TCP is free.
   bool gripper_at_pregrasp = false;  ///< The gripper alone at the pre-grasp TCP is free.
   bool passed() const { return valid && ik && gripper_at_grasp && gripper_at_pregrasp; }
@@ -251,8 +250,8 @@ class Obstacles {
 /// collision::PointObstacles; no per-grasp octree is built.
 class CheckerValidity : public ValidityModel {
  public:
-  CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
-                  std::shared_ptr<const Obstacles> obstacles, collision::CheckerSettings settings = {});
+  CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry, std::shared_ptr<const Obstacles> obstacles,
+                  collision::CheckerSettings settings = {});
   /// A scene without object ids (every point is a distractor).
   CheckerValidity(std::shared_ptr<const collision::RobotGeometry> geometry,
                   std::shared_ptr<const collision::Scene> scene, collision::CheckerSettings settings = {});
@@ -307,8 +306,8 @@ class Labeller {
   /// Every wait is bounded: settings.planner.time_limit_s caps the whole grasp (all four stages, edge
   /// checks included; GraspLabel::capped), and `stop` (optional, e.g. set by a signal handler) abandons it
   /// within milliseconds (GraspLabel::abandoned).
-  GraspLabel label(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity,
-                   std::uint64_t seed, const std::atomic<bool>* stop = nullptr);
+  GraspLabel label(const Grasp& grasp, const Eigen::Isometry3d& base_pose, ValidityModel& validity, std::uint64_t seed,
+                   const std::atomic<bool>* stop = nullptr);
 
   /// The baseline's checks: grasp IK, and the gripper alone at the grasp and at the pre-grasp, under
   /// the settings' target exclusion. No planning. Never throws on a bad grasp (valid = false).
@@ -329,9 +328,9 @@ class Labeller {
 
 /// One scene's inputs, as read from a shard (table frame).
 struct SceneInput {
-  collision::PointMatrix points;                   ///< [P, 3], table frame.
+  collision::PointMatrix points;                                ///< [P, 3], table frame.
   Eigen::Isometry3d base_pose = Eigen::Isometry3d::Identity();  ///< T_table_base.
-  std::optional<Eigen::Vector4d> table_plane;      ///< (n, d) in the table frame.
+  std::optional<Eigen::Vector4d> table_plane;                   ///< (n, d) in the table frame.
   std::vector<int> object_ids;  ///< [P] per point (-1 table), or empty (then no point is a table point).
   std::vector<Grasp> grasps;
 };

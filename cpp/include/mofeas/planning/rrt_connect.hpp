@@ -69,12 +69,12 @@ struct RrtConnectSettings {
 
 /// What one plan() spent its work on (both searches together).
 struct PlanStats {
-  long validity_queries = 0;     ///< StateValidityFn calls.
-  long memo_hits = 0;            ///< validity queries answered by the plan's memo of valid states (no call).
-  long certificate_queries = 0;  ///< MotionCertificateFn calls.
-  long certified_states = 0;     ///< Edge states proven valid by a certificate without a query.
-  double collision_time_s = 0.0;  ///< profile: time inside both callbacks.
-  double nn_time_s = 0.0;         ///< profile: time in the trees' nearest-neighbour structure (add + query).
+  long validity_queries = 0;           ///< StateValidityFn calls.
+  long memo_hits = 0;                  ///< validity queries answered by the plan's memo of valid states (no call).
+  long certificate_queries = 0;        ///< MotionCertificateFn calls.
+  long certified_states = 0;           ///< Edge states proven valid by a certificate without a query.
+  double collision_time_s = 0.0;       ///< profile: time inside both callbacks.
+  double nn_time_s = 0.0;              ///< profile: time in the trees' nearest-neighbour structure (add + query).
   long start_tree = 0, goal_tree = 0;  ///< profile: tree sizes when the last search ended.
 };
 
@@ -113,9 +113,8 @@ struct PlanResult {
 /// own validity function / collision checker). OMPL's log is set to warnings on construction.
 class RrtConnectPlanner {
  public:
-  RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const Eigen::VectorXd& upper_limits,
-                    StateValidityFn validity, RrtConnectSettings settings = {},
-                    MotionCertificateFn certificate = nullptr);
+  RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const Eigen::VectorXd& upper_limits, StateValidityFn validity,
+                    RrtConnectSettings settings = {}, MotionCertificateFn certificate = nullptr);
   ~RrtConnectPlanner();
   RrtConnectPlanner(const RrtConnectPlanner&) = delete;
   RrtConnectPlanner& operator=(const RrtConnectPlanner&) = delete;

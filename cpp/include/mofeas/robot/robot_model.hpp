@@ -14,39 +14,39 @@ namespace mofeas::robot {
 struct CollisionShape {
   enum class Type { kMesh, kBox, kSphere, kCylinder };
   Type type = Type::kMesh;
-  std::string mesh_path;                        ///< Resolved absolute path (kMesh only).
+  std::string mesh_path;  ///< Resolved absolute path (kMesh only).
   Eigen::Vector3d mesh_scale = Eigen::Vector3d::Ones();
   Eigen::Vector3d box_size = Eigen::Vector3d::Zero();  ///< Full extents (kBox).
-  double radius = 0.0;                          ///< kSphere, kCylinder.
-  double length = 0.0;                          ///< kCylinder.
+  double radius = 0.0;                                 ///< kSphere, kCylinder.
+  double length = 0.0;                                 ///< kCylinder.
   Eigen::Isometry3d origin = Eigen::Isometry3d::Identity();
 };
 
 /// How a link moves relative to its parent.
 enum class JointType {
-  kFixed,    ///< Rigid.
-  kArm,      ///< A revolute joint of the serial arm chain, driven by q[joint_index].
-  kFinger,   ///< A prismatic gripper joint, driven by half the finger opening.
+  kFixed,   ///< Rigid.
+  kArm,     ///< A revolute joint of the serial arm chain, driven by q[joint_index].
+  kFinger,  ///< A prismatic gripper joint, driven by half the finger opening.
 };
 
 /// A link and the joint that attaches it to its parent. Links are stored parents first.
 struct Link {
   std::string name;
-  int parent = -1;                                              ///< Index into links(), -1 for the root.
+  int parent = -1;                                                 ///< Index into links(), -1 for the root.
   Eigen::Isometry3d joint_origin = Eigen::Isometry3d::Identity();  ///< Parent link -> joint frame.
   JointType joint_type = JointType::kFixed;
   std::string joint_name;
-  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();              ///< Joint axis in the joint frame.
-  int joint_index = -1;                                         ///< kArm: index into q.
-  double finger_lower = 0.0, finger_upper = 0.0;                ///< kFinger: travel limits (m).
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< Joint axis in the joint frame.
+  int joint_index = -1;                             ///< kArm: index into q.
+  double finger_lower = 0.0, finger_upper = 0.0;    ///< kFinger: travel limits (m).
   std::vector<CollisionShape> collisions;
 };
 
 /// Options for RobotModel::load.
 struct RobotLoadOptions {
-  std::string srdf_path;                          ///< Optional: home state and allowed-collision pairs.
-  std::string base_link;                          ///< Empty: the URDF root.
-  std::string tip_link = "panda_hand_tcp";        ///< The TCP frame; the arm chain ends here.
+  std::string srdf_path;                            ///< Optional: home state and allowed-collision pairs.
+  std::string base_link;                            ///< Empty: the URDF root.
+  std::string tip_link = "panda_hand_tcp";          ///< The TCP frame; the arm chain ends here.
   std::map<std::string, std::string> package_dirs;  ///< package name -> directory, for package:// URIs.
 };
 

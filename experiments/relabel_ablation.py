@@ -8,7 +8,7 @@ jitter, moves points across voxel boundaries, so it changes the labeller's own v
 the scene. This tool applies the same perturbation and asks the labeller again. It then reports how many
 labels change, and the model's AUROC against the stored and against the relabelled verdicts.
 
-    python tools/relabel_ablation.py --model runs/graspfc_nnet.ts --shards data/novel/*.h5 --labels labels \
+    python experiments/relabel_ablation.py --model runs/graspfc_nnet.ts --shards data/novel/*.h5 --labels labels \
         --yaw 0 30 90 --jitter-mm 5 --out out/relabel.json
 """
 
@@ -49,13 +49,12 @@ def main() -> int:
     args = ap.parse_args()
 
     import torch
-    from tqdm import tqdm
-
     from mofeas import io
     from mofeas.labelling import default_settings, label
     from mofeas.models.dataset import grasp_segmentation, table_to_base
     from mofeas.models.export import quiet_jit
     from mofeas.models.metrics import auroc
+    from tqdm import tqdm
 
     torch.set_num_threads(1)
     with quiet_jit():
@@ -74,7 +73,9 @@ def main() -> int:
         planner.max_iterations = label_file.max_iterations
         label_settings.planner = planner
         if json.loads(label_settings.to_json()) != label_file.settings:
-            raise SystemExit(f"{label_file.path}: labelled with other settings than the defaults; relabel those first")
+            raise SystemExit(
+                f"{label_file.path}: labelled with other settings than the defaults; relabel those first"
+            )
         keep = stored.failure_stage != 5  # invalid_input rows have no verdict to compare
         t_tb = scene.robot_base_pose
         r_tb, p_tb = t_tb[:3, :3], t_tb[:3, 3]
@@ -88,7 +89,9 @@ def main() -> int:
                 pts = pts @ rot.T
                 grasps = rotate_rows(grasps, rot, np.zeros(3))
             else:
-                rng = np.random.default_rng([args.seed, zlib.crc32(f"{pathlib.Path(shard).name}/{key}".encode())])
+                rng = np.random.default_rng(
+                    [args.seed, zlib.crc32(f"{pathlib.Path(shard).name}/{key}".encode())]
+                )
                 pts = pts + rng.normal(0.0, value / 1000.0, pts.shape)
             # the labeller takes the table frame: x_table = R_tb x_base + p_tb
             out = label(

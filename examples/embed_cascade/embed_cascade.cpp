@@ -43,8 +43,8 @@ int main(int argc, char** argv) {
         "\"planner_calls\": %zu, \"feasible_found\": %zu, \"first_feasible_grasp\": %ld, \"waypoints\": %zu, "
         "\"classifier_ms\": %.3f, \"planner_ms\": %.3f}\n",
         cascade.info().family.c_str(), mofeas::cascade::to_string(settings.mode).c_str(), scene.key.c_str(),
-        r.stats.candidates, r.stats.candidates_dropped, r.stats.planner_calls, r.stats.feasible_found, first,
-        waypoints, 1e3 * r.stats.classifier_seconds, 1e3 * r.stats.planner_seconds);
+        r.stats.candidates, r.stats.candidates_dropped, r.stats.planner_calls, r.stats.feasible_found, first, waypoints,
+        1e3 * r.stats.classifier_seconds, 1e3 * r.stats.planner_seconds);
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "embed_cascade: %s\n", e.what());

@@ -31,12 +31,11 @@ import importlib.util
 import pathlib
 import xml.etree.ElementTree as ET
 
-import numpy as np
-
 import mofeas
+import numpy as np
 from mofeas import labelling
 
-_TOOLS = pathlib.Path(__file__).resolve().parent
+_TOOLS = pathlib.Path(__file__).resolve().parents[3] / "tools"
 
 
 def _pybullet_checker_class():
@@ -61,8 +60,12 @@ class AnalyticIk:
 
     def all_solutions(self, tcp_pose: np.ndarray, samples: int = 90) -> np.ndarray:
         flange = tcp_pose @ self.tcp_offset_inv
-        found = [q for q7 in np.linspace(self.lower[6] + 1e-3, self.upper[6] - 1e-3, samples)
-                 for q in self.frankik.ik_full(flange, None, q7, False) if self._within(q)]
+        found = [
+            q
+            for q7 in np.linspace(self.lower[6] + 1e-3, self.upper[6] - 1e-3, samples)
+            for q in self.frankik.ik_full(flange, None, q7, False)
+            if self._within(q)
+        ]
         return np.array(found).reshape(-1, 7)
 
     def closest(self, tcp_pose: np.ndarray, q_previous: np.ndarray) -> np.ndarray | None:
@@ -70,7 +73,9 @@ class AnalyticIk:
         best = None
         for q7 in np.clip(q_previous[6] + np.linspace(-0.3, 0.3, 31), self.lower[6], self.upper[6]):
             for q in self.frankik.ik_full(flange, q_previous, q7, False):
-                if self._within(q) and (best is None or np.abs(q - q_previous).max() < np.abs(best - q_previous).max()):
+                if self._within(q) and (
+                    best is None or np.abs(q - q_previous).max() < np.abs(best - q_previous).max()
+                ):
                     best = q
         return best
 
@@ -85,8 +90,17 @@ def _pybullet_planning_rrt_connect():
     return planner
 
 
-def pybullet_planning_rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int,
-                                  edge_resolution_rad: float = 0.05, max_time_s: float = float("inf")):
+def pybullet_planning_rrt_connect(
+    valid,
+    start,
+    goal,
+    lower,
+    upper,
+    rng,
+    max_iterations: int,
+    edge_resolution_rad: float = 0.05,
+    max_time_s: float = float("inf"),
+):
     """pybullet-planning's RRT-Connect. Returns (path or None, iterations used = samples drawn).
     ``max_time_s`` is only a safety cap (pybullet-planning's ``max_time``); the budget is the iterations."""
     planner = _pybullet_planning_rrt_connect()
@@ -107,15 +121,32 @@ def pybullet_planning_rrt_connect(valid, start, goal, lower, upper, rng, max_ite
     def collision_fn(q):
         return not valid(np.asarray(q, float))
 
-    path = planner(tuple(start), tuple(goal), distance_fn, sample_fn, extend_fn, collision_fn,
-                   max_iterations=max_iterations, max_time=max_time_s)
+    path = planner(
+        tuple(start),
+        tuple(goal),
+        distance_fn,
+        sample_fn,
+        extend_fn,
+        collision_fn,
+        max_iterations=max_iterations,
+        max_time=max_time_s,
+    )
     if path is None:
         return None, samples[0]
     return np.array(path, dtype=float), samples[0]
 
 
-def rrt_connect(valid, start, goal, lower, upper, rng, max_iterations: int, edge_resolution_rad: float = 0.05,
-                max_time_s: float = float("inf")):
+def rrt_connect(
+    valid,
+    start,
+    goal,
+    lower,
+    upper,
+    rng,
+    max_iterations: int,
+    edge_resolution_rad: float = 0.05,
+    max_time_s: float = float("inf"),
+):
     """Plain RRT-Connect (linear nearest-neighbour scan). Returns (path or None, iterations used)."""
     step = 0.2 * float(np.linalg.norm(upper - lower))
     trees = [([np.asarray(start, float)], [-1]), ([np.asarray(goal, float)], [-1])]
@@ -184,14 +215,18 @@ def _urdf_collision_vertices(description: pathlib.Path) -> dict[str, np.ndarray]
         vertices = []
         for collision in link.findall("collision"):
             origin = collision.find("origin")
-            xyz = np.array([float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
+            xyz = np.array(
+                [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+            )
             rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
             geometry = collision.find("geometry")[0]
             if geometry.tag == "box":
                 half = np.array([float(v) for v in geometry.get("size").split()]) / 2
                 local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
             elif geometry.tag == "mesh":
-                path = geometry.get("filename").replace("package://panda_description/", str(description) + "/")
+                path = geometry.get("filename").replace(
+                    "package://panda_description/", str(description) + "/"
+                )
                 local = np.asarray(trimesh.load(path).vertices)
             else:
                 raise ValueError(f"{name}: unexpected collision geometry {geometry.tag}")
@@ -209,7 +244,9 @@ def jaw_region(checker, opening: float) -> dict[str, float]:
     def frame(name):  # the URDF link frame (not the inertial frame) in the world
         if checker.link[name] == -1:
             raise ValueError(name)
-        state = p.getLinkState(checker.robot, checker.link[name], computeForwardKinematics=True, physicsClientId=c)
+        state = p.getLinkState(
+            checker.robot, checker.link[name], computeForwardKinematics=True, physicsClientId=c
+        )
         T = np.eye(4)
         T[:3, :3] = np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         T[:3, 3] = state[4]
@@ -221,16 +258,30 @@ def jaw_region(checker, opening: float) -> dict[str, float]:
         T = tcp_inv @ frame(name)
         in_tcp[name] = vertices @ T[:3, :3].T + T[:3, 3]
     fingers = np.concatenate([in_tcp["panda_leftfinger"], in_tcp["panda_rightfinger"]])
-    return {"half_breadth_m": float(np.abs(fingers[:, 0]).max()), "half_gap_m": float(np.abs(fingers[:, 1]).min()),
-            "palm_z_m": float(in_tcp["panda_hand"][:, 2].max()), "tip_z_m": float(fingers[:, 2].max())}
+    return {
+        "half_breadth_m": float(np.abs(fingers[:, 0]).max()),
+        "half_gap_m": float(np.abs(fingers[:, 1]).min()),
+        "palm_z_m": float(in_tcp["panda_hand"][:, 2].max()),
+        "tip_z_m": float(fingers[:, 2].max()),
+    }
 
 
 class ReferenceLabeller:
     """Independent labels for the grasps of one scene (table frame = robot base frame here), under the paper's
     ``rule="ball"`` or mofeas' default ``rule="jaw"`` (module docstring)."""
 
-    def __init__(self, points, object_ids, *, rule: str = "ball", epsilon_m=0.03, target_clearance_m=0.001,
-                 table_z=-0.002, edge_resolution_rad=0.05, planner: str = "pybullet_planning"):
+    def __init__(
+        self,
+        points,
+        object_ids,
+        *,
+        rule: str = "ball",
+        epsilon_m=0.03,
+        target_clearance_m=0.001,
+        table_z=-0.002,
+        edge_resolution_rad=0.05,
+        planner: str = "pybullet_planning",
+    ):
         if planner not in ("pybullet_planning", "numpy"):
             raise ValueError(f"planner must be 'pybullet_planning' or 'numpy', got {planner!r}")
         if rule not in ("ball", "jaw"):
@@ -257,8 +308,12 @@ class ReferenceLabeller:
         region = jaw_region(self._probe, min(float(grasp[1]), self.robot.max_opening))
         tcp = labelling.grasp_tcp_pose(np.asarray(grasp, dtype=np.float64))
         local = (self.points[target] - tcp[:3, 3]) @ tcp[:3, :3]
-        inside = ((np.abs(local[:, 0]) <= region["half_breadth_m"]) & (np.abs(local[:, 1]) < region["half_gap_m"])
-                  & (local[:, 2] > region["palm_z_m"]) & (local[:, 2] <= region["tip_z_m"]))
+        inside = (
+            (np.abs(local[:, 0]) <= region["half_breadth_m"])
+            & (np.abs(local[:, 1]) < region["half_gap_m"])
+            & (local[:, 2] > region["palm_z_m"])
+            & (local[:, 2] <= region["tip_z_m"])
+        )
         return self.points[~target], self.points[target][~inside]
 
     def close(self) -> None:
@@ -268,8 +323,11 @@ class ReferenceLabeller:
 
     def checker(self, grasp):
         voxels, spheres = self.obstacles(grasp)
-        return self.checker_class(voxels, np.array([0.0, 0.0, 1.0, -self.table_z]),
-                                  point_obstacles=(spheres, self.target_clearance_m))
+        return self.checker_class(
+            voxels,
+            np.array([0.0, 0.0, 1.0, -self.table_z]),
+            point_obstacles=(spheres, self.target_clearance_m),
+        )
 
     def label(self, grasp, *, max_iterations=10000, seed=0, max_time_s=float("inf")) -> dict:
         width = float(grasp[1])
@@ -304,8 +362,17 @@ class ReferenceLabeller:
             result["stage"] = "path"
             return result
         rng = np.random.default_rng(seed)
-        path, iterations = self.plan(valid, self.home, q_pre, self.ik.lower, self.ik.upper, rng, max_iterations,
-                                     self.edge_resolution_rad, max_time_s)
+        path, iterations = self.plan(
+            valid,
+            self.home,
+            q_pre,
+            self.ik.lower,
+            self.ik.upper,
+            rng,
+            max_iterations,
+            self.edge_resolution_rad,
+            max_time_s,
+        )
         result["iterations"] = iterations
         if path is None:
             result["stage"] = "path"

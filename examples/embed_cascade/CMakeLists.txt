@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 # A stand-alone project that embeds the mofeas cascade through its installed CMake package only:
-#   cmake -S cpp/examples/embed_cascade -B build/embed -DCMAKE_PREFIX_PATH=<mofeas install prefix>
+#   cmake -S examples/embed_cascade -B build/embed -DCMAKE_PREFIX_PATH=<mofeas install prefix>
 cmake_minimum_required(VERSION 3.22)
 project(embed_cascade LANGUAGES CXX)
 set(CMAKE_CXX_STANDARD 17)

@@ -15,9 +15,9 @@ random shelves/cubbies (one seed each) and prints the five with the largest path
 
 This is a measurement, not a test. Usage::
 
-    python tools/probe_fixture_paths.py --seeds 5 \\
+    python experiments/probe_fixture_paths.py --seeds 5 \\
         --config '{"kind": "shelf", "x0": -0.08, "depth": 0.36, "half_width": 0.26, "height": 0.37}'
-    python tools/probe_fixture_paths.py --sweep 60
+    python experiments/probe_fixture_paths.py --sweep 60
 """
 
 from __future__ import annotations
@@ -25,9 +25,8 @@ from __future__ import annotations
 import argparse
 import json
 
-import numpy as np
-
 import mofeas
+import numpy as np
 from mofeas import io, labelling
 
 BASE_OFFSET_X_M = 0.5
@@ -128,12 +127,12 @@ def build(c: dict, rng: np.random.Generator):
     table = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
     points.append(table)
     ids.append(np.full(len(table), -1, np.int32))
-    P, I = np.concatenate(points), np.concatenate(ids)
+    P, ids_all = np.concatenate(points), np.concatenate(ids)
 
     robot = mofeas.load_panda()
     to_base = np.array([BASE_OFFSET_X_M, 0.0, 0.0])
     home = mofeas.CollisionChecker(
-        robot, mofeas.Scene.from_points(P[I >= 0] + to_base, table_plane=(0.0, 0.0, 1.0, 0.01))
+        robot, mofeas.Scene.from_points(P[ids_all >= 0] + to_base, table_plane=(0.0, 0.0, 1.0, 0.01))
     )
     if not home.is_valid(mofeas.HOME, robot.max_opening):
         # The planner starts at home: a fixture through the home pose fails every query at the path stage.
@@ -141,7 +140,7 @@ def build(c: dict, rng: np.random.Generator):
         raise ValueError(f"the home configuration collides with the scene: {contacts}")
     grasps = []
     for k, (centre, size, inside) in enumerate(boxes):
-        others = (I >= 0) & (I != k)
+        others = (ids_all >= 0) & (ids_all != k)
         checker = mofeas.CollisionChecker(
             robot, mofeas.Scene.from_points(P[others] + to_base, table_plane=(0.0, 0.0, 1.0, 0.0))
         )
@@ -172,7 +171,7 @@ def build(c: dict, rng: np.random.Generator):
                 got += 1
     if not grasps:
         raise ValueError("no collision-free grasp on any object")
-    return P, I, np.stack(grasps)
+    return P, ids_all, np.stack(grasps)
 
 
 def random_config(rng: np.random.Generator) -> dict:
@@ -200,8 +199,8 @@ def label_config(c: dict, seeds, settings):
     base[0, 3] = -BASE_OFFSET_X_M
     stages, seconds, iterations, path_rows = [], [], [], []
     for seed in seeds:
-        P, I, G = build(c, np.random.default_rng(seed))
-        r = labelling.label(P, I, G, base, threads=1, settings=settings)
+        P, ids_all, G = build(c, np.random.default_rng(seed))
+        r = labelling.label(P, ids_all, G, base, threads=1, settings=settings)
         stages.append(r["failure_stage"])
         seconds.append(r["stage_seconds"])
         iterations.append(r["iterations"])
@@ -238,9 +237,11 @@ def main() -> None:
             rows.append((counts.get("path", 0) / len(st), k, c, counts))
             print(f"config {k}: {counts}", flush=True)
         n = sum(totals.values())
-        print(f"sweep total over {len(rows)} configs, {n} grasps: "
-              + ", ".join(f"{name} {100 * v / n:.1f}%" for name, v in sorted(totals.items())))
-        for frac, k, c, counts in sorted(rows, key=lambda r: -r[0])[:5]:
+        print(
+            f"sweep total over {len(rows)} configs, {n} grasps: "
+            + ", ".join(f"{name} {100 * v / n:.1f}%" for name, v in sorted(totals.items()))
+        )
+        for frac, k, c, _counts in sorted(rows, key=lambda r: -r[0])[:5]:
             print(f"  config {k}: path {100 * frac:.1f}% {json.dumps(c)}")
         return
     st, sec, it, path_rows = label_config(c, range(args.seeds), settings)
@@ -249,16 +250,22 @@ def main() -> None:
     for s in np.unique(st):
         m = st == s
         mean_ms = 1e3 * sec[m].sum(1).mean()
-        print(f"  {io.FAILURE_STAGES[s]:20s} {m.sum():5d} ({100 * m.mean():5.1f}%)  mean {mean_ms:7.1f} ms"
-              f"  per stage [ik, pre, path, approach] {np.round(1e3 * sec[m].mean(0), 1).tolist()} ms")
+        print(
+            f"  {io.FAILURE_STAGES[s]:20s} {m.sum():5d} ({100 * m.mean():5.1f}%)  mean {mean_ms:7.1f} ms"
+            f"  per stage [ik, pre, path, approach] {np.round(1e3 * sec[m].mean(0), 1).tolist()} ms"
+        )
     planned = np.isin(st, [io.FAILURE_STAGES.index(k) for k in ("none", "path", "approach_collision")])
     if planned.any():
         q = it[planned]
-        print(f"  planner runs {planned.sum()}: iterations median {np.median(q):.0f},"
-              f" p99 {np.percentile(q, 99):.0f}, max {q.max()}, > 1000: {(q > 1000).sum()}")
+        print(
+            f"  planner runs {planned.sum()}: iterations median {np.median(q):.0f},"
+            f" p99 {np.percentile(q, 99):.0f}, max {q.max()}, > 1000: {(q > 1000).sum()}"
+        )
     for row in path_rows:
-        print(f"  path failure: t - front {row[13] - c['x0']:.3f} m, y {row[14]:.3f}, z {row[15]:.3f},"
-              f" approach {np.round(row[4:13].reshape(3, 3)[:, 0], 2).tolist()}")
+        print(
+            f"  path failure: t - front {row[13] - c['x0']:.3f} m, y {row[14]:.3f}, z {row[15]:.3f},"
+            f" approach {np.round(row[4:13].reshape(3, 3)[:, 0], 2).tolist()}"
+        )
 
 
 if __name__ == "__main__":

@@ -1,11 +1,11 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Embedding the mofeas cascade from Python: the twin of cpp/examples/embed_cascade/embed_cascade.cpp.
+"""Embedding the mofeas cascade from Python: the twin of examples/embed_cascade/embed_cascade.cpp.
 
 Load an exported classifier, read one scene of a shard, rank and pre-filter its candidate grasps and let
 the labeller verify them until one is feasible. Prints one JSON line with the same fields as the C++
 example::
 
-    python tools/examples/embed_cascade.py MODEL.ts SHARD.h5 [SCENE_INDEX=0] [MODE=both] [K=1]
+    python examples/embed_cascade/embed_cascade.py MODEL.ts SHARD.h5 [SCENE_INDEX=0] [MODE=both] [K=1]
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import sys
 
 import h5py
 import numpy as np
-
 from mofeas.cascade import Cascade
 
 

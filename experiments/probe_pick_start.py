@@ -9,7 +9,7 @@ grasps on other objects. Reported: how many of those plans exhaust their budget 
 start) and the median CPU time per plan. Approximations, stated: the cloud is used whole (the goal's target
 points stay obstacles, which can only add failures), and only goals that are feasible from home are tried.
 
-    python tools/probe_pick_start.py out/families/shelf/data/seen --scenes 20 --goals 8
+    python experiments/probe_pick_start.py out/families/shelf/data/seen --scenes 20 --goals 8
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ import pathlib
 import time
 
 import numpy as np
-
 from mofeas import _core, io
 from mofeas.labelling import default_settings, label
 from mofeas.robot import load_panda
@@ -36,9 +35,19 @@ def probe(shard_dir: pathlib.Path, scenes: int, goals: int, seed: int) -> dict:
     for path in sorted(shard_dir.glob("*.h5"))[:scenes]:  # `scenes` shards, each several clouds
         shard = io.read_shard(path)
         for key, scene in shard.scenes.items():
-            out = label(scene.points, scene.object_ids, scene.grasps, scene.robot_base_pose,
-                        table_plane=scene.table_plane, seed=0, shard_name=path.name, scene_key=key,
-                        settings=settings, threads=2, robot=robot)
+            out = label(
+                scene.points,
+                scene.object_ids,
+                scene.grasps,
+                scene.robot_base_pose,
+                table_plane=scene.table_plane,
+                seed=0,
+                shard_name=path.name,
+                scene_key=key,
+                settings=settings,
+                threads=2,
+                robot=robot,
+            )
             feasible = np.flatnonzero(out["feasible"])
             offsets, trajectory = out["trajectory_offsets"], out["trajectory"]
             # the approach's steps end each feasible trajectory; its first pose is the pre-grasp
@@ -53,15 +62,29 @@ def probe(shard_dir: pathlib.Path, scenes: int, goals: int, seed: int) -> dict:
             points = scene.points @ base_from_table[:3, :3].T + base_from_table[:3, 3]
             for goal in rng.permutation(others)[:goals]:
                 t0 = time.process_time()
-                result = _core.plan_rrt_connect(robot, points, pregrasp[start], pregrasp[int(goal)], int(goal),
-                                                settings.planner, float(scene.grasps[goal, 1]), None,
-                                                settings.scene_resolution_m, None, True)
+                result = _core.plan_rrt_connect(
+                    robot,
+                    points,
+                    pregrasp[start],
+                    pregrasp[int(goal)],
+                    int(goal),
+                    settings.planner,
+                    float(scene.grasps[goal, 1]),
+                    None,
+                    settings.scene_resolution_m,
+                    None,
+                    True,
+                )
                 cpu.append(time.process_time() - t0)
                 planned += 1
                 unsolved += not result["success"]
-    return {"scenes": scenes_used, "plans": planned, "unsolved": unsolved,
-            "unsolved_fraction": unsolved / planned if planned else float("nan"),
-            "median_cpu_s": float(np.median(cpu)) if cpu else float("nan")}
+    return {
+        "scenes": scenes_used,
+        "plans": planned,
+        "unsolved": unsolved,
+        "unsolved_fraction": unsolved / planned if planned else float("nan"),
+        "median_cpu_s": float(np.median(cpu)) if cpu else float("nan"),
+    }
 
 
 def main() -> None:
@@ -72,8 +95,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     r = probe(args.shards, args.scenes, args.goals, args.seed)
-    print(f"{args.shards}: {r['scenes']} clouds, {r['plans']} plans from a pick start, {r['unsolved']} unsolved "
-          f"at 10,000 iterations ({100 * r['unsolved_fraction']:.1f}%), median {1e3 * r['median_cpu_s']:.0f} ms CPU")
+    print(
+        f"{args.shards}: {r['scenes']} clouds, {r['plans']} plans from a pick start, {r['unsolved']} unsolved "
+        f"at 10,000 iterations ({100 * r['unsolved_fraction']:.1f}%), median {1e3 * r['median_cpu_s']:.0f} ms CPU"
+    )
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 """The structured-family benchmark in one command (issue 14): generate every family and split, label it, audit it,
 and write the label-mix table with the generation and labelling cost.
 
-    python tools/run_families.py --out out/families --scenes 30
-    python tools/run_families.py --out out/families --families shelf,bin --splits seen --scenes 4
+    python experiments/run_families.py --out out/families --scenes 30
+    python experiments/run_families.py --out out/families --families shelf,bin --splits seen --scenes 4
 
 Per family ``F``: shards in ``<out>/F/data/<split>/``, labels in ``<out>/F/labels/``, ``mofeas audit``'s report in
 ``<out>/F/audit/`` (the re-planned false-infeasible rate of the 10k budget at 10x and 100x included). Then
@@ -172,7 +172,7 @@ def render(results: dict, args) -> str:
     lines = [
         (
             f"Structured families: {args.scenes} scenes per split ({args.splits}), preset {args.preset}, seed "
-            f"{args.seed}, {args.threads} threads (`tools/run_families.py`)."
+            f"{args.seed}, {args.threads} threads (`experiments/run_families.py`)."
         ),
         "",
         (
