@@ -148,7 +148,7 @@ void bind_collision(py::module_& m) {
             const int dof = c.checker.model().dof();
             const Eigen::VectorXd q = as_vector(q_in, "q", dof);
             const Eigen::VectorXd direction = as_vector(direction_in, "direction", dof);
-            if (!direction.allFinite()) throw py::value_error("direction: must be finite");
+            if (!direction.allFinite()) throw mofeas::InvalidInput("direction: must be finite");
             std::lock_guard<std::mutex> lock(c.mutex);
             c.checker.validate(q, opening_m);
             return c.checker.free_extent_unchecked(q.data(), direction.data(), opening_m);

@@ -13,6 +13,7 @@
 
 #include "mofeas/collision/checker.hpp"
 #include "mofeas/collision/scene.hpp"
+#include "mofeas/common/error.hpp"
 #include "mofeas/planning/rrt_connect.hpp"
 #include "mofeas/robot/robot_model.hpp"
 #include "numpy_convert.hpp"
@@ -63,8 +64,8 @@ void bind_planning(py::module_& m) {
         const Eigen::VectorXd q0 = as_vector(start, "start", model->dof());
         const Eigen::VectorXd q1 = as_vector(goal, "goal", model->dof());
         if (!(opening_m >= 0.0 && opening_m <= model->max_opening()))
-          throw py::value_error("opening_m = " + std::to_string(opening_m) + " is outside [0, " +
-                                std::to_string(model->max_opening()) + "]");
+          throw mofeas::InvalidInput("opening_m = " + std::to_string(opening_m) + " is outside [0, " +
+                                     std::to_string(model->max_opening()) + "]");
         collision::SceneSettings scene_settings;
         scene_settings.resolution_m = resolution_m;
         if (!table_plane.is_none()) scene_settings.table_plane = as_vector(table_plane, "table_plane", 4);
@@ -78,7 +79,7 @@ void bind_planning(py::module_& m) {
           blocked_lo = std::get<1>(spec);
           blocked_hi = std::get<2>(spec);
           if (blocked < 0 || blocked >= model->dof())
-            throw py::value_error("blocked_joint: joint index " + std::to_string(blocked) + " is out of range");
+            throw mofeas::InvalidInput("blocked_joint: joint index " + std::to_string(blocked) + " is out of range");
         }
         planning::PlanResult result;
         std::uint64_t exact_before = 0, exact_tests = 0;

@@ -4,6 +4,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "mofeas/common/error.hpp"
 #include "mofeas/common/random.hpp"
 #include "mofeas/robot/assets.hpp"
 #include "mofeas/robot/ik.hpp"
@@ -102,8 +103,8 @@ void bind_robot(py::module_& m) {
           [](const RobotModel& r, const py::handle& q_in, double opening_m) {
             const Eigen::VectorXd q = as_vector(q_in, "q", r.dof());
             if (!(opening_m >= 0.0 && opening_m <= r.max_opening()))
-              throw py::value_error("opening_m = " + std::to_string(opening_m) + " is outside [0, " +
-                                    std::to_string(r.max_opening()) + "]");
+              throw mofeas::InvalidInput("opening_m = " + std::to_string(opening_m) + " is outside [0, " +
+                                         std::to_string(r.max_opening()) + "]");
             const auto poses = Kinematics(r).link_poses(q, opening_m);
             py::array_t<double> out({static_cast<py::ssize_t>(poses.size()), py::ssize_t{4}, py::ssize_t{4}});
             auto view = out.mutable_unchecked<3>();
@@ -166,8 +167,8 @@ void bind_robot(py::module_& m) {
             for (py::ssize_t i = 0; i < n; ++i) {
               poses[i].matrix() = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(targets.data(i, 0, 0));
               if ((poses[i].matrix().row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
-                throw py::value_error("targets[" + std::to_string(i) +
-                                      "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
+                throw mofeas::InvalidInput("targets[" + std::to_string(i) +
+                                           "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
             }
             settings.validate();
             py::array_t<double> q_out({n, static_cast<py::ssize_t>(r.dof())});

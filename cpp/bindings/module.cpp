@@ -20,10 +20,13 @@ void bind_cascade(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "mofeas C++ core (private; import mofeas instead)";
-  // pybind11 tries the most recently registered translator first: register the base class first.
-  py::register_exception<mofeas::Error>(m, "MofeasError", PyExc_RuntimeError);
-  py::register_exception<mofeas::FileError>(m, "FileFormatError", PyExc_ValueError);
-  py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", PyExc_ValueError);
+  // The C++ exceptions become subclasses of mofeas.errors' classes (pure Python, their one home), so that
+  // `except mofeas.FileFormatError` catches both halves. pybind11 tries the most recently registered
+  // translator first: register the base class first.
+  const py::module_ errors = py::module_::import("mofeas.errors");
+  py::register_exception<mofeas::Error>(m, "MofeasError", errors.attr("CoreError"));
+  py::register_exception<mofeas::FileError>(m, "FileFormatError", errors.attr("FileFormatError"));
+  py::register_exception<mofeas::InvalidInput>(m, "InvalidInputError", errors.attr("InvalidInputError"));
   mofeas::bindings::bind_robot(m);
   mofeas::bindings::bind_collision(m);
   mofeas::bindings::bind_planning(m);

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <sstream>
 
+#include "mofeas/common/error.hpp"
+
 namespace mofeas::bindings {
 
 std::string shape_string(const py::array& array) {
@@ -18,11 +20,12 @@ py::array_t<double, py::array::c_style> as_float64(const py::handle& object, con
                                                    const std::vector<py::ssize_t>& shape, bool require_finite) {
   py::array array = py::array::ensure(object);
   if (!array)
-    throw py::value_error(std::string(name) + ": expected an array, got " + std::string(py::str(py::type::of(object))));
+    throw mofeas::InvalidInput(std::string(name) + ": expected an array, got " +
+                               std::string(py::str(py::type::of(object))));
   const char kind = array.dtype().kind();
   if (kind != 'f' && kind != 'i' && kind != 'u')
-    throw py::value_error(std::string(name) + ": expected a real numeric array, got dtype " +
-                          std::string(py::str(array.dtype())));
+    throw mofeas::InvalidInput(std::string(name) + ": expected a real numeric array, got dtype " +
+                               std::string(py::str(array.dtype())));
   bool shape_ok = array.ndim() == static_cast<py::ssize_t>(shape.size());
   for (size_t i = 0; shape_ok && i < shape.size(); ++i) shape_ok = shape[i] < 0 || array.shape(i) == shape[i];
   if (!shape_ok) {
@@ -31,7 +34,8 @@ py::array_t<double, py::array::c_style> as_float64(const py::handle& object, con
     for (size_t i = 0; i < shape.size(); ++i)
       expected << (i ? ", " : "") << (shape[i] < 0 ? "N" : std::to_string(shape[i]));
     expected << (shape.size() == 1 ? ",)" : ")");
-    throw py::value_error(std::string(name) + ": expected shape " + expected.str() + ", got " + shape_string(array));
+    throw mofeas::InvalidInput(std::string(name) + ": expected shape " + expected.str() + ", got " +
+                               shape_string(array));
   }
   auto converted = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(array);
   if (require_finite) {
@@ -40,7 +44,7 @@ py::array_t<double, py::array::c_style> as_float64(const py::handle& object, con
       if (!std::isfinite(data[i])) {
         std::ostringstream msg;
         msg << name << ": entry " << i << " (flat index) is " << data[i] << "; NaN and inf are not allowed";
-        throw py::value_error(msg.str());
+        throw mofeas::InvalidInput(msg.str());
       }
   }
   return converted;
@@ -55,7 +59,7 @@ Eigen::Isometry3d as_pose(const py::handle& object, const char* name) {
   auto array = as_float64(object, name, {4, 4});
   Eigen::Matrix4d matrix = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(array.data());
   if ((matrix.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
-    throw py::value_error(std::string(name) + ": last row of a 4x4 pose must be [0, 0, 0, 1]");
+    throw mofeas::InvalidInput(std::string(name) + ": last row of a 4x4 pose must be [0, 0, 0, 1]");
   Eigen::Isometry3d pose;
   pose.matrix() = matrix;
   return pose;

@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "mofeas/common/error.hpp"
 #include "numpy_convert.hpp"
 
 namespace mofeas::bindings {
@@ -20,15 +21,16 @@ labelling::SceneInput scene_input(const py::handle& cloud_points, const py::hand
   const Eigen::Matrix3d rotation = input.base_pose.linear();
   const double orthogonality = (rotation.transpose() * rotation - Eigen::Matrix3d::Identity()).norm();
   if (!(orthogonality <= 1e-4) || rotation.determinant() < 0)
-    throw py::value_error("base_pose: the rotation is not orthonormal and right-handed (|R^T R - I| = " +
-                          std::to_string(orthogonality) + ", det = " + std::to_string(rotation.determinant()) + ")");
+    throw mofeas::InvalidInput(
+        "base_pose: the rotation is not orthonormal and right-handed (|R^T R - I| = " + std::to_string(orthogonality) +
+        ", det = " + std::to_string(rotation.determinant()) + ")");
   if (!table_plane.is_none()) input.table_plane = as_vector(table_plane, "table_plane", 4);
   input.object_ids.resize(p);
   for (py::ssize_t i = 0; i < p; ++i) {
     const double id = ids.at(i);
     if (id != std::floor(id) || id < -1.0 || id > 2147483647.0)
-      throw py::value_error("object_ids[" + std::to_string(i) + "] = " + std::to_string(id) +
-                            ": object ids must be integers >= -1 (-1: table) within int32");
+      throw mofeas::InvalidInput("object_ids[" + std::to_string(i) + "] = " + std::to_string(id) +
+                                 ": object ids must be integers >= -1 (-1: table) within int32");
     input.object_ids[i] = static_cast<int>(id);
   }
   for (py::ssize_t i = 0; i < rows.shape(0); ++i) {

@@ -35,6 +35,7 @@ from collections.abc import Callable, Iterable, Sequence
 import numpy as np
 
 from mofeas import io
+from mofeas.errors import MofeasError
 from mofeas.io.labels import CAUSE_CLASSES, FAILURE_STAGES, Cause
 
 #: The paper's positive rate over all labelled grasps.
@@ -54,7 +55,7 @@ TOP_LINKS = 8
 MAX_EXAMPLES = 10
 
 
-class AuditError(ValueError):
+class AuditError(MofeasError, ValueError):
     """Input the audit refuses (names the file and what is wrong); nothing is written then."""
 
 

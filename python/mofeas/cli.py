@@ -41,8 +41,8 @@ OUTPUTS: dict[str, str] = {
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_BAD_FILE = 0, 1, 2, 3
 
 
-class OutputError(OSError):
-    """``--out`` cannot be written (read-only, not a folder, no space): raised before any work."""
+# ``--out`` cannot be written (read-only, not a folder, no space): raised before any work.
+from mofeas.errors import OutputError  # noqa: E402
 
 
 def check_writable(path: str, kind: str) -> None:

@@ -17,7 +17,7 @@ from mofeas.data import environments, scenes, synth, truth
 FIXTURE_FAMILIES = ("shelf", "cabinet", "bin", "overhang")
 
 
-def _scene(env: str, split: str = "seen", scene_id: int = 100, seed: int = 0) -> scenes.Scene:
+def _scene(env: str, split: str = "seen", scene_id: int = 100, seed: int = 0) -> scenes.SynthScene:
     return scenes.build_scene(split, scene_id, seed, scenes.SceneSettings(env=env))
 
 
@@ -39,6 +39,7 @@ def test_fixtures_are_watertight_solid_boxes(env):
         assert np.allclose(f.pose[:3, :3] @ f.pose[:3, :3].T, np.eye(3), atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env", FIXTURE_FAMILIES + ("dense",))
 @pytest.mark.parametrize("split,scene_id", [("train", 3), ("novel", 161)])
 def test_no_object_intersects_a_fixture_or_another_object(env, split, scene_id):

@@ -55,6 +55,7 @@ def real_inputs(shard, key: str, b: int, keep_every: int = 1):
     return sc.points[keep], seg[keep], grasps
 
 
+@pytest.mark.slow
 def test_round_trip_matches_eager_for_other_n_and_b(exported, data, tmp_path):
     family, model_file = exported
     _, shard = data

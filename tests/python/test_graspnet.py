@@ -37,7 +37,7 @@ def write_fixture(root: pathlib.Path):
     """Renders 2 objects on a table from 3 realsense viewpoints and writes GraspNet's files."""
     rng = np.random.default_rng(0)
     placed = scenes.place_objects(OBJECTS, rng, scenes.SceneSettings())
-    scene = scenes.Scene(SCENE, "seen", placed, 0.35, 0.45, 0.03, np.eye(4), np.zeros((1, 2)))
+    scene = scenes.SynthScene(SCENE, "seen", placed, 0.35, 0.45, 0.03, np.eye(4), np.zeros((1, 2)))
     renderer = sensing.SceneRenderer(scene)
     cam = sensing.realsense(320)
     K = cam.intrinsics()

@@ -262,6 +262,7 @@ def test_grouped_batches_cover_every_sample_once_and_keep_groups_together(toy_sh
 # ---------------------------------------------------------------------------------------------------- trainin
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("family", ["nnet", "conv3d", "ptx"])
 def test_each_family_overfits_a_tiny_labelled_set(tmp_path, toy_shard, family):
     samples = load_samples([toy_shard])[:32]

@@ -33,7 +33,7 @@ def _library_posed(mesh_id, scale, pose) -> np.ndarray:
     return trimesh.transform_points(v, pose)
 
 
-def _cloud(scene: scenes.Scene, t: shards.SceneTruth) -> shards.ShardScene:
+def _cloud(scene: scenes.SynthScene, t: shards.SceneTruth) -> shards.ShardScene:
     """A small cloud of the layout: a few vertices of every object plus table points, no grasps."""
     pts = [np.array([[0.1, 0.1, 0.0], [-0.1, 0.2, 0.0]])]
     ids = [np.array([-1, -1])]

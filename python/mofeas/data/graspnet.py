@@ -303,7 +303,7 @@ class GraspNetDataset:
                 f"{self.camera_dir(scene_id, camera) / 'label' / f'{ann_id:04d}.png'}: shape "
                 f"{label.shape} differs from the depth image {depth.shape}"
             )
-        from mofeas.data.sensing import backproject, transform
+        from mofeas.data.registration import backproject, transform
 
         pts_cam, pix = backproject(depth, K, meta["factor_depth"])
         T = self.table_from_camera(scene_id, camera, ann_id)
@@ -388,23 +388,23 @@ def build_scene_clouds(
     voxel-downsampled; grasps visible in the cloud, up to 20 per object by voxel-FPS selection."""
     from scipy.spatial import cKDTree
 
-    from mofeas.data import sensing
+    from mofeas.data import registration
 
     grasp_settings = grasp_settings or grasp_mod.GraspSettings()
     rng = np.random.default_rng(np.random.SeedSequence([seed, scene_id, CAMERAS.index(camera)]))
-    reg = sensing.SensingSettings(voxel_m=settings.voxel_m)
+    reg = registration.RegistrationSettings(voxel_m=settings.voxel_m)
     frames = [ds.frame(scene_id, camera, a) for a in ann_ids]
     aligned, model = [], None
     for k, f in enumerate(frames):
         pts = f.points
         if settings.register and k > 0:
-            correction = sensing.register_frame(
+            correction = registration.register_frame(
                 pts, model, f.T_table_cam[:3, 3], frames[0].T_table_cam[:3, 3], reg, rng
             )
-            pts = sensing.transform(pts, correction)
+            pts = registration.transform(pts, correction)
         aligned.append(pts)
         merged = pts if model is None else np.concatenate([model, pts])
-        model, _ = sensing.voxel_downsample(merged, np.zeros(len(merged), np.int32), settings.voxel_m)
+        model, _ = registration.voxel_downsample(merged, np.zeros(len(merged), np.int32), settings.voxel_m)
     base = np.eye(4)
     base[0, 3] = -settings.base_offset_x_m
     out = []
@@ -418,8 +418,8 @@ def build_scene_clouds(
         crop = (pts[:, 2] > -0.02) & (pts[:, 2] < 0.5) & (pts[:, :2] >= lo).all(1) & (pts[:, :2] <= hi).all(1)
         pts, ids = pts[crop], ids[crop]
         table = ids < 0
-        tp, ti = sensing.voxel_downsample(pts[table], ids[table], settings.table_voxel_m)
-        op, oi = sensing.voxel_downsample(pts[~table], ids[~table], settings.voxel_m)
+        tp, ti = registration.voxel_downsample(pts[table], ids[table], settings.table_voxel_m)
+        op, oi = registration.voxel_downsample(pts[~table], ids[~table], settings.voxel_m)
         cloud, cids = np.concatenate([tp, op]).astype(np.float32), np.concatenate([ti, oi]).astype(np.int32)
         chosen = []
         for oid, arr in sorted(ds.object_grasps(scene_id, camera, f.ann_id, settings.friction_max).items()):

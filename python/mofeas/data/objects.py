@@ -18,6 +18,8 @@ import pathlib
 import numpy as np
 import trimesh
 
+from mofeas.errors import MofeasError
+
 NUM_OBJECTS = 88
 SPLIT_RANGES = {"seen": range(40), "similar": range(40, 64), "novel": range(64, 88)}
 #: random_urdfs meshes are unit-sized; the URDFs scale them by 0.015 (largest dimension 9-15 cm).
@@ -27,7 +29,7 @@ RANDOM_URDF_IDS = tuple(i for i in range(29) if i != 37)[:28]
 _LIBRARY_SEED = 20261214
 
 
-class MeshError(ValueError):
+class MeshError(MofeasError, ValueError):
     """A mesh that cannot be used: unreadable, empty, NaN vertices, not watertight."""
 
 

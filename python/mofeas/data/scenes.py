@@ -63,7 +63,7 @@ class PlacedObject:
 
 
 @dataclasses.dataclass
-class Scene:
+class SynthScene:
     scene_id: int
     split: str
     objects: list[PlacedObject]
@@ -96,7 +96,7 @@ class Scene:
         return box
 
 
-def observed_tile(scene: Scene) -> Scene:
+def observed_tile(scene: SynthScene) -> SynthScene:
     """What the cameras capture of ``scene``: the scene itself, or for a tiled scene its copy at offset 0 on
     its own stretch of table (the others are the captured cloud tiled, ``sensing.tile_cloud``).
 
@@ -233,7 +233,9 @@ def _num_objects(rng, settings: SceneSettings) -> int:
     return int(max(1, n + rng.integers(-1, 2))) if n >= 4 else n
 
 
-def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = SceneSettings()) -> Scene:
+def build_scene(
+    split: str, scene_id: int, seed: int, settings: SceneSettings = SceneSettings()
+) -> SynthScene:
     """Builds one scene of ``split`` (train, seen, similar, novel, cluttered, unseen).
 
     Raises:
@@ -261,7 +263,7 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
                 placed.append(PlacedObject(o.object_id, T, mesh))
         half_y = settings.tile_spacing_y_m + settings.region_half_y_m + 0.08
         centres = np.array([[0.0, dy] for dy in offsets])
-        return Scene(
+        return SynthScene(
             scene_id,
             split,
             placed,
@@ -286,7 +288,7 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
             ids += choose_objects("novel", rng, count, exclude=ids)
         hy = settings.region_half_y_m * 1.9
         placed = place_objects(sorted(ids), rng, settings, half_xy=(settings.region_half_x_m, hy))
-        return Scene(
+        return SynthScene(
             scene_id,
             split,
             placed,
@@ -298,7 +300,7 @@ def build_scene(split: str, scene_id: int, seed: int, settings: SceneSettings = 
         )
     ids = choose_objects(split, rng, _num_objects(rng, settings))
     placed = place_objects(ids, rng, settings)
-    return Scene(
+    return SynthScene(
         scene_id,
         split,
         placed,
@@ -422,7 +424,7 @@ def _surface_points(mesh: trimesh.Trimesh, spacing: float) -> np.ndarray:
     return np.concatenate(out)
 
 
-def build_structured_scene(split: str, scene_id: int, seed: int, settings: SceneSettings) -> Scene:
+def build_structured_scene(split: str, scene_id: int, seed: int, settings: SceneSettings) -> SynthScene:
     """One scene of a structured family: fixtures (re-drawn until they fit the table), objects chosen from
     the split that fit the supports, placed on them, and a base pose from ``settings.base_range`` whose home
     configuration is clear of the fixtures (re-drawn from its own stream otherwise).
@@ -462,7 +464,7 @@ def build_structured_scene(split: str, scene_id: int, seed: int, settings: Scene
             f"{env} scene {scene_id} of split {split!r}: no base pose in 50 draws leaves home clear"
         )
     centres = np.array([s.frame[:2, 3] for s in layout.supports])
-    return Scene(
+    return SynthScene(
         scene_id,
         split,
         placed,

@@ -2,7 +2,7 @@
 """Ground truth of synthetic scenes: what made a scene, as stored in a shard's ``truth`` group (schema v2).
 
 :func:`scene_truth` derives a :class:`~mofeas.io.shards.SceneTruth` from a built layout
-(:class:`mofeas.data.scenes.Scene`) and checks that the library meshes, scaled and posed as it says,
+(:class:`mofeas.data.scenes.SynthScene`) and checks that the library meshes, scaled and posed as it says,
 reproduce the layout's meshes. :func:`object_meshes` and :func:`fixture_meshes` rebuild the true surfaces of
 a scene read from a shard, in the table frame, for audits of the labels against the real geometry.
 """
@@ -18,7 +18,7 @@ from mofeas.data import objects
 from mofeas.io import shards
 
 if TYPE_CHECKING:
-    from mofeas.data.scenes import Scene
+    from mofeas.data.scenes import SynthScene
 
 #: ``fixture_kinds`` entry of the table top (always fixture 0 of a synthetic scene).
 TABLE = "table"
@@ -48,8 +48,8 @@ def box_fixture(extents, pose) -> trimesh.Trimesh:
     )
 
 
-def table_fixture(scene: Scene) -> tuple[str, np.ndarray, np.ndarray]:
-    """``(kind, pose, extents)`` of the table top of a layout: the box of :meth:`Scene.table_mesh`, its top
+def table_fixture(scene: SynthScene) -> tuple[str, np.ndarray, np.ndarray]:
+    """``(kind, pose, extents)`` of the table top of a layout: the box of :meth:`SynthScene.table_mesh`, its top
     face at z = 0."""
     pose = np.eye(4)
     pose[2, 3] = -scene.table_thickness_m / 2
@@ -57,7 +57,7 @@ def table_fixture(scene: Scene) -> tuple[str, np.ndarray, np.ndarray]:
     return TABLE, pose, extents
 
 
-def scene_truth(scene: Scene, tolerance_m: float = MESH_TOLERANCE_M) -> shards.SceneTruth:
+def scene_truth(scene: SynthScene, tolerance_m: float = MESH_TOLERANCE_M) -> shards.SceneTruth:
     """The ground truth of a built layout: its objects (library mesh, scale, pose) and fixtures (the table
     top, then the structured family's boxes, whose cloud points carry object id
     ``environments.FIXTURE_ID_BEGIN + j``).

@@ -15,7 +15,6 @@ from mofeas.io.labels import (
     write_labels,
 )
 from mofeas.io.shards import (
-    FIXTURE_ID_BEGIN,
     GRASP_ARRAY_LEN,
     Grasps,
     Shard,
@@ -72,3 +71,13 @@ __all__ = [
     "write_labels",
     "write_shard",
 ]
+
+
+def __getattr__(name: str):
+    """``FIXTURE_ID_BEGIN`` and the other schema constants of :mod:`mofeas.io.shards`, read from the C++ schema
+    on first use (so that ``import mofeas.io`` needs no compiled extension)."""
+    from mofeas.io import shards
+
+    if name in shards._SCHEMA_CONSTANTS:
+        return getattr(shards, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import os
 import pathlib
 from collections.abc import Iterable, Iterator
@@ -19,28 +20,50 @@ from collections.abc import Iterable, Iterator
 import h5py
 import numpy as np
 
-from mofeas import _core
-from mofeas._core import FileFormatError
+from mofeas.errors import FileFormatError
 
 SHARD_FORMAT = "mofeas-shard"
 #: Shard schema version :func:`write_shard` writes (v2 added the optional per-scene ``truth`` group).
 SCHEMA_VERSION = 2
 #: Shard schema versions the reader accepts (a v1 shard is a v2 shard without ``truth`` groups).
 SCHEMA_VERSIONS = (1, 2)
-#: The schema's constants come from the C++ reader (cpp/include/mofeas/io/shard_schema.hpp), their one home.
-_SCHEMA = _core.SHARD_SCHEMA
-#: Largest library object id (``mofeas.data.objects.NUM_OBJECTS - 1``; GraspNet has the same 88 objects).
-MAX_OBJECT_ID = int(_SCHEMA["max_object_id"])
+
+
+@functools.cache
+def _schema() -> dict:
+    """The schema's constants, from the C++ reader (cpp/include/mofeas/io/shard_schema.hpp), their one home.
+    Read on first use, so that ``mofeas.io`` imports without the compiled extension."""
+    from mofeas import _core
+
+    return dict(_core.SHARD_SCHEMA)
+
+
+#: Module constants read from :func:`_schema` on first access (PEP 562):
+#: ``MAX_OBJECT_ID``: largest library object id (``mofeas.data.objects.NUM_OBJECTS - 1``; GraspNet has the same
+#: 88 objects); ``FIXTURE_ID_BEGIN``: cloud object ids from here on are fixtures (id ``FIXTURE_ID_BEGIN + j`` is
+#: fixture ``j`` of the scene's ``truth`` group, j >= 1; fixture 0, the table top, keeps id -1; the C++
+#: labeller's kFixtureObjectIdBegin); ``MAX_FIXTURE_ID``: the largest fixture id a scene may use (999
+#: fixtures); ``SEG_TABLE``, ``SEG_OBJECT``, ``SEG_FIXTURE``: the ``segmentation`` classes;
+#: ``PANDA_MAX_OPENING_M``: the jaw opening limit of the Panda hand (m).
+_SCHEMA_CONSTANTS = {
+    "MAX_OBJECT_ID": ("max_object_id", int),
+    "FIXTURE_ID_BEGIN": ("fixture_id_begin", int),
+    "MAX_FIXTURE_ID": ("max_fixture_id", int),
+    "SEG_TABLE": ("seg_table", int),
+    "SEG_OBJECT": ("seg_object", int),
+    "SEG_FIXTURE": ("seg_fixture", int),
+    "PANDA_MAX_OPENING_M": ("max_opening_m", float),
+}
+
+
+def __getattr__(name: str):
+    if name in _SCHEMA_CONSTANTS:
+        key, kind = _SCHEMA_CONSTANTS[name]
+        return kind(_schema()[key])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 GRASP_ARRAY_LEN = 17
-#: Cloud object ids from here on are fixtures: id ``FIXTURE_ID_BEGIN + j`` is fixture ``j`` of the scene's
-#: ``truth`` group (j >= 1; fixture 0, the table top, keeps id -1). The C++ labeller's kFixtureObjectIdBegin.
-FIXTURE_ID_BEGIN = int(_SCHEMA["fixture_id_begin"])
-#: Largest fixture id a scene may use (999 fixtures).
-MAX_FIXTURE_ID = int(_SCHEMA["max_fixture_id"])
-#: ``segmentation`` classes: table, object, fixture.
-SEG_TABLE, SEG_OBJECT, SEG_FIXTURE = (int(_SCHEMA[k]) for k in ("seg_table", "seg_object", "seg_fixture"))
-#: Jaw opening limit of the Panda hand (m).
-PANDA_MAX_OPENING_M = float(_SCHEMA["max_opening_m"])
 #: Distance from ``panda_hand_tcp`` to the end of the finger pads along the approach axis (m).
 TCP_TO_PAD_END_M = 0.0095
 #: Pre-grasp standoff along the approach axis (m).
@@ -254,7 +277,10 @@ def scene_key(index: int) -> str:
 def segmentation_of(object_ids: np.ndarray) -> np.ndarray:
     """The ``segmentation`` a scene's ``object_ids`` imply: 0 table (-1), 1 object, 2 fixture."""
     ids = np.asarray(object_ids)
-    seg = np.where(ids >= FIXTURE_ID_BEGIN, SEG_FIXTURE, np.where(ids >= 0, SEG_OBJECT, SEG_TABLE))
+    c = _schema()
+    seg = np.where(
+        ids >= c["fixture_id_begin"], c["seg_fixture"], np.where(ids >= 0, c["seg_object"], c["seg_table"])
+    )
     return seg.astype(np.uint8)
 
 
@@ -270,6 +296,8 @@ def validate_scene(scene: ShardScene, where: str = "scene") -> None:
     one implementation, so a scene Python writes is one the labeller reads, and a file both readers refuse
     gets the same message from each.
     """
+    from mofeas import _core
+
     _core.validate_shard_scene(scene, where)
 
 
@@ -281,6 +309,8 @@ def validate_truth(truth: SceneTruth, where: str = "truth", scene: ShardScene | 
     Raises:
         ValueError: naming ``where/<dataset>`` and the offending value.
     """
+    from mofeas import _core
+
     _core.validate_shard_truth(truth, where, scene)
 
 
@@ -432,7 +462,7 @@ def _read_dataset(path, grp: h5py.Group, name: str, spec: dict = _SCENE_DATASETS
         raise _fail(path, where, f"dtype {ds.dtype}, expected {np.dtype(dtype)}")
     if len(ds.shape) != ndim:
         raise _fail(path, where, f"shape {ds.shape}, expected {ndim} dimensions")
-    if ds.size > _SCHEMA["max_dataset_elements"]:
+    if ds.size > _schema()["max_dataset_elements"]:
         raise _fail(path, where, f"implausibly large ({ds.shape})")
     return ds[()]
 
@@ -487,6 +517,8 @@ def check_shard(path: os.PathLike | str, key: str | None = None) -> None:
     if not pathlib.Path(path).is_file():
         _open(path)  # the same "no such file" / "is a directory" errors
     try:
+        from mofeas import _core
+
         _core.check_shard(os.fspath(path), key)
     except FileFormatError as e:
         raise ShardError(str(e)) from None

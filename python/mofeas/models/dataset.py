@@ -102,7 +102,7 @@ def samples_hash(samples: Sequence[Sample]) -> str:
 
 
 @dataclasses.dataclass
-class Scene:
+class TrainScene:
     points: torch.Tensor  # [P, 3] base frame
     object_ids: torch.Tensor  # [P] int64, -1 table
     grasps: torch.Tensor  # [G, 17] base frame
@@ -123,12 +123,12 @@ def table_to_base(
     return pts.astype(np.float32), g.astype(np.float32)
 
 
-def load_scene(shard: str, key: str) -> Scene:
+def load_scene(shard: str, key: str) -> TrainScene:
     """One scene of a shard (read and validated by :func:`mofeas.io.read_scene`) in the robot base frame."""
     scene = io.read_scene(shard, key)
     pts, grasps = table_to_base(scene.points, scene.grasps, scene.robot_base_pose)
     ids = scene.object_ids.astype(np.int64)
-    return Scene(torch.from_numpy(pts), torch.from_numpy(ids), torch.from_numpy(grasps))
+    return TrainScene(torch.from_numpy(pts), torch.from_numpy(ids), torch.from_numpy(grasps))
 
 
 def grasp_segmentation(object_ids: torch.Tensor, object_id: int) -> torch.Tensor:
@@ -165,13 +165,13 @@ class GraspDataset(Dataset):
         self.transform_changes_points = transform_changes_points
         self.seed = seed
         self.epoch = 0
-        self._scenes: dict[tuple[str, str], Scene] = {}
+        self._scenes: dict[tuple[str, str], TrainScene] = {}
         self._fps: dict[tuple[str, str], torch.Tensor | None] = {}
 
     def __len__(self) -> int:
         return len(self.samples)
 
-    def scene(self, shard: str, key: str) -> Scene:
+    def scene(self, shard: str, key: str) -> TrainScene:
         k = (shard, key)
         if k not in self._scenes:
             self._scenes[k] = load_scene(shard, key)

@@ -25,7 +25,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from mofeas._core import FileFormatError
+from mofeas.errors import FileFormatError
 from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor, farthest_point_sample
 
 EXPORT_FORMAT = "mofeas-graspfc-torchscript"
