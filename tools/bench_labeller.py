@@ -39,7 +39,7 @@ import h5py
 import mofeas
 import numpy as np
 from mofeas import _core, io, labelling
-from mofeas.io.shards import approach_rotation
+from mofeas.grasp import approach_rotation
 
 
 def surface_box(center, size, step=0.005) -> np.ndarray:

@@ -135,6 +135,54 @@ void bind_labelling(py::module_& m) {
       "The non-learned baseline's checks per grasp [G, 17] (table frame): grasp IK from home, and the gripper "
       "alone at the grasp and at the pre-grasp under the settings' target exclusion. No planning.");
 
+  // The grasp -> TCP -> pre-grasp rule (labelling::tcp_pose, its one home) for Python: mofeas.grasp calls these.
+  m.attr("TCP_TO_PAD_END_M") = labelling::kTcpToPadEndM;
+  m.def("grasp_to_tcp_rotation", &labelling::grasp_to_tcp_rotation,
+        "R_gt: the TCP axes in the grasp frame (TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x).");
+  m.def(
+      "grasp_tcp_poses",
+      [](const py::handle& grasps_in, double standoff_m) {
+        auto grasps = as_float64(grasps_in, "grasps", {-1, 17});
+        const py::ssize_t g = grasps.shape(0);
+        py::array_t<double> out({g, py::ssize_t{4}, py::ssize_t{4}});
+        auto dst = out.mutable_unchecked<3>();
+        for (py::ssize_t i = 0; i < g; ++i) {
+          float row[17];  // as the labeller reads a shard: float32 rows
+          for (int k = 0; k < 17; ++k) row[k] = static_cast<float>(grasps.at(i, k));
+          const labelling::Grasp grasp = labelling::Grasp::from_row(row);
+          const Eigen::Matrix4d m4 = labelling::pregrasp_tcp_pose(grasp, standoff_m).matrix();
+          for (int r = 0; r < 4; ++r)
+            for (int c = 0; c < 4; ++c) dst(i, r, c) = m4(r, c);
+        }
+        return out;
+      },
+      py::arg("grasps"), py::arg("standoff_m") = 0.0,
+      "The labeller's TCP poses [G, 4, 4] of 17-float grasp rows [G, 17] (read as float32, as from a shard), moved "
+      "back by standoff_m along the approach (the pre-grasp at the labeller's standoff).");
+  m.def(
+      "tcp_poses",
+      [](const py::handle& rotation_in, const py::handle& translation_in, const py::handle& depth_in,
+         double standoff_m) {
+        auto rotation = as_float64(rotation_in, "rotation", {-1, 3, 3});
+        const py::ssize_t g = rotation.shape(0);
+        auto translation = as_float64(translation_in, "translation", {g, 3});
+        auto depth = as_float64(depth_in, "depth", {g});
+        py::array_t<double> out({g, py::ssize_t{4}, py::ssize_t{4}});
+        auto dst = out.mutable_unchecked<3>();
+        for (py::ssize_t i = 0; i < g; ++i) {
+          Eigen::Matrix3d r;
+          for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) r(a, b) = rotation.at(i, a, b);
+          const Eigen::Vector3d t(translation.at(i, 0), translation.at(i, 1), translation.at(i, 2));
+          const Eigen::Matrix4d m4 = labelling::tcp_pose(r, t, depth.at(i), standoff_m).matrix();
+          for (int a = 0; a < 4; ++a)
+            for (int b = 0; b < 4; ++b) dst(i, a, b) = m4(a, b);
+        }
+        return out;
+      },
+      py::arg("rotation"), py::arg("translation"), py::arg("depth"), py::arg("standoff_m") = 0.0,
+      "The same rule on grasp parts in float64 (rotation [G, 3, 3], translation [G, 3], depth [G]).");
+
   m.def("grasp_seed", &labelling::grasp_seed, py::arg("run_seed"), py::arg("shard_name"), py::arg("scene_key"),
         py::arg("grasp_index"), "The labeller's stable per-grasp seed.");
 

@@ -24,21 +24,8 @@ EXIT_USAGE = 2  # a setting outside its valid range (named), before any work
 EXIT_CORRUPT_SHARD = 3
 
 
-#: TCP axes in the grasp frame: TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x (docs/shard-format.md).
-R_GRASP_TO_TCP = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
-#: Distance from the Panda TCP to the end of its finger pads.
-PAD_END_OFFSET_M = 0.0095
-
-
-def grasp_tcp_pose(grasp_row, standoff_m: float = 0.0) -> np.ndarray:
-    """The Panda TCP pose [4, 4] for a 17-float grasp row (same frame as the grasp), moved back by
-    ``standoff_m`` along the approach: ``[R * R_gt, t + (depth - 0.0095 - standoff) * x]``."""
-    row = np.asarray(grasp_row, dtype=np.float64)
-    rotation = row[4:13].reshape(3, 3)
-    pose = np.eye(4)
-    pose[:3, :3] = rotation @ R_GRASP_TO_TCP
-    pose[:3, 3] = row[13:16] + (row[3] - PAD_END_OFFSET_M - standoff_m) * rotation[:, 0]
-    return pose
+# The grasp -> TCP rule has one home (labelling::tcp_pose, through mofeas.grasp); re-exported here for callers.
+from mofeas.grasp import grasp_tcp_pose  # noqa: E402, F401
 
 
 def _scene_args(

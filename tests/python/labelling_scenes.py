@@ -7,7 +7,7 @@ import pathlib
 
 import h5py
 import numpy as np
-from mofeas.io.shards import approach_rotation
+from mofeas.grasp import approach_rotation
 
 
 def top_grasp(t, width: float = 0.04, depth: float = 0.02, object_id: int = 3) -> np.ndarray:
@@ -136,7 +136,6 @@ def enclosed_goal_scene() -> dict:
     import importlib.util
 
     import mofeas
-    from mofeas import labelling
 
     spec = importlib.util.spec_from_file_location(
         "narrow_passages", pathlib.Path(__file__).resolve().parents[2] / "tools" / "narrow_passages.py"
@@ -145,12 +144,14 @@ def enclosed_goal_scene() -> dict:
     spec.loader.exec_module(module)
     query = next(q for q in module.queries(1) if q["family"] == "box_hole")
     pregrasp = mofeas.load_panda().tcp_pose(query["goal"])  # base frame = table frame here
-    rotation = pregrasp[:3, :3] @ labelling.R_GRASP_TO_TCP.T
+    from mofeas import grasp
+
+    rotation = pregrasp[:3, :3] @ grasp.R_GRASP_TO_TCP.T
     approach, depth, standoff = rotation[:, 0], 0.02, 0.10
     row = np.zeros(17)
     row[:4] = 1.0, query["opening_m"], 0.02, depth
     row[4:13] = rotation.reshape(-1)
-    row[13:16] = pregrasp[:3, 3] + (standoff - depth + labelling.PAD_END_OFFSET_M) * approach
+    row[13:16] = pregrasp[:3, 3] + (standoff - depth + grasp.TCP_TO_PAD_END_M) * approach
     points = query["points"]
     return {
         "points": points,

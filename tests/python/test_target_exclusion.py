@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 from labelling_scenes import top_grasp
-from mofeas import io, labelling
+from mofeas import grasp, io, labelling
 from mofeas.robot import load_panda
 
 STAGE = {name: code for code, name in enumerate(io.FAILURE_STAGES)}
@@ -184,7 +184,7 @@ def test_jaw_region_matches_the_urdf_geometry():
         assert jaw["half_breadth_m"] == pytest.approx(np.abs(finger[:, 0]).max(), abs=1e-9)
         assert jaw["tip_z_m"] == pytest.approx(z.max(), abs=1e-9)
         assert jaw["palm_z_m"] == pytest.approx(hand.vertices[:, 2].max() - tcp_z, abs=1e-6)
-    assert jaw["tip_z_m"] == pytest.approx(labelling.PAD_END_OFFSET_M, abs=1e-9)
+    assert jaw["tip_z_m"] == pytest.approx(grasp.TCP_TO_PAD_END_M, abs=1e-9)
 
 
 def test_settings_record_the_rule_and_bad_values_are_named():

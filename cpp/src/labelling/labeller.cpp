@@ -25,17 +25,6 @@ std::string fmt(double value) {
   return buffer;
 }
 
-// R_gt: TCP axes in the grasp frame (TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x).
-Eigen::Matrix3d grasp_to_tcp_rotation() {
-  Eigen::Matrix3d r;
-  r.col(0) << 0, 0, -1;
-  r.col(1) << 0, 1, 0;
-  r.col(2) << 1, 0, 0;
-  return r;
-}
-
-constexpr double kPadEndOffsetM = 0.0095;  // TCP -> end of the finger pads in the Panda URDF
-
 // What the validity model needs of one grasp (base frame).
 GraspContext grasp_context(const LabelSettings& settings, const Grasp& grasp, const Eigen::Vector3d& grasp_point,
                            const Eigen::Isometry3d& tcp_pose, double opening_m) {
@@ -83,20 +72,32 @@ std::string Grasp::validation_error(double max_opening_m) const {
   return "";
 }
 
-Eigen::Isometry3d grasp_tcp_pose(const Grasp& grasp) {
+Eigen::Matrix3d grasp_to_tcp_rotation() {
+  Eigen::Matrix3d r;
+  r.col(0) << 0, 0, -1;
+  r.col(1) << 0, 1, 0;
+  r.col(2) << 1, 0, 0;
+  return r;
+}
+
+Eigen::Isometry3d tcp_pose(const Eigen::Matrix3d& rotation_in, const Eigen::Vector3d& translation, double depth,
+                           double standoff_m) {
   // Re-orthonormalise (float32 rows are orthonormal only to ~1e-7).
-  const Eigen::Quaterniond q(grasp.rotation);
+  const Eigen::Quaterniond q(rotation_in);
   const Eigen::Matrix3d rotation = q.normalized().toRotationMatrix();
   Eigen::Isometry3d tcp = Eigen::Isometry3d::Identity();
   tcp.linear() = rotation * grasp_to_tcp_rotation();
-  tcp.translation() = grasp.translation + (grasp.depth - kPadEndOffsetM) * rotation.col(0);
+  tcp.translation() = translation + (depth - kTcpToPadEndM) * rotation.col(0);
+  if (standoff_m != 0.0) tcp.translation() -= standoff_m * tcp.linear().col(2);  // TCP z = approach
   return tcp;
 }
 
+Eigen::Isometry3d grasp_tcp_pose(const Grasp& grasp) {
+  return tcp_pose(grasp.rotation, grasp.translation, grasp.depth);
+}
+
 Eigen::Isometry3d pregrasp_tcp_pose(const Grasp& grasp, double standoff_m) {
-  Eigen::Isometry3d tcp = grasp_tcp_pose(grasp);
-  tcp.translation() -= standoff_m * tcp.linear().col(2);  // TCP z = approach
-  return tcp;
+  return tcp_pose(grasp.rotation, grasp.translation, grasp.depth, standoff_m);
 }
 
 std::string to_string(FailureStage stage) {

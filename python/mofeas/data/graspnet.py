@@ -29,6 +29,7 @@ import pathlib
 
 import numpy as np
 
+from mofeas import grasp as grasp_rule
 from mofeas.data import grasps as grasp_mod
 from mofeas.io import shards
 
@@ -351,7 +352,9 @@ class GraspNetDataset:
             T_table_obj = T_table_cam @ P_cam
             R = T_table_obj[:3, :3] @ R_obj
             t = t_obj @ T_table_obj[:3, :3].T + T_table_obj[:3, 3]
-            out[oid] = shards.pack_grasps(R, t, width, depth, score, np.full(len(score), oid), GRASP_HEIGHT_M)
+            out[oid] = grasp_rule.pack_grasps(
+                R, t, width, depth, score, np.full(len(score), oid), GRASP_HEIGHT_M
+            )
         return out
 
 
@@ -426,7 +429,7 @@ def build_scene_clouds(
             mask = cids == oid
             if not len(arr) or not mask.any():
                 continue
-            g = shards.unpack_grasps(arr)
+            g = grasp_rule.unpack_grasps(arr)
             d, _ = cKDTree(cloud[mask].astype(np.float64)).query(g.translation, distance_upper_bound=0.01)
             vis = np.flatnonzero(np.isfinite(d))
             if not len(vis):

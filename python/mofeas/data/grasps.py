@@ -22,7 +22,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import trimesh
 
-from mofeas.io.shards import PANDA_MAX_OPENING_M, R_GRASP_TO_TCP, TCP_TO_PAD_END_M, pack_grasps
+from mofeas import grasp as grasp_rule
+from mofeas.grasp import pack_grasps
+from mofeas.io.shards import PANDA_MAX_OPENING_M
 
 GRASP_HEIGHT_M = 0.02
 
@@ -199,11 +201,11 @@ def gripper_points(width: float, settings: GraspSettings = GraspSettings()) -> n
     return np.concatenate([fp, hp])
 
 
-def tcp_poses(rotation: np.ndarray, translation: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    T = np.tile(np.eye(4), (len(rotation), 1, 1))
-    T[:, :3, :3] = rotation @ R_GRASP_TO_TCP
-    T[:, :3, 3] = translation + (depth - TCP_TO_PAD_END_M)[:, None] * rotation[:, :, 0]
-    return T
+def tcp_poses(
+    rotation: np.ndarray, translation: np.ndarray, depth: np.ndarray, standoff_m: float = 0.0
+) -> np.ndarray:
+    """The labeller's TCP poses of the candidates (``mofeas.grasp.tcp_poses``, the one rule)."""
+    return grasp_rule.tcp_poses(rotation, translation, depth, standoff_m)
 
 
 @functools.cache
@@ -401,8 +403,7 @@ def pregrasp_clear(
     without this filter nine in ten of their labels would be that trivial hand-in-the-board failure."""
     if len(cands) == 0:
         return cands
-    tcp = tcp_poses(cands.rotation, cands.translation, cands.depth)
-    tcp[:, :3, 3] -= standoff_m * cands.rotation[:, :, 0]
+    tcp = tcp_poses(cands.rotation, cands.translation, cands.depth, standoff_m)
     return cands.subset(np.flatnonzero(~collider.in_collision(tcp, cands.width, settings)))
 
 

@@ -50,9 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
     """Polyline segments of a parallel-jaw gripper (graspnetAPI proportions) in the table frame."""
-    from mofeas.io import shards
+    from mofeas import grasp
 
-    g = shards.unpack_grasps(grasp_row[None])
+    g = grasp.unpack_grasps(grasp_row[None])
     R, t, w, d = g.rotation[0], g.translation[0], g.width[0], g.depth[0]
     x, y = R[:, 0], R[:, 1]
     base = t - 0.02 * x

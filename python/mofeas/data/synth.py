@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from mofeas import grasp as grasp_rule
 from mofeas.data import grasps as grasp_mod
 from mofeas.data import scenes as scene_mod
 from mofeas.data import sensing
@@ -146,7 +147,9 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
             cands = grasp_mod.sample_antipodal(obj.mesh, obj.object_id, rng, settings.grasps)
             cands = grasp_mod.collision_free(cands, collider, settings.grasps, rng)
             if fixtures is not None:
-                cands = grasp_mod.pregrasp_clear(cands, fixtures, settings.grasps, shards.PREGRASP_STANDOFF_M)
+                cands = grasp_mod.pregrasp_clear(
+                    cands, fixtures, settings.grasps, grasp_rule.PREGRASP_STANDOFF_M
+                )
             found.append(cands)
             if sum(len(c) for c in found) >= 3 * settings.grasps.per_object:
                 break

@@ -56,20 +56,34 @@ _SCHEMA_CONSTANTS = {
 }
 
 
+#: The grasp layout and the grasp -> TCP rule moved to :mod:`mofeas.grasp` (robot facts: io holds none); the old
+#: names still resolve here, on first use.
+_MOVED_TO_GRASP = (
+    "Grasps",
+    "pack_grasps",
+    "unpack_grasps",
+    "approach_rotation",
+    "grasp_to_tcp",
+    "grasp_to_pregrasp",
+    "tcp_to_grasp",
+    "R_GRASP_TO_TCP",
+    "TCP_TO_PAD_END_M",
+    "PREGRASP_STANDOFF_M",
+)
+
+
 def __getattr__(name: str):
     if name in _SCHEMA_CONSTANTS:
         key, kind = _SCHEMA_CONSTANTS[name]
         return kind(_schema()[key])
+    if name in _MOVED_TO_GRASP:
+        from mofeas import grasp
+
+        return getattr(grasp, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 GRASP_ARRAY_LEN = 17
-#: Distance from ``panda_hand_tcp`` to the end of the finger pads along the approach axis (m).
-TCP_TO_PAD_END_M = 0.0095
-#: Pre-grasp standoff along the approach axis (m).
-PREGRASP_STANDOFF_M = 0.10
-#: Columns of ``R_gt``: TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x.
-R_GRASP_TO_TCP = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 
 
 class ShardError(FileFormatError):
@@ -77,111 +91,6 @@ class ShardError(FileFormatError):
 
     A ``ValueError`` (via ``FileFormatError``).
     """
-
-
-# --------------------------------------------------------------------------------------------------------
-# grasps
-
-
-@dataclasses.dataclass
-class Grasps:
-    """Decoded 17-float grasps (graspnetAPI layout): arrays with a leading grasp axis of length G."""
-
-    score: np.ndarray  # [G]
-    width: np.ndarray  # [G] jaw opening (m)
-    height: np.ndarray  # [G] finger height (m)
-    depth: np.ndarray  # [G] fingertip travel beyond t along the approach (m)
-    rotation: np.ndarray  # [G, 3, 3] grasp frame -> table frame, columns: approach x, closing y, z
-    translation: np.ndarray  # [G, 3] target point t
-    object_id: np.ndarray  # [G] int
-
-    def __len__(self) -> int:
-        return int(self.score.shape[0])
-
-
-def pack_grasps(
-    rotation: np.ndarray,
-    translation: np.ndarray,
-    width: np.ndarray,
-    depth: np.ndarray,
-    score: np.ndarray,
-    object_id: np.ndarray,
-    height: np.ndarray | float = 0.02,
-) -> np.ndarray:
-    """Builds the ``[G, 17]`` float32 grasp array from its parts (all broadcast along G)."""
-    rotation = np.asarray(rotation, dtype=np.float64).reshape(-1, 3, 3)
-    g = rotation.shape[0]
-    out = np.empty((g, GRASP_ARRAY_LEN), dtype=np.float64)
-    out[:, 0] = np.broadcast_to(score, (g,))
-    out[:, 1] = np.broadcast_to(width, (g,))
-    out[:, 2] = np.broadcast_to(height, (g,))
-    out[:, 3] = np.broadcast_to(depth, (g,))
-    out[:, 4:13] = rotation.reshape(g, 9)
-    out[:, 13:16] = np.asarray(translation, dtype=np.float64).reshape(g, 3)
-    out[:, 16] = np.broadcast_to(object_id, (g,))
-    return out.astype(np.float32)
-
-
-def unpack_grasps(array: np.ndarray) -> Grasps:
-    """Splits a ``[G, 17]`` grasp array into its named parts (float64, object ids int32)."""
-    a = np.asarray(array, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != GRASP_ARRAY_LEN:
-        raise ValueError(f"grasp array must have shape [G, 17], got {a.shape}")
-    return Grasps(
-        score=a[:, 0].copy(),
-        width=a[:, 1].copy(),
-        height=a[:, 2].copy(),
-        depth=a[:, 3].copy(),
-        rotation=a[:, 4:13].reshape(-1, 3, 3).copy(),
-        translation=a[:, 13:16].copy(),
-        object_id=np.rint(a[:, 16]).astype(np.int32),
-    )
-
-
-def approach_rotation(approach: np.ndarray, roll: float) -> np.ndarray:
-    """Grasp rotation (columns x = approach, y = closing axis, z) for a unit approach direction, with the
-    closing axis turned by ``roll`` (rad) about the approach from a fixed reference perpendicular to it."""
-    x = np.asarray(approach, dtype=np.float64)
-    x = x / np.linalg.norm(x)
-    helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    y0 = np.cross(x, helper)
-    y0 /= np.linalg.norm(y0)
-    y = np.cos(roll) * y0 + np.sin(roll) * np.cross(x, y0)
-    return np.stack([x, y, np.cross(x, y)], axis=1)
-
-
-def grasp_to_tcp(array: np.ndarray) -> np.ndarray:
-    """Panda TCP poses ``[G, 4, 4]`` (table frame) for grasps: ``[R R_gt, t + (depth - 0.0095) x]``."""
-    g = unpack_grasps(array)
-    approach = g.rotation[:, :, 0]
-    tcp = np.zeros((len(g), 4, 4))
-    tcp[:, :3, :3] = g.rotation @ R_GRASP_TO_TCP
-    tcp[:, :3, 3] = g.translation + (g.depth - TCP_TO_PAD_END_M)[:, None] * approach
-    tcp[:, 3, 3] = 1.0
-    return tcp
-
-
-def grasp_to_pregrasp(array: np.ndarray, standoff_m: float = PREGRASP_STANDOFF_M) -> np.ndarray:
-    """Pre-grasp TCP poses ``[G, 4, 4]``: the grasp TCP moved back by ``standoff_m`` along ``-x``."""
-    tcp = grasp_to_tcp(array)
-    tcp[:, :3, 3] -= standoff_m * tcp[:, :3, 2]  # TCP z is the grasp approach x
-    return tcp
-
-
-def tcp_to_grasp(
-    tcp: np.ndarray,
-    width: np.ndarray,
-    depth: np.ndarray,
-    score: np.ndarray,
-    object_id: np.ndarray,
-    height: np.ndarray | float = 0.02,
-) -> np.ndarray:
-    """Inverse of :func:`grasp_to_tcp`: 17-float grasps from TCP poses ``[G, 4, 4]``."""
-    tcp = np.asarray(tcp, dtype=np.float64).reshape(-1, 4, 4)
-    rotation = tcp[:, :3, :3] @ R_GRASP_TO_TCP.T
-    depth = np.broadcast_to(np.asarray(depth, dtype=np.float64), (tcp.shape[0],))
-    translation = tcp[:, :3, 3] - (depth - TCP_TO_PAD_END_M)[:, None] * rotation[:, :, 0]
-    return pack_grasps(rotation, translation, width, depth, score, object_id, height)
 
 
 # --------------------------------------------------------------------------------------------------------

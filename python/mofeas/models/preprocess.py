@@ -354,10 +354,10 @@ def jaw_parameters() -> list[float]:
     """``[half_breadth, half_gap at width 0, palm_z, tip_z, max_opening, tcp_to_pad_end]`` of the labeller's jaw
     region (TCP frame), taken from ``mofeas._core.jaw_region`` (one home: the C++ gripper geometry); the half gap
     grows by width / 2, the width is capped at the hand's ``max_opening``, and the TCP sits ``tcp_to_pad_end``
-    short of the grasp depth (``mofeas.io.shards.grasp_to_tcp``). :func:`jaw_region_mask` reads them;
+    short of the grasp depth (``mofeas.grasp.grasp_to_tcp``). :func:`jaw_region_mask` reads them;
     ``tests/python/test_clearance.py`` checks it against the labeller's ``_core.jaw_region_contains``."""
     from mofeas import _core
-    from mofeas.io.shards import TCP_TO_PAD_END_M
+    from mofeas.grasp import TCP_TO_PAD_END_M
     from mofeas.robot import load_panda
 
     robot = load_panda()

@@ -37,10 +37,20 @@ struct Grasp {
   std::string validation_error(double max_opening_m) const;
 };
 
-/// The Panda TCP pose (panda_hand_tcp) of a grasp, in the grasp's frame (table):
-/// T_tcp = [R * R_gt, t + (depth - 0.0095) * x]; see docs/shard-format.md.
+/// Distance from the Panda TCP (panda_hand_tcp) to the end of its finger pads along the approach (m; the URDF).
+constexpr double kTcpToPadEndM = 0.0095;
+/// R_gt: the TCP axes in the grasp frame (TCP x = -grasp z, TCP y = grasp y, TCP z = grasp x).
+Eigen::Matrix3d grasp_to_tcp_rotation();
+
+/// The grasp -> TCP -> pre-grasp rule, its one home (docs/shard-format.md): the Panda TCP pose of a grasp with
+/// rotation R (columns: approach x, closing y, z), target point t and depth, in the grasp's frame,
+/// T_tcp = [R' * R_gt, t + (depth - kTcpToPadEndM) * x'] with R' = R re-orthonormalised (float32 rows are
+/// orthonormal only to ~1e-7), then moved back by `standoff_m` along the approach (TCP z).
+Eigen::Isometry3d tcp_pose(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& translation, double depth,
+                           double standoff_m = 0.0);
+/// tcp_pose of a parsed grasp row.
 Eigen::Isometry3d grasp_tcp_pose(const Grasp& grasp);
-/// The TCP moved back by `standoff_m` along the approach (-x of the grasp frame).
+/// tcp_pose of a parsed grasp row, moved back by `standoff_m` along the approach (-x of the grasp frame).
 Eigen::Isometry3d pregrasp_tcp_pose(const Grasp& grasp, double standoff_m);
 
 /// Why a grasp is infeasible. Values are the label file's `failure_stage` codes.
