@@ -76,7 +76,7 @@ def main() -> int:
             raise SystemExit(
                 f"{label_file.path}: labelled with other settings than the defaults; relabel those first"
             )
-        keep = stored.failure_stage != 5  # invalid_input rows have no verdict to compare
+        keep = stored.failure_stage != io.labels.INVALID_INPUT_STAGE  # no verdict to compare
         t_tb = scene.robot_base_pose
         r_tb, p_tb = t_tb[:3, :3], t_tb[:3, 3]
         pts_b, grasps_b = table_to_base(scene.points, scene.grasps, t_tb)

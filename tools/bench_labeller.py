@@ -623,7 +623,7 @@ def main(argv=None) -> int:
         jaw = run_labeller(shard, tmp / "ours", [])
         ours = run_labeller(shard, tmp / "ball", ["--target-exclusion", "ball"])
         base = run_labeller(
-            shard, tmp / "baseline", ["--target-exclusion", "ball", "--distance-field-margin", "0.15"]
+            shard, tmp / "baseline", ["--target-exclusion", "ball", "--scene-distance-field-margin-m", "0.15"]
         )
     describe("mofeas-label (defaults: jaw rule)", jaw)
     describe("mofeas-label --target-exclusion ball (the paper rule; the reference's rule)", ours)

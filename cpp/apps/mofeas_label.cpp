@@ -117,8 +117,8 @@ struct Summary {
                  labels ? 100.0 * feasible / labels : 0.0);
     if (capped > 0)
       std::fprintf(stderr,
-                   "  %zu grasps hit the per-grasp wall-clock cap (--time-limit) and were labelled infeasible at the "
-                   "stage they had reached: those labels depend on this machine's speed; raise --time-limit\n",
+                   "  %zu grasps hit the per-grasp wall-clock cap (--time-limit-s) and were labelled infeasible at the "
+                   "stage they had reached: those labels depend on this machine's speed; raise --time-limit-s\n",
                    capped);
     for (const auto& [stage, count] : stages)
       std::fprintf(stderr, "    %-20s %8zu (%.1f%%)\n",
@@ -403,22 +403,22 @@ int main(int argc, char** argv) {
   app.add_option("--max-iterations", settings.planner.max_iterations, "RRT-Connect iteration budget, in [1, 1e8]")
       ->capture_default_str();
   app.add_option(
-      "--time-limit", settings.planner.time_limit_s,
+      "--time-limit-s", settings.planner.time_limit_s,
       "wall-clock safety cap per grasp, all four stages (s; a capped grasp is infeasible, counted in the summary)");
-  app.add_option("--range", settings.planner.range_rad, "RRT-Connect range (rad, 0: OMPL default)");
-  app.add_option("--motion-resolution", settings.planner.motion_check_resolution_rad,
+  app.add_option("--range-rad", settings.planner.range_rad, "RRT-Connect range (rad, 0: OMPL default)");
+  app.add_option("--motion-check-resolution-rad", settings.planner.motion_check_resolution_rad,
                  "edge collision-check spacing while planning (rad)");
-  app.add_option("--path-resolution", settings.planner.path_check_resolution_rad,
+  app.add_option("--path-check-resolution-rad", settings.planner.path_check_resolution_rad,
                  "spacing of the final path re-validation (rad)");
   std::string target_exclusion = "jaw";
   app.add_option("--target-exclusion", target_exclusion,
                  "how a grasp's own target is kept out of its obstacles: jaw (default: the jaw region is removed, "
-                 "the rest of the target judged as points with --target-clearance) or ball (the paper's "
-                 "--epsilon ball, every point)")
+                 "the rest of the target judged as points with --target-clearance-m) or ball (the paper's "
+                 "--epsilon-m ball, every point)")
       ->check(CLI::IsMember({"jaw", "ball"}));
-  app.add_option("--epsilon", settings.epsilon_m,
+  app.add_option("--epsilon-m", settings.epsilon_m,
                  "ball rule: radius around the grasp point removed from the obstacles (m)");
-  app.add_option("--target-clearance", settings.target_clearance_m,
+  app.add_option("--target-clearance-m", settings.target_clearance_m,
                  "jaw rule: a link within this distance of a target point touches it (m, 0..0.05)")
       ->check(CLI::Range(0.0, 0.05));
   std::string exact_test = "leaves";
@@ -430,10 +430,10 @@ int main(int argc, char** argv) {
   app.add_flag("--certified-edges", settings.planner.certified_edges,
                "skip the edge states a checked state's clearance certificate covers (same labels; docs/labeller.md) "
                "(default: off)");
-  app.add_option("--resolution", settings.scene_resolution_m, "OctoMap voxel size (m)");
-  app.add_option("--distance-field-margin", settings.scene_distance_field_margin_m,
+  app.add_option("--scene-resolution-m", settings.scene_resolution_m, "OctoMap voxel size (m)");
+  app.add_option("--scene-distance-field-margin-m", settings.scene_distance_field_margin_m,
                  "padding of the checker's distance field (m; speed only, not verdicts)");
-  app.add_option("--standoff", settings.pregrasp_standoff_m, "pre-grasp standoff (m)");
+  app.add_option("--pregrasp-standoff-m", settings.pregrasp_standoff_m, "pre-grasp standoff (m)");
   app.add_option("--approach-steps", settings.approach_steps, "approach poses, pre-grasp to grasp inclusive");
   app.add_option("--ik-candidates", settings.ik_candidates, "grasp IK solutions tried");
   app.add_flag("--trajectories", trajectories, "store home -> pre-grasp -> grasp joint trajectories (default: off)");
@@ -455,11 +455,32 @@ int main(int argc, char** argv) {
                  "not given: label every grasp)");
   app.add_option("--mode", cascade_mode, "cascade mode: prefilter, rank or both")
       ->check(CLI::IsMember({"prefilter", "rank", "both"}));
-  app.add_option("--tau", cascade_tau, "cascade pre-filter logit threshold (default: the model's)");
+  app.add_option("--threshold", cascade_tau, "cascade pre-filter logit threshold (default: the model's)");
   app.add_option("--k", cascade_k, "cascade: feasible grasps wanted per scene (0: verify every retained one)")
       ->check(CLI::Range(0, 1000000));
   app.add_option("--batch-size", cascade_batch, "cascade: grasps per classifier call (CascadeSettings::kMaxBatchSize)")
       ->check(CLI::Range(1, 65536));
+  // The old spellings of the renamed options (flags follow the settings' field names): hidden aliases.
+  const std::pair<const char*, const char*> kOldNames[] = {
+      {"--time-limit", "--time-limit-s"},
+      {"--range", "--range-rad"},
+      {"--motion-resolution", "--motion-check-resolution-rad"},
+      {"--path-resolution", "--path-check-resolution-rad"},
+      {"--epsilon", "--epsilon-m"},
+      {"--target-clearance", "--target-clearance-m"},
+      {"--resolution", "--scene-resolution-m"},
+      {"--distance-field-margin", "--scene-distance-field-margin-m"},
+      {"--standoff", "--pregrasp-standoff-m"},
+      {"--tau", "--threshold"},
+  };
+  for (const auto& [old_name, new_name] : kOldNames) {
+    CLI::Option* target = app.get_option(new_name);
+    app.add_option_function<std::string>(
+           old_name, [target](const std::string& value) { target->add_result(value); },
+           std::string("the old name of ") + new_name)
+        ->trigger_on_parse()  // hand the value over before the renamed option's own callback runs
+        ->group("");          // hidden
+  }
   // The option table as JSON (name, whether it takes a value, default, help), for `mofeas label`, which
   // offers exactly these options with these defaults by reading them from here: one home.
   app.add_flag_callback(
@@ -468,7 +489,8 @@ int main(int argc, char** argv) {
            std::string out = "[";
            bool first = true;
            for (const CLI::Option* o : app.get_options()) {
-             const std::string name = o->get_name(false, true);
+             // the long name (get_name() is empty for a hidden option)
+             const std::string name = o->get_lnames().empty() ? o->get_name(false, true) : "--" + o->get_lnames()[0];
              if (name.rfind("--", 0) != 0 || name == "--help" || name == "--version" || name == "--options-json")
                continue;
              auto quote = [](const std::string& text) {
@@ -483,7 +505,7 @@ int main(int argc, char** argv) {
                     ", \"takes_value\": " + (o->get_items_expected_max() != 0 ? "true" : "false") +
                     ", \"required\": " + (o->get_required() ? "true" : "false") +
                     ", \"default\": " + quote(o->get_default_str()) + ", \"help\": " + quote(o->get_description()) +
-                    "}";
+                    ", \"hidden\": " + (o->get_group().empty() ? "true" : "false") + "}";
              first = false;
            }
            std::printf("%s]\n", out.c_str());
@@ -531,15 +553,15 @@ int main(int argc, char** argv) {
     // Name the flag that set the field.
     static const std::pair<const char*, const char*> flags[] = {
         {"planner.max_iterations", "--max-iterations"},
-        {"planner.time_limit_s", "--time-limit"},
-        {"planner.range_rad", "--range"},
-        {"planner.motion_check_resolution_rad", "--motion-resolution"},
-        {"planner.path_check_resolution_rad", "--path-resolution"},
-        {"epsilon_m", "--epsilon"},
-        {"target_clearance_m", "--target-clearance"},
-        {"scene_resolution_m", "--resolution"},
-        {"scene_distance_field_margin_m", "--distance-field-margin"},
-        {"pregrasp_standoff_m", "--standoff"},
+        {"planner.time_limit_s", "--time-limit-s"},
+        {"planner.range_rad", "--range-rad"},
+        {"planner.motion_check_resolution_rad", "--motion-check-resolution-rad"},
+        {"planner.path_check_resolution_rad", "--path-check-resolution-rad"},
+        {"epsilon_m", "--epsilon-m"},
+        {"target_clearance_m", "--target-clearance-m"},
+        {"scene_resolution_m", "--scene-resolution-m"},
+        {"scene_distance_field_margin_m", "--scene-distance-field-margin-m"},
+        {"pregrasp_standoff_m", "--pregrasp-standoff-m"},
         {"approach_steps", "--approach-steps"},
         {"ik_candidates", "--ik-candidates"}};
     const std::string what = e.what();

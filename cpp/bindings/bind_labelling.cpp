@@ -21,6 +21,36 @@ std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_p
 using labelling::LabelSettings;
 
 void bind_labelling(py::module_& m) {
+  // The label file's codes, bound from their one home (labeller.hpp). mofeas.io keeps its own names so that it
+  // imports without this extension; tests/python/test_labels.py checks the two agree.
+  py::enum_<labelling::FailureStage>(m, "FailureStage", "failure_stage codes of a label file")
+      .value("NONE", labelling::FailureStage::kNone)
+      .value("IK", labelling::FailureStage::kIk)
+      .value("PREGRASP_IK", labelling::FailureStage::kPregraspIk)
+      .value("PATH", labelling::FailureStage::kPath)
+      .value("APPROACH_COLLISION", labelling::FailureStage::kApproachCollision)
+      .value("INVALID_INPUT", labelling::FailureStage::kInvalidInput);
+  py::enum_<labelling::Cause>(m, "Cause", "cause_class codes of a label file")
+      .value("NONE", labelling::Cause::kNone)
+      .value("TARGET", labelling::Cause::kTarget)
+      .value("DISTRACTOR", labelling::Cause::kDistractor)
+      .value("FIXTURE", labelling::Cause::kFixture)
+      .value("TABLE", labelling::Cause::kTable)
+      .value("SELF", labelling::Cause::kSelf)
+      .value("KINEMATICS", labelling::Cause::kKinematics)
+      .value("BUDGET", labelling::Cause::kBudget)
+      .value("INVALID_INPUT", labelling::Cause::kInvalidInput);
+  {
+    py::list stages, causes;
+    for (int k = 0; k <= static_cast<int>(labelling::FailureStage::kInvalidInput); ++k)
+      stages.append(labelling::to_string(static_cast<labelling::FailureStage>(k)));
+    for (int k = 0; k <= static_cast<int>(labelling::Cause::kInvalidInput); ++k)
+      causes.append(labelling::to_string(static_cast<labelling::Cause>(k)));
+    m.attr("FAILURE_STAGES") = py::tuple(stages);
+    m.attr("CAUSE_CLASSES") = py::tuple(causes);
+    m.attr("TIMED_STAGES") = labelling::kStageCount;
+  }
+
   py::class_<LabelSettings>(m, "LabelSettings", "Every labeller knob (see docs/labeller.md).")
       .def(py::init<>())
       .def_readwrite("planner", &LabelSettings::planner)
@@ -38,6 +68,7 @@ void bind_labelling(py::module_& m) {
       .def_readwrite("target_clearance_m", &LabelSettings::target_clearance_m)
       .def_readwrite("ik_candidates", &LabelSettings::ik_candidates)
       .def_readwrite("scene_resolution_m", &LabelSettings::scene_resolution_m)
+      .def_readwrite("scene_distance_field_margin_m", &LabelSettings::scene_distance_field_margin_m)
       .def_readwrite("use_table_plane", &LabelSettings::use_table_plane)
       .def_readwrite("table_clearance_m", &LabelSettings::table_clearance_m)
       .def_readwrite("drop_table_points", &LabelSettings::drop_table_points)

@@ -22,8 +22,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", default="out/cascade", help="output folder")
     parser.add_argument(
-        "--tau", type=float, default=None, help="pre-filter logit threshold (default: the model's)"
+        "--threshold",
+        type=float,
+        default=None,
+        dest="threshold",
+        help="pre-filter logit threshold tau (CascadeSettings.threshold; default: the model's)",
     )
+    parser.add_argument("--tau", type=float, dest="threshold", help=argparse.SUPPRESS)  # the old name
     parser.add_argument(
         "--random-scans", type=int, default=50, help="random orders averaged for the baseline"
     )
@@ -70,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         out,
         labels_dir=pathlib.Path(args.labels) if args.labels else None,
         settings=settings,
-        tau=args.tau,
+        tau=args.threshold,
         random_scans=args.random_scans,
         latency_samples=args.latency_samples,
         seed=args.seed,

@@ -23,10 +23,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import h5py
 import numpy as np
 
-INVALID_STAGE = 5
+from mofeas.io.labels import INVALID_INPUT_STAGE as INVALID_STAGE
 
 
 @dataclasses.dataclass
@@ -49,21 +48,20 @@ class SceneData:
 
 
 def read_scenes(shard: pathlib.Path) -> list[dict[str, Any]]:
-    with h5py.File(shard, "r") as f:
-        out = []
-        for key in sorted(f["scenes"]):
-            g = f["scenes"][key]
-            out.append(
-                {
-                    "key": key,
-                    "points": g["points"][()],
-                    "object_ids": g["object_ids"][()],
-                    "base_pose": g["robot_base_pose"][()],
-                    "table_plane": g["table_plane"][()] if "table_plane" in g else np.array([0, 0, 1.0, 0]),
-                    "grasps": g["grasps"][()],
-                }
-            )
-        return out
+    """The shard's scenes, read and validated by :mod:`mofeas.io` (a malformed shard is a named ShardError)."""
+    from mofeas import io
+
+    return [
+        {
+            "key": key,
+            "points": sc.points,
+            "object_ids": sc.object_ids,
+            "base_pose": sc.robot_base_pose,
+            "table_plane": sc.table_plane,
+            "grasps": sc.grasps,
+        }
+        for key, sc in sorted(io.read_shard(shard).scenes.items())
+    ]
 
 
 def load_or_label(

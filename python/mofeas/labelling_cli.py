@@ -59,12 +59,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(_labeller_options=options)
     for o in options:
         default = f" (default: {o['default']})" if o["default"] else ""
+        shown = argparse.SUPPRESS if o.get("hidden") else f"{o['help']}{default}"  # old names stay, unlisted
         if o["takes_value"]:
-            group.add_argument(
-                o["name"], dest=_dest(o["name"]), default=None, metavar="VALUE", help=f"{o['help']}{default}"
-            )
+            group.add_argument(o["name"], dest=_dest(o["name"]), default=None, metavar="VALUE", help=shown)
         else:
-            group.add_argument(o["name"], dest=_dest(o["name"]), action="store_true", help=o["help"])
+            shown = argparse.SUPPRESS if o.get("hidden") else o["help"]
+            group.add_argument(o["name"], dest=_dest(o["name"]), action="store_true", help=shown)
 
 
 def forwarded(args: argparse.Namespace) -> list[str]:

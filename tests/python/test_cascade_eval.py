@@ -54,7 +54,7 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
         "--no-progress",
         "--threads",
         "1",
-        "--tau",
+        "--threshold",
         "0.05",
     ]
     assert main(args) == 0

@@ -65,7 +65,7 @@ def run(binary, shard, out, model, mode, k, tau=None):
         "--quiet",
     ]
     if tau is not None:
-        cmd += ["--tau", str(tau)]
+        cmd += ["--threshold", str(tau)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
 
 

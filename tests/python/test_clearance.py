@@ -226,10 +226,14 @@ def test_preprocessor_defaults_are_the_labellers_settings():
     assert pre.clearance_epsilon == pytest.approx(lab.epsilon_m)
     assert pre.clearance_standoff == pytest.approx(lab.pregrasp_standoff_m)
     assert pp.TABLE_CLEARANCE_M == pytest.approx(lab.table_clearance_m)
-    # TorchScript reads no globals: clearance_cells carries the same number as a literal
-    import inspect
-
-    assert f"- {pp.TABLE_CLEARANCE_M!r}" in inspect.getsource(pp.clearance_cells)
+    # TorchScript reads no globals: clearance_cells carries the same number as a literal; its table height is the
+    # table points' median lowered by exactly TABLE_CLEARANCE_M
+    points = torch.tensor(
+        [[0.0, 0.0, 0.010], [0.1, 0.0, 0.012], [0.2, 0.0, 0.014], [0.5, 0.5, 0.1]], dtype=torch.float64
+    )
+    seg = torch.tensor([0, 0, 0, 1])
+    table_z = pp.clearance_cells(points, seg, torch.eye(3, dtype=torch.float64), 0.01)[4]
+    assert float(table_z) == pytest.approx(0.012 - pp.TABLE_CLEARANCE_M, abs=1e-12)
 
 
 def test_jaw_rule_features_agree_with_fcl_on_the_jaw_rules_voxels():

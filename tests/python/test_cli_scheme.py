@@ -40,8 +40,11 @@ def test_every_mofeas_option_has_help_with_its_default(command):
     importlib.import_module(COMMANDS[command][0]).add_arguments(parser)
     text = parser.format_help()
     for action in parser._actions:
-        if isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
-            continue
+        if (
+            isinstance(action, (argparse._HelpAction, argparse._VersionAction))
+            or action.help == argparse.SUPPRESS
+        ):
+            continue  # a hidden alias (an old spelling) is not listed
         name = action.option_strings[0] if action.option_strings else action.dest
         assert action.help, f"mofeas {command} {name}: no help text"
         if action.option_strings and not action.required:  # every option, flags and unset ones included
@@ -124,8 +127,10 @@ def test_mofeas_label_offers_every_labeller_option_with_its_default(capsys):
     """`mofeas label` reads mofeas-label's option table (one home) and offers each option, showing its default."""
     from mofeas import cli, labelling_cli
 
-    options = labelling_cli.labeller_options()
-    assert {"--threads", "--seed", "--max-iterations", "--resolution", "--wait", "--cascade"} <= {
+    options = [
+        o for o in labelling_cli.labeller_options() if not o["hidden"]
+    ]  # hidden aliases are not listed
+    assert {"--threads", "--seed", "--max-iterations", "--scene-resolution-m", "--wait", "--cascade"} <= {
         o["name"] for o in options
     }
     with pytest.raises(SystemExit):
@@ -147,9 +152,15 @@ def test_mofeas_label_forwards_only_what_was_given():
     parser = argparse.ArgumentParser()
     labelling_cli.add_arguments(parser)
     args = parser.parse_args(
-        ["a.h5", "--out", "o", "--threads", "1", "--resolution", "0.02", "--trajectories"]
+        ["a.h5", "--out", "o", "--threads", "1", "--scene-resolution-m", "0.02", "--trajectories"]
     )
-    assert labelling_cli.forwarded(args) == ["--threads", "1", "--resolution", "0.02", "--trajectories"]
+    assert labelling_cli.forwarded(args) == [
+        "--threads",
+        "1",
+        "--scene-resolution-m",
+        "0.02",
+        "--trajectories",
+    ]
     assert labelling_cli.forwarded(parser.parse_args(["a.h5", "--out", "o"])) == []
 
 
@@ -207,3 +218,60 @@ def test_every_command_names_a_missing_input_and_a_bad_flag(command, tmp_path):
 def test_synth_names_a_bad_flag():
     bad = _mofeas("synth", "--no-such-flag")
     assert bad.returncode == 2 and "--no-such-flag" in bad.stderr
+
+
+#: the settings field each renamed mofeas-label flag follows, and the flag's old spelling (a hidden alias)
+RENAMED = {
+    "--time-limit-s": ("planner.time_limit_s", "--time-limit"),
+    "--range-rad": ("planner.range_rad", "--range"),
+    "--motion-check-resolution-rad": ("planner.motion_check_resolution_rad", "--motion-resolution"),
+    "--path-check-resolution-rad": ("planner.path_check_resolution_rad", "--path-resolution"),
+    "--epsilon-m": ("epsilon_m", "--epsilon"),
+    "--target-clearance-m": ("target_clearance_m", "--target-clearance"),
+    "--scene-resolution-m": ("scene_resolution_m", "--resolution"),
+    "--scene-distance-field-margin-m": ("scene_distance_field_margin_m", "--distance-field-margin"),
+    "--pregrasp-standoff-m": ("pregrasp_standoff_m", "--standoff"),
+    "--threshold": ("CascadeSettings.threshold", "--tau"),
+}
+
+
+def test_flags_follow_the_field_names_and_old_spellings_are_hidden_aliases(tmp_path):
+    from mofeas import labelling_cli
+
+    settings = labelling.default_settings()
+    options = {o["name"]: o for o in labelling_cli.labeller_options()}
+    help_text = subprocess.run(
+        [str(labelling.label_binary()), "--help"], capture_output=True, text=True
+    ).stdout
+    for new, (field, old) in RENAMED.items():
+        assert new.lstrip("-").replace("-", "_") == field.split(".")[-1], new  # the flag is the field's name
+        if not field.startswith("Cascade"):
+            obj = settings
+            for part in field.split("."):
+                obj = getattr(obj, part)  # the field exists in LabelSettings
+        assert not options[new]["hidden"] and options[old]["hidden"], (new, old)
+        assert re.search(rf"^\s+{re.escape(new)}\b", help_text, re.M), new
+        assert not re.search(rf"^\s+{re.escape(old)}(?![\w-])", help_text, re.M), old  # not listed
+    # an old spelling sets the renamed option: the same label file, and a bad value names the new flag
+    from mofeas.models.toydata import write_toy_shard
+
+    shard = write_toy_shard(tmp_path / "alias.h5", scenes=1, seed=5, split="novel", grasps_per_object=3)
+    outs = []
+    for flag in ("--epsilon-m", "--epsilon"):
+        out = tmp_path / flag.strip("-")
+        cmd = [str(labelling.label_binary()), str(shard), "--out", str(out), "--threads", "1", "--quiet"]
+        r = subprocess.run(cmd + ["--target-exclusion", "ball", flag, "0.05"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        outs.append((out / "alias.labels.h5").read_bytes())
+    assert outs[0] == outs[1]
+    r = subprocess.run(
+        [str(labelling.label_binary()), str(shard), "--out", str(tmp_path / "bad"), "--epsilon", "5"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "--epsilon-m" in r.stderr, r.stderr
+    # mofeas label takes the old spelling too and forwards it unchanged
+    parser = argparse.ArgumentParser()
+    labelling_cli.add_arguments(parser)
+    args = parser.parse_args(["a.h5", "--out", "o", "--epsilon", "0.05"])
+    assert labelling_cli.forwarded(args) == ["--epsilon", "0.05"]

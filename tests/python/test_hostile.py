@@ -68,18 +68,18 @@ def classify(group, name, run, expect_rc, fragments, written=lambda: False) -> O
 
 # flag, value, what the message must name (the flag, and for a seed or count its value)
 PARAMETERS = [
-    ("--path-resolution", "5e-10"), ("--path-resolution", "nan"), ("--motion-resolution", "1e-12"),
-    ("--motion-resolution", "2"), ("--range", "1e-12"), ("--range", "inf"), ("--range", "-1"),
+    ("--path-check-resolution-rad", "5e-10"), ("--path-check-resolution-rad", "nan"), ("--motion-check-resolution-rad", "1e-12"),
+    ("--motion-check-resolution-rad", "2"), ("--range-rad", "1e-12"), ("--range-rad", "inf"), ("--range-rad", "-1"),
     ("--ik-candidates", "1000000000"), ("--ik-candidates", "0"), ("--threads", "100000"), ("--threads", "-1"),
     ("--seed", "-1"), ("--seed", "18446744073709551616"), ("--seed", "123456789012345678901234567890"),
-    ("--seed", "abc"), ("--epsilon", "1e9"), ("--epsilon", "-0.01"), ("--epsilon", "nan"),
-    ("--resolution", "1e-4"), ("--resolution", "100"), ("--resolution", "inf"), ("--resolution", "0"),
+    ("--seed", "abc"), ("--epsilon-m", "1e9"), ("--epsilon-m", "-0.01"), ("--epsilon-m", "nan"),
+    ("--scene-resolution-m", "1e-4"), ("--scene-resolution-m", "100"), ("--scene-resolution-m", "inf"), ("--scene-resolution-m", "0"),
     ("--approach-steps", "1000000000"), ("--approach-steps", "1"), ("--probe-timeout", "1e-9"),
-    ("--time-limit", "0"), ("--time-limit", "-5"), ("--time-limit", "nan"), ("--max-iterations", "0"),
-    ("--max-iterations", "1000000000"), ("--max-iterations", "1e4"), ("--target-clearance", "-1"),
-    ("--target-clearance", "nan"), ("--target-clearance", "1"), ("--target-exclusion", "sphere"),
-    ("--standoff", "-1"), ("--standoff", "inf"), ("--distance-field-margin", "-1"),
-    ("--distance-field-margin", "1e9"), ("--exact-test", "fast"), ("--k", "-1"), ("--batch-size", "0"),
+    ("--time-limit-s", "0"), ("--time-limit-s", "-5"), ("--time-limit-s", "nan"), ("--max-iterations", "0"),
+    ("--max-iterations", "1000000000"), ("--max-iterations", "1e4"), ("--target-clearance-m", "-1"),
+    ("--target-clearance-m", "nan"), ("--target-clearance-m", "1"), ("--target-exclusion", "sphere"),
+    ("--pregrasp-standoff-m", "-1"), ("--pregrasp-standoff-m", "inf"), ("--scene-distance-field-margin-m", "-1"),
+    ("--scene-distance-field-margin-m", "1e9"), ("--exact-test", "fast"), ("--k", "-1"), ("--batch-size", "0"),
     ("--batch-size", "100000000"), ("--mode", "all"),
 ]  # fmt: skip
 
@@ -240,7 +240,7 @@ def concurrency_outcomes(binary, tmp):
             str(out_dir),
             "--max-iterations",
             "100000000",
-            "--time-limit",
+            "--time-limit-s",
             "1e9",
             "--threads",
             "1",

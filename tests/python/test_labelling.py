@@ -324,7 +324,7 @@ def test_another_rule_is_other_work_and_the_paper_rule_is_deterministic_too(
     """Resume compares the rule: the default (jaw) run's --out given the paper's rule redoes every shard, and
     its files record that rule. The paper's rule gives byte-identical files with 1 or 2 threads and after
     kill -9 + resume, as the default does (the tests above)."""
-    ball = ["--trajectories", "--target-exclusion", "ball", "--epsilon", "0.03"]
+    ball = ["--trajectories", "--target-exclusion", "ball", "--epsilon-m", "0.03"]
     redone = tmp_path / "redone"
     shutil.copytree(reference, redone)
     command = labelling.label_command(
@@ -400,7 +400,12 @@ def test_a_signal_ends_the_run_within_5_s_whatever_is_in_flight(binary, tmp_path
     shard = write_shard(tmp_path / "slow.h5", [enclosed_goal_scene()])
     out = tmp_path / "out"
     command = labelling.label_command(
-        [shard], out, threads=1, max_iterations=100_000_000, binary=binary, extra_args=["--time-limit", "1e9"]
+        [shard],
+        out,
+        threads=1,
+        max_iterations=100_000_000,
+        binary=binary,
+        extra_args=["--time-limit-s", "1e9"],
     )
     process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
     try:
@@ -423,7 +428,7 @@ def test_a_signal_ends_the_run_within_5_s_whatever_is_in_flight(binary, tmp_path
 
 
 def test_the_wall_clock_cap_bounds_the_whole_grasp(binary, tmp_path):
-    """--time-limit caps a grasp over all four stages: the enclosed pre-grasp with 10^8 iterations stops at
+    """--time-limit-s caps a grasp over all four stages: the enclosed pre-grasp with 10^8 iterations stops at
     the cap as a path failure (far short of its budget); a cap too small for the IK stages stops the grasp
     there. Either is labelled infeasible with cause `budget`, flagged `capped`, and counted in the summary."""
     scene = enclosed_goal_scene()
@@ -452,7 +457,7 @@ def test_the_wall_clock_cap_bounds_the_whole_grasp(binary, tmp_path):
             tmp_path / "out",
             max_iterations=100_000_000,
             binary=binary,
-            extra_args=["--time-limit", "0.5"],
+            extra_args=["--time-limit-s", "0.5"],
         ),
         capture_output=True,
         text=True,

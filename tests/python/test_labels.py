@@ -156,20 +156,20 @@ def _with_causes(labels: dict, num_links: int = len(LINKS)) -> dict:
     return out
 
 
-def test_cause_codes_have_one_home():
-    assert [int(c) for c in io.Cause] == list(range(9))
-    assert io.CAUSE_CLASSES == (
-        "none",
-        "target",
-        "distractor",
-        "fixture",
-        "table",
-        "self",
-        "kinematics",
-        "budget",
-        "invalid_input",
-    )
-    assert io.Cause(1).label == "target" and io.LABELS_SCHEMA_VERSION == 2
+def test_stage_and_cause_codes_are_the_labellers():
+    """mofeas.io's names (kept in Python so that io imports without the extension) are the C++ enums' (bound as
+    _core.FailureStage / _core.Cause, with their to_string names)."""
+    from mofeas import _core
+
+    assert io.FAILURE_STAGES == _core.FAILURE_STAGES
+    assert io.CAUSE_CLASSES == _core.CAUSE_CLASSES
+    assert io.labels.NUM_TIMED_STAGES == _core.TIMED_STAGES
+    assert io.labels.INVALID_INPUT_STAGE == int(_core.FailureStage.INVALID_INPUT)
+    for name, member in _core.FailureStage.__members__.items():
+        assert io.FAILURE_STAGES[int(member)] == name.lower()
+    for name, member in _core.Cause.__members__.items():
+        assert int(io.Cause[name]) == int(member) and io.Cause[name].label == name.lower()
+    assert io.LABELS_SCHEMA_VERSION == 2
 
 
 def test_v2_round_trip_with_causes_and_link_names(shard, tmp_path):

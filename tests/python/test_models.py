@@ -42,22 +42,44 @@ def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):
 # ---------------------------------------------------------------------------------------------------- preproc
 
 
-def test_scripted_literals_match_named_constants():
-    import inspect
-
-    src = inspect.getsource(pp.validate_grasps)
-    assert "grasps.shape[1] != 17" in src and pp.GRASP_WIDTH == 17
-    # TorchScript cannot iterate a global tuple: encode_grasps spells SCENE_KEYS out.
-    assert repr(list(pp.SCENE_KEYS)).replace("'", '"') in inspect.getsource(pp.Preprocessor.encode_grasps)
+def test_scripted_copies_of_the_constants_behave_as_the_named_ones():
+    """TorchScript reads no module globals, so the scripted functions carry literal copies of GRASP_WIDTH,
+    SCENE_KEYS and the swept box; these checks probe their behaviour, not their source."""
+    scripted = torch.jit.script(pp.validate_grasps)
+    grasps = torch.zeros(2, pp.GRASP_WIDTH)
+    grasps[:, 4:13] = torch.eye(3).reshape(-1)
+    for fn in (pp.validate_grasps, scripted):
+        fn(grasps)  # [B, GRASP_WIDTH] passes
+        for width in (pp.GRASP_WIDTH - 1, pp.GRASP_WIDTH + 1):
+            with pytest.raises((ValueError, torch.jit.Error), match="shape"):
+                fn(torch.zeros(2, width))
+    # encode_grasps passes on every scene key of SCENE_KEYS the scene has, and no other scene-level key
+    pts, seg, g = toy_inputs(1)
+    for family in ("nnet", "conv3d"):
+        pre = build_preprocessor(family, make_config(family))
+        scene = pre.encode_scene(pts, seg)
+        scene["not_a_scene_key"] = torch.zeros(1)
+        out = pre.encode_grasps(scene, g)
+        assert {k for k in out if k in scene} == {k for k in pp.SCENE_KEYS if k in scene}, family
+    assert {"grid", "grid_center"} <= set(
+        build_preprocessor("conv3d", make_config("conv3d")).encode_scene(pts, seg)
+    )
     assert pp.GRID_CHANNELS == 4 and pp.NUM_CLASSES == 3
-    box = inspect.getsource(pp.inside_swept_volume)
-    for value in (
-        pp.SWEPT_HAND_LENGTH_M,
-        pp.SWEPT_STANDOFF_M,
-        pp.SWEPT_HALF_WIDTH_M,
-        pp.SWEPT_HALF_THICKNESS_M,
-    ):
-        assert repr(value) in box
+    # the swept box: x in [depth - hand - standoff, depth], |y| <= half width, |z| <= half thickness
+    depth = 0.03
+    box = torch.zeros(1, pp.GRASP_WIDTH)
+    box[0, 3] = depth
+    lo_x = depth - pp.SWEPT_HAND_LENGTH_M - pp.SWEPT_STANDOFF_M
+    e = 1e-4
+    probes = {
+        (depth - e, 0.0, 0.0): 1, (depth + e, 0.0, 0.0): 0,
+        (lo_x + e, 0.0, 0.0): 1, (lo_x - e, 0.0, 0.0): 0,
+        (0.0, pp.SWEPT_HALF_WIDTH_M - e, 0.0): 1, (0.0, pp.SWEPT_HALF_WIDTH_M + e, 0.0): 0,
+        (0.0, 0.0, -pp.SWEPT_HALF_THICKNESS_M + e): 1, (0.0, 0.0, -pp.SWEPT_HALF_THICKNESS_M - e): 0,
+    }  # fmt: skip
+    local = torch.tensor([list(p) for p in probes], dtype=torch.float64).unsqueeze(0)
+    got = pp.inside_swept_volume(local, box.double())[0].tolist()
+    assert got == list(probes.values())
 
 
 def test_pose_descriptor_layout_matches_numpy():

@@ -249,12 +249,12 @@ def test_mofeas_label_exact_test_and_certified_edges_flags_keep_the_labels(tmp_p
 @pytest.mark.parametrize(
     "flag, value, field",
     [
-        ("--path-resolution", "5e-10", "path_check_resolution_rad"),
-        ("--motion-resolution", "1e-12", "motion_check_resolution_rad"),
-        ("--range", "1e-12", "range_rad"),
-        ("--resolution", "inf", "scene_resolution_m"),
-        ("--resolution", "100", "scene_resolution_m"),
-        ("--epsilon", "1e9", "epsilon_m"),
+        ("--path-check-resolution-rad", "5e-10", "path_check_resolution_rad"),
+        ("--motion-check-resolution-rad", "1e-12", "motion_check_resolution_rad"),
+        ("--range-rad", "1e-12", "range_rad"),
+        ("--scene-resolution-m", "inf", "scene_resolution_m"),
+        ("--scene-resolution-m", "100", "scene_resolution_m"),
+        ("--epsilon-m", "1e9", "epsilon_m"),
         ("--ik-candidates", "1000000000", "ik_candidates"),
     ],
 )

@@ -212,7 +212,7 @@ def novel_split(tmp_path_factory):
         synth.write_scene("novel", scene_id, 9191, root / "shards", preset="small")
     shards = sorted((root / "shards").rglob("*.h5"))
     out = {}
-    for rule, extra in (("jaw", []), ("ball", ["--epsilon", "0.03"])):
+    for rule, extra in (("jaw", []), ("ball", ["--epsilon-m", "0.03"])):
         dest = root / rule
         rc = labelling.run_label_binary(
             shards, dest, threads=2, extra_args=["--target-exclusion", rule, *extra]

@@ -14,6 +14,7 @@
 
 #include "internal.hpp"
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/validate.hpp"
 #include "mofeas/robot/kinematics.hpp"
 
 namespace mofeas::collision {
@@ -689,11 +690,8 @@ struct CollisionChecker::Impl {
 };
 
 void CheckerSettings::validate(const std::string& prefix) const {
-  if (!(early_out_margin_m >= 0.0 && early_out_margin_m <= 0.01)) {
-    char text[64];
-    std::snprintf(text, sizeof text, "%.17g", early_out_margin_m);
-    throw InvalidInput(prefix + "early_out_margin_m = " + text + ": must be in [0, 0.01] m");
-  }
+  if (!(early_out_margin_m >= 0.0 && early_out_margin_m <= 0.01))
+    common::bad_setting(prefix, "early_out_margin_m", early_out_margin_m, "in [0, 0.01] m");
 }
 
 CollisionChecker::CollisionChecker(std::shared_ptr<const RobotGeometry> geometry, std::shared_ptr<const Scene> scene,

@@ -9,6 +9,7 @@
 
 #include "internal.hpp"
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/validate.hpp"
 
 namespace mofeas::collision {
 namespace {
@@ -304,9 +305,7 @@ std::shared_ptr<const Scene> Scene::build(PointMatrix points, SceneSettings sett
 
 void SceneSettings::validate(const std::string& prefix) const {
   auto bad = [&](const char* field, double value, const char* want) {
-    char text[64];
-    std::snprintf(text, sizeof text, "%.17g", value);
-    throw InvalidInput(prefix + field + " = " + text + ": must be " + want);
+    common::bad_setting(prefix, field, value, want);
   };
   if (!(resolution_m >= kMinResolutionM && resolution_m <= kMaxResolutionM))
     bad("resolution_m", resolution_m, "in [0.002, 0.1] m");

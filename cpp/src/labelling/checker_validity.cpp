@@ -5,15 +5,12 @@
 #include <cstdio>
 
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/validate.hpp"
 #include "mofeas/labelling/labeller.hpp"
 
 namespace mofeas::labelling {
 namespace {
-std::string fmt(double value) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof buffer, "%.17g", value);
-  return buffer;
-}
+std::string fmt(double value) { return common::format_value(value); }
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------

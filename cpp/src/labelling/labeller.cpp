@@ -9,6 +9,7 @@
 
 #include "mofeas/common/error.hpp"
 #include "mofeas/common/random.hpp"
+#include "mofeas/common/validate.hpp"
 
 namespace mofeas::labelling {
 namespace {
@@ -19,11 +20,7 @@ double seconds_since(Clock::time_point t0) { return std::chrono::duration<double
 using common::splitmix64;
 using common::sub_seed;  // sub-seeds of one grasp seed for its independent streams (IK attempts, planner)
 
-std::string fmt(double value) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof buffer, "%.17g", value);
-  return buffer;
-}
+std::string fmt(double value) { return common::format_value(value); }
 
 // What the validity model needs of one grasp (base frame).
 GraspContext grasp_context(const LabelSettings& settings, const Grasp& grasp, const Eigen::Vector3d& grasp_point,
@@ -152,7 +149,7 @@ std::string to_string(Cause cause) {
 
 void LabelSettings::validate() const {
   auto bad = [](const std::string& field, double value, const std::string& want) {
-    throw InvalidInput("LabelSettings." + field + " = " + fmt(value) + ": must be " + want);
+    common::bad_setting("LabelSettings.", field, value, want);
   };
   if (!(pregrasp_standoff_m >= 0 && pregrasp_standoff_m <= 0.5))
     bad("pregrasp_standoff_m", pregrasp_standoff_m, "in [0, 0.5] m");
@@ -164,14 +161,11 @@ void LabelSettings::validate() const {
   if (!(target_clearance_m >= 0) || !(target_clearance_m <= 0.05))
     bad("target_clearance_m", target_clearance_m, "in [0, 0.05]");
   if (ik_candidates < 1 || ik_candidates > 1000) bad("ik_candidates", ik_candidates, "an integer in [1, 1000]");
-  if (!(scene_resolution_m >= 0.002 && scene_resolution_m <= 0.1))
-    bad("scene_resolution_m", scene_resolution_m, "in [0.002, 0.1] m");
-  if (!(scene_distance_field_margin_m >= 0 && scene_distance_field_margin_m <= 1.0))
-    bad("scene_distance_field_margin_m", scene_distance_field_margin_m, "in [0, 1] m");
   if (!(table_clearance_m >= 0 && table_clearance_m <= 0.1))
     bad("table_clearance_m", table_clearance_m, "in [0, 0.1] m");
   planner.validate("LabelSettings.planner.");
   ik.validate("LabelSettings.ik.");
+  // the scene's ranges are the scene's own (SceneSettings::validate): "LabelSettings.scene_resolution_m = ..."
   collision::SceneSettings scene;
   scene.resolution_m = scene_resolution_m;
   scene.distance_field_margin_m = scene_distance_field_margin_m;

@@ -24,6 +24,7 @@
 
 #include "mofeas/common/error.hpp"
 #include "mofeas/common/random.hpp"
+#include "mofeas/common/validate.hpp"
 
 namespace ob = ompl::base;
 namespace og = ompl::geometric;
@@ -485,10 +486,8 @@ RrtConnectPlanner::RrtConnectPlanner(const Eigen::VectorXd& lower_limits, const 
 }
 
 void RrtConnectSettings::validate(const std::string& prefix) const {
-  auto bad = [&](const char* field, double value, const char* range) {
-    char text[64];
-    std::snprintf(text, sizeof text, "%.17g", value);
-    throw InvalidInput(prefix + field + " = " + text + ": must be " + range);
+  auto bad = [&](const char* field, double value, const char* want) {
+    common::bad_setting(prefix, field, value, want);
   };
   if (max_iterations < 1 || max_iterations > kMaxIterations)
     bad("max_iterations", max_iterations, "an integer in [1, 100000000]");

@@ -7,6 +7,7 @@
 
 #include "mofeas/common/error.hpp"
 #include "mofeas/common/random.hpp"
+#include "mofeas/common/validate.hpp"
 
 namespace mofeas::robot {
 namespace {
@@ -38,9 +39,7 @@ std::string to_string(IkStatus status) {
 
 void IkSettings::validate(const std::string& prefix) const {
   auto bad = [&](const char* field, double value, const char* want) {
-    char text[64];
-    std::snprintf(text, sizeof text, "%.17g", value);
-    throw InvalidInput(prefix + field + " = " + text + ": must be " + want);
+    common::bad_setting(prefix, field, value, want);
   };
   if (!(position_tolerance_m > 0) || !std::isfinite(position_tolerance_m))
     bad("position_tolerance_m", position_tolerance_m, "finite and > 0");

@@ -47,10 +47,12 @@ LABELS_SCHEMA_VERSION = 2
 LABELS_SCHEMA_VERSIONS = (1, 2)
 #: Timings files did not change: version 1, no ``link_names`` (as the C++ writer).
 TIMINGS_SCHEMA_VERSION = 1
-#: ``failure_stage`` codes: ``FAILURE_STAGES[code]`` is the stage's name.
+#: ``failure_stage`` codes: ``FAILURE_STAGES[code]`` is the stage's name. The one home is the C++
+#: ``labelling::FailureStage`` (bound as ``mofeas._core.FailureStage``); the names are repeated here so that
+#: ``mofeas.io`` imports without the extension, and tests/python/test_labels.py checks they agree.
 FAILURE_STAGES = ("none", "ik", "pregrasp_ik", "path", "approach_collision", "invalid_input")
 #: ``failure_stage`` of a grasp row the labeller refused (NaN, not a rotation, too wide).
-INVALID_INPUT_STAGE = 5
+INVALID_INPUT_STAGE = FAILURE_STAGES.index("invalid_input")
 #: Labeller stages timed per grasp in ``stage_seconds`` (columns).
 NUM_TIMED_STAGES = 4
 #: Joints of a ``cause_q`` row.
