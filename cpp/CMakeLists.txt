@@ -25,7 +25,9 @@ add_library(mofeas_core
   src/labelling/labeller.cpp
   src/labelling/checker_validity.cpp
   src/labelling/batch.cpp
-  src/io/shard_io.cpp
+  src/io/hdf5.cpp
+  src/io/shards.cpp
+  src/io/label_files.cpp
   src/io/shard_schema.cpp
   src/io/sha256.cpp
   src/geometry/farthest_point_sampling.cpp

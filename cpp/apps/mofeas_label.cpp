@@ -34,6 +34,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <system_error>
 #include <thread>
@@ -486,29 +487,20 @@ int main(int argc, char** argv) {
   app.add_flag_callback(
          "--options-json",
          [&app] {
-           std::string out = "[";
-           bool first = true;
+           nlohmann::json table = nlohmann::json::array();
            for (const CLI::Option* o : app.get_options()) {
              // the long name (get_name() is empty for a hidden option)
              const std::string name = o->get_lnames().empty() ? o->get_name(false, true) : "--" + o->get_lnames()[0];
              if (name.rfind("--", 0) != 0 || name == "--help" || name == "--version" || name == "--options-json")
                continue;
-             auto quote = [](const std::string& text) {
-               std::string q = "\"";
-               for (char c : text) {
-                 if (c == '"' || c == '\\') q += '\\';
-                 q += c;
-               }
-               return q + "\"";
-             };
-             out += (first ? "" : ", ") + std::string("{\"name\": ") + quote(name) +
-                    ", \"takes_value\": " + (o->get_items_expected_max() != 0 ? "true" : "false") +
-                    ", \"required\": " + (o->get_required() ? "true" : "false") +
-                    ", \"default\": " + quote(o->get_default_str()) + ", \"help\": " + quote(o->get_description()) +
-                    ", \"hidden\": " + (o->get_group().empty() ? "true" : "false") + "}";
-             first = false;
+             table.push_back({{"name", name},
+                              {"takes_value", o->get_items_expected_max() != 0},
+                              {"required", o->get_required()},
+                              {"default", o->get_default_str()},
+                              {"help", o->get_description()},
+                              {"hidden", o->get_group().empty()}});
            }
-           std::printf("%s]\n", out.c_str());
+           std::printf("%s\n", table.dump().c_str());
            throw CLI::Success();
          },
          "print the option table as JSON and exit (for `mofeas label`)")
@@ -653,13 +645,16 @@ int main(int argc, char** argv) {
       cascade::Cascade::set_torch_threads(
           threads > 1 ? 1 : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
       cascade_engine.emplace(cascade::Cascade::load(cascade_model, cs, geometry));
-      char tau_text[64];
-      std::snprintf(tau_text, sizeof tau_text, "%.9g", cascade_engine->threshold());
       // The header names the model by content, so a resumed run with another model redoes the shards.
-      settings_json = "{\"cascade\": {\"batch_size\": " + std::to_string(cascade_batch) + ", \"family\": \"" +
-                      cascade_engine->info().family + "\", \"k\": " + std::to_string(cascade_k) + ", \"mode\": \"" +
-                      cascade_mode + "\", \"model_sha256\": \"" + io::sha256_file(cascade_model) +
-                      "\", \"tau\": " + tau_text + "}, \"labeller\": " + settings_json + "}";
+      const nlohmann::json header = {{"cascade",
+                                      {{"batch_size", cascade_batch},
+                                       {"family", cascade_engine->info().family},
+                                       {"k", cascade_k},
+                                       {"mode", cascade_mode},
+                                       {"model_sha256", io::sha256_file(cascade_model)},
+                                       {"tau", cascade_engine->threshold()}}},
+                                     {"labeller", nlohmann::json::parse(settings_json)}};
+      settings_json = header.dump();
     } catch (const std::exception& e) {
       // A model that does not load is a bad input file (docs/cli.md), as in the Python commands.
       std::fprintf(stderr, "mofeas-label: --cascade %s: %s\n", cascade_model.c_str(), e.what());
@@ -675,10 +670,9 @@ int main(int argc, char** argv) {
   }
 #endif
   header_settings_json = settings_json;
-  std::string link_names_json = "[";
-  for (std::size_t l = 0; l < geometry->model().links().size(); ++l)
-    link_names_json += (l ? ", \"" : "\"") + geometry->model().links()[l].name + "\"";
-  link_names_json += "]";
+  nlohmann::json link_names = nlohmann::json::array();
+  for (const auto& link : geometry->model().links()) link_names.push_back(link.name);
+  const std::string link_names_json = link_names.dump();
   Summary summary;
   const bool tty = isatty(STDERR_FILENO);
   for (std::size_t index = 0; index < shard_paths.size() && !g_stop.load(); ++index) {

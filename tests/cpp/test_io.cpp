@@ -160,6 +160,20 @@ TEST(Io, LabelFilesAreByteReproducibleAndComplete) {
   other.shard_sha256 = "00";
   EXPECT_FALSE(label_file_matches((dir / "one.labels.h5").string(), shard, other, &why));
 
+  // Settings are compared by value: spacing, key order and number format do not matter (files written
+  // before nlohmann::json printed 17 significant digits), a different value does.
+  LabelHeader old_format = header;
+  old_format.settings = "{\"a\": 0.10000000000000001, \"x\": 1}";
+  write_label_file((dir / "old.labels.h5").string(), old_format, labels);
+  LabelHeader now = header;
+  now.settings = "{\"x\":1,\"a\":0.1}";
+  EXPECT_TRUE(label_file_matches((dir / "old.labels.h5").string(), shard, now, &why)) << why;
+  now.settings = "{\"x\":1,\"a\":0.1000001}";
+  EXPECT_FALSE(label_file_matches((dir / "old.labels.h5").string(), shard, now, &why));
+  EXPECT_NE(why.find("settings"), std::string::npos);
+  now.settings = "{not json";
+  EXPECT_FALSE(label_file_matches((dir / "old.labels.h5").string(), shard, now, &why));
+
   // A file cut short is never taken as complete.
   const std::string full = bytes_of(dir / "one.labels.h5");
   std::ofstream((dir / "cut.labels.h5"), std::ios::binary) << full.substr(0, full.size() / 2);

@@ -295,7 +295,11 @@ TEST(Labelling, GraspSeedIsStableAndSpreads) {
 TEST(Labelling, SettingsJsonIsDeterministicAndValidated) {
   LabelSettings s;
   EXPECT_EQ(s.to_json(), LabelSettings{}.to_json());
-  EXPECT_NE(s.to_json().find("\"epsilon_m\": 0.029999999999999999"), std::string::npos) << s.to_json();
+  // the shortest text that parses back to the same double, keys sorted: "drop_table_points" precedes "epsilon_m"
+  const std::string json = s.to_json();
+  EXPECT_NE(json.find("\"epsilon_m\":0.03,"), std::string::npos) << json;
+  EXPECT_LT(json.find("\"drop_table_points\""), json.find("\"epsilon_m\""));
+  EXPECT_EQ(std::stod(json.substr(json.find("\"epsilon_m\":") + 12)), s.epsilon_m);
   s.approach_steps = 1;
   EXPECT_THROW(s.validate(), mofeas::InvalidInput);
 }

@@ -678,3 +678,21 @@ def test_a_failed_label_write_exits_1_naming_the_file_and_never_crashes(binary, 
     assert "shard.labels.h5" in result.stderr and "File too large" in result.stderr, result.stderr
     assert not (out / "shard.labels.h5").exists()  # nothing marked done
     assert not list(out.glob("*.tmp-*"))  # the partial file was removed
+
+
+def test_settings_json_has_sorted_keys_and_exact_numbers():
+    """The label files' `settings` attribute (LabelSettings.to_json, built with nlohmann::json): keys sorted at
+    every level, no spaces, and each number the shortest text that parses back to the same double."""
+    import json
+
+    from mofeas import _core
+
+    s = _core.LabelSettings()
+    s.epsilon_m = 0.1 + 0.2  # 0.30000000000000004: needs all 17 digits
+    s.planner.time_limit_s = 7.0
+    text = s.to_json()
+    data = json.loads(text)
+    assert text == json.dumps(data, sort_keys=True, separators=(",", ":"))
+    assert data["epsilon_m"] == 0.1 + 0.2
+    assert data["planner"]["time_limit_s"] == 7.0
+    assert "leaf_test" not in data  # a speed setting: the labels are the same either way

@@ -4,8 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <nlohmann/json.hpp>
 #include <random>
-#include <sstream>
 
 #include "mofeas/common/error.hpp"
 #include "mofeas/common/random.hpp"
@@ -173,29 +173,37 @@ void LabelSettings::validate() const {
 }
 
 std::string LabelSettings::to_json() const {
-  // Keys in sorted order, numbers with 17 significant digits: equal settings give equal bytes.
-  std::ostringstream s;
-  s << "{\"approach_steps\": " << approach_steps << ", \"epsilon_m\": " << fmt(epsilon_m)
-    << ", \"ik\": {\"damping\": " << fmt(ik.damping) << ", \"max_iterations\": " << ik.max_iterations
-    << ", \"max_restarts\": " << ik.max_restarts << ", \"max_step_rad\": " << fmt(ik.max_step_rad)
-    << ", \"orientation_tolerance_rad\": " << fmt(ik.orientation_tolerance_rad)
-    << ", \"position_tolerance_m\": " << fmt(ik.position_tolerance_m) << "}"
-    << ", \"ik_candidates\": " << ik_candidates << ", \"keep_trajectory\": " << (keep_trajectory ? "true" : "false")
-    << ", \"max_approach_joint_step_rad\": " << fmt(max_approach_joint_step_rad)
-    << ", \"planner\": {\"max_iterations\": " << planner.max_iterations
-    << ", \"motion_check_resolution_rad\": " << fmt(planner.motion_check_resolution_rad)
-    << ", \"path_check_resolution_rad\": " << fmt(planner.path_check_resolution_rad)
-    << ", \"range_rad\": " << fmt(planner.range_rad) << ", \"simplify\": " << (planner.simplify ? "true" : "false")
-    << ", \"time_limit_s\": " << fmt(planner.time_limit_s) << "}"
-    << ", \"pregrasp_standoff_m\": " << fmt(pregrasp_standoff_m)
-    << ", \"scene_distance_field_margin_m\": " << fmt(scene_distance_field_margin_m)
-    << ", \"scene_resolution_m\": " << fmt(scene_resolution_m)
-    << ", \"self_collision\": " << (self_collision ? "true" : "false")
-    << ", \"drop_table_points\": " << (drop_table_points ? "true" : "false")
-    << ", \"table_clearance_m\": " << fmt(table_clearance_m) << ", \"target_clearance_m\": " << fmt(target_clearance_m)
-    << ", \"target_exclusion\": \"" << to_string(target_exclusion)
-    << "\", \"use_table_plane\": " << (use_table_plane ? "true" : "false") << "}";
-  return s.str();
+  // nlohmann::json objects keep their keys sorted, and doubles print as their shortest round-trip form:
+  // equal settings give equal bytes, and every value parses back exactly.
+  nlohmann::json ik_json = {{"damping", ik.damping},
+                            {"max_iterations", ik.max_iterations},
+                            {"max_restarts", ik.max_restarts},
+                            {"max_step_rad", ik.max_step_rad},
+                            {"orientation_tolerance_rad", ik.orientation_tolerance_rad},
+                            {"position_tolerance_m", ik.position_tolerance_m}};
+  nlohmann::json planner_json = {{"max_iterations", planner.max_iterations},
+                                 {"motion_check_resolution_rad", planner.motion_check_resolution_rad},
+                                 {"path_check_resolution_rad", planner.path_check_resolution_rad},
+                                 {"range_rad", planner.range_rad},
+                                 {"simplify", planner.simplify},
+                                 {"time_limit_s", planner.time_limit_s}};
+  const nlohmann::json out = {{"approach_steps", approach_steps},
+                              {"drop_table_points", drop_table_points},
+                              {"epsilon_m", epsilon_m},
+                              {"ik", std::move(ik_json)},
+                              {"ik_candidates", ik_candidates},
+                              {"keep_trajectory", keep_trajectory},
+                              {"max_approach_joint_step_rad", max_approach_joint_step_rad},
+                              {"planner", std::move(planner_json)},
+                              {"pregrasp_standoff_m", pregrasp_standoff_m},
+                              {"scene_distance_field_margin_m", scene_distance_field_margin_m},
+                              {"scene_resolution_m", scene_resolution_m},
+                              {"self_collision", self_collision},
+                              {"table_clearance_m", table_clearance_m},
+                              {"target_clearance_m", target_clearance_m},
+                              {"target_exclusion", to_string(target_exclusion)},
+                              {"use_table_plane", use_table_plane}};
+  return out.dump();
 }
 
 // ---------------------------------------------------------------------------------------------

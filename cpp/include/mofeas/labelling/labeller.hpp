@@ -135,7 +135,8 @@ struct LabelSettings {
 
   /// Throws mofeas::InvalidInput naming the first bad field.
   void validate() const;
-  /// Deterministic JSON of every field (sorted keys, fixed number format).
+  /// Deterministic JSON of every field but leaf_test (nlohmann::json: sorted keys, no spaces, doubles in
+  /// their shortest round-trip form). Label files store it; a resume compares it by value (io).
   std::string to_json() const;
 };
 
