@@ -25,6 +25,7 @@ add_library(mofeas_core
   src/labelling/labeller.cpp
   src/labelling/checker_validity.cpp
   src/labelling/batch.cpp
+  src/labelling/shard_input.cpp
   src/io/hdf5.cpp
   src/io/shards.cpp
   src/io/label_files.cpp
@@ -50,7 +51,7 @@ endif()
 
 # The TorchScript cascade (classifier + labeller as the verifying planner), only with libtorch.
 if(MOFEAS_HAVE_TORCH)
-  add_library(mofeas_cascade src/cascade/cascade.cpp)
+  add_library(mofeas_cascade src/cascade/cascade.cpp src/cascade/scenes.cpp)
   add_library(mofeas::cascade ALIAS mofeas_cascade)
   set_target_properties(mofeas_cascade PROPERTIES EXPORT_NAME cascade OUTPUT_NAME mofeas_cascade)
   target_include_directories(mofeas_cascade PUBLIC
@@ -91,7 +92,7 @@ if(MOFEAS_BUILD_PYTHON)
 endif()
 
 if(MOFEAS_BUILD_APPS)
-  add_executable(mofeas-label apps/mofeas_label.cpp)
+  add_executable(mofeas-label apps/mofeas_label.cpp apps/shard_probe.cpp apps/run_report.cpp)
   target_link_libraries(mofeas-label PRIVATE mofeas_core CLI11::CLI11)
   target_compile_options(mofeas-label PRIVATE -Wall -Wextra -Wno-unused-parameter)
   target_compile_definitions(mofeas-label PRIVATE MOFEAS_VERSION="${PROJECT_VERSION}")

@@ -14,11 +14,8 @@
 // 128 + signal number after SIGINT/SIGTERM, within milliseconds (grasps in flight abandoned, their shard
 // left unfinished for the resume; finished shards kept).
 #include <fcntl.h>
-#include <poll.h>
 #include <signal.h>
 #include <sys/file.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -27,13 +24,10 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <map>
-#include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <system_error>
@@ -44,7 +38,10 @@
 #include "mofeas/io/shard_io.hpp"
 #include "mofeas/labelling/batch.hpp"
 #include "mofeas/labelling/labeller.hpp"
+#include "mofeas/labelling/shard_input.hpp"
 #include "mofeas/robot/assets.hpp"
+#include "run_report.hpp"
+#include "shard_probe.hpp"
 #ifdef MOFEAS_HAVE_TORCH
 #include "mofeas/cascade/cascade.hpp"
 #endif
@@ -53,7 +50,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace mofeas;
-using Clock = std::chrono::steady_clock;
 
 constexpr int kExitError = 1;
 constexpr int kExitUsage = 2;     // a flag's value outside its range (named), before any work
@@ -73,293 +69,6 @@ void install_signal_handlers() {
   sigemptyset(&action.sa_mask);
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
-}
-
-std::string format_duration(double seconds) {
-  if (!std::isfinite(seconds) || seconds < 0) return "--";
-  char buffer[32];
-  const long s = std::lround(seconds);
-  if (s >= 3600)
-    std::snprintf(buffer, sizeof buffer, "%ldh%02ldm", s / 3600, (s / 60) % 60);
-  else
-    std::snprintf(buffer, sizeof buffer, "%ldm%02lds", s / 60, s % 60);
-  return buffer;
-}
-
-double percentile(std::vector<double> values, double p) {
-  if (values.empty()) return NAN;
-  std::sort(values.begin(), values.end());
-  const double rank = p / 100.0 * (values.size() - 1);
-  const std::size_t lo = static_cast<std::size_t>(std::floor(rank)), hi = static_cast<std::size_t>(std::ceil(rank));
-  return values[lo] + (rank - lo) * (values[hi] - values[lo]);
-}
-
-struct Summary {
-  std::size_t labels = 0, feasible = 0, capped = 0, shards_done = 0, shards_skipped = 0, shards_corrupt = 0;
-  std::map<int, std::size_t> stages;
-  std::vector<double> feasible_s, infeasible_s;
-  double labelling_wall_s = 0.0;
-
-  void add(const std::vector<std::vector<labelling::GraspLabel>>& batch) {
-    for (const auto& scene : batch)
-      for (const auto& label : scene) {
-        ++labels;
-        feasible += label.feasible;
-        capped += label.capped;
-        ++stages[static_cast<int>(label.failure_stage)];
-        (label.feasible ? feasible_s : infeasible_s).push_back(label.total_seconds());
-      }
-  }
-  void print(int threads) const {
-    std::fprintf(stderr, "\nmofeas-label summary\n");
-    std::fprintf(stderr, "  shards: %zu labelled, %zu already done (verified), %zu corrupt (skipped)\n", shards_done,
-                 shards_skipped, shards_corrupt);
-    std::fprintf(stderr, "  labels: %zu, feasible %zu (positive rate %.1f%%)\n", labels, feasible,
-                 labels ? 100.0 * feasible / labels : 0.0);
-    if (capped > 0)
-      std::fprintf(stderr,
-                   "  %zu grasps hit the per-grasp wall-clock cap (--time-limit-s) and were labelled infeasible at the "
-                   "stage they had reached: those labels depend on this machine's speed; raise --time-limit-s\n",
-                   capped);
-    for (const auto& [stage, count] : stages)
-      std::fprintf(stderr, "    %-20s %8zu (%.1f%%)\n",
-                   labelling::to_string(static_cast<labelling::FailureStage>(stage)).c_str(), count,
-                   100.0 * count / std::max<std::size_t>(1, labels));
-    auto times = [](const char* name, const std::vector<double>& v) {
-      if (v.empty()) return;
-      double mean = 0;
-      for (double x : v) mean += x;
-      mean /= v.size();
-      std::fprintf(stderr, "  %-10s time per grasp: median %.1f ms, p95 %.1f ms, mean %.1f ms, max %.1f ms\n", name,
-                   1e3 * percentile(v, 50), 1e3 * percentile(v, 95), 1e3 * mean, 1e3 * percentile(v, 100));
-    };
-    times("feasible", feasible_s);
-    times("infeasible", infeasible_s);
-    if (labelling_wall_s > 0 && labels > 0)
-      std::fprintf(stderr, "  throughput: %.1f labels/s on %d threads (%.1f labels/s/thread)\n",
-                   labels / labelling_wall_s, threads, labels / labelling_wall_s / threads);
-  }
-};
-
-// libhdf5 can crash (not just fail) on some corrupt files, e.g. a damaged global-heap reference under
-// a variable-length string. Each shard, and its existing label file, is therefore probed in a forked
-// child first: a child killed by a signal marks the shard corrupt (or, if it died on the label file,
-// that label file as not done) instead of taking the whole run down. Called with no other threads.
-struct Probe {
-  enum Kind { kTodo, kDone, kCorrupt } kind = kTodo;
-  std::string message;
-};
-
-std::string header_settings_json;  // set in main before probing
-bool g_cascade_mode = false;       // --cascade: results are <stem>.cascade.h5 files
-
-#ifdef MOFEAS_HAVE_TORCH
-struct CascadeTotals {
-  std::size_t candidates = 0, dropped = 0, planner_calls = 0, feasible_found = 0, scenes_unscored = 0;
-  double classifier_s = 0.0, planner_s = 0.0;
-};
-
-// One shard through the cascade: scenes on `threads` workers (a Cascade is thread-safe), invalid grasps
-// labelled kInvalidInput without scoring, the stop flag checked between scenes.
-void run_cascade(const cascade::Cascade& cascade, int k, const std::vector<labelling::SceneInput>& scenes,
-                 const std::vector<std::vector<std::uint64_t>>& seeds, double max_opening_m, int threads,
-                 std::atomic<std::size_t>& done, std::vector<std::vector<labelling::GraspLabel>>& labels,
-                 std::vector<io::CascadeColumns>& columns, std::size_t& unfinished, CascadeTotals& totals,
-                 std::vector<std::string>& warnings) {
-  labels.assign(scenes.size(), {});
-  columns.assign(scenes.size(), {});
-  std::atomic<std::size_t> next{0}, skipped{0};
-  std::mutex mutex;
-  std::exception_ptr failure;
-  auto worker = [&] {
-    try {
-      for (;;) {
-        const std::size_t s = next.fetch_add(1);
-        if (s >= scenes.size()) break;
-        const labelling::SceneInput& scene = scenes[s];
-        const std::size_t g = scene.grasps.size();
-        if (g_stop.load()) {
-          skipped.fetch_add(1);
-          continue;
-        }
-        std::vector<labelling::GraspLabel> out(g);
-        io::CascadeColumns col{std::vector<float>(g, std::nanf("")), std::vector<std::uint8_t>(g, 0),
-                               std::vector<std::int32_t>(g, -1)};
-        labelling::SceneInput valid = scene;
-        valid.grasps.clear();
-        std::vector<std::size_t> index;
-        std::vector<std::uint64_t> valid_seeds;
-        for (std::size_t i = 0; i < g; ++i) {
-          out[i].seed = seeds[s][i];
-          out[i].message = scene.grasps[i].validation_error(max_opening_m);
-          if (!out[i].message.empty()) {
-            col.verified[i] = 1;  // the labeller's verdict without a plan: invalid input
-            continue;
-          }
-          out[i].failure_stage = labelling::FailureStage::kNone;  // no verdict unless verified below
-          index.push_back(i);
-          valid.grasps.push_back(scene.grasps[i]);
-          valid_seeds.push_back(seeds[s][i]);
-        }
-        cascade::CascadeResult r;
-        std::string warning;
-        if (!valid.grasps.empty()) {
-          try {
-            r = cascade.find_feasible(valid, k, &valid_seeds, &g_stop);
-          } catch (const InvalidInput& e) {
-            warning = std::string("scene ") + std::to_string(s) + ": cannot score (" + e.what() + "); left unverified";
-          }
-        }
-        if (r.stopped) {  // a signal abandoned a grasp mid-verification: the scene has no complete result
-          skipped.fetch_add(1);
-          continue;
-        }
-        for (std::size_t j = 0; j < r.logits.size(); ++j) col.logit[index[j]] = r.logits[j];
-        for (std::size_t c = 0; c < r.calls.size(); ++c) {
-          const std::size_t i = index[r.calls[c].grasp_index];
-          out[i] = r.calls[c].label;
-          col.verified[i] = 1;
-          col.rank[i] = static_cast<std::int32_t>(c);
-        }
-        {
-          std::lock_guard<std::mutex> lock(mutex);
-          labels[s] = std::move(out);
-          columns[s] = std::move(col);
-          totals.candidates += r.stats.candidates;
-          totals.dropped += r.stats.candidates_dropped;
-          totals.planner_calls += r.stats.planner_calls;
-          totals.feasible_found += r.stats.feasible_found;
-          totals.classifier_s += r.stats.classifier_seconds;
-          totals.planner_s += r.stats.planner_seconds;
-          if (!warning.empty()) {
-            ++totals.scenes_unscored;
-            warnings.push_back(warning);
-          }
-        }
-        done.fetch_add(g);
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(mutex);
-      if (!failure) failure = std::current_exception();
-      next.store(scenes.size());
-    }
-  };
-  threads = std::max(1, std::min<int>(threads, static_cast<int>(std::max<std::size_t>(1, scenes.size()))));
-  std::vector<std::thread> pool;
-  try {
-    for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
-  } catch (const std::system_error& e) {
-    next.store(scenes.size());  // the workers already started end their scene in flight
-    for (std::thread& t : pool) t.join();
-    throw ResourceError("cannot start worker thread " + std::to_string(pool.size() + 2) + " of " +
-                        std::to_string(threads) + ": " + e.what() +
-                        " (a memory or process limit? try fewer --threads)");
-  }
-  worker();
-  for (std::thread& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
-  unfinished = skipped.load();
-}
-#endif
-
-Probe probe_shard(const std::string& path, const std::string& out_dir, std::uint64_t seed, std::int64_t max_iterations,
-                  double timeout_s) {
-  int pipe_fds[2];
-  if (::pipe(pipe_fds) != 0) return {};  // cannot isolate: the parent reads in-process
-  const pid_t child = ::fork();
-  if (child < 0) {
-    ::close(pipe_fds[0]);
-    ::close(pipe_fds[1]);
-    return {};
-  }
-  if (child == 0) {
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // never outlive the run (e.g. a parent killed by a timeout)
-    ::close(pipe_fds[0]);
-    auto say = [&](const std::string& text) {
-      const ssize_t written = ::write(pipe_fds[1], text.data(), text.size());
-      (void)written;
-    };
-    int code = 0;
-    try {
-      const io::Shard shard = io::read_shard(path);
-      say("\n");  // the shard itself is fine; what follows concerns the label file
-      const io::LabelHeader header{shard.name, io::sha256_file(path), seed, max_iterations, header_settings_json};
-      code = (g_cascade_mode ? io::cascade_file_matches(io::cascade_path(out_dir, shard.name), shard, header)
-                             : io::label_file_matches(io::label_path(out_dir, shard.name), shard, header))
-                 ? 0
-                 : 10;
-    } catch (const std::exception& e) {
-      say(e.what());
-      code = 1;
-    }
-    ::close(pipe_fds[1]);
-    _exit(code);
-  }
-  ::close(pipe_fds[1]);
-  // libhdf5 can also loop forever on a corrupt file: the probe gets `timeout_s`, then it is killed.
-  std::string message;
-  char buffer[4096];
-  bool timed_out = false;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  bool stopped = false;
-  for (;;) {
-    const auto left_ms =
-        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
-    if (g_stop.load()) {  // a signal: do not wait out a slow probe
-      stopped = true;
-      break;
-    }
-    if (left_ms <= 0) {
-      timed_out = true;
-      break;
-    }
-    pollfd watch{pipe_fds[0], POLLIN, 0};
-    const int ready = ::poll(&watch, 1, static_cast<int>(std::min<long long>(left_ms, 1000)));
-    if (ready < 0 && errno != EINTR) break;
-    if (ready <= 0) continue;
-    const ssize_t n = ::read(pipe_fds[0], buffer, sizeof buffer);
-    if (n > 0) {
-      message.append(buffer, static_cast<std::size_t>(n));
-    } else if (n == 0 || errno != EINTR) {
-      break;  // end of file: the child is done
-    }
-  }
-  ::close(pipe_fds[0]);
-  if (timed_out || stopped) ::kill(child, SIGKILL);
-  int status = 0;
-  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
-  }
-  if (stopped) return {Probe::kTodo, ""};  // the caller sees the stop before labelling anything
-  const bool shard_ok = !message.empty() && message[0] == '\n';
-  if (timed_out) {
-    if (shard_ok) return {Probe::kTodo, ""};  // hung on the old label file: relabel
-    return {Probe::kCorrupt, path + ": the HDF5 library did not finish reading it within " +
-                                 std::to_string(static_cast<int>(timeout_s)) + " s: corrupt file"};
-  }
-  if (WIFSIGNALED(status)) {
-    if (shard_ok) return {Probe::kTodo, ""};  // died on the old label file: relabel
-    return {Probe::kCorrupt, path + ": the HDF5 library crashed reading it (signal " +
-                                 std::to_string(WTERMSIG(status)) + "): corrupt file"};
-  }
-  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 1;
-  if (code == 0) return {Probe::kDone, ""};
-  if (code == 10) return {Probe::kTodo, ""};
-  return {Probe::kCorrupt, message.empty() ? path + ": unreadable" : message};
-}
-
-// Removes temporary files a killed run left for this shard (`<file>.tmp-<pid>` of a dead pid).
-void remove_stale_temporaries(const std::string& final_path) {
-  const fs::path target(final_path);
-  std::error_code ec;
-  const std::string prefix = target.filename().string() + ".tmp-";
-  for (const auto& entry : fs::directory_iterator(target.parent_path().empty() ? "." : target.parent_path(), ec)) {
-    const std::string name = entry.path().filename().string();
-    if (name.rfind(prefix, 0) != 0) continue;
-    const std::string pid_text = name.substr(prefix.size());
-    if (pid_text.empty() || pid_text.find_first_not_of("0123456789") != std::string::npos) continue;
-    const long pid = std::stol(pid_text);
-    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) fs::remove(entry.path(), ec);
-  }
 }
 
 }  // namespace
@@ -514,7 +223,7 @@ int main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? 0 : kExitUsage;
   }
-  g_cascade_mode = !cascade_model.empty();
+  const bool cascade_mode_on = !cascade_model.empty();
   settings.keep_trajectory = trajectories;
   settings.target_exclusion = labelling::target_exclusion_from_string(target_exclusion);
   settings.leaf_test = exact_test == "leaves";
@@ -632,8 +341,9 @@ int main(int argc, char** argv) {
   std::string settings_json = settings.to_json();
 #ifdef MOFEAS_HAVE_TORCH
   std::optional<cascade::Cascade> cascade_engine;
-  CascadeTotals cascade_totals;
-  if (g_cascade_mode) {
+  cascade::CascadeStats cascade_totals;
+  std::size_t scenes_unscored = 0;
+  if (cascade_mode_on) {
     try {
       cascade::CascadeSettings cs;
       cs.mode = cascade::parse_mode(cascade_mode);
@@ -662,122 +372,104 @@ int main(int argc, char** argv) {
     }
   }
 #else
-  if (g_cascade_mode) {
+  if (cascade_mode_on) {
     std::fprintf(stderr,
                  "mofeas-label: --cascade needs a build with libtorch (MOFEAS_WITH_TORCH=ON); this one has none: "
                  "reinstall with torch present (pip install torch==2.13.0 && pip install .)\n");
     return kExitError;
   }
 #endif
-  header_settings_json = settings_json;
   nlohmann::json link_names = nlohmann::json::array();
   for (const auto& link : geometry->model().links()) link_names.push_back(link.name);
   const std::string link_names_json = link_names.dump();
-  Summary summary;
+  auto header_of = [&](const io::Shard& shard, const std::string& sha256) {
+    return io::LabelHeader{shard.name, sha256, seed, settings.planner.max_iterations, settings_json, link_names_json};
+  };
+  auto output_path = [&](const std::string& shard_name) {
+    return cascade_mode_on ? io::cascade_path(out_dir, shard_name) : io::label_path(out_dir, shard_name);
+  };
+  // In the probe's child: does this shard's output exist and match this run's header?
+  auto output_matches = [&](const io::Shard& shard) {
+    const io::LabelHeader header = header_of(shard, io::sha256_file(shard.path));
+    return cascade_mode_on ? io::cascade_file_matches(output_path(shard.name), shard, header)
+                           : io::label_file_matches(output_path(shard.name), shard, header);
+  };
+
+  apps::Summary summary;
   const bool tty = isatty(STDERR_FILENO);
   for (std::size_t index = 0; index < shard_paths.size() && !g_stop.load(); ++index) {
     const std::string& path = shard_paths[index];
-    io::Shard shard;
-    io::LabelHeader header;
-    std::vector<labelling::SceneInput> scenes;
-    std::vector<std::vector<std::uint64_t>> seeds;
-    const Probe probe = probe_shard(path, out_dir, seed, settings.planner.max_iterations, probe_timeout_s);
+    const apps::Probe probe = apps::probe_shard(path, output_matches, probe_timeout_s, g_stop);
     if (g_stop.load()) break;
-    if (probe.kind == Probe::kCorrupt) {
+    if (probe.kind == apps::Probe::kCorrupt) {
       std::fprintf(stderr, "mofeas-label: corrupt shard %s, skipped: %s\n", path.c_str(), probe.message.c_str());
       ++summary.shards_corrupt;
       continue;
     }
-    if (probe.kind == Probe::kDone) {
+    if (probe.kind == apps::Probe::kDone) {
       if (!quiet)
         std::fprintf(stderr, "mofeas-label: [%zu/%zu] %s: done already, skipped\n", index + 1, shard_paths.size(),
                      fs::path(path).filename().c_str());
       ++summary.shards_skipped;
       continue;
     }
+    io::Shard shard;
+    io::LabelHeader header;
+    labelling::ShardInput input;
     try {
       shard = io::read_shard(path);
-      header = {shard.name,    io::sha256_file(path), seed, settings.planner.max_iterations,
-                settings_json, link_names_json};
-      for (const io::ShardScene& s : shard.scenes) {
-        labelling::SceneInput input;
-        input.points = s.points.cast<double>();
-        input.base_pose.matrix() = s.robot_base_pose;
-        input.table_plane = s.table_plane;
-        input.object_ids.assign(s.object_ids.begin(), s.object_ids.end());
-        std::vector<std::uint64_t> scene_seeds;
-        for (Eigen::Index g = 0; g < s.grasps.rows(); ++g) {
-          input.grasps.push_back(labelling::Grasp::from_row(s.grasps.row(g).data()));
-          scene_seeds.push_back(labelling::grasp_seed(seed, shard.name, s.key, static_cast<std::uint64_t>(g)));
-        }
-        scenes.push_back(std::move(input));
-        seeds.push_back(std::move(scene_seeds));
-      }
+      header = header_of(shard, io::sha256_file(path));
+      input = labelling::shard_input(shard, seed);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "mofeas-label: corrupt shard %s, skipped: %s\n", path.c_str(), e.what());
       ++summary.shards_corrupt;
       continue;
     }
-    const std::string labels_file =
-        g_cascade_mode ? io::cascade_path(out_dir, shard.name) : io::label_path(out_dir, shard.name);
-
-    remove_stale_temporaries(labels_file);
-    remove_stale_temporaries(io::timings_path(out_dir, shard.name));
+    const std::string labels_file = output_path(shard.name);
+    apps::remove_stale_temporaries(labels_file);
+    apps::remove_stale_temporaries(io::timings_path(out_dir, shard.name));
 
     // Label, with a progress line on stderr.
-    const std::size_t total = shard.grasp_count();
     std::atomic<std::size_t> done{0};
-    std::atomic<bool> finished{false};
-    std::mutex mutex;
-    std::condition_variable wake;
-    const auto t0 = Clock::now();
-    std::thread progress;
-    try {
-      progress = std::thread([&] {
-        if (quiet) return;
-        std::unique_lock<std::mutex> lock(mutex);
-        while (!finished.load()) {
-          wake.wait_for(lock, std::chrono::milliseconds(tty ? 500 : 10000));
-          const double elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-          const std::size_t n = done.load();
-          const double rate = elapsed > 0 ? n / elapsed : 0.0;
-          std::fprintf(stderr, "%s[%zu/%zu] %s: %zu/%zu labels, %.1f labels/s, ETA %s%s", tty ? "\r" : "", index + 1,
-                       shard_paths.size(), shard.name.c_str(), n, total, rate,
-                       format_duration(rate > 0 ? (total - n) / rate : NAN).c_str(), tty ? "   " : "\n");
-        }
-        if (tty) std::fprintf(stderr, "\n");
-      });
-    } catch (const std::system_error& e) {
-      std::fprintf(stderr, "mofeas-label: cannot start the progress thread: %s (a memory or process limit?)\n",
-                   e.what());
-      return kExitError;
-    }
     std::vector<std::vector<labelling::GraspLabel>> labels;
     std::vector<io::CascadeColumns> cascade_columns;
     std::vector<std::string> warnings;
     std::size_t unfinished = 0;
     std::string error, resource_error;
+    double wall_s = 0.0;
     try {
+      apps::Progress progress(index, shard_paths.size(), shard.name, shard.grasp_count(), done, tty, quiet);
+      try {
 #ifdef MOFEAS_HAVE_TORCH
-      if (g_cascade_mode)
-        run_cascade(*cascade_engine, cascade_k, scenes, seeds, geometry->model().max_opening(), threads, done, labels,
-                    cascade_columns, unfinished, cascade_totals, warnings);
-      else
+        if (cascade_mode_on) {
+          cascade::ScenesResult r = cascade_engine->verify_scenes(input, cascade_k, threads, {&g_stop, &done});
+          labels = std::move(r.labels);
+          cascade_columns = std::move(r.columns);
+          warnings = std::move(r.warnings);
+          unfinished = r.unfinished;
+          cascade_totals.candidates += r.stats.candidates;
+          cascade_totals.candidates_dropped += r.stats.candidates_dropped;
+          cascade_totals.planner_calls += r.stats.planner_calls;
+          cascade_totals.feasible_found += r.stats.feasible_found;
+          cascade_totals.classifier_seconds += r.stats.classifier_seconds;
+          cascade_totals.planner_seconds += r.stats.planner_seconds;
+          scenes_unscored += r.scenes_unscored;
+        } else
 #endif
-        labels = labelling::label_batch(geometry, scenes, seeds, settings, threads, {&g_stop, &done}, &unfinished);
-    } catch (const ResourceError& e) {
-      resource_error = e.what();
-    } catch (const std::exception& e) {
-      error = e.what();
+          labels = labelling::label_batch(geometry, input.scenes, input.seeds, settings, threads, {&g_stop, &done},
+                                          &unfinished);
+      } catch (const ResourceError& e) {
+        resource_error = e.what();
+      } catch (const std::exception& e) {
+        error = e.what();
+      }
+      wall_s = progress.elapsed_s();
+    } catch (const ResourceError& e) {  // the progress thread did not start
+      std::fprintf(stderr, "mofeas-label: %s\n", e.what());
+      return kExitError;
     }
-    {
-      std::lock_guard<std::mutex> lock(mutex);
-      finished.store(true);
-    }
-    wake.notify_all();
-    progress.join();
     for (const std::string& w : warnings) std::fprintf(stderr, "mofeas-label: %s: %s\n", shard.name.c_str(), w.c_str());
-    summary.labelling_wall_s += std::chrono::duration<double>(Clock::now() - t0).count();
+    summary.labelling_wall_s += wall_s;
     if (!resource_error.empty()) {  // the machine, not the shard: stop, keeping every finished shard
       std::fprintf(stderr, "mofeas-label: %s: %s\n", shard.name.c_str(), resource_error.c_str());
       return kExitError;
@@ -793,32 +485,9 @@ int main(int argc, char** argv) {
       break;
     }
 
-    std::vector<io::SceneLabels> out(shard.scenes.size());
-    for (std::size_t s = 0; s < shard.scenes.size(); ++s) {
-      io::SceneLabels& o = out[s];
-      o.key = shard.scenes[s].key;
-      if (settings.keep_trajectory) o.trajectory_offsets.push_back(0);
-      for (const labelling::GraspLabel& l : labels[s]) {
-        o.feasible.push_back(l.feasible ? 1 : 0);
-        o.failure_stage.push_back(static_cast<std::uint8_t>(l.failure_stage));
-        o.iterations.push_back(l.iterations);
-        o.seed.push_back(l.seed);
-        o.cause_class.push_back(static_cast<std::uint8_t>(l.cause));
-        o.cause_link.push_back(static_cast<std::int16_t>(l.cause_link));
-        o.cause_object.push_back(l.cause_object);
-        o.cause_step.push_back(static_cast<std::int16_t>(l.cause_step));
-        for (int j = 0; j < 7; ++j)
-          o.cause_q.push_back(l.cause_q.size() == 7 ? static_cast<float>(l.cause_q[j]) : std::nanf(""));
-        o.stage_seconds.insert(o.stage_seconds.end(), l.stage_seconds.begin(), l.stage_seconds.end());
-        if (settings.keep_trajectory) {
-          for (const Eigen::VectorXd& q : l.trajectory)
-            for (int j = 0; j < q.size(); ++j) o.trajectory.push_back(static_cast<float>(q[j]));
-          o.trajectory_offsets.push_back(o.trajectory_offsets.back() + static_cast<std::int64_t>(l.trajectory.size()));
-        }
-      }
-    }
     try {
-      if (g_cascade_mode) {
+      const std::vector<io::SceneLabels> out = labelling::scene_labels(shard, labels, settings.keep_trajectory);
+      if (cascade_mode_on) {
         io::write_cascade_file(labels_file, header, out, cascade_columns);
       } else {
         io::write_timings_file(io::timings_path(out_dir, shard.name), header, out);
@@ -829,7 +498,7 @@ int main(int argc, char** argv) {
       return kExitError;
     }
     ++summary.shards_done;
-    if (g_cascade_mode) {  // the summary counts verdicts only, not the grasps the cascade never verified
+    if (cascade_mode_on) {  // the summary counts verdicts only, not the grasps the cascade never verified
       std::vector<std::vector<labelling::GraspLabel>> verified(labels.size());
       for (std::size_t s = 0; s < labels.size(); ++s)
         for (std::size_t i = 0; i < labels[s].size(); ++i)
@@ -841,13 +510,13 @@ int main(int argc, char** argv) {
   }
   summary.print(threads);
 #ifdef MOFEAS_HAVE_TORCH
-  if (g_cascade_mode)
+  if (cascade_mode_on)
     std::fprintf(stderr,
                  "  cascade (%s, k = %d): %zu candidates, %zu dropped, %zu planner calls (%.1f s), %zu feasible found, "
                  "classifier %.1f s, %zu scenes unscored\n",
-                 cascade_mode.c_str(), cascade_k, cascade_totals.candidates, cascade_totals.dropped,
-                 cascade_totals.planner_calls, cascade_totals.planner_s, cascade_totals.feasible_found,
-                 cascade_totals.classifier_s, cascade_totals.scenes_unscored);
+                 cascade_mode.c_str(), cascade_k, cascade_totals.candidates, cascade_totals.candidates_dropped,
+                 cascade_totals.planner_calls, cascade_totals.planner_seconds, cascade_totals.feasible_found,
+                 cascade_totals.classifier_seconds, scenes_unscored);
 #endif
   std::fflush(stderr);
   if (g_signal.load() != 0) {

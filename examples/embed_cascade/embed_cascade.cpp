@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
       return 2;
     }
     const auto& scene = shard.scenes[scene_index];
-    const mofeas::cascade::CascadeResult r = cascade.find_feasible(mofeas::cascade::to_scene_input(scene), k);
+    const mofeas::cascade::CascadeResult r = cascade.find_feasible(mofeas::labelling::scene_input(scene), k);
 
     long first = r.feasible.empty() ? -1 : static_cast<long>(r.calls[r.feasible.front()].grasp_index);
     std::size_t waypoints = r.feasible.empty() ? 0 : r.calls[r.feasible.front()].label.trajectory.size();

@@ -161,17 +161,6 @@ ClassifierScene ClassifierScene::from_scene_input(const labelling::SceneInput& s
   return out;
 }
 
-labelling::SceneInput to_scene_input(const io::ShardScene& scene) {
-  labelling::SceneInput input;
-  input.points = scene.points.cast<double>();
-  input.base_pose.matrix() = scene.robot_base_pose;
-  input.table_plane = scene.table_plane;
-  input.object_ids.assign(scene.object_ids.begin(), scene.object_ids.end());
-  for (Eigen::Index g = 0; g < scene.grasps.rows(); ++g)
-    input.grasps.push_back(labelling::Grasp::from_row(scene.grasps.row(g).data()));
-  return input;
-}
-
 GraspRows grasps_to_base(const std::vector<labelling::Grasp>& grasps, const Eigen::Isometry3d& base_pose) {
   GraspRows rows(static_cast<Eigen::Index>(grasps.size()), 17);
   const Eigen::Matrix3d rb = base_pose.rotation();

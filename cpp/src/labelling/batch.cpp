@@ -1,12 +1,11 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "mofeas/labelling/batch.hpp"
 
-#include <exception>
+#include <atomic>
 #include <mutex>
-#include <system_error>
-#include <thread>
 
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/worker_pool.hpp"
 
 namespace mofeas::labelling {
 
@@ -48,70 +47,39 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
     }
   };
 
-  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  threads = static_cast<int>(std::min<std::size_t>(threads, std::max<std::size_t>(1, tasks.size())));
-  std::atomic<std::size_t> next{0};
   std::atomic<std::size_t> skipped{0};
-  std::exception_ptr failure;
-  std::mutex failure_mutex;
   collision::CheckerSettings checker_settings;
   checker_settings.self_collision = settings.self_collision;
   checker_settings.leaf_test = settings.leaf_test;
 
-  auto worker = [&] {
-    try {
-      // Aliasing pointer: the model lives as long as the geometry that holds it.
-      Labeller labeller(std::shared_ptr<const robot::RobotModel>(geometry, &geometry->model()), settings);
-      std::unique_ptr<CheckerValidity> validity;
-      std::size_t current_scene = static_cast<std::size_t>(-1);
-      for (;;) {
-        const std::size_t i = next.fetch_add(1);
-        if (i >= tasks.size()) break;
-        const auto [s, g] = tasks[i];
-        if (control.stop && control.stop->load()) {
-          skipped.fetch_add(1);
-          release_one(s);
-          continue;
-        }
-        if (!validity) {
-          validity = std::make_unique<CheckerValidity>(geometry, acquire(s), checker_settings);
-        } else if (s != current_scene) {
-          validity->set_obstacles(acquire(s));
-        }
-        current_scene = s;
-        labels[s][g] = labeller.label(scenes[s].grasps[g], scenes[s].base_pose, *validity, seeds[s][g], control.stop);
+  common::run_pool(tasks.size(), threads, [&](common::TaskQueue& queue) {
+    // Aliasing pointer: the model lives as long as the geometry that holds it.
+    Labeller labeller(std::shared_ptr<const robot::RobotModel>(geometry, &geometry->model()), settings);
+    std::unique_ptr<CheckerValidity> validity;
+    std::size_t current_scene = static_cast<std::size_t>(-1);
+    std::size_t i = 0;
+    while (queue.take(&i)) {
+      const auto [s, g] = tasks[i];
+      if (control.stop && control.stop->load()) {
+        skipped.fetch_add(1);
         release_one(s);
-        if (labels[s][g].abandoned) {  // stopped mid-grasp: no verdict, the shard stays unfinished
-          skipped.fetch_add(1);
-          continue;
-        }
-        if (control.done) control.done->fetch_add(1);
+        continue;
       }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(failure_mutex);
-      if (!failure) failure = std::current_exception();
-      next.store(tasks.size());
+      if (!validity) {
+        validity = std::make_unique<CheckerValidity>(geometry, acquire(s), checker_settings);
+      } else if (s != current_scene) {
+        validity->set_obstacles(acquire(s));
+      }
+      current_scene = s;
+      labels[s][g] = labeller.label(scenes[s].grasps[g], scenes[s].base_pose, *validity, seeds[s][g], control.stop);
+      release_one(s);
+      if (labels[s][g].abandoned) {  // stopped mid-grasp: no verdict, the shard stays unfinished
+        skipped.fetch_add(1);
+        continue;
+      }
+      if (control.done) control.done->fetch_add(1);
     }
-  };
-  if (threads == 1) {
-    worker();
-  } else {
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<std::size_t>(threads));
-    try {
-      for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
-    } catch (const std::system_error& e) {
-      // The OS refused a thread (a memory or process limit): stop the workers already started (each ends
-      // its grasp in flight), join them, and name the failure; nothing of this batch is kept.
-      next.store(tasks.size());
-      for (std::thread& t : pool) t.join();
-      throw ResourceError("cannot start worker thread " + std::to_string(pool.size() + 1) + " of " +
-                          std::to_string(threads) + ": " + e.what() +
-                          " (a memory or process limit? try fewer --threads)");
-    }
-    for (std::thread& t : pool) t.join();
-  }
-  if (failure) std::rethrow_exception(failure);
+  });
   if (unfinished) *unfinished = skipped.load();
   return labels;
 }

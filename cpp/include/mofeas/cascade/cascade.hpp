@@ -11,7 +11,9 @@
 
 #include "mofeas/collision/checker.hpp"
 #include "mofeas/io/shard_io.hpp"
+#include "mofeas/labelling/batch.hpp"
 #include "mofeas/labelling/labeller.hpp"
+#include "mofeas/labelling/shard_input.hpp"
 #include "mofeas/robot/assets.hpp"
 
 namespace mofeas::cascade {
@@ -84,9 +86,6 @@ struct ClassifierScene {
   static ClassifierScene from_scene_input(const labelling::SceneInput& scene, int object_id);
 };
 
-/// A shard scene (io::read_shard) as the labeller's and the cascade's input (table frame).
-labelling::SceneInput to_scene_input(const io::ShardScene& scene);
-
 /// Grasps [B, 17] (GraspNet layout), row-major floats.
 using GraspRows = Eigen::Matrix<float, Eigen::Dynamic, 17, Eigen::RowMajor>;
 /// Grasps of a shard scene (table frame) mapped into the robot base frame.
@@ -122,6 +121,19 @@ struct CascadeResult {
   bool stopped = false;
 };
 
+/// The result of Cascade::verify_scenes: one scene batch (a shard) through the cascade.
+struct ScenesResult {
+  /// [scene][grasp]: the verdicts of the verified grasps, kInvalidInput (with its message) for grasps that fail
+  /// validation, failure_stage kNone for grasps never verified.
+  std::vector<std::vector<labelling::GraspLabel>> labels;
+  std::vector<io::CascadeColumns> columns;  ///< Per scene: logit (NaN unscored), verified, rank (-1 none).
+  CascadeStats stats;                       ///< Summed over the scenes.
+  std::size_t scenes_unscored = 0;          ///< Scenes whose grasps could not be scored (left unverified).
+  std::vector<std::string> warnings;        ///< One per unscored scene, naming it and why.
+  /// Scenes a stop left without a complete result: a caller must not write the batch when this is non-zero.
+  std::size_t unfinished = 0;
+};
+
 /// A TorchScript GraspFC classifier (exported by `mofeas export`) composed with the labeller as the
 /// verifying planner.
 ///
@@ -155,6 +167,14 @@ class Cascade {
   CascadeResult find_feasible(const labelling::SceneInput& scene, int k,
                               const std::vector<std::uint64_t>* seeds = nullptr,
                               const std::atomic<bool>* stop = nullptr) const;
+
+  /// find_feasible over every scene of `input` (a shard: labelling::shard_input) on `threads` workers, the
+  /// per-grasp seeds taken from `input.seeds`. Grasps that fail validation are labelled kInvalidInput without
+  /// scoring. `control.stop` is checked between scenes and inside verification; `control.done` counts the
+  /// grasps of finished scenes. Deterministic whatever the thread count. Throws ResourceError if a worker
+  /// thread cannot start.
+  ScenesResult verify_scenes(const labelling::ShardInput& input, int k, int threads,
+                             const labelling::BatchControl& control = {}) const;
 
   /// The verification order for given logits under the settings' mode and threshold (InvalidInput for a
   /// NaN logit; +-inf sort as the extremes).
