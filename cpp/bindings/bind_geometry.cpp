@@ -40,8 +40,9 @@ void bind_geometry(py::module_& m) {
       },
       py::arg("points"), py::arg("k"),
       "Farthest-point sampling of points [N, 3] (converted to float32 as torch's .float() does): k int64 "
-      "indices, index for index those of mofeas.models.preprocess.farthest_point_sample on the float32 "
-      "cloud (the exported models' own sampling, which runs on points.float()), in a fraction of its time.");
+      "indices, index for index those of mofeas.models.preprocess.descriptors.farthest_point_sample on the "
+      "float32 cloud (the exported models' own sampling, which runs on points.float()), in a fraction of its "
+      "time.");
 }
 
 }  // namespace mofeas::bindings

@@ -306,7 +306,7 @@ def test_new_models_mirror_the_jaw_rule_and_old_files_the_ball():
 
 
 def test_jaw_region_mask_is_the_labellers_jaw_region():
-    """One rule: the stream's jaw region (TorchScript, :func:`preprocess.jaw_region_mask`) is the labeller's
+    """One rule: the stream's jaw region (TorchScript, :func:`preprocess.clearance.jaw_region_mask`) is the labeller's
     (``_core.jaw_region_contains``: the C++ grasp -> TCP rule, the opening capped at the hand's maximum and
     ``JawRegion::contains``), on points scattered around every face of the region, widths 0 to the maximum."""
     from mofeas import _core

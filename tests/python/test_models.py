@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import ast
+import importlib
 import itertools
+import pathlib
 
 import numpy as np
 import pytest
@@ -11,7 +14,7 @@ import torch
 from mofeas.models import PAPER_PARAMETERS, build_model, build_preprocessor, make_config
 from mofeas.models import preprocess as pp
 from mofeas.models.common import count_parameters
-from mofeas.models.preprocess import collate
+from mofeas.models.preprocess.module import collate
 from mofeas.models.ptx import SerializedPooling, hilbert_encode, zorder_encode
 from mofeas.models.toydata import random_rotation
 
@@ -40,6 +43,32 @@ def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):
 
 
 # ---------------------------------------------------------------------------------------------------- preproc
+
+
+def test_preprocess_names_have_one_home():
+    """Every top-level name of the preprocess package's modules is defined in one module only, and the
+    package's ``__init__`` defines nothing: it re-exports exactly the public names, as the same objects."""
+    package = pathlib.Path(pp.__file__).parent
+    homes: dict[str, list[str]] = {}
+    for path in sorted(package.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in tree.body:
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+                names = [node.name]
+            elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                names = [t.id for t in targets if isinstance(t, ast.Name)]
+            else:
+                continue
+            for name in names:
+                homes.setdefault(name, []).append(path.stem)
+    assert homes.pop("__all__") == ["__init__"]
+    assert {name: mods for name, mods in homes.items() if len(mods) > 1 or mods == ["__init__"]} == {}
+    public = sorted(name for name in homes if not name.startswith("_"))
+    assert len(public) > 40 and sorted(pp.__all__) == public
+    for name in public:
+        module = importlib.import_module(f"mofeas.models.preprocess.{homes[name][0]}")
+        assert getattr(pp, name) is getattr(module, name), name
 
 
 def test_scripted_copies_of_the_constants_behave_as_the_named_ones():

@@ -10,7 +10,8 @@ from torch import nn
 
 from mofeas.models.conv3d import Conv3DConfig, GraspFCConv3D
 from mofeas.models.nnet import GraspFCNNet, NNetConfig
-from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor
+from mofeas.models.preprocess.descriptors import DESCRIPTOR_VERSION
+from mofeas.models.preprocess.module import Preprocessor
 from mofeas.models.ptx import GraspFCPTX, PTXConfig
 
 FAMILIES: dict[str, tuple[type, type]] = {

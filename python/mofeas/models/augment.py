@@ -11,7 +11,7 @@ import math
 
 import torch
 
-from mofeas.models.preprocess import rotate_scene, yaw_rotation
+from mofeas.models.preprocess.frames import rotate_scene, yaw_rotation
 
 
 def rotate_yaw(

@@ -6,7 +6,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from mofeas.models.preprocess import CLEARANCE_FEATURES, POSE_DIM
+from mofeas.models.preprocess.clearance import CLEARANCE_FEATURES
+from mofeas.models.preprocess.descriptors import POSE_DIM
 
 
 class PoseMLP(nn.Module):
@@ -35,7 +36,8 @@ def embedding_mlp(c_in: int, width: int) -> nn.Sequential:
 
 
 def clearance_mlp(width: int = 64) -> nn.Sequential:
-    """Embeds the gripper-clearance features (:func:`mofeas.models.preprocess.gripper_clearance`, ``[B, 20]``).
+    """Embeds the gripper-clearance features ``[B, 20]``
+    (:func:`mofeas.models.preprocess.clearance.gripper_clearance`).
 
     Not in the paper: a small stream (~6K parameters) each family concatenates with its pose embedding."""
     return embedding_mlp(CLEARANCE_FEATURES, width)

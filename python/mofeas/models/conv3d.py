@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from mofeas.models.common import MLP, PoseMLP, clearance_mlp, gather_scene
-from mofeas.models.preprocess import GRID_CHANNELS
+from mofeas.models.preprocess.descriptors import GRID_CHANNELS
 
 
 @dataclass
@@ -35,7 +35,8 @@ class Conv3DConfig:
     crop_out: int = 128
     pose_width: int = 128
     head: tuple = (1536, 768)
-    use_clearance: bool = True  # gripper-clearance stream (preprocess.gripper_clearance); not in the paper
+    #: the gripper-clearance stream (preprocess.clearance.gripper_clearance); not in the paper
+    use_clearance: bool = True
     #: the labeller rule the clearance stream mirrors ("jaw", the default; "ball" for model files from before it)
     clearance_rule: str = "jaw"
     clearance_width: int = 64

@@ -19,7 +19,7 @@ from torch.utils.data import Dataset
 
 from mofeas import _core, io
 from mofeas.data.subsets import INVALID_INPUT, GraspPool, collect_pool
-from mofeas.models.preprocess import SCENE_KEYS, Preprocessor, collate
+from mofeas.models.preprocess.module import SCENE_KEYS, Preprocessor, collate
 
 
 def _samplable(points: torch.Tensor) -> bool:
@@ -29,8 +29,8 @@ def _samplable(points: torch.Tensor) -> bool:
 
 
 def native_farthest_point_sample(points: torch.Tensor, k: int) -> torch.Tensor:
-    """:func:`mofeas.models.preprocess.farthest_point_sample` of ``points.float()`` in C++ (the same indices,
-    ~14x faster; tests/python/test_fps.py), as the C++ cascade samples."""
+    """:func:`mofeas.models.preprocess.descriptors.farthest_point_sample` of ``points.float()`` in C++ (the
+    same indices, ~14x faster; tests/python/test_fps.py), as the C++ cascade samples."""
     return torch.from_numpy(_core.farthest_point_sample(points.detach().cpu().float().numpy(), k)).to(
         points.device
     )

@@ -26,7 +26,8 @@ import torch
 from torch import Tensor, nn
 
 from mofeas.errors import FileFormatError
-from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor, farthest_point_sample
+from mofeas.models.preprocess.descriptors import DESCRIPTOR_VERSION, farthest_point_sample
+from mofeas.models.preprocess.module import Preprocessor
 
 EXPORT_FORMAT = "mofeas-graspfc-torchscript"
 METADATA_FILE = "mofeas.json"

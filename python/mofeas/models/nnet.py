@@ -4,7 +4,7 @@
 The three streams are concatenated and fused by a two-layer MLP. The local and global branches can be switched
 off for the paper's branch ablation (Pose + local 0.42M, Pose + global 1.41M, full 1.65M). A fourth, small stream
 (not in the paper, ~6K parameters, ``use_clearance``) embeds the gripper-clearance features of
-:func:`mofeas.models.preprocess.gripper_clearance`; model files written before it load with it off.
+:func:`mofeas.models.preprocess.clearance.gripper_clearance`; model files written before it load with it off.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ class NNetConfig:
     crop_radius: float = 0.12
     use_local: bool = True
     use_global: bool = True
-    use_clearance: bool = True  # gripper-clearance branch (preprocess.gripper_clearance); not in the paper
+    #: the gripper-clearance branch (preprocess.clearance.gripper_clearance); not in the paper
+    use_clearance: bool = True
     #: the labeller rule the clearance stream mirrors ("jaw", the default; "ball" for model files from before it)
     clearance_rule: str = "jaw"
     clearance_width: int = 64

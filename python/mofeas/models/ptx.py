@@ -53,7 +53,8 @@ class PTXConfig:
     swept: bool = False
     pose_width: int = 128
     head: tuple = (256,)
-    use_clearance: bool = True  # gripper-clearance stream (preprocess.gripper_clearance); not in the paper
+    #: the gripper-clearance stream (preprocess.clearance.gripper_clearance); not in the paper
+    use_clearance: bool = True
     #: the labeller rule the clearance stream mirrors ("jaw", the default; "ball" for model files from before it)
     clearance_rule: str = "jaw"
     clearance_width: int = 64

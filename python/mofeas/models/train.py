@@ -35,7 +35,8 @@ from mofeas.models.dataset import (
     split_by_scene,
 )
 from mofeas.models.metrics import auroc, best_threshold, rates
-from mofeas.models.preprocess import DESCRIPTOR_VERSION, Preprocessor
+from mofeas.models.preprocess.descriptors import DESCRIPTOR_VERSION
+from mofeas.models.preprocess.module import Preprocessor
 
 MODEL_FORMAT = "mofeas-graspfc"
 

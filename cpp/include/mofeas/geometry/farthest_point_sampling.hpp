@@ -9,7 +9,7 @@ namespace mofeas::geometry {
 
 /// Deterministic farthest-point sampling of `n` points (`xyz`: row-major `[n, 3]` float32): `k` indices.
 ///
-/// The result is index for index the one of `mofeas.models.preprocess.farthest_point_sample`: start at
+/// The result is index for index the one of `mofeas.models.preprocess.descriptors.farthest_point_sample`: start at
 /// index 0; each step takes the point farthest from the chosen set (squared distances in float32, summed
 /// x + y + z, as the TorchScript does), lowest index on ties; with `n < k` the `n` indices repeat
 /// cyclically. That one runs `k` interpreted steps over all `n` points; this one keeps the points in
