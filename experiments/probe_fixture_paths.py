@@ -201,10 +201,10 @@ def label_config(c: dict, seeds, settings):
     for seed in seeds:
         P, ids_all, G = build(c, np.random.default_rng(seed))
         r = labelling.label(P, ids_all, G, base, threads=1, settings=settings)
-        stages.append(r["failure_stage"])
-        seconds.append(r["stage_seconds"])
-        iterations.append(r["iterations"])
-        path_rows += [G[g] for g in np.flatnonzero(r["failure_stage"] == io.FAILURE_STAGES.index("path"))]
+        stages.append(r.failure_stage)
+        seconds.append(r.stage_seconds)
+        iterations.append(r.iterations)
+        path_rows += [G[g] for g in np.flatnonzero(r.failure_stage == io.FAILURE_STAGES.index("path"))]
     return np.concatenate(stages), np.concatenate(seconds), np.concatenate(iterations), path_rows
 
 

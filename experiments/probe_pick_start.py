@@ -48,8 +48,8 @@ def probe(shard_dir: pathlib.Path, scenes: int, goals: int, seed: int) -> dict:
                 threads=2,
                 robot=robot,
             )
-            feasible = np.flatnonzero(out["feasible"])
-            offsets, trajectory = out["trajectory_offsets"], out["trajectory"]
+            feasible = np.flatnonzero(out.feasible)
+            offsets, trajectory = out.trajectory_offsets, out.trajectory
             # the approach's steps end each feasible trajectory; its first pose is the pre-grasp
             pregrasp = {int(i): trajectory[offsets[i + 1] - steps].astype(np.float64) for i in feasible}
             objects = scene.grasp_object_ids

@@ -116,7 +116,7 @@ def main() -> int:
                         torch.from_numpy(grasps[rows]).float(),
                     ).numpy()
             acc[(kind, value)][0].extend(stored.feasible[keep].astype(int))
-            acc[(kind, value)][1].extend(out["feasible"][keep].astype(int))
+            acc[(kind, value)][1].extend(out.feasible[keep].astype(int))
             acc[(kind, value)][2].extend(score[keep])
     report = []
     for (kind, value), (old, new, score) in acc.items():

@@ -229,7 +229,7 @@ def structured_queries(work_dir, per_family: int = 2, seeds: int = 3) -> list[di
             n, d = np.asarray(s.table_plane[:3], float), float(s.table_plane[3])
             n_base = R.T @ n
             plane = np.array([*(n_base / np.linalg.norm(n)), (n @ t + d) / np.linalg.norm(n) + clearance])
-            for i in np.flatnonzero(labels["failure_stage"] == io.FAILURE_STAGES.index("path")):
+            for i in np.flatnonzero(labels.failure_stage == io.FAILURE_STAGES.index("path")):
                 if found:
                     break
                 target = round(float(s.grasps[i, 16]))
@@ -239,7 +239,7 @@ def structured_queries(work_dir, per_family: int = 2, seeds: int = 3) -> list[di
                     "name": f"{family}_scene{scene_id}",
                     "family": f"{family} (synth)",
                     "points": points,
-                    "goal": np.asarray(labels["cause_q"][i], float),
+                    "goal": np.asarray(labels.cause_q[i], float),
                     "opening_m": float(s.grasps[i, 1]),
                     "table_plane": plane,
                     "source": f"{family} {split} scene {scene_id} cloud {key} grasp {i}",

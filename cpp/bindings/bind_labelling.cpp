@@ -11,6 +11,7 @@
 #include "mofeas/common/error.hpp"
 #include "mofeas/labelling/batch.hpp"
 #include "mofeas/labelling/labeller.hpp"
+#include "mofeas/labelling/shard_input.hpp"
 #include "numpy_convert.hpp"
 #include "scene_convert.hpp"
 
@@ -19,6 +20,93 @@ namespace mofeas::bindings {
 std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_ptr<robot::RobotModel>& model);
 
 using labelling::LabelSettings;
+
+namespace {
+
+/// What `label` returns: its labels as numpy arrays (SceneLabels in Python).
+struct SceneLabelsResult {
+  py::array_t<bool> feasible;
+  py::array_t<std::uint8_t> failure_stage;
+  py::array_t<std::int32_t> iterations;
+  py::array_t<std::uint64_t> seed;
+  py::array_t<double> stage_seconds;
+  py::array_t<std::int64_t> trajectory_offsets;
+  py::array_t<double> trajectory;
+  py::list messages;
+  py::array_t<std::uint8_t> cause_class;
+  py::array_t<std::int16_t> cause_link;
+  py::array_t<std::int32_t> cause_object;
+  py::array_t<std::int16_t> cause_step;
+  py::array_t<double> cause_q;
+  py::array_t<bool> capped;
+  py::object trees = py::none();
+};
+
+/// What `cheap_checks` returns (CheapChecks in Python).
+struct CheapChecksResult {
+  py::array_t<bool> valid, ik, gripper_at_grasp, gripper_at_pregrasp;
+};
+
+SceneLabelsResult to_python(const std::vector<labelling::GraspLabel>& l, int dof, bool keep_trees) {
+  const py::ssize_t g = static_cast<py::ssize_t>(l.size());
+  SceneLabelsResult out;
+  out.feasible = py::array_t<bool>(g);
+  out.failure_stage = py::array_t<std::uint8_t>(g);
+  out.iterations = py::array_t<std::int32_t>(g);
+  out.seed = py::array_t<std::uint64_t>(g);
+  out.stage_seconds = py::array_t<double>({g, static_cast<py::ssize_t>(labelling::kStageCount)});
+  out.trajectory_offsets = py::array_t<std::int64_t>(g + 1);
+  out.cause_class = py::array_t<std::uint8_t>(g);
+  out.cause_link = py::array_t<std::int16_t>(g);
+  out.cause_object = py::array_t<std::int32_t>(g);
+  out.cause_step = py::array_t<std::int16_t>(g);
+  out.cause_q = py::array_t<double>({g, static_cast<py::ssize_t>(dof)});
+  out.capped = py::array_t<bool>(g);
+  std::size_t total = 0;
+  out.trajectory_offsets.mutable_at(0) = 0;
+  for (py::ssize_t i = 0; i < g; ++i) {
+    out.feasible.mutable_at(i) = l[i].feasible;
+    out.failure_stage.mutable_at(i) = static_cast<std::uint8_t>(l[i].failure_stage);
+    out.iterations.mutable_at(i) = l[i].iterations;
+    out.seed.mutable_at(i) = l[i].seed;
+    for (int k = 0; k < labelling::kStageCount; ++k) out.stage_seconds.mutable_at(i, k) = l[i].stage_seconds[k];
+    total += l[i].trajectory.size();
+    out.trajectory_offsets.mutable_at(i + 1) = static_cast<std::int64_t>(total);
+    out.messages.append(l[i].message);
+    out.cause_class.mutable_at(i) = static_cast<std::uint8_t>(l[i].cause);
+    out.cause_link.mutable_at(i) = static_cast<std::int16_t>(l[i].cause_link);
+    out.cause_object.mutable_at(i) = l[i].cause_object;
+    out.cause_step.mutable_at(i) = static_cast<std::int16_t>(l[i].cause_step);
+    for (int j = 0; j < dof; ++j)
+      out.cause_q.mutable_at(i, j) = static_cast<int>(l[i].cause_q.size()) == dof ? l[i].cause_q[j] : std::nan("");
+    out.capped.mutable_at(i) = l[i].capped;
+  }
+  out.trajectory = py::array_t<double>({static_cast<py::ssize_t>(total), static_cast<py::ssize_t>(dof)});
+  std::size_t row = 0;
+  for (const auto& label : l)
+    for (const Eigen::VectorXd& q : label.trajectory) {
+      for (int j = 0; j < dof; ++j) out.trajectory.mutable_at(row, j) = q[j];
+      ++row;
+    }
+  if (keep_trees) {  // per grasp: (tcp [V, 3] base frame, parent [V], tag [V])
+    py::list trees;
+    for (const auto& label : l) {
+      const py::ssize_t v = static_cast<py::ssize_t>(label.tree_tcp.size());
+      py::array_t<double> tcp({v, static_cast<py::ssize_t>(3)});
+      py::array_t<std::int32_t> parent(v), tag(v);
+      for (py::ssize_t k = 0; k < v; ++k) {
+        for (int c = 0; c < 3; ++c) tcp.mutable_at(k, c) = label.tree_tcp[k][c];
+        parent.mutable_at(k) = label.tree_parent[k];
+        tag.mutable_at(k) = label.tree_tag[k];
+      }
+      trees.append(py::make_tuple(tcp, parent, tag));
+    }
+    out.trees = std::move(trees);
+  }
+  return out;
+}
+
+}  // namespace
 
 void bind_labelling(py::module_& m) {
   // The label file's codes, bound from their one home (labeller.hpp). mofeas.io keeps its own names so that it
@@ -123,48 +211,48 @@ void bind_labelling(py::module_& m) {
       "rule, opening and JawRegion::contains, as the jaw rule removes a target's points. Returns bool [G, P]. "
       "The grasp rows go through float32, as a shard stores them.");
 
+  py::class_<CheapChecksResult>(m, "CheapChecks",
+                                "The non-learned baseline's checks of one scene's grasps (cheap_checks), bool [G] "
+                                "each; the baseline predicts feasible where all four hold.")
+      .def_readonly("valid", &CheapChecksResult::valid, "the grasp row is well formed")
+      .def_readonly("ik", &CheapChecksResult::ik, "grasp IK from home succeeds (the labeller's first candidate)")
+      .def_readonly("gripper_at_grasp", &CheapChecksResult::gripper_at_grasp,
+                    "the gripper alone at the grasp is free under the settings' target exclusion")
+      .def_readonly("gripper_at_pregrasp", &CheapChecksResult::gripper_at_pregrasp,
+                    "the gripper alone at the pre-grasp is free")
+      .def("__repr__",
+           [](const CheapChecksResult& r) { return "CheapChecks(" + std::to_string(r.valid.size()) + " grasps)"; });
+
   m.def(
       "cheap_checks",
       [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& cloud_points, const py::handle& object_ids,
          const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane, std::uint64_t seed,
          const std::string& shard_name, const std::string& scene_key, const LabelSettings& settings) {
-        settings.validate();
-        labelling::SceneInput input =
+        const labelling::SceneInput input =
             scene_input(cloud_points, object_ids, grasps, base_pose, table_plane, /*require_finite_points=*/true);
-        const py::ssize_t g = static_cast<py::ssize_t>(input.grasps.size());
-        py::array_t<bool> ik(g), at_grasp(g), at_pregrasp(g), valid(g);
-        std::vector<labelling::CheapChecks> checks(g);
+        const std::vector<std::uint64_t> seeds =
+            labelling::scene_seeds(seed, shard_name, scene_key, input.grasps.size());
+        std::vector<labelling::CheapChecks> checks;
         {
           py::gil_scoped_release release;
-          auto geometry = geometry_for(model);
-          collision::CheckerSettings checker_settings;
-          checker_settings.self_collision = settings.self_collision;
-          checker_settings.leaf_test = settings.leaf_test;
-          labelling::CheckerValidity validity(geometry, labelling::build_obstacles(input, settings), checker_settings);
-          labelling::Labeller labeller(model, settings);
-          for (py::ssize_t i = 0; i < g; ++i)
-            checks[i] = labeller.cheap_checks(
-                input.grasps[i], input.base_pose, validity,
-                labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
+          checks = labelling::cheap_checks_scene(geometry_for(model), input, seeds, settings);
         }
+        const py::ssize_t g = static_cast<py::ssize_t>(checks.size());
+        CheapChecksResult out{py::array_t<bool>(g), py::array_t<bool>(g), py::array_t<bool>(g), py::array_t<bool>(g)};
         for (py::ssize_t i = 0; i < g; ++i) {
-          valid.mutable_at(i) = checks[i].valid;
-          ik.mutable_at(i) = checks[i].ik;
-          at_grasp.mutable_at(i) = checks[i].gripper_at_grasp;
-          at_pregrasp.mutable_at(i) = checks[i].gripper_at_pregrasp;
+          out.valid.mutable_at(i) = checks[i].valid;
+          out.ik.mutable_at(i) = checks[i].ik;
+          out.gripper_at_grasp.mutable_at(i) = checks[i].gripper_at_grasp;
+          out.gripper_at_pregrasp.mutable_at(i) = checks[i].gripper_at_pregrasp;
         }
-        py::dict out;
-        out["valid"] = valid;
-        out["ik"] = ik;
-        out["gripper_at_grasp"] = at_grasp;
-        out["gripper_at_pregrasp"] = at_pregrasp;
         return out;
       },
       py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
       py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "", py::arg("scene_key") = "",
       py::arg("settings") = LabelSettings{},
       "The non-learned baseline's checks per grasp [G, 17] (table frame): grasp IK from home, and the gripper "
-      "alone at the grasp and at the pre-grasp under the settings' target exclusion. No planning.");
+      "alone at the grasp and at the pre-grasp under the settings' target exclusion. No planning. Returns "
+      "CheapChecks. The GIL is released.");
 
   // The grasp -> TCP -> pre-grasp rule (labelling::tcp_pose, its one home) for Python: mofeas.grasp calls these.
   m.attr("TCP_TO_PAD_END_M") = labelling::kTcpToPadEndM;
@@ -217,100 +305,53 @@ void bind_labelling(py::module_& m) {
   m.def("grasp_seed", &labelling::grasp_seed, py::arg("run_seed"), py::arg("shard_name"), py::arg("scene_key"),
         py::arg("grasp_index"), "The labeller's stable per-grasp seed.");
 
+  py::class_<SceneLabelsResult>(m, "SceneLabels",
+                                "The labels of one scene's grasps (label): one row per grasp, in the input's order.")
+      .def_readonly("feasible", &SceneLabelsResult::feasible, "bool [G]")
+      .def_readonly("failure_stage", &SceneLabelsResult::failure_stage,
+                    "uint8 [G], FailureStage codes (mofeas.io.FAILURE_STAGES)")
+      .def_readonly("iterations", &SceneLabelsResult::iterations, "int32 [G], RRT-Connect iterations")
+      .def_readonly("seed", &SceneLabelsResult::seed, "uint64 [G], the per-grasp seeds")
+      .def_readonly("stage_seconds", &SceneLabelsResult::stage_seconds, "float64 [G, 4], time per timed stage")
+      .def_readonly("trajectory_offsets", &SceneLabelsResult::trajectory_offsets,
+                    "int64 [G + 1]: grasp i's joint path is trajectory[offsets[i]:offsets[i + 1]]")
+      .def_readonly("trajectory", &SceneLabelsResult::trajectory,
+                    "float64 [T, dof], home -> pre-grasp -> grasp (settings.keep_trajectory)")
+      .def_readonly("messages", &SceneLabelsResult::messages, "list of str: why a grasp is invalid input, else ''")
+      .def_readonly("cause_class", &SceneLabelsResult::cause_class, "uint8 [G], Cause codes")
+      .def_readonly("cause_link", &SceneLabelsResult::cause_link, "int16 [G], index into robot.link_names, -1 none")
+      .def_readonly("cause_object", &SceneLabelsResult::cause_object, "int32 [G], obstacle object id, -1 none")
+      .def_readonly("cause_step", &SceneLabelsResult::cause_step, "int16 [G], approach step, -1 none")
+      .def_readonly("cause_q", &SceneLabelsResult::cause_q, "float64 [G, dof], NaN rows where none")
+      .def_readonly("capped", &SceneLabelsResult::capped,
+                    "bool [G]: the grasp hit the per-grasp wall-clock cap (settings.planner.time_limit_s)")
+      .def_readonly("trees", &SceneLabelsResult::trees,
+                    "with settings.planner.keep_trees, per grasp (tcp [V, 3] base frame, parent [V], tag [V]); "
+                    "else None")
+      .def("__len__", [](const SceneLabelsResult& r) { return r.feasible.size(); })
+      .def("__repr__",
+           [](const SceneLabelsResult& r) { return "SceneLabels(" + std::to_string(r.feasible.size()) + " grasps)"; });
+
   m.def(
       "label",
       [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& cloud_points, const py::handle& object_ids,
          const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane, std::uint64_t seed,
          const std::string& shard_name, const std::string& scene_key, const LabelSettings& settings, int threads) {
-        labelling::SceneInput input =
+        const labelling::SceneInput input =
             scene_input(cloud_points, object_ids, grasps, base_pose, table_plane, /*require_finite_points=*/true);
-        const py::ssize_t g = static_cast<py::ssize_t>(input.grasps.size());
-        std::vector<std::vector<std::uint64_t>> seeds(1);
-        for (py::ssize_t i = 0; i < g; ++i)
-          seeds[0].push_back(labelling::grasp_seed(seed, shard_name, scene_key, static_cast<std::uint64_t>(i)));
+        const std::vector<std::vector<std::uint64_t>> seeds{
+            labelling::scene_seeds(seed, shard_name, scene_key, input.grasps.size())};
         std::vector<std::vector<labelling::GraspLabel>> labels;
         {
           py::gil_scoped_release release;
-          auto geometry = geometry_for(model);
-          labels = labelling::label_batch(geometry, {input}, seeds, settings, threads);
+          labels = labelling::label_batch(geometry_for(model), {input}, seeds, settings, threads);
         }
-        const auto& l = labels[0];
-        py::array_t<bool> feasible(g);
-        py::array_t<std::uint8_t> stage(g);
-        py::array_t<std::int32_t> iterations(g);
-        py::array_t<std::uint64_t> seed_out(g);
-        py::array_t<double> seconds({g, static_cast<py::ssize_t>(labelling::kStageCount)});
-        py::array_t<std::int64_t> offsets(g + 1);
-        std::size_t total = 0;
-        offsets.mutable_at(0) = 0;
-        for (py::ssize_t i = 0; i < g; ++i) {
-          feasible.mutable_at(i) = l[i].feasible;
-          stage.mutable_at(i) = static_cast<std::uint8_t>(l[i].failure_stage);
-          iterations.mutable_at(i) = l[i].iterations;
-          seed_out.mutable_at(i) = l[i].seed;
-          for (int k = 0; k < labelling::kStageCount; ++k) seconds.mutable_at(i, k) = l[i].stage_seconds[k];
-          total += l[i].trajectory.size();
-          offsets.mutable_at(i + 1) = static_cast<std::int64_t>(total);
-        }
-        py::array_t<double> trajectory({static_cast<py::ssize_t>(total), static_cast<py::ssize_t>(model->dof())});
-        std::size_t row_index = 0;
-        for (const auto& label : l)
-          for (const Eigen::VectorXd& q : label.trajectory) {
-            for (int j = 0; j < model->dof(); ++j) trajectory.mutable_at(row_index, j) = q[j];
-            ++row_index;
-          }
-        py::dict out;
-        py::list messages;
-        for (const auto& label : l) messages.append(label.message);
-        py::array_t<std::uint8_t> cause_class(g);
-        py::array_t<std::int16_t> cause_link(g), cause_step(g);
-        py::array_t<std::int32_t> cause_object(g);
-        py::array_t<double> cause_q({g, static_cast<py::ssize_t>(model->dof())});
-        for (py::ssize_t i = 0; i < g; ++i) {
-          cause_class.mutable_at(i) = static_cast<std::uint8_t>(l[i].cause);
-          cause_link.mutable_at(i) = static_cast<std::int16_t>(l[i].cause_link);
-          cause_object.mutable_at(i) = l[i].cause_object;
-          cause_step.mutable_at(i) = static_cast<std::int16_t>(l[i].cause_step);
-          for (int j = 0; j < model->dof(); ++j)
-            cause_q.mutable_at(i, j) = l[i].cause_q.size() == model->dof() ? l[i].cause_q[j] : std::nan("");
-        }
-        out["cause_class"] = cause_class;
-        out["cause_link"] = cause_link;
-        out["cause_object"] = cause_object;
-        out["cause_step"] = cause_step;
-        out["cause_q"] = cause_q;
-        if (settings.planner.keep_trees) {  // per grasp: (tcp [V, 3] base frame, parent [V], tag [V])
-          py::list trees;
-          for (const auto& label : l) {
-            const py::ssize_t v = static_cast<py::ssize_t>(label.tree_tcp.size());
-            py::array_t<double> tcp({v, static_cast<py::ssize_t>(3)});
-            py::array_t<std::int32_t> parent(v), tag(v);
-            for (py::ssize_t k = 0; k < v; ++k) {
-              for (int c = 0; c < 3; ++c) tcp.mutable_at(k, c) = label.tree_tcp[k][c];
-              parent.mutable_at(k) = label.tree_parent[k];
-              tag.mutable_at(k) = label.tree_tag[k];
-            }
-            trees.append(py::make_tuple(tcp, parent, tag));
-          }
-          out["trees"] = trees;
-        }
-        out["feasible"] = feasible;
-        out["failure_stage"] = stage;
-        out["iterations"] = iterations;
-        out["seed"] = seed_out;
-        out["stage_seconds"] = seconds;
-        out["trajectory_offsets"] = offsets;
-        out["trajectory"] = trajectory;
-        out["messages"] = messages;
-        py::array_t<bool> capped(g);
-        for (py::ssize_t i = 0; i < g; ++i) capped.mutable_at(i) = l[i].capped;
-        out["capped"] = capped;
-        return out;
+        return to_python(labels[0], model->dof(), settings.planner.keep_trees);
       },
       py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
       py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "", py::arg("scene_key") = "",
       py::arg("settings") = LabelSettings{}, py::arg("threads") = 1,
-      "Labels grasps [G, 17] (table frame) in one scene. Returns a dict of arrays. The GIL is released.");
+      "Labels grasps [G, 17] (table frame) in one scene. Returns SceneLabels. The GIL is released.");
 }
 
 }  // namespace mofeas::bindings

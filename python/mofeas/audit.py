@@ -626,9 +626,9 @@ def _check_seeds(chosen: list[tuple[_Input, str, int]]) -> None:
             )
 
 
-def relabel_grasp(scene: io.ShardScene, labels: io.LabelFile, key: str, i: int, settings, robot=None) -> dict:
+def relabel_grasp(scene: io.ShardScene, labels: io.LabelFile, key: str, i: int, settings, robot=None):
     """Labels grasp ``i`` of scene ``key`` again with ``settings`` and the label file's run seed; returns
-    ``mofeas.labelling.label``'s dict (index ``i`` is the grasp). The grasp keeps its row index (the rows before
+    ``mofeas.labelling.label``'s ``SceneLabels`` (index ``i`` is the grasp). The grasp keeps its row index (the rows before
     it are NaN, refused at once as invalid input), so the labeller derives the file's per-grasp seed from
     (run seed, shard name, scene key, grasp index).
 
@@ -652,7 +652,7 @@ def relabel_grasp(scene: io.ShardScene, labels: io.LabelFile, key: str, i: int, 
         threads=1,
         robot=robot,
     )
-    seed = int(out["seed"][i])
+    seed = int(out.seed[i])
     if seed != int(labels.scenes[key].seed[i]):
         raise AuditError(
             f"{labels.path}: scene {key} grasp {i}: the re-plan drew seed {seed}, the file has "
@@ -666,10 +666,10 @@ def _replan_one(job, settings, robot) -> dict:
     inp, key, i = job
     out = relabel_grasp(io.read_scene(inp.shard_path, key), inp.labels, key, i, settings, robot)
     return {
-        "feasible": bool(out["feasible"][i]),
-        "stage": FAILURE_STAGES[int(out["failure_stage"][i])],
-        "iterations": int(out["iterations"][i]),
-        "seed": int(out["seed"][i]),
+        "feasible": bool(out.feasible[i]),
+        "stage": FAILURE_STAGES[int(out.failure_stage[i])],
+        "iterations": int(out.iterations[i]),
+        "seed": int(out.seed[i]),
     }
 
 

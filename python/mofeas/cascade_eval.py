@@ -110,8 +110,8 @@ def load_or_label(
                     settings=settings,
                     threads=threads,
                 )
-                feasible, stage, seconds = out["feasible"], out["failure_stage"], out["stage_seconds"].sum(1)
-                seeds = out["seed"]
+                feasible, stage, seconds = out.feasible, out.failure_stage, out.stage_seconds.sum(1)
+                seeds = out.seed
             else:
                 feasible, stage, seconds = np.zeros(0, bool), np.zeros(0, np.uint8), np.zeros(0)
                 seeds = np.zeros(0, np.uint64)

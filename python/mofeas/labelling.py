@@ -66,7 +66,7 @@ def label(
     settings=None,
     threads: int = 1,
     robot=None,
-) -> dict[str, np.ndarray]:
+) -> _core.SceneLabels:
     """Labels the grasps of one scene with the four-stage RRT-Connect oracle.
 
     Args:
@@ -83,7 +83,7 @@ def label(
         robot: a ``RobotModel``; None for the shipped Panda.
 
     Returns:
-        dict with ``feasible`` bool [G], ``failure_stage`` uint8 [G] (see mofeas.io.FAILURE_STAGES),
+        a read-only ``SceneLabels`` with ``feasible`` bool [G], ``failure_stage`` uint8 [G] (see mofeas.io.FAILURE_STAGES),
         ``iterations`` int32 [G], ``seed`` uint64 [G], ``stage_seconds`` float64 [G, 4],
         ``trajectory_offsets`` int64 [G+1], ``trajectory`` [T, 7], ``messages`` (list of str), and the
         deciding causes ``cause_class`` uint8 [G] (``mofeas.io`` cause codes), ``cause_link`` int16 [G]
@@ -121,7 +121,7 @@ def cheap_checks(
     scene_key: str = "",
     settings=None,
     robot=None,
-) -> dict[str, np.ndarray]:
+) -> _core.CheapChecks:
     """The labeller's own cheap checks per grasp, without planning (the non-learned baseline):
     ``valid``, ``ik`` (grasp IK from home, as the labeller's first candidate), ``gripper_at_grasp`` and
     ``gripper_at_pregrasp`` (the gripper alone, free under the settings' target exclusion), bool [G] each.
@@ -142,10 +142,10 @@ def cheap_checks(
     )
 
 
-def baseline_score(checks: dict[str, np.ndarray]) -> np.ndarray:
+def baseline_score(checks: _core.CheapChecks) -> np.ndarray:
     """1.0 where every cheap check passes, else 0.0 (a score for AUROC; ties are exact)."""
     return (
-        checks["valid"] & checks["ik"] & checks["gripper_at_grasp"] & checks["gripper_at_pregrasp"]
+        checks.valid & checks.ik & checks.gripper_at_grasp & checks.gripper_at_pregrasp
     ).astype(float)
 
 

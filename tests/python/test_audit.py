@@ -339,10 +339,10 @@ def test_replan_reproduces_the_labeller_with_the_file_seed(tmp_path, monkeypatch
     out = mofeas.label(
         points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=small
     )
-    k = int(np.flatnonzero(out["failure_stage"] != 5)[-1])  # the last valid grasp: index > 0
+    k = int(np.flatnonzero(out.failure_stage != 5)[-1])  # the last valid grasp: index > 0
     assert k > 0
-    stage = np.where(np.arange(len(grasps)) == k, 3, out["failure_stage"])
-    feasible = np.where(np.arange(len(grasps)) == k, 0, out["feasible"])
+    stage = np.where(np.arange(len(grasps)) == k, 3, out.failure_stage)
+    feasible = np.where(np.arange(len(grasps)) == k, 0, out.feasible)
     cls = np.select(
         [feasible == 1, stage == 5, stage == 3],
         [Cause.NONE, Cause.INVALID_INPUT, Cause.BUDGET],
@@ -352,8 +352,8 @@ def test_replan_reproduces_the_labeller_with_the_file_seed(tmp_path, monkeypatch
     labels = io.SceneLabels(
         feasible,
         stage,
-        out["iterations"],
-        out["seed"],
+        out.iterations,
+        out.seed,
         cause_class=cls,
         cause_link=np.full(g, -1),
         cause_object=np.full(g, -1),
@@ -375,14 +375,14 @@ def test_replan_reproduces_the_labeller_with_the_file_seed(tmp_path, monkeypatch
     want = mofeas.label(
         points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=big
     )
-    assert b["replanned"] == 1 and b["not_reproduced"] == (1 if want["failure_stage"][k] in (1, 2) else 0)
-    assert b["factors"][0]["flipped_to_feasible"] == int(want["feasible"][k])
+    assert b["replanned"] == 1 and b["not_reproduced"] == (1 if want.failure_stage[k] in (1, 2) else 0)
+    assert b["factors"][0]["flipped_to_feasible"] == int(want.feasible[k])
     job = (audit._load_inputs([lp], tmp_path / "shards")[0], "000000", k)
     one = audit._replan_one(job, big, mofeas.load_panda())
     assert (one["seed"], one["stage"], one["iterations"]) == (
         int(labels.seed[k]),
-        io.FAILURE_STAGES[want["failure_stage"][k]],
-        int(want["iterations"][k]),
+        io.FAILURE_STAGES[want.failure_stage[k]],
+        int(want.iterations[k]),
     )
     # a label file whose seeds are not the labeller's is refused before any re-plan
     labels.seed[k] += 1

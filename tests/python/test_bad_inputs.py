@@ -25,13 +25,13 @@ def test_an_unlimited_planner_time_cap_labels_as_the_default(scene):
     points, ids, base, grasps = scene
     plane = np.array([0, 0, 1.0, 0])
     reference = mofeas.label(points, ids, grasps, base, table_plane=plane, settings=small_settings(), seed=5)
-    assert reference["feasible"].sum() >= 3  # the reachable cube's grasps
+    assert reference.feasible.sum() >= 3  # the reachable cube's grasps
     for cap in (float("inf"), 1e10, 1e20):
         s = small_settings()
         s.planner.time_limit_s = cap
         out = mofeas.label(points, ids, grasps, base, table_plane=plane, settings=s, seed=5)
-        np.testing.assert_array_equal(out["feasible"], reference["feasible"])
-        np.testing.assert_array_equal(out["iterations"], reference["iterations"])
+        np.testing.assert_array_equal(out.feasible, reference.feasible)
+        np.testing.assert_array_equal(out.iterations, reference.iterations)
 
 
 @pytest.mark.parametrize(

@@ -268,10 +268,10 @@ def test_find_feasible_matches_the_labeller_on_the_same_grasps(models, shard_sce
     reference = mofeas.label(points, ids, grasps, base, table_plane=plane, settings=settings, seed=5)
     for c in result["calls"]:
         i = c["grasp_index"]
-        assert c["seed"] == reference["seed"][i]
-        assert c["feasible"] == bool(reference["feasible"][i])
-        assert c["failure_stage"] == reference["failure_stage"][i]
-        assert c["iterations"] == reference["iterations"][i]
+        assert c["seed"] == reference.seed[i]
+        assert c["feasible"] == bool(reference.feasible[i])
+        assert c["failure_stage"] == reference.failure_stage[i]
+        assert c["iterations"] == reference.iterations[i]
     feasible_calls = [c for c in result["calls"] if c["feasible"]]
     assert stats["feasible_found"] == len(feasible_calls) == len(result["feasible"])
     for c in feasible_calls:

@@ -82,7 +82,7 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
             scene_key=sc["key"],
             settings=settings,
         )
-        feasible.append(out["feasible"])
+        feasible.append(out.feasible)
         pts, g = table_to_base(sc["points"], sc["grasps"], sc["base_pose"])
         ids = torch.from_numpy(sc["object_ids"].astype(np.int64))
         lg = np.zeros(len(g), np.float32)

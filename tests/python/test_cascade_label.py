@@ -97,12 +97,12 @@ def test_cascade_file_matches_the_labeller_and_the_mode(setup):
                 scene_key=key,
                 settings=settings,
             )
-            valid = ref["failure_stage"] != 5
+            valid = ref.failure_stage != 5
             # rank with k = 0 verifies every valid grasp: verdicts equal the plain labeller's.
             assert sc["verified"].all()
-            np.testing.assert_array_equal(sc["feasible"], ref["feasible"].astype(np.uint8))
-            np.testing.assert_array_equal(sc["failure_stage"], ref["failure_stage"])
-            np.testing.assert_array_equal(sc["seed"], ref["seed"])
+            np.testing.assert_array_equal(sc["feasible"], ref.feasible.astype(np.uint8))
+            np.testing.assert_array_equal(sc["failure_stage"], ref.failure_stage)
+            np.testing.assert_array_equal(sc["seed"], ref.seed)
             # Verification order is decreasing logit; invalid grasps have no logit and no rank.
             assert np.isnan(sc["logit"][~valid]).all() and (sc["rank"][~valid] == -1).all()
             order = np.argsort(sc["rank"][valid])

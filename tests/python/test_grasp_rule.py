@@ -95,10 +95,10 @@ def test_the_labeller_plans_to_the_bound_pregrasp_and_reaches_the_bound_grasp(ro
         settings=settings,
         threads=1,
     )
-    feasible = np.flatnonzero(out["feasible"])[:8]
+    feasible = np.flatnonzero(out.feasible)[:8]
     assert len(feasible) >= 4, "the regression shard has feasible grasps"
     base_from_table = np.linalg.inv(scene.robot_base_pose)
-    offsets, path = out["trajectory_offsets"], out["trajectory"]
+    offsets, path = out.trajectory_offsets, out.trajectory
     for i in feasible:
         q = path[offsets[i] : offsets[i + 1]]
         tcps = np.stack([panda.tcp_pose(qq) for qq in q.astype(np.float64)])

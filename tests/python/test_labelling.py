@@ -48,9 +48,9 @@ def _label_one(points, grasp, **kwargs):
 def test_unobstructed_top_grasp_is_feasible_and_ends_at_the_grasp(panda):
     grasp = top_grasp([0.5, 0.0, 0.1])
     out = _label_one(np.zeros((0, 3)), grasp, seed=1, table_plane=(0.0, 0.0, 1.0, 0.0))
-    assert out["feasible"][0], io.FAILURE_STAGES[int(out["failure_stage"][0])]
-    assert out["failure_stage"][0] == STAGE["none"]
-    trajectory = out["trajectory"]
+    assert out.feasible[0], io.FAILURE_STAGES[int(out.failure_stage[0])]
+    assert out.failure_stage[0] == STAGE["none"]
+    trajectory = out.trajectory
     np.testing.assert_allclose(trajectory[0], mofeas.HOME, atol=1e-6)
     # Independent FK check: the last waypoint puts the TCP at t + (depth - 0.0095) * x.
     tcp = panda.fk(trajectory[-1:])[0]
@@ -61,25 +61,25 @@ def test_unobstructed_top_grasp_is_feasible_and_ends_at_the_grasp(panda):
 
 def test_beyond_reach_fails_ik():
     out = _label_one(np.zeros((0, 3)), top_grasp([1.4, 0.0, 0.1]), table_plane=(0.0, 0.0, 1.0, 0.0))
-    assert not out["feasible"][0]
-    assert out["failure_stage"][0] == STAGE["ik"]
-    assert out["iterations"][0] == 0
+    assert not out.feasible[0]
+    assert out.failure_stage[0] == STAGE["ik"]
+    assert out.iterations[0] == 0
 
 
 def test_grasp_inside_closed_box_fails_at_pregrasp_ik():
     # The 30 cm box also encloses the 10 cm pre-grasp: any arm configuration reaching it crosses the lid.
     box = box_shell([0.35, -0.15, 0.0], [0.65, 0.15, 0.30], 0.01)
     out = _label_one(box, top_grasp([0.5, 0.0, 0.08]))
-    assert not out["feasible"][0]
-    assert out["failure_stage"][0] == STAGE["pregrasp_ik"]
+    assert not out.feasible[0]
+    assert out.failure_stage[0] == STAGE["pregrasp_ik"]
 
 
 def test_blocked_approach_corridor_fails_at_approach():
     lid = plate((0.42, 0.58), (-0.12, 0.12), 0.145)  # 4.5 cm above the grasp point, below the pre-grasp
     out = _label_one(lid, top_grasp([0.5, 0.0, 0.1]))
-    assert not out["feasible"][0]
-    assert out["failure_stage"][0] == STAGE["approach_collision"]
-    assert out["iterations"][0] >= 1  # the path stage ran (and succeeded) first
+    assert not out.feasible[0]
+    assert out.failure_stage[0] == STAGE["approach_collision"]
+    assert out.iterations[0] >= 1  # the path stage ran (and succeeded) first
 
 
 def test_empty_scenes_and_zero_grasps(binary, tmp_path):
@@ -136,7 +136,7 @@ def test_known_answers_hold_in_any_table_frame(yaw, shift):
         out = labelling.label(
             cloud_t, ids, _transform_grasp(T, grasp)[None], T, table_plane=(0.0, 0.0, 1.0, 0.0)
         )
-        assert io.FAILURE_STAGES[int(out["failure_stage"][0])] == expected, (yaw, expected)
+        assert io.FAILURE_STAGES[int(out.failure_stage[0])] == expected, (yaw, expected)
 
 
 def test_invalid_grasp_rows_are_labelled_not_raised():
@@ -144,8 +144,8 @@ def test_invalid_grasp_rows_are_labelled_not_raised():
     nan = top_grasp([0.5, 0.0, 0.1])
     nan[14] = np.nan
     out = labelling.label(np.zeros((0, 3)), np.zeros(0), np.stack([wide, nan]), np.eye(4))
-    assert list(out["failure_stage"]) == [STAGE["invalid_input"]] * 2
-    assert "width" in out["messages"][0]
+    assert list(out.failure_stage) == [STAGE["invalid_input"]] * 2
+    assert "width" in out.messages[0]
 
 
 def test_bad_arrays_raise_named_errors():
@@ -227,15 +227,15 @@ def test_label_files_read_back_and_match_the_bindings(shards, reference):
                 settings=settings,
             )
             scene = labels.scenes[key]
-            np.testing.assert_array_equal(out["feasible"].astype(np.uint8), scene.feasible)
-            np.testing.assert_array_equal(out["failure_stage"], scene.failure_stage)
-            np.testing.assert_array_equal(out["iterations"], scene.iterations)
-            np.testing.assert_array_equal(out["seed"], scene.seed)
+            np.testing.assert_array_equal(out.feasible.astype(np.uint8), scene.feasible)
+            np.testing.assert_array_equal(out.failure_stage, scene.failure_stage)
+            np.testing.assert_array_equal(out.iterations, scene.iterations)
+            np.testing.assert_array_equal(out.seed, scene.seed)
             assert scene.stage_seconds.shape == (len(scene.feasible), 4)
             for i in np.flatnonzero(scene.feasible):
                 np.testing.assert_allclose(
                     scene.trajectory(i),
-                    out["trajectory"][out["trajectory_offsets"][i] : out["trajectory_offsets"][i + 1]],
+                    out.trajectory[out.trajectory_offsets[i] : out.trajectory_offsets[i + 1]],
                     atol=1e-6,
                 )
 
@@ -437,18 +437,18 @@ def test_the_wall_clock_cap_bounds_the_whole_grasp(binary, tmp_path):
     settings.planner.time_limit_s = 0.5
     args = (scene["points"], scene["object_ids"], scene["grasps"], np.eye(4))
     out = labelling.label(*args, table_plane=scene["table_plane"], settings=settings)
-    assert out["capped"][0] and not out["feasible"][0]
-    assert io.FAILURE_STAGES[int(out["failure_stage"][0])] == "path"
-    assert 0 < out["iterations"][0] < 100_000_000
-    assert io.CAUSE_CLASSES[int(out["cause_class"][0])] == "budget"
+    assert out.capped[0] and not out.feasible[0]
+    assert io.FAILURE_STAGES[int(out.failure_stage[0])] == "path"
+    assert 0 < out.iterations[0] < 100_000_000
+    assert io.CAUSE_CLASSES[int(out.cause_class[0])] == "budget"
 
     settings.planner.time_limit_s = 1e-9  # passes before the first IK candidate is tried
     out = labelling.label(*args, table_plane=scene["table_plane"], settings=settings)
-    assert out["capped"][0] and io.FAILURE_STAGES[int(out["failure_stage"][0])] == "ik"
-    assert out["iterations"][0] == 0 and io.CAUSE_CLASSES[int(out["cause_class"][0])] == "budget"
+    assert out.capped[0] and io.FAILURE_STAGES[int(out.failure_stage[0])] == "ik"
+    assert out.iterations[0] == 0 and io.CAUSE_CLASSES[int(out.cause_class[0])] == "budget"
 
     uncapped = labelling.label(*args, table_plane=scene["table_plane"], settings=labelling.default_settings())
-    assert not uncapped["capped"][0] and uncapped["iterations"][0] == 10_000
+    assert not uncapped.capped[0] and uncapped.iterations[0] == 10_000
 
     shard = write_shard(tmp_path / "slow.h5", [scene])
     result = subprocess.run(

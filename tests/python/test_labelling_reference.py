@@ -136,7 +136,7 @@ def test_labeller_agrees_with_an_independent_reference(rule, capsys):
     planned = 0
     for i, grasp in enumerate(grasps):
         width = float(grasp[1])
-        our_stage = io.FAILURE_STAGES[int(ours["failure_stage"][i])]
+        our_stage = io.FAILURE_STAGES[int(ours.failure_stage[i])]
         theirs = ref.label(grasp, max_iterations=settings.planner.max_iterations, seed=i, max_time_s=120.0)
         planned += theirs["iterations"] > 0
         if our_stage == theirs["stage"]:
@@ -151,7 +151,7 @@ def test_labeller_agrees_with_an_independent_reference(rule, capsys):
             )
         elif our_stage == "none":
             # Check mofeas' trajectory in pybullet.
-            lo, hi = ours["trajectory_offsets"][i], ours["trajectory_offsets"][i + 1]
+            lo, hi = ours.trajectory_offsets[i], ours.trajectory_offsets[i + 1]
             checker = ref.checker_class(
                 kept,
                 np.array([0.0, 0.0, 1.0, settings.table_clearance_m]),
@@ -160,7 +160,7 @@ def test_labeller_agrees_with_an_independent_reference(rule, capsys):
             try:
                 touching = [
                     (q, contacts)
-                    for q in _dense(ours["trajectory"][lo:hi])
+                    for q in _dense(ours.trajectory[lo:hi])
                     if (contacts := _pybullet_contacts(checker, q, width))
                 ]
             finally:

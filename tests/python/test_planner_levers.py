@@ -211,11 +211,11 @@ def test_labels_do_not_depend_on_the_levers(rule, synthetic_scene):
                 seed=3,
             )
         )
-    assert len(results[0]["feasible"]) == len(scene.grasps) >= 20
-    assert 0 < np.mean(results[0]["feasible"]) < 1  # both verdicts present
+    assert len(results[0].feasible) == len(scene.grasps) >= 20
+    assert 0 < np.mean(results[0].feasible) < 1  # both verdicts present
     for other in results[1:]:
         for key in ("feasible", "failure_stage", "iterations", "cause_class", "cause_step", "trajectory"):
-            assert np.array_equal(np.asarray(other[key]), np.asarray(results[0][key])), key
+            assert np.array_equal(np.asarray(getattr(other, key)), np.asarray(getattr(results[0], key))), key
 
 
 def test_mofeas_label_exact_test_and_certified_edges_flags_keep_the_labels(tmp_path):

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import json
+import types
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -50,7 +51,11 @@ def _label(parts, grasp, rule="jaw", **kwargs):
         settings=_settings(rule, **kwargs),
         seed=2,
     )
-    return {k: (v[0] if hasattr(v, "__len__") and len(v) == 1 else v) for k, v in out.items()}
+    fields = [name for name in dir(out) if not name.startswith("_")]
+    values = {k: getattr(out, k) for k in fields}
+    return types.SimpleNamespace(
+        **{k: (v[0] if hasattr(v, "__len__") and len(v) == 1 else v) for k, v in values.items()}
+    )
 
 
 def _box_solid(lo, hi, step=0.004):
@@ -66,18 +71,18 @@ BOX_GRASP = top_grasp([0.5, 0.0, 0.08], width=0.07, depth=0.02, object_id=TARGET
 
 def test_box_across_its_6cm_side_is_feasible_alone():
     out = _label([(BOX, TARGET)], BOX_GRASP)
-    assert out["feasible"], io.FAILURE_STAGES[int(out["failure_stage"])]
-    assert out["cause_class"] == CAUSE["none"] and out["cause_link"] == -1
+    assert out.feasible, io.FAILURE_STAGES[int(out.failure_stage)]
+    assert out.cause_class == CAUSE["none"] and out.cause_link == -1
 
 
 def test_the_paper_rule_blocks_the_same_grasp_on_its_own_target():
     # The artifact the jaw rule removes: the box faces lie just outside the 3 cm ball, and their 1 cm
     # voxels reach the open pads.
     out = _label([(BOX, TARGET)], BOX_GRASP, rule="ball", epsilon_m=0.03)
-    assert not out["feasible"]
-    assert out["failure_stage"] == STAGE["approach_collision"]
-    assert out["cause_class"] == CAUSE["target"] and out["cause_object"] == TARGET
-    assert "finger" in load_panda().link_names[out["cause_link"]]
+    assert not out.feasible
+    assert out.failure_stage == STAGE["approach_collision"]
+    assert out.cause_class == CAUSE["target"] and out.cause_object == TARGET
+    assert "finger" in load_panda().link_names[out.cause_link]
 
 
 def test_a_distractor_5mm_outside_a_finger_blocks_the_box_grasp():
@@ -85,12 +90,12 @@ def test_a_distractor_5mm_outside_a_finger_blocks_the_box_grasp():
     outer = 0.07 / 2 + 0.00758 + 0.0076
     wall = _box_solid([0.48, outer + 0.005, 0.06], [0.52, outer + 0.005, 0.08], step=0.004)
     out = _label([(BOX, TARGET), (wall, DISTRACTOR)], BOX_GRASP)
-    assert not out["feasible"]
-    assert out["failure_stage"] == STAGE["approach_collision"]
-    assert out["cause_class"] == CAUSE["distractor"] and out["cause_object"] == DISTRACTOR
+    assert not out.feasible
+    assert out.failure_stage == STAGE["approach_collision"]
+    assert out.cause_class == CAUSE["distractor"] and out.cause_object == DISTRACTOR
     # The same wall 3 cm further out is clear: the block above was the wall's voxels at the finger.
     far = wall + np.array([0.0, 0.03, 0.0])
-    assert _label([(BOX, TARGET), (far, DISTRACTOR)], BOX_GRASP)["feasible"]
+    assert _label([(BOX, TARGET), (far, DISTRACTOR)], BOX_GRASP).feasible
 
 
 def _mug(handle: bool, step=0.003):
@@ -116,16 +121,16 @@ RIM_GRASP = top_grasp([0.5, 0.035, 0.09], width=0.02, depth=0.02, object_id=TARG
 
 def test_mug_rim_grasp_is_feasible_without_its_handle():
     out = _label([(_mug(handle=False), TARGET)], RIM_GRASP)
-    assert out["feasible"], io.FAILURE_STAGES[int(out["failure_stage"])]
+    assert out.feasible, io.FAILURE_STAGES[int(out.failure_stage)]
 
 
 def test_a_mug_handle_across_the_outer_fingers_path_blocks_it_by_the_target():
     out = _label([(_mug(handle=True), TARGET)], RIM_GRASP)
-    assert not out["feasible"]
-    assert out["failure_stage"] == STAGE["approach_collision"]
-    assert out["cause_class"] == CAUSE["target"] and out["cause_object"] == TARGET
-    assert out["cause_step"] > 0  # the fingers met the handle on the way down, after the pre-grasp
-    assert np.isfinite(out["cause_q"]).all()
+    assert not out.feasible
+    assert out.failure_stage == STAGE["approach_collision"]
+    assert out.cause_class == CAUSE["target"] and out.cause_object == TARGET
+    assert out.cause_step > 0  # the fingers met the handle on the way down, after the pre-grasp
+    assert np.isfinite(out.cause_q).all()
 
 
 @pytest.mark.parametrize("gap_m, blocked", [(0.004, False), (0.0005, True)])
@@ -136,9 +141,9 @@ def test_pads_4mm_from_the_targets_surface_are_not_blocked_but_half_a_mm_is(gap_
     ledge = _box_solid([0.47, -0.07, ledge_top - 0.012], [0.53, 0.07, ledge_top], step=0.003)
     box = BOX[BOX[:, 2] > ledge_top]
     out = _label([(np.concatenate([box, ledge]), TARGET)], BOX_GRASP)
-    assert bool(out["feasible"]) is (not blocked)
+    assert bool(out.feasible) is (not blocked)
     if blocked:
-        assert out["cause_class"] == CAUSE["target"]
+        assert out.cause_class == CAUSE["target"]
 
 
 def test_jaw_region_matches_the_urdf_geometry():
@@ -244,7 +249,8 @@ def test_cheap_checks_on_known_scenes():
         points = np.concatenate([p for p, _ in parts])
         ids = np.concatenate([np.full(len(p), i) for p, i in parts])
         out = labelling.cheap_checks(points, ids, grasp[None], np.eye(4), settings=_settings())
-        return {k: bool(v[0]) for k, v in out.items()}
+        names = ("valid", "ik", "gripper_at_grasp", "gripper_at_pregrasp")
+        return {k: bool(getattr(out, k)[0]) for k in names}
 
     assert checks([(BOX, TARGET)], BOX_GRASP) == {
         "valid": True,

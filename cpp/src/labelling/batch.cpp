@@ -84,4 +84,23 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
   return labels;
 }
 
+std::vector<CheapChecks> cheap_checks_scene(std::shared_ptr<const collision::RobotGeometry> geometry,
+                                            const SceneInput& scene, const std::vector<std::uint64_t>& seeds,
+                                            const LabelSettings& settings) {
+  settings.validate();
+  if (!geometry) throw InvalidInput("cheap_checks_scene: robot geometry is null");
+  if (seeds.size() != scene.grasps.size())
+    throw InvalidInput("cheap_checks_scene: " + std::to_string(scene.grasps.size()) + " grasps but " +
+                       std::to_string(seeds.size()) + " seeds");
+  collision::CheckerSettings checker_settings;
+  checker_settings.self_collision = settings.self_collision;
+  checker_settings.leaf_test = settings.leaf_test;
+  CheckerValidity validity(geometry, build_obstacles(scene, settings), checker_settings);
+  Labeller labeller(std::shared_ptr<const robot::RobotModel>(geometry, &geometry->model()), settings);
+  std::vector<CheapChecks> checks(scene.grasps.size());
+  for (std::size_t i = 0; i < checks.size(); ++i)
+    checks[i] = labeller.cheap_checks(scene.grasps[i], scene.base_pose, validity, seeds[i]);
+  return checks;
+}
+
 }  // namespace mofeas::labelling

@@ -79,14 +79,14 @@ def planner_trees(shard_path, key: str, scene, labels_file, grasp_index: int):
     settings.planner.keep_trees = True
     out = relabel_grasp(scene, labels_file, key, grasp_index, settings)
     stored = labels_file.scenes[key]
-    got = (int(out["failure_stage"][grasp_index]), int(out["iterations"][grasp_index]))
+    got = (int(out.failure_stage[grasp_index]), int(out.iterations[grasp_index]))
     want = (int(stored.failure_stage[grasp_index]), int(stored.iterations[grasp_index]))
     if got != want:
         raise ValueError(
             f"{shard_path} scene {key} grasp {grasp_index}: re-planning gave (stage, iterations) {got}, the label "
             f"file has {want}; relabel with this build to draw its trees"
         )
-    tcp, parent, tag = out["trees"][grasp_index]
+    tcp, parent, tag = out.trees[grasp_index]
     base = np.asarray(scene.robot_base_pose, dtype=np.float64)
     return tcp @ base[:3, :3].T + base[:3, 3], np.asarray(parent), np.asarray(tag)
 

@@ -30,4 +30,10 @@ std::vector<std::vector<GraspLabel>> label_batch(std::shared_ptr<const collision
                                                  const LabelSettings& settings, int threads,
                                                  const BatchControl& control = {}, std::size_t* unfinished = nullptr);
 
+/// The non-learned baseline's checks (Labeller::cheap_checks) of every grasp of one scene, `seeds[g]` being
+/// grasp g's seed: one Labeller and collision checker, no planning.
+std::vector<CheapChecks> cheap_checks_scene(std::shared_ptr<const collision::RobotGeometry> geometry,
+                                            const SceneInput& scene, const std::vector<std::uint64_t>& seeds,
+                                            const LabelSettings& settings);
+
 }  // namespace mofeas::labelling
