@@ -28,6 +28,7 @@ import json
 import os
 import pathlib
 import platform
+import sys
 import tempfile
 import time
 
@@ -81,7 +82,10 @@ def main() -> int:
 
     import torch
     from mofeas.cascade import Cascade
-    from mofeas.models.toymodels import base_frame_inputs, export_untrained
+
+    # The random-weight exporter is test-only code (tests/python/toys), not part of the shipped package.
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests" / "python"))
+    from toys.models import base_frame_inputs, export_untrained
 
     torch.set_num_threads(args.threads)
     Cascade.set_torch_threads(args.threads)

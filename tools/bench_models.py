@@ -35,7 +35,10 @@ from mofeas.models.dataset import (
     load_scene,
 )
 from mofeas.models.export import ExportedGraspFC, quiet_jit
-from mofeas.models.toydata import write_toy_shard
+
+# The toy shard writer is test-only code (tests/python/toys), not part of the shipped package.
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests" / "python"))
+from toys.data import write_toy_shard
 
 
 def timeit(fn, repeats: int, warmup: int = 1) -> float:

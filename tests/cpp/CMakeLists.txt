@@ -36,10 +36,11 @@ if(MOFEAS_HAVE_TORCH)
   find_package(Python3 COMPONENTS Interpreter QUIET)
   if(Python3_FOUND)
     set(_models "${CMAKE_CURRENT_BINARY_DIR}/tmp/models")
+    # The exporter is test-only code (tests/python/toys/models.py), found through sys.argv[2].
     add_test(NAME cascade_test_models
              COMMAND ${Python3_EXECUTABLE} -c
-                     "import pathlib, sys; from mofeas.models.toymodels import export_untrained; d = pathlib.Path(sys.argv[1]); d.mkdir(parents=True, exist_ok=True); [export_untrained(f, d / (f + '.ts'), seed=3) for f in ('nnet', 'conv3d')]"
-                     ${_models})
+                     "import pathlib, sys; sys.path.insert(0, sys.argv[2]); from toys.models import export_untrained; d = pathlib.Path(sys.argv[1]); d.mkdir(parents=True, exist_ok=True); [export_untrained(f, d / (f + '.ts'), seed=3) for f in ('nnet', 'conv3d')]"
+                     ${_models} ${PROJECT_SOURCE_DIR}/tests/python)
     set_tests_properties(cascade_test_models PROPERTIES FIXTURES_SETUP cascade_models TIMEOUT 300)
     target_compile_definitions(test_cascade PRIVATE MOFEAS_TEST_MODEL_DIR="${_models}")
     set(_cascade_fixture PROPERTIES FIXTURES_REQUIRED cascade_models)

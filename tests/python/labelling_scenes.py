@@ -113,7 +113,7 @@ def tabletop_scene(rng: np.random.Generator, n_objects: int = 3, grasps_per_obje
 def reachable_toy_scene():
     """``toy_scene`` seed 21: two random boxes with 5 random grasps each, plus three feasible top-down grasps
     on a cube in easy reach. Returns (points, object_ids, base_pose, grasps), table frame."""
-    from mofeas.models.toydata import toy_scene
+    from toys.data import toy_scene
 
     points, ids, base, grasps, _ = toy_scene(np.random.default_rng(21), 200, 80, 2, 5, reachable_grasps=3)
     return points, ids, base, grasps

@@ -110,7 +110,7 @@ needs_cascade = pytest.mark.skipif(not mc.HAVE_CASCADE, reason="mofeas._core was
 
 @pytest.fixture(scope="module")
 def nnet(tmp_path_factory):
-    from mofeas.models.toymodels import export_untrained
+    from toys.models import export_untrained
 
     return export_untrained("nnet", tmp_path_factory.mktemp("bad") / "nnet.ts", seed=3)
 
@@ -123,7 +123,7 @@ def test_torch_threads_are_capped():
 
 @needs_cascade
 def test_far_coordinates_are_refused_not_scored_as_nan(nnet, scene):
-    from mofeas.models.toymodels import base_frame_inputs
+    from toys.models import base_frame_inputs
 
     cascade = mc.Cascade(nnet)
     p, s, g = base_frame_inputs(0, 3)
@@ -149,7 +149,7 @@ def test_far_coordinates_are_refused_not_scored_as_nan(nnet, scene):
 @needs_cascade
 def test_a_model_with_corrupted_weights_is_an_error_not_nan_scores(nnet, tmp_path):
     from mofeas.models.export import METADATA_FILE, quiet_jit, save_exported
-    from mofeas.models.toymodels import base_frame_inputs
+    from toys.models import base_frame_inputs
 
     with quiet_jit():
         extra = {METADATA_FILE: ""}

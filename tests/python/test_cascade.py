@@ -22,7 +22,7 @@ if not mc.HAVE_CASCADE:
 
 from mofeas.models.dataset import grasp_segmentation, table_to_base
 from mofeas.models.export import INPUT_SPEC, METADATA_FILE, quiet_jit
-from mofeas.models.toymodels import base_frame_inputs, export_untrained, load_scripted
+from toys.models import base_frame_inputs, export_untrained, load_scripted
 
 
 @pytest.fixture(scope="module")

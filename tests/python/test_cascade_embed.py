@@ -89,8 +89,8 @@ def example(installed, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
-    from mofeas.models.toydata import write_toy_shard
-    from mofeas.models.toymodels import export_untrained
+    from toys.data import write_toy_shard
+    from toys.models import export_untrained
 
     root = tmp_path_factory.mktemp("embed_data")
     model = export_untrained("nnet", root / "nnet.ts", seed=1)

@@ -17,8 +17,8 @@ if not mc.HAVE_CASCADE:
 import mofeas
 from mofeas.cascade_eval import read_scenes, time_to_first
 from mofeas.models.dataset import grasp_segmentation, table_to_base
-from mofeas.models.toydata import write_toy_shard
-from mofeas.models.toymodels import export_untrained, load_scripted
+from toys.data import write_toy_shard
+from toys.models import export_untrained, load_scripted
 
 
 def test_time_to_first():

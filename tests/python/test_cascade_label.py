@@ -20,8 +20,8 @@ if not mc.HAVE_CASCADE:
 
 import mofeas
 from mofeas.labelling import label_binary
-from mofeas.models.toydata import write_toy_shard
-from mofeas.models.toymodels import export_untrained
+from toys.data import write_toy_shard
+from toys.models import export_untrained
 
 
 def cascade_binary() -> pathlib.Path:

@@ -13,8 +13,8 @@ import trimesh
 from mofeas.collision import CollisionChecker, Scene, tabletop_cloud
 from mofeas.labelling import default_settings, grasp_tcp_pose
 from mofeas.models import preprocess as pp
-from mofeas.models.toydata import random_rotation
 from mofeas.robot import asset_dir, load_panda
+from toys.data import random_rotation
 
 RES, K, KP, EPS, STANDOFF = 0.01, pp.CLEARANCE_POINTS, pp.CLEARANCE_PREGRASP_POINTS, 0.03, 0.10
 HULL = pp.hand_hull()

@@ -176,7 +176,7 @@ def test_a_missing_dependency_is_one_line_not_a_traceback(monkeypatch, tmp_path,
     """Any command whose dependency cannot be imported (here matplotlib, for `mofeas show`) exits 1 naming the
     package, without a traceback."""
     from mofeas import cli
-    from mofeas.models.toydata import write_toy_shard
+    from toys.data import write_toy_shard
 
     shard = write_toy_shard(tmp_path / "toy.h5", scenes=1, seed=0)
     for module in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
@@ -253,7 +253,7 @@ def test_flags_follow_the_field_names_and_old_spellings_are_hidden_aliases(tmp_p
         assert re.search(rf"^\s+{re.escape(new)}\b", help_text, re.M), new
         assert not re.search(rf"^\s+{re.escape(old)}(?![\w-])", help_text, re.M), old  # not listed
     # an old spelling sets the renamed option: the same label file, and a bad value names the new flag
-    from mofeas.models.toydata import write_toy_shard
+    from toys.data import write_toy_shard
 
     shard = write_toy_shard(tmp_path / "alias.h5", scenes=1, seed=5, split="novel", grasps_per_object=3)
     outs = []

@@ -88,7 +88,7 @@ def folder(tmp_path_factory):
     from mofeas import _core
 
     if _core.HAVE_CASCADE:
-        from mofeas.models.toymodels import export_untrained
+        from toys.models import export_untrained
 
         export_untrained("nnet", root / "graspfc_nnet.ts", seed=1)
     return root

@@ -12,9 +12,9 @@ import pytest
 import torch
 from mofeas.models.dataset import grasp_segmentation, load_samples, load_scene
 from mofeas.models.export import INPUT_SPEC, export_model, load_exported, quiet_jit
-from mofeas.models.toydata import write_toy_shard
 from mofeas.models.train import TrainSettings, load_model_file, train
 from test_models import SMALL
+from toys.data import write_toy_shard
 
 
 @pytest.fixture(scope="module")

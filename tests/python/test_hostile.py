@@ -156,8 +156,8 @@ def shard_outcomes(binary, tmp):
 def model_outcomes(binary, shard, tmp):
     if not _core.HAVE_CASCADE:
         return []
-    from mofeas.models.toymodels import export_untrained
     from test_export import _patch_largest_tensor
+    from toys.models import export_untrained
 
     good = export_untrained("nnet", tmp / "good.ts", seed=3)
     raw = good.read_bytes()

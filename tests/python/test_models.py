@@ -13,10 +13,10 @@ from mofeas.models import preprocess as pp
 from mofeas.models.common import count_parameters
 from mofeas.models.preprocess import collate
 from mofeas.models.ptx import SerializedPooling, hilbert_encode, zorder_encode
-from mofeas.models.toydata import random_rotation
+from toys.data import random_rotation
 
 # Small configurations: the same code as the paper-size models, fewer points / channels for 2-core CI.
-from mofeas.models.toymodels import TINY as SMALL
+from toys.models import TINY as SMALL
 
 
 def toy_inputs(seed: int = 0, b: int = 4, n_table: int = 300, n_obj: int = 80):

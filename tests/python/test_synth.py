@@ -491,7 +491,7 @@ def test_show_figure_has_units_legends_and_equal_aspect(tmp_path):
     from mofeas import io
     from mofeas.data import show_cli
     from mofeas.io import FAILURE_STAGES
-    from mofeas.models.toydata import write_toy_shard
+    from toys.data import write_toy_shard
 
     scene = io.read_scene(write_toy_shard(tmp_path / "toy.h5", scenes=1, seed=3, grasps_per_object=4), 0)
     stages = np.arange(len(scene.grasps)) % 5

@@ -21,8 +21,8 @@ REPO = pathlib.Path(__file__).resolve().parents[2]
 def test_relabel_ablation_control_row_changes_no_label(tmp_path):
     """experiments/relabel_ablation.py relabels perturbed clouds with the settings the stored labels were made with; its
     yaw-0 row is the control: the same cloud relabelled gives the stored labels back."""
-    from mofeas.models.toydata import write_toy_shard
-    from mofeas.models.toymodels import export_untrained
+    from toys.data import write_toy_shard
+    from toys.models import export_untrained
 
     shard = write_toy_shard(
         tmp_path / "data" / "toy.h5", scenes=2, seed=5, split="novel", grasps_per_object=4, reachable_grasps=4

@@ -31,9 +31,9 @@ from mofeas.models.metrics import (
     roc_curve,
     top_k_success,
 )
-from mofeas.models.toydata import random_rotation, write_toy_shard
 from mofeas.models.train import TrainSettings, load_model_file, predict, train
 from test_models import SMALL
+from toys.data import random_rotation, write_toy_shard
 
 
 def read_log(path):

@@ -86,8 +86,8 @@ def env(tmp_path_factory):
     (site / "_mofeas_test_deps.pth").write_text(f"{deps}\n")
     (root / "empty").mkdir()
 
-    from mofeas.models.toydata import write_toy_shard
-    from mofeas.models.toymodels import export_untrained
+    from toys.data import write_toy_shard
+    from toys.models import export_untrained
 
     data = root / "data"
     model = export_untrained("nnet", data / "nnet.ts", seed=1)

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Tiny schema-v1 shards and label files for tests and benchmarks (no planner involved).
+"""Tiny schema-v1 shards and label files for tests and tools/bench_models.py (no planner involved).
 
 Scenes are a table patch with a few box-shaped objects; each object gets random grasps around its centre.
 The toy label is a geometric rule, so models have something learnable: a grasp is "feasible" when its
@@ -151,6 +151,6 @@ def write_toy_shard(
         labels[io.scene_key(i)] = io.SceneLabels(
             feasible, np.where(feasible == 1, 0, 3), np.zeros(len(feasible)), np.arange(len(feasible))
         )
-    path = io.write_shard(path, shard_scenes, split, "synthetic", f"mofeas.models.toydata seed={seed}")
+    path = io.write_shard(path, shard_scenes, split, "synthetic", f"toys.data (tests/python) seed={seed}")
     io.write_labels(io.label_file_path(path), path, labels, seed=seed, max_iterations=0)
     return path

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Exported GraspFC models with random weights (paper structure, tiny or full widths) for cascade tests,
-benchmarks and examples. No training: the cascade's contract does not depend on what the weights learned."""
+"""Exported GraspFC models with random weights (paper structure, tiny or full widths) for the cascade tests
+(Python and ctest's fixture) and tools/bench_cascade.py. No training: the cascade's contract does not depend
+on what the weights learned."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ import pathlib
 
 import numpy as np
 import torch
-
 from mofeas.models import build_model, build_preprocessor, make_config
 from mofeas.models.common import count_parameters
 from mofeas.models.export import ExportedGraspFC, metadata_of, quiet_jit, save_exported
@@ -70,7 +70,7 @@ def load_scripted(path: pathlib.Path):
 
 def base_frame_inputs(seed: int, b: int, n_table: int = 300, n_obj: int = 80, n_distractor: int = 40):
     """A table patch with one target box and one distractor (robot base frame) and ``b`` grasps around it."""
-    from mofeas.models.toydata import random_rotation
+    from toys.data import random_rotation
 
     rng = np.random.default_rng(seed)
     table = np.c_[rng.uniform(0.3, 0.8, n_table), rng.uniform(-0.3, 0.3, n_table), np.zeros(n_table)]
