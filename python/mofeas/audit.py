@@ -661,6 +661,31 @@ def relabel_grasp(scene: io.ShardScene, labels: io.LabelFile, key: str, i: int, 
     return out
 
 
+def planner_trees(shard_path, key: str, scene, labels_file, grasp_index: int):
+    """RRT-Connect's trees for grasp ``grasp_index`` of a scene: the grasp is labelled again with the label
+    file's settings and per-grasp seed, the planner keeping its trees. Returns ``(tcp [V, 3] table frame,
+    parent [V], tag [V])``, 1 the start tree (home) and 2 the goal tree (the pre-grasp).
+
+    Raises:
+        ValueError: the re-label does not reproduce the stored label (stage or iterations), so the trees
+            would not be the ones that decided it.
+    """
+    settings = settings_from_json(labels_file.settings_json)
+    settings.planner.keep_trees = True
+    out = relabel_grasp(scene, labels_file, key, grasp_index, settings)
+    stored = labels_file.scenes[key]
+    got = (int(out["failure_stage"][grasp_index]), int(out["iterations"][grasp_index]))
+    want = (int(stored.failure_stage[grasp_index]), int(stored.iterations[grasp_index]))
+    if got != want:
+        raise ValueError(
+            f"{shard_path} scene {key} grasp {grasp_index}: re-planning gave (stage, iterations) {got}, the label "
+            f"file has {want}; relabel with this build to draw its trees"
+        )
+    tcp, parent, tag = out["trees"][grasp_index]
+    base = np.asarray(scene.robot_base_pose, dtype=np.float64)
+    return tcp @ base[:3, :3].T + base[:3, 3], np.asarray(parent), np.asarray(tag)
+
+
 def _replan_one(job, settings, robot) -> dict:
     """Re-plans one path failure (``relabel_grasp``) and summarises the outcome."""
     inp, key, i = job

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The labelling oracle from Python: ``label()`` over the C++ core, and a runner for the
-``mofeas-label`` binary (used by ``mofeas label``, locally or as Ray tasks)."""
+"""The labelling oracle from Python: ``label()`` over the C++ core, and runners for the ``mofeas-label``
+binary (used by ``mofeas label``): locally (:func:`run_command`) or as one Ray task per shard
+(:func:`label_on_ray`)."""
 
 from __future__ import annotations
 
@@ -175,6 +176,122 @@ def label_binary() -> pathlib.Path:
         "mofeas-label not found (set MOFEAS_LABEL_BINARY, `pip install .`, or build with CMake); looked at "
         + ", ".join(str(c) for c in candidates)
     )
+
+
+def labeller_options() -> list[dict]:
+    """mofeas-label's option table (``mofeas-label --options-json``): name, takes_value, default, help, hidden.
+    The binary is the one home of the labeller's options and defaults; ``mofeas label`` offers them."""
+    import json
+
+    out = subprocess.run(
+        [str(label_binary()), "--options-json"], capture_output=True, text=True, check=True, timeout=60
+    )
+    return json.loads(out.stdout)
+
+
+def label_on_ray(
+    shards: Sequence[str | os.PathLike],
+    out_dir: str | os.PathLike,
+    extra_args: Sequence[str] = (),
+    *,
+    threads: int,
+    max_retries: int = 3,
+    address: str | None = None,
+    num_cpus: int | None = None,
+) -> int:
+    """Labels ``shards`` as one Ray task per shard, each running ``mofeas-label`` on its shard with
+    ``extra_args`` (mofeas-label options) and ``threads`` CPUs, retried up to ``max_retries`` times (a corrupt
+    shard is not retried); returns the worst exit code. Per-grasp seeds depend only on (seed, shard name, scene
+    key, grasp index), so the label files equal a local run's byte for byte. Joins the Ray cluster at
+    ``address``, or starts a local Ray with ``num_cpus`` CPUs, unless Ray is already initialised.
+
+    Like mofeas-label, the driver holds ``out_dir``'s lock for the whole run (each task labels its shard
+    without it); a folder another run holds is refused (exit 1). Progress (shards done, labels/s) goes to
+    stderr.
+
+    Raises:
+        ImportError: Ray is not installed (an optional dependency: ``pip install 'ray[default]'``).
+    """
+    import fcntl
+
+    import ray
+
+    binary = str(label_binary())
+    out_dir = str(pathlib.Path(out_dir).resolve())
+    extra = list(extra_args)
+    pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
+    lock = open(pathlib.Path(out_dir) / ".mofeas-label.lock", "a")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        print(
+            f"mofeas label: another run is writing to {out_dir} (it holds {lock.name}); wait for it or use "
+            "another --out",
+            file=sys.stderr,
+        )
+        return EXIT_ERROR
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+
+    @ray.remote(num_cpus=threads, max_retries=max_retries, retry_exceptions=True)
+    def label_shard(shard: str) -> int:
+        import subprocess
+
+        command = [binary, shard, "--out", out_dir, *extra, "--quiet", "--no-out-lock"]
+        result = subprocess.run(command, check=False, capture_output=True, text=True)
+        if result.returncode == EXIT_CORRUPT_SHARD:
+            return result.returncode  # deterministic: retrying cannot help
+        if result.returncode != 0:
+            raise RuntimeError(
+                f"mofeas-label failed on {shard} (exit {result.returncode}): {result.stderr[-2000:]}"
+            )
+        return 0
+
+    try:
+        import time
+
+        from tqdm import tqdm
+
+        from mofeas import io
+
+        shards = [str(pathlib.Path(s).resolve()) for s in shards]
+        futures = {label_shard.remote(s): s for s in shards}
+        worst, labels, t0 = 0, 0, time.monotonic()
+        pending = list(futures)
+        # progress: shards done and labels/s (each finished shard's label count), as mofeas-label shows locally
+        with tqdm(total=len(shards), desc="mofeas label (Ray)", unit="shard", file=sys.stderr) as bar:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                shard = futures[done[0]]
+                try:
+                    code = ray.get(done[0])
+                except Exception as exc:
+                    print(f"mofeas label: {shard}: {exc}", file=sys.stderr)
+                    code = EXIT_ERROR
+                if code == EXIT_CORRUPT_SHARD:
+                    print(f"mofeas label: corrupt shard {shard}, skipped", file=sys.stderr)
+                elif code == 0:
+                    label_file = pathlib.Path(out_dir) / f"{pathlib.Path(shard).stem}.labels.h5"
+                    try:
+                        labels += sum(len(s.feasible) for s in io.read_labels(label_file).scenes.values())
+                    except (OSError, ValueError):
+                        pass  # a cascade file, or one another run replaced: progress only
+                worst = max(worst, code)
+                bar.set_postfix_str(
+                    f"{labels} labels, {labels / max(time.monotonic() - t0, 1e-9):.1f} labels/s"
+                )
+                bar.update(1)
+        print(f"mofeas label: {len(shards)} shard task(s) finished on Ray, {labels} labels", file=sys.stderr)
+        return worst
+    finally:
+        if started_here:
+            ray.shutdown()
+        lock.close()
 
 
 def label_command(

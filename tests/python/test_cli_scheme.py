@@ -125,11 +125,10 @@ def test_a_malformed_input_file_exits_3_naming_it(tmp_path):
 
 def test_mofeas_label_offers_every_labeller_option_with_its_default(capsys):
     """`mofeas label` reads mofeas-label's option table (one home) and offers each option, showing its default."""
-    from mofeas import cli, labelling_cli
+    from mofeas import cli
+    from mofeas.cli import label
 
-    options = [
-        o for o in labelling_cli.labeller_options() if not o["hidden"]
-    ]  # hidden aliases are not listed
+    options = [o for o in label.offered_options() if not o["hidden"]]  # hidden aliases are not listed
     assert {"--threads", "--seed", "--max-iterations", "--scene-resolution-m", "--wait", "--cascade"} <= {
         o["name"] for o in options
     }
@@ -147,21 +146,21 @@ def test_mofeas_label_offers_every_labeller_option_with_its_default(capsys):
 
 
 def test_mofeas_label_forwards_only_what_was_given():
-    from mofeas import labelling_cli
+    from mofeas.cli import label
 
     parser = argparse.ArgumentParser()
-    labelling_cli.add_arguments(parser)
+    label.add_arguments(parser)
     args = parser.parse_args(
         ["a.h5", "--out", "o", "--threads", "1", "--scene-resolution-m", "0.02", "--trajectories"]
     )
-    assert labelling_cli.forwarded(args) == [
+    assert label.forwarded(args) == [
         "--threads",
         "1",
         "--scene-resolution-m",
         "0.02",
         "--trajectories",
     ]
-    assert labelling_cli.forwarded(parser.parse_args(["a.h5", "--out", "o"])) == []
+    assert label.forwarded(parser.parse_args(["a.h5", "--out", "o"])) == []
 
 
 def test_ray_missing_is_one_line_not_a_traceback(monkeypatch, tmp_path, capsys):
@@ -236,10 +235,10 @@ RENAMED = {
 
 
 def test_flags_follow_the_field_names_and_old_spellings_are_hidden_aliases(tmp_path):
-    from mofeas import labelling_cli
+    from mofeas.cli import label
 
     settings = labelling.default_settings()
-    options = {o["name"]: o for o in labelling_cli.labeller_options()}
+    options = {o["name"]: o for o in labelling.labeller_options()}
     help_text = subprocess.run(
         [str(labelling.label_binary()), "--help"], capture_output=True, text=True
     ).stdout
@@ -272,6 +271,6 @@ def test_flags_follow_the_field_names_and_old_spellings_are_hidden_aliases(tmp_p
     assert r.returncode == 2 and "--epsilon-m" in r.stderr, r.stderr
     # mofeas label takes the old spelling too and forwards it unchanged
     parser = argparse.ArgumentParser()
-    labelling_cli.add_arguments(parser)
+    label.add_arguments(parser)
     args = parser.parse_args(["a.h5", "--out", "o", "--epsilon", "0.05"])
-    assert labelling_cli.forwarded(args) == ["--epsilon", "0.05"]
+    assert label.forwarded(args) == ["--epsilon", "0.05"]

@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 import pytest
-from mofeas import cli, labelling_cli
+from mofeas import cli, labelling
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
@@ -61,7 +61,7 @@ def test_documented_mofeas_commands_parse(doc, line):
 
 @pytest.mark.parametrize("doc,line", LABEL_LINES)
 def test_documented_mofeas_label_flags_exist(doc, line):
-    known = {o["name"] for o in labelling_cli.labeller_options()} | {"--out", "--help", "--version"}
+    known = {o["name"] for o in labelling.labeller_options()} | {"--help", "--version"}
     flags = [w for w in tokens(line) if w.startswith("--")]
     assert flags and not set(flags) - known, f"{doc}: unknown {sorted(set(flags) - known)}"
 

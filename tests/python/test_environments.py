@@ -235,7 +235,7 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     # the stored label (planner_trees refuses otherwise); the start tree is rooted at home, the goal tree at
     # the pre-grasp, and mofeas show draws them
     import mofeas
-    from mofeas.data import show_cli
+    from mofeas.audit import planner_trees
 
     r, lf, key, scene_labels = next(
         (r, f, k, sl)
@@ -245,7 +245,7 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
     )
     g = int(np.flatnonzero(scene_labels.failure_stage == 3)[0])
     scene = io.read_scene(r["path"], key)
-    tcp, parent, tag = show_cli.planner_trees(r["path"], key, scene, lf, g)
+    tcp, parent, tag = planner_trees(r["path"], key, scene, lf, g)
     assert set(np.unique(tag)) == {1, 2} and (parent[tag == 1] >= 0).sum() > 0
     base = scene.robot_base_pose
     home_tcp = base @ mofeas.load_panda().tcp_pose(mofeas.HOME)

@@ -390,7 +390,8 @@ def test_data_modules_do_not_import_torch():
 
     code = (
         "import sys, mofeas.io, mofeas.data.synth, mofeas.data.graspnet, mofeas.data.subsets, "
-        "mofeas.data.show_cli, mofeas.data.stats_cli; assert 'torch' not in sys.modules, 'torch imported'"
+        "mofeas.data.scene_figure, mofeas.data.stats, mofeas.cli.show, mofeas.cli.stats; "
+        "assert 'torch' not in sys.modules, 'torch imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True, env={**__import__("os").environ})
 
@@ -489,13 +490,13 @@ def test_failed_registrations_are_left_out_of_the_clouds():
 def test_show_figure_has_units_legends_and_equal_aspect(tmp_path):
     # issue 16, item 7: a picture a user reads without help
     from mofeas import io
-    from mofeas.data import show_cli
+    from mofeas.data import scene_figure
     from mofeas.io import FAILURE_STAGES
     from toys.data import write_toy_shard
 
     scene = io.read_scene(write_toy_shard(tmp_path / "toy.h5", scenes=1, seed=3, grasps_per_object=4), 0)
     stages = np.arange(len(scene.grasps)) % 5
-    fig, shown = show_cli.figure(scene, stages=stages)
+    fig, shown = scene_figure.figure(scene, stages=stages)
     ax1, ax2, ax3, ax4 = fig.axes[:4]
     for ax in (ax1, ax2, ax3):
         assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()) == ("x (m)", "y (m)", "z (m)")

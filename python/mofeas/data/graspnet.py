@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -501,3 +502,28 @@ def write_scene_shard(
         + (f"anns={','.join(map(str, chosen))}" if ann_ids is not None else f"frames={settings.frames}")
         + f" seed={seed}",
     )
+
+
+def write_split_shards(
+    root,
+    scene_ids: Sequence[int],
+    cameras: Sequence[str],
+    out_dir,
+    split: str,
+    settings: GraspNetShardSettings = GraspNetShardSettings(),
+    seed: int = 0,
+    ann_ids: list[int] | None = None,
+    progress: bool = True,
+) -> list[pathlib.Path]:
+    """:func:`write_scene_shard` for every scene of ``scene_ids`` and camera of ``cameras`` (one shard each,
+    existing ones kept) into ``<out>/<split>/``; returns the shard paths."""
+    ids = list(scene_ids)
+    if progress:
+        from tqdm import tqdm
+
+        ids = tqdm(ids, desc=f"graspnet {split}", unit="scene")
+    return [
+        write_scene_shard(root, sid, cam, out_dir, split, settings, seed, ann_ids=ann_ids)
+        for sid in ids
+        for cam in cameras
+    ]

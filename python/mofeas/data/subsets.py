@@ -200,6 +200,56 @@ def write_subset(
     return path
 
 
+def write_record(
+    path: os.PathLike | str, pool: GraspPool, kind: str, seed: int, min_score: float
+) -> pathlib.Path:
+    """Writes a training run's record of its rows: a subset file naming the (located) shards by absolute
+    path, so the run can be traced to its grasps wherever it was started."""
+    record = dataclasses.replace(pool, shard_names=[str(p.resolve()) for p in pool.shard_paths])
+    return write_subset(path, record, kind, seed, min_score)
+
+
+def training_rows(
+    shard_paths,
+    labels_dir=None,
+    subset_file: os.PathLike | str | None = None,
+    balanced: int = 0,
+    natural: int = 0,
+    seed: int = 0,
+    min_score: float = 0.0,
+) -> tuple[GraspPool, str, str]:
+    """The rows ``mofeas train`` trains on: those of ``subset_file`` (its shards looked up in ``shard_paths``,
+    default the subset file's folder, and checked against their labels), a class-balanced draw of
+    ``balanced`` rows or a natural-rate draw of ``natural`` rows (what there is when the shards hold fewer),
+    or every labelled grasp of ``shard_paths`` (files, or folders searched recursively).
+
+    Returns:
+        ``(pool, kind, name)``: the rows (with ``shard_paths`` set), their subset kind and a short name
+        (the subset file's stem, ``all``, or the size such as ``5K-Bal``).
+
+    Raises:
+        FileNotFoundError: a shard or label file that does not exist. ValueError: a subset file whose rows
+            do not fit the labels, or a bad draw (see :func:`make_subset`).
+    """
+    from mofeas.data.shard_files import find_shards
+
+    if subset_file:
+        attrs, pool = read_subset(subset_file)
+        pool = locate_shards(pool, shard_paths or [pathlib.Path(subset_file).parent])
+        check_labels(pool, labels_dir)
+        return pool, str(attrs["kind"]), pathlib.Path(subset_file).stem
+    pool = collect_pool(find_shards(shard_paths), labels_dir)
+    size = balanced or natural
+    if not size:
+        return pool, "all", "all"
+    kind = "balanced" if balanced else "natural"
+    # allow_smaller: a small labelled set gives what it has (reported by the summary's sample counts)
+    pool = make_subset(pool, kind, size, seed, min_score, allow_smaller=True)
+    n = len(pool)
+    name = f"{n // 1000}K" if n >= 1000 else f"{n}"
+    return pool, kind, name + ("-Bal" if kind == "balanced" else "")
+
+
 def read_subset(path: os.PathLike | str) -> tuple[dict, GraspPool]:
     """Reads a subset file: (attributes, rows)."""
     try:

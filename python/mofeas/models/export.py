@@ -178,6 +178,30 @@ def metadata_of(meta: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def check_inputs_from_shard(
+    shard: str | pathlib.Path, scenes: int = 2
+) -> list[tuple[Tensor, Tensor, Tensor]]:
+    """Inputs for :func:`export_model`'s scripted-vs-eager check from a shard: one target's grasps from each
+    of the first ``scenes`` scenes with grasps (3, 8, ... of them), so N and B vary; with one such scene, a
+    second input from it with every other non-target point dropped and one grasp."""
+    from mofeas import io
+    from mofeas.models.dataset import grasp_segmentation, load_scene
+
+    inputs = []
+    with_grasps = (sc for sc in (load_scene(shard, key) for key in io.shard_keys(shard)) if len(sc.grasps))
+    for i, sc in zip(range(scenes), with_grasps):
+        obj = int(sc.grasps[0, 16])
+        same = sc.grasps[sc.grasps[:, 16] == obj]
+        b = max(1, min(same.shape[0], 3 + 5 * i))
+        inputs.append((sc.points, grasp_segmentation(sc.object_ids, obj), same[:b]))
+    if len(inputs) == 1:  # still vary N and B: drop every other point, take one grasp
+        p, s, g = inputs[0]
+        keep = torch.arange(p.shape[0]) % 2 == 0
+        keep |= s == 1
+        inputs.append((p[keep], s[keep], g[:1]))
+    return inputs
+
+
 def export_model(
     model_file: str | pathlib.Path,
     out: str | pathlib.Path,

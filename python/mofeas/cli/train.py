@@ -91,43 +91,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def select(args: argparse.Namespace):
-    """The training rows: a subset file, a balanced or natural draw, or every labelled grasp.
-
-    Returns:
-        ``(pool, kind, name)``: the rows (with ``shard_paths`` set), their subset kind and a short name.
-    """
-    from mofeas.data import subsets
-    from mofeas.data.shard_files import find_shards
-
-    if args.subset:
-        attrs, pool = subsets.read_subset(args.subset)
-        pool = subsets.locate_shards(pool, args.shards or [pathlib.Path(args.subset).parent])
-        subsets.check_labels(pool, args.labels)
-        return pool, str(attrs["kind"]), pathlib.Path(args.subset).stem
-    if not args.shards:
-        raise SystemExit("give training shards or --subset FILE")
-    pool = subsets.collect_pool(find_shards(args.shards), args.labels)
-    size = args.balanced or args.natural
-    if not size:
-        return pool, "all", "all"
-    kind = "balanced" if args.balanced else "natural"
-    # allow_smaller: a small labelled set gives what it has (reported by the summary's sample counts)
-    pool = subsets.make_subset(pool, kind, size, args.seed, args.min_score, allow_smaller=True)
-    n = len(pool)
-    name = f"{n // 1000}K" if n >= 1000 else f"{n}"
-    return pool, kind, name + ("-Bal" if kind == "balanced" else "")
-
-
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from mofeas.data import subsets
     from mofeas.models.dataset import samples_from_pool
     from mofeas.models.train import TrainSettings, train
 
+    if not args.subset and not args.shards:
+        raise SystemExit("give training shards or --subset FILE")
     try:
-        pool, kind, subset = select(args)
+        pool, kind, subset = subsets.training_rows(
+            args.shards,
+            args.labels,
+            subset_file=args.subset,
+            balanced=args.balanced,
+            natural=args.natural,
+            seed=args.seed,
+            min_score=args.min_score,
+        )
     except (ValueError, FileNotFoundError) as e:
         from mofeas.cli import report_error
 
@@ -135,9 +115,7 @@ def run(args: argparse.Namespace) -> int:
     samples = samples_from_pool(pool)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    # The run's record of its rows, in the subset file format, naming the shards by absolute path.
-    record = dataclasses.replace(pool, shard_names=[str(p.resolve()) for p in pool.shard_paths])
-    subsets.write_subset(out / "train_subset.h5", record, kind, args.seed, args.min_score)
+    subsets.write_record(out / "train_subset.h5", pool, kind, args.seed, args.min_score)
     settings = TrainSettings(
         family=args.family,
         model=parse_overrides(args.set),

@@ -19,29 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def check_inputs_from_shard(shard: str, scenes: int = 2):
-    import torch
-
-    from mofeas import io
-    from mofeas.models.dataset import grasp_segmentation, load_scene
-
-    inputs = []
-    with_grasps = (sc for sc in (load_scene(shard, key) for key in io.shard_keys(shard)) if len(sc.grasps))
-    for i, sc in zip(range(scenes), with_grasps):
-        obj = int(sc.grasps[0, 16])
-        same = sc.grasps[sc.grasps[:, 16] == obj]
-        b = max(1, min(same.shape[0], 3 + 5 * i))
-        inputs.append((sc.points, grasp_segmentation(sc.object_ids, obj), same[:b]))
-    if len(inputs) == 1:  # still vary N and B: drop every other point, take one grasp
-        p, s, g = inputs[0]
-        keep = torch.arange(p.shape[0]) % 2 == 0
-        keep |= s == 1
-        inputs.append((p[keep], s[keep], g[:1]))
-    return inputs
-
-
 def run(args: argparse.Namespace) -> int:
-    from mofeas.models.export import export_model
+    from mofeas.models.export import check_inputs_from_shard, export_model
 
     checks = check_inputs_from_shard(args.check_shard) if args.check_shard else None
     meta = export_model(args.model, args.out, check_inputs=checks, atol=args.atol)

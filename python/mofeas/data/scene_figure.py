@@ -1,16 +1,15 @@
 # SPDX-License-Identifier: Apache-2.0
-"""``mofeas show SHARD --scene I --out scene.png``: the paper's four panels, rendered offscreen.
+"""The figure of one shard scene (``mofeas show``): the paper's four panels, rendered offscreen.
 
 Panels: the cloud with the table; the foreground; a close-up of one grasp with its approach arrow; a top
-view with all grasps and the robot base (a black triangle pointing along the base's x axis). Colours:
-target teal, distractors orange, fixtures (shelves, cabinets, bins, overhangs) brown, table grey; grasps by
-the stage that decided their label: feasible green, grasp IK red, pre-grasp IK pink, path (planner budget)
-blue, approach black (grasps without labels are drawn purple).
+view with all grasps and the robot base (a black triangle pointing along the base's x axis); optionally a
+fifth with RRT-Connect's two trees (:func:`mofeas.audit.planner_trees`). Colours: target teal, distractors
+orange, fixtures (shelves, cabinets, bins, overhangs) brown, table grey; grasps by the stage that decided
+their label: feasible green, grasp IK red, pre-grasp IK pink, path (planner budget) blue, approach black
+(grasps without labels are drawn purple).
 """
 
 from __future__ import annotations
-
-import argparse
 
 import numpy as np
 
@@ -27,27 +26,6 @@ STAGE_COLOURS = {
 }
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("shard", help="shard file")
-    parser.add_argument("--scene", default="0", help="scene key (e.g. 000003) or index (default 0)")
-    parser.add_argument(
-        "--grasp", type=int, default=None, help="grasp for the close-up (default: best score)"
-    )
-    parser.add_argument(
-        "--labels", default=None, help="label file (default: <shard stem>.labels.h5 if present)"
-    )
-    parser.add_argument("--out", default="scene.png", help="PNG to write")
-    parser.add_argument(
-        "--trees",
-        action="store_true",
-        help="for a path failure (the --grasp, or the scene's first one): re-plan it with the label file's "
-        "settings and seed and draw RRT-Connect's two trees (end-effector traces) in a fifth panel",
-    )
-    parser.add_argument(
-        "--max-points", type=int, default=20000, help="points drawn at most (a seeded random sample)"
-    )
-
-
 def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
     """Polyline segments of a parallel-jaw gripper (graspnetAPI proportions) in the table frame."""
     from mofeas import grasp
@@ -62,33 +40,6 @@ def _gripper_lines(grasp_row: np.ndarray) -> list[np.ndarray]:
     lines.append(np.stack([base - w / 2 * y, base + w / 2 * y]))
     lines.append(np.stack([base, base - 0.04 * x]))
     return lines
-
-
-def planner_trees(shard_path, key: str, scene, labels_file, grasp_index: int):
-    """RRT-Connect's trees for grasp ``grasp_index`` of a scene: the grasp is labelled again with the label
-    file's settings and per-grasp seed, the planner keeping its trees. Returns ``(tcp [V, 3] table frame,
-    parent [V], tag [V])``, 1 the start tree (home) and 2 the goal tree (the pre-grasp).
-
-    Raises:
-        ValueError: the re-label does not reproduce the stored label (stage or iterations), so the trees
-            would not be the ones that decided it.
-    """
-    from mofeas.audit import relabel_grasp, settings_from_json
-
-    settings = settings_from_json(labels_file.settings_json)
-    settings.planner.keep_trees = True
-    out = relabel_grasp(scene, labels_file, key, grasp_index, settings)
-    stored = labels_file.scenes[key]
-    got = (int(out["failure_stage"][grasp_index]), int(out["iterations"][grasp_index]))
-    want = (int(stored.failure_stage[grasp_index]), int(stored.iterations[grasp_index]))
-    if got != want:
-        raise ValueError(
-            f"{shard_path} scene {key} grasp {grasp_index}: re-planning gave (stage, iterations) {got}, the label "
-            f"file has {want}; relabel with this build to draw its trees"
-        )
-    tcp, parent, tag = out["trees"][grasp_index]
-    base = np.asarray(scene.robot_base_pose, dtype=np.float64)
-    return tcp @ base[:3, :3].T + base[:3, 3], np.asarray(parent), np.asarray(tag)
 
 
 def render(
@@ -256,60 +207,3 @@ def figure(
     fig.suptitle(title)
     fig.tight_layout()
     return fig, grasp_index
-
-
-def run(args: argparse.Namespace) -> int:
-    import pathlib
-
-    from mofeas.io import labels, shards
-
-    try:
-        keys = shards.shard_keys(args.shard)
-        key = (
-            args.scene
-            if args.scene in keys
-            else keys[int(args.scene)]
-            if args.scene.isdigit() and int(args.scene) < len(keys)
-            else None
-        )
-        if key is None:
-            raise ValueError(f"{args.shard}: no scene {args.scene!r} ({len(keys)} scenes)")
-        scene = shards.read_scene(args.shard, key)
-        feasible = stages = None
-        lab_path = pathlib.Path(args.labels) if args.labels else labels.label_file_path(args.shard)
-        if lab_path.is_file():
-            label_file = labels.read_labels(lab_path, args.shard)
-            scene_labels = label_file.scenes[key]
-            feasible, stages = scene_labels.feasible, scene_labels.failure_stage
-        trees = None
-        if args.trees:
-            if stages is None:
-                raise ValueError(f"--trees needs the scene's label file ({lab_path} not found)")
-            path_stage = labels.FAILURE_STAGES.index("path")
-            if args.grasp is None:
-                failures = np.flatnonzero(stages == path_stage)
-                if not len(failures):
-                    raise ValueError(f"{args.shard} scene {key}: no path failure to draw the trees of")
-                args.grasp = int(failures[0])
-            elif not 0 <= args.grasp < len(stages) or stages[args.grasp] != path_stage:
-                raise ValueError(f"--trees: grasp {args.grasp} of scene {key} is not a path failure")
-            trees = planner_trees(args.shard, key, scene, label_file, args.grasp)
-        if args.grasp is not None and not 0 <= args.grasp < len(scene.grasps):
-            raise ValueError(f"--grasp {args.grasp} out of range: scene has {len(scene.grasps)} grasps")
-    except ValueError as e:
-        from mofeas.cli import report_error
-
-        return report_error("show", e)
-    shown = render(
-        scene,
-        args.out,
-        args.grasp,
-        feasible,
-        args.max_points,
-        f"{pathlib.Path(args.shard).name} scene {key}: id {scene.scene_id}, {scene.camera} frame "
-        f"{scene.frame}, {len(scene.points)} points, {len(scene.grasps)} grasps",
-        stages,
-        trees,
-    )
-    print(f"wrote {args.out} (grasp {shown})")
-    return 0

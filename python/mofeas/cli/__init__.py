@@ -1,6 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The ``mofeas`` command line. Each subcommand lives in its own module and is imported lazily, so
-``mofeas --help`` stays fast and a command's heavy dependencies load only when it runs."""
+"""The ``mofeas`` command line (the ``mofeas`` script and ``python -m mofeas.cli``). Each subcommand is a module
+of this package (``mofeas.cli.synth``, ``mofeas.cli.label``, ...) holding its argument parsing and the call into
+the library, and is imported lazily, so ``mofeas --help`` stays fast and a command's heavy dependencies load
+only when it runs. This module holds the dispatch and the one error and exit-code scheme (docs/cli.md)."""
 
 from __future__ import annotations
 
@@ -10,21 +12,21 @@ import sys
 
 # name -> (module, help). Each module defines `add_arguments(parser)` and `run(args) -> int`.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "synth": ("mofeas.data.synth_cli", "generate a synthetic GraspNet-style benchmark as HDF5 shards"),
-    "graspnet": ("mofeas.data.graspnet_cli", "build shards from a GraspNet-1Billion dataset folder"),
-    "subset": ("mofeas.data.subset_cli", "make 5K-Bal / natural-rate training subsets from labelled shards"),
-    "show": ("mofeas.data.show_cli", "render a shard scene (cloud, foreground, grasp close-up, top view)"),
-    "stats": ("mofeas.data.stats_cli", "per-split statistics table for shards and labels"),
-    "label": ("mofeas.labelling_cli", "label shards with the C++ labeller, locally or on Ray"),
-    "audit": ("mofeas.audit_cli", "audit label files: deciding causes, spurious target blocks, budget noise"),
-    "train": ("mofeas.models.train_cli", "train a GraspFC feasibility classifier (nnet, conv3d, ptx)"),
+    "synth": ("mofeas.cli.synth", "generate a synthetic GraspNet-style benchmark as HDF5 shards"),
+    "graspnet": ("mofeas.cli.graspnet", "build shards from a GraspNet-1Billion dataset folder"),
+    "subset": ("mofeas.cli.subset", "make 5K-Bal / natural-rate training subsets from labelled shards"),
+    "show": ("mofeas.cli.show", "render a shard scene (cloud, foreground, grasp close-up, top view)"),
+    "stats": ("mofeas.cli.stats", "per-split statistics table for shards and labels"),
+    "label": ("mofeas.cli.label", "label shards with the C++ labeller, locally or on Ray"),
+    "audit": ("mofeas.cli.audit", "audit label files: deciding causes, spurious target blocks, budget noise"),
+    "train": ("mofeas.cli.train", "train a GraspFC feasibility classifier (nnet, conv3d, ptx)"),
     "eval": (
-        "mofeas.models.eval_cli",
+        "mofeas.cli.eval",
         "evaluate trained classifiers: Table 1, OOD, rotation, robustness, ROC",
     ),
-    "export": ("mofeas.models.export_cli", "export a trained classifier to TorchScript for the C++ cascade"),
+    "export": ("mofeas.cli.export", "export a trained classifier to TorchScript for the C++ cascade"),
     "eval-cascade": (
-        "mofeas.cascade_cli",
+        "mofeas.cli.eval_cascade",
         "cascade tables (latency, pre-filtering, ranking) with the labeller as planner",
     ),
 }
@@ -176,7 +178,3 @@ def run_command(name: str, args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

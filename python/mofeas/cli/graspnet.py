@@ -61,8 +61,6 @@ def _id_list(text: str) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from mofeas.data import graspnet
 
     try:
@@ -73,11 +71,9 @@ def run(args: argparse.Namespace) -> int:
             frames=args.frames, frames_per_cloud=args.frames_per_cloud, register=not args.no_register
         )
         cameras = list(graspnet.CAMERAS) if args.camera == "both" else [args.camera]
-        for sid in tqdm(ids, desc=f"graspnet {args.split}", unit="scene"):
-            for cam in cameras:
-                graspnet.write_scene_shard(
-                    args.root, sid, cam, args.out, args.split, settings, args.seed, ann_ids=args.ann_ids
-                )
+        graspnet.write_split_shards(
+            args.root, ids, cameras, args.out, args.split, settings, args.seed, ann_ids=args.ann_ids
+        )
     except ValueError as e:
         from mofeas.cli import report_error
 
