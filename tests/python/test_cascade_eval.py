@@ -15,7 +15,8 @@ if not mc.HAVE_CASCADE:
     pytest.skip("mofeas._core was built without libtorch: no cascade to evaluate", allow_module_level=True)
 
 import mofeas
-from mofeas.cascade_eval import read_scenes, time_to_first
+from mofeas import io
+from mofeas.cascade_eval.replay import time_to_first
 from mofeas.models.dataset import grasp_segmentation, table_to_base
 from toys.data import write_toy_shard
 from toys.models import export_untrained, load_scripted
@@ -70,21 +71,21 @@ def test_eval_cascade_cli_tables_match_an_independent_recount(tmp_path):
     settings.planner.max_iterations = 300
     module = load_scripted(model)
     feasible, logits = [], []
-    for sc in read_scenes(shard):
+    for key, sc in sorted(io.read_shard(shard).scenes.items()):
         out = mofeas.label(
-            sc["points"],
-            sc["object_ids"],
-            sc["grasps"],
-            sc["base_pose"],
-            table_plane=sc["table_plane"],
+            sc.points,
+            sc.object_ids,
+            sc.grasps,
+            sc.robot_base_pose,
+            table_plane=sc.table_plane,
             seed=0,
             shard_name=shard.name,
-            scene_key=sc["key"],
+            scene_key=key,
             settings=settings,
         )
         feasible.append(out["feasible"])
-        pts, g = table_to_base(sc["points"], sc["grasps"], sc["base_pose"])
-        ids = torch.from_numpy(sc["object_ids"].astype(np.int64))
+        pts, g = table_to_base(sc.points, sc.grasps, sc.robot_base_pose)
+        ids = torch.from_numpy(sc.object_ids.astype(np.int64))
         lg = np.zeros(len(g), np.float32)
         for obj in np.unique(g[:, 16]):
             sel = g[:, 16] == obj

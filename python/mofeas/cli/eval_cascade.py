@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
-    from mofeas.cascade_eval import evaluate
+    from mofeas.cascade_eval.replay import evaluate
 
     torch.set_num_threads(args.threads)
     Cascade.set_torch_threads(args.threads)

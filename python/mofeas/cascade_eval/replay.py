@@ -1,23 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Cascade evaluation: the paper's Tables 2 (latency), 6 (pre-filtering) and 7 (ranking) from labelled shards.
-
-The planner is mofeas' labeller (its four stages: IK, pre-grasp IK, RRT-Connect, approach). Every
-candidate is labelled once; its verdict and wall-clock time are what the planner would spend on it when
-the cascade calls it, so each cascade mode is evaluated on the same labels:
-
-* Table 2: per-query latency of the planner (feasible / infeasible: mean, median, p95) and of each
-  classifier at batch 1 (scene encoding included), with the speedup over the infeasible-planner mean.
-* Table 6: pre-filtering at ``tau`` (the model's frozen threshold unless given): planner calls, total
-  planner time, speedup over calling the planner on every candidate, feasible grasps retained.
-* Table 7: ranking: mean time to the first verified feasible grasp of a scene in score order against a
-  random scan (the expectation over seeded random orders), speedup, top-1 accuracy; the same for
-  pre-filter + rank ("both").
-"""
+"""Cascade evaluation, the replay: every candidate is labelled once (or its label and planner time read from
+``mofeas label``'s files through :mod:`mofeas.io`), and each cascade mode is replayed on those verdicts and
+times with the exported model's scores (:func:`replay_model`); :func:`live_check` runs the cascade itself
+against the replay. The tables are drawn by :mod:`mofeas.cascade_eval.report`."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import pathlib
 import time
 from collections.abc import Sequence
@@ -47,23 +36,6 @@ class SceneData:
         return self.failure_stage != INVALID_STAGE
 
 
-def read_scenes(shard: pathlib.Path) -> list[dict[str, Any]]:
-    """The shard's scenes, read and validated by :mod:`mofeas.io` (a malformed shard is a named ShardError)."""
-    from mofeas import io
-
-    return [
-        {
-            "key": key,
-            "points": sc.points,
-            "object_ids": sc.object_ids,
-            "base_pose": sc.robot_base_pose,
-            "table_plane": sc.table_plane,
-            "grasps": sc.grasps,
-        }
-        for key, sc in sorted(io.read_shard(shard).scenes.items())
-    ]
-
-
 def load_or_label(
     shards: Sequence[pathlib.Path],
     labels_dir: pathlib.Path | None,
@@ -75,14 +47,15 @@ def load_or_label(
     """Scenes with per-grasp verdicts and planner times: from ``<stem>.labels.h5`` + ``<stem>.timings.h5``
     (next to the shard or in ``labels_dir``) when both exist, else labelled here with the C++ labeller."""
     import mofeas
-    from mofeas.io.labels import read_labels
+    from mofeas import io
 
     scenes: list[SceneData] = []
     for shard in shards:
-        raw = read_scenes(shard)
+        # read and validated by mofeas.io (a malformed shard is a named ShardError)
+        raw = sorted(io.read_shard(shard).scenes.items())
         label_file = (labels_dir or shard.parent) / f"{shard.stem}.labels.h5"
         timings_file = label_file.with_name(f"{shard.stem}.timings.h5")
-        labels = read_labels(label_file) if label_file.exists() and timings_file.exists() else None
+        labels = io.read_labels(label_file) if label_file.exists() and timings_file.exists() else None
         it = raw
         if progress:
             from tqdm import tqdm
@@ -90,23 +63,23 @@ def load_or_label(
             it = tqdm(
                 raw, desc=f"label {shard.name}" if labels is None else f"read {shard.name}", leave=False
             )
-        for sc in it:
+        for key, sc in it:
             if labels is not None:
-                sl = labels.scenes[sc["key"]]
+                sl = labels.scenes[key]
                 if sl.stage_seconds is None:
-                    raise ValueError(f"{label_file}: scene {sc['key']} has no timings in {timings_file}")
+                    raise ValueError(f"{label_file}: scene {key} has no timings in {timings_file}")
                 feasible, stage, seconds = sl.feasible.astype(bool), sl.failure_stage, sl.stage_seconds.sum(1)
                 seeds = sl.seed
-            elif len(sc["grasps"]):
+            elif len(sc.grasps):
                 out = mofeas.label(
-                    sc["points"],
-                    sc["object_ids"],
-                    sc["grasps"],
-                    sc["base_pose"],
-                    table_plane=sc["table_plane"],
+                    sc.points,
+                    sc.object_ids,
+                    sc.grasps,
+                    sc.robot_base_pose,
+                    table_plane=sc.table_plane,
                     seed=seed,
                     shard_name=shard.name,
-                    scene_key=sc["key"],
+                    scene_key=key,
                     settings=settings,
                     threads=threads,
                 )
@@ -118,12 +91,12 @@ def load_or_label(
             scenes.append(
                 SceneData(
                     shard=shard.name,
-                    key=sc["key"],
-                    points=sc["points"],
-                    object_ids=sc["object_ids"],
-                    base_pose=sc["base_pose"],
-                    table_plane=sc["table_plane"],
-                    grasps=sc["grasps"],
+                    key=key,
+                    points=sc.points,
+                    object_ids=sc.object_ids,
+                    base_pose=sc.robot_base_pose,
+                    table_plane=sc.table_plane,
+                    grasps=sc.grasps,
                     feasible=np.asarray(feasible, bool),
                     failure_stage=np.asarray(stage),
                     planner_seconds=np.asarray(seconds, np.float64),
@@ -133,7 +106,8 @@ def load_or_label(
     return scenes
 
 
-def _stats(x: np.ndarray) -> dict[str, float]:
+def latency_stats(x: np.ndarray) -> dict[str, float]:
+    """Count, mean, median and 95th percentile of ``x`` (seconds); NaN when empty."""
     if len(x) == 0:
         return {"n": 0, "mean": float("nan"), "median": float("nan"), "p95": float("nan")}
     return {
@@ -196,7 +170,7 @@ def batch1_latency(cascade, scenes: Sequence[SceneData], samples: int, seed: int
     return np.asarray(out)
 
 
-def evaluate_model(
+def replay_model(
     model: str,
     scenes: Sequence[SceneData],
     tau: float | None,
@@ -205,6 +179,9 @@ def evaluate_model(
     seed: int,
     batch_size: int = 64,
 ) -> dict[str, Any]:
+    """One exported model's rows of the tables, replayed on the scenes' stored verdicts and planner times:
+    its batch-1 latency (Table 2), pre-filtering at ``tau`` against the baseline, a perfect classifier and a
+    tau sweep (Table 6), and ranking against ``random_scans`` random orders (Table 7)."""
     from mofeas.cascade import Cascade
 
     cascade = Cascade(model, threshold=tau, batch_size=batch_size)
@@ -315,7 +292,7 @@ def evaluate_model(
         "model": str(model),
         "family": cascade.info["family"],
         "threshold": cascade.info["threshold"],
-        "batch1_latency": _stats(lat),
+        "batch1_latency": latency_stats(lat),
         "batch1_speedup_vs_infeasible_planner": inf_mean / float(np.mean(lat)) if len(lat) else float("nan"),
         "throughput_candidates_per_s": float(valid.sum() / classifier_total)
         if classifier_total > 0
@@ -387,130 +364,6 @@ def live_check(
     }
 
 
-FAMILY_NAMES = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
-
-
-def ms(x: float) -> str:
-    return "n/a" if not np.isfinite(x) else (f"{1e3 * x:.1f} ms" if x < 1 else f"{x:.2f} s")
-
-
-def markdown(report: dict[str, Any]) -> str:
-    p = report["planner"]
-    lines = [
-        f"# Cascade evaluation ({report['candidates']} candidates, {100 * report['feasible_rate']:.1f}% feasible, "
-        f"{report['scenes']} scenes; planner = mofeas labeller, {report['max_iterations']} RRT-Connect iterations)",
-        "",
-        "## Table 2: per-query decision time",
-        "",
-        "| Method | Variant | Latency / query | Speedup vs. infeasible planner |",
-        "|---|---|---|---|",
-    ]
-    inf = p["infeasible"]["mean"]
-
-    def latency(stats: dict[str, float]) -> str:
-        return f"{ms(stats['mean'])} (mean), {ms(stats['median'])} (median), {ms(stats['p95'])} (p95)"
-
-    lines.append(
-        f"| Motion planner | Feasible grasp | {latency(p['feasible'])} | {inf / p['feasible']['mean']:.1f}x |"
-    )
-    lines.append(f"| Motion planner | Infeasible grasp | {latency(p['infeasible'])} | 1x (reference) |")
-    for m in report["models"]:
-        lines.append(
-            f"| {FAMILY_NAMES.get(m['family'], m['family'])} | batch 1, CPU, preprocessing included | "
-            f"{latency(m['batch1_latency'])} | {m['batch1_speedup_vs_infeasible_planner']:.1f}x |"
-        )
-    for m in report["models"]:
-        f = m["prefilter"]
-        b, q = f["baseline"], f["prefilter"]
-        name = FAMILY_NAMES.get(m["family"], m["family"])
-        lines += [
-            "",
-            f"## Table 6: pre-filtering with {name} (tau = {f['tau']:.3f}; {f['candidates']} candidates, "
-            f"{100 * f['feasible_rate']:.1f}% feasible)",
-            "",
-            "| Configuration | Planner calls | Total planner time | Speedup | Feasible retained |",
-            "|---|---|---|---|---|",
-            f"| No pre-filter (baseline) | {b['planner_calls']:,} | {b['planner_seconds']:.1f} s | 1x | 100% |",
-            f"| With pre-filter | {q['planner_calls']:,} | {q['planner_seconds']:.1f} s | **{q['speedup']:.1f}x** "
-            f"({q['speedup_with_classifier']:.1f}x incl. {q['classifier_seconds']:.1f} s classifier) | "
-            f"{100 * q['feasible_retained']:.1f}% |",
-            f"| Perfect classifier (ceiling) | {f['perfect']['planner_calls']:,} | "
-            f"{f['perfect']['planner_seconds']:.1f} s | {f['perfect']['speedup']:.1f}x | 100% |",
-        ]
-        r = m["ranking"]
-        lines += [
-            "",
-            f"## Table 7: ranking with {name} ({r['queries']} scenes with a feasible grasp)",
-            "",
-            "| Configuration | Order | Time to first feasible | Speedup | Top-1 accuracy |",
-            "|---|---|---|---|---|",
-            f"| No ranking (baseline) | random scan | {ms(r['random_scan_seconds'])} | 1x | --- |",
-            f"| With ranking | by score | **{ms(r['ranked_seconds'])}** ({ms(r['ranked_with_classifier_seconds'])} "
-            f"incl. classifier) | **{r['speedup']:.1f}x** ({r['speedup_with_classifier']:.1f}x) | "
-            f"{100 * r['top1_accuracy']:.1f}% |",
-            f"| Pre-filter + ranking | by score, tau | {ms(r['both']['seconds'])} | {r['both']['speedup']:.1f}x | "
-            f"found in {100 * r['both']['found_fraction']:.1f}% |",
-            f"| Perfect classifier (ceiling) | feasible first | {ms(r['perfect_seconds'])} | "
-            f"{r['perfect_speedup']:.1f}x | 100% |",
-        ]
-        if "live" in m:
-            lv = m["live"]
-            lines += [
-                "",
-                f"Live check: the cascade itself (`find_feasible`, pre-filter + ranking, k = 1, the labeller's seeds) "
-                f"on {lv['scenes']} scenes made {lv['planner_calls']:,} planner calls (the tables' replay: "
-                f"{lv['replayed_planner_calls']:,}; the same count in {lv['scenes_with_the_replayed_calls']} scenes), "
-                f"with {100 * lv['verdict_agreement']:.1f}% of its verdicts equal to the stored ones. It spent "
-                f"{lv['planner_seconds']:.2f} s planning (replayed: {lv['replayed_planner_seconds']:.2f} s), "
-                f"{lv['classifier_seconds']:.2f} s scoring and {lv['total_seconds']:.2f} s in all.",
-            ]
-    return "\n".join(lines) + "\n"
-
-
-def histogram(
-    report: dict[str, Any], planner_feasible: np.ndarray, planner_infeasible: np.ndarray, path
-) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    allv = np.concatenate(
-        [
-            planner_feasible,
-            planner_infeasible,
-            *[np.asarray(m["latency_samples_s"]) for m in report["models"]],
-        ]
-    )
-    allv = allv[allv > 0]
-    lo, hi = (allv.min(), allv.max()) if len(allv) else (1e-4, 1.0)
-    bins = np.logspace(np.log10(lo * 0.8), np.log10(hi * 1.25), 40)
-    ax.hist(planner_feasible, bins=bins, alpha=0.6, label=f"planner, feasible (n={len(planner_feasible)})")
-    ax.hist(
-        planner_infeasible, bins=bins, alpha=0.6, label=f"planner, infeasible (n={len(planner_infeasible)})"
-    )
-    for m in report["models"]:
-        ax.hist(
-            m["latency_samples_s"],
-            bins=bins,
-            alpha=0.6,
-            histtype="step",
-            linewidth=2,
-            label=f"{FAMILY_NAMES.get(m['family'], m['family'])} batch 1",
-        )
-    ax.set_xscale("log")
-    ax.yaxis.set_major_locator(MaxNLocator(6, integer=True))
-    ax.set_xlabel("latency per query (s)")
-    ax.set_ylabel("queries")
-    ax.set_title("Per-query decision time (Table 2)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def evaluate(
     models: Sequence[str],
     shards: Sequence[pathlib.Path],
@@ -527,8 +380,10 @@ def evaluate(
 ) -> dict[str, Any]:
     """Everything: label (or read labels), score, the three tables, and (``live``) a run of the cascade
     itself against the tables' replay (:func:`live_check`); writes results.json, tables.md and
-    latency_hist.png into ``out_dir`` and returns the report."""
+    latency_hist.png into ``out_dir`` (:func:`mofeas.cascade_eval.report.write_report`) and returns the
+    report."""
     import mofeas
+    from mofeas.cascade_eval.report import write_report
 
     settings = settings or mofeas.LabelSettings()
     scenes = load_or_label(shards, labels_dir, settings, seed, threads, progress)
@@ -541,14 +396,15 @@ def evaluate(
         "candidates": int(valid.sum()),
         "feasible_rate": float(feas.mean()) if len(feas) else float("nan"),
         "max_iterations": int(settings.planner.max_iterations),
-        "planner": {"feasible": _stats(secs[feas]), "infeasible": _stats(secs[~feas]), "all": _stats(secs)},
-        "models": [evaluate_model(m, scenes, tau, random_scans, latency_samples, seed) for m in models],
+        "planner": {
+            "feasible": latency_stats(secs[feas]),
+            "infeasible": latency_stats(secs[~feas]),
+            "all": latency_stats(secs),
+        },
+        "models": [replay_model(m, scenes, tau, random_scans, latency_samples, seed) for m in models],
     }
     if live:
         for m, entry in zip(models, report["models"]):
             entry["live"] = live_check(m, scenes, tau, settings)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "results.json").write_text(json.dumps(report, indent=2))
-    (out_dir / "tables.md").write_text(markdown(report))
-    histogram(report, secs[feas], secs[~feas], out_dir / "latency_hist.png")
+    write_report(report, out_dir, secs[feas], secs[~feas])
     return report
