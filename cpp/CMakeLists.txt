@@ -22,6 +22,7 @@ add_library(mofeas_core
   src/collision/checker.cpp
   src/collision/convex_hull.cpp
   src/planning/rrt_connect.cpp
+  src/planning/plan_in_scene.cpp
   src/labelling/labeller.cpp
   src/labelling/checker_validity.cpp
   src/labelling/batch.cpp

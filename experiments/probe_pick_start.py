@@ -18,8 +18,9 @@ import argparse
 import pathlib
 import time
 
+import mofeas
 import numpy as np
-from mofeas import _core, io
+from mofeas import io
 from mofeas.labelling import default_settings, label
 from mofeas.robot import load_panda
 
@@ -61,23 +62,17 @@ def probe(shard_dir: pathlib.Path, scenes: int, goals: int, seed: int) -> dict:
             base_from_table = np.linalg.inv(scene.robot_base_pose)
             points = scene.points @ base_from_table[:3, :3].T + base_from_table[:3, 3]
             for goal in rng.permutation(others)[:goals]:
+                plan_settings = mofeas.ScenePlanSettings()
+                plan_settings.planner = settings.planner
+                plan_settings.opening_m = float(scene.grasps[goal, 1])
+                plan_settings.scene.resolution_m = settings.scene_resolution_m
                 t0 = time.process_time()
-                result = _core.plan_rrt_connect(
-                    robot,
-                    points,
-                    pregrasp[start],
-                    pregrasp[int(goal)],
-                    int(goal),
-                    settings.planner,
-                    float(scene.grasps[goal, 1]),
-                    None,
-                    settings.scene_resolution_m,
-                    None,
-                    True,
+                result = mofeas.plan(
+                    robot, points, pregrasp[start], pregrasp[int(goal)], int(goal), plan_settings
                 )
                 cpu.append(time.process_time() - t0)
                 planned += 1
-                unsolved += not result["success"]
+                unsolved += not result.success
     return {
         "scenes": scenes_used,
         "plans": planned,

@@ -114,7 +114,7 @@ def main() -> int:
                 cascade = Cascade(
                     path, batch_size=args.batch, amortize_scene=amortize, native_sampling=native
                 )
-                row["family"] = cascade.info["family"]
+                row["family"] = cascade.info.family
                 for _ in range(args.warmup):
                     cascade.score(points, seg, grasps[: args.batch])
                 cpu: list[float] = []

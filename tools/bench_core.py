@@ -66,7 +66,7 @@ def bench_ik(panda, configurations) -> list[tuple[str, float, float]]:
     result = panda.ik_batch(targets, seed=0)
     seconds = time.perf_counter() - start
     rows.append(
-        ("mofeas ik_batch (LM, restarts)", _rate(len(targets), seconds), float(result["success"].mean()))
+        ("mofeas ik_batch (LM, restarts)", _rate(len(targets), seconds), float(result.success.mean()))
     )
     try:
         import frankik

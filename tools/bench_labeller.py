@@ -316,29 +316,21 @@ def mplib_agreement(done: list[dict], time_s: float, tmp: pathlib.Path) -> None:
 
 def exhaustion(scene: dict, queries: int, motion_resolution_rad: float | None = None) -> np.ndarray:
     """Times of 10k-iteration RRT-Connect failures among the scene's object points (table as a plane)."""
-    settings = _core.RrtConnectSettings()
+    settings = mofeas.ScenePlanSettings()
     if motion_resolution_rad is not None:
-        settings.motion_check_resolution_rad = motion_resolution_rad
+        settings.planner.motion_check_resolution_rad = motion_resolution_rad
+    settings.opening_m = 0.04
+    settings.scene.table_plane = (0.0, 0.0, 1.0, 0.002)
+    settings.blocked_joint = mofeas.JointWall(0, 0.4, 0.6)
     robot = mofeas.load_panda()
     points = scene["points"][scene["object_ids"] >= 0]
     goal = np.array(mofeas.HOME)
     goal[0] += 1.0  # beyond the wall at q0 in (0.4, 0.6)
     times = []
     for seed in range(queries):
-        out = _core.plan_rrt_connect(
-            robot,
-            points,
-            mofeas.HOME,
-            goal,
-            seed,
-            settings,
-            0.04,
-            np.array([0.0, 0.0, 1.0, 0.002]),
-            0.01,
-            (0, 0.4, 0.6),
-        )
-        assert out["status"] == "budget_exhausted" and out["iterations"] == 10000, out["status"]
-        times.append(out["time_s"])
+        out = mofeas.plan(robot, points, mofeas.HOME, goal, seed, settings)
+        assert out.status == "budget_exhausted" and out.iterations == 10000, out.status
+        times.append(out.time_s)
     return np.array(times)
 
 
@@ -352,22 +344,14 @@ DEFAULT_CONFIG = 2  # the index of the defaults in NARROW_CONFIGS
 
 
 def _plan(robot, q, seed, leaf_test, certified, memo=True, goal=None, profile=False):
-    settings = _core.RrtConnectSettings()
-    settings.certified_edges = certified
-    settings.remember_valid_states = memo
-    settings.profile = profile
-    return _core.plan_rrt_connect(
-        robot,
-        q["points"],
-        mofeas.HOME,
-        q["goal"] if goal is None else goal,
-        seed,
-        settings,
-        q["opening_m"],
-        q["table_plane"],
-        0.01,
-        leaf_test=leaf_test,
-    )
+    settings = mofeas.ScenePlanSettings()
+    settings.planner.certified_edges = certified
+    settings.planner.remember_valid_states = memo
+    settings.planner.profile = profile
+    settings.checker.leaf_test = leaf_test
+    settings.opening_m = q["opening_m"]
+    settings.scene.table_plane = q["table_plane"]
+    return mofeas.plan(robot, q["points"], mofeas.HOME, q["goal"] if goal is None else goal, seed, settings)
 
 
 def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> None:
@@ -390,9 +374,9 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
         for seed in range(seeds):
             for name, leaf, certified, memo in NARROW_CONFIGS:
                 out = _plan(robot, q, seed, leaf, certified, memo)
-                if out["status"] != "budget_exhausted":
-                    raise RuntimeError(f"{q['name']} seed {seed}: {out['status']}, not an exhaustion")
-                cpu[name].setdefault(q["family"], []).append(out["cpu_time_s"])
+                if out.status != "budget_exhausted":
+                    raise RuntimeError(f"{q['name']} seed {seed}: {out.status}, not an exhaustion")
+                cpu[name].setdefault(q["family"], []).append(out.cpu_time_s)
         profiled[q["name"]] = _plan(robot, q, 0, True, False, profile=True)
     print(
         f"10k-iteration exhaustions on narrow passages: {len(queries)} queries (up to {per_family} per family, "
@@ -410,19 +394,19 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
         )
     print("    where the time goes (defaults: leaf test + memo, seed 0, profiled run):")
     for name, out in profiled.items():
-        t = out["time_s"]
-        checks = out["validity_queries"] + out["certificate_queries"]
+        t = out.time_s
+        checks = out.validity_queries + out.certificate_queries
         print(
-            f"      {name:11s} {out['iterations'] / t:8.0f} iterations/s  {checks / t:8.0f} collision queries/s  "
-            f"{out['exact_tests'] / t:7.0f} exact tests/s  {out['memo_hits'] / out['iterations']:4.2f} memo hits/iteration  collision {100 * out['collision_time_s'] / t:4.1f}%  "
-            f"nearest-neighbour {100 * out['nn_time_s'] / t:4.1f}%  rest "
-            f"{100 * (1 - (out['collision_time_s'] + out['nn_time_s']) / t):4.1f}%  trees {out['start_tree']} + "
-            f"{out['goal_tree']}"
+            f"      {name:11s} {out.iterations / t:8.0f} iterations/s  {checks / t:8.0f} collision queries/s  "
+            f"{out.exact_tests / t:7.0f} exact tests/s  {out.memo_hits / out.iterations:4.2f} memo hits/iteration  collision {100 * out.collision_time_s / t:4.1f}%  "
+            f"nearest-neighbour {100 * out.nn_time_s / t:4.1f}%  rest "
+            f"{100 * (1 - (out.collision_time_s + out.nn_time_s) / t):4.1f}%  trees {out.start_tree} + "
+            f"{out.goal_tree}"
         )
     # Feasible queries in the same scenes: random collision-free goals, each configuration on the same goals.
     feasible = {name: [] for name, *_ in NARROW_CONFIGS}
     for index, q in enumerate(queries):
-        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        scene = _core.Scene.from_points(q["points"], table_plane=q["table_plane"])
         checker = _core.CollisionChecker(robot, scene)
         rng = np.random.default_rng(index)
         goals = []
@@ -433,8 +417,8 @@ def narrow_passages(per_family: int, seeds: int, mplib_time_s: float | None) -> 
         for g in goals:
             for name, leaf, certified, memo in NARROW_CONFIGS:
                 out = _plan(robot, q, 5, leaf, certified, memo, goal=g)
-                if out["success"]:
-                    feasible[name].append(out["cpu_time_s"])
+                if out.success:
+                    feasible[name].append(out.cpu_time_s)
     base = np.median(feasible[base_name])
     print(
         f"    feasible queries in the same scenes ({len(feasible[base_name])} solved of {4 * len(queries)} random "

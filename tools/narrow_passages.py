@@ -150,7 +150,7 @@ def queries(per_family: int = 2, seed: int = 0, families=None) -> list[dict]:
             tries += 1
             parts, position, rot = FAMILIES[name](rng)
             points = np.concatenate(parts)
-            scene = _core.Scene.from_points(points, 0.01, TABLE_PLANE)
+            scene = _core.Scene.from_points(points, table_plane=TABLE_PLANE)
             checker = _core.CollisionChecker(robot, scene)
             opening = 0.04
             goal = solve_goal(robot, checker, position, rot, opening)
@@ -244,18 +244,18 @@ def structured_queries(work_dir, per_family: int = 2, seeds: int = 3) -> list[di
                     "table_plane": plane,
                     "source": f"{family} {split} scene {scene_id} cloud {key} grasp {i}",
                 }
-                scene = _core.Scene.from_points(points, 0.01, plane)
+                scene = _core.Scene.from_points(points, table_plane=plane)
                 checker = _core.CollisionChecker(robot, scene)
                 if not (
                     checker.is_valid(q["goal"], q["opening_m"])
                     and checker.is_valid(np.asarray(mofeas.HOME), q["opening_m"])
                 ):
                     continue
-                settings = _core.RrtConnectSettings()
+                settings = mofeas.ScenePlanSettings()
+                settings.opening_m = q["opening_m"]
+                settings.scene.table_plane = plane
                 if all(
-                    _core.plan_rrt_connect(
-                        robot, points, mofeas.HOME, q["goal"], seed, settings, q["opening_m"], plane, 0.01
-                    )["status"]
+                    mofeas.plan(robot, points, mofeas.HOME, q["goal"], seed, settings).status
                     == "budget_exhausted"
                     for seed in range(seeds)
                 ):

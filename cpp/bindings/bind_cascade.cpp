@@ -14,12 +14,14 @@
 
 namespace mofeas::bindings {
 
-std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_ptr<robot::RobotModel>& model);
-
 namespace {
 
 using cascade::Cascade;
+using cascade::CascadeResult;
 using cascade::CascadeSettings;
+using cascade::CascadeStats;
+using cascade::ModelInfo;
+using cascade::PlannerCall;
 
 cascade::ClassifierScene classifier_scene(const py::handle& points, const py::handle& segmentation) {
   auto p = as_float64(points, "points", {-1, 3}, /*require_finite=*/false);
@@ -51,42 +53,6 @@ py::array_t<float> to_numpy(const std::vector<float>& v) {
   return out;
 }
 
-py::dict result_dict(const cascade::CascadeResult& r) {
-  py::dict stats;
-  stats["candidates"] = r.stats.candidates;
-  stats["candidates_dropped"] = r.stats.candidates_dropped;
-  stats["planner_calls"] = r.stats.planner_calls;
-  stats["feasible_found"] = r.stats.feasible_found;
-  stats["classifier_seconds"] = r.stats.classifier_seconds;
-  stats["planner_seconds"] = r.stats.planner_seconds;
-  stats["total_seconds"] = r.stats.total_seconds;
-  py::list calls;
-  for (const cascade::PlannerCall& c : r.calls) {
-    py::dict d;
-    d["grasp_index"] = c.grasp_index;
-    d["logit"] = c.logit;
-    d["feasible"] = c.label.feasible;
-    d["failure_stage"] = static_cast<int>(c.label.failure_stage);
-    d["iterations"] = c.label.iterations;
-    d["seed"] = c.label.seed;
-    d["seconds"] = c.label.total_seconds();
-    d["message"] = c.label.message;
-    const int dof = c.label.trajectory.empty() ? 7 : static_cast<int>(c.label.trajectory.front().size());
-    py::array_t<double> traj({static_cast<py::ssize_t>(c.label.trajectory.size()), static_cast<py::ssize_t>(dof)});
-    for (std::size_t i = 0; i < c.label.trajectory.size(); ++i)
-      for (int j = 0; j < dof; ++j) traj.mutable_at(i, j) = c.label.trajectory[i][j];
-    d["trajectory"] = traj;
-    calls.append(d);
-  }
-  py::dict out;
-  out["logits"] = to_numpy(r.logits);
-  out["order"] = r.order;
-  out["calls"] = calls;
-  out["feasible"] = r.feasible;
-  out["stats"] = stats;
-  return out;
-}
-
 }  // namespace
 
 void bind_cascade(py::module_& m) {
@@ -106,6 +72,75 @@ void bind_cascade(py::module_& m) {
       .def_readwrite("seed", &CascadeSettings::seed)
       .def("validate", &CascadeSettings::validate);
 
+  py::class_<ModelInfo>(m, "ModelInfo", "The export metadata of a model file (docs/models.md); read-only.")
+      .def_readonly("path", &ModelInfo::path)
+      .def_readonly("family", &ModelInfo::family, "nnet, conv3d or ptx.")
+      .def_readonly("descriptor_version", &ModelInfo::descriptor_version)
+      .def_readonly("threshold", &ModelInfo::threshold, "The frozen logit threshold.")
+      .def_readonly("canonicalization", &ModelInfo::canonicalization, "none or target_azimuth.")
+      .def_readonly("training_data_hash", &ModelInfo::training_data_hash)
+      .def_readonly("torch_version", &ModelInfo::torch_version)
+      .def_readonly("mofeas_version", &ModelInfo::mofeas_version)
+      .def_readonly("amortized", &ModelInfo::amortized, "The module encodes a scene once (encode_scene).")
+      .def_readonly("shared_sampling", &ModelInfo::shared_sampling,
+                    "The module samples the cloud once per scene and shares it across targets.")
+      .def_readonly("sample_points", &ModelInfo::sample_points, "Points its farthest-point sampling picks.")
+      .def_readonly("metadata_json", &ModelInfo::metadata_json, "The raw metadata.")
+      .def("__repr__", [](const ModelInfo& i) {
+        return "ModelInfo(family=" + i.family + ", threshold=" + std::to_string(i.threshold) + ", path=" + i.path + ")";
+      });
+
+  py::class_<CascadeStats>(m, "CascadeStats", "What find_feasible spent; read-only.")
+      .def_readonly("candidates", &CascadeStats::candidates, "Grasps given.")
+      .def_readonly("candidates_dropped", &CascadeStats::candidates_dropped, "Below tau (prefilter / both).")
+      .def_readonly("planner_calls", &CascadeStats::planner_calls)
+      .def_readonly("feasible_found", &CascadeStats::feasible_found)
+      .def_readonly("classifier_seconds", &CascadeStats::classifier_seconds, "Scoring, preprocessing included.")
+      .def_readonly("planner_seconds", &CascadeStats::planner_seconds, "The labeller's four stages, all calls.")
+      .def_readonly("total_seconds", &CascadeStats::total_seconds, "Wall clock of the whole call.");
+
+  py::class_<PlannerCall>(m, "PlannerCall", "One planner call of find_feasible, with its verdict; read-only.")
+      .def_readonly("grasp_index", &PlannerCall::grasp_index, "Index into the scene's grasps.")
+      .def_readonly("logit", &PlannerCall::logit)
+      .def_property_readonly(
+          "feasible", [](const PlannerCall& c) { return c.label.feasible; }, "The labeller's verdict.")
+      .def_property_readonly(
+          "failure_stage", [](const PlannerCall& c) { return static_cast<int>(c.label.failure_stage); },
+          "The label file's failure_stage code (FailureStage).")
+      .def_property_readonly(
+          "iterations", [](const PlannerCall& c) { return c.label.iterations; }, "RRT-Connect iterations.")
+      .def_property_readonly(
+          "seed", [](const PlannerCall& c) { return c.label.seed; }, "The grasp's planner seed.")
+      .def_property_readonly(
+          "seconds", [](const PlannerCall& c) { return c.label.total_seconds(); }, "The four stages' time.")
+      .def_property_readonly(
+          "message", [](const PlannerCall& c) { return c.label.message; }, "Why invalid input (empty otherwise).")
+      .def_property_readonly(
+          "trajectory",
+          [](const PlannerCall& c) {
+            const py::ssize_t dof = c.label.trajectory.empty() ? 7 : c.label.trajectory.front().size();
+            return rows_to_numpy(c.label.trajectory, dof);
+          },
+          "(T, dof) float64 when feasible (home ... grasp), no rows otherwise.")
+      .def("__repr__", [](const PlannerCall& c) {
+        return "PlannerCall(grasp_index=" + std::to_string(c.grasp_index) +
+               ", feasible=" + (c.label.feasible ? "True" : "False") + ")";
+      });
+
+  py::class_<CascadeResult>(m, "CascadeResult", "The result of find_feasible; read-only.")
+      .def_property_readonly(
+          "logits", [](const CascadeResult& r) { return to_numpy(r.logits); }, "(G,) float32, one per grasp.")
+      .def_readonly("order", &CascadeResult::order, "The retained candidates, in verification order.")
+      .def_readonly("calls", &CascadeResult::calls, "The PlannerCalls made, in order (a prefix of order).")
+      .def_readonly("feasible", &CascadeResult::feasible, "Indices into calls of the verified feasible grasps.")
+      .def_readonly("stats", &CascadeResult::stats, "CascadeStats")
+      .def_readonly("stopped", &CascadeResult::stopped, "A stop request ended verification early.")
+      .def("__repr__", [](const CascadeResult& r) {
+        return "CascadeResult(candidates=" + std::to_string(r.stats.candidates) +
+               ", planner_calls=" + std::to_string(r.stats.planner_calls) +
+               ", feasible=" + std::to_string(r.feasible.size()) + ")";
+      });
+
   py::class_<Cascade, std::shared_ptr<Cascade>>(m, "Cascade",
                                                 "A TorchScript GraspFC classifier + the labeller as verifier "
                                                 "(thread-safe: see cascade.hpp).")
@@ -113,29 +148,13 @@ void bind_cascade(py::module_& m) {
           "load",
           [](const std::string& path, const CascadeSettings& settings, const py::object& robot) {
             std::shared_ptr<const collision::RobotGeometry> geometry;
-            if (!robot.is_none()) geometry = geometry_for(robot.cast<std::shared_ptr<robot::RobotModel>>());
+            if (!robot.is_none())
+              geometry = collision::shared_geometry(robot.cast<std::shared_ptr<robot::RobotModel>>());
             py::gil_scoped_release release;
             return std::make_shared<Cascade>(Cascade::load(path, settings, geometry));
           },
-          py::arg("path"), py::arg("settings") = CascadeSettings{}, py::arg("robot") = py::none())
-      .def_property_readonly("info",
-                             [](const Cascade& c) {
-                               const auto& i = c.info();
-                               py::dict d;
-                               d["path"] = i.path;
-                               d["family"] = i.family;
-                               d["descriptor_version"] = i.descriptor_version;
-                               d["threshold"] = i.threshold;
-                               d["canonicalization"] = i.canonicalization;
-                               d["training_data_hash"] = i.training_data_hash;
-                               d["torch_version"] = i.torch_version;
-                               d["mofeas_version"] = i.mofeas_version;
-                               d["amortized"] = i.amortized;
-                               d["shared_sampling"] = i.shared_sampling;
-                               d["sample_points"] = i.sample_points;
-                               d["metadata_json"] = i.metadata_json;
-                               return d;
-                             })
+          py::arg("path"), py::arg_v("settings", CascadeSettings{}, "CascadeSettings()"), py::arg("robot") = py::none())
+      .def_property_readonly("info", &Cascade::info, "The model file's export metadata (ModelInfo).")
       .def_property_readonly("threshold", &Cascade::threshold)
       .def_property_readonly("settings", &Cascade::settings)
       .def(
@@ -184,11 +203,11 @@ void bind_cascade(py::module_& m) {
               py::gil_scoped_release release;
               result = c.find_feasible(input, k, seeds.is_none() ? nullptr : &seed_list);
             }
-            return result_dict(result);
+            return result;
           },
           py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
           py::arg("table_plane") = py::none(), py::arg("k") = 1, py::arg("seeds") = py::none(),
-          "Score, order, verify with the labeller until k feasible (k <= 0: all retained). Returns a dict.")
+          "Score, order, verify with the labeller until k feasible (k <= 0: all retained) -> CascadeResult.")
       .def_static("set_torch_threads", &Cascade::set_torch_threads, py::arg("threads"));
 }
 

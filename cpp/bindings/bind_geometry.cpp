@@ -39,9 +39,13 @@ void bind_geometry(py::module_& m) {
         return out;
       },
       py::arg("points"), py::arg("k"),
-      "Farthest-point sampling of points [N, 3] (converted to float32 as torch's .float() does): k int64 "
-      "indices, index for index those of mofeas.models.preprocess.farthest_point_sample on the float32 "
-      "cloud (the exported models' own sampling, which runs on points.float()), in a fraction of its time.");
+      R"doc(Farthest-point sampling: `k` int64 indices into `points` (N, 3), the exported models' own sampling.
+
+The points are converted to float32 as torch's .float() does; the indices are, index for index, those of
+mofeas.models.preprocess.farthest_point_sample on that float32 cloud (start at index 0, then always the
+point farthest from the chosen ones, lowest index on ties; with N < k the N indices repeat cyclically), in a
+fraction of its time. Raises InvalidInputError for a wrong shape, a dtype that does not convert, no points,
+k < 0 or a non-finite coordinate. Releases the GIL.)doc");
 }
 
 }  // namespace mofeas::bindings

@@ -1,146 +1,162 @@
 // SPDX-License-Identifier: Apache-2.0
-// Bindings for mofeas::planning: settings, and one RRT-Connect query in a point-cloud scene.
+// Bindings for mofeas::planning: settings, and one RRT-Connect query in a point-cloud scene (conversion only).
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
-#include <cmath>
-#include <limits>
-#include <map>
-#include <mutex>
-#include <tuple>
+#include <algorithm>
+#include <vector>
 
-#include "mofeas/collision/checker.hpp"
-#include "mofeas/collision/scene.hpp"
 #include "mofeas/common/error.hpp"
+#include "mofeas/planning/plan_in_scene.hpp"
 #include "mofeas/planning/rrt_connect.hpp"
 #include "mofeas/robot/robot_model.hpp"
 #include "numpy_convert.hpp"
 
 namespace mofeas::bindings {
 
+using planning::JointWall;
 using planning::RrtConnectSettings;
+using planning::ScenePlanResult;
+using planning::ScenePlanSettings;
 
-/// One RobotGeometry per model, built on first use (meshes are loaded once per process).
-std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_ptr<robot::RobotModel>& model) {
-  static std::mutex mutex;
-  static std::map<const robot::RobotModel*,
-                  std::pair<std::weak_ptr<robot::RobotModel>, std::shared_ptr<const collision::RobotGeometry>>>
-      cache;
-  std::lock_guard<std::mutex> lock(mutex);
-  auto it = cache.find(model.get());
-  if (it != cache.end() && !it->second.first.expired()) return it->second.second;
-  auto geometry = collision::RobotGeometry::build(model);
-  cache[model.get()] = {model, geometry};
-  return geometry;
+namespace {
+py::array_t<int> int_array(const std::vector<int>& v) {
+  py::array_t<int> out(static_cast<py::ssize_t>(v.size()));
+  std::copy(v.begin(), v.end(), out.mutable_data());
+  return out;
 }
-
-collision::PointMatrix as_points(const py::handle& object, const char* name) {
-  auto array = as_float64(object, name, {-1, 3});
-  return Eigen::Map<const collision::PointMatrix>(array.data(), array.shape(0), 3);
-}
+}  // namespace
 
 void bind_planning(py::module_& m) {
   py::class_<RrtConnectSettings>(m, "RrtConnectSettings", "RRT-Connect settings (iteration budget, resolutions).")
       .def(py::init<>())
-      .def_readwrite("max_iterations", &RrtConnectSettings::max_iterations)
-      .def_readwrite("time_limit_s", &RrtConnectSettings::time_limit_s)
-      .def_readwrite("range_rad", &RrtConnectSettings::range_rad)
-      .def_readwrite("motion_check_resolution_rad", &RrtConnectSettings::motion_check_resolution_rad)
-      .def_readwrite("path_check_resolution_rad", &RrtConnectSettings::path_check_resolution_rad)
-      .def_readwrite("simplify", &RrtConnectSettings::simplify)
-      .def_readwrite("certified_edges", &RrtConnectSettings::certified_edges)
-      .def_readwrite("remember_valid_states", &RrtConnectSettings::remember_valid_states)
-      .def_readwrite("profile", &RrtConnectSettings::profile)
-      .def_readwrite("keep_trees", &RrtConnectSettings::keep_trees);
+      .def_readwrite("max_iterations", &RrtConnectSettings::max_iterations,
+                     "Iteration budget: the random samples RRT-Connect may draw.")
+      .def_readwrite("time_limit_s", &RrtConnectSettings::time_limit_s,
+                     "Wall-clock safety cap (s), OR'd with the budget; >= 1e6 or inf: none.")
+      .def_readwrite("range_rad", &RrtConnectSettings::range_rad, "Largest extension step (rad); 0: OMPL's default.")
+      .def_readwrite("motion_check_resolution_rad", &RrtConnectSettings::motion_check_resolution_rad,
+                     "Edge check spacing while planning (rad).")
+      .def_readwrite("path_check_resolution_rad", &RrtConnectSettings::path_check_resolution_rad,
+                     "Spacing of the found path's re-validation (rad).")
+      .def_readwrite("simplify", &RrtConnectSettings::simplify, "Shortcut the validated path.")
+      .def_readwrite("certified_edges", &RrtConnectSettings::certified_edges,
+                     "Skip edge states a checked state's certificate covers (same verdicts).")
+      .def_readwrite("remember_valid_states", &RrtConnectSettings::remember_valid_states,
+                     "Answer repeated validity queries from a memo (same verdicts).")
+      .def_readwrite("profile", &RrtConnectSettings::profile, "Collect the timings and tree sizes.")
+      .def_readwrite("keep_trees", &RrtConnectSettings::keep_trees, "Keep the last search's trees in the result.")
+      .def("validate", &RrtConnectSettings::validate, py::arg("prefix") = "RrtConnectSettings.");
+
+  py::class_<JointWall>(m, "JointWall",
+                        "Benchmark aid: configurations with q[joint] strictly inside (lower, upper) count as invalid "
+                        "(a query with no solution spends the whole budget). joint -1: no wall.")
+      .def(py::init([](int joint, double lower, double upper) { return JointWall{joint, lower, upper}; }),
+           py::arg("joint") = JointWall{}.joint, py::arg("lower") = JointWall{}.lower,
+           py::arg("upper") = JointWall{}.upper)
+      .def_readwrite("joint", &JointWall::joint)
+      .def_readwrite("lower", &JointWall::lower)
+      .def_readwrite("upper", &JointWall::upper)
+      .def("__repr__", [](const JointWall& w) {
+        return "JointWall(joint=" + std::to_string(w.joint) + ", lower=" + float_repr(w.lower) +
+               ", upper=" + float_repr(w.upper) + ")";
+      });
+
+  py::class_<ScenePlanSettings>(m, "ScenePlanSettings",
+                                "Every knob of plan(): the planner's, the scene's, the checker's, the robot "
+                                "geometry's, the finger opening and an optional joint wall. Nested settings are "
+                                "edited in place (s.planner.max_iterations = 500).")
+      .def(py::init<>())
+      .def_readwrite("planner", &ScenePlanSettings::planner, "RrtConnectSettings")
+      .def_readwrite("scene", &ScenePlanSettings::scene, "SceneSettings: resolution, table plane, distance field.")
+      .def_readwrite("checker", &ScenePlanSettings::checker, "CheckerSettings: early-out, leaf test, self collision.")
+      .def_readwrite("geometry", &ScenePlanSettings::geometry, "GeometrySettings of the robot's shared geometry.")
+      .def_readwrite("opening_m", &ScenePlanSettings::opening_m, "Finger opening held during the motion (m).")
+      .def_readwrite("blocked_joint", &ScenePlanSettings::blocked_joint, "JointWall (joint -1: none).")
+      .def("validate", &ScenePlanSettings::validate, py::arg("robot"), py::arg("prefix") = "ScenePlanSettings.");
+
+  py::class_<ScenePlanResult>(m, "ScenePlanResult", "What plan() found and spent (read-only).")
+      .def_property_readonly(
+          "status", [](const ScenePlanResult& r) { return planning::to_string(r.plan.status); },
+          "solved, invalid_start, invalid_goal, budget_exhausted, timeout, invalid_path or interrupted.")
+      .def_property_readonly(
+          "success", [](const ScenePlanResult& r) { return r.plan.success(); }, "status == 'solved'.")
+      .def_property_readonly(
+          "iterations", [](const ScenePlanResult& r) { return r.plan.iterations; },
+          "Samples drawn, both searches together.")
+      .def_property_readonly(
+          "rejected_paths", [](const ScenePlanResult& r) { return r.plan.rejected_paths; },
+          "Paths found with coarse edge checks that failed the fine re-validation.")
+      .def_property_readonly(
+          "path", [](const ScenePlanResult& r) { return rows_to_numpy(r.plan.path, r.dof); },
+          "(N, dof) float64, start ... goal; no rows unless solved.")
+      .def_property_readonly(
+          "time_s", [](const ScenePlanResult& r) { return r.plan.time_s; }, "Wall-clock time of the search.")
+      .def_property_readonly(
+          "cpu_time_s", [](const ScenePlanResult& r) { return r.plan.cpu_time_s; }, "Its CPU time on its thread.")
+      .def_property_readonly(
+          "validity_queries", [](const ScenePlanResult& r) { return r.plan.stats.validity_queries; },
+          "Validity function calls.")
+      .def_property_readonly(
+          "memo_hits", [](const ScenePlanResult& r) { return r.plan.stats.memo_hits; },
+          "Validity queries answered by the memo of valid states.")
+      .def_property_readonly(
+          "certificate_queries", [](const ScenePlanResult& r) { return r.plan.stats.certificate_queries; },
+          "Motion certificate calls.")
+      .def_property_readonly(
+          "certified_states", [](const ScenePlanResult& r) { return r.plan.stats.certified_states; },
+          "Edge states proven valid by a certificate without a query.")
+      .def_readonly("exact_tests", &ScenePlanResult::exact_tests, "FCL narrow-phase tests of this query.")
+      .def_property_readonly(
+          "collision_time_s", [](const ScenePlanResult& r) { return r.plan.stats.collision_time_s; },
+          "settings.planner.profile: time inside the validity and certificate calls.")
+      .def_property_readonly(
+          "nn_time_s", [](const ScenePlanResult& r) { return r.plan.stats.nn_time_s; },
+          "settings.planner.profile: time in nearest-neighbour search.")
+      .def_property_readonly(
+          "start_tree", [](const ScenePlanResult& r) { return r.plan.stats.start_tree; },
+          "settings.planner.profile: start tree size at the end.")
+      .def_property_readonly(
+          "goal_tree", [](const ScenePlanResult& r) { return r.plan.stats.goal_tree; },
+          "settings.planner.profile: goal tree size at the end.")
+      .def_property_readonly(
+          "tree_states", [](const ScenePlanResult& r) { return rows_to_numpy(r.plan.tree_states, r.dof); },
+          "settings.planner.keep_trees: (T, dof) every tree vertex of the last search.")
+      .def_property_readonly(
+          "tree_parent", [](const ScenePlanResult& r) { return int_array(r.plan.tree_parent); },
+          "keep_trees: (T,) each vertex's parent index, -1 for a root.")
+      .def_property_readonly(
+          "tree_tag", [](const ScenePlanResult& r) { return int_array(r.plan.tree_tag); },
+          "keep_trees: (T,) 1 start tree, 2 goal tree.")
+      .def("__repr__", [](const ScenePlanResult& r) {
+        return "ScenePlanResult(status=" + planning::to_string(r.plan.status) +
+               ", iterations=" + std::to_string(r.plan.iterations) + ", path=" + std::to_string(r.plan.path.size()) +
+               " states)";
+      });
 
   m.def(
-      "plan_rrt_connect",
-      [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& points, const py::handle& start,
-         const py::handle& goal, std::uint64_t seed, const RrtConnectSettings& settings, double opening_m,
-         const py::handle& table_plane, double resolution_m, const py::handle& blocked_joint, bool leaf_test) {
-        const collision::PointMatrix cloud = as_points(points, "points");
+      "plan",
+      [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& points_in, const py::handle& start,
+         const py::handle& goal, std::uint64_t seed, const ScenePlanSettings& settings) {
+        auto points = as_float64(points_in, "points", {-1, 3});
+        const collision::PointMatrix cloud =
+            Eigen::Map<const collision::PointMatrix>(points.data(), points.shape(0), 3);
         const Eigen::VectorXd q0 = as_vector(start, "start", model->dof());
         const Eigen::VectorXd q1 = as_vector(goal, "goal", model->dof());
-        if (!(opening_m >= 0.0 && opening_m <= model->max_opening()))
-          throw mofeas::InvalidInput("opening_m = " + std::to_string(opening_m) + " is outside [0, " +
-                                     std::to_string(model->max_opening()) + "]");
-        collision::SceneSettings scene_settings;
-        scene_settings.resolution_m = resolution_m;
-        if (!table_plane.is_none()) scene_settings.table_plane = as_vector(table_plane, "table_plane", 4);
-        // Benchmark aid: configurations with q[joint] strictly inside (lo, hi) also count as invalid, which
-        // makes a query with no solution (a wall across joint space) that spends the whole budget.
-        int blocked = -1;
-        double blocked_lo = 0.0, blocked_hi = 0.0;
-        if (!blocked_joint.is_none()) {
-          auto spec = blocked_joint.cast<std::tuple<int, double, double>>();
-          blocked = std::get<0>(spec);
-          blocked_lo = std::get<1>(spec);
-          blocked_hi = std::get<2>(spec);
-          if (blocked < 0 || blocked >= model->dof())
-            throw mofeas::InvalidInput("blocked_joint: joint index " + std::to_string(blocked) + " is out of range");
-        }
-        planning::PlanResult result;
-        std::uint64_t exact_before = 0, exact_tests = 0;
-        {
-          py::gil_scoped_release release;
-          auto geometry = geometry_for(model);
-          auto scene = collision::Scene::from_points(cloud, scene_settings);
-          collision::CheckerSettings checker_settings;
-          checker_settings.leaf_test = leaf_test;
-          collision::CollisionChecker checker(geometry, scene, checker_settings);
-          planning::RrtConnectPlanner planner(
-              model->lower_limits(), model->upper_limits(),
-              [&](const double* q) {
-                if (blocked >= 0 && q[blocked] > blocked_lo && q[blocked] < blocked_hi) return false;
-                return checker.is_valid_unchecked(q, opening_m);
-              },
-              settings,
-              [&](const double* q, const double* direction) {
-                double wall = std::numeric_limits<double>::infinity();
-                if (blocked >= 0) {
-                  if (q[blocked] > blocked_lo && q[blocked] < blocked_hi) return -1.0;
-                  // |t| up to the distance to the wall along the direction (either side, conservative)
-                  const double gap = q[blocked] <= blocked_lo ? blocked_lo - q[blocked] : q[blocked] - blocked_hi;
-                  if (direction[blocked] != 0.0) wall = gap / std::abs(direction[blocked]);
-                }
-                const double tau = checker.free_extent_unchecked(q, direction, opening_m);
-                return tau < 0 ? tau : std::min(tau, wall);
-              });
-          exact_before = checker.exact_tests();
-          result = planner.plan(q0, q1, seed);
-          exact_tests = checker.exact_tests() - exact_before;
-        }
-        py::array_t<double> path(
-            {static_cast<py::ssize_t>(result.path.size()), static_cast<py::ssize_t>(model->dof())});
-        for (std::size_t i = 0; i < result.path.size(); ++i)
-          for (int j = 0; j < model->dof(); ++j) path.mutable_at(i, j) = result.path[i][j];
-        py::dict out;
-        out["status"] = planning::to_string(result.status);
-        out["success"] = result.success();
-        out["iterations"] = result.iterations;
-        out["path"] = path;
-        out["time_s"] = result.time_s;
-        out["cpu_time_s"] = result.cpu_time_s;
-        out["validity_queries"] = result.stats.validity_queries;
-        out["memo_hits"] = result.stats.memo_hits;
-        out["certificate_queries"] = result.stats.certificate_queries;
-        out["certified_states"] = result.stats.certified_states;
-        out["exact_tests"] = exact_tests;
-        out["collision_time_s"] = result.stats.collision_time_s;
-        out["nn_time_s"] = result.stats.nn_time_s;
-        out["start_tree"] = result.stats.start_tree;
-        out["goal_tree"] = result.stats.goal_tree;
-        return out;
+        py::gil_scoped_release release;
+        return planning::plan_in_scene(model, cloud, q0, q1, seed, settings);
       },
       py::arg("robot"), py::arg("points"), py::arg("start"), py::arg("goal"), py::arg("seed") = 0,
-      py::arg("settings") = RrtConnectSettings{}, py::arg("opening_m") = 0.0, py::arg("table_plane") = py::none(),
-      py::arg("resolution_m") = 0.01, py::arg("blocked_joint") = py::none(), py::arg("leaf_test") = true,
-      "RRT-Connect from start to goal among the points (robot base frame). Returns a dict: status, success, "
-      "iterations, path [N, dof], time_s, and the work counters (validity_queries, memo_hits, certificate_queries, "
-      "certified_states, exact_tests; with settings.profile collision_time_s, nn_time_s, start_tree, goal_tree). "
-      "The GIL is released while planning.");
+      py::arg_v("settings", ScenePlanSettings{}, "ScenePlanSettings()"),
+      R"doc(RRT-Connect from `start` to `goal` (dof,) among `points` (N, 3), in the robot base frame.
+
+The points become a Scene (one occupied voxel each; settings.scene: resolution, table plane), checked
+by a CollisionChecker (settings.checker) on the robot's shared geometry (settings.geometry) with the
+fingers at settings.opening_m; settings.planner holds the budget and resolutions. The result depends
+only on the inputs and `seed`. Returns a ScenePlanResult (status, success, iterations, path (N, dof),
+times and work counters). Raises InvalidInputError for bad shapes, values or settings. Releases the GIL.)doc");
 }
 
 }  // namespace mofeas::bindings

@@ -5,7 +5,6 @@
 #include <pybind11/stl.h>
 
 #include "mofeas/common/error.hpp"
-#include "mofeas/common/random.hpp"
 #include "mofeas/robot/assets.hpp"
 #include "mofeas/robot/ik.hpp"
 #include "mofeas/robot/kinematics.hpp"
@@ -19,9 +18,6 @@ using robot::IkResult;
 using robot::IkSettings;
 using robot::Kinematics;
 using robot::RobotModel;
-
-// Per-item seeds for batch IK: a splitmix64 step keeps neighbouring items decorrelated.
-using common::item_seed;
 
 }  // namespace
 
@@ -46,6 +42,20 @@ void bind_robot(py::module_& m) {
       .def("__repr__", [](const IkResult& r) {
         return "IkResult(status=" + robot::to_string(r.status) + ", iterations=" + std::to_string(r.iterations) +
                ", attempts=" + std::to_string(r.attempts) + ")";
+      });
+
+  py::class_<robot::IkBatchResult>(m, "IkBatchResult",
+                                   "RobotModel.ik_batch's results, one row or entry per target in the targets' "
+                                   "order (read-only arrays).")
+      .def_readonly("q", &robot::IkBatchResult::q, "(N, dof) float64: each item's best configuration.")
+      .def_readonly("success", &robot::IkBatchResult::success, "(N,) bool: within both tolerances.")
+      .def_readonly("iterations", &robot::IkBatchResult::iterations, "(N,) int32: iterations over all attempts.")
+      .def_readonly("attempts", &robot::IkBatchResult::attempts, "(N,) int32: attempts used (1 + restarts).")
+      .def_readonly("position_error_m", &robot::IkBatchResult::position_error_m, "(N,) float64, at q.")
+      .def_readonly("orientation_error_rad", &robot::IkBatchResult::orientation_error_rad, "(N,) float64, at q.")
+      .def("__len__", [](const robot::IkBatchResult& r) { return r.q.rows(); })
+      .def("__repr__", [](const robot::IkBatchResult& r) {
+        return "IkBatchResult(n=" + std::to_string(r.q.rows()) + ", solved=" + std::to_string(r.success.count()) + ")";
       });
 
   py::class_<RobotModel, std::shared_ptr<RobotModel>>(m, "RobotModel",
@@ -105,13 +115,7 @@ void bind_robot(py::module_& m) {
             if (!(opening_m >= 0.0 && opening_m <= r.max_opening()))
               throw mofeas::InvalidInput("opening_m = " + std::to_string(opening_m) + " is outside [0, " +
                                          std::to_string(r.max_opening()) + "]");
-            const auto poses = Kinematics(r).link_poses(q, opening_m);
-            py::array_t<double> out({static_cast<py::ssize_t>(poses.size()), py::ssize_t{4}, py::ssize_t{4}});
-            auto view = out.mutable_unchecked<3>();
-            for (size_t i = 0; i < poses.size(); ++i)
-              for (int a = 0; a < 4; ++a)
-                for (int b = 0; b < 4; ++b) view(i, a, b) = poses[i].matrix()(a, b);
-            return out;
+            return poses_to_numpy(Kinematics(r).link_poses(q, opening_m));
           },
           py::arg("q"), py::arg("opening_m") = 0.0, "World pose of every link, shape (L, 4, 4), order of link_names.")
       .def(
@@ -124,21 +128,13 @@ void bind_robot(py::module_& m) {
           "fk",
           [](const RobotModel& r, const py::handle& q_in) {
             auto q = as_float64(q_in, "q", {-1, r.dof()});
-            const py::ssize_t n = q.shape(0);
-            for (py::ssize_t i = 0; i < n; ++i)
-              r.check_configuration(Eigen::Map<const Eigen::VectorXd>(q.data(i, 0), r.dof()));
-            py::array_t<double> out({n, py::ssize_t{4}, py::ssize_t{4}});
-            double* dst = out.mutable_data();
-            const double* src = q.data();
+            const Eigen::Map<const robot::ConfigurationMatrix> rows(q.data(), q.shape(0), r.dof());
+            std::vector<Eigen::Isometry3d> poses;
             {
               py::gil_scoped_release release;
-              const Kinematics kinematics(r);
-              for (py::ssize_t i = 0; i < n; ++i) {
-                const Eigen::Isometry3d pose = kinematics.tcp_pose_unchecked(src + i * r.dof());
-                Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(dst + 16 * i) = pose.matrix();
-              }
+              poses = Kinematics(r).tcp_poses(rows);
             }
-            return out;
+            return poses_to_numpy(poses);
           },
           py::arg("q"), "Batch TCP poses: q (N, dof) -> (N, 4, 4). Releases the GIL.")
       .def(
@@ -157,46 +153,19 @@ void bind_robot(py::module_& m) {
             py::gil_scoped_release release;
             return robot::solve_ik(Kinematics(r), pose, settings, seed, initial.is_none() ? nullptr : &init);
           },
-          py::arg("target"), py::arg("seed") = 0, py::arg("initial") = py::none(), py::arg("settings") = IkSettings{})
+          py::arg("target"), py::arg("seed") = 0, py::arg("initial") = py::none(),
+          py::arg_v("settings", IkSettings{}, "IkSettings()"),
+          "IK of one TCP pose (4, 4): the first attempt starts from `initial` (default: home), restarts from "
+          "random configurations drawn with `seed`. Releases the GIL.")
       .def(
           "ik_batch",
           [](const RobotModel& r, const py::handle& targets_in, std::uint64_t seed, const IkSettings& settings) {
-            auto targets = as_float64(targets_in, "targets", {-1, 4, 4});
-            const py::ssize_t n = targets.shape(0);
-            std::vector<Eigen::Isometry3d> poses(n);
-            for (py::ssize_t i = 0; i < n; ++i) {
-              poses[i].matrix() = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(targets.data(i, 0, 0));
-              if ((poses[i].matrix().row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
-                throw mofeas::InvalidInput("targets[" + std::to_string(i) +
-                                           "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
-            }
-            settings.validate();
-            py::array_t<double> q_out({n, static_cast<py::ssize_t>(r.dof())});
-            py::array_t<bool> success(n);
-            py::array_t<int> iterations(n);
-            py::array_t<double> position_error(n), orientation_error(n);
-            {
-              py::gil_scoped_release release;
-              const Kinematics kinematics(r);
-              for (py::ssize_t i = 0; i < n; ++i) {
-                const IkResult result = robot::solve_ik(kinematics, poses[i], settings, item_seed(seed, i));
-                Eigen::Map<Eigen::VectorXd>(q_out.mutable_data(i, 0), r.dof()) = result.q;
-                success.mutable_at(i) = result.success();
-                iterations.mutable_at(i) = result.iterations;
-                position_error.mutable_at(i) = result.position_error_m;
-                orientation_error.mutable_at(i) = result.orientation_error_rad;
-              }
-            }
-            py::dict out;
-            out["q"] = q_out;
-            out["success"] = success;
-            out["iterations"] = iterations;
-            out["position_error_m"] = position_error;
-            out["orientation_error_rad"] = orientation_error;
-            return out;
+            const std::vector<Eigen::Isometry3d> targets = as_poses(targets_in, "targets");
+            py::gil_scoped_release release;
+            return robot::solve_ik_batch(Kinematics(r), targets, settings, seed);
           },
-          py::arg("targets"), py::arg("seed") = 0, py::arg("settings") = IkSettings{},
-          "Batch IK: targets (N, 4, 4). Item i uses a seed derived from (seed, i). Releases the GIL.");
+          py::arg("targets"), py::arg("seed") = 0, py::arg_v("settings", IkSettings{}, "IkSettings()"),
+          "Batch IK: targets (N, 4, 4) -> IkBatchResult. Item i uses a seed derived from (seed, i). Releases the GIL.");
 }
 
 }  // namespace mofeas::bindings

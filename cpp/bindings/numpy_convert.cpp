@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <sstream>
+#include <stdexcept>
 
 #include "mofeas/common/error.hpp"
 
@@ -15,6 +16,8 @@ std::string shape_string(const py::array& array) {
   out << (array.ndim() == 1 ? ",)" : ")");
   return out.str();
 }
+
+std::string float_repr(double value) { return py::repr(py::float_(value)).cast<std::string>(); }
 
 py::array_t<double, py::array::c_style> as_float64(const py::handle& object, const char* name,
                                                    const std::vector<py::ssize_t>& shape, bool require_finite) {
@@ -65,9 +68,41 @@ Eigen::Isometry3d as_pose(const py::handle& object, const char* name) {
   return pose;
 }
 
+std::vector<Eigen::Isometry3d> as_poses(const py::handle& object, const char* name) {
+  auto array = as_float64(object, name, {-1, 4, 4});
+  std::vector<Eigen::Isometry3d> poses(static_cast<std::size_t>(array.shape(0)));
+  for (py::ssize_t i = 0; i < array.shape(0); ++i) {
+    const Eigen::Matrix4d matrix = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(array.data(i, 0, 0));
+    if ((matrix.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).norm() > 1e-9)
+      throw mofeas::InvalidInput(std::string(name) + "[" + std::to_string(i) +
+                                 "]: last row of a 4x4 pose must be [0, 0, 0, 1]");
+    poses[static_cast<std::size_t>(i)].matrix() = matrix;
+  }
+  return poses;
+}
+
 py::array_t<double> pose_to_numpy(const Eigen::Isometry3d& pose) {
   py::array_t<double> out({4, 4});
   Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(out.mutable_data()) = pose.matrix();
+  return out;
+}
+
+py::array_t<double> poses_to_numpy(const std::vector<Eigen::Isometry3d>& poses) {
+  py::array_t<double> out({static_cast<py::ssize_t>(poses.size()), py::ssize_t{4}, py::ssize_t{4}});
+  double* dst = out.mutable_data();
+  for (std::size_t i = 0; i < poses.size(); ++i)
+    Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(dst + 16 * i) = poses[i].matrix();
+  return out;
+}
+
+py::array_t<double> rows_to_numpy(const std::vector<Eigen::VectorXd>& rows, py::ssize_t cols) {
+  py::array_t<double> out({static_cast<py::ssize_t>(rows.size()), cols});
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    if (rows[i].size() != cols)
+      throw std::logic_error("rows_to_numpy: row " + std::to_string(i) + " has " + std::to_string(rows[i].size()) +
+                             " entries, expected " + std::to_string(cols));
+    for (py::ssize_t j = 0; j < cols; ++j) out.mutable_at(static_cast<py::ssize_t>(i), j) = rows[i][j];
+  }
   return out;
 }
 

@@ -36,22 +36,22 @@ def main(argv: list[str]) -> int:
         points, ids = g["points"][()], g["object_ids"][()]
         grasps, base, plane = g["grasps"][()], g["robot_base_pose"][()], g["table_plane"][()]
     r = cascade.find_feasible(points, ids, grasps, base, table_plane=plane, k=k)
-    first = r["calls"][r["feasible"][0]] if r["feasible"] else None
-    s = r["stats"]
+    first = r.calls[r.feasible[0]] if r.feasible else None
+    s = r.stats
     print(
         json.dumps(
             {
-                "family": cascade.info["family"],
+                "family": cascade.info.family,
                 "mode": mode,
                 "scene": keys[scene_index],
-                "candidates": s["candidates"],
-                "dropped": s["candidates_dropped"],
-                "planner_calls": s["planner_calls"],
-                "feasible_found": s["feasible_found"],
-                "first_feasible_grasp": first["grasp_index"] if first else -1,
-                "waypoints": int(np.asarray(first["trajectory"]).shape[0]) if first else 0,
-                "classifier_ms": round(1e3 * s["classifier_seconds"], 3),
-                "planner_ms": round(1e3 * s["planner_seconds"], 3),
+                "candidates": s.candidates,
+                "dropped": s.candidates_dropped,
+                "planner_calls": s.planner_calls,
+                "feasible_found": s.feasible_found,
+                "first_feasible_grasp": first.grasp_index if first else -1,
+                "waypoints": int(np.asarray(first.trajectory).shape[0]) if first else 0,
+                "classifier_ms": round(1e3 * s.classifier_seconds, 3),
+                "planner_ms": round(1e3 * s.planner_seconds, 3),
             }
         )
     )

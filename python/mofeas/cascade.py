@@ -88,8 +88,9 @@ class Cascade:
         self._impl = _core.Cascade.load(str(path), settings, robot)
 
     @property
-    def info(self) -> dict:
-        """The model's export metadata (family, threshold, canonicalization, versions, ...)."""
+    def info(self) -> _core.ModelInfo:
+        """The model's export metadata, a read-only ``ModelInfo`` (``family``, ``threshold``,
+        ``canonicalization``, versions, ``amortized``, ``shared_sampling``, ``sample_points``, ...)."""
         return self._impl.info
 
     @property
@@ -125,13 +126,14 @@ class Cascade:
         table_plane: np.ndarray | None = None,
         k: int = 1,
         seeds: list[int] | None = None,
-    ) -> dict:
+    ) -> _core.CascadeResult:
         """Score, order and verify a shard scene's grasps until ``k`` are feasible (``k <= 0``: all retained).
 
-        Returns a dict: ``logits [G]``, ``order`` (retained, verification order), ``calls`` (per planner call:
-        grasp_index, logit, feasible, failure_stage, iterations, seed, seconds, trajectory), ``feasible``
-        (indices into ``calls``) and ``stats`` (candidates, candidates_dropped, planner_calls,
-        feasible_found, classifier_seconds, planner_seconds, total_seconds).
+        Returns a read-only ``CascadeResult``: ``logits [G]``, ``order`` (retained, verification order),
+        ``calls`` (``PlannerCall`` per planner call: grasp_index, logit, feasible, failure_stage, iterations,
+        seed, seconds, message, trajectory), ``feasible`` (indices into ``calls``), ``stats``
+        (``CascadeStats``: candidates, candidates_dropped, planner_calls, feasible_found, classifier_seconds,
+        planner_seconds, total_seconds) and ``stopped``.
         """
         if seeds is not None:
             seeds = list(seeds)

@@ -1,13 +1,16 @@
 # SPDX-License-Identifier: Apache-2.0
 """Collision checking of the robot against a point-cloud scene (FCL + OctoMap, in the C++ core).
 
-``Scene.from_points(points, resolution_m=0.01, table_plane=None)`` builds an OctoMap octree with one
-occupied voxel per point (no ray casting) and an optional table half-space ``(nx, ny, nz, d)``, solid where
-``n.x + d <= 0``. ``CollisionChecker(robot_model, scene, self_collision=True, early_out=True)`` answers
-``is_valid``, ``is_valid_batch`` (GIL released), ``contacts`` (a list of ``(link, other)`` with other a
-link name, ``"scene"`` or ``"table"``), ``gripper_in_collision``, ``gripper_in_collision_batch`` and
-``gripper_contacts``; ``robot_model`` may also be a ``RobotGeometry`` (built once per model and shared
-anyway). ``Scene.without_ball(center, radius_m)`` returns a new scene without the points in the ball.
+``Scene.from_points(points, settings=SceneSettings())`` builds an OctoMap octree with one occupied voxel per
+point (no ray casting) and an optional table half-space ``(nx, ny, nz, d)``, solid where ``n.x + d <= 0``
+(``SceneSettings.table_plane``); the keywords ``resolution_m`` and ``table_plane`` replace those fields.
+``CollisionChecker(robot_model, scene, settings=CheckerSettings())`` answers ``is_valid``, ``is_valid_batch``
+(GIL released), ``contacts`` (a list of ``(link, other)`` with other a link name, ``"scene"``, ``"table"`` or
+``"points"``), ``gripper_in_collision``, ``gripper_in_collision_batch`` and ``gripper_contacts``; the keywords
+``early_out`` and ``leaf_test`` replace those fields. ``robot_model`` may also be a ``RobotGeometry``: one is
+built per model and settings and shared anyway. ``Scene.without_ball(center, radius_m)`` returns a new scene
+without the points in the ball. Every settings struct is a plain class with read-write fields (keyword
+constructors, ``validate()``), the same knobs as the C++ ``mofeas::collision`` structs.
 
 Every verdict is the one FCL gives with the early-out off; the early-out only skips tests that
 conservative sphere covers prove cannot touch (tests compare both on thousands of configurations), so it
@@ -15,15 +18,30 @@ changes speed, never answers.
 
 Link meshes are solid: each STL becomes the convex hull of its vertices (``fcl.Convex``; the shipped Panda
 meshes are convex to within 1 mm), so an obstacle voxel lying wholly inside a link is a contact. Boxes (the
-fingers) are solid too. ``RobotGeometry(model, solid_links=False)`` builds the old triangle-surface meshes,
-which miss such voxels, for comparison only.
+fingers) are solid too. ``RobotGeometry(model, GeometrySettings(solid_links=False))`` builds the old
+triangle-surface meshes, which miss such voxels, for comparison only.
 """
 
 from __future__ import annotations
 
-from mofeas._core import CollisionChecker, RobotGeometry, Scene
+from mofeas._core import (
+    CheckerSettings,
+    CollisionChecker,
+    GeometrySettings,
+    RobotGeometry,
+    Scene,
+    SceneSettings,
+)
 
-__all__ = ["CollisionChecker", "RobotGeometry", "Scene", "tabletop_cloud"]
+__all__ = [
+    "CheckerSettings",
+    "CollisionChecker",
+    "GeometrySettings",
+    "RobotGeometry",
+    "Scene",
+    "SceneSettings",
+    "tabletop_cloud",
+]
 
 
 def tabletop_cloud(num_points: int = 20000, seed: int = 0, num_objects: int = 6):

@@ -894,3 +894,74 @@ TEST(CollisionChecker, BadInputIsRejectedWithNamedErrors) {
   EXPECT_THROW(scene->without_ball(Eigen::Vector3d::Zero(), -1.0), InvalidInput);
   EXPECT_THROW(CollisionChecker(geometry(), nullptr), InvalidInput);
 }
+
+TEST(CollisionChecker, BatchesAreTheSingleQueriesAndNameTheBadItem) {
+  SceneSettings settings;
+  settings.table_plane = Eigen::Vector4d(0, 0, 1, 0.005);
+  const auto scene = Scene::from_points(tabletop_cloud(5000, 23), settings);
+  CollisionChecker batch_checker(geometry(), scene), single(geometry(), scene);
+  const Kinematics kinematics(*panda());
+  std::mt19937_64 rng(5);
+  robot::ConfigurationMatrix q(400, panda()->dof());
+  for (Eigen::Index i = 0; i < q.rows(); ++i) q.row(i) = random_configuration(*panda(), rng).transpose();
+  const robot::BoolVector valid = batch_checker.is_valid_batch(q, 0.03);
+  std::vector<Eigen::Isometry3d> tcp;
+  for (Eigen::Index i = 0; i < q.rows(); ++i) tcp.push_back(kinematics.tcp_pose(q.row(i).transpose()));
+  const robot::BoolVector gripper = batch_checker.gripper_in_collision_batch(tcp, 0.03);
+  ASSERT_EQ(valid.size(), 400);
+  ASSERT_EQ(gripper.size(), 400);
+  int colliding = 0;
+  for (Eigen::Index i = 0; i < q.rows(); ++i) {
+    ASSERT_EQ(valid[i], single.is_valid(q.row(i).transpose(), 0.03)) << i;
+    ASSERT_EQ(gripper[i], single.gripper_in_collision(tcp[i], 0.03)) << i;
+    colliding += !valid[i];
+  }
+  EXPECT_GT(colliding, 40);
+  EXPECT_LT(colliding, 360);
+  EXPECT_EQ(batch_checker.exact_tests(), single.exact_tests());  // the same queries, nothing more
+  q(17, 2) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    batch_checker.is_valid_batch(q, 0.03);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("q[17]: configuration q[2]"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(batch_checker.is_valid_batch(q.topRows(1), -1.0), InvalidInput);  // the opening, first
+  tcp[3].linear() *= 2.0;
+  try {
+    batch_checker.gripper_in_collision_batch(tcp, 0.03);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("tcp_poses[3]: ", 0), 0u) << e.what();
+  }
+}
+
+TEST(RobotGeometry, SharedGeometryIsOnePerModelAndSettings) {
+  const auto a = shared_geometry(panda());
+  EXPECT_EQ(a, shared_geometry(panda()));
+  GeometrySettings surface;
+  surface.solid_links = false;
+  const auto b = shared_geometry(panda(), surface);
+  EXPECT_NE(a, b);
+  EXPECT_FALSE(b->settings().solid_links);
+  EXPECT_EQ(b, shared_geometry(panda(), surface));
+  // Another model object (the same files) gets its own, which lives while its model is held elsewhere.
+  auto other = std::make_shared<const RobotModel>(*panda());
+  std::weak_ptr<const RobotGeometry> watch = shared_geometry(other);
+  EXPECT_NE(watch.lock(), a);
+  shared_geometry(panda());  // a lookup drops only entries nobody can ask for again
+  EXPECT_FALSE(watch.expired());
+  EXPECT_EQ(watch.lock(), shared_geometry(other));
+  other.reset();  // now only the cache and its geometry hold that model: the next lookup drops both
+  shared_geometry(panda());
+  EXPECT_TRUE(watch.expired());
+  GeometrySettings bad;
+  bad.max_spheres_per_link = 0;
+  try {
+    shared_geometry(panda(), bad);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("GeometrySettings.max_spheres_per_link = 0"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(shared_geometry(nullptr), InvalidInput);
+}

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "mofeas/common/error.hpp"
+#include "mofeas/common/random.hpp"
 #include "mofeas/robot/assets.hpp"
 #include "mofeas/robot/ik.hpp"
 #include "mofeas/robot/kinematics.hpp"
@@ -178,6 +179,61 @@ TEST(Ik, DeterministicForSeedAndReportsFailure) {
   const IkResult b2 = solve_ik(kinematics, target, IkSettings{}, 42);
   EXPECT_EQ(b1.iterations, b2.iterations);
   EXPECT_EQ(b1.q, b2.q);
+}
+
+TEST(Kinematics, BatchTcpPosesAreTheSingleOnesAndNameTheBadRow) {
+  const Kinematics kinematics(panda());
+  std::mt19937_64 rng(11);
+  ConfigurationMatrix q(20, panda().dof());
+  for (Eigen::Index i = 0; i < q.rows(); ++i) q.row(i) = random_configuration(panda(), rng).transpose();
+  const std::vector<Eigen::Isometry3d> poses = kinematics.tcp_poses(q);
+  ASSERT_EQ(poses.size(), 20u);
+  for (Eigen::Index i = 0; i < q.rows(); ++i)
+    EXPECT_EQ(poses[i].matrix(), kinematics.tcp_pose(q.row(i).transpose()).matrix()) << "row " << i;
+  EXPECT_TRUE(kinematics.tcp_poses(ConfigurationMatrix(0, panda().dof())).empty());
+  q(13, 3) = 0.5;  // above joint 4's upper limit
+  try {
+    kinematics.tcp_poses(q);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("q[13]: configuration q[3] (panda_joint4) = 0.5"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(kinematics.tcp_poses(ConfigurationMatrix::Zero(2, 6)), InvalidInput);
+}
+
+TEST(Ik, BatchItemIIsSolveIkWithItsItemSeed) {
+  const Kinematics kinematics(panda());
+  std::mt19937_64 rng(12);
+  std::vector<Eigen::Isometry3d> targets;
+  for (int i = 0; i < 12; ++i) targets.push_back(kinematics.tcp_pose(random_configuration(panda(), rng)));
+  targets[5].translation() << 2.0, 0.0, 0.5;  // unreachable: restarts, a failure
+  IkSettings settings;
+  settings.max_restarts = 4;
+  const IkBatchResult batch = solve_ik_batch(kinematics, targets, settings, 99);
+  ASSERT_EQ(batch.q.rows(), 12);
+  ASSERT_EQ(batch.q.cols(), panda().dof());
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    const IkResult one = solve_ik(kinematics, targets[i], settings, common::item_seed(99, i));
+    EXPECT_EQ(batch.q.row(i).transpose(), one.q) << i;
+    EXPECT_EQ(batch.success[i], one.success()) << i;
+    EXPECT_EQ(batch.iterations[i], one.iterations) << i;
+    EXPECT_EQ(batch.attempts[i], one.attempts) << i;
+    EXPECT_EQ(batch.position_error_m[i], one.position_error_m) << i;
+    EXPECT_EQ(batch.orientation_error_rad[i], one.orientation_error_rad) << i;
+  }
+  EXPECT_FALSE(batch.success[5]);
+  EXPECT_EQ(batch.attempts[5], 5);
+  settings.max_iterations = 0;  // validated for an empty batch too
+  EXPECT_THROW(solve_ik_batch(kinematics, {}, settings, 0), InvalidInput);
+  targets[7].linear() *= 2.0;
+  try {
+    solve_ik_batch(kinematics, targets, IkSettings{}, 0);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("targets[7]: IK target rotation is not orthonormal"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(RobotModel, BadInputGivesNamedErrors) {

@@ -11,7 +11,6 @@ import mofeas
 import numpy as np
 import pytest
 from labelling_scenes import reachable_toy_scene, small_label_settings
-from mofeas import _core
 
 small_settings = small_label_settings
 
@@ -72,10 +71,10 @@ def test_opening_is_range_checked():
     for bad in (float("nan"), -1.0, 1e30):
         with pytest.raises(ValueError, match="opening_m"):
             panda.link_poses(mofeas.HOME, bad)
-        with pytest.raises(ValueError, match="opening_m"):
-            _core.plan_rrt_connect(
-                panda, np.zeros((1, 3)) + 2.0, mofeas.HOME, mofeas.HOME, 0, mofeas.RrtConnectSettings(), bad
-            )
+        settings = mofeas.ScenePlanSettings()
+        settings.opening_m = bad
+        with pytest.raises(ValueError, match="ScenePlanSettings.opening_m"):
+            mofeas.plan(panda, np.zeros((1, 3)) + 2.0, mofeas.HOME, mofeas.HOME, 0, settings)
 
 
 @pytest.mark.parametrize(

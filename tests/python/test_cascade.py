@@ -40,9 +40,9 @@ def test_cpp_scores_equal_python_scores(models, family, amortize, native):
     path = models[family]
     module = load_scripted(path)
     cascade = mc.Cascade(path, batch_size=3, amortize_scene=amortize, native_sampling=native)
-    assert cascade.info["family"] == family.split("_")[0]
-    assert cascade.info["amortized"]
-    assert cascade.info["sample_points"] == module.preprocessor.num_points
+    assert cascade.info.family == family.split("_")[0]
+    assert cascade.info.amortized
+    assert cascade.info.sample_points == module.preprocessor.num_points
     for seed, b in [(0, 7), (1, 1), (2, 4)]:
         points, seg, grasps = base_frame_inputs(seed, b)
         with torch.no_grad():
@@ -94,7 +94,7 @@ def test_score_scene_maps_table_frame_like_the_training_data(models, family):
     g_t = g_t.astype(np.float32)
     module = load_scripted(models[family])
     cascade = mc.Cascade(models[family])
-    assert cascade.info["shared_sampling"]
+    assert cascade.info.shared_sampling
     got = cascade.score_scene(pts_t, ids, g_t, base)
     p_b, g_b = table_to_base(pts_t, g_t, base)
     expected = np.zeros(len(g_t), np.float32)
@@ -238,7 +238,7 @@ def test_candidate_order_per_mode(models):
     assert order["rank"] == [2, 4, 0, 3, 5, 1]
     assert order["both"] == [2, 4, 0, 3]
     default = mc.Cascade(models["nnet"], mode="prefilter")
-    assert default.threshold == default.info["threshold"] == 0.0
+    assert default.threshold == default.info.threshold == 0.0
 
 
 @pytest.fixture(scope="module")
@@ -259,25 +259,25 @@ def test_find_feasible_matches_the_labeller_on_the_same_grasps(models, shard_sce
     plane = np.array([0, 0, 1.0, 0])
     cascade = mc.Cascade(models["nnet"], mode="rank", label_settings=settings, seed=5)
     result = cascade.find_feasible(points, ids, grasps, base, table_plane=plane, k=0)
-    stats = result["stats"]
-    assert stats["candidates"] == len(grasps) and stats["candidates_dropped"] == 0
-    assert stats["planner_calls"] == len(grasps) == len(result["calls"])
-    assert result["order"] == cascade.candidate_order(result["logits"])
-    assert [c["grasp_index"] for c in result["calls"]] == result["order"]
-    np.testing.assert_allclose(result["logits"], cascade.score_scene(points, ids, grasps, base), atol=0)
+    stats = result.stats
+    assert stats.candidates == len(grasps) and stats.candidates_dropped == 0
+    assert stats.planner_calls == len(grasps) == len(result.calls)
+    assert result.order == cascade.candidate_order(result.logits)
+    assert [c.grasp_index for c in result.calls] == result.order
+    np.testing.assert_allclose(result.logits, cascade.score_scene(points, ids, grasps, base), atol=0)
     reference = mofeas.label(points, ids, grasps, base, table_plane=plane, settings=settings, seed=5)
-    for c in result["calls"]:
-        i = c["grasp_index"]
-        assert c["seed"] == reference["seed"][i]
-        assert c["feasible"] == bool(reference["feasible"][i])
-        assert c["failure_stage"] == reference["failure_stage"][i]
-        assert c["iterations"] == reference["iterations"][i]
-    feasible_calls = [c for c in result["calls"] if c["feasible"]]
-    assert stats["feasible_found"] == len(feasible_calls) == len(result["feasible"])
+    for c in result.calls:
+        i = c.grasp_index
+        assert c.seed == reference["seed"][i]
+        assert c.feasible == bool(reference["feasible"][i])
+        assert c.failure_stage == reference["failure_stage"][i]
+        assert c.iterations == reference["iterations"][i]
+    feasible_calls = [c for c in result.calls if c.feasible]
+    assert stats.feasible_found == len(feasible_calls) == len(result.feasible)
     for c in feasible_calls:
-        assert c["trajectory"].shape[1] == 7 and len(c["trajectory"]) >= 2
-    assert stats["planner_seconds"] > 0 and stats["classifier_seconds"] > 0
-    assert stats["total_seconds"] >= stats["planner_seconds"] + stats["classifier_seconds"] - 1e-6
+        assert c.trajectory.shape[1] == 7 and len(c.trajectory) >= 2
+    assert stats.planner_seconds > 0 and stats.classifier_seconds > 0
+    assert stats.total_seconds >= stats.planner_seconds + stats.classifier_seconds - 1e-6
 
 
 def test_find_feasible_stops_at_k_and_drops_below_tau(models, shard_scene):
@@ -290,17 +290,17 @@ def test_find_feasible_stops_at_k_and_drops_below_tau(models, shard_scene):
     both = mc.Cascade(models["nnet"], mode="both", threshold=tau, label_settings=settings)
     full = both.find_feasible(points, ids, grasps, base, table_plane=plane, k=0)
     kept = int((logits >= tau).sum())
-    assert full["stats"]["candidates_dropped"] == len(grasps) - kept
-    assert full["stats"]["planner_calls"] == kept
-    assert all(logits[c["grasp_index"]] >= tau for c in full["calls"])
-    assert np.all(np.diff([c["logit"] for c in full["calls"]]) <= 0)
-    assert full["feasible"], "the fixture scene must keep a feasible grasp above tau, or k=1 proves nothing"
+    assert full.stats.candidates_dropped == len(grasps) - kept
+    assert full.stats.planner_calls == kept
+    assert all(logits[c.grasp_index] >= tau for c in full.calls)
+    assert np.all(np.diff([c.logit for c in full.calls]) <= 0)
+    assert full.feasible, "the fixture scene must keep a feasible grasp above tau, or k=1 proves nothing"
     first = both.find_feasible(points, ids, grasps, base, table_plane=plane, k=1)
-    assert first["stats"]["feasible_found"] == 1
+    assert first.stats.feasible_found == 1
     # It stops at the first feasible call of the full run.
-    assert first["stats"]["planner_calls"] == full["feasible"][0] + 1
+    assert first.stats.planner_calls == full.feasible[0] + 1
     empty = both.find_feasible(points, ids, grasps[:0], base, table_plane=plane, k=1)
-    assert empty["stats"]["planner_calls"] == 0 and len(empty["logits"]) == 0
+    assert empty.stats.planner_calls == 0 and len(empty.logits) == 0
 
 
 def test_find_feasible_rejects_nan_grasps_and_empty_clouds(models, shard_scene):

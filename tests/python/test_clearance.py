@@ -122,7 +122,7 @@ def test_contact_flags_agree_with_fcl_on_the_labellers_voxels(target_object):
     for seed in range(3):
         points, seg, grasps = toy_scene(seed, 100, target_object)
         feats = gaps(points, seg, grasps).numpy()
-        base = Scene.from_points(points.double().numpy(), RES, None)
+        base = Scene.from_points(points.double().numpy(), resolution_m=RES)
         for i, row in enumerate(grasps.double().numpy()):
             checker = CollisionChecker(robot, base.without_ball(row[13:16], EPS))
             contacts = checker.gripper_contacts(grasp_tcp_pose(row), float(row[1]))
@@ -148,7 +148,7 @@ def test_pregrasp_flags_agree_with_fcl():
     for seed in range(3):
         points, seg, grasps = toy_scene(seed + 10, 100)
         feats = gaps(points, seg, grasps).numpy()
-        base = Scene.from_points(points.double().numpy(), RES, None)
+        base = Scene.from_points(points.double().numpy(), resolution_m=RES)
         for i, row in enumerate(grasps.double().numpy()):
             checker = CollisionChecker(robot, base.without_ball(row[13:16], EPS))
             fcl.append(checker.gripper_in_collision(grasp_tcp_pose(row, STANDOFF), float(row[1])))
@@ -277,7 +277,7 @@ def test_jaw_rule_features_agree_with_fcl_on_the_jaw_rules_voxels():
             )
             drop = inside & (seg.numpy() == 1)
             removed += int(drop.any())
-            checker = CollisionChecker(robot, Scene.from_points(pts[~drop], RES, None))
+            checker = CollisionChecker(robot, Scene.from_points(pts[~drop], resolution_m=RES))
             links = {link for link, other in checker.gripper_contacts(tcp, float(row[1])) if other == "scene"}
             fcl.append(["panda_hand" in links, "panda_leftfinger" in links, "panda_rightfinger" in links])
             ours.append([feats[i, 0:2].min() == 0, feats[i, 2:4].min() == 0, feats[i, 4:6].min() == 0])

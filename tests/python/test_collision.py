@@ -303,9 +303,64 @@ def test_a_cluster_engulfed_by_the_hand_collides(panda, reference):
         assert surface.is_valid(q, opening)
         assert not surface.gripper_in_collision(tcp, opening)
     assert (
-        mofeas.RobotGeometry(panda).solid_links
-        and not mofeas.RobotGeometry(panda, solid_links=False).solid_links
+        mofeas.RobotGeometry(panda).settings.solid_links
+        and not mofeas.RobotGeometry(panda, solid_links=False).settings.solid_links
+        and not mofeas.RobotGeometry(panda, mofeas.GeometrySettings(solid_links=False)).settings.solid_links
     )
+
+
+def test_settings_structs_reach_every_knob(panda):
+    """The collision settings are plain read-write structs; the keywords replace single fields."""
+    points, table_plane = tabletop_cloud(2000, seed=4)
+    scene_settings = mofeas.SceneSettings(resolution_m=0.02, table_plane=table_plane)
+    scene_settings.distance_field_margin_m = 0.1
+    scene_settings.distance_field_max_cells = 1 << 16
+    scene = mofeas.Scene.from_points(points, scene_settings)
+    got = scene.settings
+    assert (got.resolution_m, got.distance_field_margin_m, got.distance_field_max_cells) == (
+        0.02,
+        0.1,
+        1 << 16,
+    )
+    np.testing.assert_array_equal(got.table_plane, table_plane)
+    coarse = mofeas.Scene.from_points(points, resolution_m=0.02)
+    fine = mofeas.Scene.from_points(points)
+    assert coarse.occupied_leaf_count == scene.occupied_leaf_count < fine.occupied_leaf_count
+    assert coarse.settings.table_plane is None
+    assert mofeas.Scene.from_points(points, scene_settings, resolution_m=0.01).settings.resolution_m == 0.01
+
+    checker_settings = mofeas.CheckerSettings(early_out=False, self_collision=False)
+    checker_settings.early_out_margin_m = 0.002
+    checker = mofeas.CollisionChecker(panda, scene, checker_settings)
+    got = checker.settings
+    assert (got.early_out, got.self_collision, got.early_out_margin_m, got.leaf_test) == (
+        False,
+        False,
+        0.002,
+        True,
+    )
+    assert mofeas.CollisionChecker(panda, scene, checker_settings, early_out=True).settings.early_out
+    q = np.asarray(mofeas.HOME)
+    assert checker.is_valid(q) == mofeas.CollisionChecker(panda, scene).is_valid(q)
+
+    geometry = mofeas.RobotGeometry(panda, mofeas.GeometrySettings(max_spheres_per_link=4))
+    assert geometry.settings == mofeas.GeometrySettings(max_spheres_per_link=4)
+    assert mofeas.CollisionChecker(geometry, scene).is_valid(q) == checker.is_valid(q)
+
+    with pytest.raises(mofeas.InvalidInputError, match=r"SceneSettings\.resolution_m = 0\.5"):
+        mofeas.SceneSettings(resolution_m=0.5).validate()
+    with pytest.raises(mofeas.InvalidInputError, match=r"SceneSettings\.distance_field_margin_m = -1"):
+        mofeas.Scene.from_points(points, mofeas.SceneSettings(distance_field_margin_m=-1.0))
+    with pytest.raises(ValueError, match=r"SceneSettings\.table_plane: expected shape \(4,\)"):
+        scene_settings.table_plane = [0.0, 0.0, 1.0]
+    with pytest.raises(mofeas.InvalidInputError, match=r"CheckerSettings\.early_out_margin_m = 0\.5"):
+        mofeas.CollisionChecker(panda, scene, mofeas.CheckerSettings(early_out_margin_m=0.5))
+    with pytest.raises(mofeas.InvalidInputError, match=r"GeometrySettings\.max_spheres_per_link = 0"):
+        mofeas.RobotGeometry(panda, mofeas.GeometrySettings(max_spheres_per_link=0))
+    with pytest.raises(
+        mofeas.InvalidInputError, match="robot_model: expected a RobotModel or a RobotGeometry"
+    ):
+        mofeas.CollisionChecker("panda", scene)
 
 
 def test_a_cluster_engulfed_by_an_arm_link_collides(panda, reference):

@@ -122,3 +122,16 @@ def test_readme_pip_route_takes_the_pinned_cpu_torch():
     assert len(build) == 1 and build == run and re.fullmatch(r"torch==\d+\.\d+\.\d+", build[0]), (build, run)
     line = next(line for _, line in code_lines(("python3 -m venv",)))
     assert "pip install --extra-index-url https://download.pytorch.org/whl/cpu ." in line, line
+
+
+def test_the_python_api_section_lists_every_public_name():
+    import mofeas
+
+    text = (REPO / "docs" / "architecture.md").read_text()
+    section = text.split("## The Python API", 1)[1].split("\n## ", 1)[0]
+    listed = set(re.findall(r"`(\w+)", section))
+    missing = [n for n in mofeas.__all__ if n != "__version__" and n not in listed]
+    assert not missing, f"docs/architecture.md's Python API section does not list {missing}"
+    for name in ("plan", "farthest_point_sample"):
+        signature, _, prose = (getattr(mofeas, name).__doc__ or "").partition("\n\n")
+        assert signature.startswith(f"{name}(") and len(prose) > 200, f"mofeas.{name}: no real docstring"

@@ -66,7 +66,7 @@ def test_leaf_test_and_early_out_agree_with_fcl_near_obstacles(robot, queries):
     lo, hi = robot.lower_limits, robot.upper_limits
     total = collisions = 0
     for index, q in enumerate(queries):
-        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        scene = _core.Scene.from_points(q["points"], resolution_m=0.01, table_plane=q["table_plane"])
         exact = _core.CollisionChecker(robot, scene, early_out=False)
         leaf = _core.CollisionChecker(robot, scene)
         traversal = _core.CollisionChecker(robot, scene, leaf_test=False)
@@ -90,7 +90,7 @@ def test_edge_certificate_is_sound(robot, queries):
     lo, hi = robot.lower_limits, robot.upper_limits
     certified = checked = 0
     for index, q in enumerate(queries):
-        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        scene = _core.Scene.from_points(q["points"], resolution_m=0.01, table_plane=q["table_plane"])
         exact = _core.CollisionChecker(robot, scene, early_out=False)
         fast = _core.CollisionChecker(robot, scene)
         rng = np.random.default_rng(7 + index)
@@ -112,7 +112,7 @@ def test_edge_certificate_is_sound(robot, queries):
 
 
 def test_free_extent_rejects_bad_input(robot, queries):
-    scene = _core.Scene.from_points(queries[0]["points"], 0.01, queries[0]["table_plane"])
+    scene = _core.Scene.from_points(queries[0]["points"], table_plane=queries[0]["table_plane"])
     checker = _core.CollisionChecker(robot, scene)
     with pytest.raises(ValueError, match="direction"):
         checker.free_extent(np.asarray(mofeas.HOME), [np.nan] * 7, OPENING)
@@ -124,16 +124,21 @@ def test_planner_results_do_not_depend_on_the_levers(robot, queries):
     settings = []
     for leaf_test in (False, True):
         for certified in (False, True):
-            s = _core.RrtConnectSettings()
-            s.max_iterations = 1500
-            s.certified_edges = certified
-            settings.append((leaf_test, s))
-    no_memo = _core.RrtConnectSettings()  # every validity query made (the memo of valid states off)
-    no_memo.max_iterations = 1500
-    no_memo.remember_valid_states = False
-    settings.append((True, no_memo))
+            s = mofeas.ScenePlanSettings()
+            s.planner.max_iterations = 1500
+            s.planner.certified_edges = certified
+            s.checker.leaf_test = leaf_test
+            settings.append(s)
+    no_memo = mofeas.ScenePlanSettings()  # every validity query made (the memo of valid states off)
+    no_memo.planner.max_iterations = 1500
+    no_memo.planner.remember_valid_states = False
+    settings.append(no_memo)
+    for s in settings:
+        s.opening_m = OPENING
     for q in queries:
-        scene = _core.Scene.from_points(q["points"], 0.01, q["table_plane"])
+        for s in settings:
+            s.scene.table_plane = q["table_plane"]
+        scene = _core.Scene.from_points(q["points"], resolution_m=0.01, table_plane=q["table_plane"])
         checker = _core.CollisionChecker(robot, scene, early_out=False)
         rng = np.random.default_rng(3)
         goals = [q["goal"]]
@@ -142,31 +147,17 @@ def test_planner_results_do_not_depend_on_the_levers(robot, queries):
             if checker.is_valid(g, OPENING):
                 goals.append(g)
         for goal in goals:
-            outs = [
-                _core.plan_rrt_connect(
-                    robot,
-                    q["points"],
-                    mofeas.HOME,
-                    goal,
-                    11,
-                    s,
-                    OPENING,
-                    q["table_plane"],
-                    0.01,
-                    leaf_test=leaf,
-                )
-                for leaf, s in settings
-            ]
+            outs = [mofeas.plan(robot, q["points"], mofeas.HOME, goal, 11, s) for s in settings]
             for out in outs[1:]:
-                assert out["status"] == outs[0]["status"]
-                assert out["iterations"] == outs[0]["iterations"]
-                assert np.array_equal(out["path"], outs[0]["path"])
-            assert outs[0]["validity_queries"] > 0 and outs[3]["certificate_queries"] > 0
+                assert out.status == outs[0].status
+                assert out.iterations == outs[0].iterations
+                assert np.array_equal(out.path, outs[0].path)
+            assert outs[0].validity_queries > 0 and outs[3].certificate_queries > 0
             # the memo answers only repeats: with it off those become queries, one for one
-            assert outs[4]["memo_hits"] == 0
-            assert outs[2]["validity_queries"] + outs[2]["memo_hits"] == outs[4]["validity_queries"]
-            if outs[0]["status"] == "budget_exhausted" and goal is q["goal"]:
-                assert outs[2]["memo_hits"] > 0  # a failure re-checks its goal tree's states
+            assert outs[4].memo_hits == 0
+            assert outs[2].validity_queries + outs[2].memo_hits == outs[4].validity_queries
+            if outs[0].status == "budget_exhausted" and goal is q["goal"]:
+                assert outs[2].memo_hits > 0  # a failure re-checks its goal tree's states
 
 
 @pytest.fixture(scope="module")

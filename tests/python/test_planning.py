@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""RRT-Connect through the bindings, checked with the independent collision path (is_valid_batch)."""
+"""RRT-Connect in a scene (mofeas.plan), checked with the independent collision path (is_valid_batch)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import mofeas
 import numpy as np
 import pytest
 from labelling_scenes import blob
-from mofeas import _core
 
 
 def _goal():
@@ -25,9 +24,9 @@ def test_plan_around_a_blob_is_valid_at_fine_resolution(panda):
     checker = mofeas.CollisionChecker(panda, scene)
     line = np.linspace(mofeas.HOME, _goal(), 200)
     assert not checker.is_valid_batch(line, 0.0).all()  # the straight line is blocked
-    out = _core.plan_rrt_connect(panda, points, mofeas.HOME, _goal(), 4)
-    assert out["success"], out["status"]
-    path = out["path"]
+    out = mofeas.plan(panda, points, mofeas.HOME, _goal(), 4)
+    assert out.success, out.status
+    path = out.path
     np.testing.assert_allclose(path[0], mofeas.HOME)
     np.testing.assert_allclose(path[-1], _goal())
     dense = np.concatenate(
@@ -37,20 +36,54 @@ def test_plan_around_a_blob_is_valid_at_fine_resolution(panda):
         ]
     )
     assert checker.is_valid_batch(dense, 0.0).all()
-    again = _core.plan_rrt_connect(panda, points, mofeas.HOME, _goal(), 4)
-    np.testing.assert_array_equal(again["path"], path)  # per-query seed
+    again = mofeas.plan(panda, points, mofeas.HOME, _goal(), 4)
+    np.testing.assert_array_equal(again.path, path)  # per-query seed
+    assert again.exact_tests == out.exact_tests and again.validity_queries == out.validity_queries > 0
 
 
 def test_budget_is_exact_and_invalid_goal_is_caught(panda):
-    settings = mofeas.RrtConnectSettings()
-    settings.max_iterations = 123
+    settings = mofeas.ScenePlanSettings()
+    settings.planner.max_iterations = 123
+    settings.blocked_joint = mofeas.JointWall(0, 0.4, 0.6)
     points = np.array([[2.0, 2.0, 2.0]])
-    out = _core.plan_rrt_connect(
-        panda, points, mofeas.HOME, _goal(), 1, settings, 0.0, None, 0.01, (0, 0.4, 0.6)
-    )
-    assert out["status"] == "budget_exhausted" and out["iterations"] == 123
+    out = mofeas.plan(panda, points, mofeas.HOME, _goal(), 1, settings)
+    assert out.status == "budget_exhausted" and out.iterations == 123
+    assert out.path.shape == (0, panda.dof)
     goal_points = panda.fk(_goal()[None])[0][:3, 3][None]
-    out = _core.plan_rrt_connect(panda, goal_points, mofeas.HOME, _goal(), 1)
-    assert out["status"] == "invalid_goal" and out["iterations"] == 0
+    out = mofeas.plan(panda, goal_points, mofeas.HOME, _goal(), 1)
+    assert out.status == "invalid_goal" and out.iterations == 0
     with pytest.raises(ValueError, match="goal"):
-        _core.plan_rrt_connect(panda, points, mofeas.HOME, np.zeros(6), 1)
+        mofeas.plan(panda, points, mofeas.HOME, np.zeros(6), 1)
+
+
+def test_plan_settings_are_validated_with_their_names(panda):
+    points = np.array([[2.0, 2.0, 2.0]])
+    for edit, match in (
+        (
+            lambda s: setattr(s.blocked_joint, "joint", panda.dof),
+            r"ScenePlanSettings\.blocked_joint\.joint = 7",
+        ),
+        (
+            lambda s: setattr(s.planner, "max_iterations", 0),
+            r"ScenePlanSettings\.planner\.max_iterations = 0",
+        ),
+        (lambda s: setattr(s.scene, "resolution_m", 0.5), r"ScenePlanSettings\.scene\.resolution_m = 0\.5"),
+        (lambda s: setattr(s.checker, "early_out_margin_m", -1.0), r"checker\.early_out_margin_m = -1"),
+        (lambda s: setattr(s.geometry, "max_spheres_per_link", 0), r"geometry\.max_spheres_per_link = 0"),
+    ):
+        settings = mofeas.ScenePlanSettings()
+        edit(settings)
+        with pytest.raises(mofeas.InvalidInputError, match=match):
+            mofeas.plan(panda, points, mofeas.HOME, _goal(), 1, settings)
+
+
+def test_plan_keeps_its_trees_when_asked(panda):
+    settings = mofeas.ScenePlanSettings()
+    settings.planner.keep_trees = True
+    settings.planner.max_iterations = 50
+    settings.blocked_joint = mofeas.JointWall(0, 0.4, 0.6)
+    out = mofeas.plan(panda, np.array([[2.0, 2.0, 2.0]]), mofeas.HOME, _goal(), 1, settings)
+    states, parent, tag = out.tree_states, out.tree_parent, out.tree_tag
+    assert states.shape[1] == panda.dof and len(states) == len(parent) == len(tag) > 2
+    assert set(tag.tolist()) == {1, 2} and (parent < np.arange(len(parent))).all()
+    assert not ((states[:, 0] > 0.4) & (states[:, 0] < 0.6)).any()  # nothing inside the wall

@@ -61,9 +61,9 @@ def test_ik_round_trip_solves_99_percent_within_tolerance_and_limits(panda):
     targets = panda.fk(configurations)
     settings = mofeas.IkSettings()
     result = panda.ik_batch(targets, seed=0, settings=settings)
-    solved = result["success"]
+    solved = result.success
     assert solved.mean() >= 0.99, f"solved {solved.mean():.3%}"
-    q = result["q"][solved]
+    q = result.q[solved]
     lower, upper = np.asarray(panda.lower_limits), np.asarray(panda.upper_limits)
     assert np.all(q >= lower) and np.all(q <= upper)
     reached = panda.fk(q)  # independent re-evaluation of the solutions
@@ -73,15 +73,19 @@ def test_ik_round_trip_solves_99_percent_within_tolerance_and_limits(panda):
         np.linalg.norm(pin.log3(r @ t.T)) for r, t in zip(reached[:, :3, :3], targets[solved, :3, :3])
     ]
     assert max(rotation_error) <= settings.orientation_tolerance_rad
-    print(f"IK solved {solved.sum()}/{len(solved)}; mean iterations {result['iterations'].mean():.1f}")
+    print(f"IK solved {solved.sum()}/{len(solved)}; mean iterations {result.iterations.mean():.1f}")
 
 
 def test_ik_is_deterministic_and_seed_dependent(panda):
     targets = panda.fk(random_configurations(panda, 50, seed=5))
     a = panda.ik_batch(targets, seed=7)
     b = panda.ik_batch(targets, seed=7)
-    np.testing.assert_array_equal(a["q"], b["q"])
-    np.testing.assert_array_equal(a["iterations"], b["iterations"])
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.iterations, b.iterations)
+    assert not a.q.flags.writeable and len(a) == 50 and a.success.dtype == np.bool_
+    prefix = panda.ik_batch(targets[:10], seed=7)  # an item's result does not depend on the others
+    for field in ("q", "success", "iterations", "attempts", "position_error_m", "orientation_error_rad"):
+        np.testing.assert_array_equal(getattr(prefix, field), getattr(a, field)[:10])
     single = panda.ik(targets[0], seed=3)
     again = panda.ik(targets[0], seed=3)
     np.testing.assert_array_equal(single.q, again.q)

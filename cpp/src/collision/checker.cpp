@@ -847,6 +847,39 @@ bool CollisionChecker::gripper_in_collision(const Eigen::Isometry3d& tcp_pose, d
   return d.any_contact(false, nullptr);
 }
 
+robot::BoolVector CollisionChecker::is_valid_batch(const Eigen::Ref<const robot::ConfigurationMatrix>& q,
+                                                   double opening_m) {
+  Impl& d = *impl_;
+  d.check_opening(opening_m);
+  const int dof = model().dof();
+  if (q.cols() != dof)
+    throw InvalidInput("q: configurations have " + std::to_string(q.cols()) + " values, robot '" + model().name() +
+                       "' has " + std::to_string(dof) + " joints");
+  for (Eigen::Index i = 0; i < q.rows(); ++i) {
+    try {
+      d.check_q(q.row(i).transpose());
+    } catch (const InvalidInput& error) {
+      throw InvalidInput("q[" + std::to_string(i) + "]: " + error.what());
+    }
+  }
+  robot::BoolVector out(q.rows());
+  for (Eigen::Index i = 0; i < q.rows(); ++i) out[i] = is_valid_unchecked(q.row(i).data(), opening_m);
+  return out;
+}
+
+robot::BoolVector CollisionChecker::gripper_in_collision_batch(const std::vector<Eigen::Isometry3d>& tcp_poses,
+                                                               double opening_m) {
+  robot::BoolVector out(static_cast<Eigen::Index>(tcp_poses.size()));
+  for (std::size_t i = 0; i < tcp_poses.size(); ++i) {
+    try {
+      out[static_cast<Eigen::Index>(i)] = gripper_in_collision(tcp_poses[i], opening_m);
+    } catch (const InvalidInput& error) {
+      throw InvalidInput("tcp_poses[" + std::to_string(i) + "]: " + error.what());
+    }
+  }
+  return out;
+}
+
 std::vector<Contact> CollisionChecker::gripper_contacts(const Eigen::Isometry3d& tcp_pose, double opening_m) {
   Impl& d = *impl_;
   d.check_pose(tcp_pose);

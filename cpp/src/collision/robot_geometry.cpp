@@ -10,12 +10,14 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <mutex>
 #include <set>
 #include <sstream>
 
 #include "internal.hpp"
 #include "mofeas/common/error.hpp"
 #include "mofeas/common/random.hpp"
+#include "mofeas/common/validate.hpp"
 
 namespace mofeas::collision {
 namespace {
@@ -370,6 +372,34 @@ fcl::AABB<double> local_aabb_of(const fcl::CollisionGeometry<double>& geometry) 
 }
 }  // namespace
 
+void GeometrySettings::validate(const std::string& prefix) const {
+  if (max_spheres_per_link < 1) common::bad_setting(prefix, "max_spheres_per_link", max_spheres_per_link, ">= 1");
+}
+
+std::shared_ptr<const RobotGeometry> shared_geometry(const std::shared_ptr<const robot::RobotModel>& model,
+                                                     const GeometrySettings& settings) {
+  if (!model) throw InvalidInput("shared_geometry: model is null");
+  struct Entry {
+    const robot::RobotModel* key;
+    GeometrySettings settings;
+    std::weak_ptr<const robot::RobotModel> model;  ///< Its use count: the geometry's reference + everyone else's.
+    std::shared_ptr<const RobotGeometry> geometry;
+  };
+  static std::mutex mutex;
+  static std::vector<Entry> cache;
+  const std::lock_guard<std::mutex> lock(mutex);
+  // An entry nobody can ask for again: its geometry is held only here and its model only by that geometry.
+  // (Copies of a cached geometry are made only under this lock, so the counts cannot rise meanwhile.)
+  cache.erase(std::remove_if(cache.begin(), cache.end(),
+                             [](const Entry& e) { return e.geometry.use_count() == 1 && e.model.use_count() == 1; }),
+              cache.end());
+  for (const Entry& e : cache)
+    if (e.key == model.get() && e.settings == settings) return e.geometry;
+  std::shared_ptr<const RobotGeometry> geometry = RobotGeometry::build(model, settings);
+  cache.push_back({model.get(), settings, model, geometry});
+  return geometry;
+}
+
 RobotGeometry::RobotGeometry(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 RobotGeometry::~RobotGeometry() = default;
 const robot::RobotModel& RobotGeometry::model() const { return *impl_->model; }
@@ -378,8 +408,7 @@ const GeometrySettings& RobotGeometry::settings() const { return impl_->settings
 std::shared_ptr<const RobotGeometry> RobotGeometry::build(std::shared_ptr<const robot::RobotModel> model,
                                                           const GeometrySettings& settings) {
   if (!model) throw InvalidInput("RobotGeometry::build: model is null");
-  if (settings.max_spheres_per_link < 1)
-    throw InvalidInput("max_spheres_per_link: must be >= 1, got " + std::to_string(settings.max_spheres_per_link));
+  settings.validate();
   auto impl = std::make_unique<Impl>();
   impl->model = model;
   impl->settings = settings;

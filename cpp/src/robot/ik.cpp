@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <string>
 
 #include "mofeas/common/error.hpp"
 #include "mofeas/common/random.hpp"
@@ -138,6 +139,36 @@ IkResult solve_ik(const Kinematics& kinematics, const Eigen::Isometry3d& target,
   }
   best.status = IkStatus::kNotConverged;
   return best;
+}
+
+IkBatchResult solve_ik_batch(const Kinematics& kinematics, const std::vector<Eigen::Isometry3d>& targets,
+                             const IkSettings& settings, std::uint64_t seed) {
+  settings.validate();
+  const Eigen::Index n = static_cast<Eigen::Index>(targets.size());
+  const int dof = kinematics.model().dof();
+  IkBatchResult out;
+  out.q.resize(n, dof);
+  out.success.resize(n);
+  out.iterations.resize(n);
+  out.attempts.resize(n);
+  out.position_error_m.resize(n);
+  out.orientation_error_rad.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    IkResult result;
+    try {
+      result = solve_ik(kinematics, targets[static_cast<std::size_t>(i)], settings,
+                        common::item_seed(seed, static_cast<std::uint64_t>(i)));
+    } catch (const InvalidInput& error) {
+      throw InvalidInput("targets[" + std::to_string(i) + "]: " + error.what());
+    }
+    out.q.row(i) = result.q.transpose();
+    out.success[i] = result.success();
+    out.iterations[i] = result.iterations;
+    out.attempts[i] = result.attempts;
+    out.position_error_m[i] = result.position_error_m;
+    out.orientation_error_rad[i] = result.orientation_error_rad;
+  }
+  return out;
 }
 
 }  // namespace mofeas::robot

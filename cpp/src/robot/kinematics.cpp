@@ -3,6 +3,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
+
+#include "mofeas/common/error.hpp"
 
 namespace mofeas::robot {
 namespace {
@@ -83,6 +86,22 @@ Eigen::Isometry3d Kinematics::tcp_pose_unchecked(const double* q) const {
 Eigen::Isometry3d Kinematics::tcp_pose(const Eigen::VectorXd& q) const {
   model_->check_configuration(q);
   return tcp_pose_unchecked(q.data());
+}
+
+std::vector<Eigen::Isometry3d> Kinematics::tcp_poses(const Eigen::Ref<const ConfigurationMatrix>& q) const {
+  if (q.cols() != model_->dof())
+    throw InvalidInput("q: configurations have " + std::to_string(q.cols()) + " values, robot '" + model_->name() +
+                       "' has " + std::to_string(model_->dof()) + " joints");
+  for (Eigen::Index i = 0; i < q.rows(); ++i) {
+    try {
+      model_->check_configuration(q.row(i).transpose());
+    } catch (const InvalidInput& error) {
+      throw InvalidInput("q[" + std::to_string(i) + "]: " + error.what());
+    }
+  }
+  std::vector<Eigen::Isometry3d> out(static_cast<std::size_t>(q.rows()));
+  for (Eigen::Index i = 0; i < q.rows(); ++i) out[static_cast<std::size_t>(i)] = tcp_pose_unchecked(q.row(i).data());
+  return out;
 }
 
 void Kinematics::tcp_pose_and_jacobian_unchecked(const double* q, Eigen::Isometry3d& tcp, Jacobian& jac) const {

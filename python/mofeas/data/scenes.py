@@ -408,7 +408,7 @@ def _home_is_clear(fixtures: list, base: np.ndarray) -> bool:
     pts = np.concatenate([_surface_points(f.mesh(), 0.008) for f in fixtures])
     inv = np.linalg.inv(base)
     pts = pts @ inv[:3, :3].T + inv[:3, 3]
-    checker = _core.CollisionChecker(mofeas.load_panda(), _core.Scene.from_points(pts, 0.01))
+    checker = _core.CollisionChecker(mofeas.load_panda(), _core.Scene.from_points(pts, resolution_m=0.01))
     return bool(checker.is_valid(mofeas.HOME))
 
 

@@ -23,6 +23,14 @@ struct GeometrySettings {
   /// mesh's triangle surface (fcl::BVHModel), which misses obstacles that touch no triangle; kept for
   /// comparison only.
   bool solid_links = true;
+
+  /// Valid ranges: max_spheres_per_link >= 1. Throws mofeas::InvalidInput naming `prefix` + the field.
+  /// RobotGeometry::build() calls it.
+  void validate(const std::string& prefix = "GeometrySettings.") const;
+  /// Field by field (every field above): shared_geometry() shares a geometry between equal settings.
+  bool operator==(const GeometrySettings& other) const {
+    return max_spheres_per_link == other.max_spheres_per_link && solid_links == other.solid_links;
+  }
 };
 
 /// FCL collision geometry of every robot link, built once from the model's meshes and primitives.
@@ -44,6 +52,13 @@ class RobotGeometry {
   explicit RobotGeometry(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };
+
+/// The one RobotGeometry of (model, settings) in this process: built on first use, then shared by every
+/// caller asking for the same model object and settings (the Python bindings, the labeller, the cascade), so
+/// a model's meshes are read once. The cache keeps a geometry while its model is in use elsewhere (held by
+/// anyone but the geometry itself) and drops it afterwards. Thread-safe; throws what build() throws.
+std::shared_ptr<const RobotGeometry> shared_geometry(const std::shared_ptr<const robot::RobotModel>& model,
+                                                     const GeometrySettings& settings = {});
 
 /// Obstacles given as points with a clearance: a robot link touches them when it comes within
 /// `clearance_m` of a point (FCL: the link's solid against a sphere of that radius; a point inside the
@@ -137,6 +152,9 @@ class CollisionChecker {
   bool is_valid(const Eigen::VectorXd& q, double opening_m = 0.0);
   /// As is_valid without validation: q points to model().dof() finite in-limit values.
   bool is_valid_unchecked(const double* q, double opening_m);
+  /// is_valid of every row of q (N, dof), in row order. Validates the opening, then every row (InvalidInput
+  /// naming the row, "q[i]: ..."), before the first check.
+  robot::BoolVector is_valid_batch(const Eigen::Ref<const robot::ConfigurationMatrix>& q, double opening_m = 0.0);
 
   /// Validity of q with a certificate for the straight motion through it (docs/labeller.md, "Certified
   /// edges"). Returns -1 if q is in contact (the exact verdict of is_valid_unchecked), otherwise the
@@ -159,6 +177,8 @@ class CollisionChecker {
   /// The gripper is the nearest TCP ancestor carrying finger joints (panda_hand) with its subtree.
   /// Throws InvalidInput on a non-finite pose, a rotation block that is not a rotation, or a bad opening.
   bool gripper_in_collision(const Eigen::Isometry3d& tcp_pose, double opening_m);
+  /// gripper_in_collision of every pose, in order (InvalidInput naming the pose, "tcp_poses[i]: ...").
+  robot::BoolVector gripper_in_collision_batch(const std::vector<Eigen::Isometry3d>& tcp_poses, double opening_m);
   std::vector<Contact> gripper_contacts(const Eigen::Isometry3d& tcp_pose, double opening_m);
 
   /// Throws mofeas::InvalidInput naming the value if q (size, finite, limits) or the opening

@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "mofeas/robot/kinematics.hpp"
 
@@ -48,5 +49,21 @@ struct IkResult {
 /// target or an invalid initial configuration.
 IkResult solve_ik(const Kinematics& kinematics, const Eigen::Isometry3d& target, const IkSettings& settings,
                   std::uint64_t seed, const Eigen::VectorXd* initial = nullptr);
+
+/// The results of solve_ik_batch, one row or entry per target, in the targets' order.
+struct IkBatchResult {
+  ConfigurationMatrix q;                  ///< (N, dof): each item's best configuration (IkResult::q).
+  BoolVector success;                     ///< (N,)
+  Eigen::VectorXi iterations;             ///< (N,): IkResult::iterations.
+  Eigen::VectorXi attempts;               ///< (N,): IkResult::attempts.
+  Eigen::VectorXd position_error_m;       ///< (N,)
+  Eigen::VectorXd orientation_error_rad;  ///< (N,)
+};
+
+/// IK of every target from the model's home: item i is solve_ik(kinematics, targets[i], settings,
+/// common::item_seed(seed, i)), so an item's result does not depend on the others. Validates the settings
+/// first (for an empty batch too); a bad target throws InvalidInput naming it ("targets[i]: ..."). Thread-safe.
+IkBatchResult solve_ik_batch(const Kinematics& kinematics, const std::vector<Eigen::Isometry3d>& targets,
+                             const IkSettings& settings, std::uint64_t seed);
 
 }  // namespace mofeas::robot

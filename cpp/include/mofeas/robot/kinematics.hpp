@@ -28,6 +28,9 @@ class Kinematics {
   /// Pose of the tip (TCP) link. Validates q.
   Eigen::Isometry3d tcp_pose(const Eigen::VectorXd& q) const;
   Eigen::Isometry3d tcp_pose_unchecked(const double* q) const;
+  /// TCP poses of every row of q (N, dof), in row order. Validates every row first (InvalidInput naming the
+  /// row, "q[i]: ...").
+  std::vector<Eigen::Isometry3d> tcp_poses(const Eigen::Ref<const ConfigurationMatrix>& q) const;
 
   /// Geometric Jacobian of the TCP in the base frame: rows 0-2 linear velocity, rows 3-5 angular.
   Jacobian jacobian(const Eigen::VectorXd& q) const;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #pragma once
 
+#include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <map>
 #include <set>
@@ -9,6 +10,11 @@
 #include <vector>
 
 namespace mofeas::robot {
+
+/// Joint configurations, one per row: (N, dof), row-major (numpy's layout).
+using ConfigurationMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+/// One verdict per item of a batch.
+using BoolVector = Eigen::Array<bool, Eigen::Dynamic, 1>;
 
 /// One collision primitive of a link, in the link frame.
 struct CollisionShape {
