@@ -24,13 +24,13 @@ test-fast: setup
 lint: setup lint-only
 
 lint-only:
-	$(PY) -m ruff check python tests tools experiments examples
-	$(PY) -m ruff format --check python tests tools experiments examples
+	$(PY) -m ruff check python tests tools experiments examples cmake
+	$(PY) -m ruff format --check python tests tools experiments examples cmake
 	git ls-files '*.cpp' '*.hpp' | xargs .venv/bin/clang-format --dry-run --Werror
 
 format: setup
-	$(PY) -m ruff check --fix python tests tools experiments examples
-	$(PY) -m ruff format python tests tools experiments examples
+	$(PY) -m ruff check --fix python tests tools experiments examples cmake
+	$(PY) -m ruff format python tests tools experiments examples cmake
 	git ls-files '*.cpp' '*.hpp' | xargs .venv/bin/clang-format -i
 
 test-cpp: setup

@@ -87,6 +87,37 @@ if(MOFEAS_BUILD_PYTHON)
                                            INSTALL_RPATH "$ORIGIN/../torch/lib;${MOFEAS_TORCH_LIB_DIR}")
   endif()
   install(TARGETS _core LIBRARY DESTINATION mofeas COMPONENT python)
+
+  # The type stub of the just-built module, _core.pyi next to it (and in the wheel, with python/mofeas/py.typed):
+  # pybind11-stubgen (pinned in pyproject's build requirements) run on the built file after every build of it;
+  # an unnamed C++ type or default in a signature fails the build (cmake/run_stubgen.py).
+  execute_process(
+    COMMAND ${Python_EXECUTABLE} -c "import importlib.metadata as m; print(m.version('pybind11-stubgen'))"
+    OUTPUT_VARIABLE _stubgen_version OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE _stubgen_missing)
+  if(_stubgen_missing)
+    message(FATAL_ERROR "pybind11-stubgen is not installed for ${Python_EXECUTABLE} (it writes mofeas/_core.pyi): "
+                        "${Python_EXECUTABLE} -m pip install pybind11-stubgen==3.0.0 (pyproject.toml's build "
+                        "requirements), or configure with -DMOFEAS_BUILD_PYTHON=OFF")
+  elseif(NOT _stubgen_version VERSION_EQUAL 3.0.0)
+    message(WARNING "pybind11-stubgen ${_stubgen_version}: the stubs are pinned to 3.0.0 (pyproject.toml)")
+  endif()
+  set(_stubgen_torch "")
+  if(MOFEAS_HAVE_TORCH)
+    set(_stubgen_torch --torch)
+  endif()
+  add_custom_command(
+    OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi
+    COMMAND ${Python_EXECUTABLE} ${PROJECT_SOURCE_DIR}/cmake/run_stubgen.py
+            --module $<TARGET_FILE:_core> --errors ${PROJECT_SOURCE_DIR}/python/mofeas/errors.py
+            --out ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi ${_stubgen_torch}
+            # bind_labelling.cpp's LabelSettings defaults have no Python description yet (py::arg_v): the only
+            # invalid expressions let through; they print as `...`.
+            --ignore-invalid-expressions "^<mofeas\\._core\\.LabelSettings object at 0x[0-9a-fA-F]+>$"
+    DEPENDS _core ${PROJECT_SOURCE_DIR}/cmake/run_stubgen.py ${PROJECT_SOURCE_DIR}/python/mofeas/errors.py
+    COMMENT "pybind11-stubgen: _core.pyi"
+    VERBATIM)
+  add_custom_target(_core_stub ALL DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi DESTINATION mofeas COMPONENT python)
 endif()
 
 if(MOFEAS_BUILD_APPS)

@@ -31,9 +31,9 @@ pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
 quiet() { "$@" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2); }
 
 # The build's own requirements (torch: the C++ cascade links its libtorch); the rest comes with the project.
-if ! .venv/bin/python -c "import torch, scikit_build_core, pybind11" 2>/dev/null; then
-  echo "[setup] installing the build requirements (torch==2.13.0 CPU, scikit-build-core, pybind11)"
-  quiet "${pip[@]}" install "torch==2.13.0" "scikit-build-core>=0.10" "pybind11>=2.12" numpy
+if ! .venv/bin/python -c "import torch, scikit_build_core, pybind11, pybind11_stubgen" 2>/dev/null; then
+  echo "[setup] installing the build requirements (torch==2.13.0 CPU, scikit-build-core, pybind11, pybind11-stubgen)"
+  quiet "${pip[@]}" install "torch==2.13.0" "scikit-build-core>=0.10" "pybind11>=2.12" numpy "pybind11-stubgen==3.0.0"
 fi
 
 # The project with its dependencies and the test and ray extras: rebuilt only when a tracked build input

@@ -13,6 +13,7 @@ import json
 import pathlib
 import subprocess
 import sys
+import zipfile
 
 import hidden_tree
 import pytest
@@ -113,6 +114,14 @@ def test_the_source_tree_is_out_of_reach(env):
     r = hidden(env, "sh", "-c", f"ls -A {REPO} | wc -l; test -e {REPO}/.venv && echo venv || echo no-venv")
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["0", "no-venv"]
+
+
+def test_the_wheel_ships_the_type_stub(env):
+    names = set(zipfile.ZipFile(env["wheel"]).namelist())
+    assert {"mofeas/_core.pyi", "mofeas/py.typed"} <= names, sorted(
+        n for n in names if n.startswith("mofeas/_")
+    )
+    assert "class ScenePlanResult" in (env["site"] / "mofeas" / "_core.pyi").read_text()
 
 
 def test_import_mofeas_uses_the_installed_package(env):
