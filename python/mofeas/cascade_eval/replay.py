@@ -290,8 +290,8 @@ def replay_model(
     inf_mean = float(secs[~feas].mean()) if (~feas).any() else float("nan")
     return {
         "model": str(model),
-        "family": cascade.info["family"],
-        "threshold": cascade.info["threshold"],
+        "family": cascade.info.family,
+        "threshold": cascade.info.threshold,
         "batch1_latency": latency_stats(lat),
         "batch1_speedup_vs_infeasible_planner": inf_mean / float(np.mean(lat)) if len(lat) else float("nan"),
         "throughput_candidates_per_s": float(valid.sum() / classifier_total)
@@ -330,23 +330,23 @@ def live_check(
             k=1,
             seeds=[int(x) for x in sc.seeds[idx]],
         )
-        st = r["stats"]
-        calls += st["planner_calls"]
-        planner += st["planner_seconds"]
-        classifier += st["classifier_seconds"]
-        total += st["total_seconds"]
+        st = r.stats
+        calls += st.planner_calls
+        planner += st.planner_seconds
+        classifier += st.classifier_seconds
+        total += st.total_seconds
         # the replay of the same rule: kept candidates by decreasing score until the first stored feasible
-        lg = np.asarray(r["logits"])
+        lg = np.asarray(r.logits)
         ranked = np.argsort(-lg, kind="stable")
         kept = ranked[lg[ranked] >= tau_used]
         feas = sc.feasible[idx][kept]
         m = int(np.argmax(feas)) + 1 if feas.any() else len(kept)
         replay_calls += m
         replay_seconds += float(sc.planner_seconds[idx][kept[:m]].sum())
-        scenes_matching += int(m == st["planner_calls"])
-        for c in r["calls"]:
+        scenes_matching += int(m == st.planner_calls)
+        for c in r.calls:
             verdicts += 1
-            verdicts_agree += int(bool(c["feasible"]) == bool(sc.feasible[idx][c["grasp_index"]]))
+            verdicts_agree += int(bool(c.feasible) == bool(sc.feasible[idx][c.grasp_index]))
     return {
         "mode": "both",
         "k": 1,
