@@ -113,9 +113,6 @@ if(MOFEAS_BUILD_PYTHON)
     COMMAND ${Python_EXECUTABLE} ${PROJECT_SOURCE_DIR}/cmake/run_stubgen.py
             --module $<TARGET_FILE:_core> --errors ${PROJECT_SOURCE_DIR}/python/mofeas/errors.py
             --out ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi ${_stubgen_torch}
-            # bind_labelling.cpp's LabelSettings defaults have no Python description yet (py::arg_v): the only
-            # invalid expressions let through; they print as `...`.
-            --ignore-invalid-expressions "^<mofeas\\._core\\.LabelSettings object at 0x[0-9a-fA-F]+>$"
     DEPENDS _core ${PROJECT_SOURCE_DIR}/cmake/run_stubgen.py ${PROJECT_SOURCE_DIR}/python/mofeas/errors.py
     COMMENT "pybind11-stubgen: _core.pyi"
     VERBATIM)

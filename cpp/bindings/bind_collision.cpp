@@ -15,11 +15,6 @@
 
 namespace mofeas::bindings {
 
-/// collision::shared_geometry with the default settings, for bind_labelling.cpp (which declares it).
-std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_ptr<robot::RobotModel>& model) {
-  return collision::shared_geometry(model);
-}
-
 namespace {
 
 using collision::CheckerSettings;

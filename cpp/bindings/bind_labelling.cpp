@@ -17,8 +17,6 @@
 
 namespace mofeas::bindings {
 
-std::shared_ptr<const collision::RobotGeometry> geometry_for(const std::shared_ptr<robot::RobotModel>& model);
-
 using labelling::LabelSettings;
 
 namespace {
@@ -40,6 +38,14 @@ struct SceneLabelsResult {
   py::array_t<double> cause_q;
   py::array_t<bool> capped;
   py::object trees = py::none();
+};
+
+/// What `gripper_solids` returns (GripperSolids in Python).
+struct GripperSolidsResult {
+  std::string hand_link;
+  std::vector<std::string> box_links;
+  py::array_t<double> box_poses, box_half_extents, box_travel, hand_planes, hand_vertices, tcp_pose;
+  py::array_t<bool> box_inside_hand;
 };
 
 /// What `cheap_checks` returns (CheapChecks in Python).
@@ -166,20 +172,77 @@ void bind_labelling(py::module_& m) {
       .def("validate", &LabelSettings::validate)
       .def("to_json", &LabelSettings::to_json);
 
+  py::class_<collision::JawRegion>(m, "JawRegion",
+                                   "The region the open jaw closes over, in the TCP frame (the jaw rule's exclusion; "
+                                   "docs/labeller.md): |x| <= half_breadth_m, |y| < half_gap_m, palm_z_m < z <= "
+                                   "tip_z_m.")
+      .def_readonly("half_breadth_m", &collision::JawRegion::half_breadth_m)
+      .def_readonly("half_gap_m", &collision::JawRegion::half_gap_m)
+      .def_readonly("palm_z_m", &collision::JawRegion::palm_z_m)
+      .def_readonly("tip_z_m", &collision::JawRegion::tip_z_m)
+      .def(
+          "contains", [](const collision::JawRegion& jaw, const Eigen::Vector3d& p_tcp) { return jaw.contains(p_tcp); },
+          py::arg("p_tcp"))
+      .def("__repr__", [](const collision::JawRegion& j) {
+        return "JawRegion(half_breadth_m=" + std::to_string(j.half_breadth_m) +
+               ", half_gap_m=" + std::to_string(j.half_gap_m) + ", palm_z_m=" + std::to_string(j.palm_z_m) +
+               ", tip_z_m=" + std::to_string(j.tip_z_m) + ")";
+      });
   m.def(
       "jaw_region",
       [](const std::shared_ptr<robot::RobotModel>& model, double opening_m) {
-        const collision::JawRegion jaw = collision::jaw_region(*geometry_for(model), opening_m);
-        py::dict out;
-        out["half_breadth_m"] = jaw.half_breadth_m;
-        out["half_gap_m"] = jaw.half_gap_m;
-        out["palm_z_m"] = jaw.palm_z_m;
-        out["tip_z_m"] = jaw.tip_z_m;
+        return collision::jaw_region(*collision::shared_geometry(model), opening_m);
+      },
+      py::arg("robot"), py::arg("opening_m"), "The labeller's jaw region at an opening (JawRegion).");
+
+  py::class_<GripperSolidsResult>(m, "GripperSolids",
+                                  "The gripper's collision solids in the hand frame, as the checker holds them "
+                                  "(collision::gripper_solids): the finger boxes at zero opening, each moving by "
+                                  "travel * opening / 2, and the hand's solid hull.")
+      .def_readonly("hand_link", &GripperSolidsResult::hand_link)
+      .def_readonly("box_links", &GripperSolidsResult::box_links, "list of str [N]: each box's finger link")
+      .def_readonly("box_poses", &GripperSolidsResult::box_poses, "[N, 4, 4]: box frame in the hand frame")
+      .def_readonly("box_half_extents", &GripperSolidsResult::box_half_extents, "[N, 3] (m)")
+      .def_readonly("box_travel", &GripperSolidsResult::box_travel, "[N, 3]: unit direction its finger moves in")
+      .def_readonly("box_inside_hand", &GripperSolidsResult::box_inside_hand,
+                    "bool [N]: inside the hand's hull at every opening (never decides a contact)")
+      .def_readonly("hand_planes", &GripperSolidsResult::hand_planes, "[F, 4]: the hull as n.x <= d, unit n")
+      .def_readonly("hand_vertices", &GripperSolidsResult::hand_vertices, "[V, 3]: the hull's vertices")
+      .def_readonly("tcp_pose", &GripperSolidsResult::tcp_pose, "[4, 4]: the TCP in the hand frame");
+  m.def(
+      "gripper_solids",
+      [](const std::shared_ptr<robot::RobotModel>& model) {
+        const collision::GripperSolids g = collision::gripper_solids(*collision::shared_geometry(model));
+        const py::ssize_t n = static_cast<py::ssize_t>(g.finger_boxes.size());
+        GripperSolidsResult out;
+        out.hand_link = g.hand_link;
+        out.box_poses = py::array_t<double>({n, py::ssize_t{4}, py::ssize_t{4}});
+        out.box_half_extents = py::array_t<double>({n, py::ssize_t{3}});
+        out.box_travel = py::array_t<double>({n, py::ssize_t{3}});
+        out.box_inside_hand = py::array_t<bool>(n);
+        for (py::ssize_t i = 0; i < n; ++i) {
+          const auto& box = g.finger_boxes[i];
+          out.box_links.push_back(box.link);
+          for (int r = 0; r < 4; ++r)
+            for (int c = 0; c < 4; ++c) out.box_poses.mutable_at(i, r, c) = box.pose.matrix()(r, c);
+          for (int c = 0; c < 3; ++c) {
+            out.box_half_extents.mutable_at(i, c) = box.half_extents[c];
+            out.box_travel.mutable_at(i, c) = box.travel[c];
+          }
+          out.box_inside_hand.mutable_at(i) = box.inside_hand;
+        }
+        out.hand_planes = py::array_t<double>({static_cast<py::ssize_t>(g.hand_planes.size()), py::ssize_t{4}});
+        for (std::size_t f = 0; f < g.hand_planes.size(); ++f)
+          for (int c = 0; c < 4; ++c) out.hand_planes.mutable_at(f, c) = g.hand_planes[f][c];
+        out.hand_vertices = py::array_t<double>({static_cast<py::ssize_t>(g.hand_vertices.size()), py::ssize_t{3}});
+        for (std::size_t v = 0; v < g.hand_vertices.size(); ++v)
+          for (int c = 0; c < 3; ++c) out.hand_vertices.mutable_at(v, c) = g.hand_vertices[v][c];
+        out.tcp_pose = py::array_t<double>({py::ssize_t{4}, py::ssize_t{4}});
+        for (int r = 0; r < 4; ++r)
+          for (int c = 0; c < 4; ++c) out.tcp_pose.mutable_at(r, c) = g.tcp_pose.matrix()(r, c);
         return out;
       },
-      py::arg("robot"), py::arg("opening_m"),
-      "The region the open jaw closes over, in the TCP frame (the jaw rule's exclusion; docs/labeller.md): "
-      "|x| <= half_breadth_m, |y| < half_gap_m, palm_z_m < z <= tip_z_m.");
+      py::arg("robot"), "The gripper's collision solids in the hand frame (GripperSolids).");
 
   m.def(
       "jaw_region_contains",
@@ -188,7 +251,7 @@ void bind_labelling(py::module_& m) {
         auto points = as_float64(points_in, "points", {-1, 3});
         const py::ssize_t g = grasps.shape(0), p = points.shape(0);
         py::array_t<bool> out({g, p});
-        auto geometry = geometry_for(model);
+        auto geometry = collision::shared_geometry(model);
         auto dst = out.mutable_unchecked<2>();
         auto pts = points.unchecked<2>();
         for (py::ssize_t i = 0; i < g; ++i) {
@@ -235,7 +298,7 @@ void bind_labelling(py::module_& m) {
         std::vector<labelling::CheapChecks> checks;
         {
           py::gil_scoped_release release;
-          checks = labelling::cheap_checks_scene(geometry_for(model), input, seeds, settings);
+          checks = labelling::cheap_checks_scene(collision::shared_geometry(model), input, seeds, settings);
         }
         const py::ssize_t g = static_cast<py::ssize_t>(checks.size());
         CheapChecksResult out{py::array_t<bool>(g), py::array_t<bool>(g), py::array_t<bool>(g), py::array_t<bool>(g)};
@@ -249,7 +312,7 @@ void bind_labelling(py::module_& m) {
       },
       py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
       py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "", py::arg("scene_key") = "",
-      py::arg("settings") = LabelSettings{},
+      py::arg_v("settings", LabelSettings{}, "LabelSettings()"),
       "The non-learned baseline's checks per grasp [G, 17] (table frame): grasp IK from home, and the gripper "
       "alone at the grasp and at the pre-grasp under the settings' target exclusion. No planning. Returns "
       "CheapChecks. The GIL is released.");
@@ -344,13 +407,13 @@ void bind_labelling(py::module_& m) {
         std::vector<std::vector<labelling::GraspLabel>> labels;
         {
           py::gil_scoped_release release;
-          labels = labelling::label_batch(geometry_for(model), {input}, seeds, settings, threads);
+          labels = labelling::label_batch(collision::shared_geometry(model), {input}, seeds, settings, threads);
         }
         return to_python(labels[0], model->dof(), settings.planner.keep_trees);
       },
       py::arg("robot"), py::arg("cloud_points"), py::arg("object_ids"), py::arg("grasps"), py::arg("base_pose"),
       py::arg("table_plane") = py::none(), py::arg("seed") = 0, py::arg("shard_name") = "", py::arg("scene_key") = "",
-      py::arg("settings") = LabelSettings{}, py::arg("threads") = 1,
+      py::arg_v("settings", LabelSettings{}, "LabelSettings()"), py::arg("threads") = 1,
       "Labels grasps [G, 17] (table frame) in one scene. Returns SceneLabels. The GIL is released.");
 }
 

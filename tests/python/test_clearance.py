@@ -17,25 +17,24 @@ from mofeas.robot import asset_dir, load_panda
 from toys.data import random_rotation
 
 RES, K, KP, EPS, STANDOFF = 0.01, pp.CLEARANCE_POINTS, pp.CLEARANCE_PREGRASP_POINTS, 0.03, 0.10
-HULL = pp.hand_hull()
+GRIPPER = pp.gripper_geometry()  # the collision checker's own solids (_core.gripper_solids)
 
 
 def gaps(points, seg, grasps, rotation=None, k=K, kp=KP):
     """Raw gaps (capped at 5 cm, as the encoding sees them) and table heights, metres."""
     rot = torch.eye(3) if rotation is None else rotation
-    raw = pp.gripper_gaps(points, seg, grasps, rot, HULL, RES, k, kp, EPS, STANDOFF)
+    raw = pp.gripper_gaps(points, seg, grasps, rot, GRIPPER, RES, k, kp, EPS, STANDOFF)
     return torch.cat([raw[:, :9].clamp(max=0.05), raw[:, 9:]], dim=1)
 
 
-def test_finger_boxes_match_the_urdf_and_the_scripted_literals():
+def test_finger_boxes_match_the_urdf_and_the_buffers():
     root = ET.parse(asset_dir() / "urdf" / "panda.urdf").getroot()
     joint = next(j for j in root.iter("joint") if j.get("name") == "panda_finger_joint1")
     finger_z = float(joint.find("origin").get("xyz").split()[2])
-    normals, offsets, _ = HULL
-    for side, link_name, rows in (
-        (1.0, "panda_leftfinger", pp.GRIPPER_BOX_TABLE[0:3]),
-        (-1.0, "panda_rightfinger", pp.GRIPPER_BOX_TABLE[3:6]),
-    ):
+    normals, offsets = GRIPPER[0], GRIPPER[1]
+    table = pp.gripper_box_table()
+    for side, link_name in ((1.0, "panda_leftfinger"), (-1.0, "panda_rightfinger")):
+        rows = [r for r in table if r[7] == side]
         link = next(lk for lk in root.iter("link") if lk.get("name") == link_name)
         boxes = []
         for col in link.iter("collision"):
@@ -46,8 +45,8 @@ def test_finger_boxes_match_the_urdf_and_the_scripted_literals():
             size = [float(v) for v in col.find("geometry/box").get("size").split()]
             boxes.append([xyz[0], xyz[1], xyz[2] + finger_z] + [v / 2 for v in size] + [rpy[0], side])
         assert len(boxes) == 4
-        unmatched = [b for b in boxes if not any(np.allclose(b, r, atol=1e-9) for r in rows)]
-        assert len(unmatched) == 1 and all(any(np.allclose(b, r, atol=1e-9) for b in boxes) for r in rows)
+        unmatched = [b for b in boxes if not any(np.allclose(b, r, atol=1e-7) for r in rows)]
+        assert len(unmatched) == 1 and all(any(np.allclose(b, r, atol=1e-7) for b in boxes) for r in rows)
         # the box left out (the carriage sledge, unrotated) lies inside the hand's hull at any opening
         left_out = np.array(unmatched[0])
         assert left_out[6] == 0.0
@@ -57,19 +56,30 @@ def test_finger_boxes_match_the_urdf_and_the_scripted_literals():
                 centre + left_out[3:6] * np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
             )
             assert np.all(corners @ normals.numpy().T <= offsets.numpy() + 1e-6)
-    # the scripted function carries the same numbers as literals (TorchScript reads no globals)
+    # the buffers the scripted functions read are this table; the hand origin sits TCP + pad-end behind the grasp
+    assert torch.equal(GRIPPER[3], torch.tensor(table))
+    tcp_z = float(
+        next(j for j in root.iter("joint") if j.get("name") == "panda_hand_tcp_joint")
+        .find("origin")
+        .get("xyz")
+        .split()[2]
+    )
+    from mofeas.grasp import TCP_TO_PAD_END_M
+
+    assert float(GRIPPER[4][0]) == pytest.approx(tcp_z + TCP_TO_PAD_END_M, abs=1e-7)
+    assert float(GRIPPER[4][1]) == pytest.approx(load_panda().max_opening, abs=1e-7)
     g = torch.zeros(1, 17)
-    g[0, 3] = 0.1129  # hand origin at the grasp-frame origin
-    centres, axes, halves = pp.gripper_boxes(g)
-    table = torch.tensor(pp.GRIPPER_BOX_TABLE)
-    assert torch.allclose(halves, table[:, 3:6])
-    assert torch.allclose(centres[0, :, 0], table[:, 2])  # hand z -> grasp x
-    assert torch.allclose(centres[0, :, 2], -table[:, 0])
-    assert torch.allclose(axes.transpose(1, 2) @ axes, torch.eye(3).expand(6, 3, 3), atol=1e-6)
+    g[0, 3] = GRIPPER[4][0]  # hand origin at the grasp-frame origin
+    centres, axes, halves = pp.gripper_boxes(g, GRIPPER)
+    t = GRIPPER[3]
+    assert torch.allclose(halves, t[:, 3:6])
+    assert torch.allclose(centres[0, :, 0], t[:, 2])  # hand z -> grasp x
+    assert torch.allclose(centres[0, :, 2], -t[:, 0])
+    assert torch.allclose(axes.transpose(1, 2) @ axes, torch.eye(3).expand(len(t), 3, 3), atol=1e-6)
 
 
 def test_hand_hull_is_the_convex_hull_of_the_shipped_mesh():
-    normals, offsets, vertices = (t.double().numpy() for t in HULL)
+    normals, offsets, vertices = (t.double().numpy() for t in GRIPPER[:3])
     mesh = trimesh.load(asset_dir() / "meshes" / "collision" / "hand.stl", force="mesh")
     # every mesh vertex is inside (or on) every plane, and every plane touches the vertex set
     slack = offsets[None, :] - mesh.vertices @ normals.T
@@ -87,7 +97,7 @@ def test_hand_hull_is_the_convex_hull_of_the_shipped_mesh():
 
 def test_encoding_and_feature_count():
     points, seg, grasps = toy_scene(0, 5)
-    feats = pp.gripper_clearance(points, seg, grasps, torch.eye(3), HULL, RES, K, KP, EPS, STANDOFF)
+    feats = pp.gripper_clearance(points, seg, grasps, torch.eye(3), GRIPPER, RES, K, KP, EPS, STANDOFF)
     raw = gaps(points, seg, grasps)
     assert feats.shape == (5, pp.CLEARANCE_FEATURES)
     assert torch.equal(feats[:, :9], (raw[:, :9] == 0).float())
@@ -262,7 +272,7 @@ def test_jaw_rule_features_agree_with_fcl_on_the_jaw_rules_voxels():
             grasps[i, 13:16] = torch.from_numpy(t).float()
             grasps[i, 1] = float(rng.uniform(0.05, 0.08))
             grasps[i, 3] = float(rng.uniform(0.0, 0.02))
-        raw = pp.gripper_gaps(points, seg, grasps, torch.eye(3), HULL, RES, K, KP, EPS, STANDOFF, jaw)
+        raw = pp.gripper_gaps(points, seg, grasps, torch.eye(3), GRIPPER, RES, K, KP, EPS, STANDOFF, jaw)
         feats = raw.numpy()
         pts = points.double().numpy()
         for i, row in enumerate(grasps.double().numpy()):
@@ -270,10 +280,10 @@ def test_jaw_rule_features_agree_with_fcl_on_the_jaw_rules_voxels():
             tcp = grasp_tcp_pose(row)
             local = (pts - tcp[:3, 3]) @ tcp[:3, :3]
             inside = (
-                (np.abs(local[:, 0]) <= region["half_breadth_m"])
-                & (np.abs(local[:, 1]) < region["half_gap_m"])
-                & (local[:, 2] > region["palm_z_m"])
-                & (local[:, 2] <= region["tip_z_m"])
+                (np.abs(local[:, 0]) <= region.half_breadth_m)
+                & (np.abs(local[:, 1]) < region.half_gap_m)
+                & (local[:, 2] > region.palm_z_m)
+                & (local[:, 2] <= region.tip_z_m)
             )
             drop = inside & (seg.numpy() == 1)
             removed += int(drop.any())
@@ -290,7 +300,7 @@ def test_jaw_rule_features_agree_with_fcl_on_the_jaw_rules_voxels():
     assert not (fcl[:, 0] & ~ours[:, 0]).any()
     assert (ours[:, 0] & ~fcl[:, 0]).mean() <= 0.03
     # and the rule differs from the ball: somewhere the two streams disagree
-    ball = pp.gripper_gaps(points, seg, grasps, torch.eye(3), HULL, RES, K, KP, EPS, STANDOFF)
+    ball = pp.gripper_gaps(points, seg, grasps, torch.eye(3), GRIPPER, RES, K, KP, EPS, STANDOFF)
     assert not torch.equal(ball, raw)
 
 
@@ -324,8 +334,8 @@ def test_jaw_region_mask_is_the_labellers_jaw_region():
     grasps = pack_grasps(rotation, translation, width, depth, np.ones(n), np.ones(n), 0.02).astype(np.float32)
     # points in a box 1.5 cm larger than the widest region on every side, around each grasp's TCP
     wide = _core.jaw_region(robot, robot.max_opening)
-    lo = np.array([-wide["half_breadth_m"], -wide["half_gap_m"], wide["palm_z_m"]]) - 0.015
-    hi = np.array([wide["half_breadth_m"], wide["half_gap_m"], wide["tip_z_m"]]) + 0.015
+    lo = np.array([-wide.half_breadth_m, -wide.half_gap_m, wide.palm_z_m]) - 0.015
+    hi = np.array([wide.half_breadth_m, wide.half_gap_m, wide.tip_z_m]) + 0.015
     tcp = np.stack([grasp_tcp_pose(row.astype(np.float64)) for row in grasps])
     local = rng.uniform(lo, hi, (n, 300, 3))
     points = (np.einsum("gij,gpj->gpi", tcp[:, :3, :3], local) + tcp[:, None, :3, 3]).reshape(-1, 3)

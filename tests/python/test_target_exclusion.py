@@ -185,11 +185,11 @@ def test_jaw_region_matches_the_urdf_geometry():
         # Left finger frame: hand z + finger_z, y + width / 2; TCP frame: hand z - tcp_z (same axes).
         y = finger[:, 1] + width / 2
         z = finger[:, 2] + finger_z - tcp_z
-        assert jaw["half_gap_m"] == pytest.approx(np.abs(y).min(), abs=1e-9)
-        assert jaw["half_breadth_m"] == pytest.approx(np.abs(finger[:, 0]).max(), abs=1e-9)
-        assert jaw["tip_z_m"] == pytest.approx(z.max(), abs=1e-9)
-        assert jaw["palm_z_m"] == pytest.approx(hand.vertices[:, 2].max() - tcp_z, abs=1e-6)
-    assert jaw["tip_z_m"] == pytest.approx(grasp.TCP_TO_PAD_END_M, abs=1e-9)
+        assert jaw.half_gap_m == pytest.approx(np.abs(y).min(), abs=1e-9)
+        assert jaw.half_breadth_m == pytest.approx(np.abs(finger[:, 0]).max(), abs=1e-9)
+        assert jaw.tip_z_m == pytest.approx(z.max(), abs=1e-9)
+        assert jaw.palm_z_m == pytest.approx(hand.vertices[:, 2].max() - tcp_z, abs=1e-6)
+    assert jaw.tip_z_m == pytest.approx(grasp.TCP_TO_PAD_END_M, abs=1e-9)
 
 
 def test_settings_record_the_rule_and_bad_values_are_named():

@@ -736,6 +736,79 @@ std::shared_ptr<const PointObstacles> PointObstacles::make(PointMatrix points, d
   return out;
 }
 
+GripperSolids gripper_solids(const RobotGeometry& geometry) {
+  const robot::RobotModel& model = geometry.model();
+  const auto& links = model.links();
+  auto is_finger = [&](int link_index) {
+    for (int at = link_index; at >= 0; at = links[at].parent) {
+      if (links[at].joint_type == robot::JointType::kFinger) return true;
+      if (links[at].joint_type == robot::JointType::kArm) return false;
+    }
+    return false;
+  };
+  GripperSolids out;
+  const LinkGeometry* hand = nullptr;
+  for (int g : geometry.impl().gripper) {
+    const LinkGeometry& link = geometry.impl().links[g];
+    if (is_finger(link.link_index)) continue;
+    if (hand)
+      throw InvalidInput("gripper_solids: the gripper has two links no finger moves: " + hand->name + ", " + link.name);
+    hand = &link;
+  }
+  if (!hand || hand->shapes.size() != 1 || hand->shapes[0].kind != LinkShape::Kind::kMesh ||
+      hand->shapes[0].planes.empty())
+    throw InvalidInput("gripper_solids: the hand must be one solid mesh (GeometrySettings::solid_links)");
+  // A link's pose in the hand frame with every finger joint at `travel_m`, composed from the URDF's joint
+  // origins down the chain (no base-frame round trip, so the URDF's numbers come through unrounded).
+  auto in_hand = [&](int link_index, double travel_m) {
+    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+    for (int at = link_index; at != hand->link_index; at = links[at].parent) {
+      if (at < 0) throw InvalidInput("gripper_solids: link " + links[link_index].name + " is not below the hand");
+      Eigen::Isometry3d joint = links[at].joint_origin;
+      if (links[at].joint_type == robot::JointType::kFinger) joint.translate(links[at].axis * travel_m);
+      pose = joint * pose;
+    }
+    return pose;
+  };
+  out.hand_link = hand->name;
+  out.hand_planes = hand->shapes[0].planes;
+  out.hand_vertices = hand->shapes[0].link_vertices;
+  out.tcp_pose = in_hand(model.tip_index(), 0.0);
+  auto inside = [&](const Eigen::Vector3d& p) {
+    for (const Eigen::Vector4d& plane : out.hand_planes)
+      if (plane.head<3>().dot(p) > plane[3] + 1e-9) return false;
+    return true;
+  };
+  const double half_opening = model.max_opening() / 2;
+  for (int g : geometry.impl().gripper) {
+    const LinkGeometry& link = geometry.impl().links[g];
+    if (!is_finger(link.link_index)) continue;
+    for (const LinkShape& shape : link.shapes) {
+      if (shape.kind != LinkShape::Kind::kBox)
+        throw InvalidInput("gripper_solids: finger link " + link.name + " has a collision shape other than a box");
+      GripperSolids::Box box;
+      box.link = link.name;
+      box.pose = in_hand(link.link_index, 0.0) * shape.origin;
+      box.half_extents = static_cast<const fcl::Box<double>&>(*shape.geometry).side / 2;
+      const Eigen::Isometry3d at_open = in_hand(link.link_index, half_opening) * shape.origin;
+      const Eigen::Vector3d moved = at_open.translation() - box.pose.translation();
+      if (!(half_opening > 0) || std::abs(moved.norm() - half_opening) > 1e-9)
+        throw InvalidInput("gripper_solids: finger link " + link.name + " does not move by half the opening");
+      box.travel = moved / half_opening;
+      box.inside_hand = true;
+      for (const Eigen::Isometry3d& pose : {box.pose, at_open})
+        for (int c = 0; c < 8; ++c) {
+          const Eigen::Vector3d corner((c & 1 ? 1 : -1) * box.half_extents.x(), (c & 2 ? 1 : -1) * box.half_extents.y(),
+                                       (c & 4 ? 1 : -1) * box.half_extents.z());
+          box.inside_hand = box.inside_hand && inside(pose * corner);
+        }
+      out.finger_boxes.push_back(std::move(box));
+    }
+  }
+  if (out.finger_boxes.empty()) throw InvalidInput("gripper_solids: the gripper has no finger boxes");
+  return out;
+}
+
 JawRegion jaw_region(const RobotGeometry& geometry, double opening_m) {
   const robot::RobotModel& model = geometry.model();
   if (!std::isfinite(opening_m) || opening_m < -1e-12 || opening_m > model.max_opening() + 1e-12) {

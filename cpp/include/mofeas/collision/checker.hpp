@@ -96,6 +96,30 @@ struct JawRegion {
 /// Throws InvalidInput on an opening outside [0, max_opening].
 JawRegion jaw_region(const RobotGeometry& geometry, double opening_m);
 
+/// The gripper's collision solids in the hand frame, as the checker holds them: what the learned models'
+/// clearance features measure (mofeas.models.preprocess.clearance builds its buffers from this, so the two
+/// cannot drift apart). The hand is the gripper's one link that no finger joint moves; the fingers' boxes are
+/// given at zero opening and move by `travel * opening_m / 2`.
+struct GripperSolids {
+  struct Box {
+    std::string link;                                        ///< The finger link it belongs to.
+    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();  ///< Box frame in the hand frame, zero opening.
+    Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();
+    Eigen::Vector3d travel = Eigen::Vector3d::Zero();  ///< Unit direction its finger moves in (hand frame).
+    /// Every corner lies inside the hand's hull at zero and at full opening: the box never decides a contact
+    /// the hull does not (the Panda's carriage sledges).
+    bool inside_hand = false;
+  };
+  std::string hand_link;
+  std::vector<Box> finger_boxes;
+  std::vector<Eigen::Vector4d> hand_planes;    ///< The hand's solid hull: n.x <= d, unit n, coplanar faces once.
+  std::vector<Eigen::Vector3d> hand_vertices;  ///< The hull's vertices.
+  Eigen::Isometry3d tcp_pose = Eigen::Isometry3d::Identity();  ///< The TCP in the hand frame.
+};
+/// Throws InvalidInput when the gripper is not one solid hand (GeometrySettings::solid_links) plus fingers
+/// made of boxes moved by finger joints.
+GripperSolids gripper_solids(const RobotGeometry& geometry);
+
 /// One pair in contact. `other` is a robot link name, "scene" (the octree), "table" or "points"
 /// (the PointObstacles).
 struct Contact {

@@ -5,9 +5,10 @@ Optional gripper clearance ``[B, 20]`` (:func:`gripper_clearance`): the gap betw
 collision boxes and hand hull, at the grasp and at the pre-grasp, and the voxels the labeller's octree would
 build from the nearest points (plus the gripper's height above the table). Most infeasible grasps are a
 finger touching the scene at the grasp, a precise geometric test that 5K samples do not teach a point network
-(docs/models.md). The geometry: the finger boxes (:data:`GRIPPER_BOX_TABLE`, :func:`gripper_boxes`), the
-hand's convex hull (:func:`hand_hull`, from the shipped ``hand.stl``) and the labeller's jaw region
-(:func:`jaw_parameters`, from ``mofeas._core``).
+(docs/models.md). The geometry is the collision checker's own, from ``mofeas._core`` (one home: the URDF as
+the C++ core loads it): the finger boxes and the hand's convex hull (:func:`gripper_geometry`, from
+``_core.gripper_solids``; the Preprocessor stores them as buffers) and the labeller's jaw region
+(:func:`jaw_parameters`, from ``_core.jaw_region``).
 """
 
 from __future__ import annotations
@@ -19,20 +20,6 @@ from torch import Tensor
 
 from mofeas.models.preprocess.frames import grasp_rotation, grasp_translation
 
-# Panda finger collision boxes in the hand frame (panda.urdf: each finger's screw mount, diagonal finger and
-# rubber tip; its carriage sledge lies inside the hand's hull at every opening and is left out). Rows: centre
-# (3), half extents (3), rotation about the hand x axis (rad), side (+1 left, -1 right: the box moves by
-# side * opening / 2 along y). The hand itself is its mesh's convex hull (:func:`hand_hull`), as in the
-# labeller. The labeller's TCP sits 0.1034 m along the hand z axis, 0.0095 m short of the fingertips; the grasp
-# frame has x = hand z (approach), y = hand y (closing), z = -hand x.
-GRIPPER_BOX_TABLE = [
-    [0.0, 0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, 1.0],  # left screw mount
-    [0.0, 0.0159, 0.08675, 0.00875, 0.0035, 0.01175, 0.5235987755982988, 1.0],  # left diagonal finger
-    [0.0, 0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, 1.0],  # left rubber tip
-    [0.0, -0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, -1.0],  # right screw mount
-    [0.0, -0.0159, 0.08675, 0.00875, 0.0035, 0.01175, -0.5235987755982988, -1.0],  # right diagonal finger
-    [0.0, -0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, -1.0],  # right rubber tip
-]
 CLEARANCE_POINTS = 128  # voxels nearest the grasp-pose gripper that its clearance is measured against
 CLEARANCE_PREGRASP_POINTS = 64  # and for the pre-grasp gripper
 CLEARANCE_FEATURES = 20
@@ -54,10 +41,10 @@ def jaw_parameters() -> list[float]:
     robot = load_panda()
     wide = _core.jaw_region(robot, robot.max_opening)  # the pads' faces move by width / 2 each
     return [
-        float(wide["half_breadth_m"]),
-        float(wide["half_gap_m"]) - 0.5 * robot.max_opening,
-        float(wide["palm_z_m"]),
-        float(wide["tip_z_m"]),
+        float(wide.half_breadth_m),
+        float(wide.half_gap_m) - 0.5 * robot.max_opening,
+        float(wide.palm_z_m),
+        float(wide.tip_z_m),
         float(robot.max_opening),
         float(TCP_TO_PAD_END_M),
     ]
@@ -77,48 +64,85 @@ def jaw_region_mask(points_grasp: Tensor, grasps: Tensor, jaw: list[float]) -> T
     )
 
 
-def hand_hull() -> list[Tensor]:
-    """The convex hull of the shipped ``hand.stl`` in the hand frame, as the labeller builds it (``fcl.Convex``
-    of the mesh's vertices): ``[normals [F, 3], offsets [F], vertices [V, 3]]`` (outward planes ``n.x <= d``,
-    coplanar faces merged). Python only (trimesh, read once per process); the Preprocessor stores the result
-    as buffers."""
-    normals, offsets, vertices = _hand_hull_arrays()
-    return [torch.tensor(normals), torch.tensor(offsets), torch.tensor(vertices)]
+def gripper_geometry() -> list[Tensor]:
+    """The gripper as the collision checker holds it (``_core.gripper_solids`` of the shipped Panda), in the hand
+    frame: ``[normals [F, 3], offsets [F], vertices [V, 3], boxes [N, 8], dims [2]]``.
+
+    ``normals`` / ``offsets`` / ``vertices``: the hand's solid hull (``fcl.Convex`` of ``hand.stl``'s vertices),
+    outward planes ``n.x <= d``, coplanar faces once. ``boxes``: :func:`gripper_box_table`. ``dims``: the hand
+    origin's distance behind the grasp point along the approach (the TCP's offset plus
+    ``mofeas.grasp.TCP_TO_PAD_END_M``) and the hand's maximum opening. float32; the Preprocessor stores these as
+    buffers, so an exported model carries the geometry it was trained with."""
+    normals, offsets, vertices, boxes, dims = _gripper_arrays()
+    return [
+        torch.tensor(normals),
+        torch.tensor(offsets),
+        torch.tensor(vertices),
+        torch.tensor(boxes),
+        torch.tensor(dims),
+    ]
+
+
+def gripper_box_table() -> list[list[float]]:
+    """The finger boxes the clearance features measure, one row each: centre (3) and half extents (3) in the hand
+    frame at zero opening, rotation about the hand x axis (rad), side (+1 left, -1 right: the box moves by
+    ``side * opening / 2`` along hand y). From ``_core.gripper_solids``, left out the boxes that lie inside the
+    hand's hull at every opening (the Panda's carriage sledges). The grasp frame has x = hand z (approach),
+    y = hand y (closing), z = -hand x."""
+    return [list(map(float, row)) for row in _gripper_arrays()[3]]
 
 
 @functools.lru_cache(maxsize=1)
-def _hand_hull_arrays():
+def _gripper_arrays():
+    import math
+
     import numpy as np
-    import trimesh
 
-    from mofeas.robot import asset_dir
+    from mofeas import _core
+    from mofeas.grasp import TCP_TO_PAD_END_M
+    from mofeas.robot import load_panda
 
-    hull = trimesh.load(asset_dir() / "meshes" / "collision" / "hand.stl", force="mesh").convex_hull
-    n = hull.face_normals
-    d = np.einsum("fc,fc->f", n, hull.vertices[hull.faces[:, 0]])
-    planes = np.unique(np.round(np.c_[n, d], 9), axis=0).astype(np.float32)
-    return planes[:, :3].copy(), planes[:, 3].copy(), np.asarray(hull.vertices, dtype=np.float32)
-
-
-def gripper_boxes(grasps: Tensor) -> list[Tensor]:
-    """The fingers' collision boxes in each grasp frame at the grasp's width: ``centres [B, 6, 3]``, ``axes
-    [6, 3, 3]`` (columns: box axes in grasp coordinates) and ``halves [6, 3]``."""
-    table = torch.tensor(
-        [
-            [0.0, 0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, 1.0],
-            [0.0, 0.0159, 0.08675, 0.00875, 0.0035, 0.01175, 0.5235987755982988, 1.0],
-            [0.0, 0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, 1.0],
-            [0.0, -0.0185, 0.0694, 0.011, 0.0075, 0.010, 0.0, -1.0],
-            [0.0, -0.0159, 0.08675, 0.00875, 0.0035, 0.01175, -0.5235987755982988, -1.0],
-            [0.0, -0.00758, 0.10365, 0.00875, 0.0076, 0.00925, 0.0, -1.0],
-        ],
-        dtype=grasps.dtype,
-        device=grasps.device,
+    robot = load_panda()
+    solids = _core.gripper_solids(robot)
+    rows = []
+    for link, pose, half, travel, inside in zip(
+        solids.box_links, solids.box_poses, solids.box_half_extents, solids.box_travel, solids.box_inside_hand
+    ):
+        if inside:
+            continue
+        rotation = pose[:3, :3]
+        angle = math.atan2(rotation[2, 1], rotation[1, 1])
+        c, s = math.cos(angle), math.sin(angle)
+        if not np.allclose(rotation, [[1, 0, 0], [0, c, -s], [0, s, c]], atol=1e-12) or not np.allclose(
+            np.abs(travel), [0, 1, 0], atol=1e-12
+        ):
+            raise ValueError(
+                f"{link}: a finger box not rotated about the hand x axis or not moving along hand y; the clearance "
+                "features model only those"
+            )
+        rows.append([*pose[:3, 3], *half, angle, float(np.sign(travel[1]))])
+    planes = np.asarray(solids.hand_planes)
+    dims = [float(solids.tcp_pose[2, 3]) + TCP_TO_PAD_END_M, float(robot.max_opening)]
+    f32 = np.float32
+    return (
+        planes[:, :3].astype(f32),
+        planes[:, 3].astype(f32),
+        np.asarray(solids.hand_vertices, dtype=f32),
+        np.asarray(rows, dtype=f32),
+        np.asarray(dims, dtype=f32),
     )
-    width = grasps[:, 1].clamp(0.0, 0.08)
+
+
+def gripper_boxes(grasps: Tensor, gripper: list[Tensor]) -> list[Tensor]:
+    """The fingers' collision boxes in each grasp frame at the grasp's width: ``centres [B, N, 3]``, ``axes
+    [N, 3, 3]`` (columns: box axes in grasp coordinates) and ``halves [N, 3]``; ``gripper`` from
+    :func:`gripper_geometry`."""
+    table = gripper[3].to(dtype=grasps.dtype, device=grasps.device)
+    hand_to_pad_end = float(gripper[4][0])
+    width = grasps[:, 1].clamp(0.0, float(gripper[4][1]))
     depth = grasps[:, 3]
-    # hand (hx, hy, hz) -> grasp (hz + depth - 0.1129, hy, -hx)
-    cx = table[:, 2].unsqueeze(0) + (depth - 0.1129).unsqueeze(1)  # [B, 6]
+    # hand (hx, hy, hz) -> grasp (hz + depth - hand_to_pad_end, hy, -hx)
+    cx = table[:, 2].unsqueeze(0) + (depth - hand_to_pad_end).unsqueeze(1)  # [B, N]
     cy = table[:, 1].unsqueeze(0) + table[:, 7].unsqueeze(0) * (0.5 * width).unsqueeze(1)
     cz = (-table[:, 0]).unsqueeze(0).expand_as(cx)
     centres = torch.stack([cx, cy, cz], dim=2)
@@ -130,7 +154,7 @@ def gripper_boxes(grasps: Tensor) -> list[Tensor]:
     ax = torch.stack([z, z, -o], dim=1)  # hand x -> grasp (0, 0, -1)
     ay = torch.stack([s, c, z], dim=1)  # hand (0, c, s) -> grasp (s, c, 0)
     az = torch.stack([c, -s, z], dim=1)  # hand (0, -s, c) -> grasp (c, -s, 0)
-    axes = torch.stack([ax, ay, az], dim=2)  # [6, 3, 3], columns
+    axes = torch.stack([ax, ay, az], dim=2)  # [N, 3, 3], columns
     return [centres, axes, table[:, 3:6]]
 
 
@@ -200,7 +224,7 @@ def hull_cell_gaps(
     """Separation of voxel cells from the hand's convex hull: ``[B, K]`` (0 where they may overlap).
 
     ``local [B, K, 3]``: cell centres in the grasp frames; ``origin [B, 3]``: the hand frame's origin there;
-    ``normals [F, 3]`` / ``offsets [F]`` / ``vertices [V, 3]``: the hull in the hand frame (:func:`hand_hull`);
+    ``normals [F, 3]`` / ``offsets [F]`` / ``vertices [V, 3]``: the hull in the hand frame (:func:`gripper_geometry`);
     ``cell_axes [B, 3, 3]``: the grid axes in grasp coordinates (columns). Separating axes: the hull's face
     normals and the cell's three axes. The edge-edge axes are not tested, so a cell within a fraction of its
     size of a hull edge can read as touching (conservative).
@@ -228,7 +252,7 @@ def gripper_gaps(
     segmentation: Tensor,
     grasps: Tensor,
     grid_rotation: Tensor,
-    hull: list[Tensor],
+    gripper: list[Tensor],
     resolution: float,
     k: int,
     k_pregrasp: int,
@@ -240,7 +264,8 @@ def gripper_gaps(
 
     The labeller checks the robot against one ``resolution`` voxel per point (an octree in the base frame,
     the table as a plane lowered by 2 mm), after removing every point within ``epsilon`` of the grasp point.
-    This measures the gap between those voxels and the hand's convex hull (``hull``, :func:`hand_hull`) and
+    This measures the gap between those voxels and the hand's convex hull and the fingers' boxes (``gripper``,
+    :func:`gripper_geometry`) and
     the fingers' boxes at the grasp width, at the grasp (against the ``k`` voxels nearest that gripper) and at
     the ``standoff`` pre-grasp (the ``k_pregrasp`` nearest), plus the gripper's lowest point above the table.
     ``grid_rotation [3, 3]`` maps voxel-grid axes into the current frame (the canonicalising yaw), so the
@@ -253,7 +278,7 @@ def gripper_gaps(
     """
     cells = clearance_cells(points, segmentation, grid_rotation, resolution)
     return gripper_gaps_cells(
-        cells, grasps, grid_rotation, hull, resolution, k, k_pregrasp, epsilon, standoff, jaw
+        cells, grasps, grid_rotation, gripper, resolution, k, k_pregrasp, epsilon, standoff, jaw
     )
 
 
@@ -304,7 +329,7 @@ def gripper_gaps_cells(
     cells: list[Tensor],
     grasps: Tensor,
     grid_rotation: Tensor,
-    hull: list[Tensor],
+    gripper: list[Tensor],
     resolution: float,
     k: int,
     k_pregrasp: int,
@@ -348,16 +373,19 @@ def gripper_gaps_cells(
         1, inverse.unsqueeze(0).expand(b, -1), alive, "amax", include_self=True
     )
     depth = grasps[:, 3:4]
-    width = grasps[:, 1:2].clamp(0.0, 0.08)
+    hand_to_pad_end = float(gripper[4][0])
+    width = grasps[:, 1:2].clamp(0.0, float(gripper[4][1]))
     x = local[:, :, 0]
     ay = local[:, :, 1].abs()
     az = local[:, :, 2].abs()
     half_cell = 0.5 * resolution
     cell_axes = torch.matmul(r.transpose(1, 2), grid_rotation.unsqueeze(0))  # [B, 3, 3]
-    centres, axes, halves = gripper_boxes(grasps)
-    normals = hull[0]
-    offsets = hull[1]
-    vertices = hull[2]
+    centres, axes, halves = gripper_boxes(grasps, gripper)
+    left = gripper[3][:, 7] > 0.0  # the boxes of the left finger (side +1) and of the right one
+    right = gripper[3][:, 7] < 0.0
+    normals = gripper[0]
+    offsets = gripper[1]
+    vertices = gripper[2]
     shifts = [0.0, standoff]
     budgets = [k, k_pregrasp]
     feats: list[Tensor] = []
@@ -390,11 +418,11 @@ def gripper_gaps_cells(
         valid = s_sel < big
         c = centres.clone()
         c[:, :, 0] = c[:, :, 0] - shift
-        box_gaps = box_cell_gaps(near, c, axes, halves, cell_axes, half_cell)  # [B, 6, kk]
+        box_gaps = box_cell_gaps(near, c, axes, halves, cell_axes, half_cell)  # [B, N, kk]
         origin = torch.zeros(b, 3, dtype=grasps.dtype, device=grasps.device)
-        origin[:, 0] = grasps[:, 3] - 0.1129 - shift
+        origin[:, 0] = grasps[:, 3] - hand_to_pad_end - shift
         hand_gap = hull_cell_gaps(near, origin, normals, offsets, vertices, cell_axes, half_cell)  # [B, kk]
-        parts = [hand_gap, box_gaps[:, 0:3].amin(1), box_gaps[:, 3:6].amin(1)]
+        parts = [hand_gap, box_gaps[:, left].amin(1), box_gaps[:, right].amin(1)]
         for part in parts:
             part = torch.where(valid, part, torch.full_like(part, big))
             if i == 0:
@@ -418,7 +446,7 @@ def gripper_gaps_cells(
         dtype=grasps.dtype,
         device=grasps.device,
     )  # [8, 3]
-    corner_off = torch.einsum("mci,mni->mnc", axes, halves.unsqueeze(1) * signs.unsqueeze(0))  # [6, 8, 3]
+    corner_off = torch.einsum("mci,mni->mnc", axes, halves.unsqueeze(1) * signs.unsqueeze(0))  # [N, 8, 3]
     hull_v = hand_to_grasp(vertices.to(grasps.dtype))  # [V, 3], hand origin at 0
     lows: list[Tensor] = []
     for i in range(2):
@@ -427,7 +455,7 @@ def gripper_gaps_cells(
         c[:, :, 0] = c[:, :, 0] - shift
         corners = (c.unsqueeze(2) + corner_off.unsqueeze(0)).reshape(b, -1, 3)  # [B, 48, 3] grasp frame
         hv = hull_v.unsqueeze(0).expand(b, -1, -1).clone()
-        hv[:, :, 0] = hv[:, :, 0] + (grasps[:, 3] - 0.1129 - shift).unsqueeze(1)
+        hv[:, :, 0] = hv[:, :, 0] + (grasps[:, 3] - hand_to_pad_end - shift).unsqueeze(1)
         everything = torch.cat([corners, hv], dim=1)
         zc = torch.einsum("bnc,bc->bn", everything, r[:, 2, :]) + t[:, 2:3]  # base z
         lows.append(zc.amin(1) - table_z)
@@ -439,7 +467,7 @@ def gripper_clearance(
     segmentation: Tensor,
     grasps: Tensor,
     grid_rotation: Tensor,
-    hull: list[Tensor],
+    gripper: list[Tensor],
     resolution: float,
     k: int,
     k_pregrasp: int,
@@ -460,7 +488,7 @@ def gripper_clearance(
             segmentation,
             grasps,
             grid_rotation,
-            hull,
+            gripper,
             resolution,
             k,
             k_pregrasp,

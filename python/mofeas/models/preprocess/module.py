@@ -13,7 +13,7 @@ from mofeas.models.preprocess.clearance import (
     clearance_cells,
     encode_clearance,
     gripper_gaps_cells,
-    hand_hull,
+    gripper_geometry,
     jaw_parameters,
 )
 from mofeas.models.preprocess.descriptors import (
@@ -77,10 +77,17 @@ class Preprocessor(torch.nn.Module):
         self.clearance = clearance
         self.clearance_points = clearance_points
         self.clearance_pregrasp_points = clearance_pregrasp_points
-        hull = hand_hull() if clearance else [torch.zeros(0, 3), torch.zeros(0), torch.zeros(0, 3)]
-        self.register_buffer("hull_normals", hull[0], persistent=False)
-        self.register_buffer("hull_offsets", hull[1], persistent=False)
-        self.register_buffer("hull_vertices", hull[2], persistent=False)
+        # the gripper's solids, from the C++ collision checker (preprocess.clearance.gripper_geometry)
+        gripper = (
+            gripper_geometry()
+            if clearance
+            else [torch.zeros(0, 3), torch.zeros(0), torch.zeros(0, 3), torch.zeros(0, 8), torch.zeros(2)]
+        )
+        self.register_buffer("hull_normals", gripper[0], persistent=False)
+        self.register_buffer("hull_offsets", gripper[1], persistent=False)
+        self.register_buffer("hull_vertices", gripper[2], persistent=False)
+        self.register_buffer("finger_boxes", gripper[3], persistent=False)
+        self.register_buffer("gripper_dims", gripper[4], persistent=False)
         self.clearance_resolution = clearance_resolution
         self.clearance_epsilon = clearance_epsilon
         self.clearance_standoff = clearance_standoff
@@ -179,12 +186,18 @@ class Preprocessor(torch.nn.Module):
                 scene["clearance_index"],
                 scene["clearance_table_z"],
             ]
-            hull = [self.hull_normals, self.hull_offsets, self.hull_vertices]
+            gripper = [
+                self.hull_normals,
+                self.hull_offsets,
+                self.hull_vertices,
+                self.finger_boxes,
+                self.gripper_dims,
+            ]
             gaps = gripper_gaps_cells(
                 cells,
                 grasps,
                 scene["rotation"],
-                hull,
+                gripper,
                 self.clearance_resolution,
                 self.clearance_points,
                 self.clearance_pregrasp_points,
