@@ -58,9 +58,7 @@ def test_bound_rule_is_the_documented_one(rows):
 def test_the_offsets_are_the_urdf_and_the_labellers():
     # the pads end where the jaw region's tip is (from the URDF's finger geometry: test_target_exclusion), and
     # the standoff is the labeller's default
-    assert grasp.TCP_TO_PAD_END_M == pytest.approx(
-        mofeas._core.jaw_region(mofeas.load_panda(), 0.04).tip_z_m
-    )
+    assert grasp.TCP_TO_PAD_END_M == pytest.approx(mofeas._core.jaw_region(mofeas.load_panda(), 0.04).tip_z_m)
     assert grasp.PREGRASP_STANDOFF_M == labelling.default_settings().pregrasp_standoff_m
     # the models' scripted copies (TorchScript cannot call the extension) hold the same numbers
     assert preprocess.SWEPT_STANDOFF_M == grasp.PREGRASP_STANDOFF_M

@@ -236,6 +236,11 @@ def test_the_references_jaw_region_is_the_labellers():
                 reference.jaw_region(probe, float(opening)),
             )
             for key in ("half_breadth_m", "half_gap_m", "palm_z_m", "tip_z_m"):
-                assert abs(getattr(ours, key) - theirs[key]) < 1e-6, (opening, key, getattr(ours, key), theirs[key])
+                assert abs(getattr(ours, key) - theirs[key]) < 1e-6, (
+                    opening,
+                    key,
+                    getattr(ours, key),
+                    theirs[key],
+                )
     finally:
         probe.close()
