@@ -247,17 +247,15 @@ void bind_labelling(py::module_& m) {
   m.def(
       "jaw_region_contains",
       [](const std::shared_ptr<robot::RobotModel>& model, const py::handle& grasps_in, const py::handle& points_in) {
-        auto grasps = as_float64(grasps_in, "grasps", {-1, 17});
+        const std::vector<labelling::Grasp> grasps = grasp_rows(grasps_in, "grasps");
         auto points = as_float64(points_in, "points", {-1, 3});
-        const py::ssize_t g = grasps.shape(0), p = points.shape(0);
+        const py::ssize_t g = static_cast<py::ssize_t>(grasps.size()), p = points.shape(0);
         py::array_t<bool> out({g, p});
         auto geometry = collision::shared_geometry(model);
         auto dst = out.mutable_unchecked<2>();
         auto pts = points.unchecked<2>();
         for (py::ssize_t i = 0; i < g; ++i) {
-          float row[17];
-          for (int k = 0; k < 17; ++k) row[k] = static_cast<float>(grasps.at(i, k));
-          const labelling::Grasp grasp = labelling::Grasp::from_row(row);
+          const labelling::Grasp& grasp = grasps[i];
           const std::string error = grasp.validation_error(model->max_opening());
           if (!error.empty()) throw InvalidInput("grasps[" + std::to_string(i) + "]: " + error);
           // As the labeller does (Labeller::label): the opening is the width capped at the hand's maximum.
@@ -324,15 +322,12 @@ void bind_labelling(py::module_& m) {
   m.def(
       "grasp_tcp_poses",
       [](const py::handle& grasps_in, double standoff_m) {
-        auto grasps = as_float64(grasps_in, "grasps", {-1, 17});
-        const py::ssize_t g = grasps.shape(0);
+        const std::vector<labelling::Grasp> grasps = grasp_rows(grasps_in, "grasps");
+        const py::ssize_t g = static_cast<py::ssize_t>(grasps.size());
         py::array_t<double> out({g, py::ssize_t{4}, py::ssize_t{4}});
         auto dst = out.mutable_unchecked<3>();
         for (py::ssize_t i = 0; i < g; ++i) {
-          float row[17];  // as the labeller reads a shard: float32 rows
-          for (int k = 0; k < 17; ++k) row[k] = static_cast<float>(grasps.at(i, k));
-          const labelling::Grasp grasp = labelling::Grasp::from_row(row);
-          const Eigen::Matrix4d m4 = labelling::pregrasp_tcp_pose(grasp, standoff_m).matrix();
+          const Eigen::Matrix4d m4 = labelling::pregrasp_tcp_pose(grasps[i], standoff_m).matrix();
           for (int r = 0; r < 4; ++r)
             for (int c = 0; c < 4; ++c) dst(i, r, c) = m4(r, c);
         }

@@ -8,13 +8,24 @@
 
 namespace mofeas::bindings {
 
+std::vector<labelling::Grasp> grasp_rows(const py::handle& grasps, const char* name, bool require_finite) {
+  auto rows = as_float64(grasps, name, {-1, 17}, require_finite);
+  std::vector<labelling::Grasp> out;
+  out.reserve(static_cast<std::size_t>(rows.shape(0)));
+  for (py::ssize_t i = 0; i < rows.shape(0); ++i) {
+    float row[17];
+    for (int c = 0; c < 17; ++c) row[c] = static_cast<float>(rows.at(i, c));
+    out.push_back(labelling::Grasp::from_row(row));
+  }
+  return out;
+}
+
 labelling::SceneInput scene_input(const py::handle& cloud_points, const py::handle& object_ids,
                                   const py::handle& grasps, const py::handle& base_pose, const py::handle& table_plane,
                                   bool require_finite_points) {
   auto points = as_float64(cloud_points, "cloud_points", {-1, 3}, require_finite_points);
   const py::ssize_t p = points.shape(0);
   auto ids = as_float64(object_ids, "object_ids", {p});
-  auto rows = as_float64(grasps, "grasps", {-1, 17}, /*require_finite=*/false);
   labelling::SceneInput input;
   input.points = Eigen::Map<const collision::PointMatrix>(points.data(), p, 3);
   input.base_pose = as_pose(base_pose, "base_pose");
@@ -33,11 +44,7 @@ labelling::SceneInput scene_input(const py::handle& cloud_points, const py::hand
                                  ": object ids must be integers >= -1 (-1: table) within int32");
     input.object_ids[i] = static_cast<int>(id);
   }
-  for (py::ssize_t i = 0; i < rows.shape(0); ++i) {
-    float row[17];
-    for (int c = 0; c < 17; ++c) row[c] = static_cast<float>(rows.at(i, c));
-    input.grasps.push_back(labelling::Grasp::from_row(row));
-  }
+  input.grasps = grasp_rows(grasps, "grasps", /*require_finite=*/false);
   return input;
 }
 

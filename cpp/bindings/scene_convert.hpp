@@ -4,11 +4,18 @@
 
 #include <pybind11/pybind11.h>
 
+#include <vector>
+
 #include "mofeas/labelling/labeller.hpp"
 
 namespace mofeas::bindings {
 
 namespace py = pybind11;
+
+/// Grasp rows [G, 17] (the GraspNet layout) as the labeller reads them from a shard: through float32.
+/// `name` names the argument in errors. With `require_finite` false rows may hold NaN (the labeller then reports
+/// them as invalid input, Grasp::validation_error).
+std::vector<labelling::Grasp> grasp_rows(const py::handle& grasps, const char* name, bool require_finite = true);
 
 /// A scene from numpy: cloud_points [P, 3], object_ids [P], grasps [G, 17] (rows may hold NaN: the labeller
 /// reports them as invalid input), base_pose 4x4, table_plane (4,) or None. `require_finite_points` rejects

@@ -38,8 +38,9 @@ def _constants() -> dict:
 
 
 def __getattr__(name: str):
-    if name in ("R_GRASP_TO_TCP", "TCP_TO_PAD_END_M", "PREGRASP_STANDOFF_M", "MAX_OPENING_M"):
-        value = _constants()[name]
+    constants = _constants()
+    if name in constants:
+        value = constants[name]
         return value.copy() if isinstance(value, np.ndarray) else value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 

@@ -63,8 +63,10 @@ def test_the_offsets_are_the_urdf_and_the_labellers():
     # the models' scripted copies (TorchScript cannot call the extension) hold the same numbers
     assert preprocess.SWEPT_STANDOFF_M == grasp.PREGRASP_STANDOFF_M
     assert preprocess.jaw_parameters()[5] == grasp.TCP_TO_PAD_END_M
-    # the hand -> TCP offset of the models' gripper boxes (0.1129 = hand to TCP + TCP to pad end)
-    assert _urdf_joint_z("panda_hand_tcp_joint") + grasp.TCP_TO_PAD_END_M == pytest.approx(0.1129, abs=1e-12)
+    # the hand origin's offset behind the grasp point in the models' gripper buffers: hand to TCP (the URDF's
+    # joint) plus TCP to pad end
+    hand_to_pad_end = float(preprocess.gripper_geometry()[4][0])
+    assert hand_to_pad_end == pytest.approx(_urdf_joint_z("panda_hand_tcp_joint") + grasp.TCP_TO_PAD_END_M, abs=1e-7)
 
 
 def test_the_proposer_and_the_float64_path_use_the_same_rule(rows):

@@ -85,7 +85,7 @@ Eigen::Isometry3d tcp_pose(const Eigen::Matrix3d& rotation_in, const Eigen::Vect
   Eigen::Isometry3d tcp = Eigen::Isometry3d::Identity();
   tcp.linear() = rotation * grasp_to_tcp_rotation();
   tcp.translation() = translation + (depth - kTcpToPadEndM) * rotation.col(0);
-  if (standoff_m != 0.0) tcp.translation() -= standoff_m * tcp.linear().col(2);  // TCP z = approach
+  tcp.translation() -= standoff_m * tcp.linear().col(2);  // back off along TCP z (the approach)
   return tcp;
 }
 
