@@ -66,7 +66,9 @@ def test_the_offsets_are_the_urdf_and_the_labellers():
     # the hand origin's offset behind the grasp point in the models' gripper buffers: hand to TCP (the URDF's
     # joint) plus TCP to pad end
     hand_to_pad_end = float(preprocess.gripper_geometry()[4][0])
-    assert hand_to_pad_end == pytest.approx(_urdf_joint_z("panda_hand_tcp_joint") + grasp.TCP_TO_PAD_END_M, abs=1e-7)
+    assert hand_to_pad_end == pytest.approx(
+        _urdf_joint_z("panda_hand_tcp_joint") + grasp.TCP_TO_PAD_END_M, abs=1e-7
+    )
 
 
 def test_the_proposer_and_the_float64_path_use_the_same_rule(rows):

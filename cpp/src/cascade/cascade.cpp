@@ -36,6 +36,12 @@ constexpr const char* kInputSpecJson =
 // Family -> the TorchScript class of the exported module's `model` submodule.
 const std::map<std::string, std::string> kFamilyClass = {
     {"nnet", "GraspFCNNet"}, {"conv3d", "GraspFCConv3D"}, {"ptx", "GraspFCPTX"}};
+/// The known families, for messages: "conv3d, nnet, ptx".
+std::string family_list() {
+  std::string out;
+  for (const auto& [name, cls] : kFamilyClass) out += (out.empty() ? "" : ", ") + name;
+  return out;
+}
 // clang-format off
 constexpr const char* kGraspFields[17] = {"score", "width", "height", "depth",
                                           "R00", "R01", "R02", "R10", "R11", "R12", "R20", "R21", "R22",
@@ -135,9 +141,9 @@ void CascadeSettings::validate() const {
     throw InvalidInput("CascadeSettings.batch_size = " + std::to_string(batch_size) + ": must be an integer in [1, " +
                        std::to_string(kMaxBatchSize) + "]");
   if (threshold && !std::isfinite(*threshold)) throw InvalidInput("CascadeSettings.threshold must be finite");
-  if (!expected_family.empty() && expected_family != "nnet" && expected_family != "conv3d" && expected_family != "ptx")
-    throw InvalidInput("CascadeSettings.expected_family must be nnet, conv3d, ptx or empty, got '" + expected_family +
-                       "'");
+  if (!expected_family.empty() && kFamilyClass.count(expected_family) == 0)
+    throw InvalidInput("CascadeSettings.expected_family must be " + family_list() + " or empty, got '" +
+                       expected_family + "'");
   label.validate();
 }
 
@@ -269,7 +275,7 @@ Cascade Cascade::load(const std::string& path, CascadeSettings settings,
   info->family = metadata_string(meta, "family");
   auto family = kFamilyClass.find(info->family);
   if (family == kFamilyClass.end())
-    throw FileError(path + ": unknown model family '" + info->family + "' (expected nnet, conv3d or ptx)");
+    throw FileError(path + ": unknown model family '" + info->family + "' (expected " + family_list() + ")");
   if (!settings.expected_family.empty() && info->family != settings.expected_family)
     throw FileError(path + ": wrong model family: the file holds a '" + info->family + "' model, expected '" +
                     settings.expected_family + "'");
