@@ -457,7 +457,8 @@ def _write_header(
     f.attrs["max_iterations"] = np.int64(max_iterations)
     _str_attr(f, "settings", settings_json)
     if link_names is not None:
-        _str_attr(f, "link_names", json.dumps(list(link_names)))
+        # as the C++ writer (nlohmann::json): no spaces
+        _str_attr(f, "link_names", json.dumps(list(link_names), separators=(",", ":")))
 
 
 def _default_link_names() -> list[str]:
