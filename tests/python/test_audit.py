@@ -339,7 +339,9 @@ def test_replan_reproduces_the_labeller_with_the_file_seed(tmp_path, monkeypatch
     out = mofeas.label(
         points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=small
     )
-    k = int(np.flatnonzero(out.failure_stage != 5)[-1])  # the last valid grasp: index > 0
+    k = int(
+        np.flatnonzero(out.failure_stage != io.FAILURE_STAGES.index("invalid_input"))[-1]
+    )  # the last valid grasp: index > 0
     assert k > 0
     stage = np.where(np.arange(len(grasps)) == k, 3, out.failure_stage)
     feasible = np.where(np.arange(len(grasps)) == k, 0, out.feasible)
@@ -375,7 +377,9 @@ def test_replan_reproduces_the_labeller_with_the_file_seed(tmp_path, monkeypatch
     want = mofeas.label(
         points, ids, grasps, base, seed=3, shard_name=shard.name, scene_key="000000", settings=big
     )
-    assert b["replanned"] == 1 and b["not_reproduced"] == (1 if want.failure_stage[k] in (1, 2) else 0)
+    assert b["replanned"] == 1 and b["not_reproduced"] == (
+        1 if io.FAILURE_STAGES[want.failure_stage[k]] in ("ik", "pregrasp_ik") else 0
+    )
     assert b["factors"][0]["flipped_to_feasible"] == int(want.feasible[k])
     job = (audit._load_inputs([lp], tmp_path / "shards")[0], "000000", k)
     one = audit._replan_one(job, big, mofeas.load_panda())

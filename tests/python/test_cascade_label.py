@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 import pytest
 import torch  # noqa: F401  (a declared dependency)
-from mofeas import _core
+from mofeas import _core, io
 from mofeas import cascade as mc
 
 if not mc.HAVE_CASCADE:
@@ -97,7 +97,7 @@ def test_cascade_file_matches_the_labeller_and_the_mode(setup):
                 scene_key=key,
                 settings=settings,
             )
-            valid = ref.failure_stage != 5
+            valid = ref.failure_stage != io.FAILURE_STAGES.index("invalid_input")
             # rank with k = 0 verifies every valid grasp: verdicts equal the plain labeller's.
             assert sc["verified"].all()
             np.testing.assert_array_equal(sc["feasible"], ref.feasible.astype(np.uint8))

@@ -241,9 +241,9 @@ def test_a_small_shelf_split_makes_the_planner_decide(tmp_path):
         (r, f, k, sl)
         for r, f in zip(results, files)
         for k, sl in f.scenes.items()
-        if (sl.failure_stage == 3).any()
+        if (sl.failure_stage == io.FAILURE_STAGES.index("path")).any()
     )
-    g = int(np.flatnonzero(scene_labels.failure_stage == 3)[0])
+    g = int(np.flatnonzero(scene_labels.failure_stage == io.FAILURE_STAGES.index("path"))[0])
     scene = io.read_scene(r["path"], key)
     tcp, parent, tag = planner_trees(r["path"], key, scene, lf, g)
     assert set(np.unique(tag)) == {1, 2} and (parent[tag == 1] >= 0).sum() > 0

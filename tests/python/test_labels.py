@@ -136,7 +136,7 @@ def _with_causes(labels: dict, num_links: int = len(LINKS)) -> dict:
     out = {}
     for key, lab in labels.items():
         g = len(lab)
-        path = lab.failure_stage == 3
+        path = lab.failure_stage == io.FAILURE_STAGES.index("path")
         q = np.full((g, 7), np.nan)
         q[::2] = np.arange(7) * 0.1
         out[key] = io.SceneLabels(

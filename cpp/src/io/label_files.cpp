@@ -6,6 +6,7 @@
 #include "hdf5.hpp"
 #include "mofeas/common/error.hpp"
 #include "mofeas/io/shard_io.hpp"
+#include "mofeas/io/shard_schema.hpp"
 
 namespace mofeas::io {
 
@@ -126,7 +127,8 @@ LabelFile read_label_like(const std::string& path, const std::string& expected_f
       s.trajectory = read_dataset<float>(ctx, group.get(), where, "trajectory", H5T_FLOAT, H5T_NATIVE_FLOAT, {-1, 7});
     }
     for (std::uint8_t stage : s.failure_stage)
-      if (stage > 5) ctx.fail(where + "/failure_stage", "value " + std::to_string(stage) + " is not a stage code");
+      if (stage >= kFailureStageCount)
+        ctx.fail(where + "/failure_stage", "value " + std::to_string(stage) + " is not a stage code");
     if (labels_v2) {
       s.cause_class =
           read_dataset<std::uint8_t>(ctx, group.get(), where, "cause_class", H5T_INTEGER, H5T_NATIVE_UINT8, {g});
@@ -138,7 +140,8 @@ LabelFile read_label_like(const std::string& path, const std::string& expected_f
           read_dataset<std::int16_t>(ctx, group.get(), where, "cause_step", H5T_INTEGER, H5T_NATIVE_INT16, {g});
       s.cause_q = read_dataset<float>(ctx, group.get(), where, "cause_q", H5T_FLOAT, H5T_NATIVE_FLOAT, {g, 7});
       for (std::uint8_t c : s.cause_class)
-        if (c > 8) ctx.fail(where + "/cause_class", "value " + std::to_string(c) + " is not a cause code");
+        if (c >= kCauseClassCount)
+          ctx.fail(where + "/cause_class", "value " + std::to_string(c) + " is not a cause code");
     }
     out.scenes.push_back(std::move(s));
   }

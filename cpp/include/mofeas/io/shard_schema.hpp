@@ -18,6 +18,11 @@ inline constexpr std::uint8_t kSegTable = 0, kSegObject = 1, kSegFixture = 2;
 inline constexpr double kMaxOpeningM = 0.08;  ///< The Panda's largest finger opening.
 inline constexpr double kMaxScore = 1.1;
 inline constexpr std::size_t kMaxDatasetElements = 50000000;  ///< More is "implausibly large".
+/// A label file's code ranges: failure_stage in [0, kFailureStageCount), cause_class in [0, kCauseClassCount).
+/// The codes are labelling::FailureStage and labelling::Cause; labeller.hpp checks the counts at compile time
+/// (io sits below labelling, so the reader cannot name the enums).
+inline constexpr int kFailureStageCount = 6;
+inline constexpr int kCauseClassCount = 9;
 
 /// What made a synthetic scene (`/scenes/<key>/truth`, schema 2): objects and fixtures.
 struct SceneTruth {

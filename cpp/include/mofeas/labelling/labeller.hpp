@@ -63,6 +63,8 @@ enum class FailureStage : std::uint8_t {
   kInvalidInput = 5,       ///< Malformed grasp (non-finite, non-rotation R, width beyond the gripper).
 };
 std::string to_string(FailureStage stage);
+static_assert(static_cast<int>(FailureStage::kInvalidInput) + 1 == io::kFailureStageCount,
+              "the label file's failure_stage range (io/shard_schema.hpp) is these codes");
 constexpr int kStageCount = 4;  ///< Timed stages: ik, pregrasp_ik, path, approach.
 
 /// How a grasp's own target is kept out of its obstacles (docs/labeller.md, "Target exclusion").
@@ -93,6 +95,8 @@ enum class Cause : std::uint8_t {
   kInvalidInput = 8,  ///< Malformed grasp.
 };
 std::string to_string(Cause cause);
+static_assert(static_cast<int>(Cause::kInvalidInput) + 1 == io::kCauseClassCount,
+              "the label file's cause_class range (io/shard_schema.hpp) is these codes");
 
 /// Object ids at or above this value are fixtures (issue 14's shelves, cabinets, bins), not objects.
 constexpr int kFixtureObjectIdBegin = io::kFixtureIdBegin;  // the shard schema's (one home)
