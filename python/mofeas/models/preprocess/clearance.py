@@ -121,7 +121,8 @@ def _gripper_arrays():
                 "features model only those"
             )
         rows.append([*pose[:3, 3], *half, angle, float(np.sign(travel[1]))])
-    planes = np.asarray(solids.hand_planes)
+    # canonical planes: rounded to 1 nm and sorted, so the buffers do not depend on the hull algorithm's face order
+    planes = np.unique(np.round(np.asarray(solids.hand_planes), 9), axis=0)
     dims = [float(solids.tcp_pose[2, 3]) + TCP_TO_PAD_END_M, float(robot.max_opening)]
     f32 = np.float32
     return (
