@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-FAMILY_NAMES = {"nnet": "GraspFC-NNet", "conv3d": "GraspFC-Conv3D", "ptx": "GraspFC-PTX"}
+from mofeas.names import display_name
 
 
 def ms(x: float) -> str:
@@ -41,13 +41,13 @@ def markdown(report: dict[str, Any]) -> str:
     lines.append(f"| Motion planner | Infeasible grasp | {latency(p['infeasible'])} | 1x (reference) |")
     for m in report["models"]:
         lines.append(
-            f"| {FAMILY_NAMES.get(m['family'], m['family'])} | batch 1, CPU, preprocessing included | "
+            f"| {display_name(m['family'])} | batch 1, CPU, preprocessing included | "
             f"{latency(m['batch1_latency'])} | {m['batch1_speedup_vs_infeasible_planner']:.1f}x |"
         )
     for m in report["models"]:
         f = m["prefilter"]
         b, q = f["baseline"], f["prefilter"]
-        name = FAMILY_NAMES.get(m["family"], m["family"])
+        name = display_name(m["family"])
         lines += [
             "",
             f"## Table 6: pre-filtering with {name} (tau = {f['tau']:.3f}; {f['candidates']} candidates, "
@@ -123,7 +123,7 @@ def histogram(
             alpha=0.6,
             histtype="step",
             linewidth=2,
-            label=f"{FAMILY_NAMES.get(m['family'], m['family'])} batch 1",
+            label=f"{display_name(m['family'])} batch 1",
         )
     ax.set_xscale("log")
     ax.yaxis.set_major_locator(MaxNLocator(6, integer=True))

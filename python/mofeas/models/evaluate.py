@@ -20,6 +20,7 @@ from mofeas.models.augment import Dropout, FixedYaw, Jitter
 from mofeas.models.dataset import GraspDataset, Sample, samples_from_pool
 from mofeas.models.metrics import auroc, calibration, prior_logit, rates, roc_curve, top_k_success
 from mofeas.models.train import load_model_file, predict, resolve_device
+from mofeas.names import display_name
 
 OOD_SPLITS = ("cluttered", "unseen")
 TABLE1_SPLITS = ("seen", "similar", "novel")
@@ -27,12 +28,6 @@ ENCODERS = {
     "nnet": ("PointNeXt-S", "Pose + Cloud"),
     "conv3d": ("VGN + GIGA", "Pose + Voxel"),
     "ptx": ("PTv3", "Pose + Cloud"),
-}
-DISPLAY = {
-    "nnet": "GraspFC-NNet",
-    "conv3d": "GraspFC-Conv3D",
-    "ptx": "GraspFC-PTX",
-    "baseline": "Cheap checks (non-learned baseline)",
 }
 
 
@@ -200,7 +195,7 @@ def _per_split_table(pairs, columns: list[str], cells) -> list[str]:
         return []
     out = ["", "| Model | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
     for r, split in pairs:
-        row = [DISPLAY.get(r["family"], r["family"]), split] + cells(r["splits"][split])
+        row = [display_name(r["family"]), split] + cells(r["splits"][split])
         out.append("| " + " | ".join(row) + " |")
     return out
 
@@ -217,7 +212,7 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
         enc, inp = r.get("encoder_and_inputs") or ENCODERS.get(r["family"], ("", ""))
         sp = r["splits"]
         novel = sp.get("novel", {})
-        cells = [DISPLAY.get(r["family"], r["family"]), enc, inp, r.get("train_set") or train_set]
+        cells = [display_name(r["family"]), enc, inp, r.get("train_set") or train_set]
         cells += [_fmt(sp.get(s, {}).get("auroc")) for s in TABLE1_SPLITS]
         cells += [_fmt(novel.get("tpr"), True), _fmt(novel.get("tnr"), True)]
         lines.append("| " + " | ".join(cells) + " |")
@@ -261,7 +256,7 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
         ]
         for r in rot:
             lines.append(
-                f"| {DISPLAY.get(r['family'], r['family'])} | {'yes' if r['canonicalize'] else 'no'} | "
+                f"| {display_name(r['family'])} | {'yes' if r['canonicalize'] else 'no'} | "
                 + " | ".join(_fmt(r["rotation"]["auroc"][y]) for y in yaws)
                 + " |"
             )
@@ -271,7 +266,7 @@ def table1_markdown(results: Sequence[dict[str, Any]], train_set: str = "") -> s
         lines += ["", "| Model | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
         for r in rob:
             lines.append(
-                f"| {DISPLAY.get(r['family'], r['family'])} | "
+                f"| {display_name(r['family'])} | "
                 + " | ".join(_fmt(r["robustness"]["auroc"][n]) for n in names)
                 + " |"
             )
@@ -298,8 +293,7 @@ def plot_roc(results: Sequence[dict[str, Any]], path: str | pathlib.Path) -> Non
                 ax.plot(
                     roc["fpr"],
                     roc["tpr"],
-                    label=f"{DISPLAY.get(r['family'], r['family'])} "
-                    f"(AUROC {r['splits'][split]['auroc']:.3f})",
+                    label=f"{display_name(r['family'])} (AUROC {r['splits'][split]['auroc']:.3f})",
                 )
         _finish_panel(ax, split, "false-positive rate", "true-positive rate", "lower right", 8)
     _save(fig, path)
@@ -347,7 +341,7 @@ def plot_reliability(results: Sequence[dict[str, Any]], path: str | pathlib.Path
         for r in results:
             if split not in r["splits"]:
                 continue
-            name = DISPLAY.get(r["family"], r["family"])
+            name = display_name(r["family"])
             for key, style, tag in (
                 ("reliability", "-o", "as trained"),
                 ("reliability_prior", "--s", "prior-shifted"),
