@@ -125,6 +125,41 @@ def test_base_pose_is_drawn_in_range_and_home_is_clear(env):
         assert p[2, 3] == 0.0
 
 
+def test_tabletop_base_varies_only_when_asked_and_keeps_the_layout():
+    fixed = [scenes.build_scene("novel", s, 0, scenes.SceneSettings()) for s in (160, 161, 162)]
+    varied_settings = scenes.SceneSettings(tabletop_base_varies=True)
+    varied = [scenes.build_scene("novel", s, 0, varied_settings) for s in (160, 161, 162)]
+    for f in fixed:  # the paper's base: 0.5 m behind the table centre, facing +x
+        want = np.eye(4)
+        want[0, 3] = -scenes.SceneSettings().base_offset_x_m
+        np.testing.assert_array_equal(f.robot_base_pose, want)
+    r = environments.BaseRange()
+    xs = [v.robot_base_pose[0, 3] for v in varied]
+    assert len({round(x, 9) for x in xs}) == len(xs), "the base pose does not vary per scene"
+    for f, v in zip(fixed, varied):
+        p = v.robot_base_pose
+        yaw = np.arctan2(p[1, 0], p[0, 0])
+        assert r.x_m[0] <= p[0, 3] <= r.x_m[1] and r.y_m[0] <= p[1, 3] <= r.y_m[1]
+        assert r.yaw_rad[0] <= yaw <= r.yaw_rad[1] and p[2, 3] == 0.0
+        # the base has its own RNG stream: the same objects at the same poses
+        assert [o.object_id for o in f.objects] == [o.object_id for o in v.objects]
+        for a, b in zip(f.objects, v.objects):
+            np.testing.assert_array_equal(a.pose, b.pose)
+
+
+def test_tabletop_varied_base_is_recorded_and_not_mixed_on_resume(tmp_path):
+    out = tmp_path / "out"
+    common = ["--split", "novel", "--preset", "small", "--scenes", "1", "--no-progress", "--out", str(out)]
+    res = _synth_cli("--vary-base", *common, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    (path,) = sorted(out.rglob("*.h5"))
+    shard = io.read_shard(path)
+    assert shard.generator.endswith("base=varied")
+    assert any(abs(s.robot_base_pose[0, 3] + 0.5) > 1e-6 for s in shard.scenes.values())
+    res = _synth_cli(*common, cwd=tmp_path)  # the fixed-base run may not skip the varied-base shard
+    assert res.returncode == 2 and "base 'varied' (asked: 'fixed')" in res.stderr, res.stderr
+
+
 @pytest.mark.slow
 def test_clouds_and_truth_carry_the_fixtures(tmp_path):
     (r,) = _synth(tmp_path, "shelf", seed=2)
@@ -196,6 +231,8 @@ def _synth_cli(*args, cwd):
         (["--env", "shelf", "--split", "cluttered"], "tabletop construction"),
         (["--env", "dense", "--objects-per-scene", "40"], "must be in [1, 24]"),
         (["--base-yaw", "0", "0.1"], "apply to the structured families"),
+        (["--env", "shelf", "--vary-base"], "--vary-base is for tabletop"),
+        (["--vary-base", "--base-x", "-0.2", "-0.1"], "footprint inside the table"),
     ],
 )
 def test_bad_family_input_is_named_before_anything_is_written(tmp_path, args, message):

@@ -36,7 +36,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs=2,
         metavar=("MIN", "MAX"),
         default=None,
-        help="robot base x range in the table frame, m (structured families; default -0.58 -0.47)",
+        help="robot base x range in the table frame, m (structured families, or tabletop with --vary-base; "
+        "default -0.58 -0.47)",
+    )
+    parser.add_argument(
+        "--vary-base",
+        action="store_true",
+        help="tabletop: draw the robot base per scene from the --base-x/--base-y/--base-yaw ranges instead of the "
+        "paper's fixed base 0.5 m behind the table centre (default: off)",
     )
     parser.add_argument(
         "--base-y",
@@ -99,11 +106,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         environments.check_family(args.env)
         base = [args.base_x, args.base_y, args.base_yaw]
+        if args.vary_base and structured:
+            raise ValueError("--vary-base is for tabletop; the structured families always draw their base")
+        if any(b is not None for b in base) and not (structured or args.vary_base):
+            raise ValueError(
+                "--base-x/--base-y/--base-yaw apply to the structured families (--env) and to tabletop with "
+                "--vary-base; tabletop's default base is the paper's, fixed"
+            )
+        if args.vary_base:
+            overrides["tabletop_base_varies"] = True
         if any(b is not None for b in base):
-            if not structured:
-                raise ValueError(
-                    "--base-x/--base-y/--base-yaw apply to the structured families (--env), not tabletop"
-                )
             default = environments.BaseRange()
             overrides["base_range"] = environments.BaseRange(
                 tuple(args.base_x or default.x_m),
@@ -121,6 +133,11 @@ def run(args: argparse.Namespace) -> int:
         settings = synth.SynthSettings.preset(args.preset, **overrides)
         scenes.validate_settings(settings.scene)
         plans = [(s, synth.scene_ids_for(s, args.scenes, args.preset)) for s in splits]
+        for (
+            split,
+            ids,
+        ) in plans:  # a folder holding another run's shards is refused before anything is written
+            synth.check_resumable(split, ids, args.seed, args.out, args.preset, overrides)
     except ValueError as e:
         from mofeas.cli import report_error
 

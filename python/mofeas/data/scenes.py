@@ -51,8 +51,11 @@ class SceneSettings:
     env: str = "tabletop"
     #: objects per scene of a structured family (None: the family's default, environments.DEFAULT_OBJECTS)
     family_objects: int | None = None
-    #: where the robot base stands in a structured family (tabletop keeps ``base_offset_x_m``)
+    #: where the robot base stands in a structured family, and in tabletop with ``tabletop_base_varies``
     base_range: env_mod.BaseRange = dataclasses.field(default_factory=env_mod.BaseRange)
+    #: tabletop: draw the base per scene from ``base_range`` (its own RNG stream, so the layout is the same
+    #: scene's); False keeps the paper's fixed base ``base_offset_x_m`` behind the table centre
+    tabletop_base_varies: bool = False
 
 
 @dataclasses.dataclass
@@ -142,7 +145,7 @@ def validate_settings(settings: SceneSettings) -> None:
             f"objects per scene of the {settings.env} family must be in [1, 24] (a split offers 24 or more "
             f"objects), got {settings.family_objects}"
         )
-    if settings.env != "tabletop":
+    if settings.env != "tabletop" or settings.tabletop_base_varies:
         settings.base_range.validate(settings.table_half_x_m)
 
 
@@ -247,7 +250,10 @@ def build_scene(
     if settings.env != "tabletop":
         return build_structured_scene(split, scene_id, seed, settings)
     rng = scene_seed(seed, split, scene_id, "layout")
-    base = robot_base_pose(settings)
+    if settings.tabletop_base_varies:
+        base = settings.base_range.sample(scene_seed(seed, split, scene_id, "base-tabletop"))
+    else:
+        base = robot_base_pose(settings)
     if split == "cluttered":
         # One held-out Seen scene, tiled three times along the workspace (y): ~27 objects.
         ids = choose_objects("seen", rng, _num_objects(rng, settings))

@@ -223,18 +223,20 @@ def shard_path(out_dir: os.PathLike | str, split: str, scene_id: int) -> pathlib
     return pathlib.Path(out_dir) / split / f"scene_{scene_id:04d}.h5"
 
 
-def generator_string(seed: int, preset: str, env: str = "tabletop") -> str:
+def generator_string(seed: int, preset: str, env: str = "tabletop", base_varies: bool = False) -> str:
     from mofeas import __version__
 
     family = "" if env == "tabletop" else f" env={env}"
-    return f"mofeas {__version__} synth preset={preset} seed={seed}{family}"
+    base = " base=varied" if env == "tabletop" and base_varies else ""
+    return f"mofeas {__version__} synth preset={preset} seed={seed}{family}{base}"
 
 
 def _generator_fields(generator: str) -> dict:
-    """``preset``, ``seed`` and ``env`` of a generator string (the version is left out: a rerun after an
+    """``preset``, ``seed``, ``env`` and ``base`` of a generator string (the version is left out: a rerun after an
     upgrade still resumes)."""
     fields = dict(w.split("=", 1) for w in generator.split() if "=" in w)
     fields.setdefault("env", "tabletop")
+    fields.setdefault("base", "varied" if fields["env"] != "tabletop" else "fixed")
     return fields
 
 
@@ -249,7 +251,7 @@ def write_scene(
     """Generates and writes one scene shard unless it already exists. Returns a summary dict."""
     path = shard_path(out_dir, split, scene_id)
     settings = SynthSettings.preset(preset, **(overrides or {}))
-    generator = generator_string(seed, preset, settings.scene.env)
+    generator = generator_string(seed, preset, settings.scene.env, settings.scene.tabletop_base_varies)
     if path.exists():
         _check_resumable(path, generator)
         return {"scene_id": scene_id, "path": str(path), "skipped": True}
@@ -270,6 +272,24 @@ def write_scene(
     }
 
 
+def check_resumable(
+    split: str,
+    scene_ids,
+    seed: int,
+    out_dir: os.PathLike | str,
+    preset: str = "full",
+    overrides: dict | None = None,
+) -> None:
+    """Raises ValueError, before anything is written, if a shard this run would skip was made by another run
+    (another family, preset, seed or base rule)."""
+    settings = SynthSettings.preset(preset, **(overrides or {}))
+    generator = generator_string(seed, preset, settings.scene.env, settings.scene.tabletop_base_varies)
+    for scene_id in scene_ids:
+        path = shard_path(out_dir, split, scene_id)
+        if path.exists():
+            _check_resumable(path, generator)
+
+
 def _check_resumable(path: pathlib.Path, generator: str) -> None:
     """A finished shard may be skipped only when the same family, preset and seed made it; anything else
     (another ``--env`` into the same folder, say) would silently mix benchmarks."""
@@ -278,7 +298,7 @@ def _check_resumable(path: pathlib.Path, generator: str) -> None:
     except shards.ShardError as e:
         raise ValueError(f"{e}; remove it to regenerate") from e
     want, have = _generator_fields(generator), _generator_fields(found)
-    diff = {k: (have.get(k), want[k]) for k in ("preset", "seed", "env") if have.get(k) != want[k]}
+    diff = {k: (have.get(k), want[k]) for k in ("preset", "seed", "env", "base") if have.get(k) != want[k]}
     if diff:
         what = ", ".join(f"{k} {h!r} (asked: {w!r})" for k, (h, w) in diff.items())
         raise ValueError(
