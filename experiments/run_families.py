@@ -11,7 +11,9 @@ Per family ``F``: shards in ``<out>/F/data/<split>/``, labels in ``<out>/F/label
 share, the cause classes), the spurious target blocks, the false-infeasible rate, generation speed (scenes/min,
 grasps/min) and labelling cost (labels/s/core, and the share of labelling time spent on path-stage failures, i.e.
 planner exhaustion). Every step is resumable: finished shards and label files are kept, so a rerun only does what
-is missing (the timings of a resumed step cover only its new work and are marked so).
+is missing (the timings of a resumed step cover only its new work and are marked so). The models on these labels
+(Table 1 per family, the OOD rows, the cascade tables) are ``experiments/run_families_models.py``'s, on the same
+``--out``.
 """
 
 from __future__ import annotations

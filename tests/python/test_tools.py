@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Smoke tests of the measurement tools under tools/ that no other test runs: each is run on a toy benchmark and
-its output checked for what must hold whatever the model (a control row that cannot move)."""
+"""Smoke tests of the measurement scripts under tools/ and experiments/ that no other test runs: every experiments/
+script answers --help, and a script is run on a toy benchmark and its output checked for what must hold whatever
+the model (a control row that cannot move)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,16 @@ import torch  # noqa: F401  (a declared dependency)
 from mofeas import labelling
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("script", sorted((REPO / "experiments").glob("*.py")), ids=lambda p: p.name)
+def test_experiments_answer_help(script):
+    """Every experiments/ script starts: its imports resolve and its options parse (--help, nothing runs)."""
+    r = subprocess.run(
+        [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=REPO
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.startswith(f"usage: {script.name}"), r.stdout[:200]
 
 
 @pytest.mark.slow
