@@ -125,6 +125,15 @@ def test_base_pose_is_drawn_in_range_and_home_is_clear(env):
         assert p[2, 3] == 0.0
 
 
+def test_a_layout_that_cannot_be_placed_is_named_not_a_traceback(tmp_path):
+    res = _synth_cli(
+        "--env", "bin", "--split", "seen", "--objects-per-scene", "24", "--out", str(tmp_path / "out"),
+        "--preset", "small", "--scenes", "1", "--no-progress", cwd=tmp_path,
+    )  # fmt: skip
+    assert res.returncode == 2, res.stderr
+    assert "without a free spot" in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
 def test_tabletop_base_varies_only_when_asked_and_keeps_the_layout():
     fixed = [scenes.build_scene("novel", s, 0, scenes.SceneSettings()) for s in (160, 161, 162)]
     varied_settings = scenes.SceneSettings(tabletop_base_varies=True)

@@ -143,16 +143,21 @@ def run(args: argparse.Namespace) -> int:
 
         return report_error("synth", e)
     for split, ids in plans:
-        results = synth.generate_split(
-            split,
-            ids,
-            args.seed,
-            args.out,
-            args.preset,
-            args.workers,
-            overrides,
-            progress=not args.no_progress,
-        )
+        try:
+            results = synth.generate_split(
+                split,
+                ids,
+                args.seed,
+                args.out,
+                args.preset,
+                args.workers,
+                overrides,
+                progress=not args.no_progress,
+            )
+        except ValueError as e:  # a layout that cannot be placed (too many objects for the family, say), named
+            from mofeas.cli import report_error
+
+            return report_error("synth", e)
         made = [r for r in results if not r["skipped"]]
         grasps = sum(r["grasps"] for r in made)
         print(
