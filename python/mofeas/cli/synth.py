@@ -154,7 +154,8 @@ def run(args: argparse.Namespace) -> int:
                 overrides,
                 progress=not args.no_progress,
             )
-        except ValueError as e:  # a layout that cannot be placed (too many objects for the family, say), named
+        except ValueError as e:
+            # a layout that cannot be placed (too many objects for the family, say): named, no traceback
             from mofeas.cli import report_error
 
             return report_error("synth", e)
