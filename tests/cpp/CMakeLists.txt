@@ -19,6 +19,7 @@ target_link_libraries(test_io PRIVATE ${HDF5_C_LIBRARIES})
 mofeas_add_test(test_labelling test_labelling.cpp)
 mofeas_add_test(test_collision test_collision.cpp)
 mofeas_add_test(test_geometry test_geometry.cpp)
+mofeas_add_test(test_units test_units.cpp)
 mofeas_add_test(test_plan_in_scene test_plan_in_scene.cpp)
 # White-box tests of the early-out's building blocks (sphere covers, distance field).
 target_include_directories(test_collision PRIVATE ${PROJECT_SOURCE_DIR}/cpp/src)
