@@ -72,6 +72,13 @@ def main() -> int:
     ap.add_argument("--families", default=",".join(FAMILIES))
     ap.add_argument("--splits", default=",".join(SPLITS))
     ap.add_argument("--scenes", type=int, default=30, help="scenes per family and split")
+    ap.add_argument(
+        "--train-scenes",
+        type=int,
+        default=None,
+        help="scenes of each family's train split (default: --scenes); the model stage "
+        "(run_families_models.py) draws its 5K-Bal subsets from them, which 30 scenes do not fill",
+    )
     ap.add_argument("--preset", default="small", choices=["small", "full"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
@@ -99,7 +106,8 @@ def main() -> int:
         data, labels, audit = root / "data", root / "labels", root / "audit"
         gen = {"scenes": 0, "grasps": 0, "seconds": 0.0, "resumed": 0}
         for split in splits:
-            ids = synth.scene_ids_for(split, args.scenes, args.preset)
+            n = args.train_scenes if split == "train" and args.train_scenes is not None else args.scenes
+            ids = synth.scene_ids_for(split, n, args.preset)
             t0 = time.perf_counter()
             made = synth.generate_split(
                 split, ids, args.seed, data, args.preset, workers=args.threads, overrides={"env": fam}
