@@ -545,7 +545,7 @@ def cascade_summary(report: dict) -> dict:
 
 def render(report: dict) -> str:
     from mofeas.cascade_eval.report import ms
-    from mofeas.models.evaluate import DISPLAY
+    from mofeas.names import display_name
 
     st, t1 = report["settings"], report["table1"]
     envs, fams = st["envs"], st["families"]
@@ -606,7 +606,7 @@ def render(report: dict) -> str:
         "|---|" + "---|" * len(envs),
     ]
     for fam in ("baseline", *fams):
-        lines.append(f"| {DISPLAY.get(fam, fam)} | " + " | ".join(triple(e, e, fam) for e in envs) + " |")
+        lines.append(f"| {display_name(fam)} | " + " | ".join(triple(e, e, fam) for e in envs) + " |")
     lines += [
         "",
         "Novel TPR / TNR (%) at each model's frozen threshold (the baseline: passes all cheap checks):",
@@ -619,7 +619,7 @@ def render(report: dict) -> str:
         for e in envs:
             nov = t1.get(e, {}).get(e, {}).get(fam, {}).get("splits", {}).get("novel")
             cells.append("–" if nov is None else f"{num(nov['tpr'], True)} / {num(nov['tnr'], True)}")
-        lines.append(f"| {DISPLAY.get(fam, fam)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {display_name(fam)} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "AUROC margin over the non-learned baseline, Novel (model - baseline; a model earns its row where > 0):",
@@ -634,7 +634,7 @@ def render(report: dict) -> str:
             a = t1.get(e, {}).get(e, {}).get(fam, {}).get("splits", {}).get("novel", {}).get("auroc")
             ok = a is not None and b is not None and np.isfinite(a) and np.isfinite(b)
             cells.append(f"{a - b:+.3f}" if ok else "–")
-        lines.append(f"| {DISPLAY.get(fam, fam)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {display_name(fam)} | " + " | ".join(cells) + " |")
 
     lines += [
         "",
@@ -655,7 +655,7 @@ def render(report: dict) -> str:
             rows.append(("the other families (leave one out)", lambda e: f"lofo-{e}"))
         for label, pick in rows:
             cells = [triple(e, pick(e), fam) for e in envs]
-            lines.append(f"| {DISPLAY.get(fam, fam)} | {label} | " + " | ".join(cells) + " |")
+            lines.append(f"| {display_name(fam)} | {label} | " + " | ".join(cells) + " |")
 
     if report["cascade"]:
         lines += [
@@ -687,7 +687,7 @@ def render(report: dict) -> str:
                     )
                 )
                 lines.append(
-                    f"| {e} | {DISPLAY.get(fam, fam)} | {c['candidates']} ({num(c['feasible_rate'], True)}%) | "
+                    f"| {e} | {display_name(fam)} | {c['candidates']} ({num(c['feasible_rate'], True)}%) | "
                     f"{ms(c['planner_feasible_mean_s'])} / {ms(c['planner_infeasible_mean_s'])} | "
                     f"{ms(m['batch1_mean_s'])} / {ms(m['classifier_seconds'])} (planning all: "
                     f"{ms(c['planner_all_seconds'])}) | "
@@ -701,7 +701,7 @@ def render(report: dict) -> str:
             for fam, m in c["models"].items():
                 b = m["best_at_95"]
                 if b is not None and b["speedup_with_classifier"] > 1.0:
-                    pays.append(f"{DISPLAY.get(fam, fam)} ({x(b['speedup_with_classifier'])})")
+                    pays.append(f"{display_name(fam)} ({x(b['speedup_with_classifier'])})")
             target = [
                 fam
                 for fam, m in c["models"].items()
@@ -716,7 +716,7 @@ def render(report: dict) -> str:
                     else "no model family pays for itself at >= 95% retained"
                 )
                 + f"; the {TARGET_SPEEDUP}x planner-time target "
-                + (f"met by {', '.join(DISPLAY.get(f, f) for f in target)}" if target else "not met")
+                + (f"met by {', '.join(display_name(f) for f in target)}" if target else "not met")
                 + f" (perfect-classifier ceiling {x(ceiling)})."
             )
         lines += ["", "The tables of each run (`mofeas eval-cascade`'s tables.md):"]
