@@ -2,6 +2,8 @@
 // The HDF5 helpers shared by shards.cpp and label_files.cpp (hdf5.hpp).
 #include "hdf5.hpp"
 
+#include <fcntl.h>
+
 #include <mutex>
 
 namespace mofeas::io::hdf5 {

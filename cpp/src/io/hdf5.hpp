@@ -4,7 +4,6 @@
 // this project's file settings (no timestamps, checksummed chunks, the 1.10 format), and the atomic write.
 #pragma once
 
-#include <fcntl.h>
 #include <hdf5.h>
 #include <unistd.h>
 
