@@ -11,7 +11,9 @@ Per family ``F``: shards in ``<out>/F/data/<split>/``, labels in ``<out>/F/label
 share, the cause classes), the spurious target blocks, the false-infeasible rate, generation speed (scenes/min,
 grasps/min) and labelling cost (labels/s/core, and the share of labelling time spent on path-stage failures, i.e.
 planner exhaustion). Every step is resumable: finished shards and label files are kept, so a rerun only does what
-is missing (the timings of a resumed step cover only its new work and are marked so). The models on these labels
+is missing. A family that one run generated and labelled from scratch keeps those costs in ``<out>/F/cost.json``,
+and a rerun with nothing left to do for it reports them; otherwise the timings of a resumed step cover only its new
+work and are marked so. The models on these labels
 (Table 1 per family, the OOD rows, the cascade tables) are ``experiments/run_families_models.py``'s, on the same
 ``--out``.
 """
@@ -118,9 +120,17 @@ def main() -> int:
             gen["grasps"] += sum(r["grasps"] for r in new)
             gen["resumed"] += len(made) - len(new)
         shards = sorted(str(p) for s in splits for p in (data / s).glob("scene_*.h5"))
+        unlabelled = [s for s in shards if not (labels / f"{pathlib.Path(s).stem}.labels.h5").is_file()]
         t0 = time.perf_counter()
         run(mofeas, "label", *shards, "--out", labels, "--threads", args.threads, "--seed", args.seed)
         label_wall = time.perf_counter() - t0
+        # a family resumed with nothing left to do keeps the costs of the run that did the work
+        cost_file = root / "cost.json"
+        if gen["scenes"] == 0 and not unlabelled and cost_file.is_file():
+            kept = json.loads(cost_file.read_text())
+            gen, label_wall = kept["generation"], kept["label_wall_s"]
+        elif gen["resumed"] == 0 and len(unlabelled) == len(shards):
+            cost_file.write_text(json.dumps({"generation": gen, "label_wall_s": label_wall}, indent=2))
         run(
             mofeas,
             "audit",

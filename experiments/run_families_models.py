@@ -203,6 +203,12 @@ def main() -> int:
     ap.add_argument(
         "--families", default=",".join(MODEL_FAMILIES), help="model families, as run_table1.py's --families"
     )
+    ap.add_argument(
+        "--ood-families",
+        default=None,
+        help="model families trained and tested on the OOD sets (tabletop, pooled, leave-one-out; default: "
+        "every one of --families): the three families on all nine sets cost about three times the own sets",
+    )
     ap.add_argument("--epochs", action="append", default=[], metavar="FAMILY=N", help="per model family")
     ap.add_argument(
         "--tabletop",
@@ -238,6 +244,10 @@ def main() -> int:
     for f in fams:
         if f not in MODEL_FAMILIES:
             ap.error(f"--families: unknown model family {f!r}; expected some of {', '.join(MODEL_FAMILIES)}")
+    ood = fams if args.ood_families is None else [f for f in args.ood_families.split(",") if f]
+    for f in ood:
+        if f not in fams:
+            ap.error(f"--ood-families: {f!r} is not one of --families ({', '.join(fams)})")
     if args.envs is None:
         envs = [e for e in ENVS if any((out / e / "labels").glob("*.labels.h5"))]
         if not envs:
@@ -253,7 +263,7 @@ def main() -> int:
                 ap.error(f"{out / e / 'data' / split}: no shards; run experiments/run_families.py first")
     tabletop = pathlib.Path(args.tabletop) if args.tabletop else None
     if tabletop is not None:
-        for f in fams:
+        for f in ood:
             if not (tabletop / "runs" / f / "model.pt").is_file():
                 ap.error(f"--tabletop {tabletop}: no {tabletop / 'runs' / f / 'model.pt'} (run_table1.py's)")
 
@@ -261,9 +271,11 @@ def main() -> int:
     mofeas = shutil.which("mofeas", path=str(exe)) or "mofeas"
     env = {**os.environ, "OMP_NUM_THREADS": str(args.threads)}
     sets = training_sets(envs, tabletop)
+    for d in sets.values():
+        d["families"] = fams if d["kind"] == "own" else ood
     trained = [s for s, d in sets.items() if d["envs"] is not None]
     evals = [(e, s) for s, d in sets.items() for e in d["tested_on"]]
-    total = len(trained) * (1 + len(fams)) + len(evals)
+    total = sum(1 + len(sets[s]["families"]) for s in trained) + len(evals)
     if not args.no_cascade:
         total += len(envs) * (len(fams) + 1)
     steps = Steps(root / "steps.json", total)
@@ -275,7 +287,7 @@ def main() -> int:
     skipped: dict[str, str] = {}
     for name, d in sets.items():
         if d["envs"] is None:
-            models[name] = [tabletop / "runs" / f / "model.pt" for f in fams]
+            models[name] = [tabletop / "runs" / f / "model.pt" for f in d["families"]]
             set_info[name] = {"kind": d["kind"], "source": str(tabletop)}
             continue
         pool = link_pool(root, out, name, d["envs"])
@@ -309,11 +321,11 @@ def main() -> int:
                 f"subset {subset} has {record['size']} grasps, {n_pos} feasible: one class or none"
             )
             print(f"  skipping {name}: {skipped[name]}", flush=True)
-            for _ in fams:
+            for _ in d["families"]:
                 steps.start(f"train {name}", True)
             continue
         models[name] = []
-        for f in fams:
+        for f in d["families"]:
             run_dir = root / "runs" / name / f
             summary = run_dir / "summary.json"
             done = (
@@ -352,7 +364,7 @@ def main() -> int:
                 k: json.loads((root / "runs" / name / f / "summary.json").read_text()).get(k)
                 for k in ("selected_epoch", "num_train", "num_val", "threshold", "val_metrics", "parameters")
             }
-            for f in fams
+            for f in d["families"]
         }
 
     # 2. evaluation: each set on the families it is tested on; the baseline with each family's own models
@@ -438,6 +450,7 @@ def main() -> int:
             "out": str(out),
             "envs": envs,
             "families": fams,
+            "ood_families": ood,
             "epochs": {f: epochs[f] for f in fams},
             "subset_size": args.subset_size,
             "min_score": args.min_score,
@@ -570,7 +583,8 @@ def render(report: dict) -> str:
             f"Structured families, model stage (`experiments/run_families_models.py`): families {', '.join(envs)}; "
             f"model families {', '.join(fams)} (epochs "
             + ", ".join(f"{f} {n}" for f, n in st["epochs"].items())
-            + f", `--keep-best`); balanced subsets of {st['subset_size']} (score >= {st['min_score']}); "
+            + f", `--keep-best`; OOD sets: {', '.join(st.get('ood_families', fams))})"
+            + f"; balanced subsets of {st['subset_size']} (score >= {st['min_score']}); "
             f"{st['max_samples']} natural-rate test grasps per split; seed {st['seed']}; {st['threads']} threads"
             + (f"; model overrides {', '.join(st['set'])}" if st["set"] else "")
             + "."
@@ -654,6 +668,8 @@ def render(report: dict) -> str:
             rows.append(("all families (pooled)", lambda e: "pooled"))
             rows.append(("the other families (leave one out)", lambda e: f"lofo-{e}"))
         for label, pick in rows:
+            if label != "own" and fam not in st.get("ood_families", fams):
+                continue  # not trained on the OOD sets (--ood-families)
             cells = [triple(e, pick(e), fam) for e in envs]
             lines.append(f"| {display_name(fam)} | {label} | " + " | ".join(cells) + " |")
 

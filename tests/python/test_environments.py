@@ -66,8 +66,8 @@ def test_no_object_intersects_a_fixture_or_another_object(env, split, scene_id):
 @pytest.mark.slow
 def test_family_contents():
     """What each family promises: shelf levels with objects on every level (the inner ones included), cabinet
-    doors partly closed, bin walls that matter with objects inside, an overhang with objects under it, and a
-    dense table of 20 or more objects."""
+    doors partly closed, bin walls that matter with objects inside, an overhang with objects behind it and under
+    it, and a dense table of 20 or more objects."""
     for scene_id in (100, 101, 102):
         shelf = _scene("shelf", scene_id=scene_id)
         boards = sorted({round(f.pose[2, 3], 6) for f in shelf.fixtures if f.kind == "shelf_board"})
@@ -79,7 +79,7 @@ def test_family_contents():
 
         bin_scene = _scene("bin", scene_id=scene_id)
         walls = [f for f in bin_scene.fixtures if f.kind == "bin_wall"]
-        assert min(f.extents[2] for f in walls) >= 0.12
+        assert min(f.extents[2] for f in walls) >= 0.22  # walls of 24-32 cm, less the 1.5 cm floor
         inside = [f for f in bin_scene.fixtures if f.kind == "bin_floor"]
         for o in bin_scene.objects:
             c = o.mesh.bounds.mean(axis=0)
@@ -91,13 +91,17 @@ def test_family_contents():
 
         over = _scene("overhang", scene_id=scene_id)
         plate = next(f for f in over.fixtures if f.kind == "overhang_plate")
+        # x of each object's centre in the plate's frame (x away from the robot)
+        along = [(np.linalg.inv(plate.pose) @ np.r_[o.mesh.bounds.mean(0), 1])[0] for o in over.objects]
         under = [
             o
-            for o in over.objects
-            if o.mesh.bounds[1, 2] < plate.pose[2, 3]
-            and abs((np.linalg.inv(plate.pose) @ np.r_[o.mesh.bounds.mean(0), 1])[0]) < plate.extents[0] / 2
+            for o, x in zip(over.objects, along)
+            if o.mesh.bounds[1, 2] < plate.pose[2, 3] - plate.extents[2] / 2 and abs(x) < plate.extents[0] / 2
         ]
-        assert len(under) >= len(over.objects) // 2
+        behind = [x for x in along if x > plate.extents[0] / 2]
+        assert len(under) >= 1 and len(behind) >= len(over.objects) // 2
+        assert len(under) + len(behind) == len(over.objects)
+        assert plate.pose[0, 3] < 0.0  # the plate stands between the robot (x < -0.35 m) and those objects
     doors = [
         f
         for sid in range(100, 106)
@@ -173,7 +177,7 @@ def test_tabletop_varied_base_is_recorded_and_not_mixed_on_resume(tmp_path):
 def test_clouds_and_truth_carry_the_fixtures(tmp_path):
     (r,) = _synth(tmp_path, "shelf", seed=2)
     shard = io.read_shard(r["path"])  # the reader validates ids and segmentation against the truth
-    assert "env=shelf" in shard.generator
+    assert f"env=shelf layout={environments.LAYOUT_REVISION['shelf']}" in shard.generator
     for scene in shard.scenes.values():
         t = scene.truth
         assert t.fixture_kinds[0] == truth.TABLE and len(t.fixture_kinds) > 1
@@ -195,6 +199,60 @@ def test_clouds_and_truth_carry_the_fixtures(tmp_path):
             inside = np.where((local <= half).all(axis=1), (half - local).min(axis=1), 0.0)
             assert (outside + inside).max() < 0.015, t.fixture_kinds[j]
         assert not np.allclose(scene.robot_base_pose, scenes.robot_base_pose(scenes.SceneSettings()))
+
+
+def test_approach_standoffs_run_from_the_pregrasp_to_the_familys_corridor():
+    np.testing.assert_allclose(environments.approach_standoffs("shelf", 0.10), [0.10, 0.125, 0.15])
+    np.testing.assert_allclose(environments.approach_standoffs("cabinet", 0.10), [0.10, 0.12])
+    np.testing.assert_allclose(environments.approach_standoffs("bin", 0.10), [0.10])
+    np.testing.assert_allclose(
+        environments.approach_standoffs("dense", 0.10), [0.10]
+    )  # no entry: the pre-grasp
+    assert set(environments.LAYOUT_REVISION) == set(environments.FAMILIES) - {"tabletop"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env", ["shelf", "cabinet"])
+def test_structured_grasps_clear_the_fixtures_along_their_approach(tmp_path, env):
+    """Every stored grasp's hand, moved back along its approach to each of the family's corridor standoffs,
+    misses the fixtures (the proposer's hand model against the scene's own fixture meshes). Fails if the
+    proposer stops filtering the corridor; at least one grasp must exist for the check to mean anything."""
+    from mofeas import grasp as grasp_rule
+    from mofeas.data import grasps as grasp_mod
+
+    (r,) = _synth(tmp_path, env, seed=1)
+    shard = io.read_shard(r["path"])
+    t = next(iter(shard.scenes.values())).truth  # fixture 0 is the table top, which the proposer tests by z
+    fixtures = grasp_mod.SceneCollider(
+        [truth.box_fixture(t.fixture_extents[j], t.fixture_poses[j]) for j in range(1, len(t.fixture_kinds))]
+    )
+    settings = synth.SynthSettings.preset("small", env=env).grasps
+    rows = np.concatenate([sc.grasps for sc in shard.scenes.values()])
+    assert len(rows) > 0
+    standoffs = environments.approach_standoffs(env, grasp_rule.PREGRASP_STANDOFF_M)
+    assert standoffs[-1] > grasp_rule.PREGRASP_STANDOFF_M
+    for standoff in standoffs:
+        tcp = grasp_rule.grasp_to_tcp(rows.astype(np.float64), float(standoff))
+        hits = fixtures.in_collision(tcp, rows[:, 1].astype(np.float64), settings)
+        assert not hits.any(), f"{env}: {hits.sum()} hands inside a fixture at {standoff} m"
+
+
+def test_a_shard_of_another_layout_revision_is_not_resumed(tmp_path):
+    import h5py
+
+    out = tmp_path / "out"
+    common = ["--env", "bin", "--split", "seen", "--preset", "small", "--scenes", "1", "--no-progress"]
+    res = _synth_cli(*common, "--out", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    (path,) = sorted(out.rglob("*.h5"))
+    with h5py.File(path, "r+") as f:  # as a shard written before layout revisions were recorded
+        old = (
+            f.attrs["generator"].decode() if isinstance(f.attrs["generator"], bytes) else f.attrs["generator"]
+        )
+        assert " layout=2" in old
+        f.attrs["generator"] = old.replace(" layout=2", "")
+    res = _synth_cli(*common, "--out", str(out), cwd=tmp_path)
+    assert res.returncode == 2 and "layout '1' (asked: '2')" in res.stderr, res.stderr
 
 
 def test_validator_refuses_fixture_ids_the_truth_lacks(tmp_path):

@@ -8,9 +8,10 @@
   pass over. Objects stand on every level.
 - ``cabinet``: a grid of cubbies (2-3 columns, 1-2 rows) with dividers; 80% of cubbies have a door hinged at
   their front edge, left partly closed (15-45 degrees open). Objects stand in every cubby.
-- ``bin``: one or two deep open-top boxes (walls 18-28 cm) with objects inside, many pushed against a wall
+- ``bin``: one or two deep open-top boxes (walls 24-32 cm) with objects inside, many pushed against a wall
   or into a corner.
-- ``overhang``: a plate on two legs across the table, 16-26 cm above it; three in four objects stand under it.
+- ``overhang``: a plate on two legs across the table near the robot, 20-30 cm above it; three in four objects
+  stand behind it (the arm passes under or over the plate), the others under it.
 - ``dense``: 20 or more objects packed on the tabletop (no fixture).
 
 Every fixture is one solid box (watertight; ``mofeas.data.truth.box_fixture``), stored in the shard's
@@ -279,21 +280,22 @@ def cabinet(rng: np.random.Generator, objects_per_scene: int) -> Layout:
 
 
 def bin_(rng: np.random.Generator, objects_per_scene: int) -> Layout:
-    """One or two deep open-top boxes (walls 18-28 cm, floor 1.5 cm) side by side; objects inside, 70% of
-    them pushed against a wall or into a corner. Cameras look down steeply (46-69 degrees) to see inside."""
+    """One or two deep open-top boxes (walls 24-32 cm, floor 1.5 cm; 35-45 cm wide alone, 58-72 cm for the
+    pair) side by side; objects inside, 70% of them pushed against a wall or into a corner. Cameras look down
+    steeply (46-69 degrees) to see inside."""
     count = 1 if rng.random() < 0.5 else 2
     wall = 0.015
     fixtures, supports = [], []
     depth = rng.uniform(0.26, 0.36)
     x0 = rng.uniform(-0.16, 0.3 - depth)
-    half_total = rng.uniform(0.2, 0.26) if count == 1 else rng.uniform(0.3, 0.4)
+    half_total = rng.uniform(0.175, 0.225) if count == 1 else rng.uniform(0.29, 0.36)
     counts = _spread(objects_per_scene, count, rng)
     gap = 0.02
     for b in range(count):
         w = (2 * half_total - gap * (count - 1)) / count
         y_lo = -half_total + b * (w + gap)
         y_hi = y_lo + w
-        h = rng.uniform(0.18, 0.28)
+        h = rng.uniform(0.24, 0.32)
         x1 = x0 + depth
         floor = len(fixtures)
         fixtures.append(_box("bin_floor", (x0, y_lo, 0.0), (x1, y_hi, wall)))
@@ -318,11 +320,12 @@ def bin_(rng: np.random.Generator, objects_per_scene: int) -> Layout:
 
 
 def overhang(rng: np.random.Generator, objects_per_scene: int) -> Layout:
-    """A plate (2 cm) on two legs across the table, its underside 16-26 cm above the table; objects on the
-    table under it (three in four) and around it."""
-    clearance = rng.uniform(0.16, 0.26)
-    plate_x = rng.uniform(0.2, 0.32)
-    x_lo = rng.uniform(-0.22, 0.3 - plate_x)
+    """A plate (2 cm) on two legs across the table near the robot, its underside 20-30 cm above the table;
+    three in four objects stand behind it, so the arm must pass under or over the plate to reach them, the
+    others under it."""
+    clearance = rng.uniform(0.2, 0.3)
+    plate_x = rng.uniform(0.16, 0.24)
+    x_lo = rng.uniform(-0.34, -0.2)
     half_w = rng.uniform(0.3, 0.4)
     t = BOARD_M
     leg = 0.04
@@ -331,21 +334,13 @@ def overhang(rng: np.random.Generator, objects_per_scene: int) -> Layout:
         _box("overhang_leg", (x_lo, -half_w, 0.0), (x_lo + plate_x, -half_w + leg, clearance)),
         _box("overhang_leg", (x_lo, half_w - leg, 0.0), (x_lo + plate_x, half_w, clearance)),
     ]
-    under = min(objects_per_scene, (3 * objects_per_scene + 3) // 4)
+    under = objects_per_scene // 4
+    inner = (-half_w + leg + 0.01, half_w - leg - 0.01)
     supports = [
-        _support(
-            x_lo + 0.01,
-            x_lo + plate_x - 0.01,
-            -half_w + leg + 0.01,
-            half_w - leg - 0.01,
-            0.0,
-            clearance - 0.02,
-            None,
-            under,
-        ),
-        _support(-0.3, 0.3, -0.4, 0.4, 0.0, 1.0, None, objects_per_scene - under),
+        _support(x_lo + 0.01, x_lo + plate_x - 0.01, *inner, 0.0, clearance - 0.02, None, under),
+        _support(x_lo + plate_x + 0.03, 0.2, *inner, 0.0, 1.0, None, objects_per_scene - under),
     ]
-    return Layout(fixtures, supports, np.array([x_lo + plate_x / 2, 0.0, 0.08]), None, (0.3, 0.8))
+    return Layout(fixtures, supports, np.array([x_lo + plate_x, 0.0, 0.08]), None, (0.3, 0.8))
 
 
 def dense(rng: np.random.Generator, objects_per_scene: int) -> Layout:
@@ -365,6 +360,25 @@ DEFAULT_OBJECTS = {"shelf": 10, "cabinet": 6, "bin": 8, "overhang": 8, "dense": 
 #: yaw (rad) and sideways shift (m) of the fixture on the table
 YAW_RANGE_RAD = 0.2
 SHIFT_Y_RANGE_M = 0.05
+
+
+#: How far back along its approach (m) a family's grasp proposer checks the hand against the fixtures: at the
+#: labeller's 10 cm pre-grasp standoff and on to this, every 2.5 cm or less. A proposer for a shelf or a
+#: cabinet checks that the hand comes in over the lip or past the door, not only that its pre-grasp is free;
+#: without this, 62% of shelf and 79% of cabinet labels were pre-grasp IK failures on a board or door and
+#: their positive rates 17% and 10% (issue 14's band is 20-40%; docs/benchmark.md gives the probes).
+APPROACH_CLEAR_M = {"shelf": 0.15, "cabinet": 0.12, "bin": 0.10, "overhang": 0.10}
+#: Layout revision of each family, written into the shard's generator string: a resume refuses to mix shards
+#: of two revisions (2: December 2026, the approach corridor, deeper bins, objects behind the overhang).
+LAYOUT_REVISION = {"shelf": 2, "cabinet": 2, "bin": 2, "overhang": 2, "dense": 1}
+
+
+def approach_standoffs(env: str, pregrasp_standoff_m: float) -> np.ndarray:
+    """Standoffs (m) at which the hand of a grasp of ``env`` must clear the fixtures: the pre-grasp standoff
+    alone for a family without an entry in ``APPROACH_CLEAR_M``."""
+    far = max(APPROACH_CLEAR_M.get(env, pregrasp_standoff_m), pregrasp_standoff_m)
+    steps = int(np.ceil((far - pregrasp_standoff_m) / 0.025 - 1e-9)) + 1
+    return np.linspace(pregrasp_standoff_m, far, steps)
 
 
 def _spread(total: int, bins: int, rng: np.random.Generator) -> list[int]:

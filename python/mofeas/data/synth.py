@@ -20,9 +20,9 @@ import time
 import numpy as np
 
 from mofeas import grasp as grasp_rule
+from mofeas.data import environments, sensing
 from mofeas.data import grasps as grasp_mod
 from mofeas.data import scenes as scene_mod
-from mofeas.data import sensing
 from mofeas.data import truth as truth_mod
 from mofeas.io import shards
 
@@ -146,10 +146,11 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
         for _ in range(settings.grasp_rounds):  # sample more while an object has few collision-free grasps
             cands = grasp_mod.sample_antipodal(obj.mesh, obj.object_id, rng, settings.grasps)
             cands = grasp_mod.collision_free(cands, collider, settings.grasps, rng)
-            if fixtures is not None:
-                cands = grasp_mod.pregrasp_clear(
-                    cands, fixtures, settings.grasps, grasp_rule.PREGRASP_STANDOFF_M
-                )
+            if fixtures is not None:  # the hand clears the fixtures along its approach corridor
+                for standoff in environments.approach_standoffs(
+                    settings.scene.env, grasp_rule.PREGRASP_STANDOFF_M
+                ):
+                    cands = grasp_mod.pregrasp_clear(cands, fixtures, settings.grasps, float(standoff))
             found.append(cands)
             if sum(len(c) for c in found) >= 3 * settings.grasps.per_object:
                 break
@@ -226,17 +227,18 @@ def shard_path(out_dir: os.PathLike | str, split: str, scene_id: int) -> pathlib
 def generator_string(seed: int, preset: str, env: str = "tabletop", base_varies: bool = False) -> str:
     from mofeas import __version__
 
-    family = "" if env == "tabletop" else f" env={env}"
+    family = "" if env == "tabletop" else f" env={env} layout={environments.LAYOUT_REVISION[env]}"
     base = " base=varied" if env == "tabletop" and base_varies else ""
     return f"mofeas {__version__} synth preset={preset} seed={seed}{family}{base}"
 
 
 def _generator_fields(generator: str) -> dict:
-    """``preset``, ``seed``, ``env`` and ``base`` of a generator string (the version is left out: a rerun after an
-    upgrade still resumes)."""
+    """``preset``, ``seed``, ``env``, ``base`` and ``layout`` (the family's revision) of a generator string (the
+    version is left out: a rerun after an upgrade still resumes)."""
     fields = dict(w.split("=", 1) for w in generator.split() if "=" in w)
     fields.setdefault("env", "tabletop")
     fields.setdefault("base", "varied" if fields["env"] != "tabletop" else "fixed")
+    fields.setdefault("layout", "1")  # shards written before layout revisions were recorded
     return fields
 
 
@@ -298,7 +300,11 @@ def _check_resumable(path: pathlib.Path, generator: str) -> None:
     except shards.ShardError as e:
         raise ValueError(f"{e}; remove it to regenerate") from e
     want, have = _generator_fields(generator), _generator_fields(found)
-    diff = {k: (have.get(k), want[k]) for k in ("preset", "seed", "env", "base") if have.get(k) != want[k]}
+    diff = {
+        k: (have.get(k), want[k])
+        for k in ("preset", "seed", "env", "base", "layout")
+        if have.get(k) != want[k]
+    }
     if diff:
         what = ", ".join(f"{k} {h!r} (asked: {w!r})" for k, (h, w) in diff.items())
         raise ValueError(
