@@ -207,7 +207,7 @@ def main() -> int:
         "--ood-families",
         default=None,
         help="model families trained and tested on the OOD sets (tabletop, pooled, leave-one-out; default: "
-        "every one of --families): the three families on all nine sets cost about three times the own sets",
+        'every one of --families; "": none, the own sets only): the OOD sets cost about twice the own sets',
     )
     ap.add_argument("--epochs", action="append", default=[], metavar="FAMILY=N", help="per model family")
     ap.add_argument(
@@ -273,6 +273,7 @@ def main() -> int:
     sets = training_sets(envs, tabletop)
     for d in sets.values():
         d["families"] = fams if d["kind"] == "own" else ood
+    sets = {n: d for n, d in sets.items() if d["families"]}  # --ood-families "": the own sets only
     trained = [s for s, d in sets.items() if d["envs"] is not None]
     evals = [(e, s) for s, d in sets.items() for e in d["tested_on"]]
     total = sum(1 + len(sets[s]["families"]) for s in trained) + len(evals)
@@ -583,7 +584,7 @@ def render(report: dict) -> str:
             f"Structured families, model stage (`experiments/run_families_models.py`): families {', '.join(envs)}; "
             f"model families {', '.join(fams)} (epochs "
             + ", ".join(f"{f} {n}" for f, n in st["epochs"].items())
-            + f", `--keep-best`; OOD sets: {', '.join(st.get('ood_families', fams))})"
+            + f", `--keep-best`; OOD sets: {', '.join(st.get('ood_families', fams)) or 'none'})"
             + f"; balanced subsets of {st['subset_size']} (score >= {st['min_score']}); "
             f"{st['max_samples']} natural-rate test grasps per split; seed {st['seed']}; {st['threads']} threads"
             + (f"; model overrides {', '.join(st['set'])}" if st["set"] else "")
