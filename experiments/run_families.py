@@ -28,7 +28,9 @@ import subprocess
 import sys
 import time
 
-FAMILIES = ("shelf", "cabinet", "bin", "overhang", "dense")
+from mofeas.data.environments import FAMILIES as _ALL_FAMILIES
+
+FAMILIES = tuple(f for f in _ALL_FAMILIES if f != "tabletop")
 SPLITS = ("train", "seen", "similar", "novel")
 
 
@@ -99,6 +101,7 @@ def main() -> int:
             ap.error(f"--splits: unknown split {s!r}; expected some of {', '.join(SPLITS)}")
     exe = pathlib.Path(sys.executable).parent
     mofeas = shutil.which("mofeas", path=str(exe)) or "mofeas"
+    from mofeas import io
     from mofeas.data import synth
 
     out = pathlib.Path(args.out)
@@ -120,7 +123,7 @@ def main() -> int:
             gen["grasps"] += sum(r["grasps"] for r in new)
             gen["resumed"] += len(made) - len(new)
         shards = sorted(str(p) for s in splits for p in (data / s).glob("scene_*.h5"))
-        unlabelled = [s for s in shards if not (labels / f"{pathlib.Path(s).stem}.labels.h5").is_file()]
+        unlabelled = [s for s in shards if not io.label_file_path(s, labels).is_file()]
         t0 = time.perf_counter()
         run(mofeas, "label", *shards, "--out", labels, "--threads", args.threads, "--seed", args.seed)
         label_wall = time.perf_counter() - t0

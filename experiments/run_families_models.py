@@ -43,8 +43,9 @@ import sys
 import time
 
 import numpy as np
+from mofeas.data.environments import FAMILIES as _ALL_FAMILIES
 
-ENVS = ("shelf", "cabinet", "bin", "overhang", "dense")  # run_families.FAMILIES
+ENVS = tuple(f for f in _ALL_FAMILIES if f != "tabletop")  # run_families.FAMILIES
 MODEL_FAMILIES = ("nnet", "conv3d", "ptx")  # run_table1.FAMILIES
 #: epochs per model family: run_table1's documented run (docs/models.md)
 DEFAULT_EPOCHS = {"nnet": 10, "conv3d": 8, "ptx": 6}

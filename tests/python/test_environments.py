@@ -205,9 +205,8 @@ def test_approach_standoffs_run_from_the_pregrasp_to_the_familys_corridor():
     np.testing.assert_allclose(environments.approach_standoffs("shelf", 0.10), [0.10, 0.125, 0.15])
     np.testing.assert_allclose(environments.approach_standoffs("cabinet", 0.10), [0.10, 0.12])
     np.testing.assert_allclose(environments.approach_standoffs("bin", 0.10), [0.10])
-    np.testing.assert_allclose(
-        environments.approach_standoffs("dense", 0.10), [0.10]
-    )  # no entry: the pre-grasp
+    # a family without an entry: the pre-grasp alone
+    np.testing.assert_allclose(environments.approach_standoffs("dense", 0.10), [0.10])
     assert set(environments.LAYOUT_REVISION) == set(environments.FAMILIES) - {"tabletop"}
 
 
@@ -245,11 +244,9 @@ def test_a_shard_of_another_layout_revision_is_not_resumed(tmp_path):
     res = _synth_cli(*common, "--out", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     (path,) = sorted(out.rglob("*.h5"))
+    old = io.read_shard_header(path).generator
+    assert " layout=2" in old
     with h5py.File(path, "r+") as f:  # as a shard written before layout revisions were recorded
-        old = (
-            f.attrs["generator"].decode() if isinstance(f.attrs["generator"], bytes) else f.attrs["generator"]
-        )
-        assert " layout=2" in old
         f.attrs["generator"] = old.replace(" layout=2", "")
     res = _synth_cli(*common, "--out", str(out), cwd=tmp_path)
     assert res.returncode == 2 and "layout '1' (asked: '2')" in res.stderr, res.stderr

@@ -394,17 +394,20 @@ def collision_free(
     return cands.subset(np.flatnonzero(~collider.in_collision(tcp, cands.width, settings)))
 
 
-def pregrasp_clear(
-    cands: GraspCandidates, collider: SceneCollider, settings: GraspSettings, standoff_m: float
+def approach_clear(
+    cands: GraspCandidates, collider: SceneCollider, settings: GraspSettings, standoffs_m
 ) -> GraspCandidates:
-    """Keeps the candidates whose hand, moved back by ``standoff_m`` along its approach (the labeller's
-    pre-grasp), misses ``collider``'s meshes. The structured families test it against their fixtures: a
-    grasp proposer for a shelf or a bin does not offer grasps whose approach starts inside a wall, and
-    without this filter nine in ten of their labels would be that trivial hand-in-the-board failure."""
-    if len(cands) == 0:
-        return cands
-    tcp = tcp_poses(cands.rotation, cands.translation, cands.depth, standoff_m)
-    return cands.subset(np.flatnonzero(~collider.in_collision(tcp, cands.width, settings)))
+    """Keeps the candidates whose hand, moved back along its approach by each of ``standoffs_m`` (the labeller's
+    pre-grasp and on back along the corridor, ``environments.approach_standoffs``), misses ``collider``'s meshes.
+    The structured families test it against their fixtures: a grasp proposer for a shelf or a bin does not offer
+    grasps whose approach starts inside a wall or must pass through one, and without this filter nine in ten of
+    their labels would be that trivial hand-in-the-board failure."""
+    for standoff in standoffs_m:
+        if len(cands) == 0:
+            break
+        tcp = tcp_poses(cands.rotation, cands.translation, cands.depth, float(standoff))
+        cands = cands.subset(np.flatnonzero(~collider.in_collision(tcp, cands.width, settings)))
+    return cands
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -139,6 +139,7 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
     # grasp candidate, as GraspNet's collision-free grasps are not)
     collider = grasp_mod.SceneCollider([o.mesh for o in scene.objects] + [f.mesh() for f in scene.fixtures])
     fixtures = grasp_mod.SceneCollider([f.mesh() for f in scene.fixtures]) if scene.fixtures else None
+    corridor = environments.approach_standoffs(settings.scene.env, grasp_rule.PREGRASP_STANDOFF_M)
     candidates = {}
     for k, obj in enumerate(scene.objects):
         rng = scene_mod.scene_seed(seed, split, scene_id, f"grasps-{k}")
@@ -147,10 +148,7 @@ def generate_scene(split: str, scene_id: int, seed: int, settings: SynthSettings
             cands = grasp_mod.sample_antipodal(obj.mesh, obj.object_id, rng, settings.grasps)
             cands = grasp_mod.collision_free(cands, collider, settings.grasps, rng)
             if fixtures is not None:  # the hand clears the fixtures along its approach corridor
-                for standoff in environments.approach_standoffs(
-                    settings.scene.env, grasp_rule.PREGRASP_STANDOFF_M
-                ):
-                    cands = grasp_mod.pregrasp_clear(cands, fixtures, settings.grasps, float(standoff))
+                cands = grasp_mod.approach_clear(cands, fixtures, settings.grasps, corridor)
             found.append(cands)
             if sum(len(c) for c in found) >= 3 * settings.grasps.per_object:
                 break
